@@ -18,9 +18,11 @@ satisfy -L_ab <= -My / Fz <= L_af.
 
 from __future__ import annotations
 
+import functools
 import itertools
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 
 from heeltoe_planner.phases import FootPhase
@@ -35,9 +37,18 @@ SPLITS: tuple[str, ...] = ("pseudoinverse", "constrained")
 DEFAULT_FRICTION_COEFFICIENT = 0.6
 
 _SOLE, _HEEL, _TOE = (CONTACT_POINTS.index(name) for name in ("sole", "heel", "toe"))
-_EDGE_POINT = {FootPhase.HEEL: _HEEL, FootPhase.TOE: _TOE}
 _RELATIVE_TOLERANCE = 1e-9
 """Constraint and residual tolerance, relative to the largest base force of the sample."""
+
+# Every sample carries 3 force slots per side, (Fx, Fz, My): a sole fills all three, an edge
+# (Fx, Fz) at its point and leaves My zero, a swing foot none.  Tables indexed by FootPhase:
+_POINT = np.array([_SOLE, _SOLE, _HEEL, _TOE])
+"""Foot point each phase's force acts at (a swing foot's entry is unused)."""
+_SLOTS_USED = np.array([[0, 0, 0], [1, 1, 1], [1, 1, 0], [1, 1, 0]], dtype=bool)
+"""Which of (Fx, Fz, My) each phase transmits."""
+assert [FootPhase(value).name for value in range(4)] == ["SWING", "FLAT", "HEEL", "TOE"]
+_INEQUALITIES_PER_SIDE = 5
+"""Fz >= 0, two friction rows and, for a sole, the CoP under the toe and heel edges."""
 
 
 @dataclass(frozen=True)
@@ -52,50 +63,40 @@ class ContactSolution:
     reason: np.ndarray
 
 
-@dataclass(frozen=True)
-class _Layout:
-    """The contacts of one phase pair: which foot point each force acts at, and its limits."""
-
-    contacts: list[tuple[int, bool, int]]
-    """(side, is_sole, point index) per contact; a sole has 3 unknowns, an edge 2."""
-    inequalities: np.ndarray
-    """(m, nc) unit rows G with G F <= 0 for a physical contact force F."""
-    names: list[str]
-
-
-def _layout(phase_pair: np.ndarray, model: RobotModel, friction: float) -> _Layout:
-    contacts, blocks, names = [], [], []
-    for side, phase in enumerate(FootPhase(int(value)) for value in phase_pair):
-        if phase == FootPhase.SWING:
-            continue
-        is_sole = phase == FootPhase.FLAT
-        contacts.append((side, is_sole, _SOLE if is_sole else _EDGE_POINT[phase]))
-        name = SIDES[side]
-        block = [[0.0, -1.0], [1.0, -friction], [-1.0, -friction]]
-        names += [f"{name} Fz < 0", f"{name} friction", f"{name} friction"]
-        if is_sole:
-            leg = model.legs[side]
-            block = [row + [0.0] for row in block]
-            block += [[0.0, -leg.toe_length, -1.0], [0.0, -leg.heel_length, 1.0]]
-            names += [f"{name} CoP ahead of toe", f"{name} CoP behind heel"]
-        blocks.append(np.asarray(block))
-    width = sum(block.shape[1] for block in blocks)
-    matrix = np.zeros((sum(block.shape[0] for block in blocks), width))
-    row = column = 0
-    for block in blocks:
-        matrix[row : row + block.shape[0], column : column + block.shape[1]] = block
-        row, column = row + block.shape[0], column + block.shape[1]
-    return _Layout(contacts, matrix / np.linalg.norm(matrix, axis=1, keepdims=True), names)
+@functools.lru_cache(maxsize=16)
+def _inequality_table(model: RobotModel, friction: float) -> np.ndarray:
+    """(2, 4, 5, 3) per side and FootPhase, unit rows G with G (Fx, Fz, My) <= 0 for a
+    physical contact force; rows a phase does not have are zero."""
+    table = np.zeros((2, 4, _INEQUALITIES_PER_SIDE, 3))
+    for side, leg in enumerate(model.legs):
+        for phase in (FootPhase.FLAT, FootPhase.HEEL, FootPhase.TOE):
+            table[side, phase, :3] = [[0.0, -1.0, 0.0], [1.0, -friction, 0.0], [-1.0, -friction, 0.0]]
+        table[side, FootPhase.FLAT, 3:] = [[0.0, -leg.toe_length, -1.0], [0.0, -leg.heel_length, 1.0]]
+    norms = np.linalg.norm(table, axis=3, keepdims=True)
+    table = np.divide(table, norms, out=np.zeros_like(table), where=norms > 0.0)
+    table.flags.writeable = False  # shared by every call through the cache
+    return table
 
 
-def _contact_jacobian(layout: _Layout, kinematics: ContactKinematics, samples: np.ndarray) -> np.ndarray:
-    """(n, nc, 9): stacked rows of each contact's point Jacobian (and foot pitch for a sole)."""
-    rows = []
-    for side, is_sole, point in layout.contacts:
-        rows += [kinematics.jacobian[samples, side, point, 0], kinematics.jacobian[samples, side, point, 1]]
-        if is_sole:
-            rows.append(kinematics.pitch_jacobian[samples, side])
-    return np.stack(rows, axis=1) if rows else np.zeros((samples.size, 0, 9))
+_INEQUALITY_NAMES = tuple(
+    f"{side} {condition}"
+    for side in SIDES
+    for condition in ("Fz < 0", "friction", "friction", "CoP ahead of toe", "CoP behind heel")
+)
+"""Names of the rows of ``_inequality_table`` for both sides, in (side, row) order."""
+_UNREALISABLE_BIT, _UNSPLITTABLE_BIT = len(_INEQUALITY_NAMES), len(_INEQUALITY_NAMES) + 1
+
+
+def _contact_jacobian(phase: np.ndarray, kinematics: ContactKinematics) -> np.ndarray:
+    """(N, 6, 9): per side the x and z rows of the contact point's Jacobian and, for a sole,
+    the foot pitch row; rows of slots the phase does not use are zero."""
+    count = phase.shape[0]
+    samples, sides = np.arange(count)[:, None], np.arange(2)[None, :]
+    rows = np.empty((count, 2, 3, 9))
+    rows[:, :, :2] = kinematics.jacobian[samples, sides, _POINT[phase]]
+    rows[:, :, 2] = kinematics.pitch_jacobian
+    rows *= _SLOTS_USED[phase][..., None]
+    return rows.reshape(count, 6, 9)
 
 
 def solve_contacts(
@@ -117,39 +118,41 @@ def solve_contacts(
         raise ValueError(f"split must be one of {SPLITS}, got {split!r}")
     if friction_coefficient <= 0.0:
         raise ValueError(f"friction coefficient must be positive, got {friction_coefficient}")
-    phase = np.asarray(phase)
+    phase = np.asarray(phase, dtype=np.intp)
     count = phase.shape[0]
-    tau = np.zeros((count, 6))
-    wrench = np.zeros((count, 2, 3))
-    feasible = np.ones(count, dtype=bool)
-    reason = np.full(count, "", dtype=object)
-    pairs, group = np.unique(phase, axis=0, return_inverse=True)
-    for index, pair in enumerate(pairs):
-        samples = np.flatnonzero(group.reshape(-1) == index)
-        layout = _layout(pair, model, friction_coefficient)
-        jacobian = _contact_jacobian(layout, kinematics, samples)
-        forces = generalized_forces[samples]
-        if split == "pseudoinverse":
-            group_tau, force = _minimum_norm(jacobian, forces)
-            unsplittable = np.zeros(samples.size, dtype=bool)
-        else:
-            group_tau, force, unsplittable = _least_torque(jacobian, forces, layout.inequalities)
-        scale = np.maximum(np.max(np.abs(forces[:, 6:]), axis=1), 1.0) * _RELATIVE_TOLERANCE
-        residual = forces - _generalized(group_tau, jacobian, force)
-        unrealisable = np.max(np.abs(residual), axis=1) > scale * 1e3
-        violated = force @ layout.inequalities.T > scale[:, None]
-        tau[samples] = group_tau
-        wrench[samples] = _wrench_about_sole(layout, kinematics, samples, force)
-        for row in np.flatnonzero(unrealisable | unsplittable | np.any(violated, axis=1)):
-            problems = []
-            if unrealisable[row]:
-                problems.append("the contacts cannot produce the motion (underactuated)")
-            elif unsplittable[row]:
-                problems.append("no split with Fz >= 0, |Fx| <= mu Fz and CoP under the feet")
-            problems += sorted({name for name, bad in zip(layout.names, violated[row]) if bad})
-            feasible[samples[row]] = False
-            reason[samples[row]] = "; ".join(problems)
-    return ContactSolution(tau=tau, wrench=wrench, feasible=feasible, reason=reason.astype(str))
+    jacobian = _contact_jacobian(phase, kinematics)
+    inequalities = _inequality_table(model, float(friction_coefficient))[np.arange(2), phase]  # (N, 2, 5, 3)
+    if split == "pseudoinverse":
+        tau, force = _minimum_norm(jacobian, generalized_forces, np.sum(_SLOTS_USED[phase], axis=(1, 2)))
+        unsplittable = np.zeros(count, dtype=bool)
+    else:
+        tau, force, unsplittable = _least_torque_by_phase(phase, jacobian, generalized_forces, inequalities)
+    scale = np.maximum(np.max(np.abs(generalized_forces[:, 6:]), axis=1), 1.0) * _RELATIVE_TOLERANCE
+    residual = generalized_forces - _generalized(tau, jacobian, force)
+    unrealisable = np.max(np.abs(residual), axis=1) > scale * 1e3
+    side_force = force.reshape(count, 2, 3)
+    violated = np.einsum("nsrc,nsc->nsr", inequalities, side_force).reshape(count, -1) > scale[:, None]
+    problems = (
+        violated @ (1 << np.arange(len(_INEQUALITY_NAMES)))
+        | unrealisable.astype(np.int64) << _UNREALISABLE_BIT
+        | unsplittable.astype(np.int64) << _UNSPLITTABLE_BIT
+    )
+    codes, sample_code = np.unique(problems, return_inverse=True)
+    reason = np.array([_describe(int(code)) for code in codes], dtype=str)[sample_code.reshape(-1)]
+    return ContactSolution(
+        tau=tau, wrench=_wrench_about_sole(phase, kinematics, side_force), feasible=problems == 0, reason=reason
+    )
+
+
+def _describe(problems: int) -> str:
+    """The reason text of a bit set of contact problems ("" for none)."""
+    texts = []
+    if problems >> _UNREALISABLE_BIT & 1:
+        texts.append("the contacts cannot produce the motion (underactuated)")
+    elif problems >> _UNSPLITTABLE_BIT & 1:
+        texts.append("no split with Fz >= 0, |Fx| <= mu Fz and CoP under the feet")
+    texts += sorted({name for bit, name in enumerate(_INEQUALITY_NAMES) if problems >> bit & 1})
+    return "; ".join(texts)
 
 
 def _generalized(tau: np.ndarray, jacobian: np.ndarray, force: np.ndarray) -> np.ndarray:
@@ -159,18 +162,115 @@ def _generalized(tau: np.ndarray, jacobian: np.ndarray, force: np.ndarray) -> np
     return result
 
 
-def _minimum_norm(jacobian: np.ndarray, forces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Eq. 14 with k = 0: X = A^+ B, the minimum-norm [tau; F] (mixed N and N m, as printed)."""
-    count, contacts, _ = jacobian.shape
-    matrix = np.zeros((count, 9, 6 + contacts))
-    matrix[:, :6, :6] = np.eye(6)
-    matrix[:, :, 6:] = np.swapaxes(jacobian, 1, 2)
-    if contacts >= 3:  # A has full row rank: A^+ B = A^T (A A^T)^-1 B
-        gram = matrix @ np.swapaxes(matrix, 1, 2)
-        solution = np.einsum("nji,nj->ni", matrix, np.linalg.solve(gram, forces[..., None])[..., 0])
-    else:
-        solution = np.einsum("nij,nj->ni", np.linalg.pinv(matrix), forces)
-    return solution[:, :6], solution[:, 6:]
+def _minimum_norm(
+    jacobian: np.ndarray, forces: np.ndarray, unknown_forces: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Eq. 14 with k = 0: X = A^+ B, the minimum-norm [tau; F] (mixed N and N m, as printed).
+
+    A = [S^T J_c^T] with the padded (N, 6, 9) Jacobian; its zero columns (unused slots) get
+    zero force in the minimum-norm solution, so padding does not change it.  With at least
+    three force unknowns (``unknown_forces``) A has full row rank and A^+ B = A^T (A A^T)^-1 B
+    (``_full_row_rank_minimum_norm``); the others (flight, a single edge) and any sample
+    whose A A^T is numerically singular take the pseudoinverse.
+    """
+    count = jacobian.shape[0]
+    tau, force = np.zeros((count, 6)), np.zeros((count, 6))
+    solved = np.zeros(count, dtype=bool)
+    candidates = np.flatnonzero(unknown_forces >= 3)
+    if candidates.size:
+        _full_row_rank_minimum_norm(
+            np.ascontiguousarray(jacobian[candidates]), np.ascontiguousarray(forces[candidates]), tau, force, solved, candidates
+        )
+    rest = np.flatnonzero(~solved)
+    if rest.size:
+        rows = jacobian[rest]
+        matrix = np.concatenate([np.broadcast_to(np.eye(9, 6), (rest.size, 9, 6)), np.swapaxes(rows, 1, 2)], axis=2)
+        solution = np.einsum("nij,nj->ni", np.linalg.pinv(matrix), forces[rest])
+        tau[rest], force[rest] = solution[:, :6], solution[:, 6:]
+    return tau, force
+
+
+@numba.njit(cache=True)
+def _full_row_rank_minimum_norm(
+    jacobian: np.ndarray, forces: np.ndarray, tau: np.ndarray, force: np.ndarray, solved: np.ndarray, targets: np.ndarray
+) -> None:
+    """Per sample k: y = (A A^T)^-1 B by Cholesky, A A^T = diag(1 x6, 0 x3) + J^T J, then
+    tau = y[:6] and F = J y, written at row targets[k]; solved[targets[k]] is set unless a
+    pivot is not clearly positive (A A^T singular to rounding)."""
+    gram = np.empty((9, 9))
+    y = np.empty(9)
+    for k in range(jacobian.shape[0]):
+        rows = jacobian[k]
+        for i in range(9):
+            for j in range(i + 1):
+                total = 1.0 if (i == j and i < 6) else 0.0
+                for c in range(6):
+                    total += rows[c, i] * rows[c, j]
+                gram[i, j] = total
+        scale = 0.0
+        for i in range(9):
+            scale = max(scale, gram[i, i])
+        definite = True
+        for j in range(9):  # in place: gram's lower triangle becomes L, A A^T = L L^T
+            pivot = gram[j, j]
+            for m in range(j):
+                pivot -= gram[j, m] * gram[j, m]
+            if pivot <= 1e-12 * scale:
+                definite = False
+                break
+            pivot = np.sqrt(pivot)
+            gram[j, j] = pivot
+            for i in range(j + 1, 9):
+                total = gram[i, j]
+                for m in range(j):
+                    total -= gram[i, m] * gram[j, m]
+                gram[i, j] = total / pivot
+        if not definite:
+            continue
+        for i in range(9):  # L z = B
+            total = forces[k, i]
+            for m in range(i):
+                total -= gram[i, m] * y[m]
+            y[i] = total / gram[i, i]
+        for i in range(8, -1, -1):  # L^T y = z
+            total = y[i]
+            for m in range(i + 1, 9):
+                total -= gram[m, i] * y[m]
+            y[i] = total / gram[i, i]
+        target = targets[k]
+        for i in range(6):
+            tau[target, i] = y[i]
+        for c in range(6):
+            total = 0.0
+            for i in range(9):
+                total += rows[c, i] * y[i]
+            force[target, c] = total
+        solved[target] = True
+
+
+def _least_torque_by_phase(
+    phase: np.ndarray, jacobian: np.ndarray, forces: np.ndarray, inequalities: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``_least_torque`` for each phase pair on its used force slots; padded (N, 6) forces."""
+    count = phase.shape[0]
+    tau, force = np.zeros((count, 6)), np.zeros((count, 6))
+    unsplittable = np.zeros(count, dtype=bool)
+    pair_code = phase[:, 0] * 4 + phase[:, 1]
+    for code in np.unique(pair_code):
+        samples = np.flatnonzero(pair_code == code)
+        first = samples[0]
+        slots = np.flatnonzero(_SLOTS_USED[phase[first]].reshape(-1))
+        block = np.zeros((2 * _INEQUALITIES_PER_SIDE, 6))  # both sides' rows, block-diagonal
+        for side in range(2):
+            block[side * _INEQUALITIES_PER_SIDE : (side + 1) * _INEQUALITIES_PER_SIDE, 3 * side : 3 * side + 3] = (
+                inequalities[first, side]
+            )
+        rows = block[:, slots]
+        rows = rows[np.any(rows != 0.0, axis=1)]
+        group_jacobian = jacobian[samples][:, slots]
+        tau[samples], group_force, unsplittable[samples] = _least_torque(group_jacobian, forces[samples], rows)
+        force[samples[:, None], slots] = group_force
+    return tau, force, unsplittable
 
 
 def _least_torque(
@@ -237,19 +337,12 @@ def _least_torque(
     return tau, force, ~np.isfinite(best_cost)
 
 
-def _wrench_about_sole(
-    layout: _Layout, kinematics: ContactKinematics, samples: np.ndarray, force: np.ndarray
-) -> np.ndarray:
-    """(n, 2, 3) per side (Fx, Fz, My) about the sole point; an edge force's My is its moment."""
-    wrench = np.zeros((samples.size, 2, 3))
-    column = 0
-    for side, is_sole, point in layout.contacts:
-        if is_sole:
-            wrench[:, side] = force[:, column : column + 3]
-            column += 3
-            continue
-        fx, fz = force[:, column], force[:, column + 1]
-        lever = kinematics.position[samples, side, point] - kinematics.position[samples, side, _SOLE]
-        wrench[:, side] = np.stack([fx, fz, lever[:, 1] * fx - lever[:, 0] * fz], axis=1)
-        column += 2
+def _wrench_about_sole(phase: np.ndarray, kinematics: ContactKinematics, side_force: np.ndarray) -> np.ndarray:
+    """(N, 2, 3) per side (Fx, Fz, My) about the sole point from the (N, 2, 3) forces at the
+    contact points: My gains the moment of (Fx, Fz) about the sole point (zero for a sole)."""
+    count = phase.shape[0]
+    samples, sides = np.arange(count)[:, None], np.arange(2)[None, :]
+    lever = kinematics.position[samples, sides, _POINT[phase]] - kinematics.position[:, :, _SOLE]
+    wrench = side_force.copy()
+    wrench[..., 2] += lever[..., 1] * side_force[..., 0] - lever[..., 0] * side_force[..., 1]
     return wrench
