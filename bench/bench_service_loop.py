@@ -27,6 +27,9 @@ def main() -> int:
     parser.add_argument("--population", type=int, default=100)
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--speed-kmh", type=float, default=1.0)
+    parser.add_argument("--plannable", action="store_true",
+                        help="only genomes the planner accepts, as in a GA's later generations "
+                             "(default: uniform in the Table 5 box, as its first)")
     args = parser.parse_args()
     apply_to_this_process()
 
@@ -35,16 +38,32 @@ def main() -> int:
 
     from heeltoe_optimizer.evaluation import EvaluationSettings, GaitFitness
     from heeltoe_optimizer.evaluators import SerialEvaluator
-    from heeltoe_optimizer.search_space import TABLE5_BOUNDS
+    from heeltoe_optimizer.search_space import TABLE5_BOUNDS, decode
     from heeltoe_optimizer.service_loop import ServiceLoopEvaluator
     from heeltoe_planner.node_processes import NodeProcess, wait_for_services
+    from heeltoe_planner.errors import GaitPlanningError
+    from heeltoe_planner.gait import plan_cycle
     from heeltoe_planner.robot_model import load_robot_model
 
     speed = args.speed_kmh / 3.6
     settings = EvaluationSettings()
+    model = load_robot_model()
     rng = random.Random(0)
-    generations = [[[rng.uniform(lo, up) for lo, up in zip(TABLE5_BOUNDS.lower, TABLE5_BOUNDS.upper)]
-                    for _ in range(args.population)] for _ in range(args.repeats)]
+
+    def genome() -> list[float]:
+        return [rng.uniform(lo, up) for lo, up in zip(TABLE5_BOUNDS.lower, TABLE5_BOUNDS.upper)]
+
+    def plannable_genome() -> list[float]:
+        while True:
+            candidate = genome()
+            try:
+                plan_cycle(decode(candidate, speed, model, settings.base), model)
+                return candidate
+            except GaitPlanningError:
+                continue
+
+    draw = plannable_genome if args.plannable else genome
+    generations = [[draw() for _ in range(args.population)] for _ in range(args.repeats)]
     logs = Path(tempfile.mkdtemp(prefix="heeltoe-bench-"))
     rclpy.init()
     node = rclpy.create_node("bench_service_loop")
@@ -59,7 +78,7 @@ def main() -> int:
         if missing:
             print(f"bench_service_loop: nodes did not start ({missing}); logs in {logs}")
             return 1
-        loop = ServiceLoopEvaluator(node, load_robot_model(), speed, settings)
+        loop = ServiceLoopEvaluator(node, model, speed, settings)
         serial = SerialEvaluator(GaitFitness(speed, settings))
         loop(generations[0][:4])  # warm both paths: generated code, DDS matching
         serial(generations[0][:4])

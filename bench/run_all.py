@@ -25,7 +25,8 @@ RUNS = [
     ("planner", ["bench_planner.py"]),
     ("dynamics", ["bench_dynamics.py"]),
     ("full evaluation", ["bench_optimizer.py"]),
-    ("service loop", ["bench_service_loop.py"]),
+    ("service loop, random generation", ["bench_service_loop.py"]),
+    ("service loop, plannable generation", ["bench_service_loop.py", "--plannable"]),
     ("pattern server", ["bench_server.py"]),
 ]
 

@@ -1,12 +1,13 @@
 # heeltoe on the official ROS 2 Jazzy image: ROS packages from apt, the rest from pip.
 # Not tested on the development machines (they have no Docker engine).
 #   docker build -f docker/Dockerfile -t heeltoe .
-#   docker run --rm -it heeltoe ros2 run heeltoe_planner planner_node
+#   docker run --rm -it --shm-size=1g heeltoe ros2 run heeltoe_planner planner_node
+# (--shm-size: under heeltoe's scripts, fastdds_profile.xml gives each process a 32 MB shm segment)
 FROM ros:jazzy-ros-base
 
 SHELL ["/bin/bash", "-c"]
 RUN apt-get update && apt-get install -y --no-install-recommends \
-        python3-pip python3-numpy python3-scipy python3-sympy python3-matplotlib python3-yaml \
+        python3-pip python3-numpy python3-scipy python3-sympy python3-numba python3-matplotlib python3-yaml \
         ros-jazzy-common-interfaces ros-jazzy-std-srvs \
     && rm -rf /var/lib/apt/lists/*
 

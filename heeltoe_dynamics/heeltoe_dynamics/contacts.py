@@ -123,7 +123,7 @@ def solve_contacts(
     jacobian = _contact_jacobian(phase, kinematics)
     inequalities = _inequality_table(model, float(friction_coefficient))[np.arange(2), phase]  # (N, 2, 5, 3)
     if split == "pseudoinverse":
-        tau, force = _minimum_norm(jacobian, generalized_forces, np.sum(_SLOTS_USED[phase], axis=(1, 2)))
+        tau, force = _minimum_norm(jacobian, generalized_forces, _SLOTS_USED[phase].reshape(count, 6))
         unsplittable = np.zeros(count, dtype=bool)
     else:
         tau, force, unsplittable = _least_torque_by_phase(phase, jacobian, generalized_forces, inequalities)
@@ -162,21 +162,19 @@ def _generalized(tau: np.ndarray, jacobian: np.ndarray, force: np.ndarray) -> np
     return result
 
 
-def _minimum_norm(
-    jacobian: np.ndarray, forces: np.ndarray, unknown_forces: np.ndarray
-) -> tuple[np.ndarray, np.ndarray]:
+def _minimum_norm(jacobian: np.ndarray, forces: np.ndarray, used: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Eq. 14 with k = 0: X = A^+ B, the minimum-norm [tau; F] (mixed N and N m, as printed).
 
-    A = [S^T J_c^T] with the padded (N, 6, 9) Jacobian; its zero columns (unused slots) get
-    zero force in the minimum-norm solution, so padding does not change it.  With at least
-    three force unknowns (``unknown_forces``) A has full row rank and A^+ B = A^T (A A^T)^-1 B
+    A = [S^T J_c^T] with the padded (N, 6, 9) Jacobian; its zero columns (the slots not
+    ``used``, (N, 6)) get zero force in the minimum-norm solution, so padding does not change
+    it.  With at least three force unknowns A has full row rank and A^+ B = A^T (A A^T)^-1 B
     (``_full_row_rank_minimum_norm``); the others (flight, a single edge) and any sample
     whose A A^T is numerically singular take the pseudoinverse.
     """
     count = jacobian.shape[0]
     tau, force = np.zeros((count, 6)), np.zeros((count, 6))
     solved = np.zeros(count, dtype=bool)
-    candidates = np.flatnonzero(unknown_forces >= 3)
+    candidates = np.flatnonzero(np.sum(used, axis=1) >= 3)
     if candidates.size:
         _full_row_rank_minimum_norm(
             np.ascontiguousarray(jacobian[candidates]), np.ascontiguousarray(forces[candidates]), tau, force, solved, candidates
@@ -186,7 +184,7 @@ def _minimum_norm(
         rows = jacobian[rest]
         matrix = np.concatenate([np.broadcast_to(np.eye(9, 6), (rest.size, 9, 6)), np.swapaxes(rows, 1, 2)], axis=2)
         solution = np.einsum("nij,nj->ni", np.linalg.pinv(matrix), forces[rest])
-        tau[rest], force[rest] = solution[:, :6], solution[:, 6:]
+        tau[rest], force[rest] = solution[:, :6], np.where(used[rest], solution[:, 6:], 0.0)
     return tau, force
 
 

@@ -137,12 +137,12 @@ def reaction_zmp(wrench: np.ndarray, kinematics: ContactKinematics) -> np.ndarra
 
 def support_interval(phase: np.ndarray, kinematics: ContactKinematics) -> np.ndarray:
     """(N, 2) [min, max] world x (m) of the soles or edges in contact; NaN with no contact."""
-    x = kinematics.position[..., 0]  # (N, 2, 3)
-    low = np.full(phase.shape, np.inf)
-    high = np.full(phase.shape, -np.inf)
-    for kind, points in ((FootPhase.FLAT, (_HEEL, _TOE)), (FootPhase.HEEL, (_HEEL,)), (FootPhase.TOE, (_TOE,))):
-        mask = phase == kind
-        low = np.where(mask, np.minimum(low, np.min(x[:, :, points], axis=2)), low)
-        high = np.where(mask, np.maximum(high, np.max(x[:, :, points], axis=2)), high)
-    interval = np.stack([np.min(low, axis=1), np.max(high, axis=1)], axis=1)
+    heel, toe = kinematics.position[:, :, _HEEL, 0], kinematics.position[:, :, _TOE, 0]  # (N, 2)
+    flat = phase == FootPhase.FLAT
+    edge = np.where(phase == FootPhase.HEEL, heel, toe)
+    low = np.where(flat, np.minimum(heel, toe), edge)
+    high = np.where(flat, np.maximum(heel, toe), edge)
+    swing = phase == FootPhase.SWING
+    interval = np.stack([np.min(np.where(swing, np.inf, low), axis=1), np.max(np.where(swing, -np.inf, high), axis=1)],
+                        axis=1)
     return np.where(np.isfinite(interval), interval, np.nan)

@@ -30,6 +30,7 @@ from heeltoe_planner.messages import (
     WORLD_FRAME,
     PatternMessageError,
     SampledMotion,
+    float64_field,
     motion_from_message,
     motion_from_sampled_message,
 )
@@ -72,19 +73,19 @@ def stamp(seconds: float) -> Time:
 
 
 def result_to_message(result: DynamicsResult) -> DynamicsResultMsg:
-    """Flatten a DynamicsResult into its message (row-major arrays, passed as arrays, not lists)."""
+    """Flatten a DynamicsResult into its message (row-major arrays)."""
     return DynamicsResultMsg(
         joint_names=list(JOINT_NAMES),
-        time=result.time,
-        effort=result.tau.ravel(),
-        right_wrench=np.ascontiguousarray(result.wrench[:, 0, :]).ravel(),
-        left_wrench=np.ascontiguousarray(result.wrench[:, 1, :]).ravel(),
-        zmp_kinematic=result.zmp_kinematic,
-        zmp_reaction=result.zmp_reaction,
-        support_min=np.ascontiguousarray(result.support_interval[:, 0]),
-        support_max=np.ascontiguousarray(result.support_interval[:, 1]),
+        time=float64_field(result.time),
+        effort=float64_field(result.tau),
+        right_wrench=float64_field(result.wrench[:, 0, :]),
+        left_wrench=float64_field(result.wrench[:, 1, :]),
+        zmp_kinematic=float64_field(result.zmp_kinematic),
+        zmp_reaction=float64_field(result.zmp_reaction),
+        support_min=float64_field(result.support_interval[:, 0]),
+        support_max=float64_field(result.support_interval[:, 1]),
         feasible=result.feasible.tolist(),
-        infeasibility_reasons=sorted(set(reason for reason in result.reason if reason)),
+        infeasibility_reasons=[str(reason) for reason in np.unique(result.reason) if reason],
         double_support_split=result.split,
     )
 

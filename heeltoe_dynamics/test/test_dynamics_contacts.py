@@ -9,7 +9,7 @@ from scipy.optimize import minimize
 
 from heeltoe_dynamics import rigid_body
 from heeltoe_dynamics.contacts import SPLITS
-from heeltoe_dynamics.dynamics import compute_dynamics, compute_dynamics_from_arrays
+from heeltoe_dynamics.dynamics import compute_dynamics, compute_dynamics_from_arrays, support_interval
 from heeltoe_dynamics.parameters import GRAVITY
 from heeltoe_planner.gait import plan_cycle
 from heeltoe_planner.gait_parameters import GaitParameters
@@ -221,17 +221,73 @@ def test_constrained_split_reports_a_case_with_no_physical_split() -> None:
     np.testing.assert_allclose(result.zmp_reaction, result.zmp_kinematic, atol=1e-6)
 
 
-def test_pseudoinverse_split_is_the_minimum_norm_solution() -> None:
-    time, q, qd, qdd, phase = random_motion(11, seed=10)
+def _unpadded_contact_matrix(kinematics, k: int, pair: tuple[FootPhase, FootPhase]) -> np.ndarray:
+    """Eq. 14's A = [S^T J_c^T] of sample k, written out per contact (9 x (6 + unknowns))."""
+    point = {FLAT: 0, HEEL: 1, TOE: 2}
+    rows = []
+    for side, phase in enumerate(pair):
+        if phase == SWING:
+            continue
+        rows += [kinematics.jacobian[k, side, point[phase], 0], kinematics.jacobian[k, side, point[phase], 1]]
+        if phase == FLAT:
+            rows.append(kinematics.pitch_jacobian[k, side])
+    columns = np.array(rows).reshape(-1, 9).T
+    return np.hstack([np.vstack([np.eye(6), np.zeros((3, 6))]), columns])
+
+
+def test_pseudoinverse_split_is_the_minimum_norm_solution_for_every_phase_pair() -> None:
+    """Against numpy's least-squares minimum-norm solution of the unpadded Eq. 14 system,
+    including the pairs that cannot realise every motion (flight, a single edge)."""
+    pairs = SOLVABLE_PAIRS + [(SWING, SWING), (HEEL, SWING), (SWING, TOE)]
+    time, q, qd, qdd, _ = random_motion(2 * len(pairs), seed=10)
+    phase = np.array(pairs * 2, dtype=np.int8)
     result = compute_dynamics_from_arrays(time, q, qd, qdd, phase, MODEL)
     kinematics = rigid_body.contact_kinematics(MODEL, q, qd)
-    k = SOLVABLE_PAIRS.index((FLAT, FLAT))
-    rows = [kinematics.jacobian[k, s, 0, c] for s in range(2) for c in range(2)]
-    jacobian = np.array(rows[:2] + [kinematics.pitch_jacobian[k, 0]] + rows[2:] + [kinematics.pitch_jacobian[k, 1]])
-    matrix = np.hstack([np.vstack([np.eye(6), np.zeros((3, 6))]), jacobian.T])
-    solution = np.concatenate([result.tau[k], result.wrench[k, 0], result.wrench[k, 1]])
-    reference = np.linalg.lstsq(matrix, rigid_body.inverse_dynamics(MODEL, q[k], qd[k], qdd[k])[0], rcond=None)[0]
+    forces = rigid_body.inverse_dynamics(MODEL, q, qd, qdd)
+    sole = kinematics.position[:, :, 0]
+    for k, pair in enumerate(phase):
+        pair = tuple(FootPhase(int(value)) for value in pair)
+        reference = np.linalg.lstsq(_unpadded_contact_matrix(kinematics, k, pair), forces[k], rcond=None)[0]
+        components = [result.tau[k]]
+        for side, foot in enumerate(pair):
+            if foot == FLAT:
+                components.append(result.wrench[k, side])
+            elif foot != SWING:  # an edge force: (Fx, Fz) at its point, My its moment about the sole
+                fx, fz, my = result.wrench[k, side]
+                lever = kinematics.position[k, side, 1 if foot == HEEL else 2] - sole[k, side]
+                assert my == pytest.approx(lever[1] * fx - lever[0] * fz, abs=1e-9)
+                components.append([fx, fz])
+            else:
+                assert np.all(result.wrench[k, side] == 0.0)
+        np.testing.assert_allclose(np.concatenate(components), reference, rtol=1e-9, atol=1e-9, err_msg=str(pair))
+        solvable = pair in SOLVABLE_PAIRS
+        assert ("underactuated" in result.reason[k]) == (not solvable), pair
+
+
+def test_coincident_edges_fall_back_to_the_pseudoinverse() -> None:
+    """Both legs alike on their heels: four force unknowns, but the two heel points coincide,
+    A A^T is singular and the Cholesky path must hand the sample to the pseudoinverse."""
+    q = np.array([[-0.3, 0.5, -0.2, -0.3, 0.5, -0.2, 0.0, 0.75, 0.05]])
+    qd, qdd = np.zeros_like(q), np.array([[0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.3, -0.2, 1.0]])
+    result = compute_dynamics_from_arrays([0.0], q, qd, qdd, [[HEEL, HEEL]], MODEL)
+    kinematics = rigid_body.contact_kinematics(MODEL, q, qd)
+    matrix = _unpadded_contact_matrix(kinematics, 0, (HEEL, HEEL))
+    assert np.linalg.matrix_rank(matrix) < 9
+    reference = np.linalg.lstsq(matrix, rigid_body.inverse_dynamics(MODEL, q, qd, qdd)[0], rcond=None)[0]
+    solution = np.concatenate([result.tau[0], result.wrench[0, 0, :2], result.wrench[0, 1, :2]])
     np.testing.assert_allclose(solution, reference, rtol=1e-9, atol=1e-9)
+    assert "underactuated" in result.reason[0]
+
+
+def test_support_interval_spans_the_contacts() -> None:
+    """Hand-placed foot points: a sole spans heel to toe, an edge is its point, swing is out."""
+    position = np.zeros((5, 2, 3, 2))
+    position[:, 0, :, 0] = [0.0, -0.1, 0.2]  # right sole, heel, toe x (m)
+    position[:, 1, :, 0] = [0.5, 0.4, 0.7]  # left
+    kinematics = rigid_body.ContactKinematics(position, None, None, None, None)
+    phase = np.array([[FLAT, SWING], [FLAT, FLAT], [TOE, HEEL], [SWING, TOE], [SWING, SWING]])
+    expected = [[-0.1, 0.2], [-0.1, 0.7], [0.2, 0.4], [0.7, 0.7], [np.nan, np.nan]]
+    np.testing.assert_array_equal(support_interval(phase, kinematics), expected)
 
 
 def test_mirrored_phases_mirror_the_result() -> None:

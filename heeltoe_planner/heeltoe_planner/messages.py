@@ -8,6 +8,7 @@ trunk_pitch in rad), with the same time_from_start.
 
 from __future__ import annotations
 
+import array
 import dataclasses
 from dataclasses import dataclass
 
@@ -32,6 +33,17 @@ COORDINATES: tuple[str, ...] = JOINT_NAMES + BASE_COORDINATES
 
 class PatternMessageError(ValueError):
     """A GaitPattern message cannot be turned into a consistent sampled cycle."""
+
+
+def float64_field(values: np.ndarray) -> array.array:
+    """A float64[] message field holding ``values`` flattened row-major.
+
+    Built by one copy of the bytes: handed a numpy array, the generated message setter
+    would convert it element by element (0.5 ms for a 200 Hz cycle's positions).
+    """
+    field = array.array("d")
+    field.frombytes(memoryview(np.ascontiguousarray(values, dtype=np.float64)).cast("B"))
+    return field
 
 
 def parameters_to_message(params: GaitParameters) -> GaitParametersMsg:
@@ -128,8 +140,8 @@ def motion_from_message(pattern: GaitPattern, minimum_samples: int = 3) -> Sampl
 def cycle_to_sampled_message(cycle: GaitCycle) -> SampledCycle:
     """A planned cycle as the compact SampledCycle of the batch services."""
     return SampledCycle(
-        coordinate_names=list(COORDINATES), time=cycle.time, positions=cycle.q.ravel(),
-        velocities=cycle.qd.ravel(), accelerations=cycle.qdd.ravel(),
+        coordinate_names=list(COORDINATES), time=float64_field(cycle.time), positions=float64_field(cycle.q),
+        velocities=float64_field(cycle.qd), accelerations=float64_field(cycle.qdd),
         right_foot_phase=cycle.phase[:, 0].astype(np.uint8).tobytes(),
         left_foot_phase=cycle.phase[:, 1].astype(np.uint8).tobytes(),
         robot_model_fingerprint=cycle.model.fingerprint)

@@ -7,8 +7,10 @@ rclpy themselves (pytest sessions, the main job, benchmarks) claim a free domain
 with :func:`claim_domain_id` (an flock held for the process's life).  Shell scripts
 read ``python3 ros_environment.py --export``, which keeps a valid ROS_DOMAIN_ID
 already set and otherwise derives one from the shell's process id: distinct shells
-almost always differ, but only the claimed domains are guaranteed apart.  This module imports
-nothing from ROS and runs as a plain file before anything is built.
+almost always differ, but only the claimed domains are guaranteed apart.  Fast DDS
+reads its transports from ``fastdds_profile.xml`` beside this file: UDP restricted to
+127.0.0.1, and shared memory large enough for a GA generation's batch messages.  This
+module imports nothing from ROS and runs as a plain file before anything is built.
 """
 
 from __future__ import annotations
@@ -22,6 +24,8 @@ from pathlib import Path
 from typing import IO
 
 DISCOVERY_RANGE = "LOCALHOST"
+FASTDDS_PROFILE = Path(__file__).with_name("fastdds_profile.xml")
+"""Fast DDS transports of heeltoe's processes: UDP on 127.0.0.1 only, large shared memory."""
 DOMAIN_ID_RANGE = range(1, 102)
 """Domains whose DDS ports are valid on Linux with the default ephemeral port range."""
 
@@ -56,6 +60,7 @@ def isolated_environment(domain_id: int, log_dir: str | Path | None = None,
     environment = dict(os.environ if base is None else base)
     environment["ROS_AUTOMATIC_DISCOVERY_RANGE"] = DISCOVERY_RANGE
     environment["ROS_DOMAIN_ID"] = str(domain_id)
+    environment["FASTRTPS_DEFAULT_PROFILES_FILE"] = str(FASTDDS_PROFILE)
     environment.pop("ROS_STATIC_PEERS", None)
     environment.pop("ROS_LOCALHOST_ONLY", None)  # deprecated on Jazzy; the range above replaces it
     if log_dir is not None:
