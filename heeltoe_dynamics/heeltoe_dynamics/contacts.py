@@ -2,7 +2,9 @@
 
 Table 4 in 2D: a flat sole transmits (Fx, Fz, My) through the 3x9 Jacobian of its sole
 point and foot pitch; a heel or toe edge transmits (Fx, Fz) through the 2x9 Jacobian of
-that point.  Every phase pair (and its mirror) is handled alike, samples grouped by phase.
+that point.  Every phase pair (and its mirror) is handled alike: each sample carries three
+force slots per foot, and the slots its phases do not use have zero Jacobian rows, so all
+samples are solved together (the constrained split groups them by phase pair).
 
 The last three rows of Eq. 13 (hip x, hip z, trunk pitch) contain only the contact forces;
 the first six then give the torques.  Single support on a sole is square and solved
@@ -119,6 +121,8 @@ def solve_contacts(
     if friction_coefficient <= 0.0:
         raise ValueError(f"friction coefficient must be positive, got {friction_coefficient}")
     phase = np.asarray(phase, dtype=np.intp)
+    if phase.size and (phase.min() < 0 or phase.max() >= len(FootPhase)):
+        raise ValueError(f"foot phases must be FootPhase values 0-{len(FootPhase) - 1}, got {np.unique(phase)}")
     count = phase.shape[0]
     jacobian = _contact_jacobian(phase, kinematics)
     inequalities = _inequality_table(model, float(friction_coefficient))[np.arange(2), phase]  # (N, 2, 5, 3)

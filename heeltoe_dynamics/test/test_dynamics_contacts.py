@@ -350,3 +350,8 @@ def test_kane_gives_the_same_result_and_inputs_are_checked(cycle) -> None:
         compute_dynamics(cycle, split="gaussian")
     with pytest.raises(ValueError):
         compute_dynamics_from_arrays(cycle.time, cycle.q, cycle.qd, cycle.qdd, cycle.phase[:-1], MODEL)
+    for bad in (-1, len(FootPhase)):  # -1 would index the tables from their end
+        phase = cycle.phase.copy()
+        phase[3, 1] = bad
+        with pytest.raises(ValueError, match="FootPhase values"):
+            compute_dynamics_from_arrays(cycle.time, cycle.q, cycle.qd, cycle.qdd, phase, MODEL)
