@@ -195,13 +195,6 @@ def evaluate_genome(genome: Sequence[float], speed: float, settings: EvaluationS
     return evaluate_gait(decode(genome, speed, model, settings.base), model, settings)
 
 
-def evaluate_batch(
-    genomes: Sequence[Sequence[float]], speed: float, settings: EvaluationSettings
-) -> list[GaitMetrics]:
-    """``evaluate_genome`` for each genome, in order."""
-    return [evaluate_genome(genome, speed, settings) for genome in genomes]
-
-
 @dataclass(frozen=True)
 class GaitFitness:
     """The GA's fitness of a genome at ``speed`` (m/s): picklable, pure, deterministic."""

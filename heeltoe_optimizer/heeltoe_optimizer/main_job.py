@@ -279,6 +279,40 @@ def serve_to_controller(client_node, settings: RunSettings) -> dict:
         client_node.destroy_client(client)
 
 
+FEEDBACK_TOPIC = "/optimize_gait/_action/feedback"
+SAMPLE_TOPICS = ("/joint_states", "/right_foot_wrench", "/left_foot_wrench", "/zmp", "/zmp_kinematic")
+
+
+def recorder_status(status_client) -> dict[str, dict[str, int]]:
+    """The recorder's ``recorder_status``: {"recorded": {topic: n}, "publishers": {topic: n}}."""
+    from std_srvs.srv import Trigger
+
+    return json.loads(wait(status_client.call_async(Trigger.Request()), 10, "recorder_status").message)
+
+
+def wait_until_recorder_hears(client_node, topics: tuple[str, ...]) -> None:
+    """Block until the recorder has discovered a publisher on each of ``topics``.
+
+    Discovery is per process: the suite seeing a publisher says nothing of the recorder,
+    and what is published before the recorder matches it is lost to the bag.
+    """
+    from std_srvs.srv import Trigger
+
+    status = client_node.create_client(Trigger, "recorder_status")
+    try:
+        deadline = time.monotonic() + SERVICE_WAIT
+        while True:
+            publishers = recorder_status(status)["publishers"]
+            deaf = [topic for topic in topics if not publishers.get(topic)]
+            if not deaf:
+                return
+            if time.monotonic() > deadline:
+                raise RuntimeError(f"the recorder discovered no publisher on {deaf} within {SERVICE_WAIT} s")
+            time.sleep(0.05)
+    finally:
+        client_node.destroy_client(status)
+
+
 def record_best_gait(client_node, pattern) -> None:
     """Plan the served gait once more, and wait until its dynamics samples are all in the bag.
 
@@ -292,23 +326,22 @@ def record_best_gait(client_node, pattern) -> None:
 
     planner = client_node.create_client(PlanGait, "plan_gait")
     status = client_node.create_client(Trigger, "recorder_status")
-    topics = ("/joint_states", "/right_foot_wrench", "/left_foot_wrench", "/zmp", "/zmp_kinematic")
     try:
-        before = json.loads(wait(status.call_async(Trigger.Request()), 10, "recorder_status").message)
+        before = recorder_status(status)["recorded"]
         response = wait(planner.call_async(PlanGait.Request(parameters=pattern.parameters)), 30, "plan_gait")
         if not response.success:
             raise RuntimeError(f"re-planning the served gait failed: {response.message}")
         samples = len(response.pattern.joint_trajectory.points)
         deadline = time.monotonic() + 60
         while True:
-            counts = json.loads(wait(status.call_async(Trigger.Request()), 10, "recorder_status").message)
-            recorded = min(counts.get(topic, 0) - before.get(topic, 0) for topic in topics)
+            counts = recorder_status(status)["recorded"]
+            recorded = min(counts.get(topic, 0) - before.get(topic, 0) for topic in SAMPLE_TOPICS)
             if recorded >= samples:
                 break
             if time.monotonic() > deadline:
                 raise RuntimeError(f"the recorder wrote {recorded} of {samples} samples of the served gait")
             time.sleep(0.2)
-        say(f"recorded the served gait's dynamics: {samples} samples on each of {len(topics)} topics")
+        say(f"recorded the served gait's dynamics: {samples} samples on each of {len(SAMPLE_TOPICS)} topics")
     finally:
         client_node.destroy_client(planner)
         client_node.destroy_client(status)
@@ -405,6 +438,7 @@ def run(settings: RunSettings) -> int:
             suite.start("heeltoe_dynamics", "dynamics_node", ["/compute_dynamics"])
             suite.start("heeltoe_optimizer", "recorder_node", ["/recorder_status"])
             suite.start("heeltoe_optimizer", "optimizer_node", ["/evaluate_gaits"])
+            wait_until_recorder_hears(client_node, (FEEDBACK_TOPIC, *SAMPLE_TOPICS))
             summaries = optimise(client_node, settings)
             suite.start("heeltoe_optimizer", "pattern_server_node", ["/get_pattern", "/list_patterns"])
             served = serve_to_controller(client_node, settings)

@@ -187,8 +187,12 @@ class RecorderNode(Node):
             self.get_logger().info(f"recorded: {self.counts_text()}")
 
     def handle_status(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
-        """Messages recorded so far per topic, as a JSON object in ``message``."""
-        response.success, response.message = True, json.dumps(self.counts)
+        """JSON in ``message``: per topic, messages ``recorded`` so far and the ``publishers``
+        this node has discovered (a message published before its publisher is discovered
+        here cannot be recorded)."""
+        status = {"recorded": self.counts,
+                  "publishers": {topic: self.count_publishers(topic) for topic in self.counts}}
+        response.success, response.message = True, json.dumps(status)
         return response
 
     def close(self) -> None:

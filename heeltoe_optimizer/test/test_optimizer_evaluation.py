@@ -15,7 +15,6 @@ from heeltoe_planner.robot_model import load_robot_model
 from heeltoe_optimizer.evaluation import (
     EvaluationSettings,
     GaitFitness,
-    evaluate_batch,
     evaluate_gait,
     evaluate_genome,
 )
@@ -102,8 +101,8 @@ def test_evaluate_gait_takes_parameters_directly(table3_metrics):
     ]
 
 
-def test_batch_keeps_order_and_fitness_crosses_process_boundaries(table3_metrics):
-    batch = evaluate_batch([UNREACHABLE_GENOME, TABLE3_GENOME], SPEED, EvaluationSettings())
+def test_genomes_decode_to_their_gaits_and_fitness_crosses_process_boundaries(table3_metrics):
+    batch = [evaluate_genome(genome, SPEED, EvaluationSettings()) for genome in (UNREACHABLE_GENOME, TABLE3_GENOME)]
     assert [m.feasible for m in batch] == [False, True]
     assert batch[1].energy_per_metre == table3_metrics.energy_per_metre
     fitness = GaitFitness(SPEED, EvaluationSettings(objective="max_stability"))

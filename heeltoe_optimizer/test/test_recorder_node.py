@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import signal
 import time
 from pathlib import Path
@@ -13,6 +14,7 @@ from geometry_msgs.msg import PointStamped, WrenchStamped
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 from sensor_msgs.msg import JointState
+from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from heeltoe_dynamics.dynamics_node import EVERY_SAMPLE_QOS
@@ -143,11 +145,16 @@ def test_bag_analysis_refuses_missing_and_empty_recordings(tmp_path, capsys):
 
 @pytest.mark.parametrize("storage, stop_signal", [("mcap", signal.SIGTERM), ("sqlite3", signal.SIGINT)])
 def test_feedback_trajectory_and_empty_effort_survive_either_storage_and_signal(
-        start_node, ros_node, tmp_path, storage, stop_signal):
+        start_node, ros_node, call_service, tmp_path, storage, stop_signal):
     recording = tmp_path / "recording"
-    recorder = start_node("heeltoe_optimizer", "recorder_node",
+    recorder = start_node("heeltoe_optimizer", "recorder_node", services=["/recorder_status"],
                           parameters={"output_dir": str(recording), "storage": storage, "status_seconds": 0.2})
     wait_for_recorder(ros_node, ["/joint_states", FEEDBACK_TOPIC, CONTROLLER_TOPIC])
+
+    def status() -> dict[str, dict[str, int]]:
+        return json.loads(call_service(Trigger, "/recorder_status", Trigger.Request()).message)
+
+    assert status()["publishers"][FEEDBACK_TOPIC] == 0
     publishers = {
         "/joint_states": ros_node.create_publisher(JointState, "/joint_states", EVERY_SAMPLE_QOS),
         FEEDBACK_TOPIC: ros_node.create_publisher(OptimizeGait.Impl.FeedbackMessage, FEEDBACK_TOPIC,
@@ -155,6 +162,10 @@ def test_feedback_trajectory_and_empty_effort_survive_either_storage_and_signal(
         CONTROLLER_TOPIC: ros_node.create_publisher(JointTrajectory, CONTROLLER_TOPIC, CONTROLLER_QOS),
     }
     assert spin_until(ros_node, lambda: all(p.get_subscription_count() for p in publishers.values()), 10)
+    deadline = time.monotonic() + 10  # the recorder's own discovery, which the main job waits on
+    while not all(status()["publishers"][topic] == 1 for topic in publishers) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert all(status()["publishers"][topic] == 1 for topic in publishers), status()
     sent = 5
     for index in range(sent):
         # effort=[] last: the case rclpy's own serializer pads and rosbags would refuse.
@@ -170,6 +181,7 @@ def test_feedback_trajectory_and_empty_effort_survive_either_storage_and_signal(
     deadline = time.monotonic() + 20
     while not all(f"{topic} {sent}" in recorder.log() for topic in publishers) and time.monotonic() < deadline:
         time.sleep(0.1)
+    assert {topic: status()["recorded"][topic] for topic in publishers} == {topic: sent for topic in publishers}
     for publisher in publishers.values():
         ros_node.destroy_publisher(publisher)
     recorder.process.send_signal(stop_signal)
