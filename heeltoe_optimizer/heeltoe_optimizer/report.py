@@ -1,10 +1,11 @@
 """Reproduction report: each claim of Sections 5-6 side by side with what the studies find.
 
-    python -m heeltoe_optimizer.report --results DIR --output docs/reproduction/
+    python -m heeltoe_optimizer.report --results DIR --output docs/reproduction/ [--seed-sweeps DIR ...]
 
 reads ``sweep.json``, ``surface.json``, ``swing_mid.json`` and ``split.json`` written by
 ``heeltoe_optimizer.studies`` into DIR, copies their PNGs to the output folder if it is
-another one, and writes ``report.md`` there.  Each claim is decided by a criterion fixed
+another one, and writes ``report.md`` there; sweeps with other GA seeds (each in its own
+folder) are judged beside the main one.  Each claim is decided by a criterion fixed
 in this module (slope signs, comparisons of means, a fixed tolerance), stated in the
 report next to the numbers it was applied to; a claim without enough data to decide
 (e.g. fewer than three speeds where both optima are feasible) is "undecided".
@@ -304,15 +305,17 @@ def claim_split_changes_energy(split: dict[str, Any]) -> Claim:
                  "" if median >= TENS_OF_PERCENT else "the gaits studied spend little time in double support")
 
 
+def sweep_claims(sweep: dict[str, Any]) -> list[Claim]:
+    """The claims a velocity sweep decides (Fig. 10-11), in the paper's order."""
+    return [claim_energy_lower_for_min_energy(sweep), claim_margin_higher_for_max_stability(sweep),
+            claim_larger_angle_for_max_stability(sweep, "q_ff"), claim_larger_angle_for_max_stability(sweep, "q_fb"),
+            claim_optima_converge(sweep), claim_step_length_grows(sweep), claim_higher_hips_for_min_energy(sweep)]
+
+
 def evaluate_claims(sweep: dict[str, Any] | None, surface_payload: dict[str, Any] | None,
                     split: dict[str, Any] | None) -> list[Claim]:
     """Every claim the available results can decide, in the paper's order."""
-    claims = []
-    if sweep is not None:
-        claims += [claim_energy_lower_for_min_energy(sweep), claim_margin_higher_for_max_stability(sweep),
-                   claim_larger_angle_for_max_stability(sweep, "q_ff"),
-                   claim_larger_angle_for_max_stability(sweep, "q_fb"),
-                   claim_optima_converge(sweep), claim_step_length_grows(sweep), claim_higher_hips_for_min_energy(sweep)]
+    claims = sweep_claims(sweep) if sweep is not None else []
     table3 = surface_by_label(surface_payload, "table3") if surface_payload is not None else None
     if table3 is not None:
         claims += [claim_eq20(table3), claim_margin_rises_with_q_fb(table3), claim_margin_flat_in_q_ff(table3),
@@ -374,6 +377,44 @@ def _sweep_section(sweep: dict[str, Any]) -> list[str]:
             f"{p['x_ed']:.3f} | {p['x_sd']:.3f} | {p['hip_height_min']:.3f} | {p['hip_height_max']:.3f} | "
             f"{r['generations']} | {r['stop_reason']} | {r['evaluations']} | {r['wall_time_s']:.0f} | {r['split']} | "
             f"{', '.join(m['violations']) or 'none'} |")
+    return lines + [""]
+
+
+def _objective_value(run: dict[str, Any]) -> float | None:
+    """What the run's GA optimised: energy (J/m) for min_energy, the margin (mm) for max_stability."""
+    metrics = run["metrics"]
+    return metrics["energy_per_metre"] if run["objective"] == "min_energy" else metrics["stability_margin_mm"]
+
+
+def _seed_section(sweeps: Sequence[dict[str, Any]]) -> list[str]:
+    """The sweep claims judged again on sweeps that differ only in the GA seed, and the spread
+    of the optima they found: a verdict or an optimum that moves with the seed rests on the
+    GA's search, not on the model."""
+    seeds = [str(sweep["seed"]) for sweep in sweeps]
+    header = "| " + " | ".join(f"seed {seed}" for seed in seeds) + " |"
+    lines = [
+        "## GA seeds", "",
+        f"The velocity sweep above (seed {seeds[0]}) repeated with seeds {', '.join(seeds[1:])}, all else equal. "
+        "Each sweep claim judged on each sweep:", "",
+        "| Fig. | Paper " + header, "|---|---|" + "---|" * len(sweeps),
+    ]
+    for claims in zip(*(sweep_claims(sweep) for sweep in sweeps)):
+        lines.append(f"| {claims[0].figure} | {claims[0].paper} | " + " | ".join(c.verdict for c in claims) + " |")
+    lines += [
+        "", "The optimum each seed found (J/m for min_energy, mm for max_stability) and the spread between the "
+        "best and the worst seed:", "",
+        "| km/h | objective " + header + " spread |", "|---|---|" + "---|" * (len(sweeps) + 1),
+    ]
+    for reference in sweeps[0]["runs"]:
+        values = []
+        for sweep in sweeps:
+            match = [r for r in sweep["runs"]
+                     if (r["speed_kmh"], r["objective"]) == (reference["speed_kmh"], reference["objective"])]
+            values.append(_objective_value(match[0]) if match and match[0]["metrics"]["feasible"] else None)
+        known = [v for v in values if v is not None]
+        spread = f"{max(known) - min(known):.1f}" if len(known) > 1 else "n/a"
+        lines.append(f"| {reference['speed_kmh']:g} | {reference['objective']} | "
+                     + " | ".join(_fmt(v) for v in values) + f" | {spread} |")
     return lines + [""]
 
 
@@ -440,19 +481,27 @@ def _split_section(payload: dict[str, Any]) -> list[str]:
     return lines + ["", "![Energy under both splits](split_energy.png)", ""]
 
 
-def render(results: Path, output: Path) -> Path:
-    """Write ``output/report.md`` from the results in ``results`` (copying PNGs across if needed)."""
+def render(results: Path, output: Path, seed_sweeps: Sequence[Path] = ()) -> Path:
+    """Write ``output/report.md`` from the results in ``results`` (copying PNGs across if needed).
+
+    ``seed_sweeps``: folders of further ``studies sweep`` runs with other seeds; their
+    claims and optima are set beside the main sweep's.
+    """
     payloads = {name: read_json(results / file) if (results / file).exists() else None for name, file in FILES.items()}
+    other_sweeps = [read_json(folder / FILES["sweep"]) for folder in seed_sweeps]
     output.mkdir(parents=True, exist_ok=True)
     if results.resolve() != output.resolve():
         for png in results.glob("*.png"):
             shutil.copy2(png, output / png.name)
     claims = evaluate_claims(payloads["sweep"], payloads["surface"], payloads["split"])
-    commands = list(dict.fromkeys(p["command"] for p in payloads.values() if p is not None))
+    commands = list(dict.fromkeys(p["command"] for p in [*payloads.values(), *other_sweeps] if p is not None))
+    seed_option = "".join(f" {folder}" for folder in seed_sweeps)
+    report_command = (f"python -m heeltoe_optimizer.report --results {results} --output {output}"
+                      + (f" --seed-sweeps{seed_option}" if seed_sweeps else ""))
     lines = [
         "# Reproduction of Sadedel et al., Sections 5-6", "",
         "Regenerate (results, figures, then this report):", "", "```",
-        *commands, f"python -m heeltoe_optimizer.report --results {results} --output {output}", "```", "",
+        *commands, report_command, "```", "",
         "Units: energies are positive joint work per metre (J/m) unless marked absolute, margins in mm (Eq. 18, "
         "positive inside the support interval), angles in degrees. Naming follows Section 2.1: q_fb is the rear "
         "foot's toe-roll pitch at the end of double support, q_ff the front foot's heel-strike pitch.", "",
@@ -464,6 +513,8 @@ def render(results: Path, output: Path) -> Path:
     ]
     if payloads["sweep"] is not None:
         lines += _sweep_section(payloads["sweep"])
+    if payloads["sweep"] is not None and other_sweeps:
+        lines += _seed_section([payloads["sweep"], *other_sweeps])
     if payloads["surface"] is not None:
         lines += _surface_section(payloads["surface"])
     if payloads["swing-mid"] is not None:
@@ -479,8 +530,14 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m heeltoe_optimizer.report", description=__doc__.split("\n")[0])
     parser.add_argument("--results", type=Path, required=True, help="folder the studies wrote")
     parser.add_argument("--output", type=Path, required=True, help="folder for report.md (and copied PNGs)")
+    parser.add_argument("--seed-sweeps", type=Path, nargs="*", default=[], metavar="DIR",
+                        help="folders of sweeps with other GA seeds, compared with the main one")
     arguments = parser.parse_args(argv)
-    print(render(arguments.results, arguments.output))
+    missing = [folder for folder in arguments.seed_sweeps if not (folder / FILES["sweep"]).exists()]
+    if missing:
+        print(f"report: no {FILES['sweep']} in {', '.join(map(str, missing))}", file=sys.stderr)
+        return 2
+    print(render(arguments.results, arguments.output, arguments.seed_sweeps))
     return 0
 
 

@@ -159,6 +159,23 @@ def test_sweep_claims_agree_on_paper_like_trends_and_differ_on_reversed_ones():
     assert all(c.reason for c in claims)
 
 
+def test_seed_sweeps_are_judged_beside_the_main_one(tmp_path):
+    main_sweep = {**_paper_like_sweep(), "seed": 0}
+    other = copy.deepcopy(main_sweep)
+    other["seed"] = 1
+    for run in other["runs"]:  # seed 1 found a worse min-energy optimum with a shorter step at 2 km/h
+        if run["objective"] == "min_energy" and run["speed_kmh"] == 2.0:
+            run["metrics"]["energy_per_metre"] += 7.5
+            run["parameters"]["step_length"] = 0.1
+    section = "\n".join(report._seed_section([main_sweep, other]))
+    rows = {line.split(" | ")[0]: line for line in section.splitlines() if line.startswith("| 11a")}
+    assert rows["| 11a"].endswith("| agrees | differs |")  # the step-length trend rests on that one optimum
+    assert "| 2 | min_energy | 110.0 | 117.5 | 7.5 |" in section
+    assert "| 0.5 | max_stability | 60.0 | 60.0 | 0.0 |" in section
+    assert report.main(["--results", str(tmp_path), "--output", str(tmp_path), "--seed-sweeps",
+                        str(tmp_path / "absent")]) == 2
+
+
 def test_sweep_claims_skip_infeasible_speeds_and_report_undecided():
     sweep = _paper_like_sweep()
     for run in sweep["runs"]:
