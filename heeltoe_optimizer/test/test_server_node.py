@@ -180,11 +180,15 @@ def test_missing_or_unreadable_store_exits_2_with_one_line(tmp_path, content):
 def test_served_trajectory_is_what_the_controller_accepts(server, ros_node, call_service, store_path):
     received: list[JointTrajectory] = []
     subscription = ros_node.create_subscription(JointTrajectory, CONTROLLER_TOPIC, received.append, CONTROLLER_QOS)
-    assert spin_until(ros_node, lambda: ros_node.count_publishers(CONTROLLER_TOPIC) > 0, 10)
-    time.sleep(0.3)  # let the server's publisher match the new subscription
-    response = get(call_service, 0.2)
-    assert response.success
-    assert spin_until(ros_node, lambda: received, 10), "no trajectory reached the controller topic"
+    # Each get publishes the trajectory once, volatile.  This reader matches the server's
+    # writer at once (its participant already knows it); the writer learns of the reader
+    # one discovery message later, so a first publish can miss it: ask again until it arrives.
+    assert spin_until(ros_node, lambda: subscription.get_publisher_count() > 0, 10)
+    for _ in range(5):
+        assert get(call_service, 0.2).success
+        if spin_until(ros_node, lambda: received, 2):
+            break
+    assert received, "no trajectory reached the controller topic"
     ros_node.destroy_subscription(subscription)
     trajectory = received[0]
     assert controller_rejection(trajectory) == "" and sender_problems(trajectory) == ""
@@ -217,7 +221,9 @@ def test_stream_chunks_continue_on_one_time_grid(start_node, ros_node, call_serv
     start_node("heeltoe_optimizer", "pattern_server_node", services=SERVICES,
                parameters={"store_path": str(store_path), "controller_output": "stream",
                            "stream_rate": rate, "stream_horizon": horizon})
-    assert spin_until(ros_node, lambda: ros_node.count_publishers(CONTROLLER_TOPIC) > 0, 10)
+    # The stream's first chunk must arrive (the grid check below starts at the cycle's start):
+    # after this reader has matched, give the server's writer its discovery message to match too.
+    assert spin_until(ros_node, lambda: subscription.get_publisher_count() > 0, 10)
     time.sleep(0.3)
     assert get(call_service, 0.3).success
     assert spin_until(ros_node, lambda: len(received) >= 12, 10), f"{len(received)} chunks"
