@@ -288,12 +288,14 @@ def _least_torque(
         return forces[:, :6].copy(), np.zeros((count, 0)), np.zeros(count, dtype=bool)
     base = np.swapaxes(jacobian[:, :, 6:], 1, 2)  # (n, 3, nc): base rows of J_c^T
     joints = np.swapaxes(jacobian[:, :, :6], 1, 2)  # (n, 6, nc)
-    particular = np.einsum("nij,nj->ni", np.linalg.pinv(base), forces[:, 6:])
+    particular = _minimum_norm_solution(base, forces[:, 6:])
     free = max(contacts - 3, 0)
     if free == 0:
         force = particular
         return forces[:, :6] - np.einsum("nij,nj->ni", joints, force), force, np.zeros(count, dtype=bool)
-    null_space = np.swapaxes(np.linalg.svd(base)[2][:, 3:, :], 1, 2)  # (n, nc, d)
+    # Q of base^T = Q R: its first 3 columns hold the range of base^T, the others its
+    # orthogonal complement, i.e. (a basis of) the null space of base.
+    null_space = np.linalg.qr(np.swapaxes(base, 1, 2), mode="complete")[0][:, :, 3:]  # (n, nc, d)
     offset = forces[:, :6] - np.einsum("nij,nj->ni", joints, particular)
     gain = joints @ null_space  # tau = offset - gain z
     hessian = np.swapaxes(gain, 1, 2) @ gain
@@ -337,6 +339,26 @@ def _least_torque(
     force = particular + np.einsum("nij,nj->ni", null_space, best_z)
     tau = offset - np.einsum("nij,nj->ni", gain, best_z)
     return tau, force, ~np.isfinite(best_cost)
+
+
+def _minimum_norm_solution(matrix: np.ndarray, rhs: np.ndarray) -> np.ndarray:
+    """pinv(matrix) rhs per sample, for (n, 3, c) matrices: matrix^T (matrix matrix^T)^-1 rhs
+    where the 3 rows are clearly independent, the pseudoinverse elsewhere (c < 3, or rows
+    dependent to rounding, e.g. two edges at one point)."""
+    count, rows, columns = matrix.shape
+    solution = np.zeros((count, columns))
+    gram = matrix @ np.swapaxes(matrix, 1, 2)
+    if columns >= rows:
+        # Hadamard's ratio det / prod(diagonal) is 1 for orthogonal rows and 0 for dependent ones.
+        independent = np.abs(np.linalg.det(gram)) > 1e-10 * np.prod(np.diagonal(gram, axis1=1, axis2=2), axis=1)
+    else:
+        independent = np.zeros(count, dtype=bool)
+    if np.any(independent):
+        multiplier = np.linalg.solve(gram[independent], rhs[independent][..., None])[..., 0]
+        solution[independent] = np.einsum("nrc,nr->nc", matrix[independent], multiplier)
+    if not np.all(independent):
+        solution[~independent] = np.einsum("ncr,nr->nc", np.linalg.pinv(matrix[~independent]), rhs[~independent])
+    return solution
 
 
 def _wrench_about_sole(phase: np.ndarray, kinematics: ContactKinematics, side_force: np.ndarray) -> np.ndarray:

@@ -277,6 +277,9 @@ def test_coincident_edges_fall_back_to_the_pseudoinverse() -> None:
     solution = np.concatenate([result.tau[0], result.wrench[0, 0, :2], result.wrench[0, 1, :2]])
     np.testing.assert_allclose(solution, reference, rtol=1e-9, atol=1e-9)
     assert "underactuated" in result.reason[0]
+    # The constrained split meets the same dependent base rows (its particular solution).
+    constrained = compute_dynamics_from_arrays([0.0], q, qd, qdd, [[HEEL, HEEL]], MODEL, split="constrained")
+    assert np.all(np.isfinite(constrained.tau)) and "underactuated" in constrained.reason[0]
 
 
 def test_support_interval_spans_the_contacts() -> None:
