@@ -308,37 +308,131 @@ def _least_torque(
     unconstrained = np.einsum("nij,nj->ni", inverse_hessian, linear)
     best_z = unconstrained.copy()
     best_cost = np.full(count, np.inf)
-    # A candidate meeting the KKT conditions (feasible, multipliers >= 0) is the optimum of
-    # this convex QP, and its sample leaves the search; the others keep the cheapest
-    # feasible candidate of any active set (the optimum is one of them).
-    pending = np.arange(count)
-    for size in range(free + 1):
-        for active in itertools.combinations(range(inequalities.shape[0]), size):
-            if pending.size == 0:
-                break
-            z = unconstrained[pending]
-            valid = np.ones(pending.size, dtype=bool)
-            optimal = valid.copy()
-            if active:
-                rows = constraint[pending][:, list(active), :]  # (n, k, d)
-                projected = rows @ inverse_hessian[pending]  # (n, k, d)
-                schur = projected @ np.swapaxes(rows, 1, 2)  # (n, k, k)
-                diagonal = np.prod(np.diagonal(schur, axis1=1, axis2=2), axis=1)
-                valid = (diagonal > 0) & (np.abs(np.linalg.det(schur)) > 1e-10 * np.abs(diagonal))
-                schur[~valid] = np.eye(size)
-                gap = np.einsum("nkd,nd->nk", rows, z) - bound[pending][:, list(active)]
-                multiplier = np.linalg.solve(schur, gap[..., None])[..., 0]
-                z = z - np.einsum("nkd,nk->nd", projected, multiplier)
-                optimal = np.all(multiplier >= -tolerance[pending, None], axis=1)
-            slack = np.einsum("nmd,nd->nm", constraint[pending], z) - bound[pending]
-            valid &= np.all(slack <= tolerance[pending, None], axis=1)
-            cost = np.sum((offset[pending] - np.einsum("nij,nj->ni", gain[pending], z)) ** 2, axis=1)
-            better = valid & (cost < best_cost[pending])
-            best_z[pending[better]], best_cost[pending[better]] = z[better], cost[better]
-            pending = pending[~(valid & optimal)]
+    active_sets, sizes = _active_sets(inequalities.shape[0], free)
+    _active_set_search(*(np.ascontiguousarray(array) for array in (
+        unconstrained, inverse_hessian, constraint, bound, offset, gain, tolerance)), active_sets, sizes,
+        best_z, best_cost)
     force = particular + np.einsum("nij,nj->ni", null_space, best_z)
     tau = offset - np.einsum("nij,nj->ni", gain, best_z)
     return tau, force, ~np.isfinite(best_cost)
+
+
+@functools.lru_cache(maxsize=None)
+def _active_sets(rows: int, largest: int) -> tuple[np.ndarray, np.ndarray]:
+    """Every set of at most ``largest`` of ``rows`` constraints, smallest first: (J, largest)
+    row indices (the first sizes[j] of row j used) and (J,) sizes."""
+    sets = [active for size in range(largest + 1) for active in itertools.combinations(range(rows), size)]
+    table = np.full((len(sets), max(largest, 1)), -1, dtype=np.int64)
+    for index, active in enumerate(sets):
+        table[index, : len(active)] = active
+    return table, np.array([len(active) for active in sets], dtype=np.int64)
+
+
+@numba.njit(cache=True)
+def _active_set_search(
+    unconstrained: np.ndarray, inverse_hessian: np.ndarray, constraint: np.ndarray, bound: np.ndarray,
+    offset: np.ndarray, gain: np.ndarray, tolerance: np.ndarray, active_sets: np.ndarray, sizes: np.ndarray,
+    best_z: np.ndarray, best_cost: np.ndarray,
+) -> None:
+    """Per sample n, the equality-constrained optimum of each active set in turn (z minimising
+    |offset - gain z|^2 with constraint rows A at their bound): the cheapest feasible one goes
+    to best_z[n], best_cost[n] (left at inf if none is feasible), and the search stops at the
+    first that also has multipliers >= 0, the KKT point and so the optimum of the convex QP."""
+    count, rows, free = constraint.shape
+    z = np.empty(free)
+    projected = np.empty((free, free))
+    schur = np.empty((free, free))
+    gap = np.empty(free)
+    multiplier = np.empty(free)
+    for n in range(count):
+        for j in range(active_sets.shape[0]):
+            size = sizes[j]
+            z[:] = unconstrained[n]
+            optimal = True
+            if size > 0:
+                for r in range(size):
+                    row = active_sets[j, r]
+                    for a in range(free):
+                        total = 0.0
+                        for b in range(free):
+                            total += constraint[n, row, b] * inverse_hessian[n, b, a]
+                        projected[r, a] = total
+                    total = -bound[n, row]
+                    for a in range(free):
+                        total += constraint[n, row, a] * z[a]
+                    gap[r] = total
+                for r in range(size):
+                    for c in range(size):
+                        total = 0.0
+                        for a in range(free):
+                            total += projected[r, a] * constraint[n, active_sets[j, c], a]
+                        schur[r, c] = total
+                diagonal = 1.0
+                for r in range(size):
+                    diagonal *= schur[r, r]
+                determinant = _solve_small(schur, gap, size, multiplier)
+                if not (diagonal > 0.0 and abs(determinant) > 1e-10 * abs(diagonal)):
+                    continue  # the active rows are dependent: no candidate
+                for a in range(free):
+                    for r in range(size):
+                        z[a] -= projected[r, a] * multiplier[r]
+                for r in range(size):
+                    if multiplier[r] < -tolerance[n]:
+                        optimal = False
+            feasible = True
+            for row in range(rows):
+                total = -bound[n, row]
+                for a in range(free):
+                    total += constraint[n, row, a] * z[a]
+                if total > tolerance[n]:
+                    feasible = False
+                    break
+            if not feasible:
+                continue
+            cost = 0.0
+            for i in range(offset.shape[1]):
+                residual = offset[n, i]
+                for a in range(free):
+                    residual -= gain[n, i, a] * z[a]
+                cost += residual * residual
+            if cost < best_cost[n]:
+                best_cost[n] = cost
+                best_z[n] = z
+            if optimal:
+                break
+
+
+@numba.njit(cache=True)
+def _solve_small(matrix: np.ndarray, rhs: np.ndarray, size: int, solution: np.ndarray) -> float:
+    """solution[:size] = matrix[:size, :size]^-1 rhs[:size] by LU with partial pivoting (as
+    LAPACK's gesv); returns the determinant (0 and solution untouched if exactly singular)."""
+    lu = matrix[:size, :size].copy()
+    b = rhs[:size].copy()
+    determinant = 1.0
+    for c in range(size):
+        pivot = c
+        for r in range(c + 1, size):
+            if abs(lu[r, c]) > abs(lu[pivot, c]):
+                pivot = r
+        if lu[pivot, c] == 0.0:
+            return 0.0
+        if pivot != c:
+            for k in range(size):
+                lu[c, k], lu[pivot, k] = lu[pivot, k], lu[c, k]
+            b[c], b[pivot] = b[pivot], b[c]
+            determinant = -determinant
+        determinant *= lu[c, c]
+        for r in range(c + 1, size):
+            factor = lu[r, c] / lu[c, c]
+            for k in range(c, size):
+                lu[r, k] -= factor * lu[c, k]
+            b[r] -= factor * b[c]
+    for r in range(size - 1, -1, -1):
+        total = b[r]
+        for k in range(r + 1, size):
+            total -= lu[r, k] * solution[k]
+        solution[r] = total / lu[r, r]
+    return determinant
 
 
 def _minimum_norm_solution(matrix: np.ndarray, rhs: np.ndarray) -> np.ndarray:
