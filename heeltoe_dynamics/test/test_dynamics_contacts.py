@@ -358,3 +358,22 @@ def test_kane_gives_the_same_result_and_inputs_are_checked(cycle) -> None:
         phase[3, 1] = bad
         with pytest.raises(ValueError, match="FootPhase values"):
             compute_dynamics_from_arrays(cycle.time, cycle.q, cycle.qd, cycle.qdd, phase, MODEL)
+
+
+def test_small_solve_matches_lapack_and_pivots():
+    """The constrained split's k x k (k <= 3) solve against numpy's LAPACK solve and det."""
+    from heeltoe_dynamics.contacts import _solve_small
+
+    rng = np.random.default_rng(5)
+    cases = [rng.normal(size=(k, k)) for k in (1, 2, 3) for _ in range(20)]
+    cases.append(np.array([[0.0, 2.0, 1.0], [1.0, 1.0, 0.0], [3.0, 0.0, 1.0]]))  # zero first pivot
+    for matrix in cases:
+        size = matrix.shape[0]
+        padded, rhs = np.zeros((3, 3)), np.zeros(3)
+        padded[:size, :size] = matrix
+        rhs[:size] = rng.normal(size=size)
+        solution = np.zeros(3)
+        determinant = _solve_small(padded, rhs, size, solution)
+        assert determinant == pytest.approx(np.linalg.det(matrix), rel=1e-12)
+        np.testing.assert_allclose(solution[:size], np.linalg.solve(matrix, rhs[:size]), rtol=1e-10, atol=1e-12)
+    assert _solve_small(np.zeros((3, 3)), np.ones(3), 2, np.zeros(3)) == 0.0
