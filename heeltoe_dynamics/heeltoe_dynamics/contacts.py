@@ -171,83 +171,81 @@ def _minimum_norm(jacobian: np.ndarray, forces: np.ndarray, used: np.ndarray) ->
 
     A = [S^T J_c^T] with the padded (N, 6, 9) Jacobian; its zero columns (the slots not
     ``used``, (N, 6)) get zero force in the minimum-norm solution, so padding does not change
-    it.  With at least three force unknowns A has full row rank and A^+ B = A^T (A A^T)^-1 B
-    (``_full_row_rank_minimum_norm``); the others (flight, a single edge) and any sample
-    whose A A^T is numerically singular take the pseudoinverse.
+    it.  A has full row rank whenever the contacts can produce any motion; flight and a
+    single edge cannot, and take the pseudoinverse (``_minimum_norm_solution``).
     """
     count = jacobian.shape[0]
-    tau, force = np.zeros((count, 6)), np.zeros((count, 6))
+    matrix = np.concatenate([np.broadcast_to(np.eye(9, 6), (count, 9, 6)), np.swapaxes(jacobian, 1, 2)], axis=2)
+    solution = _minimum_norm_solution(matrix, forces)
+    return solution[:, :6], np.where(used, solution[:, 6:], 0.0)
+
+
+def _minimum_norm_solution(matrix: np.ndarray, rhs: np.ndarray) -> np.ndarray:
+    """pinv(matrix) rhs per sample, for (n, r, c) matrices: matrix^T (matrix matrix^T)^-1 rhs
+    where the r rows are clearly independent (``_independent_rows_solution``), the
+    pseudoinverse elsewhere (c < r, or rows dependent to rounding, e.g. two edges at one point)."""
+    count, rows, columns = matrix.shape
+    solution = np.zeros((count, columns))
     solved = np.zeros(count, dtype=bool)
-    candidates = np.flatnonzero(np.sum(used, axis=1) >= 3)
-    if candidates.size:
-        _full_row_rank_minimum_norm(
-            np.ascontiguousarray(jacobian[candidates]), np.ascontiguousarray(forces[candidates]), tau, force, solved, candidates
-        )
+    if columns >= rows:
+        _independent_rows_solution(np.ascontiguousarray(matrix), np.ascontiguousarray(rhs), solution, solved)
     rest = np.flatnonzero(~solved)
     if rest.size:
-        rows = jacobian[rest]
-        matrix = np.concatenate([np.broadcast_to(np.eye(9, 6), (rest.size, 9, 6)), np.swapaxes(rows, 1, 2)], axis=2)
-        solution = np.einsum("nij,nj->ni", np.linalg.pinv(matrix), forces[rest])
-        tau[rest], force[rest] = solution[:, :6], np.where(used[rest], solution[:, 6:], 0.0)
-    return tau, force
+        solution[rest] = np.einsum("ncr,nr->nc", np.linalg.pinv(matrix[rest]), rhs[rest])
+    return solution
 
 
 @numba.njit(cache=True)
-def _full_row_rank_minimum_norm(
-    jacobian: np.ndarray, forces: np.ndarray, tau: np.ndarray, force: np.ndarray, solved: np.ndarray, targets: np.ndarray
-) -> None:
-    """Per sample k: y = (A A^T)^-1 B by Cholesky, A A^T = diag(1 x6, 0 x3) + J^T J, then
-    tau = y[:6] and F = J y, written at row targets[k]; solved[targets[k]] is set unless a
-    pivot is not clearly positive (A A^T singular to rounding)."""
-    gram = np.empty((9, 9))
-    y = np.empty(9)
-    for k in range(jacobian.shape[0]):
-        rows = jacobian[k]
-        for i in range(9):
-            for j in range(i + 1):
-                total = 1.0 if (i == j and i < 6) else 0.0
-                for c in range(6):
-                    total += rows[c, i] * rows[c, j]
-                gram[i, j] = total
+def _independent_rows_solution(matrix: np.ndarray, rhs: np.ndarray, solution: np.ndarray, solved: np.ndarray) -> None:
+    """Per sample k: y = (M M^T)^-1 rhs by Cholesky and solution[k] = M^T y, solved[k] set;
+    skipped (solved[k] left False) when a pivot is not clearly positive, i.e. the rows of M
+    are dependent to rounding."""
+    count, rows, columns = matrix.shape
+    gram = np.empty((rows, rows))
+    y = np.empty(rows)
+    for k in range(count):
+        m = matrix[k]
         scale = 0.0
-        for i in range(9):
+        for i in range(rows):
+            for j in range(i + 1):
+                total = 0.0
+                for c in range(columns):
+                    total += m[i, c] * m[j, c]
+                gram[i, j] = total
             scale = max(scale, gram[i, i])
         definite = True
-        for j in range(9):  # in place: gram's lower triangle becomes L, A A^T = L L^T
+        for j in range(rows):  # in place: gram's lower triangle becomes L, M M^T = L L^T
             pivot = gram[j, j]
-            for m in range(j):
-                pivot -= gram[j, m] * gram[j, m]
+            for q in range(j):
+                pivot -= gram[j, q] * gram[j, q]
             if pivot <= 1e-12 * scale:
                 definite = False
                 break
             pivot = np.sqrt(pivot)
             gram[j, j] = pivot
-            for i in range(j + 1, 9):
+            for i in range(j + 1, rows):
                 total = gram[i, j]
-                for m in range(j):
-                    total -= gram[i, m] * gram[j, m]
+                for q in range(j):
+                    total -= gram[i, q] * gram[j, q]
                 gram[i, j] = total / pivot
         if not definite:
             continue
-        for i in range(9):  # L z = B
-            total = forces[k, i]
-            for m in range(i):
-                total -= gram[i, m] * y[m]
+        for i in range(rows):  # L z = rhs
+            total = rhs[k, i]
+            for q in range(i):
+                total -= gram[i, q] * y[q]
             y[i] = total / gram[i, i]
-        for i in range(8, -1, -1):  # L^T y = z
+        for i in range(rows - 1, -1, -1):  # L^T y = z
             total = y[i]
-            for m in range(i + 1, 9):
-                total -= gram[m, i] * y[m]
+            for q in range(i + 1, rows):
+                total -= gram[q, i] * y[q]
             y[i] = total / gram[i, i]
-        target = targets[k]
-        for i in range(6):
-            tau[target, i] = y[i]
-        for c in range(6):
+        for c in range(columns):
             total = 0.0
-            for i in range(9):
-                total += rows[c, i] * y[i]
-            force[target, c] = total
-        solved[target] = True
+            for i in range(rows):
+                total += m[i, c] * y[i]
+            solution[k, c] = total
+        solved[k] = True
 
 
 def _least_torque_by_phase(
@@ -433,26 +431,6 @@ def _solve_small(matrix: np.ndarray, rhs: np.ndarray, size: int, solution: np.nd
             total -= lu[r, k] * solution[k]
         solution[r] = total / lu[r, r]
     return determinant
-
-
-def _minimum_norm_solution(matrix: np.ndarray, rhs: np.ndarray) -> np.ndarray:
-    """pinv(matrix) rhs per sample, for (n, 3, c) matrices: matrix^T (matrix matrix^T)^-1 rhs
-    where the 3 rows are clearly independent, the pseudoinverse elsewhere (c < 3, or rows
-    dependent to rounding, e.g. two edges at one point)."""
-    count, rows, columns = matrix.shape
-    solution = np.zeros((count, columns))
-    gram = matrix @ np.swapaxes(matrix, 1, 2)
-    if columns >= rows:
-        # Hadamard's ratio det / prod(diagonal) is 1 for orthogonal rows and 0 for dependent ones.
-        independent = np.abs(np.linalg.det(gram)) > 1e-10 * np.prod(np.diagonal(gram, axis1=1, axis2=2), axis=1)
-    else:
-        independent = np.zeros(count, dtype=bool)
-    if np.any(independent):
-        multiplier = np.linalg.solve(gram[independent], rhs[independent][..., None])[..., 0]
-        solution[independent] = np.einsum("nrc,nr->nc", matrix[independent], multiplier)
-    if not np.all(independent):
-        solution[~independent] = np.einsum("ncr,nr->nc", np.linalg.pinv(matrix[~independent]), rhs[~independent])
-    return solution
 
 
 def _wrench_about_sole(phase: np.ndarray, kinematics: ContactKinematics, side_force: np.ndarray) -> np.ndarray:
