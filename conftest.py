@@ -101,28 +101,34 @@ def _parameter_text(value: object) -> str:
 
 @pytest.fixture
 def call_service(ros_node):
-    """``call_service(service_type, name, request, timeout=10)``: one call with a deadline.
+    """``call_service(service_type, name, request, timeout=10, attempts=1)``: a call with a deadline.
 
     A server that dies never answers (rclpy issue 367), so on time-out the future is
-    cancelled and dropped and the test fails instead of hanging.
+    cancelled and dropped and the test fails instead of hanging.  A server started a
+    moment ago can also drop the first exchange: the client sees the service before the
+    server has matched the client's endpoints, and rmw_fastrtps then loses the request or
+    gives up on the response after 100 ms (rmw_fastrtps#390, #467).  ``attempts`` > 1
+    sends the request again after a time-out; use it only for requests without side
+    effects, since a lost response means the request was served.
     """
     import rclpy
 
     clients = {}
 
-    def call(service_type, name: str, request, timeout: float = 10.0):
+    def call(service_type, name: str, request, timeout: float = 10.0, attempts: int = 1):
         client = clients.get(name)
         if client is None:
             client = clients[name] = ros_node.create_client(service_type, name)
         if not client.wait_for_service(timeout_sec=timeout):
             pytest.fail(f"service {name} is not available")
-        future = client.call_async(request)
-        rclpy.spin_until_future_complete(ros_node, future, timeout_sec=timeout)
-        if not future.done():
+        for _ in range(attempts):
+            future = client.call_async(request)
+            rclpy.spin_until_future_complete(ros_node, future, timeout_sec=timeout)
+            if future.done():
+                return future.result()
             future.cancel()
             client.remove_pending_request(future)
-            pytest.fail(f"service {name} did not answer within {timeout} s")
-        return future.result()
+        pytest.fail(f"service {name} did not answer within {timeout} s ({attempts} attempt(s))")
 
     yield call
     for client in clients.values():

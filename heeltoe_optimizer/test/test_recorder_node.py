@@ -81,6 +81,10 @@ def test_planned_run_is_recorded_read_back_and_drawn(start_node, ros_node, call_
     wait_for_recorder(ros_node, ["/planned_gait", *DYNAMICS_TOPICS])
     start_node("heeltoe_dynamics", "dynamics_node", services=["/compute_dynamics"])
     start_node("heeltoe_planner", "planner_node", services=["/plan_gait"], parameters={"publish_default_plan": False})
+    # The planner has just started: a refused request (no plan, nothing published) until it
+    # answers, so the one real request below cannot be lost to endpoint matching.
+    refused = PlanGait.Request(parameters=parameters_to_message(GaitParameters(speed=-1.0)))
+    assert not call_service(PlanGait, "/plan_gait", refused, timeout=2.0, attempts=10).success
     params = GaitParameters(speed=1.2 / 3.6, sample_rate=100.0)
     response = call_service(PlanGait, "/plan_gait", PlanGait.Request(parameters=parameters_to_message(params)))
     assert response.success, response.message
