@@ -22,3 +22,5 @@ optimizer_node:
     results_file: output/optimisation_results.jsonl
     pattern_store: ""                   # SQLite pattern store to put each optimum into; empty: none
     checkpoint_dir: output/checkpoints
+    feedback_subscribers: 0             # before a goal's first generation, wait until this node has discovered this many feedback subscribers (e.g. a recorder); 0: do not wait
+    feedback_subscriber_wait: 10.0      # s, longest such wait; the goal then runs anyway (with a warning)

@@ -108,6 +108,7 @@ def node_parameters(settings: RunSettings) -> dict:
         "optimizer_node": {"ros__parameters": {
             "evaluation": "service_loop", "pattern_store": store, "results_file": str(settings.results_file),
             "checkpoint_dir": str(settings.output / "checkpoints"), "in_process_workers": 1,
+            "feedback_subscribers": 2,  # the recorder and this job's action client
             "double_support_split": settings.double_support_split}},
         "pattern_server_node": {"ros__parameters": {"store_path": store, "controller_output": "once"}},
         "recorder_node": {"ros__parameters": {"output_dir": str(settings.bag_dir)}},

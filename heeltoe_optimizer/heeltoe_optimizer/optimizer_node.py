@@ -87,6 +87,24 @@ class OptimizerNode(Node):
             callback_group=group)
         self.create_service(EvaluateGaits, "evaluate_gaits", self.handle_evaluate_gaits, callback_group=group)
 
+    def wait_for_feedback_subscribers(self) -> None:
+        """Hold a goal until this node has discovered ``feedback_subscribers`` subscribers of
+        its feedback (at most ``feedback_subscriber_wait`` s).
+
+        A subscriber's own view of this node says nothing of this node's view of it, and
+        only a subscriber this node has discovered receives feedback: a recorder started
+        shortly before would otherwise lose a fast goal's first generations.
+        """
+        wanted = int(self.settings["feedback_subscribers"])
+        topic = self.resolve_topic_name("optimize_gait/_action/feedback")
+        deadline = time.monotonic() + float(self.settings["feedback_subscriber_wait"])
+        while self.count_subscribers(topic) < wanted:
+            if time.monotonic() > deadline:
+                self.get_logger().warning(f"{self.count_subscribers(topic)} of {wanted} feedback subscribers "
+                                          f"after {self.settings['feedback_subscriber_wait']} s; optimising anyway")
+                return
+            time.sleep(0.02)
+
     def evaluation_settings(self, objective: str, split: str) -> EvaluationSettings:
         return EvaluationSettings(
             objective=objective,
@@ -139,6 +157,7 @@ class OptimizerNode(Node):
             goal_handle.abort()
             result.message = problem
             return result
+        self.wait_for_feedback_subscribers()
         settings = self.evaluation_settings(goal.objective, goal.double_support_split)
         loop = None
         if self.settings["evaluation"] == "service_loop":

@@ -13,6 +13,7 @@ from heeltoe_msgs.action import OptimizeGait
 from heeltoe_msgs.srv import EvaluateGaits
 from heeltoe_optimizer.evaluation import EvaluationSettings, evaluate_gait
 from heeltoe_optimizer.pattern_store import PatternStore
+from heeltoe_optimizer.recorder_node import ACTION_FEEDBACK_QOS
 from heeltoe_planner.gait import plan_cycle
 from heeltoe_planner.gait_parameters import GaitParameters, variant
 from heeltoe_planner.messages import parameters_from_message, parameters_to_message
@@ -26,14 +27,14 @@ DYNAMICS = ("heeltoe_dynamics", "dynamics_node", ["/compute_dynamics"])
 def suite(start_node, tmp_path):
     """Planner, dynamics and optimiser nodes; the optimiser in the given evaluation mode."""
 
-    def start(evaluation: str = "service_loop"):
+    def start(evaluation: str = "service_loop", **parameters):
         start_node(*PLANNER[:2], services=PLANNER[2], parameters={"publish_default_plan": False})
         start_node(*DYNAMICS[:2], services=DYNAMICS[2])
         return start_node("heeltoe_optimizer", "optimizer_node", services=["/evaluate_gaits"],
                           parameters={"evaluation": evaluation, "results_file": str(tmp_path / "results.jsonl"),
                                       "checkpoint_dir": str(tmp_path / "checkpoints"), "service_timeout": 20.0,
                                       "pattern_store": str(tmp_path / "patterns.sqlite"),
-                                      "in_process_workers": 1})
+                                      "in_process_workers": 1, **parameters})
     return start
 
 
@@ -106,6 +107,36 @@ def test_action_reports_every_generation_and_the_same_seed_repeats(suite, ros_no
     replanned = plan_cycle(parameters_from_message(best.parameters), load_robot_model())
     np.testing.assert_array_equal(stored.arrays["q"], replanned.q)
     assert stored.provenance.seed == 11 and stored.provenance.double_support_split == "pseudoinverse"
+
+
+def test_a_goal_waits_for_the_feedback_subscribers_it_was_told_of(suite, ros_node):
+    """With feedback_subscribers = 2 the goal is held until a second subscriber (a stand-in
+    for a recorder) exists, which then receives every generation from the first."""
+    suite("in_process", feedback_subscribers=2, feedback_subscriber_wait=60.0)
+    late: list = []
+    goal = OptimizeGait.Goal(speed=1 / 3.6, objective="min_energy", population_size=6, max_generations=2,
+                             crossover_probability=-1.0, mutation_probability=-1.0, seed=3)
+    client = ActionClient(ros_node, OptimizeGait, "/optimize_gait")
+    try:
+        assert client.wait_for_server(timeout_sec=10)
+        sent = client.send_goal_async(goal)
+        rclpy.spin_until_future_complete(ros_node, sent, timeout_sec=10)
+        result_future = sent.result().get_result_async()
+        rclpy.spin_until_future_complete(ros_node, result_future, timeout_sec=1.0)
+        assert not result_future.done(), "the goal ran without its second feedback subscriber"
+        subscription = ros_node.create_subscription(OptimizeGait.Impl.FeedbackMessage,
+                                                    "/optimize_gait/_action/feedback", late.append,
+                                                    ACTION_FEEDBACK_QOS)
+        rclpy.spin_until_future_complete(ros_node, result_future, timeout_sec=60)
+        assert result_future.done()
+    finally:
+        client.destroy()
+    generations = result_future.result().result.generations
+    deadline = time.monotonic() + 5
+    while len(late) < generations + 1 and time.monotonic() < deadline:
+        rclpy.spin_once(ros_node, timeout_sec=0.05)
+    ros_node.destroy_subscription(subscription)
+    assert [m.feedback.generation for m in late] == list(range(generations + 1))
 
 
 def test_cancel_stops_after_a_generation(suite, ros_node):
