@@ -9,6 +9,7 @@ and give tests an rclpy node to talk to them.
 from __future__ import annotations
 
 import os
+import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
 
@@ -100,6 +101,21 @@ def _parameter_text(value: object) -> str:
 
 
 @pytest.fixture
+def spin_until(ros_node):
+    """``spin_until(condition, timeout)``: spin the test node until ``condition()`` holds or
+    ``timeout`` s have passed; returns ``condition()``."""
+    import rclpy
+
+    def spin(condition, timeout: float) -> bool:
+        deadline = time.monotonic() + timeout
+        while not condition() and time.monotonic() < deadline:
+            rclpy.spin_once(ros_node, timeout_sec=0.05)
+        return condition()
+
+    return spin
+
+
+@pytest.fixture
 def call_service(ros_node):
     """``call_service(service_type, name, request, timeout=10, attempts=1)``: a call with a deadline.
 
@@ -133,3 +149,22 @@ def call_service(ros_node):
     yield call
     for client in clients.values():
         ros_node.destroy_client(client)
+
+
+@pytest.fixture
+def await_planner(call_service):
+    """``await_planner()``: return once a just-started planner answers ``/plan_gait``.
+
+    It asks with a refused request (speed -1: nothing is planned or published), resent
+    until answered, so the test's first real request cannot be lost to endpoint matching
+    (see ``call_service``).
+    """
+    from heeltoe_msgs.srv import PlanGait
+    from heeltoe_planner.gait_parameters import GaitParameters
+    from heeltoe_planner.messages import parameters_to_message
+
+    def wait() -> None:
+        refused = PlanGait.Request(parameters=parameters_to_message(GaitParameters(speed=-1.0)))
+        assert not call_service(PlanGait, "/plan_gait", refused, timeout=2.0, attempts=10).success
+
+    return wait

@@ -113,7 +113,7 @@ def optimiser_suite(start_node, tmp_path):
 
 
 def test_killed_dynamics_node_fails_the_goal_cleanly_and_a_restart_resumes_it(optimiser_suite, start_node,
-                                                                             ros_node):
+                                                                             ros_node, spin_until):
     goal = OptimizeGait.Goal(speed=1.0 / 3.6, objective="min_energy", population_size=8, max_generations=6,
                              crossover_probability=-1.0, mutation_probability=-1.0, seed=5)
     client = ActionClient(ros_node, OptimizeGait, "/optimize_gait")
@@ -126,9 +126,7 @@ def test_killed_dynamics_node_fails_the_goal_cleanly_and_a_restart_resumes_it(op
         return future.result().get_result_async()
 
     result = send()
-    deadline = time.monotonic() + 60
-    while not feedback and time.monotonic() < deadline:
-        rclpy.spin_once(ros_node, timeout_sec=0.1)
+    spin_until(lambda: feedback, 60)
     optimiser_suite.process.kill()  # the dynamics node dies mid-optimisation
     rclpy.spin_until_future_complete(ros_node, result, timeout_sec=90)  # 3 attempts of 8 s at most per call
     assert result.done(), "the optimiser hung after the dynamics node died"

@@ -2,11 +2,9 @@
 
 import copy
 import math
-import time
 
 import numpy as np
 import pytest
-import rclpy
 from geometry_msgs.msg import PointStamped, WrenchStamped
 from sensor_msgs.msg import JointState
 
@@ -27,26 +25,22 @@ def dynamics(start_node):
     return start_node("heeltoe_dynamics", "dynamics_node", services=["/compute_dynamics"])
 
 
-def spin_until(node, condition, timeout):
-    deadline = time.monotonic() + timeout
-    while not condition() and time.monotonic() < deadline:
-        rclpy.spin_once(node, timeout_sec=0.05)
-    return condition()
 
-
-def test_every_sample_is_published_with_names_and_frames(start_node, ros_node, call_service):
+def test_every_sample_is_published_with_names_and_frames(start_node, ros_node, call_service, spin_until,
+                                                         await_planner):
     received = {topic: [] for topic in TOPICS}
     subscriptions = [ros_node.create_subscription(kind, topic, received[topic].append, EVERY_SAMPLE_QOS)
                      for topic, kind in TOPICS.items()]
     node = start_node("heeltoe_dynamics", "dynamics_node", services=["/compute_dynamics"])
-    assert spin_until(ros_node, lambda: all(ros_node.count_publishers(t) for t in TOPICS), 10)
+    assert spin_until(lambda: all(ros_node.count_publishers(t) for t in TOPICS), 10)
     start_node("heeltoe_planner", "planner_node", services=["/plan_gait"],
                parameters={"publish_default_plan": False})
+    await_planner()  # the one real request below must not be lost to endpoint matching
     params = GaitParameters(speed=1.2 / 3.6)
     response = call_service(PlanGait, "/plan_gait", PlanGait.Request(parameters=parameters_to_message(params)))
     assert response.success, response.message
     count = params.sample_count
-    assert spin_until(ros_node, lambda: all(len(v) >= count for v in received.values()), 30), \
+    assert spin_until(lambda: all(len(v) >= count for v in received.values()), 30), \
         {t: len(v) for t, v in received.items()}
     for subscription in subscriptions:
         ros_node.destroy_subscription(subscription)

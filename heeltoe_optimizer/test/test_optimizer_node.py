@@ -109,7 +109,7 @@ def test_action_reports_every_generation_and_the_same_seed_repeats(suite, ros_no
     assert stored.provenance.seed == 11 and stored.provenance.double_support_split == "pseudoinverse"
 
 
-def test_a_goal_waits_for_the_feedback_subscribers_it_was_told_of(suite, ros_node):
+def test_a_goal_waits_for_the_feedback_subscribers_it_was_told_of(suite, ros_node, spin_until):
     """With feedback_subscribers = 2 the goal is held until a second subscriber (a stand-in
     for a recorder) exists, which then receives every generation from the first."""
     suite("in_process", feedback_subscribers=2, feedback_subscriber_wait=60.0)
@@ -132,9 +132,7 @@ def test_a_goal_waits_for_the_feedback_subscribers_it_was_told_of(suite, ros_nod
     finally:
         client.destroy()
     generations = result_future.result().result.generations
-    deadline = time.monotonic() + 5
-    while len(late) < generations + 1 and time.monotonic() < deadline:
-        rclpy.spin_once(ros_node, timeout_sec=0.05)
+    spin_until(lambda: len(late) == generations + 1, 5)
     ros_node.destroy_subscription(subscription)
     assert [m.feedback.generation for m in late] == list(range(generations + 1))
 

@@ -9,7 +9,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-import rclpy
 from geometry_msgs.msg import PointStamped, WrenchStamped
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
@@ -36,15 +35,9 @@ FEEDBACK_TOPIC = "/optimize_gait/_action/feedback"
 CONTROLLER_TOPIC = "/joint_trajectory_controller/joint_trajectory"
 
 
-def spin_until(node, condition, timeout: float) -> bool:
-    deadline = time.monotonic() + timeout
-    while not condition() and time.monotonic() < deadline:
-        rclpy.spin_once(node, timeout_sec=0.05)
-    return condition()
 
-
-def wait_for_recorder(ros_node, topics: list[str], timeout: float = 10.0) -> None:
-    assert spin_until(ros_node, lambda: all(ros_node.count_subscribers(t) for t in topics), timeout), \
+def wait_for_recorder(spin_until, ros_node, topics: list[str], timeout: float = 10.0) -> None:
+    assert spin_until(lambda: all(ros_node.count_subscribers(t) for t in topics), timeout), \
         "the recorder's subscriptions did not appear"
 
 
@@ -70,7 +63,8 @@ def mcap_raw(recording: Path, topic: str) -> list[bytes]:
     return raw
 
 
-def test_planned_run_is_recorded_read_back_and_drawn(start_node, ros_node, call_service, tmp_path):
+def test_planned_run_is_recorded_read_back_and_drawn(start_node, ros_node, call_service, spin_until, await_planner,
+                                                     tmp_path):
     recording = tmp_path / "recording"
     received = {topic: [] for topic in DYNAMICS_TOPICS}
     subscriptions = [ros_node.create_subscription(kind, topic, received[topic].append, EVERY_SAMPLE_QOS)
@@ -78,18 +72,15 @@ def test_planned_run_is_recorded_read_back_and_drawn(start_node, ros_node, call_
     # Small segments, so the run spans several and the readers must join them.
     recorder = start_node("heeltoe_optimizer", "recorder_node",
                           parameters={"output_dir": str(recording), "segment_megabytes": 0.1, "status_seconds": 0.2})
-    wait_for_recorder(ros_node, ["/planned_gait", *DYNAMICS_TOPICS])
+    wait_for_recorder(spin_until, ros_node, ["/planned_gait", *DYNAMICS_TOPICS])
     start_node("heeltoe_dynamics", "dynamics_node", services=["/compute_dynamics"])
     start_node("heeltoe_planner", "planner_node", services=["/plan_gait"], parameters={"publish_default_plan": False})
-    # The planner has just started: a refused request (no plan, nothing published) until it
-    # answers, so the one real request below cannot be lost to endpoint matching.
-    refused = PlanGait.Request(parameters=parameters_to_message(GaitParameters(speed=-1.0)))
-    assert not call_service(PlanGait, "/plan_gait", refused, timeout=2.0, attempts=10).success
+    await_planner()  # the one real request below must not be lost to endpoint matching
     params = GaitParameters(speed=1.2 / 3.6, sample_rate=100.0)
     response = call_service(PlanGait, "/plan_gait", PlanGait.Request(parameters=parameters_to_message(params)))
     assert response.success, response.message
     count = params.sample_count
-    assert spin_until(ros_node, lambda: all(len(v) >= count for v in received.values()), 30), \
+    assert spin_until(lambda: all(len(v) >= count for v in received.values()), 30), \
         {t: len(v) for t, v in received.items()}
     for subscription in subscriptions:
         ros_node.destroy_subscription(subscription)
@@ -149,11 +140,11 @@ def test_bag_analysis_refuses_missing_and_empty_recordings(tmp_path, capsys):
 
 @pytest.mark.parametrize("storage, stop_signal", [("mcap", signal.SIGTERM), ("sqlite3", signal.SIGINT)])
 def test_feedback_trajectory_and_empty_effort_survive_either_storage_and_signal(
-        start_node, ros_node, call_service, tmp_path, storage, stop_signal):
+        start_node, ros_node, call_service, spin_until, tmp_path, storage, stop_signal):
     recording = tmp_path / "recording"
     recorder = start_node("heeltoe_optimizer", "recorder_node", services=["/recorder_status"],
                           parameters={"output_dir": str(recording), "storage": storage, "status_seconds": 0.2})
-    wait_for_recorder(ros_node, ["/joint_states", FEEDBACK_TOPIC, CONTROLLER_TOPIC])
+    wait_for_recorder(spin_until, ros_node, ["/joint_states", FEEDBACK_TOPIC, CONTROLLER_TOPIC])
 
     def status() -> dict[str, dict[str, int]]:
         return json.loads(call_service(Trigger, "/recorder_status", Trigger.Request()).message)
@@ -165,7 +156,7 @@ def test_feedback_trajectory_and_empty_effort_survive_either_storage_and_signal(
                                                   ACTION_FEEDBACK_QOS),
         CONTROLLER_TOPIC: ros_node.create_publisher(JointTrajectory, CONTROLLER_TOPIC, CONTROLLER_QOS),
     }
-    assert spin_until(ros_node, lambda: all(p.get_subscription_count() for p in publishers.values()), 10)
+    assert spin_until(lambda: all(p.get_subscription_count() for p in publishers.values()), 10)
     deadline = time.monotonic() + 10  # the recorder's own discovery, which the main job waits on
     while not all(status()["publishers"][topic] == 1 for topic in publishers) and time.monotonic() < deadline:
         time.sleep(0.05)

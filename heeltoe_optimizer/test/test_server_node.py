@@ -10,7 +10,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-import rclpy
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from heeltoe_msgs.srv import GetPattern, ListPatterns
@@ -73,12 +72,6 @@ def server(start_node, store_path):
 def get(call_service, speed: float, objective: str = "min_energy") -> GetPattern.Response:
     return call_service(GetPattern, "/get_pattern", GetPattern.Request(speed=speed, objective=objective))
 
-
-def spin_until(node, condition, timeout: float) -> bool:
-    deadline = time.monotonic() + timeout
-    while not condition() and time.monotonic() < deadline:
-        rclpy.spin_once(node, timeout_sec=0.05)
-    return condition()
 
 
 def test_exact_request_serves_the_stored_pattern(server, call_service, store_path):
@@ -177,16 +170,16 @@ def test_missing_or_unreadable_store_exits_2_with_one_line(tmp_path, content):
     assert len(lines) == 1 and str(path) in lines[0], result.stdout
 
 
-def test_served_trajectory_is_what_the_controller_accepts(server, ros_node, call_service, store_path):
+def test_served_trajectory_is_what_the_controller_accepts(server, ros_node, call_service, spin_until, store_path):
     received: list[JointTrajectory] = []
     subscription = ros_node.create_subscription(JointTrajectory, CONTROLLER_TOPIC, received.append, CONTROLLER_QOS)
     # Each get publishes the trajectory once, volatile.  This reader matches the server's
     # writer at once (its participant already knows it); the writer learns of the reader
     # one discovery message later, so a first publish can miss it: ask again until it arrives.
-    assert spin_until(ros_node, lambda: subscription.get_publisher_count() > 0, 10)
+    assert spin_until(lambda: subscription.get_publisher_count() > 0, 10)
     for _ in range(5):
         assert get(call_service, 0.2).success
-        if spin_until(ros_node, lambda: received, 2):
+        if spin_until(lambda: received, 2):
             break
     assert received, "no trajectory reached the controller topic"
     ros_node.destroy_subscription(subscription)
@@ -214,7 +207,7 @@ def test_served_trajectory_is_what_the_controller_accepts(server, ros_node, call
     assert controller_rejection(moving, allow_nonzero_velocity_at_trajectory_end=True) == ""
 
 
-def test_stream_chunks_continue_on_one_time_grid(start_node, ros_node, call_service, store_path):
+def test_stream_chunks_continue_on_one_time_grid(start_node, ros_node, call_service, spin_until, store_path):
     received: list[JointTrajectory] = []
     subscription = ros_node.create_subscription(JointTrajectory, CONTROLLER_TOPIC, received.append, CONTROLLER_QOS)
     rate, horizon = 20.0, 0.2
@@ -223,10 +216,10 @@ def test_stream_chunks_continue_on_one_time_grid(start_node, ros_node, call_serv
                            "stream_rate": rate, "stream_horizon": horizon})
     # The stream's first chunk must arrive (the grid check below starts at the cycle's start):
     # after this reader has matched, give the server's writer its discovery message to match too.
-    assert spin_until(ros_node, lambda: subscription.get_publisher_count() > 0, 10)
+    assert spin_until(lambda: subscription.get_publisher_count() > 0, 10)
     time.sleep(0.3)
     assert get(call_service, 0.3).success
-    assert spin_until(ros_node, lambda: len(received) >= 12, 10), f"{len(received)} chunks"
+    assert spin_until(lambda: len(received) >= 12, 10), f"{len(received)} chunks"
     ros_node.destroy_subscription(subscription)
     with PatternStore(store_path, MODEL.fingerprint, create=False) as store:
         stored = store.get("min_energy", 0.3).arrays

@@ -2,11 +2,9 @@
 
 import dataclasses
 import math
-import time
 
 import numpy as np
 import pytest
-import rclpy
 import yaml
 
 from heeltoe_msgs.msg import GaitPattern
@@ -60,12 +58,10 @@ def test_plan_matches_the_library_and_is_a_valid_trajectory(planner, call_servic
     assert response.pattern.robot_model_fingerprint == load_robot_model().fingerprint
 
 
-def test_late_subscriber_receives_the_latest_plan(planner, ros_node):
+def test_late_subscriber_receives_the_latest_plan(planner, ros_node, spin_until):
     received = []
     subscription = ros_node.create_subscription(GaitPattern, "/planned_gait", received.append, LATEST_PLAN_QOS)
-    deadline = time.monotonic() + 10
-    while not received and time.monotonic() < deadline:
-        rclpy.spin_once(ros_node, timeout_sec=0.1)
+    spin_until(lambda: received, 10)
     ros_node.destroy_subscription(subscription)
     assert received, "the default plan published at start-up did not reach a late subscriber"
     assert received[0].parameters.speed == pytest.approx(1 / 3.6)
