@@ -295,7 +295,9 @@ def wait_until_recorder_hears(client_node, topics: tuple[str, ...]) -> None:
     """Block until the recorder has discovered a publisher on each of ``topics``.
 
     Discovery is per process: the suite seeing a publisher says nothing of the recorder,
-    and what is published before the recorder matches it is lost to the bag.
+    and what is published before the recorder matches it is lost to the bag.  The other
+    direction, the optimiser discovering the recorder, is the optimiser's own
+    ``feedback_subscribers`` wait (set in ``node_parameters``).
     """
     from std_srvs.srv import Trigger
 
