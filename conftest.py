@@ -21,7 +21,7 @@ try:
     import heeltoe_dynamics  # noqa: F401
     import heeltoe_optimizer  # noqa: F401
     from heeltoe_planner.node_processes import NodeProcess, wait_for_services
-    from heeltoe_planner.ros_environment import claim_domain_id, isolated_environment
+    from heeltoe_planner.ros_environment import claim_domain_id, isolated_environment, remove_orphaned_shared_memory
 except ImportError as error:  # pragma: no cover - a set-up problem, not a test failure
     raise SystemExit(
         "heeltoe is not built or its environment is not sourced: run scripts/test.sh "
@@ -37,6 +37,7 @@ def pytest_configure(config: pytest.Config) -> None:
     log_dir.mkdir(parents=True, exist_ok=True)
     domain_id = claim_domain_id()
     os.environ.update(isolated_environment(domain_id, log_dir=log_dir, base={}))
+    remove_orphaned_shared_memory()  # segments of nodes earlier runs SIGKILLed
     config.stash[_DOMAIN_KEY] = domain_id
 
 
