@@ -169,3 +169,63 @@ def await_planner(call_service):
         assert not call_service(PlanGait, "/plan_gait", refused, timeout=2.0, attempts=10).success
 
     return wait
+
+
+@pytest.fixture
+def optimisation_goals(ros_node):
+    """``optimisation_goals()``: a client of ``/optimize_gait`` that sends goals safely.
+
+    Its ``send(goal, on_feedback)`` first shakes hands with a refused goal (speed -1,
+    aborted at once), resent until answered: the server can lose the first exchange with
+    a new client (see ``call_service``), and a real goal must not be sent twice.  Its
+    ``result(handle, timeout)`` asks for the result again every few seconds, since
+    asking has no side effect and one answer may be lost the same way.  The optimiser
+    itself should be started with ``feedback_subscribers`` >= 1, so that it does not
+    publish feedback before it has discovered this client's feedback subscriber.
+    """
+    import rclpy
+    from rclpy.action import ActionClient
+
+    from heeltoe_msgs.action import OptimizeGait
+
+    clients = []
+
+    class Goals:
+        def __init__(self) -> None:
+            self.client = ActionClient(ros_node, OptimizeGait, "/optimize_gait")
+            clients.append(self.client)
+            self.answered = False
+
+        def _send_once(self, goal, on_feedback, timeout: float):
+            sent = self.client.send_goal_async(goal, feedback_callback=on_feedback)
+            rclpy.spin_until_future_complete(ros_node, sent, timeout_sec=timeout)
+            return sent.result() if sent.done() else None
+
+        def send(self, goal, on_feedback=None, timeout: float = 10.0):
+            """The accepted goal's handle."""
+            assert self.client.wait_for_server(timeout_sec=timeout), "/optimize_gait is not available"
+            if not self.answered:
+                refused = OptimizeGait.Goal(speed=-1.0, objective="min_energy")
+                self.answered = any(self._send_once(refused, None, 2.0) is not None for _ in range(10))
+                assert self.answered, "/optimize_gait did not answer a goal in 10 attempts"
+            handle = self._send_once(goal, on_feedback, timeout)
+            assert handle is not None and handle.accepted, "the goal was not accepted"
+            return handle
+
+        def result(self, handle, timeout: float, while_waiting=lambda: None):
+            """The goal's result (its ``.status`` and ``.result``), or None after ``timeout`` s;
+            ``while_waiting()`` is called between spins."""
+            deadline = time.monotonic() + timeout
+            while time.monotonic() < deadline:
+                asked = handle.get_result_async()
+                ask_again = min(deadline, time.monotonic() + 5.0)
+                while not asked.done() and time.monotonic() < ask_again:
+                    rclpy.spin_once(ros_node, timeout_sec=0.1)
+                    while_waiting()
+                if asked.done():
+                    return asked.result()
+            return None
+
+    yield Goals
+    for client in clients:
+        client.destroy()

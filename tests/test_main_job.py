@@ -13,7 +13,6 @@ from pathlib import Path
 import pytest
 import rclpy
 from action_msgs.msg import GoalStatus
-from rclpy.action import ActionClient
 from rclpy.executors import MultiThreadedExecutor
 from rosbags.highlevel import AnyReader
 
@@ -108,29 +107,26 @@ def optimiser_suite(start_node, tmp_path):
     dynamics = start_node("heeltoe_dynamics", "dynamics_node", services=["/compute_dynamics"])
     start_node("heeltoe_optimizer", "optimizer_node", services=["/evaluate_gaits"],
                parameters={"checkpoint_dir": str(tmp_path / "checkpoints"), "service_timeout": 8.0,
-                           "service_retries": 2, "results_file": str(tmp_path / "results.jsonl")})
+                           "service_retries": 2, "results_file": str(tmp_path / "results.jsonl"),
+                           "feedback_subscribers": 1})  # the test's action client: see optimisation_goals
     return dynamics
 
 
 def test_killed_dynamics_node_fails_the_goal_cleanly_and_a_restart_resumes_it(optimiser_suite, start_node,
-                                                                             ros_node, spin_until):
+                                                                             optimisation_goals, spin_until):
     goal = OptimizeGait.Goal(speed=1.0 / 3.6, objective="min_energy", population_size=8, max_generations=6,
                              crossover_probability=-1.0, mutation_probability=-1.0, seed=5)
-    client = ActionClient(ros_node, OptimizeGait, "/optimize_gait")
-    assert client.wait_for_server(timeout_sec=10)
+    goals = optimisation_goals()
     feedback = []
 
     def send():
-        future = client.send_goal_async(goal, feedback_callback=lambda m: feedback.append(m.feedback.generation))
-        rclpy.spin_until_future_complete(ros_node, future, timeout_sec=10)
-        return future.result().get_result_async()
+        return goals.send(goal, lambda m: feedback.append(m.feedback.generation))
 
-    result = send()
+    first = send()
     spin_until(lambda: feedback, 60)
     optimiser_suite.process.kill()  # the dynamics node dies mid-optimisation
-    rclpy.spin_until_future_complete(ros_node, result, timeout_sec=90)  # 3 attempts of 8 s at most per call
-    assert result.done(), "the optimiser hung after the dynamics node died"
-    failed = result.result()
+    failed = goals.result(first, 90)  # 3 attempts of 8 s at most per call
+    assert failed is not None, "the optimiser hung after the dynamics node died"
     assert failed.status == GoalStatus.STATUS_ABORTED
     assert "compute_dynamics did not answer" in failed.result.message and "checkpoint" in failed.result.message
     reached = max(feedback)
@@ -138,10 +134,8 @@ def test_killed_dynamics_node_fails_the_goal_cleanly_and_a_restart_resumes_it(op
 
     start_node("heeltoe_dynamics", "dynamics_node", services=["/compute_dynamics"])
     feedback.clear()
-    resumed = send()
-    rclpy.spin_until_future_complete(ros_node, resumed, timeout_sec=120)
-    client.destroy()
-    finished = resumed.result()
+    finished = goals.result(send(), 120)
+    assert finished is not None, "the resumed goal did not finish in time"
     assert finished.status == GoalStatus.STATUS_SUCCEEDED, finished.result.message
     assert min(feedback) > 0  # it continued from the checkpoint, not from generation 0
     # The interrupted-and-resumed run ends where an uninterrupted in-process run ends.

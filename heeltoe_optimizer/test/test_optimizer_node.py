@@ -1,13 +1,10 @@
 """The optimiser node over real DDS: the action with feedback and cancel, and the service loop."""
 
 import math
-import time
 
 import numpy as np
 import pytest
-import rclpy
 from action_msgs.msg import GoalStatus
-from rclpy.action import ActionClient
 
 from heeltoe_msgs.action import OptimizeGait
 from heeltoe_msgs.srv import EvaluateGaits
@@ -28,37 +25,33 @@ def suite(start_node, tmp_path):
     """Planner, dynamics and optimiser nodes; the optimiser in the given evaluation mode."""
 
     def start(evaluation: str = "service_loop", **parameters):
+        # feedback_subscribers 1: a goal waits until the optimiser has discovered the test's
+        # action client, whose feedback would otherwise be lost to endpoint matching.
         start_node(*PLANNER[:2], services=PLANNER[2], parameters={"publish_default_plan": False})
         start_node(*DYNAMICS[:2], services=DYNAMICS[2])
         return start_node("heeltoe_optimizer", "optimizer_node", services=["/evaluate_gaits"],
                           parameters={"evaluation": evaluation, "results_file": str(tmp_path / "results.jsonl"),
                                       "checkpoint_dir": str(tmp_path / "checkpoints"), "service_timeout": 20.0,
                                       "pattern_store": str(tmp_path / "patterns.sqlite"),
-                                      "in_process_workers": 1, **parameters})
+                                      "in_process_workers": 1, "feedback_subscribers": 1,
+                                      "feedback_subscriber_wait": 20.0, **parameters})
     return start
 
 
-def run_goal(ros_node, goal, cancel_after_feedback=False, timeout=120.0):
-    client = ActionClient(ros_node, OptimizeGait, "/optimize_gait")
-    try:
-        assert client.wait_for_server(timeout_sec=10)
-        feedback = []
-        sent = client.send_goal_async(goal, feedback_callback=lambda message: feedback.append(message.feedback))
-        rclpy.spin_until_future_complete(ros_node, sent, timeout_sec=10)
-        handle = sent.result()
-        assert handle.accepted
-        result_future = handle.get_result_async()
-        deadline = time.monotonic() + timeout
-        cancelled = False
-        while not result_future.done() and time.monotonic() < deadline:
-            rclpy.spin_once(ros_node, timeout_sec=0.1)
-            if cancel_after_feedback and feedback and not cancelled:
-                handle.cancel_goal_async()
-                cancelled = True
-        assert result_future.done(), "the optimisation did not finish in time"
-        return result_future.result(), feedback
-    finally:
-        client.destroy()
+def run_goal(optimisation_goals, goal, cancel_after_feedback=False, timeout=120.0):
+    """(result, feedback messages) of one goal, cancelled after its first feedback if asked."""
+    goals = optimisation_goals()
+    feedback = []
+    handle = goals.send(goal, lambda message: feedback.append(message.feedback))
+    cancelled = []
+
+    def cancel_once_fed() -> None:
+        if cancel_after_feedback and feedback and not cancelled:
+            cancelled.append(handle.cancel_goal_async())
+
+    result = goals.result(handle, timeout, cancel_once_fed)
+    assert result is not None, "the optimisation did not finish in time"
+    return result, feedback
 
 
 def test_service_loop_and_in_process_evaluation_agree_exactly(suite, call_service):
@@ -86,11 +79,11 @@ def test_service_loop_and_in_process_evaluation_agree_exactly(suite, call_servic
 
 
 @pytest.mark.parametrize("evaluation", ["service_loop", "in_process"])
-def test_action_reports_every_generation_and_the_same_seed_repeats(suite, ros_node, evaluation, tmp_path):
+def test_action_reports_every_generation_and_the_same_seed_repeats(suite, optimisation_goals, evaluation, tmp_path):
     suite(evaluation)
     goal = OptimizeGait.Goal(speed=1 / 3.6, objective="min_energy", population_size=8, max_generations=3,
                              crossover_probability=-1.0, mutation_probability=-1.0, seed=11)
-    result, feedback = run_goal(ros_node, goal)
+    result, feedback = run_goal(optimisation_goals, goal)
     assert result.status == GoalStatus.STATUS_SUCCEEDED, result.result.message
     assert [f.generation for f in feedback] == list(range(0, result.result.generations + 1))  # 0: initial population
     best = result.result.best
@@ -98,7 +91,7 @@ def test_action_reports_every_generation_and_the_same_seed_repeats(suite, ros_no
     assert len(best.joint_trajectory.points) > 0
     assert feedback[-1].best_fitness == pytest.approx(best.metrics.energy_per_metre, rel=1e-12)
     assert all(f.evaluations_per_second > 0 for f in feedback)
-    again, _ = run_goal(ros_node, goal)  # resumes the finished checkpoint: the same answer
+    again, _ = run_goal(optimisation_goals, goal)  # resumes the finished checkpoint: the same answer
     assert again.result.best.parameters == best.parameters
     with PatternStore(tmp_path / "patterns.sqlite", load_robot_model().fingerprint) as store:
         stored = store.get("min_energy", goal.speed)
@@ -109,39 +102,32 @@ def test_action_reports_every_generation_and_the_same_seed_repeats(suite, ros_no
     assert stored.provenance.seed == 11 and stored.provenance.double_support_split == "pseudoinverse"
 
 
-def test_a_goal_waits_for_the_feedback_subscribers_it_was_told_of(suite, ros_node, spin_until):
+def test_a_goal_waits_for_the_feedback_subscribers_it_was_told_of(suite, ros_node, optimisation_goals,
+                                                                   spin_until):
     """With feedback_subscribers = 2 the goal is held until a second subscriber (a stand-in
     for a recorder) exists, which then receives every generation from the first."""
     suite("in_process", feedback_subscribers=2, feedback_subscriber_wait=60.0)
     late: list = []
     goal = OptimizeGait.Goal(speed=1 / 3.6, objective="min_energy", population_size=6, max_generations=2,
                              crossover_probability=-1.0, mutation_probability=-1.0, seed=3)
-    client = ActionClient(ros_node, OptimizeGait, "/optimize_gait")
-    try:
-        assert client.wait_for_server(timeout_sec=10)
-        sent = client.send_goal_async(goal)
-        rclpy.spin_until_future_complete(ros_node, sent, timeout_sec=10)
-        result_future = sent.result().get_result_async()
-        rclpy.spin_until_future_complete(ros_node, result_future, timeout_sec=1.0)
-        assert not result_future.done(), "the goal ran without its second feedback subscriber"
-        subscription = ros_node.create_subscription(OptimizeGait.Impl.FeedbackMessage,
-                                                    "/optimize_gait/_action/feedback", late.append,
-                                                    ACTION_FEEDBACK_QOS)
-        rclpy.spin_until_future_complete(ros_node, result_future, timeout_sec=60)
-        assert result_future.done()
-    finally:
-        client.destroy()
-    generations = result_future.result().result.generations
+    goals = optimisation_goals()
+    handle = goals.send(goal)
+    assert goals.result(handle, 1.0) is None, "the goal ran without its second feedback subscriber"
+    subscription = ros_node.create_subscription(OptimizeGait.Impl.FeedbackMessage,
+                                                "/optimize_gait/_action/feedback", late.append, ACTION_FEEDBACK_QOS)
+    result = goals.result(handle, 60.0)
+    assert result is not None
+    generations = result.result.generations
     spin_until(lambda: len(late) == generations + 1, 5)
     ros_node.destroy_subscription(subscription)
     assert [m.feedback.generation for m in late] == list(range(generations + 1))
 
 
-def test_cancel_stops_after_a_generation(suite, ros_node):
+def test_cancel_stops_after_a_generation(suite, optimisation_goals):
     suite("in_process")
     goal = OptimizeGait.Goal(speed=1 / 3.6, objective="max_stability", population_size=8, max_generations=40,
                              crossover_probability=-1.0, mutation_probability=-1.0, seed=3)
-    result, feedback = run_goal(ros_node, goal, cancel_after_feedback=True)
+    result, feedback = run_goal(optimisation_goals, goal, cancel_after_feedback=True)
     assert result.status == GoalStatus.STATUS_CANCELED
     assert "cancelled" in result.result.message
     assert 1 <= result.result.generations < 40
@@ -150,13 +136,13 @@ def test_cancel_stops_after_a_generation(suite, ros_node):
 @pytest.mark.parametrize("change, reason", [
     ({"speed": 0.0}, "speed"), ({"objective": "fastest"}, "objective"), ({"population_size": 7}, "population_size"),
     ({"crossover_probability": 1.5}, "crossover_probability"), ({"double_support_split": "magic"}, "split")])
-def test_bad_goals_are_refused_with_a_reason(suite, ros_node, change, reason):
+def test_bad_goals_are_refused_with_a_reason(suite, optimisation_goals, change, reason):
     node = suite("in_process")
     goal = OptimizeGait.Goal(speed=0.3, objective="min_energy", population_size=8, max_generations=1,
                              crossover_probability=-1.0, mutation_probability=-1.0)
     for name, value in change.items():
         setattr(goal, name, value)
-    result, _ = run_goal(ros_node, goal, timeout=20)
+    result, _ = run_goal(optimisation_goals, goal, timeout=20)
     assert result.status == GoalStatus.STATUS_ABORTED
     assert reason in result.result.message
     assert node.process.poll() is None
