@@ -116,28 +116,48 @@ def spin_until(ros_node):
     return spin
 
 
+REPEATABLE_SERVICES = {"/plan_gaits", "/evaluate_gaits", "/list_patterns", "/recorder_status"}
+"""heeltoe services whose requests have no side effect: a lost exchange is simply asked again."""
+
+
+def refused_request(name: str):
+    """A request the heeltoe service ``name`` refuses at once, without side effects, or None.
+
+    ``/plan_gait`` would publish what it plans, ``/get_pattern`` hand it to the controller and
+    ``/compute_dynamics`` publish nothing but cost a cycle: these are refused before any of it.
+    """
+    from heeltoe_msgs.srv import ComputeDynamics, GetPattern, PlanGait
+    from heeltoe_planner.gait_parameters import GaitParameters
+    from heeltoe_planner.messages import parameters_to_message
+
+    if name == "/plan_gait":
+        return PlanGait.Request(parameters=parameters_to_message(GaitParameters(speed=-1.0)))
+    if name == "/get_pattern":
+        return GetPattern.Request(speed=0.3, objective="no such objective")
+    if name == "/compute_dynamics":
+        return ComputeDynamics.Request(double_support_split="no such split")
+    return None
+
+
 @pytest.fixture
 def call_service(ros_node):
-    """``call_service(service_type, name, request, timeout=10, attempts=1)``: a call with a deadline.
+    """``call_service(service_type, name, request, timeout=10)``: a call with a deadline.
 
     A server that dies never answers (rclpy issue 367), so on time-out the future is
     cancelled and dropped and the test fails instead of hanging.  A server started a
-    moment ago can also drop the first exchange: the client sees the service before the
-    server has matched the client's endpoints, and rmw_fastrtps then loses the request or
-    gives up on the response after 100 ms (rmw_fastrtps#390, #467).  ``attempts`` > 1
-    sends the request again after a time-out; use it only for requests without side
-    effects, since a lost response means the request was served.
+    moment ago can also drop the first exchange with a new client: the client sees the
+    service before the server has matched the client's endpoints, and rmw_fastrtps then
+    loses the request or gives up on the response after 100 ms (rmw_fastrtps#390, #467).
+    So each request to a heeltoe service follows a handshake with a ``refused_request``,
+    resent until answered, and requests to ``REPEATABLE_SERVICES`` are resent after a
+    time-out (twice); any other request is sent once, since a lost response means it
+    was served.
     """
     import rclpy
 
     clients = {}
 
-    def call(service_type, name: str, request, timeout: float = 10.0, attempts: int = 1):
-        client = clients.get(name)
-        if client is None:
-            client = clients[name] = ros_node.create_client(service_type, name)
-        if not client.wait_for_service(timeout_sec=timeout):
-            pytest.fail(f"service {name} is not available")
+    def exchange(client, request, timeout: float, attempts: int):
         for _ in range(attempts):
             future = client.call_async(request)
             rclpy.spin_until_future_complete(ros_node, future, timeout_sec=timeout)
@@ -145,30 +165,27 @@ def call_service(ros_node):
                 return future.result()
             future.cancel()
             client.remove_pending_request(future)
-        pytest.fail(f"service {name} did not answer within {timeout} s ({attempts} attempt(s))")
+        return None
+
+    def call(service_type, name: str, request, timeout: float = 10.0):
+        client = clients.get(name)
+        if client is None:
+            client = clients[name] = ros_node.create_client(service_type, name)
+        if not client.wait_for_service(timeout_sec=timeout):
+            pytest.fail(f"service {name} is not available")
+        handshake = refused_request(name)
+        if handshake is not None:  # every call: the server may be a new process since the last
+            refused = exchange(client, handshake, 2.0, 10)
+            assert refused is not None and not refused.success, f"{name} did not refuse a handshake request"
+        attempts = 3 if name in REPEATABLE_SERVICES else 1
+        response = exchange(client, request, timeout, attempts)
+        if response is None:
+            pytest.fail(f"service {name} did not answer within {timeout} s ({attempts} attempt(s))")
+        return response
 
     yield call
     for client in clients.values():
         ros_node.destroy_client(client)
-
-
-@pytest.fixture
-def await_planner(call_service):
-    """``await_planner()``: return once a just-started planner answers ``/plan_gait``.
-
-    It asks with a refused request (speed -1: nothing is planned or published), resent
-    until answered, so the test's first real request cannot be lost to endpoint matching
-    (see ``call_service``).
-    """
-    from heeltoe_msgs.srv import PlanGait
-    from heeltoe_planner.gait_parameters import GaitParameters
-    from heeltoe_planner.messages import parameters_to_message
-
-    def wait() -> None:
-        refused = PlanGait.Request(parameters=parameters_to_message(GaitParameters(speed=-1.0)))
-        assert not call_service(PlanGait, "/plan_gait", refused, timeout=2.0, attempts=10).success
-
-    return wait
 
 
 @pytest.fixture

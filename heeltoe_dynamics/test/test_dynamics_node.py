@@ -26,8 +26,7 @@ def dynamics(start_node):
 
 
 
-def test_every_sample_is_published_with_names_and_frames(start_node, ros_node, call_service, spin_until,
-                                                         await_planner):
+def test_every_sample_is_published_with_names_and_frames(start_node, ros_node, call_service, spin_until):
     received = {topic: [] for topic in TOPICS}
     subscriptions = [ros_node.create_subscription(kind, topic, received[topic].append, EVERY_SAMPLE_QOS)
                      for topic, kind in TOPICS.items()]
@@ -35,7 +34,6 @@ def test_every_sample_is_published_with_names_and_frames(start_node, ros_node, c
     assert spin_until(lambda: all(ros_node.count_publishers(t) for t in TOPICS), 10)
     start_node("heeltoe_planner", "planner_node", services=["/plan_gait"],
                parameters={"publish_default_plan": False})
-    await_planner()  # the one real request below must not be lost to endpoint matching
     params = GaitParameters(speed=1.2 / 3.6)
     response = call_service(PlanGait, "/plan_gait", PlanGait.Request(parameters=parameters_to_message(params)))
     assert response.success, response.message

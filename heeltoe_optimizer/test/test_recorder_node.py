@@ -41,6 +41,21 @@ def wait_for_recorder(spin_until, ros_node, topics: list[str], timeout: float = 
         "the recorder's subscriptions did not appear"
 
 
+def recorder_status(call_service) -> dict[str, dict[str, int]]:
+    """The recorder's own counts: {"recorded": {topic: n}, "publishers": {topic: n}}."""
+    return json.loads(call_service(Trigger, "/recorder_status", Trigger.Request()).message)
+
+
+def wait_until_recorder_hears(call_service, topics, timeout: float = 10.0) -> None:
+    """Wait until the recorder has discovered a publisher on each of ``topics``: the test
+    seeing the recorder says nothing of the recorder seeing the test's (or a node's) publishers."""
+    deadline = time.monotonic() + timeout
+    while not all(recorder_status(call_service)["publishers"][t] for t in topics) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    heard = recorder_status(call_service)["publishers"]
+    assert all(heard[t] for t in topics), heard
+
+
 def mcap_messages(recording: Path, topics: list[str] | None = None) -> list[tuple[str, int, object]]:
     """(topic, log time ns, decoded message) of every segment, decoded by mcap + mcap_ros2."""
     decoded = []
@@ -63,19 +78,18 @@ def mcap_raw(recording: Path, topic: str) -> list[bytes]:
     return raw
 
 
-def test_planned_run_is_recorded_read_back_and_drawn(start_node, ros_node, call_service, spin_until, await_planner,
-                                                     tmp_path):
+def test_planned_run_is_recorded_read_back_and_drawn(start_node, ros_node, call_service, spin_until, tmp_path):
     recording = tmp_path / "recording"
     received = {topic: [] for topic in DYNAMICS_TOPICS}
     subscriptions = [ros_node.create_subscription(kind, topic, received[topic].append, EVERY_SAMPLE_QOS)
                      for topic, kind in DYNAMICS_TOPICS.items()]
     # Small segments, so the run spans several and the readers must join them.
-    recorder = start_node("heeltoe_optimizer", "recorder_node",
+    recorder = start_node("heeltoe_optimizer", "recorder_node", services=["/recorder_status"],
                           parameters={"output_dir": str(recording), "segment_megabytes": 0.1, "status_seconds": 0.2})
     wait_for_recorder(spin_until, ros_node, ["/planned_gait", *DYNAMICS_TOPICS])
     start_node("heeltoe_dynamics", "dynamics_node", services=["/compute_dynamics"])
     start_node("heeltoe_planner", "planner_node", services=["/plan_gait"], parameters={"publish_default_plan": False})
-    await_planner()  # the one real request below must not be lost to endpoint matching
+    wait_until_recorder_hears(call_service, ["/planned_gait", *DYNAMICS_TOPICS])
     params = GaitParameters(speed=1.2 / 3.6, sample_rate=100.0)
     response = call_service(PlanGait, "/plan_gait", PlanGait.Request(parameters=parameters_to_message(params)))
     assert response.success, response.message
@@ -146,10 +160,7 @@ def test_feedback_trajectory_and_empty_effort_survive_either_storage_and_signal(
                           parameters={"output_dir": str(recording), "storage": storage, "status_seconds": 0.2})
     wait_for_recorder(spin_until, ros_node, ["/joint_states", FEEDBACK_TOPIC, CONTROLLER_TOPIC])
 
-    def status() -> dict[str, dict[str, int]]:
-        return json.loads(call_service(Trigger, "/recorder_status", Trigger.Request()).message)
-
-    assert status()["publishers"][FEEDBACK_TOPIC] == 0
+    assert recorder_status(call_service)["publishers"][FEEDBACK_TOPIC] == 0
     publishers = {
         "/joint_states": ros_node.create_publisher(JointState, "/joint_states", EVERY_SAMPLE_QOS),
         FEEDBACK_TOPIC: ros_node.create_publisher(OptimizeGait.Impl.FeedbackMessage, FEEDBACK_TOPIC,
@@ -157,10 +168,8 @@ def test_feedback_trajectory_and_empty_effort_survive_either_storage_and_signal(
         CONTROLLER_TOPIC: ros_node.create_publisher(JointTrajectory, CONTROLLER_TOPIC, CONTROLLER_QOS),
     }
     assert spin_until(lambda: all(p.get_subscription_count() for p in publishers.values()), 10)
-    deadline = time.monotonic() + 10  # the recorder's own discovery, which the main job waits on
-    while not all(status()["publishers"][topic] == 1 for topic in publishers) and time.monotonic() < deadline:
-        time.sleep(0.05)
-    assert all(status()["publishers"][topic] == 1 for topic in publishers), status()
+    wait_until_recorder_hears(call_service, publishers)  # the recorder's own discovery, which the main job waits on
+    assert [recorder_status(call_service)["publishers"][topic] for topic in publishers] == [1, 1, 1]
     sent = 5
     for index in range(sent):
         # effort=[] last: the case rclpy's own serializer pads and rosbags would refuse.
@@ -176,7 +185,7 @@ def test_feedback_trajectory_and_empty_effort_survive_either_storage_and_signal(
     deadline = time.monotonic() + 20
     while not all(f"{topic} {sent}" in recorder.log() for topic in publishers) and time.monotonic() < deadline:
         time.sleep(0.1)
-    assert {topic: status()["recorded"][topic] for topic in publishers} == {topic: sent for topic in publishers}
+    assert {topic: recorder_status(call_service)["recorded"][topic] for topic in publishers} == {topic: sent for topic in publishers}
     for publisher in publishers.values():
         ros_node.destroy_publisher(publisher)
     recorder.process.send_signal(stop_signal)
