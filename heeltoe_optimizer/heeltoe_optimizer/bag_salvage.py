@@ -6,7 +6,10 @@ sqlite3 file whose last transaction never committed. Salvage reads it as far as 
 is intact (MCAP: record by record with ``mcap``'s stream reader until the
 truncation; sqlite3: the committed rows, on a copy so the original and its journal
 stay untouched), writes those messages, in file order, into a new bag, publishes it
-atomically as ``<recording>/segment_N`` and then removes the unfinished one.
+atomically as ``<recording>/segment_N`` and then removes the unfinished one, but only
+when nothing in it was left unread: a cut-off last record is all a killed recorder
+leaves behind, whereas a segment whose reading stopped earlier (a damaged record, an
+unreadable database) is moved, untouched, to ``<recording>/.unrecovered/segment_N``.
 
 CLI: ``bag_salvage PATH [--output DIR] [--keep-partial]`` where PATH is a recording
 folder (every unfinished segment is salvaged) or one unfinished segment.
@@ -15,6 +18,7 @@ folder (every unfinished segment is salvaged) or one unfinished segment.
 from __future__ import annotations
 
 import argparse
+import os
 import shutil
 import sqlite3
 import struct
@@ -22,6 +26,7 @@ import sys
 import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import BinaryIO
 
 from mcap.exceptions import McapError
 from mcap.records import Channel, Chunk, Message, Schema
@@ -41,6 +46,10 @@ from heeltoe_optimizer.bag_recorder import (
     types_from_definition,
     unfinished_segments,
 )
+
+
+UNRECOVERED_DIR = ".unrecovered"
+"""Folder of a recording for unfinished segments salvage could not read to their end."""
 
 
 class SalvageError(RuntimeError):
@@ -63,6 +72,7 @@ class _Recovered:
     topics: dict[int, _Topic] = field(default_factory=dict)
     messages: list[tuple[int, int, bytes]] = field(default_factory=list)  # (topic key, ns, data)
     stopped_by: str = ""
+    read_whole: bool = False  # every byte was read, or all that is left is one cut-off last record
 
 
 @dataclass(frozen=True)
@@ -73,6 +83,7 @@ class SalvageReport:
     destination: Path | None
     messages_per_topic: dict[str, int]
     stopped_by: str
+    kept_at: Path | None = None  # where the unfinished segment was kept, if it held more than was read
 
     @property
     def messages(self) -> int:
@@ -80,7 +91,8 @@ class SalvageReport:
 
     def line(self) -> str:
         where = f"into {self.destination}" if self.destination else "(nothing to keep)"
-        return f"{self.source}: salvaged {self.messages} messages {where}; {self.stopped_by}"
+        kept = f"; the rest was not readable, the segment is kept at {self.kept_at}" if self.kept_at else ""
+        return f"{self.source}: salvaged {self.messages} messages {where}; {self.stopped_by}{kept}"
 
 
 def _storage_file(segment: Path) -> tuple[str, Path] | None:
@@ -92,11 +104,29 @@ def _storage_file(segment: Path) -> tuple[str, Path] | None:
     return None
 
 
+_MCAP_MAGIC = b"\x89MCAP0\r\n"
+_RECORD_PREFIX = 9  # MCAP record: 1-byte opcode, 8-byte little-endian length, then the body
+
+
+def _cut_off_record(stream: BinaryIO, start: int, size: int) -> bool:
+    """Whether the bytes from ``start`` to ``size`` are one record cut short (or nothing)."""
+    remaining = size - start
+    if remaining < _RECORD_PREFIX:
+        return True
+    stream.seek(start + 1)
+    (length,) = struct.unpack("<Q", stream.read(8))
+    return length > remaining - _RECORD_PREFIX
+
+
 def _read_mcap(path: Path) -> _Recovered:
     """Every record before the first incomplete one (a chunk is taken whole or not at all)."""
     found = _Recovered("mcap")
     schemas: dict[int, Schema] = {}
+    size = path.stat().st_size
     with path.open("rb") as stream:
+        head = stream.read(len(_MCAP_MAGIC))
+        stream.seek(0)
+        read_up_to = len(head) if head == _MCAP_MAGIC else 0  # the end of the magic or the last whole record
         try:
             for record in StreamReader(stream, emit_chunks=True).records:
                 inner = [record]
@@ -116,10 +146,13 @@ def _read_mcap(path: Path) -> _Recovered:
                         )
                     elif isinstance(item, Message) and item.channel_id in found.topics:
                         found.messages.append((item.channel_id, item.log_time, bytes(item.data)))
+                read_up_to = stream.tell()  # the reader reads exactly a record's bytes
             else:
-                found.stopped_by = "file complete"
+                found.stopped_by, found.read_whole = "file complete", True
         except (McapError, struct.error, KeyError, ValueError, EOFError) as exc:
             found.stopped_by = f"stopped at {type(exc).__name__}: {exc}".rstrip(": ")
+            found.read_whole = (_cut_off_record(stream, read_up_to, size) if read_up_to
+                                else _MCAP_MAGIC.startswith(head))  # else: the magic itself cut off
     return found
 
 
@@ -148,7 +181,7 @@ def _read_sqlite(path: Path) -> _Recovered:
             for tid, timestamp, data in conn.execute("SELECT topic_id, timestamp, data FROM messages ORDER BY id"):
                 if tid in found.topics:
                     found.messages.append((tid, timestamp, bytes(data)))
-            found.stopped_by = "all committed rows read"
+            found.stopped_by, found.read_whole = "all committed rows read", True
         except (sqlite3.DatabaseError, KeyError) as exc:
             found.stopped_by = f"stopped at {type(exc).__name__}: {exc}"
         finally:
@@ -195,7 +228,8 @@ def salvage_segment(
 
     ``destination`` defaults to ``<recording>/<segment name>`` for a segment in
     ``<recording>/.partial/``. The unfinished folder is removed once the new bag is
-    durable, unless ``keep_partial``. Nothing is written if nothing was recovered.
+    durable, unless ``keep_partial``, or kept (see the module text) if reading it
+    stopped before its end. Nothing is written if nothing was recovered.
     """
     source = Path(segment)
     if not source.is_dir() or segment_index(source) is None:
@@ -215,7 +249,7 @@ def salvage_segment(
         return SalvageReport(source, target, counts, "segment was complete")
     located = _storage_file(source)
     if located is None:
-        found = _Recovered("mcap", stopped_by="no storage file")
+        found = _Recovered("mcap", stopped_by="no storage file", read_whole=True)
     elif located[0] == "mcap":
         found = _read_mcap(located[1])
     else:
@@ -228,9 +262,16 @@ def salvage_segment(
         target.parent.mkdir(parents=True, exist_ok=True)
         _write_bag(found, target)
         written = target
-    if not keep_partial:
+    kept_at = None
+    if not found.read_whole and source.parent.name == PARTIAL_DIR:
+        kept_at = source.parent.parent / UNRECOVERED_DIR / source.name
+        kept_at.parent.mkdir(exist_ok=True)
+        os.rename(source, kept_at)
+    elif not found.read_whole:
+        kept_at = source  # given by path, outside a recording: left where it is
+    elif not keep_partial:
         shutil.rmtree(source)
-    return SalvageReport(source, written, counts, found.stopped_by)
+    return SalvageReport(source, written, counts, found.stopped_by, kept_at)
 
 
 def salvage_recording(recording_dir: str | Path, *, keep_partial: bool = False) -> list[SalvageReport]:

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import os
 import random
+import struct
 import signal
 import subprocess
 import sys
@@ -18,6 +19,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 from mcap.reader import make_reader
+from mcap.records import Chunk
+from mcap.stream_reader import StreamReader
 from mcap_ros2.decoder import DecoderFactory
 from rosbags.rosbag2 import Reader
 
@@ -28,17 +31,25 @@ from heeltoe_optimizer.bag_recorder import (
     jazzy_typestore,
     unfinished_segments,
 )
+from heeltoe_optimizer.bag_salvage import UNRECOVERED_DIR, salvage_segment
 from heeltoe_optimizer.bag_salvage import main as salvage_main
-from heeltoe_optimizer.bag_salvage import salvage_segment
 
 TOPIC = "/joint_states"
 MSGTYPE = "sensor_msgs/msg/JointState"
 SEGMENT_MESSAGES = 15
 
 
+def numbered_state(typestore, number: int):
+    """The JointState numbered ``number`` (its position[0])."""
+    t = typestore.types
+    header = t["std_msgs/msg/Header"](stamp=t["builtin_interfaces/msg/Time"](sec=number, nanosec=0),
+                                      frame_id="base_link")
+    return t[MSGTYPE](header=header, name=["right_hip_pitch"], position=np.array([float(number)]),
+                      velocity=np.array([0.5]), effort=np.array([]))
+
+
 def run_recorder(out: str, storage: str) -> None:
     typestore = jazzy_typestore()
-    t = typestore.types
     recorder = SegmentedBagRecorder(
         out, storage=storage, segment_messages=SEGMENT_MESSAGES, flush_seconds=0.0, typestore=typestore
     )
@@ -48,14 +59,7 @@ def run_recorder(out: str, storage: str) -> None:
     number = 0
     try:
         while True:
-            header = t["std_msgs/msg/Header"](
-                stamp=t["builtin_interfaces/msg/Time"](sec=number, nanosec=0), frame_id="base_link"
-            )
-            message = t[MSGTYPE](
-                header=header, name=["right_hip_pitch"], position=np.array([float(number)]),
-                velocity=np.array([0.5]), effort=np.array([]),
-            )
-            recorder.write_message(TOPIC, 1_000_000_000 + number * 1_000_000, message)
+            recorder.write_message(TOPIC, 1_000_000_000 + number * 1_000_000, numbered_state(typestore, number))
             print(number, flush=True)
             number += 1
             time.sleep(0.001)
@@ -188,6 +192,81 @@ def test_salvage_cli_reports_and_refuses_bad_paths(tmp_path: Path, capsys) -> No
     assert "no such folder" in capsys.readouterr().err
     assert salvage_main([str(tmp_path / "segment_000123")]) == 1
     assert "not a recording segment folder" in capsys.readouterr().err
+
+
+def closed_mcap_segment(out: Path, count: int) -> Path:
+    """A closed mcap segment of ``count`` numbered JointStates (one chunk each), recorded in-process."""
+    typestore = jazzy_typestore()
+    with SegmentedBagRecorder(out, storage="mcap", segment_messages=10 * count, flush_seconds=0.0,
+                              typestore=typestore) as recorder:
+        recorder.add_topic(TOPIC, MSGTYPE)
+        for number in range(count):
+            recorder.write_message(TOPIC, 1_000_000_000 + number, numbered_state(typestore, number))
+    (segment,) = finished_segments(out)
+    return segment
+
+
+def chunk_offsets(mcap_file: Path) -> list[int]:
+    """Byte offset of each Chunk record, from mcap's own stream reader."""
+    offsets, start = [], 8  # after the magic
+    with mcap_file.open("rb") as stream:
+        for record in StreamReader(stream, emit_chunks=True).records:
+            if isinstance(record, Chunk):
+                offsets.append(start)
+            start = stream.tell()
+    return offsets
+
+
+def as_unfinished(recording: Path, content: bytes) -> Path:
+    """``content`` as the storage file of the unfinished segment 0 of ``recording``."""
+    segment = recording / ".partial" / "segment_000000"
+    segment.mkdir(parents=True)
+    (segment / "segment_000000.mcap").write_bytes(content)
+    return segment
+
+
+@pytest.mark.parametrize("damage", ["cut inside a chunk", "chunk size field", "record kind byte"])
+def test_salvage_keeps_a_segment_it_could_not_read_to_its_end(tmp_path: Path, damage: str) -> None:
+    """A cut-off last record is what a kill leaves: the unfinished segment goes once its
+    messages are safe.  A damaged record with intact ones after it stops the reading too,
+    but then the segment is kept, byte for byte, where the recording no longer counts it
+    as unfinished; what came before the damage is salvaged either way."""
+    closed = closed_mcap_segment(tmp_path / "closed", 30)
+    original = (closed / f"{closed.name}.mcap").read_bytes()
+    offsets = chunk_offsets(closed / f"{closed.name}.mcap")
+    assert len(offsets) == 30
+    damaged_at = offsets[15]
+    if damage == "cut inside a chunk":
+        content = original[:damaged_at + 40]
+    elif damage == "chunk size field":  # uncompressed_size, after the opcode, length and two times
+        size_at = damaged_at + 9 + 16
+        (size,) = struct.unpack_from("<Q", original, size_at)
+        content = original[:size_at] + struct.pack("<Q", size + 1) + original[size_at + 8:]
+    else:  # the chunk's opcode turned into a footer's (0x02): mcap then expects the closing magic
+        content = original[:damaged_at] + b"\x02" + original[damaged_at + 1:]
+    recording = tmp_path / "recording"
+    unfinished = as_unfinished(recording, content)
+    report = salvage_segment(unfinished)
+    assert report.messages == 15 and numbers_in(report.destination, True) == list(range(15))
+    assert unfinished_segments(recording) == [] and not unfinished.exists()
+    if damage == "cut inside a chunk":
+        assert report.kept_at is None and not (recording / UNRECOVERED_DIR).exists()
+    else:
+        assert report.kept_at == recording / UNRECOVERED_DIR / "segment_000000"
+        assert (report.kept_at / "segment_000000.mcap").read_bytes() == content
+        assert f"kept at {report.kept_at}" in report.line()
+
+
+def test_salvage_keeps_an_unreadable_sqlite_segment(tmp_path: Path) -> None:
+    recording = tmp_path / "recording"
+    segment = recording / ".partial" / "segment_000000"
+    segment.mkdir(parents=True)
+    garbage = b"not a database " * 100
+    (segment / "segment_000000.db3").write_bytes(garbage)
+    report = salvage_segment(segment)
+    assert report.destination is None and report.messages == 0
+    assert (report.kept_at / "segment_000000.db3").read_bytes() == garbage
+    assert unfinished_segments(recording) == []
 
 
 if __name__ == "__main__":
