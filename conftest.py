@@ -116,133 +116,84 @@ def spin_until(ros_node):
     return spin
 
 
-REPEATABLE_SERVICES = {"/plan_gaits", "/evaluate_gaits", "/list_patterns", "/recorder_status"}
-"""heeltoe services whose requests have no side effect: a lost exchange is simply asked again."""
+@pytest.fixture
+def executor_with(ros_node):
+    """``(add, thread)``: ``add(name)`` creates a node spun by a MultiThreadedExecutor in
+    ``thread``, which the test starts; all are shut down after the test."""
+    import threading
 
+    import rclpy
+    from rclpy.executors import MultiThreadedExecutor
 
-def refused_request(name: str):
-    """A request the heeltoe service ``name`` refuses at once, without side effects, or None.
+    nodes = []
+    executor = MultiThreadedExecutor()
 
-    ``/plan_gait`` would publish what it plans, ``/get_pattern`` hand it to the controller and
-    ``/compute_dynamics`` publish nothing but cost a cycle: these are refused before any of it.
-    """
-    from heeltoe_msgs.srv import ComputeDynamics, GetPattern, PlanGait
-    from heeltoe_planner.gait_parameters import GaitParameters
-    from heeltoe_planner.messages import parameters_to_message
+    def add(name):
+        node = rclpy.create_node(name)
+        nodes.append(node)
+        executor.add_node(node)
+        return node
 
-    if name == "/plan_gait":
-        return PlanGait.Request(parameters=parameters_to_message(GaitParameters(speed=-1.0)))
-    if name == "/get_pattern":
-        return GetPattern.Request(speed=0.3, objective="no such objective")
-    if name == "/compute_dynamics":
-        return ComputeDynamics.Request(double_support_split="no such split")
-    return None
+    thread = threading.Thread(target=executor.spin, daemon=True)
+    yield add, thread
+    executor.shutdown()
+    for node in nodes:
+        node.destroy_node()
 
 
 @pytest.fixture
-def call_service(ros_node):
-    """``call_service(service_type, name, request, timeout=10)``: a call with a deadline.
-
-    A server that dies never answers (rclpy issue 367), so on time-out the future is
-    cancelled and dropped and the test fails instead of hanging.  A server started a
-    moment ago can also drop the first exchange with a new client: the client sees the
-    service before the server has matched the client's endpoints, and rmw_fastrtps then
-    loses the request or gives up on the response after 100 ms (rmw_fastrtps#390, #467).
-    So each request to a heeltoe service follows a handshake with a ``refused_request``,
-    resent until answered, and requests to ``REPEATABLE_SERVICES`` are resent after a
-    time-out (twice); any other request is sent once, since a lost response means it
-    was served.
-    """
+def spin_wait(ros_node):
+    """``spin_wait(future, timeout)``: spin the test node until ``future`` is done (True) or
+    ``timeout`` s have passed (False): how the shared service clients wait in a test."""
     import rclpy
 
-    clients = {}
+    def wait(future, timeout: float) -> bool:
+        rclpy.spin_until_future_complete(ros_node, future, timeout_sec=timeout)
+        return future.done()
 
-    def exchange(client, request, timeout: float, attempts: int):
-        for _ in range(attempts):
-            future = client.call_async(request)
-            rclpy.spin_until_future_complete(ros_node, future, timeout_sec=timeout)
-            if future.done():
-                return future.result()
-            future.cancel()
-            client.remove_pending_request(future)
-        return None
+    return wait
+
+
+@pytest.fixture
+def call_service(ros_node, spin_wait):
+    """``call_service(service_type, name, request, timeout=10)``: one call, or a failed test.
+
+    The call goes through heeltoe_optimizer.service_client.ServiceClient: it has a
+    deadline and is preceded by a handshake, here before every call, since a test may
+    have restarted the server since its last call.
+    """
+    from heeltoe_optimizer.service_client import ServiceCallError, ServiceClient
+
+    clients = {}
 
     def call(service_type, name: str, request, timeout: float = 10.0):
         client = clients.get(name)
         if client is None:
-            client = clients[name] = ros_node.create_client(service_type, name)
-        if not client.wait_for_service(timeout_sec=timeout):
-            pytest.fail(f"service {name} is not available")
-        handshake = refused_request(name)
-        if handshake is not None:  # every call: the server may be a new process since the last
-            refused = exchange(client, handshake, 2.0, 10)
-            assert refused is not None and not refused.success, f"{name} did not refuse a handshake request"
-        attempts = 3 if name in REPEATABLE_SERVICES else 1
-        response = exchange(client, request, timeout, attempts)
-        if response is None:
-            pytest.fail(f"service {name} did not answer within {timeout} s ({attempts} attempt(s))")
-        return response
+            client = clients[name] = ServiceClient(ros_node, service_type, name, wait=spin_wait,
+                                                   handshake_every_call=True)
+        try:
+            return client.call(request, timeout)
+        except ServiceCallError as error:
+            pytest.fail(str(error))
 
     yield call
     for client in clients.values():
-        ros_node.destroy_client(client)
+        client.destroy()
 
 
 @pytest.fixture
-def optimisation_goals(ros_node):
-    """``optimisation_goals()``: a client of ``/optimize_gait`` that sends goals safely.
-
-    Its ``send(goal, on_feedback)`` first shakes hands with a refused goal (speed -1,
-    aborted at once), resent until answered: the server can lose the first exchange with
-    a new client (see ``call_service``), and a real goal must not be sent twice.  Its
-    ``result(handle, timeout)`` asks for the result again every few seconds, since
-    asking has no side effect and one answer may be lost the same way.  The optimiser
-    itself should be started with ``feedback_subscribers`` >= 1, so that it does not
-    publish feedback before it has discovered this client's feedback subscriber.
-    """
-    import rclpy
-    from rclpy.action import ActionClient
-
-    from heeltoe_msgs.action import OptimizeGait
+def optimisation_goals(ros_node, spin_wait):
+    """``optimisation_goals()``: a new heeltoe_optimizer.service_client.OptimizeGaitClient of
+    ``/optimize_gait`` for the test node, destroyed after the test.  Start the optimiser with
+    ``feedback_subscribers`` >= 1, so that it waits for the client's feedback subscriber."""
+    from heeltoe_optimizer.service_client import OptimizeGaitClient
 
     clients = []
 
-    class Goals:
-        def __init__(self) -> None:
-            self.client = ActionClient(ros_node, OptimizeGait, "/optimize_gait")
-            clients.append(self.client)
-            self.answered = False
+    def make() -> OptimizeGaitClient:
+        clients.append(OptimizeGaitClient(ros_node, "/optimize_gait", wait=spin_wait))
+        return clients[-1]
 
-        def _send_once(self, goal, on_feedback, timeout: float):
-            sent = self.client.send_goal_async(goal, feedback_callback=on_feedback)
-            rclpy.spin_until_future_complete(ros_node, sent, timeout_sec=timeout)
-            return sent.result() if sent.done() else None
-
-        def send(self, goal, on_feedback=None, timeout: float = 10.0):
-            """The accepted goal's handle."""
-            assert self.client.wait_for_server(timeout_sec=timeout), "/optimize_gait is not available"
-            if not self.answered:
-                refused = OptimizeGait.Goal(speed=-1.0, objective="min_energy")
-                self.answered = any(self._send_once(refused, None, 2.0) is not None for _ in range(10))
-                assert self.answered, "/optimize_gait did not answer a goal in 10 attempts"
-            handle = self._send_once(goal, on_feedback, timeout)
-            assert handle is not None and handle.accepted, "the goal was not accepted"
-            return handle
-
-        def result(self, handle, timeout: float, while_waiting=lambda: None):
-            """The goal's result (its ``.status`` and ``.result``), or None after ``timeout`` s;
-            ``while_waiting()`` is called between spins."""
-            deadline = time.monotonic() + timeout
-            while time.monotonic() < deadline:
-                asked = handle.get_result_async()
-                ask_again = min(deadline, time.monotonic() + 5.0)
-                while not asked.done() and time.monotonic() < ask_again:
-                    rclpy.spin_once(ros_node, timeout_sec=0.1)
-                    while_waiting()
-                if asked.done():
-                    return asked.result()
-            return None
-
-    yield Goals
+    yield make
     for client in clients:
         client.destroy()

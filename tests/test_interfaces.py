@@ -1,12 +1,8 @@
 """heeltoe_msgs over real DDS: a topic round trip, a service call, and the action's types."""
 
 import math
-import threading
 import time
 
-import pytest
-import rclpy
-from rclpy.executors import MultiThreadedExecutor
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from trajectory_msgs.msg import JointTrajectoryPoint
 
@@ -29,24 +25,6 @@ def sample_pattern() -> GaitPattern:
     pattern.metrics.infeasibility_reasons = ["knee angle 3.1 deg below 5 deg"]
     pattern.robot_model_fingerprint = "ab" * 32
     return pattern
-
-
-@pytest.fixture
-def executor_with(ros_node):
-    nodes = []
-    executor = MultiThreadedExecutor()
-
-    def add(name):
-        node = rclpy.create_node(name)
-        nodes.append(node)
-        executor.add_node(node)
-        return node
-
-    thread = threading.Thread(target=executor.spin, daemon=True)
-    yield add, thread
-    executor.shutdown()
-    for node in nodes:
-        node.destroy_node()
 
 
 def test_gait_pattern_round_trips_through_a_topic(executor_with):

@@ -125,8 +125,7 @@ def test_killed_dynamics_node_fails_the_goal_cleanly_and_a_restart_resumes_it(op
     first = send()
     spin_until(lambda: feedback, 60)
     optimiser_suite.process.kill()  # the dynamics node dies mid-optimisation
-    failed = goals.result(first, 90)  # 3 attempts of 8 s at most per call
-    assert failed is not None, "the optimiser hung after the dynamics node died"
+    failed = goals.result(first, 90)  # 3 attempts of 8 s at most per call; raises if the optimiser hung
     assert failed.status == GoalStatus.STATUS_ABORTED
     assert "compute_dynamics did not answer" in failed.result.message and "checkpoint" in failed.result.message
     reached = max(feedback)
@@ -135,7 +134,6 @@ def test_killed_dynamics_node_fails_the_goal_cleanly_and_a_restart_resumes_it(op
     start_node("heeltoe_dynamics", "dynamics_node", services=["/compute_dynamics"])
     feedback.clear()
     finished = goals.result(send(), 120)
-    assert finished is not None, "the resumed goal did not finish in time"
     assert finished.status == GoalStatus.STATUS_SUCCEEDED, finished.result.message
     assert min(feedback) > 0  # it continued from the checkpoint, not from generation 0
     # The interrupted-and-resumed run ends where an uninterrupted in-process run ends.

@@ -26,12 +26,16 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import yaml
 
 from heeltoe_dynamics.contacts import SPLITS
 from heeltoe_optimizer.pattern_store import OBJECTIVES
 from heeltoe_planner.ros_environment import apply_to_this_process
+
+if TYPE_CHECKING:  # rclpy is imported only once the run's ROS environment is set
+    from heeltoe_optimizer.service_client import ServiceClient
 
 SERVICE_WAIT = 60.0
 """s to wait for a started node's services (the first run generates the dynamics code)."""
@@ -183,24 +187,12 @@ class InProcessSuite:
         return list(self.nodes)
 
 
-def wait(future, timeout: float, what: str):
-    """The future's result, waiting from a thread that does not spin (the executor spins)."""
-    done = threading.Event()
-    future.add_done_callback(lambda _: done.set())
-    if not done.wait(timeout):
-        raise TimeoutError(f"{what} did not finish within {timeout:.0f} s")
-    return future.result()
-
-
 def optimise(client_node, settings: RunSettings) -> list[dict]:
     """One OptimizeGait goal per (speed, objective); prints progress; returns one summary per goal."""
-    from rclpy.action import ActionClient
-
     from heeltoe_msgs.action import OptimizeGait
+    from heeltoe_optimizer.service_client import OptimizeGaitClient
 
-    action = ActionClient(client_node, OptimizeGait, "optimize_gait")
-    if not action.wait_for_server(timeout_sec=SERVICE_WAIT):
-        raise RuntimeError("the optimiser's optimize_gait action is not available")
+    action = OptimizeGaitClient(client_node)
     summaries = []
     runs = [(speed, objective) for speed in settings.speeds for objective in settings.objectives]
     started = time.monotonic()
@@ -218,8 +210,8 @@ def optimise(client_node, settings: RunSettings) -> list[dict]:
                                  max_generations=settings.max_generations, crossover_probability=-1.0,
                                  mutation_probability=-1.0, seed=settings.seed,
                                  double_support_split=settings.double_support_split)
-        handle = wait(action.send_goal_async(goal, feedback_callback=progress), 30, "sending a goal")
-        response = wait(handle.get_result_async(), 3600, f"optimising {label}")
+        handle = action.send(goal, progress, timeout=SERVICE_WAIT)
+        response = action.result(handle, 3600)
         result = response.result
         metrics = result.best.metrics
         say(f"{label}: {'done' if result.success else 'FAILED'} after {result.generations} generations: "
@@ -244,6 +236,7 @@ def serve_to_controller(client_node, settings: RunSettings) -> dict:
 
     from heeltoe_msgs.srv import GetPattern
     from heeltoe_optimizer.controller_trajectory import controller_rejection, sender_problems
+    from heeltoe_optimizer.service_client import ServiceClient
 
     received: list[JointTrajectory] = []
     arrived = threading.Event()
@@ -255,16 +248,13 @@ def serve_to_controller(client_node, settings: RunSettings) -> dict:
     qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
     subscription = client_node.create_subscription(
         JointTrajectory, "joint_trajectory_controller/joint_trajectory", on_trajectory, qos)
-    client = client_node.create_client(GetPattern, "get_pattern")
+    client = ServiceClient(client_node, GetPattern, "get_pattern")
     try:
-        if not client.wait_for_service(timeout_sec=SERVICE_WAIT):
-            raise RuntimeError("the pattern server's get_pattern service is not available")
         deadline = time.monotonic() + 10
         while not client_node.count_publishers(subscription.topic_name) and time.monotonic() < deadline:
             time.sleep(0.1)  # the one-shot trajectory is volatile: wait until the server's publisher is known
         time.sleep(0.2)
-        response = wait(client.call_async(GetPattern.Request(speed=settings.served_speed, objective="min_energy")),
-                        30, "get_pattern")
+        response = client.call(GetPattern.Request(speed=settings.served_speed, objective="min_energy"), SERVICE_WAIT)
         if not response.success:
             raise RuntimeError(f"get_pattern failed: {response.message}")
         if not arrived.wait(10):
@@ -277,18 +267,29 @@ def serve_to_controller(client_node, settings: RunSettings) -> dict:
                 "accepted": not rejection, "rejection": rejection, "pattern": response.pattern}
     finally:
         client_node.destroy_subscription(subscription)
-        client_node.destroy_client(client)
+        client.destroy()
 
 
 FEEDBACK_TOPIC = "/optimize_gait/_action/feedback"
 SAMPLE_TOPICS = ("/joint_states", "/right_foot_wrench", "/left_foot_wrench", "/zmp", "/zmp_kinematic")
 
 
-def recorder_status(status_client) -> dict[str, dict[str, int]]:
-    """The recorder's ``recorder_status``: {"recorded": {topic: n}, "publishers": {topic: n}}."""
+def recorder_status(status: ServiceClient) -> dict[str, dict[str, int]]:
+    """The recorder's ``recorder_status``: {"recorded": {topic: n}, "publishers": {topic: n}}.
+
+    A std_srvs Trigger has no handshake request, but this one has no side effect: it is
+    simply asked again after a missed deadline."""
     from std_srvs.srv import Trigger
 
-    return json.loads(wait(status_client.call_async(Trigger.Request()), 10, "recorder_status").message)
+    return json.loads(status.call(Trigger.Request(), 10, retries=2).message)
+
+
+def recorder_status_client(client_node) -> ServiceClient:
+    from std_srvs.srv import Trigger
+
+    from heeltoe_optimizer.service_client import ServiceClient
+
+    return ServiceClient(client_node, Trigger, "recorder_status")
 
 
 def wait_until_recorder_hears(client_node, topics: tuple[str, ...]) -> None:
@@ -299,9 +300,7 @@ def wait_until_recorder_hears(client_node, topics: tuple[str, ...]) -> None:
     direction, the optimiser discovering the recorder, is the optimiser's own
     ``feedback_subscribers`` wait (set in ``node_parameters``).
     """
-    from std_srvs.srv import Trigger
-
-    status = client_node.create_client(Trigger, "recorder_status")
+    status = recorder_status_client(client_node)
     try:
         deadline = time.monotonic() + SERVICE_WAIT
         while True:
@@ -313,7 +312,7 @@ def wait_until_recorder_hears(client_node, topics: tuple[str, ...]) -> None:
                 raise RuntimeError(f"the recorder discovered no publisher on {deaf} within {SERVICE_WAIT} s")
             time.sleep(0.05)
     finally:
-        client_node.destroy_client(status)
+        status.destroy()
 
 
 def record_best_gait(client_node, pattern) -> None:
@@ -323,15 +322,14 @@ def record_best_gait(client_node, pattern) -> None:
     state, foot wrenches and ZMPs, and the recorder's ``recorder_status`` says how many
     of each it has written.
     """
-    from std_srvs.srv import Trigger
-
     from heeltoe_msgs.srv import PlanGait
+    from heeltoe_optimizer.service_client import ServiceClient
 
-    planner = client_node.create_client(PlanGait, "plan_gait")
-    status = client_node.create_client(Trigger, "recorder_status")
+    planner = ServiceClient(client_node, PlanGait, "plan_gait")
+    status = recorder_status_client(client_node)
     try:
         before = recorder_status(status)["recorded"]
-        response = wait(planner.call_async(PlanGait.Request(parameters=pattern.parameters)), 30, "plan_gait")
+        response = planner.call(PlanGait.Request(parameters=pattern.parameters), SERVICE_WAIT)
         if not response.success:
             raise RuntimeError(f"re-planning the served gait failed: {response.message}")
         samples = len(response.pattern.joint_trajectory.points)
@@ -346,8 +344,8 @@ def record_best_gait(client_node, pattern) -> None:
             time.sleep(0.2)
         say(f"recorded the served gait's dynamics: {samples} samples on each of {len(SAMPLE_TOPICS)} topics")
     finally:
-        client_node.destroy_client(planner)
-        client_node.destroy_client(status)
+        planner.destroy()
+        status.destroy()
 
 
 def write_report(settings: RunSettings, summaries: list[dict], served: dict) -> list[Path]:

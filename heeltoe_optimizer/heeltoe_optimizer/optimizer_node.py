@@ -38,7 +38,8 @@ from heeltoe_optimizer.optimum_pattern import walking_pattern
 from heeltoe_optimizer.pattern_store import PatternStore, PatternStoreError
 from heeltoe_optimizer.penalties import PenaltyLimits
 from heeltoe_optimizer.search_space import decode
-from heeltoe_optimizer.service_loop import ServiceLoopConfig, ServiceLoopError, ServiceLoopEvaluator
+from heeltoe_optimizer.service_client import ServiceCallError
+from heeltoe_optimizer.service_loop import ServiceLoopConfig, ServiceLoopEvaluator
 from heeltoe_planner.errors import GaitPlanningError
 from heeltoe_planner.gait import plan_cycle
 from heeltoe_planner.gait_parameters import GaitParameters
@@ -179,7 +180,7 @@ class OptimizerNode(Node):
                              should_cancel=lambda: goal_handle.is_cancel_requested, progress=False)
         try:
             optimum = optimise_gait(goal.speed, settings, config, goal.seed, options)
-        except ServiceLoopError as error:
+        except ServiceCallError as error:  # the service loop's, or one of its calls'
             goal_handle.abort()
             result.message = f"{error}; the checkpoint {checkpoint} is kept: send the same goal to resume"
             return result
@@ -263,7 +264,7 @@ class OptimizerNode(Node):
         settings = self.evaluation_settings("min_energy", split)
         try:
             outcomes = self.evaluate([parameters_from_message(p) for p in request.parameters], settings)
-        except ServiceLoopError as error:
+        except ServiceCallError as error:  # the service loop's, or one of its calls'
             response.message = str(error)
             return response
         except Exception as error:  # a bug must not take the node down

@@ -2,19 +2,17 @@
 
 One generation is one ``plan_gaits`` call and one ``compute_dynamics`` call; the
 metrics are then computed here by the same scoring code as in-process evaluation,
-so both give identical fitness values.  Every call has a deadline: a server that
-died never answers (rclpy issue 367), so a late call is cancelled and retried, and
+so both give identical fitness values.  Every call has a deadline and begins with a
+handshake (heeltoe_optimizer.service_client); a late call is withdrawn and retried, and
 after the retries the loop raises ServiceLoopError instead of hanging.
 """
 
 from __future__ import annotations
 
-import threading
 from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
-from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.node import Node
 
 from heeltoe_msgs.msg import DynamicsResult as DynamicsResultMsg
@@ -23,13 +21,14 @@ from heeltoe_msgs.srv import ComputeDynamics, PlanGaits
 from heeltoe_optimizer.evaluation import EvaluationSettings, GaitMetrics, score_motion, unplanned_metrics
 from heeltoe_optimizer.penalties import reported_planning_violation
 from heeltoe_optimizer.search_space import decode
+from heeltoe_optimizer.service_client import ServiceCallError, ServiceClient
 from heeltoe_planner.gait_parameters import GaitParameters
 from heeltoe_planner.messages import motion_from_sampled_message, parameters_to_message
 from heeltoe_planner.robot_model import RobotModel
 
 
-class ServiceLoopError(RuntimeError):
-    """A service of the loop did not answer in time, even after retries."""
+class ServiceLoopError(ServiceCallError):
+    """A service of the loop missed its deadlines, or refused a batch."""
 
 
 @dataclass(frozen=True)
@@ -40,36 +39,6 @@ class ServiceLoopConfig:
     """Deadline of one batch call (s)."""
     retries: int = 2
     """Further attempts after a call missed its deadline."""
-
-
-class ServiceClient:
-    """A client whose calls wait with a deadline from any thread of a multithreaded executor."""
-
-    def __init__(self, node: Node, service_type: type, name: str) -> None:
-        self.node = node
-        self.name = name
-        self.client = node.create_client(service_type, name, callback_group=ReentrantCallbackGroup())
-
-    def call(self, request, config: ServiceLoopConfig):
-        """The response, or ServiceLoopError after ``1 + retries`` missed deadlines."""
-        for attempt in range(1 + config.retries):
-            if not self.client.wait_for_service(timeout_sec=config.timeout):
-                self.node.get_logger().warning(f"{self.name} not available (attempt {attempt + 1})")
-                continue
-            done = threading.Event()
-            future = self.client.call_async(request)
-            future.add_done_callback(lambda _: done.set())
-            if done.wait(config.timeout) and future.result() is not None:
-                return future.result()
-            future.cancel()
-            self.client.remove_pending_request(future)
-            self.node.get_logger().warning(f"{self.name} did not answer within {config.timeout} s "
-                                           f"(attempt {attempt + 1})")
-        raise ServiceLoopError(f"{self.name} did not answer within {config.timeout} s "
-                               f"after {1 + config.retries} attempts")
-
-    def destroy(self) -> None:
-        self.node.destroy_client(self.client)
 
 
 def metrics_from_messages(params: GaitParameters, model: RobotModel, cycle: SampledCycle,
@@ -100,7 +69,8 @@ class ServiceLoopEvaluator:
     def evaluate(self, parameters: Sequence[GaitParameters]) -> list[GaitMetrics]:
         """Metrics of each gait, in order."""
         plans = self.planner.call(
-            PlanGaits.Request(parameters=[parameters_to_message(p) for p in parameters]), self.config)
+            PlanGaits.Request(parameters=[parameters_to_message(p) for p in parameters]), self.config.timeout,
+            self.config.retries)
         planned = [index for index, ok in enumerate(plans.planned) if ok]
         outcomes = [unplanned_metrics(reported_planning_violation(plans.failure_kinds[i], plans.failure_amounts[i],
                                                                   plans.messages[i]), self.settings.split)
@@ -109,7 +79,7 @@ class ServiceLoopEvaluator:
             request = ComputeDynamics.Request(cycles=[plans.cycles[i] for i in planned],
                                               double_support_split=self.settings.split,
                                               friction_coefficient=self.settings.friction_coefficient)
-            dynamics = self.dynamics.call(request, self.config)
+            dynamics = self.dynamics.call(request, self.config.timeout, self.config.retries)
             if not dynamics.success:
                 raise ServiceLoopError(f"{self.config.dynamics_service} refused the batch: {dynamics.message}")
             for index, computed, message, result in zip(planned, dynamics.computed, dynamics.messages,

@@ -11,6 +11,7 @@ from heeltoe_msgs.srv import EvaluateGaits
 from heeltoe_optimizer.evaluation import EvaluationSettings, evaluate_gait
 from heeltoe_optimizer.pattern_store import PatternStore
 from heeltoe_optimizer.recorder_node import ACTION_FEEDBACK_QOS
+from heeltoe_optimizer.service_client import ServiceCallError
 from heeltoe_planner.gait import plan_cycle
 from heeltoe_planner.gait_parameters import GaitParameters, variant
 from heeltoe_planner.messages import parameters_from_message, parameters_to_message
@@ -38,20 +39,15 @@ def suite(start_node, tmp_path):
     return start
 
 
-def run_goal(optimisation_goals, goal, cancel_after_feedback=False, timeout=120.0):
-    """(result, feedback messages) of one goal, cancelled after its first feedback if asked."""
+def run_goal(optimisation_goals, spin_until, goal, cancel_after_feedback=False, timeout=120.0):
+    """(result response, feedback messages) of one goal, cancelled after its first feedback if asked."""
     goals = optimisation_goals()
     feedback = []
     handle = goals.send(goal, lambda message: feedback.append(message.feedback))
-    cancelled = []
-
-    def cancel_once_fed() -> None:
-        if cancel_after_feedback and feedback and not cancelled:
-            cancelled.append(handle.cancel_goal_async())
-
-    result = goals.result(handle, timeout, cancel_once_fed)
-    assert result is not None, "the optimisation did not finish in time"
-    return result, feedback
+    if cancel_after_feedback:
+        assert spin_until(lambda: feedback, timeout), "no feedback to cancel after"
+        handle.cancel_goal_async()
+    return goals.result(handle, timeout), feedback
 
 
 def test_service_loop_and_in_process_evaluation_agree_exactly(suite, call_service):
@@ -79,11 +75,12 @@ def test_service_loop_and_in_process_evaluation_agree_exactly(suite, call_servic
 
 
 @pytest.mark.parametrize("evaluation", ["service_loop", "in_process"])
-def test_action_reports_every_generation_and_the_same_seed_repeats(suite, optimisation_goals, evaluation, tmp_path):
+def test_action_reports_every_generation_and_the_same_seed_repeats(suite, optimisation_goals, spin_until, evaluation,
+                                                                    tmp_path):
     suite(evaluation)
     goal = OptimizeGait.Goal(speed=1 / 3.6, objective="min_energy", population_size=8, max_generations=3,
                              crossover_probability=-1.0, mutation_probability=-1.0, seed=11)
-    result, feedback = run_goal(optimisation_goals, goal)
+    result, feedback = run_goal(optimisation_goals, spin_until, goal)
     assert result.status == GoalStatus.STATUS_SUCCEEDED, result.result.message
     assert [f.generation for f in feedback] == list(range(0, result.result.generations + 1))  # 0: initial population
     best = result.result.best
@@ -91,7 +88,7 @@ def test_action_reports_every_generation_and_the_same_seed_repeats(suite, optimi
     assert len(best.joint_trajectory.points) > 0
     assert feedback[-1].best_fitness == pytest.approx(best.metrics.energy_per_metre, rel=1e-12)
     assert all(f.evaluations_per_second > 0 for f in feedback)
-    again, _ = run_goal(optimisation_goals, goal)  # resumes the finished checkpoint: the same answer
+    again, _ = run_goal(optimisation_goals, spin_until, goal)  # resumes the finished checkpoint: the same answer
     assert again.result.best.parameters == best.parameters
     with PatternStore(tmp_path / "patterns.sqlite", load_robot_model().fingerprint) as store:
         stored = store.get("min_energy", goal.speed)
@@ -112,22 +109,22 @@ def test_a_goal_waits_for_the_feedback_subscribers_it_was_told_of(suite, ros_nod
                              crossover_probability=-1.0, mutation_probability=-1.0, seed=3)
     goals = optimisation_goals()
     handle = goals.send(goal)
-    assert goals.result(handle, 1.0) is None, "the goal ran without its second feedback subscriber"
+    with pytest.raises(ServiceCallError, match="no result"):  # held: it has only one feedback subscriber
+        goals.result(handle, 1.0)
     subscription = ros_node.create_subscription(OptimizeGait.Impl.FeedbackMessage,
                                                 "/optimize_gait/_action/feedback", late.append, ACTION_FEEDBACK_QOS)
     result = goals.result(handle, 60.0)
-    assert result is not None
     generations = result.result.generations
     spin_until(lambda: len(late) == generations + 1, 5)
     ros_node.destroy_subscription(subscription)
     assert [m.feedback.generation for m in late] == list(range(generations + 1))
 
 
-def test_cancel_stops_after_a_generation(suite, optimisation_goals):
+def test_cancel_stops_after_a_generation(suite, optimisation_goals, spin_until):
     suite("in_process")
     goal = OptimizeGait.Goal(speed=1 / 3.6, objective="max_stability", population_size=8, max_generations=40,
                              crossover_probability=-1.0, mutation_probability=-1.0, seed=3)
-    result, feedback = run_goal(optimisation_goals, goal, cancel_after_feedback=True)
+    result, feedback = run_goal(optimisation_goals, spin_until, goal, cancel_after_feedback=True)
     assert result.status == GoalStatus.STATUS_CANCELED
     assert "cancelled" in result.result.message
     assert 1 <= result.result.generations < 40
@@ -136,13 +133,13 @@ def test_cancel_stops_after_a_generation(suite, optimisation_goals):
 @pytest.mark.parametrize("change, reason", [
     ({"speed": 0.0}, "speed"), ({"objective": "fastest"}, "objective"), ({"population_size": 7}, "population_size"),
     ({"crossover_probability": 1.5}, "crossover_probability"), ({"double_support_split": "magic"}, "split")])
-def test_bad_goals_are_refused_with_a_reason(suite, optimisation_goals, change, reason):
+def test_bad_goals_are_refused_with_a_reason(suite, optimisation_goals, spin_until, change, reason):
     node = suite("in_process")
     goal = OptimizeGait.Goal(speed=0.3, objective="min_energy", population_size=8, max_generations=1,
                              crossover_probability=-1.0, mutation_probability=-1.0)
     for name, value in change.items():
         setattr(goal, name, value)
-    result, _ = run_goal(optimisation_goals, goal, timeout=20)
+    result, _ = run_goal(optimisation_goals, spin_until, goal, timeout=20)
     assert result.status == GoalStatus.STATUS_ABORTED
     assert reason in result.result.message
     assert node.process.poll() is None

@@ -1,0 +1,182 @@
+"""Calls to heeltoe's services that survive a server's first moments and its death.
+
+Two failures of plain ``call_async`` are handled here, for every client of the suite
+(the optimiser's service loop, the main job, the tests):
+
+* A server that died never answers (rclpy issue 367): every call has a deadline, after
+  which the request is withdrawn and, if ``retries`` allow, sent again.
+* A client that sees a service may still be unknown to the server: rmw_fastrtps then
+  loses the request, or drops the response after waiting 100 ms for the client's reader
+  to be matched (rmw_fastrtps issues 390 and 467).  So a client's first request is a
+  handshake, a request of the same type that its server answers at once and without
+  side effects (``handshake_request``), sent again until answered.  An answer proves
+  both directions; only then is the real request sent, once, and a request with side
+  effects (plan_gait publishes, get_pattern drives the controller) is never doubled by
+  that first exchange being lost.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+from collections.abc import Callable
+
+from rclpy.callback_groups import ReentrantCallbackGroup
+from rclpy.node import Node
+from rclpy.task import Future
+
+HANDSHAKE_TIMEOUT = 2.0
+"""s, deadline of one handshake exchange; a handshake tries for as long as the call it precedes may take."""
+
+FutureWait = Callable[[Future, float], bool]
+"""``wait(future, timeout)``: True once ``future`` is done, False after ``timeout`` s."""
+
+
+class ServiceCallError(RuntimeError):
+    """A service did not answer in time, even after retries."""
+
+
+def done_within(future: Future, timeout: float) -> bool:
+    """Wait for ``future`` in a thread that does not spin (an executor spins elsewhere)."""
+    done = threading.Event()
+    future.add_done_callback(lambda _: done.set())
+    return done.wait(timeout)
+
+
+def handshake_attempts(timeout: float) -> int:
+    """Handshake exchanges that fit in ``timeout`` s."""
+    return max(1, math.ceil(timeout / HANDSHAKE_TIMEOUT))
+
+
+def handshake_request(service_type: type):
+    """A request of the heeltoe service type that its server answers at once and without
+    side effects (most are refused as invalid), or None for any other type."""
+    from heeltoe_msgs.srv import ComputeDynamics, EvaluateGaits, GetPattern, ListPatterns, PlanGait, PlanGaits
+    from heeltoe_planner.gait_parameters import GaitParameters
+    from heeltoe_planner.messages import parameters_to_message
+
+    requests = {
+        PlanGait: lambda: PlanGait.Request(parameters=parameters_to_message(GaitParameters(speed=-1.0))),
+        PlanGaits: lambda: PlanGaits.Request(parameters=[]),
+        ComputeDynamics: lambda: ComputeDynamics.Request(cycles=[]),
+        EvaluateGaits: lambda: EvaluateGaits.Request(double_support_split="no such split"),
+        GetPattern: lambda: GetPattern.Request(speed=0.0, objective="no such objective"),
+        ListPatterns: lambda: ListPatterns.Request(objective="no such objective"),
+    }
+    make = requests.get(service_type)
+    return None if make is None else make()
+
+
+def handshake_goal():
+    """An OptimizeGait goal the optimiser aborts at once (speed -1): the action's handshake."""
+    from heeltoe_msgs.action import OptimizeGait
+
+    return OptimizeGait.Goal(speed=-1.0, objective="min_energy")
+
+
+class ServiceClient:
+    """A client of one service whose calls have a deadline and begin with a handshake.
+
+    ``wait`` decides how a call waits for its answer: by default from a thread that does
+    not spin (``done_within``); a single-threaded caller passes a function that spins.
+    The handshake is made before the first call, again after a call missed its deadline
+    (the server may have been restarted), and, with ``handshake_every_call``, before
+    every call, for a caller that cannot know whether the server is the same process.
+    """
+
+    def __init__(self, node: Node, service_type: type, name: str, *, wait: FutureWait = done_within,
+                 handshake_every_call: bool = False) -> None:
+        self.node, self.name, self.wait = node, name, wait
+        self.client = node.create_client(service_type, name, callback_group=ReentrantCallbackGroup())
+        self.handshake = handshake_request(service_type)
+        self.handshake_every_call = handshake_every_call
+        self.shaken = False
+
+    def call(self, request, timeout: float, retries: int = 0):
+        """The response, or ServiceCallError after ``1 + retries`` missed deadlines (``timeout`` s each)."""
+        for attempt in range(1 + retries):
+            if not self.client.wait_for_service(timeout_sec=timeout):
+                self.node.get_logger().warning(f"{self.name} not available (attempt {attempt + 1})")
+                continue
+            if (self.handshake_every_call or not self.shaken) and not self.shake_hands(timeout):
+                self.node.get_logger().warning(f"{self.name} answered no handshake within {timeout} s "
+                                               f"(attempt {attempt + 1})")
+                continue
+            response = self.exchange(request, timeout)
+            if response is not None:
+                return response
+            self.shaken = False
+            self.node.get_logger().warning(f"{self.name} did not answer within {timeout} s (attempt {attempt + 1})")
+        raise ServiceCallError(f"{self.name} did not answer within {timeout} s after {1 + retries} attempts")
+
+    def shake_hands(self, timeout: float) -> bool:
+        """Send the handshake request until it is answered, for at most about ``timeout`` s."""
+        self.shaken = self.handshake is None or any(
+            self.exchange(self.handshake, HANDSHAKE_TIMEOUT) is not None for _ in range(handshake_attempts(timeout)))
+        return self.shaken
+
+    def exchange(self, request, timeout: float):
+        """One request; its response, or None (the request withdrawn) after ``timeout`` s."""
+        future = self.client.call_async(request)
+        if self.wait(future, timeout) and future.result() is not None:
+            return future.result()
+        future.cancel()
+        self.client.remove_pending_request(future)
+        return None
+
+    def destroy(self) -> None:
+        self.node.destroy_client(self.client)
+
+
+class OptimizeGaitClient:
+    """A client of the OptimizeGait action whose goals are sent once and whose results are not lost.
+
+    Sending a goal and asking for its result are service exchanges underneath, open to
+    the same first-exchange loss: ``send`` first shakes hands with ``handshake_goal``
+    (resent until answered) and then sends the real goal once; ``result`` asks again
+    every ``ask_every`` s, which has no side effect.  The optimiser should also be told to
+    wait for this client's feedback subscriber (its ``feedback_subscribers`` parameter).
+    """
+
+    def __init__(self, node: Node, name: str = "optimize_gait", *, wait: FutureWait = done_within) -> None:
+        from rclpy.action import ActionClient
+
+        from heeltoe_msgs.action import OptimizeGait
+
+        self.name, self.wait = name, wait
+        self.action = ActionClient(node, OptimizeGait, name, callback_group=ReentrantCallbackGroup())
+        self.shaken = False
+
+    def send(self, goal, feedback_callback=None, timeout: float = 30.0):
+        """The accepted goal's handle; ServiceCallError if the server does not answer or refuses."""
+        if not self.action.wait_for_server(timeout_sec=timeout):
+            raise ServiceCallError(f"the {self.name} action is not available")
+        if not self.shaken:
+            self.shaken = any(self.send_once(handshake_goal(), None, HANDSHAKE_TIMEOUT) is not None
+                              for _ in range(handshake_attempts(timeout)))
+            if not self.shaken:
+                raise ServiceCallError(f"{self.name} answered no handshake goal within {timeout} s")
+        handle = self.send_once(goal, feedback_callback, timeout)
+        if handle is None:
+            raise ServiceCallError(f"{self.name} did not answer the goal within {timeout} s")
+        if not handle.accepted:
+            raise ServiceCallError(f"{self.name} refused the goal")
+        return handle
+
+    def send_once(self, goal, feedback_callback, timeout: float):
+        """The goal's handle, or None after ``timeout`` s."""
+        sent = self.action.send_goal_async(goal, feedback_callback=feedback_callback)
+        return sent.result() if self.wait(sent, timeout) else None
+
+    def result(self, handle, timeout: float, ask_every: float = 5.0):
+        """The goal's result response (``.status``, ``.result``); ServiceCallError after ``timeout`` s."""
+        deadline = time.monotonic() + timeout
+        while (left := deadline - time.monotonic()) > 0:
+            asked = handle.get_result_async()
+            if self.wait(asked, min(left, ask_every)):
+                return asked.result()
+        raise ServiceCallError(f"{self.name}: no result within {timeout:.0f} s")
+
+    def destroy(self) -> None:
+        self.action.destroy()

@@ -1,0 +1,61 @@
+"""The shared service client over real DDS: deadline, handshake, retries, nothing sent twice."""
+
+import threading
+import time
+
+import pytest
+
+from heeltoe_msgs.srv import PlanGait
+from heeltoe_optimizer.service_client import HANDSHAKE_TIMEOUT, ServiceCallError, ServiceClient
+from heeltoe_planner.gait_parameters import GaitParameters
+from heeltoe_planner.messages import parameters_to_message
+
+
+def real_request(speed: float) -> PlanGait.Request:
+    return PlanGait.Request(parameters=parameters_to_message(GaitParameters(speed=speed)))
+
+
+@pytest.fixture
+def slow_first_server(executor_with):
+    """A PlanGait stand-in whose first answer comes after the handshake deadline; it logs
+    every request's speed in the order served."""
+    add, thread = executor_with
+    server, client_node = add("handshake_server"), add("handshake_client")
+    served: list[float] = []
+    lock = threading.Lock()
+
+    def handle(request, response):
+        with lock:
+            served.append(request.parameters.speed)
+            first = len(served) == 1
+        if first:
+            time.sleep(HANDSHAKE_TIMEOUT + 0.5)  # the client has given this exchange up by now
+        response.success = request.parameters.speed > 0.0
+        response.message = f"{request.parameters.speed:.2f}"
+        return response
+
+    server.create_service(PlanGait, "handshake_plan_gait", handle)
+    thread.start()
+    return client_node, served
+
+
+def test_the_request_is_served_once_after_a_handshake_that_outlived_its_deadline(slow_first_server):
+    client_node, served = slow_first_server
+    client = ServiceClient(client_node, PlanGait, "handshake_plan_gait")
+    response = client.call(real_request(0.3), timeout=10.0)
+    assert response.success and response.message == "0.30"
+    # Two handshakes (the first answered too late and withdrawn), then the request, once.
+    assert served == [-1.0, -1.0, 0.3]
+    again = client.call(real_request(0.4), timeout=10.0)  # the same server: no new handshake
+    assert again.message == "0.40" and served == [-1.0, -1.0, 0.3, 0.4]
+    client.destroy()
+
+
+def test_a_missing_service_fails_with_a_reason_after_the_retries(executor_with):
+    add, thread = executor_with
+    node = add("lonely_client")
+    thread.start()
+    client = ServiceClient(node, PlanGait, "nobody_serves_this")
+    with pytest.raises(ServiceCallError, match="nobody_serves_this did not answer within 0.5 s after 2 attempts"):
+        client.call(real_request(0.3), timeout=0.5, retries=1)
+    client.destroy()
