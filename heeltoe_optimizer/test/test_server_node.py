@@ -140,7 +140,7 @@ def test_empty_and_foreign_stores_answer_with_the_reason(start_node, call_servic
     assert not response.success and "is empty" in response.message, response.message
     listing = call_service(ListPatterns, "/list_patterns", ListPatterns.Request())
     assert listing.success and not listing.patterns
-    assert node.stop() == 0
+    assert node.stop() == 0, node.log()
 
     foreign = tmp_path / "foreign.sqlite3"
     other = "0" * 64

@@ -114,7 +114,7 @@ def test_batch_plans_each_entry_on_its_own(planner, call_service):
 
 
 def test_node_stops_cleanly_on_sigint(planner):
-    assert planner.stop() == 0
+    assert planner.stop() == 0, planner.log()
 
 
 def test_unreachable_gait_reports_the_inverse_kinematics_amount(planner, call_service):
