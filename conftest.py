@@ -156,23 +156,25 @@ def spin_wait(ros_node):
 
 @pytest.fixture
 def call_service(ros_node, spin_wait):
-    """``call_service(service_type, name, request, timeout=10)``: one call, or a failed test.
+    """``call_service(service_type, name, request, timeout=10, retries=0)``: the response, or a failed test.
 
     The call goes through heeltoe_optimizer.service_client.ServiceClient: it has a
     deadline and is preceded by a handshake, here before every call, since a test may
-    have restarted the server since its last call.
+    have restarted the server since its last call.  ``retries`` resend the request after
+    a missed deadline: only for requests without side effects, or of a type without a
+    handshake request.
     """
     from heeltoe_optimizer.service_client import ServiceCallError, ServiceClient
 
     clients = {}
 
-    def call(service_type, name: str, request, timeout: float = 10.0):
+    def call(service_type, name: str, request, timeout: float = 10.0, retries: int = 0):
         client = clients.get(name)
         if client is None:
             client = clients[name] = ServiceClient(ros_node, service_type, name, wait=spin_wait,
                                                    handshake_every_call=True)
         try:
-            return client.call(request, timeout)
+            return client.call(request, timeout, retries)
         except ServiceCallError as error:
             pytest.fail(str(error))
 

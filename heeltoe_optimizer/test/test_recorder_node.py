@@ -42,8 +42,9 @@ def wait_for_recorder(spin_until, ros_node, topics: list[str], timeout: float = 
 
 
 def recorder_status(call_service) -> dict[str, dict[str, int]]:
-    """The recorder's own counts: {"recorded": {topic: n}, "publishers": {topic: n}}."""
-    return json.loads(call_service(Trigger, "/recorder_status", Trigger.Request()).message)
+    """The recorder's own counts: {"recorded": {topic: n}, "publishers": {topic: n}}; a
+    Trigger has no handshake request, but this one has no side effect: it may be resent."""
+    return json.loads(call_service(Trigger, "/recorder_status", Trigger.Request(), retries=2).message)
 
 
 def wait_until_recorder_hears(call_service, topics, timeout: float = 10.0) -> None:
