@@ -221,6 +221,16 @@ def _is_complete_bag(segment: Path) -> bool:
         return False
 
 
+def _unused(path: Path) -> Path:
+    """``path``, or ``path.1``, ``path.2``, ... : the first that does not exist (a recorder
+    restarted in the recording may reuse a segment number whose segment was kept)."""
+    candidate, number = path, 0
+    while candidate.exists():
+        number += 1
+        candidate = path.with_name(f"{path.name}.{number}")
+    return candidate
+
+
 def salvage_segment(
     segment: str | Path, destination: str | Path | None = None, *, keep_partial: bool = False
 ) -> SalvageReport:
@@ -264,7 +274,7 @@ def salvage_segment(
         written = target
     kept_at = None
     if not found.read_whole and source.parent.name == PARTIAL_DIR:
-        kept_at = source.parent.parent / UNRECOVERED_DIR / source.name
+        kept_at = _unused(source.parent.parent / UNRECOVERED_DIR / source.name)
         kept_at.parent.mkdir(exist_ok=True)
         os.rename(source, kept_at)
     elif not found.read_whole:

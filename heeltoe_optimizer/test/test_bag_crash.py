@@ -267,6 +267,13 @@ def test_salvage_keeps_an_unreadable_sqlite_segment(tmp_path: Path) -> None:
     assert report.destination is None and report.messages == 0
     assert (report.kept_at / "segment_000000.db3").read_bytes() == garbage
     assert unfinished_segments(recording) == []
+    # A recorder restarted in the recording reuses the number; a second damaged segment is kept beside the first.
+    segment.mkdir()
+    (segment / "segment_000000.db3").write_bytes(garbage[::-1])
+    second = salvage_segment(segment)
+    assert second.kept_at == report.kept_at.with_name("segment_000000.1")
+    assert (second.kept_at / "segment_000000.db3").read_bytes() == garbage[::-1]
+    assert (report.kept_at / "segment_000000.db3").read_bytes() == garbage
 
 
 if __name__ == "__main__":
