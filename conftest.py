@@ -118,8 +118,9 @@ def spin_until(ros_node):
 
 @pytest.fixture
 def executor_with(ros_node):
-    """``(add, thread)``: ``add(name)`` creates a node spun by a MultiThreadedExecutor in
-    ``thread``, which the test starts; all are shut down after the test."""
+    """``(add, thread)``: ``add(name)`` creates a node (in the context ``ros_node`` initialised)
+    spun by a MultiThreadedExecutor in ``thread``, which the test starts; all are shut down
+    after the test."""
     import threading
 
     import rclpy
@@ -161,8 +162,8 @@ def call_service(ros_node, spin_wait):
     The call goes through heeltoe_optimizer.service_client.ServiceClient: it has a
     deadline and is preceded by a handshake, here before every call, since a test may
     have restarted the server since its last call.  ``retries`` resend the request after
-    a missed deadline: only for requests without side effects, or of a type without a
-    handshake request.
+    a missed deadline, which may serve it twice: use them only for requests without side
+    effects, such as a Trigger (which has no handshake request) that only reads.
     """
     from heeltoe_optimizer.service_client import ServiceCallError, ServiceClient
 
