@@ -4,7 +4,7 @@ One generation is one ``plan_gaits`` call and one ``compute_dynamics`` call; the
 metrics are then computed here by the same scoring code as in-process evaluation,
 so both give identical fitness values.  Every call has a deadline and begins with a
 handshake (heeltoe_optimizer.service_client); a late call is withdrawn and retried, and
-after the retries the loop raises ServiceLoopError instead of hanging.
+after the retries it raises ServiceCallError instead of hanging.
 """
 
 from __future__ import annotations
@@ -28,7 +28,8 @@ from heeltoe_planner.robot_model import RobotModel
 
 
 class ServiceLoopError(ServiceCallError):
-    """A service of the loop missed its deadlines, or refused a batch."""
+    """A service of the loop refused a batch, or one of its gaits (a missed deadline is a
+    ServiceCallError of the call itself)."""
 
 
 @dataclass(frozen=True)
