@@ -13,6 +13,9 @@ Two failures of plain ``call_async`` are handled here, for every client of the s
   both directions; only then is the real request sent, once, and a request with side
   effects (plan_gait publishes, get_pattern drives the controller) is never doubled by
   that first exchange being lost.
+
+And one race of rclpy's own action client is closed (``RegisteringActionClient``): a goal
+sent from a thread other than the executor's could lose its response for good.
 """
 
 from __future__ import annotations
@@ -22,6 +25,7 @@ import threading
 import time
 from collections.abc import Callable
 
+from rclpy.action import ActionClient
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.node import Node
 from rclpy.task import Future
@@ -129,6 +133,38 @@ class ServiceClient:
         self.node.destroy_client(self.client)
 
 
+class RegisteringActionClient(ActionClient):
+    """rclpy's ActionClient without its race of rclpy issue 1123 (open in Jazzy's rclpy).
+
+    ``send_goal_async`` and the cancel and result requests send first and register the
+    request's sequence number after; an executor thread that takes the response in
+    between drops it ("Ignoring unexpected goal response") and the future never
+    completes.  Here sending and registering hold a lock that processing a response
+    waits for.
+    """
+
+    def __init__(self, *args, **kwargs) -> None:
+        super().__init__(*args, **kwargs)
+        self._registering = threading.Lock()
+
+    def send_goal_async(self, *args, **kwargs):
+        with self._registering:
+            return super().send_goal_async(*args, **kwargs)
+
+    def _cancel_goal_async(self, goal_handle):
+        with self._registering:
+            return super()._cancel_goal_async(goal_handle)
+
+    def _get_result_async(self, goal_handle):
+        with self._registering:
+            return super()._get_result_async(goal_handle)
+
+    async def execute(self, taken_data):
+        with self._registering:  # any request whose response this may be is registered now
+            pass
+        await super().execute(taken_data)
+
+
 class OptimizeGaitClient:
     """A client of the OptimizeGait action whose goals are sent once and whose results are not lost.
 
@@ -140,12 +176,10 @@ class OptimizeGaitClient:
     """
 
     def __init__(self, node: Node, name: str = "optimize_gait", *, wait: FutureWait = done_within) -> None:
-        from rclpy.action import ActionClient
-
         from heeltoe_msgs.action import OptimizeGait
 
         self.name, self.wait = name, wait
-        self.action = ActionClient(node, OptimizeGait, name, callback_group=ReentrantCallbackGroup())
+        self.action = RegisteringActionClient(node, OptimizeGait, name, callback_group=ReentrantCallbackGroup())
         self.shaken = False
 
     def send(self, goal, feedback_callback=None, timeout: float = 30.0):

@@ -1,12 +1,22 @@
-"""The shared service client over real DDS: deadline, handshake, retries, nothing sent twice."""
+"""The shared service and action clients over real DDS: deadline, handshake, retries, nothing
+sent twice, no response lost to rclpy's registration race."""
 
 import threading
 import time
 
 import pytest
+from rclpy.action import ActionClient, ActionServer, GoalResponse
+from rclpy.callback_groups import ReentrantCallbackGroup
 
+from heeltoe_msgs.action import OptimizeGait
 from heeltoe_msgs.srv import PlanGait
-from heeltoe_optimizer.service_client import HANDSHAKE_TIMEOUT, ServiceCallError, ServiceClient
+from heeltoe_optimizer.service_client import (
+    HANDSHAKE_TIMEOUT,
+    ServiceCallError,
+    ServiceClient,
+    RegisteringActionClient,
+    done_within,
+)
 from heeltoe_planner.gait_parameters import GaitParameters
 from heeltoe_planner.messages import parameters_to_message
 
@@ -59,3 +69,45 @@ def test_a_missing_service_fails_with_a_reason_after_the_retries(executor_with):
     with pytest.raises(ServiceCallError, match="nobody_serves_this did not answer within 0.5 s after 2 attempts"):
         client.call(real_request(0.3), timeout=0.5, retries=1)
     client.destroy()
+
+
+class SlowToRegister:
+    """A stand-in for an action client's rcl handle whose goal requests leave a gap of
+    0.3 s before the client registers them, as a preempted sending thread would."""
+
+    def __init__(self, handle) -> None:
+        self._handle = handle
+
+    def send_goal_request(self, request):
+        sequence_number = self._handle.send_goal_request(request)
+        time.sleep(0.3)  # the executor thread takes the response meanwhile
+        return sequence_number
+
+    def __getattr__(self, name):
+        return getattr(self._handle, name)
+
+
+@pytest.mark.parametrize("client_class", [ActionClient, RegisteringActionClient], ids=["rclpy", "heeltoe"])
+def test_a_goal_response_that_outruns_its_registration_is_kept(executor_with, client_class):
+    """rclpy issue 1123: rclpy's own client loses the response (the control case shows the
+    race is real here); heeltoe's completes the goal's future."""
+    add, thread = executor_with
+    server_node, client_node = add("race_server"), add("race_client")
+
+    def execute(goal_handle):
+        goal_handle.succeed()
+        return OptimizeGait.Result(success=True)
+
+    server = ActionServer(server_node, OptimizeGait, "race_optimize_gait", execute_callback=execute,
+                          goal_callback=lambda _: GoalResponse.ACCEPT, callback_group=ReentrantCallbackGroup())
+    client = client_class(client_node, OptimizeGait, "race_optimize_gait", callback_group=ReentrantCallbackGroup())
+    thread.start()
+    assert client.wait_for_server(timeout_sec=10)
+    client._client_handle = SlowToRegister(client._client_handle)
+    sent = client.send_goal_async(OptimizeGait.Goal(speed=0.3, objective="min_energy"))
+    answered = done_within(sent, 3.0)
+    assert answered == (client_class is RegisteringActionClient)
+    if answered:
+        assert sent.result().accepted
+    client.destroy()
+    server.destroy()
