@@ -1,12 +1,14 @@
 """Benchmark: one GA generation evaluated in-process against through the service loop.
 
-    source scripts/env.sh && python bench/bench_service_loop.py [--population 100] [--repeats 3]
+    source scripts/env.sh && python bench/bench_service_loop.py [--population 100] [--repeats 7]
 
 Starts the installed planner and dynamics nodes as processes in a ROS domain of this
 run's own (loopback only), then scores the same random generations of Table 5
 genomes (a) serially in this process and (b) through the nodes' plan_gaits and
 compute_dynamics services, as the optimiser node does.  Prints evaluations per
-second of both, their ratio, and checks that both gave the same fitness values.
+second of both, their ratio (of the medians, and the spread of the per-generation
+ratios: on a shared 2-core machine the loop's three processes make single generations
+vary by tens of percent), and checks that both gave the same fitness values.
 """
 
 from __future__ import annotations
@@ -25,7 +27,7 @@ from heeltoe_planner.ros_environment import apply_to_this_process
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--population", type=int, default=100)
-    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--repeats", type=int, default=7)
     parser.add_argument("--speed-kmh", type=float, default=1.0)
     parser.add_argument("--plannable", action="store_true",
                         help="only genomes the planner accepts, as in a GA's later generations "
@@ -102,10 +104,12 @@ def main() -> int:
         rclpy.try_shutdown()
     in_rate = statistics.median(r[0] for r in rows)
     loop_rate = statistics.median(r[1] for r in rows)
+    ratios = sorted(in_process / loop for in_process, loop in rows)
     print(f"generation of {args.population} at {args.speed_kmh} km/h, median of {args.repeats}:")
     print(f"  in-process (serial, 1 core): {in_rate:7.1f} evaluations/s")
     print(f"  service loop:                {loop_rate:7.1f} evaluations/s")
-    print(f"  service loop / in-process time per generation: {in_rate / loop_rate:.2f}x (target <= 1.5x)")
+    print(f"  service loop / in-process time per generation: {in_rate / loop_rate:.2f}x (target <= 1.5x); "
+          f"single generations {ratios[0]:.2f}-{ratios[-1]:.2f}x")
     print("  fitness values identical: yes")
     return 0
 
