@@ -25,6 +25,7 @@ import threading
 import time
 from collections.abc import Callable
 
+from action_msgs.msg import GoalStatus
 from rclpy.action import ActionClient
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.node import Node
@@ -32,6 +33,8 @@ from rclpy.task import Future
 
 HANDSHAKE_TIMEOUT = 2.0
 """s, deadline of one handshake exchange; a handshake tries for as long as the call it precedes may take."""
+
+GOAL_ENDED = frozenset({GoalStatus.STATUS_SUCCEEDED, GoalStatus.STATUS_CANCELED, GoalStatus.STATUS_ABORTED})
 
 FutureWait = Callable[[Future, float], bool]
 """``wait(future, timeout)``: True once ``future`` is done, False after ``timeout`` s."""
@@ -171,8 +174,9 @@ class OptimizeGaitClient:
     Sending a goal and asking for its result are service exchanges underneath, open to
     the same first-exchange loss: ``send`` first shakes hands with ``handshake_goal``
     (resent until answered) and then sends the real goal once; ``result`` asks again
-    every ``ask_every`` s, which has no side effect.  The optimiser should also be told to
-    wait for this client's feedback subscriber (its ``feedback_subscribers`` parameter).
+    for the result of an ended goal whose answer did not come, which has no side effect.
+    The optimiser should also be told to wait for this client's feedback subscriber (its
+    ``feedback_subscribers`` parameter).
     """
 
     def __init__(self, node: Node, name: str = "optimize_gait", *, wait: FutureWait = done_within) -> None:
@@ -204,12 +208,20 @@ class OptimizeGaitClient:
         return sent.result() if self.wait(sent, timeout) else None
 
     def result(self, handle, timeout: float, ask_every: float = 5.0):
-        """The goal's result response (``.status``, ``.result``); ServiceCallError after ``timeout`` s."""
+        """The goal's result response (``.status``, ``.result``); ServiceCallError after ``timeout`` s.
+
+        The server holds a result request until the goal ends, so the request is sent
+        again only when the goal's status says it has ended and ``ask_every`` s have
+        brought no answer: a long goal does not pile up requests, each to be answered
+        with a whole pattern.
+        """
         deadline = time.monotonic() + timeout
+        asked = handle.get_result_async()
         while (left := deadline - time.monotonic()) > 0:
-            asked = handle.get_result_async()
             if self.wait(asked, min(left, ask_every)):
                 return asked.result()
+            if handle.status in GOAL_ENDED:
+                asked = handle.get_result_async()
         raise ServiceCallError(f"{self.name}: no result within {timeout:.0f} s")
 
     def destroy(self) -> None:

@@ -5,6 +5,7 @@ import threading
 import time
 
 import pytest
+from action_msgs.msg import GoalStatus
 from rclpy.action import ActionClient, ActionServer, GoalResponse
 from rclpy.callback_groups import ReentrantCallbackGroup
 
@@ -12,9 +13,10 @@ from heeltoe_msgs.action import OptimizeGait
 from heeltoe_msgs.srv import PlanGait
 from heeltoe_optimizer.service_client import (
     HANDSHAKE_TIMEOUT,
+    OptimizeGaitClient,
+    RegisteringActionClient,
     ServiceCallError,
     ServiceClient,
-    RegisteringActionClient,
     done_within,
 )
 from heeltoe_planner.gait_parameters import GaitParameters
@@ -110,4 +112,47 @@ def test_a_goal_response_that_outruns_its_registration_is_kept(executor_with, cl
     if answered:
         assert sent.result().accepted
     client.destroy()
+    server.destroy()
+
+
+class FirstResultRequestLost:
+    """A stand-in for an action client's rcl handle that loses the first result request
+    (as a server that has not matched the client's reader yet would lose its answer) and
+    counts the result requests sent."""
+
+    def __init__(self, handle) -> None:
+        self._handle = handle
+        self.result_requests = 0
+
+    def send_result_request(self, request):
+        self.result_requests += 1
+        if self.result_requests == 1:
+            return 1_000_000  # a sequence number no answer will carry
+        return self._handle.send_result_request(request)
+
+    def __getattr__(self, name):
+        return getattr(self._handle, name)
+
+
+def test_a_lost_result_is_asked_for_again_once_the_goal_has_ended(executor_with, ros_node, spin_wait):
+    """While the goal runs (1.5 s) nothing is re-sent, however short ``ask_every``; once its
+    status says it ended, the unanswered request is sent again and answered."""
+    add, thread = executor_with
+    server_node = add("result_server")
+
+    def execute(goal_handle):
+        time.sleep(1.5)
+        goal_handle.succeed()
+        return OptimizeGait.Result(success=True, generations=7)
+
+    server = ActionServer(server_node, OptimizeGait, "result_optimize_gait", execute_callback=execute,
+                          goal_callback=lambda _: GoalResponse.ACCEPT, callback_group=ReentrantCallbackGroup())
+    thread.start()
+    goals = OptimizeGaitClient(ros_node, "result_optimize_gait", wait=spin_wait)
+    handle = goals.send(OptimizeGait.Goal(speed=0.3, objective="min_energy"), timeout=10.0)
+    lossy = goals.action._client_handle = FirstResultRequestLost(goals.action._client_handle)
+    result = goals.result(handle, 20.0, ask_every=0.2)
+    assert result.status == GoalStatus.STATUS_SUCCEEDED and result.result.generations == 7
+    assert lossy.result_requests == 2
+    goals.destroy()
     server.destroy()
