@@ -143,16 +143,10 @@ def executor_with(ros_node):
 
 
 @pytest.fixture
-def spin_wait(ros_node):
+def spin_wait(spin_until):
     """``spin_wait(future, timeout)``: spin the test node until ``future`` is done (True) or
     ``timeout`` s have passed (False): how the shared service clients wait in a test."""
-    import rclpy
-
-    def wait(future, timeout: float) -> bool:
-        rclpy.spin_until_future_complete(ros_node, future, timeout_sec=timeout)
-        return future.done()
-
-    return wait
+    return lambda future, timeout: spin_until(future.done, timeout)
 
 
 @pytest.fixture

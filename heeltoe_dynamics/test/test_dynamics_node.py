@@ -25,7 +25,6 @@ def dynamics(start_node):
     return start_node("heeltoe_dynamics", "dynamics_node", services=["/compute_dynamics"])
 
 
-
 def test_every_sample_is_published_with_names_and_frames(start_node, ros_node, call_service, spin_until):
     received = {topic: [] for topic in TOPICS}
     subscriptions = [ros_node.create_subscription(kind, topic, received[topic].append, EVERY_SAMPLE_QOS)

@@ -380,7 +380,7 @@ def _sweep_section(sweep: dict[str, Any]) -> list[str]:
     return lines + [""]
 
 
-def _objective_value(run: dict[str, Any]) -> float | None:
+def _objective_value(run: dict[str, Any]) -> float:
     """What the run's GA optimised: energy (J/m) for min_energy, the margin (mm) for max_stability."""
     metrics = run["metrics"]
     return metrics["energy_per_metre"] if run["objective"] == "min_energy" else metrics["stability_margin_mm"]

@@ -51,9 +51,10 @@ def done_within(future: Future, timeout: float) -> bool:
     return done.wait(timeout)
 
 
-def handshake_attempts(timeout: float) -> int:
-    """Handshake exchanges that fit in ``timeout`` s."""
-    return max(1, math.ceil(timeout / HANDSHAKE_TIMEOUT))
+def answered_within(exchange: Callable[[], object | None], timeout: float) -> bool:
+    """Repeat ``exchange()`` (one handshake of HANDSHAKE_TIMEOUT s, None if unanswered) until
+    it is answered, as often as fits in ``timeout`` s."""
+    return any(exchange() is not None for _ in range(max(1, math.ceil(timeout / HANDSHAKE_TIMEOUT))))
 
 
 def handshake_request(service_type: type):
@@ -119,8 +120,8 @@ class ServiceClient:
 
     def shake_hands(self, timeout: float) -> bool:
         """Send the handshake request until it is answered, for at most about ``timeout`` s."""
-        self.shaken = self.handshake is None or any(
-            self.exchange(self.handshake, HANDSHAKE_TIMEOUT) is not None for _ in range(handshake_attempts(timeout)))
+        self.shaken = self.handshake is None or answered_within(
+            lambda: self.exchange(self.handshake, HANDSHAKE_TIMEOUT), timeout)
         return self.shaken
 
     def exchange(self, request, timeout: float):
@@ -191,8 +192,7 @@ class OptimizeGaitClient:
         if not self.action.wait_for_server(timeout_sec=timeout):
             raise ServiceCallError(f"the {self.name} action is not available")
         if not self.shaken:
-            self.shaken = any(self.send_once(handshake_goal(), None, HANDSHAKE_TIMEOUT) is not None
-                              for _ in range(handshake_attempts(timeout)))
+            self.shaken = answered_within(lambda: self.send_once(handshake_goal(), None, HANDSHAKE_TIMEOUT), timeout)
             if not self.shaken:
                 raise ServiceCallError(f"{self.name} answered no handshake goal within {timeout} s")
         handle = self.send_once(goal, feedback_callback, timeout)

@@ -73,7 +73,6 @@ def get(call_service, speed: float, objective: str = "min_energy") -> GetPattern
     return call_service(GetPattern, "/get_pattern", GetPattern.Request(speed=speed, objective=objective))
 
 
-
 def test_exact_request_serves_the_stored_pattern(server, call_service, store_path):
     response = get(call_service, 0.3)
     assert response.success and response.exact, response.message

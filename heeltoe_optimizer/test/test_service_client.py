@@ -73,20 +73,24 @@ def test_a_missing_service_fails_with_a_reason_after_the_retries(executor_with):
     client.destroy()
 
 
-class SlowToRegister:
-    """A stand-in for an action client's rcl handle whose goal requests leave a gap of
-    0.3 s before the client registers them, as a preempted sending thread would."""
+class HandleStandIn:
+    """Stands in for an action client's rcl handle: what a subclass does not define goes to it."""
 
     def __init__(self, handle) -> None:
         self._handle = handle
+
+    def __getattr__(self, name):
+        return getattr(self._handle, name)
+
+
+class SlowToRegister(HandleStandIn):
+    """Goal requests leave a gap of 0.3 s before the client registers them, as a preempted
+    sending thread would."""
 
     def send_goal_request(self, request):
         sequence_number = self._handle.send_goal_request(request)
         time.sleep(0.3)  # the executor thread takes the response meanwhile
         return sequence_number
-
-    def __getattr__(self, name):
-        return getattr(self._handle, name)
 
 
 @pytest.mark.parametrize("client_class", [ActionClient, RegisteringActionClient], ids=["rclpy", "heeltoe"])
@@ -115,13 +119,12 @@ def test_a_goal_response_that_outruns_its_registration_is_kept(executor_with, cl
     server.destroy()
 
 
-class FirstResultRequestLost:
-    """A stand-in for an action client's rcl handle that loses the first result request
-    (as a server that has not matched the client's reader yet would lose its answer) and
-    counts the result requests sent."""
+class FirstResultRequestLost(HandleStandIn):
+    """Loses the first result request (as a server that has not matched the client's reader
+    yet would lose its answer) and counts the result requests sent."""
 
     def __init__(self, handle) -> None:
-        self._handle = handle
+        super().__init__(handle)
         self.result_requests = 0
 
     def send_result_request(self, request):
@@ -129,9 +132,6 @@ class FirstResultRequestLost:
         if self.result_requests == 1:
             return 1_000_000  # a sequence number no answer will carry
         return self._handle.send_result_request(request)
-
-    def __getattr__(self, name):
-        return getattr(self._handle, name)
 
 
 def test_a_lost_result_is_asked_for_again_once_the_goal_has_ended(executor_with, ros_node, spin_wait):

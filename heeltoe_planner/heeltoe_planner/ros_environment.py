@@ -78,8 +78,15 @@ def remove_orphaned_shared_memory(directory: Path = Path("/dev/shm"), older_than
     ``/proc/*/maps``); port files are left alone.
     """
     now = time.time()
+
+    def age(path: Path) -> float:  # 0 for a file another session removed meanwhile
+        try:
+            return now - path.stat().st_mtime
+        except FileNotFoundError:
+            return 0.0
+
     candidates = [path for path in directory.glob("fastrtps_*") if not path.name.startswith("fastrtps_port")
-                  and not path.name.endswith("_el") and now - path.stat().st_mtime > older_than_s]
+                  and not path.name.endswith("_el") and age(path) > older_than_s]
     if not candidates:
         return 0
     mapped: set[str] = set()

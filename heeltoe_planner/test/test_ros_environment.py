@@ -1,11 +1,12 @@
 """ros_environment: clean-up of shared memory left by killed DDS participants."""
 
+import mmap
+import os
+
+from heeltoe_planner.ros_environment import remove_orphaned_shared_memory
+
+
 def test_orphaned_fast_dds_segments_are_removed_and_mapped_ones_kept(tmp_path):
-    import mmap
-    import os
-
-    from heeltoe_planner.ros_environment import remove_orphaned_shared_memory
-
     old = 1_000_000_000  # 2001: older than any age limit
     files = {name: tmp_path / name for name in ("fastrtps_orphan", "fastrtps_orphan_el", "fastrtps_alive",
                                                 "fastrtps_port7411", "fastrtps_young")}
