@@ -14,7 +14,7 @@ RUN apt-get update && apt-get install -y --no-install-recommends \
 WORKDIR /opt/heeltoe
 # Debian's Python is externally managed; these are heeltoe's pip-only dependencies.
 RUN pip3 install --no-cache-dir --break-system-packages \
-        deap==1.4.4 rosbags==0.11.9 tqdm==4.70.1 mcap==1.6.0 dask==2026.8.0 distributed==2026.8.0
+        deap==1.4.4 rosbags==0.11.9 tqdm==4.70.1 mcap==1.6.0 mujoco==4.0.0 dask==2026.8.0 distributed==2026.8.0
 
 COPY heeltoe_msgs src/heeltoe_msgs
 COPY heeltoe_planner src/heeltoe_planner
