@@ -1,4 +1,14 @@
-"""Score one gait: plan it, compute its dynamics, measure the objectives, apply the penalties.
+"""Score one gait: plan it, compute its dynamics, measure the objectives, check it.
+
+Two constraint settings (``EvaluationSettings.constraints``):
+
+- ``"realisable"`` (the default, for patterns meant for a robot): every check of
+  ``heeltoe_optimizer.realisability`` is a constraint, and the fitness is
+  feasibility-first (``realisability.constrained_fitness``);
+- ``"paper"``: the paper's literal reading, only the three printed penalties (knee
+  singularity, foot below ground, power limit) added to the objective
+  (``penalties.penalty``).  Use it with the pseudoinverse split to reproduce the paper;
+  its optima are still checked for realisability, and reported as they are.
 
 ``evaluate_gait`` never raises for a gait the planner refuses: the refusal becomes a
 violation with its reason.  ``GaitFitness`` is the GA's per-genome fitness: a
@@ -33,19 +43,18 @@ from heeltoe_optimizer.objectives import (
     stability_margin_mm,
 )
 from heeltoe_optimizer.pattern_store import OBJECTIVES
-from heeltoe_optimizer.penalties import (
-    PenaltyLimits,
-    Violation,
-    contact_violation,
-    ground_violation,
-    knee_violation,
-    penalty,
-    planning_violation,
-    power_violation,
+from heeltoe_optimizer.penalties import PAPER_PENALTY_KINDS, Violation, penalty, planning_violation
+from heeltoe_optimizer.realisability import (
+    RealisabilityLimits,
+    RealisabilityReport,
+    check_motion,
+    constrained_fitness,
 )
 from heeltoe_optimizer.search_space import decode
 
 Objective = Literal["min_energy", "max_stability"]
+Constraints = Literal["realisable", "paper"]
+CONSTRAINT_SETTINGS: tuple[Constraints, ...] = ("realisable", "paper")
 _JOINTS = slice(0, len(JOINT_NAMES))
 
 
@@ -56,11 +65,16 @@ class EvaluationSettings:
     objective: Objective = "min_energy"
     energy_measure: EnergyMeasure = "positive"
     """Energy measure the min_energy objective uses (see ``objectives``)."""
-    split: str = "pseudoinverse"
-    """Double-support wrench split of the dynamics: "pseudoinverse" (Eq. 14) or "constrained"."""
+    split: str = "constrained"
+    """Double-support wrench split of the dynamics: "constrained" (physical forces, least
+    torque) or "pseudoinverse" (Eq. 14, the paper's; NOT physically consistent: its forces
+    may pull or put a flat foot's CoP outside the foot)."""
     friction_coefficient: float = 0.6
-    """Coulomb friction bound of the constrained split."""
-    limits: PenaltyLimits = field(default_factory=PenaltyLimits)
+    """Coulomb friction bound of the constrained split and of the contact-force check."""
+    constraints: Constraints = "realisable"
+    """"realisable" (every realisability check, feasibility-first) or "paper" (the three
+    printed penalties); see the module docstring."""
+    limits: RealisabilityLimits = field(default_factory=RealisabilityLimits)
     base: GaitParameters = field(default_factory=GaitParameters)
     """Supplies every gait field the genome does not set (timing ratios, swing height, sample rate)."""
     urdf_path: str | None = None
@@ -69,6 +83,8 @@ class EvaluationSettings:
     def __post_init__(self) -> None:
         if self.objective not in OBJECTIVES:
             raise ValueError(f"objective must be one of {OBJECTIVES}, got {self.objective!r}")
+        if self.constraints not in CONSTRAINT_SETTINGS:
+            raise ValueError(f"constraints must be one of {CONSTRAINT_SETTINGS}, got {self.constraints!r}")
 
 
 @dataclass(frozen=True, eq=False)
@@ -91,11 +107,21 @@ class GaitMetrics:
     peak_power: np.ndarray
     """max |tau * qd| per joint, W, shape (6,)."""
     violations: tuple[Violation, ...]
+    """The broken constraints of the setting's ``constraints`` (what the fitness counts)."""
     double_support_split: str
+    realisability: RealisabilityReport | None
+    """Every realisability check (None for a gait the planner refused)."""
+    constraints: Constraints = "realisable"
 
     @property
     def feasible(self) -> bool:
+        """No constraint of the setting is broken (under "paper": the printed penalties only)."""
         return not self.violations
+
+    @property
+    def realisable(self) -> bool:
+        """The robot can execute it: every realisability check ran and passed."""
+        return self.realisability is not None and self.realisability.realisable
 
     @property
     def reasons(self) -> list[str]:
@@ -112,13 +138,17 @@ class GaitMetrics:
     def fitness(self, objective: Objective, energy_measure: EnergyMeasure = "positive") -> float:
         """What the GA minimises: the objective (J/m, or -margin in mm) plus the penalties."""
         value = self.energy(energy_measure) if objective == "min_energy" else -self.stability_margin_mm
-        return (value if math.isfinite(value) else 0.0) + penalty(self.violations)
+        value = value if math.isfinite(value) else 0.0
+        if self.constraints == "paper":
+            return value + penalty(self.violations)
+        return constrained_fitness(value, self.violations)
 
 
-def unplanned_metrics(violation: Violation, split: str) -> GaitMetrics:
+def unplanned_metrics(violation: Violation, settings: EvaluationSettings) -> GaitMetrics:
     """The metrics of a gait the planner refused: NaN scores and that one violation."""
     missing = np.full(len(JOINT_NAMES), np.nan)
-    return GaitMetrics(math.nan, math.nan, math.nan, math.nan, missing, missing.copy(), (violation,), split)
+    return GaitMetrics(math.nan, math.nan, math.nan, math.nan, missing, missing.copy(), (violation,), settings.split,
+                       None, settings.constraints)
 
 
 def score_motion(
@@ -129,16 +159,18 @@ def score_motion(
     tau: np.ndarray,
     zmp: np.ndarray,
     support_interval: np.ndarray,
-    contact_feasible: np.ndarray,
+    contact_feasible: np.ndarray | None,
     contact_reasons: Sequence[str],
     settings: EvaluationSettings,
 ) -> GaitMetrics:
-    """Objectives and penalties of a planned cycle and its dynamics, from plain arrays.
+    """Objectives and realisability of a planned cycle and its dynamics, from plain arrays.
 
     ``q, qd`` (N, 9) the uniformly sampled cycle of ``params``; ``tau`` (N, 6) N m;
     ``zmp`` (N,) and ``support_interval`` (N, 2) world x in m; ``contact_feasible`` (N,)
-    and ``contact_reasons`` from the dynamics.  In-process evaluation and the ROS service
-    loop both score through here, so they give the same fitness.
+    and ``contact_reasons``: whether a physical contact force distribution exists, i.e. the
+    CONSTRAINED split's verdict whatever split gave ``tau`` (None: not checked, which the
+    "paper" constraints do not need).  In-process evaluation and the ROS service loop
+    both score through here, so they give the same fitness.
     """
     joint_rates = np.asarray(qd, dtype=float)[:, _JOINTS]
     power = joint_power(tau, joint_rates)
@@ -147,39 +179,54 @@ def score_motion(
         energy_per_metre(tau, joint_rates, period, distance, measure)
         for measure in ("positive", "absolute", "signed")
     ]
-    checks = (
-        knee_violation(q, settings.limits.knee_min_angle),
-        ground_violation(q, model, settings.limits.ground_tolerance),
-        power_violation(power, settings.limits.power_limit),
-        # The pseudoinverse split (Eq. 14) ignores the contact conditions by design; only
-        # the constrained split's infeasibility says the gait cannot be realised.
-        contact_violation(contact_feasible, contact_reasons) if settings.split == "constrained" else None,
-    )
+    time = np.arange(joint_rates.shape[0]) * (period / joint_rates.shape[0])
+    report = check_motion(model, time, q, qd, tau, zmp, support_interval, contact_feasible, contact_reasons,
+                          settings.limits)
+    violations = report.violations
+    if settings.constraints == "paper":
+        violations = tuple(v for v in violations if v.kind in PAPER_PENALTY_KINDS)
     return GaitMetrics(
         *energies,
         stability_margin_mm=stability_margin_mm(zmp, support_interval),
         peak_torque=peak_abs(tau),
         peak_power=peak_abs(power),
-        violations=tuple(v for v in checks if v is not None),
+        violations=violations,
         double_support_split=settings.split,
+        realisability=report,
+        constraints=settings.constraints,
     )
 
 
-def evaluate_gait(params: GaitParameters, model: RobotModel, settings: EvaluationSettings) -> GaitMetrics:
-    """Plan ``params`` on ``model``, compute its dynamics and score it."""
-    return evaluate_with_dynamics(params, model, settings)[0]
+def needs_physical_contact_check(settings: EvaluationSettings) -> bool:
+    """Whether scoring needs the constrained split's contact verdict besides the split's own
+    dynamics: the fitness of "realisable" constraints does, "paper" constraints do not."""
+    return settings.constraints == "realisable"
 
 
-def evaluate_with_dynamics(params: GaitParameters, model: RobotModel, settings: EvaluationSettings
-                           ) -> tuple[GaitMetrics, DynamicsResult | None]:
+def evaluate_gait(params: GaitParameters, model: RobotModel, settings: EvaluationSettings,
+                  check_contacts: bool = True) -> GaitMetrics:
+    """Plan ``params`` on ``model``, compute its dynamics and score it.
+
+    ``check_contacts`` False skips the physical contact check when the split is the
+    pseudoinverse (a second, constrained solve); the report is then never realisable.
+    """
+    return evaluate_with_dynamics(params, model, settings, check_contacts)[0]
+
+
+def evaluate_with_dynamics(params: GaitParameters, model: RobotModel, settings: EvaluationSettings,
+                           check_contacts: bool = True) -> tuple[GaitMetrics, DynamicsResult | None]:
     """``evaluate_gait`` and the dynamics it scored (None for a gait the planner refused)."""
     try:
         cycle = plan_cycle(params, model)
     except GaitPlanningError as error:
-        return unplanned_metrics(planning_violation(error), settings.split), None
+        return unplanned_metrics(planning_violation(error), settings), None
     dynamics = compute_dynamics(cycle, split=settings.split, friction_coefficient=settings.friction_coefficient)
+    physical: DynamicsResult | None = dynamics if settings.split == "constrained" else None
+    if physical is None and check_contacts:
+        physical = compute_dynamics(cycle, split="constrained", friction_coefficient=settings.friction_coefficient)
     metrics = score_motion(params, model, cycle.q, cycle.qd, dynamics.tau, dynamics.zmp_kinematic,
-                           dynamics.support_interval, dynamics.feasible, dynamics.reason, settings)
+                           dynamics.support_interval, None if physical is None else physical.feasible,
+                           () if physical is None else physical.reason, settings)
     return metrics, dynamics
 
 
@@ -192,7 +239,8 @@ def cached_model(urdf_path: str | None) -> RobotModel:
 def evaluate_genome(genome: Sequence[float], speed: float, settings: EvaluationSettings) -> GaitMetrics:
     """Score the gait a genome (``search_space``) stands for at ``speed`` (m/s)."""
     model = cached_model(settings.urdf_path)
-    return evaluate_gait(decode(genome, speed, model, settings.base), model, settings)
+    return evaluate_gait(decode(genome, speed, model, settings.base), model, settings,
+                         needs_physical_contact_check(settings))
 
 
 @dataclass(frozen=True)

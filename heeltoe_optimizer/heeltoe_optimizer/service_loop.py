@@ -1,6 +1,8 @@
 """Evaluate GA generations through the planner and dynamics services (the service loop).
 
-One generation is one ``plan_gaits`` call and one ``compute_dynamics`` call; the
+One generation is one ``plan_gaits`` call and one ``compute_dynamics`` call (a second,
+with the constrained split, when the torques come from the pseudoinverse and the
+realisability constraints need to know whether physical contact forces exist); the
 metrics are then computed here by the same scoring code as in-process evaluation,
 so both give identical fitness values.  Every call has a deadline and begins with a
 handshake (heeltoe_optimizer.service_client); a late call is withdrawn and retried, and
@@ -18,7 +20,13 @@ from rclpy.node import Node
 from heeltoe_msgs.msg import DynamicsResult as DynamicsResultMsg
 from heeltoe_msgs.msg import SampledCycle
 from heeltoe_msgs.srv import ComputeDynamics, PlanGaits
-from heeltoe_optimizer.evaluation import EvaluationSettings, GaitMetrics, score_motion, unplanned_metrics
+from heeltoe_optimizer.evaluation import (
+    EvaluationSettings,
+    GaitMetrics,
+    needs_physical_contact_check,
+    score_motion,
+    unplanned_metrics,
+)
 from heeltoe_optimizer.penalties import reported_planning_violation
 from heeltoe_optimizer.search_space import decode
 from heeltoe_optimizer.service_client import ServiceCallError, ServiceClient
@@ -43,8 +51,16 @@ class ServiceLoopConfig:
 
 
 def metrics_from_messages(params: GaitParameters, model: RobotModel, cycle: SampledCycle,
-                          result: DynamicsResultMsg, settings: EvaluationSettings) -> GaitMetrics:
-    """Score a gait from the planner's sampled cycle and the dynamics node's result."""
+                          result: DynamicsResultMsg, settings: EvaluationSettings,
+                          physical: DynamicsResultMsg | None = None) -> GaitMetrics:
+    """Score a gait from the planner's sampled cycle and the dynamics node's result.
+
+    ``physical`` is the constrained split's result of the same cycle, whose ``feasible``
+    says whether physical contact forces exist; None takes ``result``'s when its split is
+    the constrained one, and leaves the contact check out otherwise.
+    """
+    if physical is None and result.double_support_split == "constrained":
+        physical = result
     motion = motion_from_sampled_message(cycle)
     count = motion.time.shape[0]
     return score_motion(
@@ -52,8 +68,8 @@ def metrics_from_messages(params: GaitParameters, model: RobotModel, cycle: Samp
         tau=np.asarray(result.effort).reshape(count, -1),
         zmp=np.asarray(result.zmp_kinematic),
         support_interval=np.stack([result.support_min, result.support_max], axis=1),
-        contact_feasible=np.asarray(result.feasible, dtype=bool),
-        contact_reasons=list(result.infeasibility_reasons),
+        contact_feasible=None if physical is None else np.asarray(physical.feasible, dtype=bool),
+        contact_reasons=[] if physical is None else list(physical.infeasibility_reasons),
         settings=settings,
     )
 
@@ -74,22 +90,31 @@ class ServiceLoopEvaluator:
             self.config.retries)
         planned = [index for index, ok in enumerate(plans.planned) if ok]
         outcomes = [unplanned_metrics(reported_planning_violation(plans.failure_kinds[i], plans.failure_amounts[i],
-                                                                  plans.messages[i]), self.settings.split)
+                                                                  plans.messages[i]), self.settings)
                     for i in range(len(parameters))]
         if planned:
             request = ComputeDynamics.Request(cycles=[plans.cycles[i] for i in planned],
                                               double_support_split=self.settings.split,
                                               friction_coefficient=self.settings.friction_coefficient)
-            dynamics = self.dynamics.call(request, self.config.timeout, self.config.retries)
-            if not dynamics.success:
-                raise ServiceLoopError(f"{self.config.dynamics_service} refused the batch: {dynamics.message}")
-            for index, computed, message, result in zip(planned, dynamics.computed, dynamics.messages,
-                                                        dynamics.results):
-                if not computed:
-                    raise ServiceLoopError(f"{self.config.dynamics_service} rejected a planned gait: {message}")
+            dynamics = self.compute(request)
+            physical = [None] * len(planned)
+            if self.settings.split != "constrained" and needs_physical_contact_check(self.settings):
+                request.double_support_split = "constrained"
+                physical = self.compute(request).results
+            for index, result, constrained in zip(planned, dynamics.results, physical):
                 outcomes[index] = metrics_from_messages(parameters[index], self.model, plans.cycles[index], result,
-                                                        self.settings)
+                                                        self.settings, constrained)
         return outcomes
+
+    def compute(self, request: ComputeDynamics.Request) -> ComputeDynamics.Response:
+        """One compute_dynamics batch call; ServiceLoopError if it refuses the batch or a gait."""
+        dynamics = self.dynamics.call(request, self.config.timeout, self.config.retries)
+        if not dynamics.success:
+            raise ServiceLoopError(f"{self.config.dynamics_service} refused the batch: {dynamics.message}")
+        for computed, message in zip(dynamics.computed, dynamics.messages):
+            if not computed:
+                raise ServiceLoopError(f"{self.config.dynamics_service} rejected a planned gait: {message}")
+        return dynamics
 
     def __call__(self, genomes: list[list[float]]) -> list[float]:
         gaits = [decode(genome, self.speed, self.model, self.settings.base) for genome in genomes]

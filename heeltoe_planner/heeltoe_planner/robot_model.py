@@ -54,6 +54,18 @@ class LinkInertial:
 
 
 @dataclass(frozen=True)
+class JointLimits:
+    """One joint's URDF <limit>: position bounds (rad) and, where given, the velocity (rad/s)
+    and effort (N m) magnitudes; None where the URDF gives no such limit."""
+
+    name: str
+    lower: float
+    upper: float
+    velocity: float | None
+    effort: float | None
+
+
+@dataclass(frozen=True)
 class Leg:
     """One leg: its three links and where its joints and foot points sit.
 
@@ -112,6 +124,9 @@ class RobotModel:
     trunk_length: float
     legs: tuple[Leg, Leg]
     urdf_text: str
+    joint_limits: tuple[JointLimits, ...] = ()
+    """The six actuated joints' limits, in JOINT_NAMES order (not part of ``fingerprint``:
+    limits decide which motions are allowed, not the physics of a motion)."""
 
     @property
     def right(self) -> Leg:
@@ -246,6 +261,7 @@ def parse_robot_model(urdf_text: str) -> RobotModel:
         if leg.ankle_height <= 0.0:
             raise RobotModelError(f"the {side} sole must lie below the ankle")
 
+    limits = tuple(_joint_limits(joints[name]) for name in JOINT_NAMES)
     top = joints.get("trunk_top_joint")
     trunk_length = _origin(top.find("origin"), "trunk_top_joint")[1] if top is not None else 0.0
     return RobotModel(
@@ -254,7 +270,34 @@ def parse_robot_model(urdf_text: str) -> RobotModel:
         trunk_length=trunk_length,
         legs=(legs[0], legs[1]),
         urdf_text=urdf_text,
+        joint_limits=limits,
     )
+
+
+def _joint_limits(element: ET.Element) -> JointLimits:
+    """A revolute joint's <limit>: lower and upper are required, velocity and effort optional.
+
+    URDF gives revolute joints lower = upper = 0 when the attributes are left out; heeltoe
+    refuses that instead of reading it as a locked joint.
+    """
+    name = element.get("name", "")
+    limit = element.find("limit")
+    if limit is None:
+        raise RobotModelError(f"joint '{name}' has no <limit>: a revolute joint needs position limits")
+    values = {}
+    for attribute in ("lower", "upper", "velocity", "effort"):
+        text = limit.get(attribute)
+        try:
+            values[attribute] = None if text is None else float(text)
+        except ValueError:
+            raise RobotModelError(f"joint '{name}': <limit {attribute}='{text}'> is not a number") from None
+    lower, upper = values["lower"], values["upper"]
+    if lower is None or upper is None or not lower < upper:
+        raise RobotModelError(f"joint '{name}' needs <limit lower=... upper=...> with lower < upper (rad)")
+    for attribute in ("velocity", "effort"):
+        if values[attribute] is not None and not values[attribute] > 0.0:
+            raise RobotModelError(f"joint '{name}': <limit {attribute}> must be positive, is {values[attribute]}")
+    return JointLimits(name, lower, upper, values["velocity"], values["effort"])
 
 
 def _attribute(element: ET.Element, tag: str, attribute: str, where: str) -> str:

@@ -14,6 +14,24 @@
       ankle) and half the ankle height below the ankle.
   Only I_yy matters in the plane; I_xx and I_zz are set equal to it so the
   inertia stays physically valid for 3D tools.
+  Joint limits are ASSUMED, because the paper gives none.  They are what a
+  SURENA III-class leg (brushless DC motors of ~200 W through harmonic drives
+  of ~100:1, position-controlled) plausibly allows, and what human walking
+  uses with room to spare:
+    - hip pitch  -110 .. +30 deg (-1.92 .. 0.52 rad): human hip flexion reaches
+      ~120 deg and extension ~20-30 deg; a negative hip pitch swings the thigh
+      forward.
+    - knee pitch    0 .. 143 deg (0 .. 2.5 rad): a knee bends one way only; the
+      planner's 5 deg singularity rule is a separate, stricter check.
+    - ankle pitch -65 .. +45 deg (-1.134 .. 0.785 rad): a negative ankle pitch
+      raises the toe.  Wider than a human ankle (about -20 .. +50 deg) because a
+      humanoid's crouched walk (knee 27-83 deg in Table 3's gait) asks its ankle
+      for a deep toe-up angle: Table 3's gait reaches -58.6 deg.
+    - velocity 10 rad/s: a motor at ~9500 rpm through a 100:1 drive.
+    - effort 150 N m: short-time peak torque of such a drive (the largest
+      torque of the paper's Table 3 gait at 1 km/h is ~63 N m).
+  heeltoe_planner.robot_model reads these limits and the realisability check
+  (heeltoe_optimizer.realisability) refuses motions that leave them.
   The fixed frame trunk_top marks the top of the trunk (L_tr).
   The fixed frames *_sole, *_toe and *_heel mark the sole point below the
   ankle and the toe and heel edges; the planner and dynamics read the foot
@@ -44,7 +62,7 @@
     <child link="right_thigh"/>
     <origin xyz="0 -0.1 0" rpy="0 0 0"/>
     <axis xyz="0 1 0"/>
-    <limit lower="-2.0" upper="1.0" effort="500" velocity="10"/>
+    <limit lower="-1.92" upper="0.52" effort="150" velocity="10"/>
   </joint>
   <link name="right_thigh">
     <inertial>
@@ -58,7 +76,7 @@
     <child link="right_shank"/>
     <origin xyz="0 0 -0.36" rpy="0 0 0"/>
     <axis xyz="0 1 0"/>
-    <limit lower="0.0" upper="2.5" effort="500" velocity="10"/>
+    <limit lower="0.0" upper="2.5" effort="150" velocity="10"/>
   </joint>
   <link name="right_shank">
     <inertial>
@@ -72,7 +90,7 @@
     <child link="right_foot"/>
     <origin xyz="0 0 -0.36" rpy="0 0 0"/>
     <axis xyz="0 1 0"/>
-    <limit lower="-1.0" upper="1.0" effort="500" velocity="10"/>
+    <limit lower="-1.134" upper="0.785" effort="150" velocity="10"/>
   </joint>
   <link name="right_foot">
     <inertial>
@@ -110,7 +128,7 @@
     <child link="left_thigh"/>
     <origin xyz="0 0.1 0" rpy="0 0 0"/>
     <axis xyz="0 1 0"/>
-    <limit lower="-2.0" upper="1.0" effort="500" velocity="10"/>
+    <limit lower="-1.92" upper="0.52" effort="150" velocity="10"/>
   </joint>
   <link name="left_thigh">
     <inertial>
@@ -124,7 +142,7 @@
     <child link="left_shank"/>
     <origin xyz="0 0 -0.36" rpy="0 0 0"/>
     <axis xyz="0 1 0"/>
-    <limit lower="0.0" upper="2.5" effort="500" velocity="10"/>
+    <limit lower="0.0" upper="2.5" effort="150" velocity="10"/>
   </joint>
   <link name="left_shank">
     <inertial>
@@ -138,7 +156,7 @@
     <child link="left_foot"/>
     <origin xyz="0 0 -0.36" rpy="0 0 0"/>
     <axis xyz="0 1 0"/>
-    <limit lower="-1.0" upper="1.0" effort="500" velocity="10"/>
+    <limit lower="-1.134" upper="0.785" effort="150" velocity="10"/>
   </joint>
   <link name="left_foot">
     <inertial>
