@@ -10,3 +10,7 @@ string[] joint_names                # URDF joint names, the order of the two arr
 float64[] peak_torque               # max |tau| per joint over the cycle, N m
 float64[] peak_power                # max |tau * qdot| per joint over the cycle, W
 string double_support_split         # "pseudoinverse" (Eq. 14) or "constrained"
+string constraints                  # what `feasible` counts: "realisable" (every realisability check) or "paper" (the three printed penalties)
+bool realisable                     # every realisability check (heeltoe_optimizer.realisability) ran and passed: the robot can execute it
+string[] checks_passed              # kinds of the realisability checks passed, e.g. "zmp_margin", "contact_forces", "joint_position"
+string[] realisability_reasons      # one per failed realisability check: kind, amount and the first time it fails

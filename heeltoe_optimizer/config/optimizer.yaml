@@ -12,8 +12,11 @@ optimizer_node:
     mutation_probability: 0.2           # Eq. 19
     max_generations: 60
     patience: 15                        # generations without improvement before stopping
-    double_support_split: pseudoinverse # "pseudoinverse" (Eq. 14) or "constrained"
-    friction_coefficient: 0.6
+    double_support_split: constrained   # "constrained" (physical contact forces, least torque) or "pseudoinverse" (Eq. 14, the paper's; not physically consistent)
+    friction_coefficient: 0.6           # Coulomb mu of the constrained split and of the contact-force check
+    constraints: realisable             # "realisable" (every realisability check, feasibility-first ranking) or "paper" (only the paper's three printed penalties)
+    zmp_margin: 0.01                    # m the ZMP must keep inside the support: an ASSUMED 10 mm, ~4 % of SURENA III's 262 mm sole (see realisability.py)
+    seed_reference_gaits: true          # under "realisable", start the GA from Table 3's gait and a stable reference gait too
     energy_measure: positive            # "positive" (energy consumed), "absolute" or "signed"
     knee_min_angle: 0.08726646259971647 # 5 deg, rad: the paper's singularity penalty
     power_limit: 400.0                  # W per joint: an ASSUMED actuator limit (the paper gives none; see penalties.py)

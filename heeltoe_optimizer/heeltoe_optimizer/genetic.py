@@ -185,8 +185,9 @@ def _run_random(state: _RunState) -> Iterator[None]:
         random.setstate(outer)
 
 
-def _fingerprint(bounds: Bounds, config: GAConfig, seed: int, problem_key: str) -> str:
-    text = repr((asdict(bounds), asdict(config), seed, problem_key))
+def _fingerprint(bounds: Bounds, config: GAConfig, seed: int, problem_key: str,
+                 initial: tuple[tuple[float, ...], ...]) -> str:
+    text = repr((asdict(bounds), asdict(config), seed, problem_key) + ((initial,) if initial else ()))
     return hashlib.sha256(text.encode()).hexdigest()
 
 
@@ -338,6 +339,7 @@ def run_ga(
     checkpoint_path: Path | str | None = None,
     problem_key: str = "",
     repair: Repair | None = None,
+    initial: Sequence[Sequence[float]] = (),
     on_generation: Callable[[GenerationReport], None] | None = None,
     should_cancel: Callable[[], bool] | None = None,
     progress: bool = True,
@@ -347,13 +349,20 @@ def run_ga(
     ``problem_key`` names what the evaluator computes (e.g. objective, speed, model
     fingerprint); a checkpoint whose seed, bounds, config or key differ is refused.
     ``repair`` may edit a new individual in place (e.g. order two genes) and must
-    keep it inside the bounds.  ``should_cancel`` is polled before each generation;
+    keep it inside the bounds.  ``initial`` individuals (at most the population, inside
+    the bounds) replace the first random ones of generation 0, which are drawn all the
+    same so the generator's sequence does not depend on them.  ``should_cancel`` is polled before each generation;
     a cancelled run returns its best so far and leaves a checkpoint to resume.
     Progress and ETA go to stderr unless ``progress`` is False.
     """
     _, individual_class = ensure_creator_classes()
     toolbox = _build_toolbox(bounds, config)
-    fingerprint = _fingerprint(bounds, config, seed, problem_key)
+    seeds = tuple(tuple(float(g) for g in genes) for genes in initial)
+    if len(seeds) > config.population_size or any(
+            len(genes) != bounds.size or not all(lo <= g <= up for g, lo, up in zip(genes, bounds.lower, bounds.upper))
+            for genes in seeds):
+        raise ValueError(f"initial individuals must be at most {config.population_size} vectors inside the bounds")
+    fingerprint = _fingerprint(bounds, config, seed, problem_key, seeds)
     path = Path(checkpoint_path) if checkpoint_path is not None else None
 
     payload = read_checkpoint(path) if path is not None else None
@@ -380,6 +389,8 @@ def run_ga(
                 individual_class(random.uniform(lo, up) for lo, up in zip(bounds.lower, bounds.upper))
                 for _ in range(config.population_size)
             ]
+        for index, genes in enumerate(seeds):
+            state.population[index] = individual_class(genes)
         if repair is not None:
             for ind in state.population:
                 repair(ind)

@@ -9,8 +9,16 @@ best gait once more so its torques, wrenches and ZMP are recorded, stops the
 recorder (the bag is closed), and writes a report folder.  ``--single-process``
 composes the same nodes in one executor instead.  Ctrl-C stops everything cleanly.
 
-Defaults are small enough for a few minutes on 2 cores; ``--paper`` selects the
-paper's setting (population 100, crossover 0.8, mutation 0.2, 0.5-2 km/h).
+Defaults are small enough for a few minutes on 2 cores and optimise REALISABLE gaits
+(constrained double-support split, every realisability check a constraint, see
+heeltoe_optimizer.realisability); only realisable patterns are served.  Two switches:
+
+- ``--paper`` selects the paper's GA SIZE (population 100, crossover 0.8, mutation 0.2,
+  60 generations, 0.5-2 km/h);
+- ``--paper-setting`` selects the paper's MODELLING, its literal reading: the
+  pseudoinverse split (Eq. 14, not physically consistent) and only the three printed
+  penalties.  Its optima are still checked, labelled in every output, and the sample
+  controller asks for the served one with ``allow_unrealisable`` (reproduction only).
 """
 
 from __future__ import annotations
@@ -51,7 +59,9 @@ class RunSettings:
     population_size: int = 16
     max_generations: int = 6
     seed: int = 1
-    double_support_split: str = "pseudoinverse"
+    double_support_split: str = "constrained"
+    constraints: str = "realisable"
+    """"realisable" or "paper" (--paper-setting), see heeltoe_optimizer.evaluation."""
     single_process: bool = False
     served_speed: float = field(default=1.0 / 3.6)
 
@@ -79,10 +89,14 @@ def parse_arguments(argv: list[str] | None) -> RunSettings:
     parser.add_argument("--population", type=int, help="GA population (default 16; --paper: 100)")
     parser.add_argument("--generations", type=int, help="GA generation cap (default 6; --paper: 60)")
     parser.add_argument("--seed", type=int, default=1)
-    parser.add_argument("--split", choices=SPLITS, default="pseudoinverse",
-                        help="double-support split of the dynamics")
+    parser.add_argument("--split", choices=SPLITS,
+                        help="double-support split of the dynamics (default constrained; --paper-setting: "
+                             "pseudoinverse, not physically consistent)")
     parser.add_argument("--paper", action="store_true",
-                        help="the paper's setting: population 100, 60 generations, 0.5 to 2 km/h in 0.25 steps")
+                        help="the paper's GA size: population 100, 60 generations, 0.5 to 2 km/h in 0.25 steps")
+    parser.add_argument("--paper-setting", action="store_true",
+                        help="the paper's literal modelling: pseudoinverse split, only the three printed penalties "
+                             "(optima may be unrealisable; labelled)")
     parser.add_argument("--single-process", action="store_true", help="compose the nodes in one process")
     args = parser.parse_args(argv)
     speeds_kmh = args.speeds_kmh or ([0.5 + 0.25 * k for k in range(7)] if args.paper else [0.5, 1.0, 1.5])
@@ -95,7 +109,8 @@ def parse_arguments(argv: list[str] | None) -> RunSettings:
     return RunSettings(
         output=args.output, speeds=speeds, population_size=population,
         max_generations=args.generations or (60 if args.paper else 6), seed=args.seed,
-        double_support_split=args.split, single_process=args.single_process,
+        double_support_split=args.split or ("pseudoinverse" if args.paper_setting else "constrained"),
+        constraints="paper" if args.paper_setting else "realisable", single_process=args.single_process,
         served_speed=min(speeds, key=lambda v: abs(v - 1.0 / 3.6)))
 
 
@@ -113,7 +128,7 @@ def node_parameters(settings: RunSettings) -> dict:
             "evaluation": "service_loop", "pattern_store": store, "results_file": str(settings.results_file),
             "checkpoint_dir": str(settings.output / "checkpoints"), "in_process_workers": 1,
             "feedback_subscribers": 2,  # the recorder and this job's action client
-            "double_support_split": settings.double_support_split}},
+            "double_support_split": settings.double_support_split, "constraints": settings.constraints}},
         "pattern_server_node": {"ros__parameters": {"store_path": store, "controller_output": "once"}},
         "recorder_node": {"ros__parameters": {"output_dir": str(settings.bag_dir)}},
     }
@@ -214,19 +229,46 @@ def optimise(client_node, settings: RunSettings) -> list[dict]:
         response = action.result(handle, 3600)
         result = response.result
         metrics = result.best.metrics
+        first = result.first_realisable_generation
         say(f"{label}: {'done' if result.success else 'FAILED'} after {result.generations} generations: "
-            f"{metrics.energy_per_metre:.2f} J/m, margin {1000 * metrics.stability_margin:.1f} mm "
-            f"({result.message})")
+            f"{metrics.energy_per_metre:.2f} J/m, margin {1000 * metrics.stability_margin:.1f} mm, "
+            + (f"realisable (first realisable gait in generation {first})" if metrics.realisable else
+               "NOT REALISABLE: " + "; ".join(metrics.realisability_reasons)) + f" ({result.message})")
         summaries.append({"objective": objective, "speed": speed, "success": result.success,
                           "message": result.message, "generations": result.generations,
                           "energy_per_metre": metrics.energy_per_metre,
                           "stability_margin_mm": 1000 * metrics.stability_margin, "feasible": metrics.feasible,
+                          "realisable": metrics.realisable, "first_realisable_generation": first,
+                          "realisability_reasons": list(metrics.realisability_reasons),
                           "parameters": {name: getattr(result.best.parameters, name)
                                          for name in ("step_length", "q_ff", "q_fb", "q_fm", "x_ed", "x_sd",
-                                                      "hip_height_min", "hip_height_max")}})
+                                                      "hip_height_min", "hip_height_max")},
+                          "physical": physical_check(result.best.parameters, objective)})
     say(f"optimisation finished in {time.monotonic() - started:.0f} s")
     action.destroy()
     return summaries
+
+
+def physical_check(parameters_message, objective: str) -> dict:
+    """The pattern's realisability and energy under the physical (constrained) split, whatever
+    split the run used: margin (mm), contact feasibility, joint-limit headroom (deg), J/m."""
+    from heeltoe_optimizer.evaluation import EvaluationSettings, cached_model, evaluate_gait
+    from heeltoe_optimizer.penalties import ViolationKind
+    from heeltoe_planner.messages import parameters_from_message
+
+    metrics = evaluate_gait(parameters_from_message(parameters_message), cached_model(None),
+                            EvaluationSettings(objective=objective))
+    if metrics.realisability is None:
+        return {"realisable": False, "reasons": metrics.reasons}
+    contact = metrics.realisability.check(ViolationKind.CONTACT_FORCES)
+    position = metrics.realisability.check(ViolationKind.JOINT_POSITION)
+    return {"realisable": metrics.realisable, "energy_per_metre": metrics.energy_per_metre,
+            "stability_margin_mm": metrics.stability_margin_mm,
+            "contact": "all samples" if contact.passed else
+                       f"{-100 * contact.headroom:.0f} % of samples fail, first at {contact.first_time:.3f} s",
+            "joint_limit_headroom_deg": math.degrees(position.headroom),
+            "first_failure_time": metrics.realisability.first_failure_time,
+            "failed": [f"{check.kind}: {check.detail}" for check in metrics.realisability.checks if not check.passed]}
 
 
 def serve_to_controller(client_node, settings: RunSettings) -> dict:
@@ -254,7 +296,9 @@ def serve_to_controller(client_node, settings: RunSettings) -> dict:
         while not client_node.count_publishers(subscription.topic_name) and time.monotonic() < deadline:
             time.sleep(0.1)  # the one-shot trajectory is volatile: wait until the server's publisher is known
         time.sleep(0.2)
-        response = client.call(GetPattern.Request(speed=settings.served_speed, objective="min_energy"), SERVICE_WAIT)
+        request = GetPattern.Request(speed=settings.served_speed, objective="min_energy",
+                                     allow_unrealisable=settings.constraints == "paper")
+        response = client.call(request, SERVICE_WAIT)
         if not response.success:
             raise RuntimeError(f"get_pattern failed: {response.message}")
         if not arrived.wait(10):
@@ -376,19 +420,34 @@ def write_report(settings: RunSettings, summaries: list[dict], served: dict) -> 
     figure.savefig(speed_figure, dpi=100)
     plt.close(figure)
 
+    setting = ("the PAPER'S SETTING (pseudoinverse split, not physically consistent; only the three printed "
+               "penalties): its optima need not be realisable" if settings.constraints == "paper" else
+               "the realisable setting (every realisability check a constraint, feasibility-first ranking)")
     lines = ["# heeltoe run summary", "",
              f"Population {settings.population_size}, at most {settings.max_generations} generations, seed "
-             f"{settings.seed}, double-support split `{settings.double_support_split}`, evaluation through the "
-             "planner and dynamics services.", "",
-             "| objective | speed (km/h) | energy (J/m) | margin (mm) | feasible | D_c (m) | q_fb (deg) | "
-             "q_ff (deg) | Z_h min/max (m) | generations |",
-             "|---|---|---|---|---|---|---|---|---|---|"]
+             f"{settings.seed}, double-support split `{settings.double_support_split}`, {setting}; evaluation "
+             "through the planner and dynamics services.", "",
+             "Per pattern, checked under the physical (constrained) split: the ZMP margin, whether physical contact "
+             "forces exist at every sample, the smallest joint-limit headroom, the energy, and whether every "
+             "realisability check passes.", "",
+             "| objective | speed (km/h) | energy (J/m, run's split) | energy (J/m, physical) | margin (mm) | contact "
+             "forces | joint-limit headroom (deg) | realisable | first realisable generation | D_c (m) | "
+             "q_fb (deg) | q_ff (deg) | Z_h min/max (m) | generations |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for s in summaries:
-        p = s["parameters"]
+        p, physical = s["parameters"], s["physical"]
+        first = s["first_realisable_generation"]
         lines.append(f"| {s['objective']} | {3.6 * s['speed']:.2f} | {s['energy_per_metre']:.2f} | "
-                     f"{s['stability_margin_mm']:.1f} | {s['feasible']} | {p['step_length']:.3f} | "
-                     f"{math.degrees(p['q_fb']):.1f} | {math.degrees(p['q_ff']):.1f} | "
+                     f"{physical.get('energy_per_metre', math.nan):.2f} | "
+                     f"{physical.get('stability_margin_mm', math.nan):.1f} | {physical.get('contact', '-')} | "
+                     f"{physical.get('joint_limit_headroom_deg', math.nan):.1f} | "
+                     f"{'yes' if physical['realisable'] else 'NO'} | {first if first >= 0 else '-'} | "
+                     f"{p['step_length']:.3f} | {math.degrees(p['q_fb']):.1f} | {math.degrees(p['q_ff']):.1f} | "
                      f"{p['hip_height_min']:.3f}/{p['hip_height_max']:.3f} | {s['generations']} |")
+    failures = [(s, reason) for s in summaries for reason in s["physical"].get("failed", [])]
+    if failures:
+        lines += ["", "Why the unrealisable ones are not realisable:", ""]
+        lines += [f"- {s['objective']} {3.6 * s['speed']:.2f} km/h: {reason}" for s, reason in failures]
     lines += ["", f"Served to the sample controller: min_energy at {3.6 * served['speed']:.2f} km/h, "
               f"{served['points']} trajectory points, "
               + ("accepted by the joint_trajectory_controller rules." if served["accepted"]

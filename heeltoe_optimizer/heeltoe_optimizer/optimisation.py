@@ -1,4 +1,10 @@
-"""Optimise Table 5's parameters for one speed: the GA over the genome, scored by ``GaitFitness``."""
+"""Optimise Table 5's parameters for one speed: the GA over the genome, scored by ``GaitFitness``.
+
+Under the realisability constraints the GA's first generation includes the
+``search_space.REFERENCE_GENOMES`` (Table 3's gait and a stable reference gait, decoded
+at the run's speed) unless ``seed_reference_gaits`` is False: the feasibility-first
+ranking then starts from a realisable gait where one of them is realisable at that speed.
+"""
 
 from __future__ import annotations
 
@@ -17,8 +23,9 @@ from heeltoe_optimizer.evaluation import (
     evaluate_gait,
 )
 from heeltoe_optimizer.evaluators import BatchEvaluator, open_evaluator
-from heeltoe_optimizer.genetic import GAConfig, GAResult, GenerationReport, run_ga
-from heeltoe_optimizer.search_space import TABLE5_BOUNDS, decode, repair_hip_order
+from heeltoe_optimizer.genetic import GAConfig, GAResult, GenerationRecord, GenerationReport, run_ga
+from heeltoe_optimizer.realisability import REALISABLE_FITNESS_BOUND
+from heeltoe_optimizer.search_space import REFERENCE_GENOMES, TABLE5_BOUNDS, decode, repair_hip_order
 
 
 @dataclass(frozen=True)
@@ -28,6 +35,9 @@ class GaitOptimum:
     result: GAResult
     parameters: GaitParameters
     metrics: GaitMetrics
+    first_realisable_generation: int | None
+    """First generation whose best gait so far is realisable (0: the initial population);
+    None if none was, or the constraints are the paper's (whose fitness does not say)."""
 
 
 @dataclass(frozen=True)
@@ -44,12 +54,21 @@ class RunOptions:
     on_generation: Callable[[GenerationReport], None] | None = None
     should_cancel: Callable[[], bool] | None = None
     progress: bool = True
+    seed_reference_gaits: bool = True
+    """Start the realisable-constraints GA from the reference gaits too (module docstring)."""
 
 
 def problem_key(speed: float, settings: EvaluationSettings) -> str:
     """Names what a run optimises (speed, settings, robot physics): a checkpoint's identity."""
     model = cached_model(settings.urdf_path)
     return f"{GaitFitness(speed, settings)!r} model={model.fingerprint}"
+
+
+def first_realisable_generation(history: tuple[GenerationRecord, ...], settings: EvaluationSettings) -> int | None:
+    """The first generation whose best-so-far fitness is that of a realisable gait."""
+    if settings.constraints != "realisable":
+        return None
+    return next((record.generation for record in history if record.best_fitness < REALISABLE_FITNESS_BOUND), None)
 
 
 def optimise_gait(
@@ -74,10 +93,12 @@ def optimise_gait(
             checkpoint_path=options.checkpoint_path,
             problem_key=problem_key(speed, settings),
             repair=repair_hip_order,
+            initial=REFERENCE_GENOMES if options.seed_reference_gaits and settings.constraints == "realisable" else (),
             on_generation=options.on_generation,
             should_cancel=options.should_cancel,
             progress=options.progress,
         )
     model = cached_model(settings.urdf_path)
     parameters = decode(result.best_individual, speed, model, settings.base)
-    return GaitOptimum(result, parameters, evaluate_gait(parameters, model, settings))
+    return GaitOptimum(result, parameters, evaluate_gait(parameters, model, settings),
+                       first_realisable_generation(result.history, settings))

@@ -31,12 +31,12 @@ from heeltoe_msgs.action import OptimizeGait
 from heeltoe_msgs.msg import GaitMetrics as GaitMetricsMsg
 from heeltoe_msgs.msg import GaitPattern
 from heeltoe_msgs.srv import EvaluateGaits
-from heeltoe_optimizer.evaluation import OBJECTIVES, EvaluationSettings, GaitMetrics, evaluate_gait
+from heeltoe_optimizer.evaluation import CONSTRAINT_SETTINGS, OBJECTIVES, EvaluationSettings, GaitMetrics, evaluate_gait
 from heeltoe_optimizer.genetic import GAConfig, GenerationReport
 from heeltoe_optimizer.optimisation import GaitOptimum, RunOptions, optimise_gait, problem_key
 from heeltoe_optimizer.optimum_pattern import walking_pattern
 from heeltoe_optimizer.pattern_store import PatternStore, PatternStoreError
-from heeltoe_optimizer.penalties import PenaltyLimits
+from heeltoe_optimizer.realisability import RealisabilityLimits
 from heeltoe_optimizer.search_space import decode
 from heeltoe_optimizer.service_client import ServiceCallError
 from heeltoe_optimizer.service_loop import ServiceLoopConfig, ServiceLoopEvaluator
@@ -53,6 +53,7 @@ EVALUATION_MODES = ("service_loop", "in_process")
 
 def metrics_to_message(metrics: GaitMetrics) -> GaitMetricsMsg:
     """GaitMetrics as its message (margin converted from mm to m; NaN where unplanned)."""
+    checks = () if metrics.realisability is None else metrics.realisability.checks
     return GaitMetricsMsg(
         energy_per_metre=metrics.energy_per_metre,
         energy_per_metre_absolute=metrics.energy_per_metre_absolute,
@@ -64,6 +65,11 @@ def metrics_to_message(metrics: GaitMetrics) -> GaitMetricsMsg:
         peak_torque=[float(v) for v in metrics.peak_torque],
         peak_power=[float(v) for v in metrics.peak_power],
         double_support_split=metrics.double_support_split,
+        constraints=metrics.constraints,
+        realisable=metrics.realisable,
+        checks_passed=[str(check.kind) for check in checks if check.passed],
+        realisability_reasons=([v.reason for v in metrics.violations] if metrics.realisability is None else
+                               [f"{check.kind}: {check.detail}" for check in checks if not check.passed]),
     )
 
 
@@ -75,6 +81,8 @@ class OptimizerNode(Node):
         self.model = load_robot_model(settings["urdf_path"] or None)
         if settings["evaluation"] not in EVALUATION_MODES:
             raise ValueError(f"evaluation must be one of {EVALUATION_MODES}, is '{settings['evaluation']}'")
+        if settings["constraints"] not in CONSTRAINT_SETTINGS:
+            raise ValueError(f"constraints must be one of {CONSTRAINT_SETTINGS}, is '{settings['constraints']}'")
         self.loop_config = ServiceLoopConfig(
             planner_service=settings["planner_service"], dynamics_service=settings["dynamics_service"],
             timeout=float(settings["service_timeout"]), retries=int(settings["service_retries"]))
@@ -112,8 +120,10 @@ class OptimizerNode(Node):
             energy_measure=self.settings["energy_measure"],
             split=split or self.settings["double_support_split"],
             friction_coefficient=float(self.settings["friction_coefficient"]),
-            limits=PenaltyLimits(knee_min_angle=float(self.settings["knee_min_angle"]),
-                                 power_limit=float(self.settings["power_limit"])),
+            constraints=self.settings["constraints"],
+            limits=RealisabilityLimits(zmp_margin=float(self.settings["zmp_margin"]),
+                                       knee_min_angle=float(self.settings["knee_min_angle"]),
+                                       power_limit=float(self.settings["power_limit"])),
             base=GaitParameters(sample_rate=float(self.settings["sample_rate"])),
             urdf_path=self.settings["urdf_path"] or None,
         )
@@ -177,7 +187,8 @@ class OptimizerNode(Node):
 
         options = RunOptions(evaluator=loop, processes=int(self.settings["in_process_workers"]) or None,
                              checkpoint_path=checkpoint, on_generation=feedback,
-                             should_cancel=lambda: goal_handle.is_cancel_requested, progress=False)
+                             should_cancel=lambda: goal_handle.is_cancel_requested, progress=False,
+                             seed_reference_gaits=bool(self.settings["seed_reference_gaits"]))
         try:
             optimum = optimise_gait(goal.speed, settings, config, goal.seed, options)
         except ServiceCallError as error:  # the service loop's, or one of its calls'
@@ -193,6 +204,8 @@ class OptimizerNode(Node):
             if loop is not None:
                 loop.close()
         result.generations = optimum.result.generations
+        first = optimum.first_realisable_generation
+        result.first_realisable_generation = -1 if first is None else first
         result.best = self.pattern_of(optimum.parameters, optimum.metrics, goal.objective)
         self.record_result(goal, optimum, settings)
         if goal_handle.is_cancel_requested:  # best so far, not an optimum: returned, not stored
@@ -248,7 +261,9 @@ class OptimizerNode(Node):
             "generations": optimum.result.generations, "stop_reason": str(optimum.result.stop_reason),
             "double_support_split": settings.split, "parameters": asdict(optimum.parameters),
             "energy_per_metre": metrics.energy_per_metre, "stability_margin_mm": metrics.stability_margin_mm,
-            "feasible": metrics.feasible, "reasons": metrics.reasons,
+            "feasible": metrics.feasible, "reasons": metrics.reasons, "constraints": settings.constraints,
+            "realisable": metrics.realisable, "first_realisable_generation": optimum.first_realisable_generation,
+            "checks": [] if metrics.realisability is None else metrics.realisability.to_dicts(),
             "robot_model_fingerprint": self.model.fingerprint,
         }
         self.results_file.parent.mkdir(parents=True, exist_ok=True)

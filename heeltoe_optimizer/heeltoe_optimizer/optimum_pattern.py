@@ -38,6 +38,8 @@ def pattern_metrics(metrics: GaitMetrics) -> PatternMetrics:
         peak_power=dict(zip(JOINT_NAMES, map(float, metrics.peak_power))),
         feasible=metrics.feasible,
         reasons=tuple(metrics.reasons),
+        realisable=metrics.realisable,
+        checks=() if metrics.realisability is None else tuple(metrics.realisability.to_dicts()),
     )
 
 

@@ -3,7 +3,11 @@
 Services:
 
 - ``get_pattern`` (heeltoe_msgs/GetPattern): the pattern of an objective at a speed (m/s).
-- ``list_patterns`` (heeltoe_msgs/ListPatterns): summaries, optionally of one objective.
+  Only realisable patterns (every realisability check passed, see
+  heeltoe_optimizer.realisability) are served unless the request sets
+  ``allow_unrealisable``; a refusal names the nearest unrealisable pattern's failed checks.
+- ``list_patterns`` (heeltoe_msgs/ListPatterns): summaries, optionally of one objective,
+  with the checks each pattern passed and failed.
 
 Between-speeds policy: **nearest stored pattern**. A request whose speed matches a
 stored one within ``exact_speed_tolerance`` (m/s) gets that pattern with
@@ -63,6 +67,7 @@ from heeltoe_optimizer.controller_trajectory import (
 from heeltoe_optimizer.pattern_store import (
     OBJECTIVES,
     ForeignStoreError,
+    PatternNotFoundError,
     PatternStore,
     PatternStoreError,
     StoredPattern,
@@ -116,7 +121,20 @@ def metrics_message(pattern: StoredPattern) -> GaitMetrics:
         joint_names=list(JOINT_NAMES),
         peak_torque=[float(metrics.peak_torque.get(name, 0.0)) for name in JOINT_NAMES],
         peak_power=[float(metrics.peak_power.get(name, 0.0)) for name in JOINT_NAMES],
+        double_support_split=pattern.provenance.double_support_split,
+        realisable=bool(metrics.realisable),
+        checks_passed=list(metrics.checks_passed),
+        realisability_reasons=unrealisable_reasons(pattern),
     )
+
+
+def unrealisable_reasons(pattern: StoredPattern) -> list[str]:
+    """Why a stored pattern is not realisable: each failed check, or that it was never checked."""
+    if pattern.metrics.realisable:
+        return []
+    failed = [f"{check['kind']}: {check['detail']}" for check in pattern.metrics.checks if not check["passed"]]
+    return failed or ["never checked for realisability (stored before the checks existed): evaluate and store it "
+                      "again"]
 
 
 def pattern_message(pattern: StoredPattern) -> GaitPattern:
@@ -199,8 +217,9 @@ class PatternServerNode(Node):
             raise ServeError(self.store_problem)
         return self.store
 
-    def find(self, objective: str, speed: float) -> ServedPattern:
-        """The pattern for ``(objective, speed)`` by the nearest-stored policy; ServeError if none."""
+    def find(self, objective: str, speed: float, allow_unrealisable: bool = False) -> ServedPattern:
+        """The pattern for ``(objective, speed)`` by the nearest-stored policy among the
+        realisable patterns (among all with ``allow_unrealisable``); ServeError if none."""
         if objective not in OBJECTIVES:
             raise ServeError(f"unknown objective '{objective}'; expected one of {', '.join(OBJECTIVES)}")
         if not math.isfinite(speed):
@@ -215,11 +234,24 @@ class PatternServerNode(Node):
         low, high = span
         if not (low - self.exact_tolerance <= speed <= high + self.exact_tolerance):
             raise ServeError(f"speed {speed:g} m/s is outside the stored {objective} range {low:g}..{high:g} m/s")
-        pattern = store.nearest(objective, speed)
+        nearest = store.nearest(objective, speed)
+        pattern = nearest
+        note = "" if nearest.metrics.realisable else (
+            f"the {objective} pattern at {nearest.speed:g} m/s is not realisable: "
+            + "; ".join(unrealisable_reasons(nearest)))
+        if not allow_unrealisable and not nearest.metrics.realisable:
+            try:
+                pattern = store.nearest(objective, speed, realisable_only=True)
+            except PatternNotFoundError:
+                raise ServeError(f"no realisable {objective} pattern stored; {note} (set allow_unrealisable to "
+                                 "fetch it anyway)") from None
+        elif note:
+            note = f"serving an unrealisable pattern as asked: {note}"
         if abs(pattern.speed - speed) <= self.exact_tolerance:
-            return ServedPattern(pattern, True, "")
-        return ServedPattern(pattern, False, f"no {objective} pattern stored at {speed:g} m/s; serving the "
-                                             f"nearest stored one, at {pattern.speed:g} m/s")
+            return ServedPattern(pattern, True, note)
+        return ServedPattern(pattern, False, f"no {'' if allow_unrealisable else 'realisable '}{objective} pattern "
+                                             f"stored at {speed:g} m/s; serving the nearest stored one, at "
+                                             f"{pattern.speed:g} m/s" + (f" ({note})" if note else ""))
 
     def message_of(self, pattern: StoredPattern) -> GaitPattern:
         """The pattern's message, built once per stored content (id and checksum) and reused.
@@ -237,7 +269,7 @@ class PatternServerNode(Node):
 
     def handle_get_pattern(self, request: GetPattern.Request, response: GetPattern.Response) -> GetPattern.Response:
         try:
-            served = self.find(request.objective, request.speed)
+            served = self.find(request.objective, request.speed, request.allow_unrealisable)
             response.pattern = self.message_of(served.pattern)
             self.hand_to_controller(served.pattern)
         except (ServeError, ControllerTrajectoryError) as error:
@@ -276,7 +308,8 @@ class PatternServerNode(Node):
             PatternSummaryMsg(id=summary.id, objective=summary.objective, speed=float(summary.speed),
                               energy_per_metre=float(summary.energy_per_metre),
                               stability_margin=float(summary.stability_margin_mm) / 1000.0,
-                              created=summary.created_utc)
+                              created=summary.created_utc, realisable=summary.realisable,
+                              checks_passed=list(summary.checks_passed), checks_failed=list(summary.checks_failed))
             for summary in summaries]
         response.success = True
         response.message = "" if summaries else f"the pattern store {self.store_path} holds no such patterns"

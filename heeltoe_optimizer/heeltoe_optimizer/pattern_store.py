@@ -18,8 +18,14 @@ checked on every read (:class:`CorruptStoreError` on mismatch).
 
 Schema versions (``PRAGMA user_version``): v1 kept all arrays of a pattern in one
 ``.npz`` blob; v2 (current) keeps one row per array (dtype, shape, raw bytes), a
-content checksum and the creation time as a column. Opening a v1 file migrates it
-in one transaction.
+content checksum and the creation time as a column; v3 (current) adds the
+``realisable`` column. Opening an older file migrates it in one transaction; patterns
+stored before v3 were never checked for realisability and stay unrealisable (with no
+checks recorded) until evaluated and stored again.
+
+Realisability: a pattern is stored as realisable only if its metrics record every
+realisability check (heeltoe_optimizer.realisability) and all passed; a pattern whose
+metrics claim otherwise is refused.  Look-ups take ``realisable_only`` to see only those.
 """
 
 from __future__ import annotations
@@ -40,7 +46,7 @@ import numpy as np
 OBJECTIVES: tuple[str, ...] = ("min_energy", "max_stability")
 """The objectives a pattern can be optimised for."""
 
-SCHEMA_VERSION = 2
+SCHEMA_VERSION = 3
 """The layout this module writes (``PRAGMA user_version``)."""
 
 APPLICATION_ID = 0x48544F45
@@ -88,7 +94,10 @@ class PatternMetrics:
     """What a pattern scores.
 
     ``energy_per_metre`` J/m, ``stability_margin_mm`` mm, ``peak_torque`` N m and
-    ``peak_power`` W per joint name, ``feasible`` and the ``reasons`` it is not.
+    ``peak_power`` W per joint name, ``feasible`` and the ``reasons`` it is not (under the
+    constraints it was optimised with); ``realisable`` and the realisability ``checks``,
+    each a ``realisability.CheckResult.to_dict()`` (kind, passed, headroom, unit,
+    first_time, detail); none for a pattern never checked.
     """
 
     energy_per_metre: float
@@ -97,6 +106,16 @@ class PatternMetrics:
     peak_power: Mapping[str, float]
     feasible: bool
     reasons: tuple[str, ...] = ()
+    realisable: bool = False
+    checks: tuple[Mapping[str, Any], ...] = ()
+
+    @property
+    def checks_passed(self) -> tuple[str, ...]:
+        return tuple(str(check["kind"]) for check in self.checks if check["passed"])
+
+    @property
+    def checks_failed(self) -> tuple[str, ...]:
+        return tuple(str(check["kind"]) for check in self.checks if not check["passed"])
 
     def to_dict(self) -> dict[str, Any]:
         """Plain JSON-ready form."""
@@ -107,6 +126,8 @@ class PatternMetrics:
             "peak_power": {str(k): float(v) for k, v in self.peak_power.items()},
             "feasible": bool(self.feasible),
             "reasons": [str(r) for r in self.reasons],
+            "realisable": bool(self.realisable),
+            "checks": [dict(check) for check in self.checks],
         }
 
     @classmethod
@@ -120,6 +141,8 @@ class PatternMetrics:
                 peak_power={str(k): float(v) for k, v in data["peak_power"].items()},
                 feasible=bool(data["feasible"]),
                 reasons=tuple(str(r) for r in data["reasons"]),
+                realisable=bool(data.get("realisable", False)),
+                checks=tuple(dict(check) for check in data.get("checks", ())),
             )
         except (KeyError, TypeError, ValueError, AttributeError) as exc:
             raise InvalidPatternError(f"bad metrics: {exc!r}") from None
@@ -207,6 +230,9 @@ class PatternSummary:
     stability_margin_mm: float
     feasible: bool
     created_utc: str
+    realisable: bool = False
+    checks_passed: tuple[str, ...] = ()
+    checks_failed: tuple[str, ...] = ()
 
 
 def validate_objective(objective: str) -> str:
@@ -344,7 +370,26 @@ def _migrate_v1_to_v2(conn: sqlite3.Connection) -> None:
         _insert_arrays(conn, pid, arrays)
 
 
-_MIGRATIONS = {1: _migrate_v1_to_v2}
+def _migrate_v2_to_v3(conn: sqlite3.Connection) -> None:
+    """v3 adds the ``realisable`` column; patterns of older stores were never checked: 0."""
+    conn.execute("ALTER TABLE patterns ADD COLUMN realisable INTEGER NOT NULL DEFAULT 0")
+
+
+_REALISABILITY_CHECKS_REQUIRED = ("zmp_margin", "contact_forces", "joint_position")
+"""Checks a pattern's metrics must record, all passed, to be stored as realisable."""
+
+
+def _validate_realisability(metrics: PatternMetrics) -> None:
+    if not metrics.realisable:
+        return
+    missing = [kind for kind in _REALISABILITY_CHECKS_REQUIRED if kind not in metrics.checks_passed]
+    if metrics.checks_failed or missing:
+        raise InvalidPatternError(
+            "a pattern is stored as realisable only if it passed every realisability check; failed: "
+            f"{list(metrics.checks_failed)}, not recorded as passed: {missing}")
+
+
+_MIGRATIONS = {1: _migrate_v1_to_v2, 2: _migrate_v2_to_v3}
 """``from_version -> step`` that brings a store to ``from_version + 1``."""
 
 
@@ -440,6 +485,7 @@ class PatternStore:
     def _create_schema(self) -> None:
         for statement in (_META_DDL, *_PATTERN_DDL_V2):
             self._conn.execute(statement)
+        _migrate_v2_to_v3(self._conn)
         self._conn.executemany(
             "INSERT INTO meta (key, value) VALUES (?, ?)",
             [
@@ -484,6 +530,7 @@ class PatternStore:
         arrays = _validate_arrays(pattern.arrays)
         if not isinstance(pattern.metrics, PatternMetrics):
             raise InvalidPatternError("metrics must be a PatternMetrics")
+        _validate_realisability(pattern.metrics)
         if not isinstance(pattern.provenance, Provenance):
             raise InvalidPatternError("provenance must be a Provenance")
         names = tuple(pattern.joint_names)
@@ -504,27 +551,29 @@ class PatternStore:
             self._conn.execute("DELETE FROM patterns WHERE objective = ? AND speed = ?", (objective, speed))
             cursor = self._conn.execute(
                 "INSERT INTO patterns (model_fingerprint, objective, speed, created_utc, parameters_json,"
-                " metrics_json, joint_names_json, provenance_json, checksum)"
-                " VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?)",
+                " metrics_json, joint_names_json, provenance_json, checksum, realisable)"
+                " VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
                 (
                     self.model_fingerprint, objective, speed, pattern.provenance.created_utc,
                     documents["parameters"], documents["metrics"], documents["joint_names"],
-                    documents["provenance"], checksum,
+                    documents["provenance"], checksum, int(pattern.metrics.realisable),
                 ),
             )
             pattern_id = int(cursor.lastrowid)
             _insert_arrays(self._conn, pattern_id, arrays)
         return pattern_id
 
-    def get(self, objective: str, speed: float) -> StoredPattern:
-        """The pattern stored under exactly ``(objective, speed)`` (m/s)."""
+    def get(self, objective: str, speed: float, realisable_only: bool = False) -> StoredPattern:
+        """The pattern stored under exactly ``(objective, speed)`` (m/s); ``realisable_only``:
+        PatternNotFoundError unless it is realisable."""
         validate_objective(objective)
         with self._read():
             row = self._conn.execute(
-                "SELECT id FROM patterns WHERE objective = ? AND speed = ?", (objective, float(speed))
+                "SELECT id FROM patterns WHERE objective = ? AND speed = ? AND realisable >= ?",
+                (objective, float(speed), int(realisable_only)),
             ).fetchone()
             if row is None:
-                raise PatternNotFoundError(self._not_found_message(objective, speed))
+                raise PatternNotFoundError(self._not_found_message(objective, speed, realisable_only))
             return self._load(row[0])
 
     def get_by_id(self, pattern_id: int) -> StoredPattern:
@@ -532,20 +581,23 @@ class PatternStore:
         with self._read():
             return self._load(int(pattern_id))
 
-    def nearest(self, objective: str, speed: float, max_distance: float | None = None) -> StoredPattern:
+    def nearest(self, objective: str, speed: float, max_distance: float | None = None,
+                realisable_only: bool = False) -> StoredPattern:
         """The pattern of ``objective`` whose speed is closest to ``speed`` (ties: the slower).
 
-        ``max_distance`` (m/s): raise PatternNotFoundError if the closest is farther.
+        ``max_distance`` (m/s): raise PatternNotFoundError if the closest is farther;
+        ``realisable_only``: only realisable patterns count.
         """
         validate_objective(objective)
         target = float(speed)
         with self._read():
             row = self._conn.execute(
-                "SELECT id, speed FROM patterns WHERE objective = ? ORDER BY abs(speed - ?), speed LIMIT 1",
-                (objective, target),
+                "SELECT id, speed FROM patterns WHERE objective = ? AND realisable >= ?"
+                " ORDER BY abs(speed - ?), speed LIMIT 1",
+                (objective, int(realisable_only), target),
             ).fetchone()
             if row is None or (max_distance is not None and abs(row[1] - target) > max_distance):
-                raise PatternNotFoundError(self._not_found_message(objective, speed))
+                raise PatternNotFoundError(self._not_found_message(objective, speed, realisable_only))
             return self._load(row[0])
 
     def list(
@@ -575,26 +627,28 @@ class PatternStore:
             ).fetchall()
         summaries = []
         for pid, obj, spd, metrics_json, created in rows:
-            metrics = json.loads(metrics_json)
+            metrics = PatternMetrics.from_dict(json.loads(metrics_json))
             summaries.append(
                 PatternSummary(
                     id=pid, objective=obj, speed=spd,
-                    energy_per_metre=metrics["energy_per_metre"],
-                    stability_margin_mm=metrics["stability_margin_mm"],
-                    feasible=metrics["feasible"], created_utc=created,
+                    energy_per_metre=metrics.energy_per_metre,
+                    stability_margin_mm=metrics.stability_margin_mm,
+                    feasible=metrics.feasible, created_utc=created, realisable=metrics.realisable,
+                    checks_passed=metrics.checks_passed, checks_failed=metrics.checks_failed,
                 )
             )
         return summaries
 
-    def speed_range(self, objective: str) -> tuple[float, float] | None:
+    def speed_range(self, objective: str, realisable_only: bool = False) -> tuple[float, float] | None:
         """``(slowest, fastest)`` stored speed of ``objective`` (m/s), or None if it has none."""
         validate_objective(objective)
         with self._read():
-            return self._speed_range(objective)
+            return self._speed_range(objective, realisable_only)
 
-    def _speed_range(self, objective: str) -> tuple[float, float] | None:
+    def _speed_range(self, objective: str, realisable_only: bool = False) -> tuple[float, float] | None:
         low, high = self._conn.execute(
-            "SELECT min(speed), max(speed) FROM patterns WHERE objective = ?", (objective,)
+            "SELECT min(speed), max(speed) FROM patterns WHERE objective = ? AND realisable >= ?",
+            (objective, int(realisable_only)),
         ).fetchone()
         return None if low is None else (low, high)
 
@@ -620,10 +674,11 @@ class PatternStore:
                     problems.append(str(exc))
         return problems
 
-    def _not_found_message(self, objective: str, speed: float) -> str:
-        span = self._speed_range(objective)
+    def _not_found_message(self, objective: str, speed: float, realisable_only: bool = False) -> str:
+        span = self._speed_range(objective, realisable_only)
+        which = "realisable " if realisable_only else ""
         stored = "none stored" if span is None else f"stored speeds {span[0]:g}..{span[1]:g} m/s"
-        return f"no {objective} pattern at {float(speed)!r} m/s ({stored})"
+        return f"no {which}{objective} pattern at {float(speed)!r} m/s ({stored})"
 
     def _load(self, pattern_id: int) -> StoredPattern:
         """Read one pattern inside the caller's read transaction and verify its checksum."""

@@ -52,6 +52,18 @@ TABLE5_BOUNDS = Bounds(
 )
 """The genome's box, in the order of ``OPTIMISATION_PARAMETERS`` (see the module docstring)."""
 
+TABLE3_GENOME: tuple[float, ...] = (0.4, 0.15, 0.1, 0.87, 0.9, math.radians(10.0), math.radians(10.0), 0.0)
+"""Table 3's gait as a genome (D_c 0.4 m, x_ed 0.15 D_c, x_sd 0.1 D_c, hips 0.87/0.90 leg,
+q_fb = q_ff = 10 deg, q_fm = 0); decoded at any speed it is Table 3's gait at that speed."""
+STABLE_REFERENCE_GENOME: tuple[float, ...] = (0.4088, 0.0050, 0.3957, 0.8742, 0.8973, 0.2255, 0.3287, 0.2615)
+"""A long-step, toe-rolling gait with the ZMP well inside the support from 0.5 to 1.5 km/h
+(margins 29, 69, 79 mm under the constrained split): the paper-setting max-stability optimum
+at 1.5 km/h of docs/reproduction/sweep.json, rounded to 4 digits."""
+REFERENCE_GENOMES = (TABLE3_GENOME, STABLE_REFERENCE_GENOME)
+"""Known realisable starting points the GA's first generation may include: Table 3's gait is
+realisable near 1 km/h (not at 1.5 km/h: its ZMP leaves the toe), the stable reference
+gait across 0.5-1.5 km/h."""
+
 _HIP_MIN, _HIP_MAX = 3, 4
 
 
