@@ -21,7 +21,8 @@ from heeltoe_optimizer.evaluation import (
 from heeltoe_optimizer.evaluators import PoolEvaluator, SerialEvaluator
 from heeltoe_optimizer.genetic import CheckpointError, GAConfig, run_ga
 from heeltoe_optimizer.optimisation import RunOptions, optimise_gait
-from heeltoe_optimizer.penalties import PENALTY_OFFSET, PLANNING_OFFSET, PenaltyLimits
+from heeltoe_optimizer.penalties import PENALTY_OFFSET, PLANNING_OFFSET
+from heeltoe_optimizer.realisability import INFEASIBLE_OFFSET, RealisabilityLimits
 from heeltoe_optimizer.search_space import TABLE5_BOUNDS, repair_hip_order
 
 MODEL = load_robot_model()
@@ -38,7 +39,7 @@ def table3_metrics():
 
 def test_table3_gait_is_feasible_and_its_energies_are_consistent(table3_metrics):
     metrics = table3_metrics
-    assert metrics.feasible and metrics.reasons == []
+    assert metrics.feasible and metrics.realisable and metrics.reasons == []
     assert 0.0 < metrics.energy_per_metre <= metrics.energy_per_metre_absolute
     # Periodic gait, contacts that do not slide: the net joint work is (nearly) zero.
     assert abs(metrics.net_work_per_metre) < 1e-3 * metrics.energy_per_metre
@@ -49,7 +50,7 @@ def test_table3_gait_is_feasible_and_its_energies_are_consistent(table3_metrics)
     assert 0.0 < metrics.stability_margin_mm < 200.0
     assert metrics.peak_torque.shape == metrics.peak_power.shape == (6,)
     assert np.all(metrics.peak_power > 0.0) and np.all(metrics.peak_torque > 0.0)
-    assert metrics.double_support_split == "pseudoinverse"
+    assert metrics.double_support_split == "constrained"
 
 
 def test_fitness_is_the_chosen_objective_for_a_feasible_gait(table3_metrics):
@@ -70,13 +71,19 @@ def test_unplannable_gait_becomes_a_penalty_not_an_exception():
 
 
 def test_small_actuators_trigger_the_power_penalty(table3_metrics):
-    settings = EvaluationSettings(limits=PenaltyLimits(power_limit=20.0))
+    settings = EvaluationSettings(limits=RealisabilityLimits(power_limit=20.0))
     metrics = evaluate_genome(TABLE3_GENOME, SPEED, settings)
     assert [v.kind for v in metrics.violations] == ["power_limit"]
     excess = float(metrics.peak_power.max()) - 20.0
     assert metrics.violations[0].amount == pytest.approx(excess)
-    fitness = metrics.fitness("min_energy")
-    assert fitness == pytest.approx(table3_metrics.energy_per_metre + PENALTY_OFFSET + 1e3 * excess)
+    # Realisable setting: feasibility first, ranked by the normalised violation (100 W = 1).
+    assert metrics.fitness("min_energy") == pytest.approx(INFEASIBLE_OFFSET + 1e4 * excess / 100.0)
+    # The paper's setting: the objective plus the graded penalty.
+    paper = evaluate_genome(TABLE3_GENOME, SPEED, dataclasses.replace(settings, constraints="paper",
+                                                                      split="pseudoinverse"))
+    assert [v.kind for v in paper.violations] == ["power_limit"]
+    paper_excess = float(paper.peak_power.max()) - 20.0
+    assert paper.fitness("min_energy") == pytest.approx(paper.energy_per_metre + PENALTY_OFFSET + 1e3 * paper_excess)
 
 
 def test_constrained_split_without_friction_has_no_feasible_contact_forces():
@@ -93,7 +100,7 @@ def test_evaluate_gait_takes_parameters_directly(table3_metrics):
     params = GaitParameters.table3(MODEL, SPEED, 0.4)
     metrics = evaluate_gait(params, MODEL, EvaluationSettings())
     assert metrics.energy_per_metre == pytest.approx(table3_metrics.energy_per_metre, rel=1e-12)
-    knee_settings = EvaluationSettings(limits=PenaltyLimits(knee_min_angle=DEG(40)))
+    knee_settings = EvaluationSettings(limits=RealisabilityLimits(knee_min_angle=DEG(40)))
     assert [v.kind for v in evaluate_gait(params, MODEL, knee_settings).violations] == ["knee_singularity"]
     dug = dataclasses.replace(params, swing_height=0.01, q_fm=DEG(15))
     assert [v.kind for v in evaluate_gait(dug, MODEL, EvaluationSettings()).violations] == [

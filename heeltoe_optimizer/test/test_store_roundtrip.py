@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from heeltoe_optimizer.pattern_store import (
+    SCHEMA_VERSION,
     CorruptStoreError,
     ForeignStoreError,
     InvalidPatternError,
@@ -50,7 +51,7 @@ def test_store_is_wal_with_full_sync(store_path: Path) -> None:
     conn = sqlite3.connect(store_path)
     try:
         assert conn.execute("PRAGMA journal_mode").fetchone()[0] == "wal"
-        assert conn.execute("PRAGMA user_version").fetchone()[0] == 2
+        assert conn.execute("PRAGMA user_version").fetchone()[0] == SCHEMA_VERSION == 3
         meta = dict(conn.execute("SELECT key, value FROM meta"))
         assert meta["model_fingerprint"] == MODEL_FINGERPRINT
     finally:
