@@ -60,7 +60,7 @@ from heeltoe_optimizer.evaluation import (
 from heeltoe_optimizer.genetic import GAConfig
 from heeltoe_optimizer.objectives import ENERGY_MEASURES, support_margin
 from heeltoe_optimizer.optimisation import RunOptions, optimise_gait
-from heeltoe_optimizer.penalties import PenaltyLimits
+from heeltoe_optimizer.realisability import RealisabilityLimits
 
 KMH = 1.0 / 3.6
 """One km/h in m/s."""
@@ -105,6 +105,9 @@ def metrics_record(metrics: GaitMetrics) -> dict[str, Any]:
         "violations": [str(v.kind) for v in metrics.violations],
         "reasons": metrics.reasons,
         "double_support_split": metrics.double_support_split,
+        "constraints": metrics.constraints,
+        "realisable": metrics.realisable,
+        "checks": [] if metrics.realisability is None else metrics.realisability.to_dicts(),
     }
 
 
@@ -122,6 +125,8 @@ def settings_record(settings: EvaluationSettings) -> dict[str, Any]:
     """What, besides the gait, decided the scores: split, energy measure, friction, limits."""
     return {
         "split": settings.split,
+        "constraints": settings.constraints,
+        "zmp_margin": settings.limits.zmp_margin,
         "energy_measure": settings.energy_measure,
         "friction_coefficient": settings.friction_coefficient,
         "knee_min_angle": settings.limits.knee_min_angle,
@@ -203,6 +208,7 @@ def run_velocity_sweep(
                 "best_fitness_history": [r.best_fitness for r in result.history],
                 "wall_time_s": wall_time,
                 "split": run_settings.split,
+                "first_realisable_generation": optimum.first_realisable_generation,
             }
             runs.append(record)
             m = optimum.metrics
@@ -210,6 +216,7 @@ def run_velocity_sweep(
                 f"    {result.stop_reason} after {result.generations} generations, {result.evaluations} "
                 f"evaluations, {wall_time:.1f} s: {m.energy_per_metre:.2f} J/m, {m.stability_margin_mm:.1f} mm"
                 + ("" if m.feasible else f", INFEASIBLE ({'; '.join(m.reasons)})")
+                + ("" if m.realisable else ", NOT REALISABLE")
             )
             if on_run is not None:
                 on_run(runs)
@@ -380,10 +387,13 @@ def run_split(gaits: Sequence[tuple[str, GaitParameters]], settings: EvaluationS
 
 
 def _settings(arguments: argparse.Namespace) -> EvaluationSettings:
+    """The realisable setting, or with --paper-setting the paper's literal reading
+    (pseudoinverse split, only the three printed penalties); --split overrides the split."""
     return EvaluationSettings(
-        split=arguments.split,
+        split=arguments.split or ("pseudoinverse" if arguments.paper_setting else "constrained"),
+        constraints="paper" if arguments.paper_setting else "realisable",
         energy_measure=arguments.energy_measure,
-        limits=PenaltyLimits(power_limit=arguments.power_limit),
+        limits=RealisabilityLimits(power_limit=arguments.power_limit),
         base=GaitParameters(swing_mid_x_ratio=arguments.swing_mid_x_ratio),
     )
 
@@ -506,9 +516,12 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--processes", type=int, help="evaluation processes (default: all cores; 1: serial)")
     parser.add_argument("--checkpoint-dir", type=Path, help="GA checkpoints, to resume a killed sweep")
     parser.add_argument("--no-progress", action="store_true", help="no per-generation progress bar")
-    parser.add_argument("--split", choices=SPLITS, default="pseudoinverse", help="double-support split")
+    parser.add_argument("--paper-setting", action="store_true",
+                        help="the paper's literal reading: pseudoinverse split (not physically consistent), only the "
+                             "three printed penalties; default: realisable gaits, constrained split")
+    parser.add_argument("--split", choices=SPLITS, help="double-support split (overrides the setting's)")
     parser.add_argument("--energy-measure", choices=ENERGY_MEASURES[:2], default="positive")
-    parser.add_argument("--power-limit", type=float, default=PenaltyLimits().power_limit, help="W per joint")
+    parser.add_argument("--power-limit", type=float, default=RealisabilityLimits().power_limit, help="W per joint")
     parser.add_argument("--swing-mid-x-ratio", type=float, default=PRINTED_SWING_MID_X_RATIO, help="x_am / D_c")
     parser.add_argument("--low-deg", type=float, default=0.0, help="surface grid start (deg)")
     parser.add_argument("--high-deg", type=float, default=20.0, help="surface grid end (deg)")

@@ -1,6 +1,8 @@
 """The optimiser node over real DDS: the action with feedback and cancel, and the service loop."""
 
 import math
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -16,6 +18,9 @@ from heeltoe_planner.gait import plan_cycle
 from heeltoe_planner.gait_parameters import GaitParameters, variant
 from heeltoe_planner.messages import parameters_from_message, parameters_to_message
 from heeltoe_planner.robot_model import load_robot_model
+
+sys.path.insert(0, str(Path(__file__).parent))  # test modules do not import each other under importlib mode
+from realisability_cases import CASES, EXPECTED_TEXT, case_parameters  # noqa: E402
 
 PLANNER = ("heeltoe_planner", "planner_node", ["/plan_gaits"])
 DYNAMICS = ("heeltoe_dynamics", "dynamics_node", ["/compute_dynamics"])
@@ -74,6 +79,29 @@ def test_service_loop_and_in_process_evaluation_agree_exactly(suite, call_servic
     assert "speed" in response.metrics[3].infeasibility_reasons[0]
 
 
+def test_evaluate_gaits_gives_each_unrealisable_gait_its_specific_reason(suite, call_service):
+    """Over DDS through the service loop (node defaults: constrained split, realisable
+    constraints), against in-process evaluation of the same gaits."""
+    suite("service_loop")
+    model = load_robot_model()
+    names = list(CASES)
+    gaits = [case_parameters(name, model) for name in names]
+    response = call_service(EvaluateGaits, "/evaluate_gaits",
+                            EvaluateGaits.Request(parameters=[parameters_to_message(g) for g in gaits]), timeout=60)
+    assert response.success, response.message
+    for name, gait, received in zip(names, gaits, response.metrics):
+        kind = CASES[name][2]
+        expected = evaluate_gait(gait, model, EvaluationSettings())
+        assert received.realisable == expected.realisable == (kind == "")
+        assert received.constraints == "realisable" and received.double_support_split == "constrained"
+        assert list(received.infeasibility_reasons) == expected.reasons
+        assert list(received.checks_passed) == [str(c.kind) for c in expected.realisability.checks if c.passed]
+        if kind:
+            reason = next(r for r in received.realisability_reasons if r.startswith(kind))
+            assert EXPECTED_TEXT[name] in reason and "first fails at t=" in reason
+            assert not received.feasible
+
+
 @pytest.mark.parametrize("evaluation", ["service_loop", "in_process"])
 def test_action_reports_every_generation_and_the_same_seed_repeats(suite, optimisation_goals, spin_until, evaluation,
                                                                     tmp_path):
@@ -96,7 +124,10 @@ def test_action_reports_every_generation_and_the_same_seed_repeats(suite, optimi
     assert stored.metrics.energy_per_metre == best.metrics.energy_per_metre
     replanned = plan_cycle(parameters_from_message(best.parameters), load_robot_model())
     np.testing.assert_array_equal(stored.arrays["q"], replanned.q)
-    assert stored.provenance.seed == 11 and stored.provenance.double_support_split == "pseudoinverse"
+    assert stored.provenance.seed == 11 and stored.provenance.double_support_split == "constrained"
+    # Seeded with the reference gaits, the first generation already holds a realisable gait.
+    assert best.metrics.realisable and result.result.first_realisable_generation == 0
+    assert stored.metrics.realisable and "zmp_margin" in stored.metrics.checks_passed
 
 
 def test_a_goal_waits_for_the_feedback_subscribers_it_was_told_of(suite, ros_node, optimisation_goals,

@@ -4,8 +4,11 @@ computation, the CoM's vertical acceleration and scipy's linprog."""
 
 from __future__ import annotations
 
+import dataclasses
 import math
+import sys
 import xml.etree.ElementTree as ET
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -29,18 +32,22 @@ from heeltoe_optimizer.realisability import (
     constrained_fitness,
     total_violation,
 )
+from heeltoe_optimizer.pattern_store import InvalidPatternError, PatternNotFoundError, PatternStore
 from heeltoe_optimizer.search_space import TABLE3_GENOME, decode
 
+sys.path.insert(0, str(Path(__file__).parent))  # test modules do not import each other under importlib mode
+from realisability_cases import (  # noqa: E402
+    ANKLE_BEYOND_LIMIT,
+    CASES,
+    DEG,
+    EXPECTED_TEXT,
+    KMH,
+    PAPER_MIN_ENERGY_1KMH,
+    PULLING,
+    case_pattern,
+)
+
 MODEL = load_robot_model()
-KMH = 1.0 / 3.6  # m/s
-DEG = math.radians
-PAPER_MIN_ENERGY_1KMH = (0.4385433173358214, 0.4299991901572765, 0.2730007903239063, 0.8929785452149247,
-                         0.916425103055611, 0.1571709511230241, 0.07424114417220623, 0.18735935689330152)
-"""docs/reproduction/sweep.json: the paper setting's min-energy optimum at 1 km/h."""
-ANKLE_BEYOND_LIMIT = (0.4, 0.15, 0.1, 0.87, 0.9, DEG(10), DEG(10), DEG(-15))
-"""Table 3's gait with the swing foot pitched 15 deg toe-up at mid swing: the ankle passes -65 deg."""
-PULLING = (0.2, 0.15, 0.1, 0.80, 0.98, DEG(10), DEG(10), 0.0)
-"""Short steps with the hip bobbing 0.18 leg lengths: at 1.5 km/h the body falls faster than g."""
 FRICTION = 0.6
 
 
@@ -256,3 +263,34 @@ def test_constrained_fitness_ranks_realisable_first_then_by_total_violation():
     assert constrained_fitness(0.0, big) == pytest.approx(INFEASIBLE_OFFSET + 1e4 * total_violation(big))
     # Normalised: 1 cm of ZMP, 0.1 rad of joint, 10 % of samples count alike.
     assert total_violation(small) == pytest.approx(small[0].amount / 0.1)
+
+
+def test_library_and_store_refuse_each_built_gait_with_its_reason(tmp_path):
+    """The store keeps each case with its checks; asked for realisable patterns only it refuses
+    the three built to fail, and it refuses any claim of realisability a check contradicts."""
+    path = tmp_path / "patterns.sqlite3"
+    with PatternStore(path, MODEL.fingerprint) as store:
+        for index, name in enumerate(CASES):
+            pattern = dataclasses.replace(case_pattern(name, MODEL, "min_energy"), speed=0.1 * (index + 1))
+            kind = CASES[name][2]
+            assert pattern.metrics.realisable == (kind == "")
+            if kind:
+                assert kind in pattern.metrics.checks_failed
+                failed = [c for c in pattern.metrics.checks if c["kind"] == kind][0]
+                assert EXPECTED_TEXT[name] in failed["detail"] and failed["first_time"] is not None
+                forged = dataclasses.replace(pattern, metrics=dataclasses.replace(pattern.metrics, realisable=True))
+                with pytest.raises(InvalidPatternError, match="only if it passed every realisability check"):
+                    store.put(forged)
+            store.put(pattern)
+            if kind:
+                with pytest.raises(PatternNotFoundError, match="no realisable min_energy pattern"):
+                    store.get("min_energy", pattern.speed, realisable_only=True)
+            else:
+                assert store.get("min_energy", pattern.speed, realisable_only=True).metrics.realisable
+        listed = {round(s.speed, 3): s for s in store.list()}
+        for index, (genome, speed, kind) in enumerate(CASES.values()):
+            summary = listed[round(0.1 * (index + 1), 3)]
+            assert (kind in summary.checks_failed) if kind else summary.checks_failed == ()
+            assert not set(summary.checks_passed) & set(summary.checks_failed)
+        assert len(listed[0.1].checks_passed) == 8 and listed[0.1].realisable
+        assert store.nearest("min_energy", 0.4, realisable_only=True).speed == 0.1  # skips the other three

@@ -48,7 +48,8 @@ def test_quick_sweep_writes_one_complete_record_per_speed_and_objective(quick_re
     pairs = {(run["speed_kmh"], run["objective"]) for run in sweep["runs"]}
     assert pairs == {(v, o) for v in studies.QUICK_SPEEDS_KMH for o in ("min_energy", "max_stability")}
     for run in sweep["runs"]:
-        assert run["split"] == "pseudoinverse" == run["metrics"]["double_support_split"]
+        assert run["split"] == "constrained" == run["metrics"]["double_support_split"]
+        assert run["metrics"]["constraints"] == "realisable" and "first_realisable_generation" in run
         assert run["stop_reason"] in ("converged", "max_generations")
         assert run["generations"] == len(run["best_fitness_history"]) - 1 <= studies.QUICK_GA.max_generations
         assert run["evaluations"] >= studies.QUICK_GA.population_size and run["wall_time_s"] > 0.0

@@ -5,6 +5,7 @@ from __future__ import annotations
 import copy
 import math
 import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -27,6 +28,9 @@ from heeltoe_planner.gait_parameters import GaitParameters
 from heeltoe_planner.messages import duration_from_seconds, motion_from_message, seconds_from_duration
 from heeltoe_planner.robot_model import JOINT_NAMES, load_robot_model
 
+sys.path.insert(0, str(Path(__file__).parent))  # test modules do not import each other under importlib mode
+from realisability_cases import CASES, EXPECTED_TEXT, case_pattern  # noqa: E402
+
 MODEL = load_robot_model()
 SERVICES = ["/get_pattern", "/list_patterns"]
 CONTROLLER_TOPIC = "/joint_trajectory_controller/joint_trajectory"
@@ -34,6 +38,11 @@ SERVER_EXECUTABLE = (Path(__file__).resolve().parents[2] / "ros2_ws" / "install"
                      / "heeltoe_optimizer" / "pattern_server_node")
 STORED = {"min_energy": (0.2, 0.3), "max_stability": (0.25,)}
 """Speeds (m/s) of the test store's patterns, per objective."""
+PASSED_CHECKS = tuple({"kind": kind, "passed": True, "headroom": 0.01, "unit": unit, "first_time": None,
+                       "detail": "synthetic"} for kind, unit in (("zmp_margin", "m"), ("contact_forces", "fraction"),
+                                                                 ("joint_position", "rad")))
+"""What a realisable pattern's metrics record (these synthetic patterns are served as realisable;
+the realisability of real gaits is tested in test_optimizer_realisability and below)."""
 
 
 def walking_pattern(objective: str, speed: float, fingerprint: str = MODEL.fingerprint) -> WalkingPattern:
@@ -45,7 +54,7 @@ def walking_pattern(objective: str, speed: float, fingerprint: str = MODEL.finge
         model_fingerprint=fingerprint, objective=objective, speed=speed,
         parameters={"step_length": params.step_length, "q_ff": params.q_ff, "sample_rate": params.sample_rate},
         metrics=PatternMetrics(energy_per_metre=100.0 + speed, stability_margin_mm=20.0, peak_torque=peaks,
-                               peak_power=peaks, feasible=True),
+                               peak_power=peaks, feasible=True, realisable=True, checks=PASSED_CHECKS),
         arrays={"time": cycle.time, "q": cycle.q, "qd": cycle.qd, "qdd": cycle.qdd,
                 "tau": np.zeros((cycle.time.size, 6)), "phase": cycle.phase},
         joint_names=JOINT_NAMES,
@@ -342,3 +351,39 @@ def test_stream_chunk_refuses_a_horizon_without_overlap():
     joints = JointCycle.from_arrays(cycle.time, cycle.q, cycle.qd, cycle.qdd)
     with pytest.raises(ValueError, match="period < horizon"):
         stream_chunk(joints, 0, 0.1, 0.1, 0.5, 0)
+
+
+@pytest.fixture(scope="module")
+def cases_store(tmp_path_factory) -> Path:
+    """Table 3's realisable gait (min_energy) and the three built to fail (max_stability)."""
+    path = tmp_path_factory.mktemp("cases") / "patterns.sqlite3"
+    with PatternStore(path, MODEL.fingerprint) as store:
+        for name in CASES:
+            store.put(case_pattern(name, MODEL, "min_energy" if name == "realisable" else "max_stability"))
+    return path
+
+
+def test_server_refuses_each_unrealisable_pattern_with_its_reason(start_node, cases_store, call_service):
+    start_node("heeltoe_optimizer", "pattern_server_node", services=SERVICES,
+               parameters={"store_path": str(cases_store), "controller_output": "none"})
+    for name in ("ankle", "pulling", "zmp"):
+        speed, kind = CASES[name][1], CASES[name][2]
+        refused = get(call_service, speed, "max_stability")
+        assert not refused.success
+        assert "no realisable max_stability pattern" in refused.message and kind in refused.message
+        assert EXPECTED_TEXT[name] in refused.message and "allow_unrealisable" in refused.message
+        asked = call_service(GetPattern, "/get_pattern", GetPattern.Request(speed=speed, objective="max_stability",
+                                                                            allow_unrealisable=True))
+        assert asked.success and asked.exact and "unrealisable" in asked.message
+        assert not asked.pattern.metrics.realisable
+        assert any(reason.startswith(kind) for reason in asked.pattern.metrics.realisability_reasons)
+    served = get(call_service, CASES["realisable"][1])
+    assert served.success and served.exact and served.pattern.metrics.realisable
+    assert served.pattern.metrics.double_support_split == "constrained"
+    listed = call_service(ListPatterns, "/list_patterns", ListPatterns.Request())
+    by_speed = {(s.objective, round(s.speed, 6)): s for s in listed.patterns}
+    for name, (_, speed, kind) in CASES.items():
+        summary = by_speed[("min_energy" if name == "realisable" else "max_stability", round(speed, 6))]
+        assert summary.realisable == (kind == "")
+        assert (kind in summary.checks_failed) if kind else list(summary.checks_failed) == []
+        assert "knee_singularity" in summary.checks_passed
