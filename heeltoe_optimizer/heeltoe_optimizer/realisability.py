@@ -190,8 +190,8 @@ def check_motion(
     rates; ``tau`` (N, 6) N m; ``zmp`` (N,) the kinematic ZMP and ``support_interval``
     (N, 2) [min, max], world x in m; ``contact_feasible`` (N,) whether a physical contact
     force distribution exists (the constrained split's ``feasible``), with its
-    ``contact_reasons`` (per sample or distinct; mu is the split's friction coefficient); None leaves the contact check out, and
-    a report without it is never realisable.
+    ``contact_reasons`` (per sample or distinct; mu is the split's friction coefficient);
+    None leaves the contact check out, and a report without it is never realisable.
     """
     time = np.asarray(time, dtype=float)
     q, qd, tau = (np.asarray(array, dtype=float) for array in (q, qd, tau))
@@ -270,7 +270,7 @@ def _contact_check(time: np.ndarray, feasible: np.ndarray, reasons: Sequence[str
     first = float(time[failing[0]])
     return CheckResult(ViolationKind.CONTACT_FORCES, False, -failing.size / feasible.size, "fraction", first,
                        f"no contact forces with Fz >= 0, |Fx| <= mu Fz and the CoP under the feet at "
-                       f"{failing.size} of {feasible.size} samples, first at t={first:.3f} s"
+                       f"{failing.size} of {feasible.size} samples; first fails at t={first:.3f} s"
                        + (f" ({'; '.join(conditions)})" if conditions else ""))
 
 
