@@ -1,8 +1,10 @@
 """Benchmark of the optimiser's inner loop: one full gait evaluation, and evaluations/s.
 
-Prints the median time of one evaluation (plan + dynamics + objectives and penalties)
-of Table 3's gait at the sample rate given, on one core, split into its stages, and the
-evaluations per second of a batch of random genomes, serial and on a process pool.
+Prints the median time of one evaluation (plan + dynamics + objectives and realisability
+checks) of Table 3's gait at the sample rate given, on one core, split into its stages;
+the same full evaluation under the default (constrained split, realisable constraints)
+against the previous default (pseudoinverse split, the paper's penalties) in the same run;
+and the evaluations per second of a batch of random genomes, serial and on a process pool.
 
     PYTHONPATH=heeltoe_planner:heeltoe_dynamics:heeltoe_optimizer \\
         .venv/bin/python bench/bench_optimizer.py
@@ -64,7 +66,7 @@ def _rate(evaluator: Callable[[list[list[float]]], object], genomes: list[list[f
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--sample-rate", type=float, default=200.0, help="Hz (default 200)")
-    parser.add_argument("--split", default="pseudoinverse", choices=("pseudoinverse", "constrained"))
+    parser.add_argument("--split", default="constrained", choices=("pseudoinverse", "constrained"))
     parser.add_argument("--repeats", type=int, default=200, help="timed single evaluations")
     parser.add_argument("--batch", type=int, default=400, help="random genomes per throughput run")
     parser.add_argument("--processes", type=int, default=None, help="pool size (default: all cores)")
@@ -83,8 +85,16 @@ def main() -> None:
     print(f"Table 3 gait at 1 km/h, {params.sample_count} samples ({args.sample_rate:g} Hz), split {args.split}")
     print(f"  plan_cycle          {plan_ms:7.2f} ms (median of {args.repeats})")
     print(f"  compute_dynamics    {dynamics_ms:7.2f} ms")
-    print(f"  full evaluation     {total_ms:7.2f} ms  (objectives + penalties: "
+    print(f"  full evaluation     {total_ms:7.2f} ms  (objectives + checks: "
           f"{total_ms - plan_ms - dynamics_ms:.2f} ms)")
+    default = EvaluationSettings(base=base)
+    previous = EvaluationSettings(split="pseudoinverse", constraints="paper", base=base)
+    default_ms = _median_ms(lambda: evaluate_gait(params, model, default), args.repeats)
+    previous_ms = _median_ms(lambda: evaluate_gait(params, model, previous, check_contacts=False), args.repeats)
+    print("one full evaluation, same run, median on one core:")
+    print(f"  default: constrained split, every realisability check        {default_ms:7.2f} ms")
+    print(f"  previous default: pseudoinverse split, the paper's penalties {previous_ms:7.2f} ms  "
+          f"(default / previous = {default_ms / previous_ms:.2f})")
 
     fitness = GaitFitness(speed, settings)
     genomes = _random_genomes(args.batch, seed=1)

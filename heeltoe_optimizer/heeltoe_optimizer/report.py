@@ -241,9 +241,11 @@ def claim_eq20(surface: dict[str, Any]) -> Claim:
     text = (f"argmin q_ff = {q_ff:g} deg, q_fb = {q_fb:g} deg, {best['energy_per_metre']:.2f} J/m "
             f"(around {surface['label']}){at_paper}")
     reason = "" if holds else (
-        "the surface is shallow near its minimum, so the argmin moves with modelling choices the paper does not "
-        "give: link centres of mass (assumed), the energy measure (positive joint work; the printed signed "
-        "integral is zero), the pseudoinverse split, and the other parameters held at Table 3 values")
+        "not established: the surface is shallow near its minimum. The energy measure is ruled out (over a "
+        "periodic gait the signed work is ~0, so positive work is half the absolute work and both have the same "
+        "argmin); the candidates left (the assumed link centres of mass, the split, the interpolation of foot "
+        "pitch and swing between knots, x_am, the other parameters held at Table 3 values) are not yet measured "
+        "by one-at-a-time ablations")
     return Claim("12 / Eq. 20", paper, criterion, text, _verdict(holds), reason)
 
 
@@ -256,7 +258,9 @@ def claim_margin_rises_with_q_fb(surface: dict[str, Any]) -> Claim:
             f"at q_fb = {peak:g} deg; around {surface['label']}")
     return Claim("13", paper, criterion, text, _verdict(s_fb > 0.0),
                  "" if s_fb > 0.0 else f"the margin rises with q_fb only up to about {peak:g} deg and falls beyond "
-                 "it; the paper's link centres of mass (not given, assumed here) move the ZMP")
+                 "it. Cause not established: the assumed centres of mass alone do not explain it (an independent "
+                 "model with the same centres of mass finds the margin rising with q_fb, issue 11), and Eq. 15's "
+                 "ZMP does not depend on the split; the interpolation between knots is the untested candidate")
 
 
 def claim_margin_flat_in_q_ff(surface: dict[str, Any]) -> Claim:
@@ -268,7 +272,7 @@ def claim_margin_flat_in_q_ff(surface: dict[str, Any]) -> Claim:
     text = f"{by_ff:.1f} mm over q_ff vs {by_fb:.1f} mm over q_fb (ratio {by_ff / by_fb:.2f}), around {surface['label']}"
     return Claim("13", paper, criterion, text, _verdict(holds),
                  "" if holds else "the margin rises steadily with q_ff in this model, by the fraction of the q_fb "
-                 "effect shown; the paper's link centres of mass (not given, assumed here) move the ZMP")
+                 "effect shown; cause not established (see the q_fb slope above)")
 
 
 def claim_stability_lost_below_10(surface: dict[str, Any]) -> Claim:
@@ -468,7 +472,8 @@ def _split_section(payload: dict[str, Any]) -> list[str]:
     lines = [
         "## Split sensitivity", "",
         "The same gaits (Table 3 at each speed, and every sweep optimum, which the GA found under the sweep's split) "
-        "scored under the pseudoinverse (Eq. 14) and the constrained (Fz >= 0, friction, CoP under the foot) split. "
+        "scored under the pseudoinverse (Eq. 14; NOT physically consistent: its forces may pull and put a flat foot's "
+        "CoP outside the foot) and the constrained (Fz >= 0, friction, CoP under the foot) split. "
         "Violations are those of the constrained split (the pseudoinverse split never reports contact violations).", "",
         "| gait | E pseudoinverse (J/m) | E constrained (J/m) | change | constrained violations |",
         "|---|---|---|---|---|",
