@@ -1,6 +1,7 @@
 """Reproduction report: each claim of Sections 5-6 side by side with what the studies find.
 
     python -m heeltoe_optimizer.report --results DIR --output docs/reproduction/ [--seed-sweeps DIR ...]
+        [--realisable-sweep DIR]
 
 reads ``sweep.json``, ``surface.json``, ``swing_mid.json`` and ``split.json`` written by
 ``heeltoe_optimizer.studies`` into DIR, copies their PNGs to the output folder if it is
@@ -9,6 +10,11 @@ folder) are judged beside the main one.  Each claim is decided by a criterion fi
 in this module (slope signs, comparisons of means, a fixed tolerance), stated in the
 report next to the numbers it was applied to; a claim without enough data to decide
 (e.g. fewer than three speeds where both optima are feasible) is "undecided".
+
+Every sweep optimum is also checked for realisability (heeltoe_optimizer.realisability,
+under the physical split), whatever setting found it; ``--realisable-sweep`` names a
+sweep run under the realisable setting, set side by side with the main one: the energy
+cost of realisability per speed and the generations to the first realisable gait.
 """
 
 from __future__ import annotations
@@ -24,7 +30,9 @@ from typing import Any, Literal
 
 import numpy as np
 
-from heeltoe_optimizer.studies import FILES, read_json
+from heeltoe_optimizer.evaluation import EvaluationSettings, cached_model, evaluate_gait
+from heeltoe_optimizer.penalties import ViolationKind
+from heeltoe_optimizer.studies import FILES, parameters_from_record, read_json
 
 Verdict = Literal["agrees", "differs", "undecided"]
 
@@ -249,11 +257,21 @@ def claim_eq20(surface: dict[str, Any]) -> Claim:
     return Claim("12 / Eq. 20", paper, criterion, text, _verdict(holds), reason)
 
 
+BLOCK_TOO_SMALL = "fewer than two q_fb rows and two q_ff columns feasible throughout: no plane to fit"
+
+
+def _block_too_small(surface: dict[str, Any]) -> bool:
+    margin, _, _ = complete_block(surface)
+    return margin.shape[0] < 2 or margin.shape[1] < 2
+
+
 def claim_margin_rises_with_q_fb(surface: dict[str, Any]) -> Claim:
-    s_fb, s_ff = margin_plane(surface)
-    _, _, peak = marginal_ranges(surface)
     paper = "Stability rises with q_fb (Fig. 13)"
     criterion = "fitted plane slope of margin in q_fb > 0 (largest fully feasible rectangle of the grid)"
+    if _block_too_small(surface):
+        return Claim("13", paper, criterion, BLOCK_TOO_SMALL, "undecided", "")
+    s_fb, s_ff = margin_plane(surface)
+    _, _, peak = marginal_ranges(surface)
     text = (f"slope {s_fb:+.2f} mm/deg in q_fb ({s_ff:+.2f} mm/deg in q_ff); the margin averaged over q_ff peaks "
             f"at q_fb = {peak:g} deg; around {surface['label']}")
     return Claim("13", paper, criterion, text, _verdict(s_fb > 0.0),
@@ -264,10 +282,12 @@ def claim_margin_rises_with_q_fb(surface: dict[str, Any]) -> Claim:
 
 
 def claim_margin_flat_in_q_ff(surface: dict[str, Any]) -> Claim:
-    by_fb, by_ff, _ = marginal_ranges(surface)
     paper = "Stability barely changes with q_ff, q_fb matters (Fig. 13)"
     criterion = (f"range over q_ff of the margin averaged over q_fb < {FLATNESS_RATIO:.2g} x range over q_fb of the "
                  "margin averaged over q_ff (largest fully feasible rectangle of the grid)")
+    if _block_too_small(surface):
+        return Claim("13", paper, criterion, BLOCK_TOO_SMALL, "undecided", "")
+    by_fb, by_ff, _ = marginal_ranges(surface)
     holds = by_ff < FLATNESS_RATIO * by_fb
     text = f"{by_ff:.1f} mm over q_ff vs {by_fb:.1f} mm over q_fb (ratio {by_ff / by_fb:.2f}), around {surface['label']}"
     return Claim("13", paper, criterion, text, _verdict(holds),
@@ -486,7 +506,96 @@ def _split_section(payload: dict[str, Any]) -> list[str]:
     return lines + ["", "![Energy under both splits](split_energy.png)", ""]
 
 
-def render(results: Path, output: Path, seed_sweeps: Sequence[Path] = ()) -> Path:
+def setting_text(settings: dict[str, Any]) -> str:
+    """Which setting produced a study (results written before settings recorded constraints
+    were made with the paper's penalties)."""
+    if settings.get("constraints", "paper") == "paper":
+        split = settings["split"] + (" (Eq. 14, not physically consistent)" if settings["split"] == "pseudoinverse"
+                                     else "")
+        return f"**the paper's setting**: split {split}, only the paper's printed penalties"
+    return (f"**the realisable setting**: split {settings['split']}, every realisability check a constraint "
+            f"(ZMP margin {1000 * settings['zmp_margin']:g} mm), feasibility-first ranking")
+
+
+def _reproducible_command(payload: dict[str, Any]) -> str:
+    """The command that made a payload, as it must be typed today (studies now default to
+    the realisable setting, so paper-setting results need --paper-setting)."""
+    command = payload["command"]
+    settings = payload.get("settings") or next((s["settings"] for s in payload.get("surfaces", [])), {})
+    if settings.get("constraints", "paper") == "paper" and "--paper-setting" not in command:
+        command += " --paper-setting"
+    return command
+
+
+def realisability_rows(sweep: dict[str, Any]) -> list[dict[str, Any]]:
+    """Each optimum of a sweep checked under the realisable setting (constrained split)."""
+    model = cached_model(None)
+    rows = []
+    for run in sweep["runs"]:
+        metrics = evaluate_gait(parameters_from_record(run["parameters"]), model,
+                                EvaluationSettings(objective=run["objective"]))
+        report = metrics.realisability
+        zmp = None if report is None else report.check(ViolationKind.ZMP_MARGIN)
+        contact = None if report is None else report.check(ViolationKind.CONTACT_FORCES)
+        position = None if report is None else report.check(ViolationKind.JOINT_POSITION)
+        rows.append({"speed_kmh": run["speed_kmh"], "objective": run["objective"], "realisable": metrics.realisable,
+                     "energy_own_split": run["metrics"]["energy_per_metre"],
+                     "energy_physical": metrics.energy_per_metre, "margin_mm": metrics.stability_margin_mm,
+                     "zmp_first_failure_s": None if zmp is None else zmp.first_time,
+                     "contact_failing_fraction": None if contact is None else abs(contact.headroom),
+                     "joint_headroom_deg": None if position is None else math.degrees(position.headroom),
+                     "failed": [] if report is None else [str(c.kind) for c in report.checks if not c.passed],
+                     "first_realisable_generation": run.get("first_realisable_generation")})
+    return rows
+
+
+def _realisability_section(title: str, rows: list[dict[str, Any]]) -> list[str]:
+    lines = [f"## Realisability of the {title} optima", "",
+             "Each optimum checked under the physical (constrained) split with every realisability check "
+             "(`heeltoe_optimizer/realisability.py`: ZMP 10 mm inside the support, physical contact forces, URDF "
+             "joint limits, knee, ground, power).", "",
+             "| speed (km/h) | objective | realisable | failed checks | ZMP margin (mm) | ZMP first fails at (s) | "
+             "samples without physical contact forces | joint-limit headroom (deg) | energy, own split (J/m) | "
+             "energy, physical split (J/m) |", "|---|---|---|---|---|---|---|---|---|---|"]
+    for row in rows:
+        first = row["zmp_first_failure_s"]
+        fraction = row["contact_failing_fraction"]
+        lines.append(f"| {row['speed_kmh']:g} | {row['objective']} | {'yes' if row['realisable'] else 'NO'} | "
+                     f"{', '.join(row['failed']) or 'none'} | {_fmt(row['margin_mm'])} | "
+                     f"{'-' if first is None else f'{first:.3f}'} | "
+                     f"{'-' if fraction is None else f'{100 * fraction:.0f} %'} | {_fmt(row['joint_headroom_deg'])} | "
+                     f"{_fmt(row['energy_own_split'])} | {_fmt(row['energy_physical'])} |")
+    return lines + [""]
+
+
+def _side_by_side_section(paper: list[dict[str, Any]], realisable: list[dict[str, Any]],
+                          realisable_sweep: dict[str, Any]) -> list[str]:
+    ga = realisable_sweep["ga"]
+    lines = ["## Paper setting against realisable setting: the energy cost of realisability", "",
+             f"The realisable sweep: {setting_text(realisable_sweep['settings'])}; population {ga['population_size']}, "
+             f"at most {ga['max_generations']} generations, seed {realisable_sweep['seed']}, the GA's first generation "
+             "including Table 3's gait and the stable reference gait (`search_space.REFERENCE_GENOMES`). Energies of "
+             "min-energy optima; cost = realisable optimum / paper-setting optimum - 1, the latter under its own "
+             "split and under the physical one.", "",
+             "| speed (km/h) | paper setting (J/m, pseudoinverse) | paper setting (J/m, physical) | paper optimum "
+             "realisable | realisable optimum (J/m) | realisable | cost vs own split | cost vs physical | generations "
+             "to first realisable |", "|---|---|---|---|---|---|---|---|---|"]
+    by_speed = {row["speed_kmh"]: row for row in realisable if row["objective"] == "min_energy"}
+    for row in paper:
+        other = by_speed.get(row["speed_kmh"])
+        if row["objective"] != "min_energy" or other is None:
+            continue
+        own, physical, found = row["energy_own_split"], row["energy_physical"], other["energy_physical"]
+        first = other["first_realisable_generation"]
+        lines.append(f"| {row['speed_kmh']:g} | {_fmt(own)} | {_fmt(physical)} | "
+                     f"{'yes' if row['realisable'] else 'no'} | {_fmt(found)} | "
+                     f"{'yes' if other['realisable'] else 'NO'} | {found / own - 1:+.1%} | {found / physical - 1:+.1%} | "
+                     f"{'-' if first is None else first} |")
+    return lines + [""]
+
+
+def render(results: Path, output: Path, seed_sweeps: Sequence[Path] = (),
+           realisable_sweep: Path | None = None) -> Path:
     """Write ``output/report.md`` from the results in ``results`` (copying PNGs across if needed).
 
     ``seed_sweeps``: folders of further ``studies sweep`` runs with other seeds; their
@@ -499,10 +608,13 @@ def render(results: Path, output: Path, seed_sweeps: Sequence[Path] = ()) -> Pat
         for png in results.glob("*.png"):
             shutil.copy2(png, output / png.name)
     claims = evaluate_claims(payloads["sweep"], payloads["surface"], payloads["split"])
-    commands = list(dict.fromkeys(p["command"] for p in [*payloads.values(), *other_sweeps] if p is not None))
+    realisable = read_json(realisable_sweep / FILES["sweep"]) if realisable_sweep is not None else None
+    commands = list(dict.fromkeys(_reproducible_command(p) for p in [*payloads.values(), *other_sweeps, realisable]
+                                  if p is not None))
     seed_option = "".join(f" {folder}" for folder in seed_sweeps)
     report_command = (f"python -m heeltoe_optimizer.report --results {results} --output {output}"
-                      + (f" --seed-sweeps{seed_option}" if seed_sweeps else ""))
+                      + (f" --seed-sweeps{seed_option}" if seed_sweeps else "")
+                      + (f" --realisable-sweep {realisable_sweep}" if realisable_sweep is not None else ""))
     lines = [
         "# Reproduction of Sadedel et al., Sections 5-6", "",
         "Regenerate (results, figures, then this report):", "", "```",
@@ -517,7 +629,15 @@ def render(results: Path, output: Path, seed_sweeps: Sequence[Path] = ()) -> Pat
         *_claims_table(claims), "",
     ]
     if payloads["sweep"] is not None:
+        lines[lines.index("## Claims") + 2:lines.index("## Claims") + 2] = [
+            f"The claims are judged on results of {setting_text(payloads['sweep']['settings'])}.", ""]
+        paper_rows = realisability_rows(payloads["sweep"])
         lines += _sweep_section(payloads["sweep"])
+        lines += _realisability_section("main sweep's", paper_rows)
+        if realisable is not None:
+            realisable_rows = realisability_rows(realisable)
+            lines += _realisability_section("realisable sweep's", realisable_rows)
+            lines += _side_by_side_section(paper_rows, realisable_rows, realisable)
     if payloads["sweep"] is not None and other_sweeps:
         lines += _seed_section([payloads["sweep"], *other_sweeps])
     if payloads["surface"] is not None:
@@ -537,12 +657,17 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--output", type=Path, required=True, help="folder for report.md (and copied PNGs)")
     parser.add_argument("--seed-sweeps", type=Path, nargs="*", default=[], metavar="DIR",
                         help="folders of sweeps with other GA seeds, compared with the main one")
+    parser.add_argument("--realisable-sweep", type=Path, metavar="DIR",
+                        help="folder of a sweep under the realisable setting, set beside the main one")
     arguments = parser.parse_args(argv)
     missing = [folder for folder in arguments.seed_sweeps if not (folder / FILES["sweep"]).exists()]
     if missing:
         print(f"report: no {FILES['sweep']} in {', '.join(map(str, missing))}", file=sys.stderr)
         return 2
-    print(render(arguments.results, arguments.output, arguments.seed_sweeps))
+    if arguments.realisable_sweep is not None and not (arguments.realisable_sweep / FILES["sweep"]).exists():
+        print(f"report: no {FILES['sweep']} in {arguments.realisable_sweep}", file=sys.stderr)
+        return 2
+    print(render(arguments.results, arguments.output, arguments.seed_sweeps, arguments.realisable_sweep))
     return 0
 
 

@@ -86,6 +86,22 @@ def test_report_renders_from_quick_results(quick_results, tmp_path):
     assert "python -m heeltoe_optimizer.report --results" in text
     assert (tmp_path / "fig10_sweep_objectives.png").exists()
     assert sum(line.startswith("| 13 |") for line in text.splitlines()) == 3 and "12 / Eq. 20" in text
+    assert "**the realisable setting**" in text and "## Realisability of the main sweep's optima" in text
+
+
+def test_report_sets_a_realisable_sweep_beside_the_main_one(quick_results, tmp_path):
+    sweep = studies.read_json(quick_results / "sweep.json")
+    rows = report.realisability_rows(sweep)
+    for run, row in zip(sweep["runs"], rows):  # each row is the optimum's own full check
+        direct = evaluate_gait(studies.parameters_from_record(run["parameters"]), MODEL,
+                               EvaluationSettings(objective=run["objective"]))
+        assert row["realisable"] == direct.realisable == run["metrics"]["realisable"]
+        assert row["energy_physical"] == direct.energy_per_metre
+    text = report.render(quick_results, tmp_path, realisable_sweep=quick_results).read_text()
+    section = text.split("## Paper setting against realisable setting")[1]
+    assert section.count("| +0.0% | +0.0% |") == len(studies.QUICK_SPEEDS_KMH)  # the same sweep on both sides
+    assert report.main(["--results", str(quick_results), "--output", str(tmp_path), "--realisable-sweep",
+                        str(tmp_path / "absent")]) == 2
 
 
 def test_surface_grid_values_equal_direct_evaluations():
