@@ -1,6 +1,6 @@
 """Figures 7-9 of the paper for one planned cycle: joint torques, ground reactions, ZMPs.
 
-    python -m heeltoe_dynamics.figures --speed-kmh 1.0 --split pseudoinverse --output-dir output/figures
+    python -m heeltoe_dynamics.figures --speed-kmh 1.0 --split constrained --output-dir output/figures
 """
 
 from __future__ import annotations
@@ -99,7 +99,8 @@ def main(argv: list[str] | None = None) -> int:
     """Plan a Table 3 cycle at the given speed and write fig7/fig8/fig9 PNGs."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--speed-kmh", type=float, default=1.0, help="walking speed (km/h)")
-    parser.add_argument("--split", choices=SPLITS, default="pseudoinverse", help="double-support split")
+    parser.add_argument("--split", choices=SPLITS, default="constrained",
+                        help="double-support split (pseudoinverse: Eq. 14, not physically consistent)")
     parser.add_argument("--friction", type=float, default=DEFAULT_FRICTION_COEFFICIENT, help="friction coefficient")
     parser.add_argument("--output-dir", type=Path, default=Path("output/figures"), help="where the PNGs go")
     arguments = parser.parse_args(argv)
