@@ -2,7 +2,7 @@
 
     bag_analysis RECORDING [--output-dir DIR] [--urdf URDF]
 
-Reads every finished segment of a recording made by ``recorder_node`` (via
+Reads the bag a ``recorder_node`` wrote (every file its metadata lists, via
 ``bag_reader``; types from the definitions stored in the bag), takes the last planned
 cycle on ``/planned_gait`` and the samples the dynamics node published for it on
 ``/joint_states``, ``/{right,left}_foot_wrench``, ``/zmp`` and ``/zmp_kinematic``
@@ -37,7 +37,8 @@ from heeltoe_dynamics.figures import (
 )
 from heeltoe_dynamics.rigid_body import contact_kinematics
 from heeltoe_optimizer.bag_reader import RecordedMessage, read_recording, recording_typestore
-from heeltoe_optimizer.bag_recorder import finished_segments, unfinished_segments
+from heeltoe_optimizer.bag_metadata import BagMetadataError, listed_files
+from heeltoe_optimizer.bag_recorder import unfinished_files
 from heeltoe_planner.figures import sampled_cycle, write_figures
 from heeltoe_planner.gait_parameters import GaitParameters
 from heeltoe_planner.messages import PatternMessageError, SampledMotion, motion_from_message, parameters_from_message
@@ -91,9 +92,9 @@ def load_run(recording_dir: Path) -> RecordedRun:
     """Arrays of the last planned cycle of a recording and of the dynamics published for it."""
     if not recording_dir.is_dir():
         raise AnalysisError(f"{recording_dir}: no such recording folder")
-    if not finished_segments(recording_dir):
-        hint = " (unfinished segments found: run bag_salvage first)" if unfinished_segments(recording_dir) else ""
-        raise AnalysisError(f"{recording_dir}: no finished bag segments{hint}")
+    if not listed_files(recording_dir):
+        hint = " (unfinished files found: run bag_salvage first)" if unfinished_files(recording_dir) else ""
+        raise AnalysisError(f"{recording_dir}: no finished bag files{hint}")
     typestore = recording_typestore(recording_dir)
     wanted = (PLAN_TOPIC, JOINT_STATES_TOPIC, *WRENCH_TOPICS, ZMP_TOPIC, KINEMATIC_ZMP_TOPIC)
     by_topic: dict[str, list[RecordedMessage]] = {topic: [] for topic in wanted}
@@ -149,7 +150,7 @@ def write_run_figures(run: RecordedRun, model: RobotModel, output_dir: Path) -> 
 
 def main(argv: Iterable[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="bag_analysis", description=__doc__.splitlines()[0])
-    parser.add_argument("recording", type=Path, help="recording folder written by recorder_node")
+    parser.add_argument("recording", type=Path, help="bag folder written by recorder_node")
     parser.add_argument("--output-dir", type=Path, default=Path("output/bag_figures"), help="where the figures go")
     parser.add_argument("--urdf", type=Path, default=None, help="robot URDF (default: the shipped SURENA III)")
     arguments = parser.parse_args(None if argv is None else list(argv))
@@ -157,7 +158,7 @@ def main(argv: Iterable[str] | None = None) -> int:
         model = load_robot_model(arguments.urdf)
         run = load_run(arguments.recording)
         paths = write_run_figures(run, model, arguments.output_dir)
-    except (AnalysisError, RobotModelError, ReaderError) as error:
+    except (AnalysisError, BagMetadataError, RobotModelError, ReaderError) as error:
         print(f"bag_analysis: {error}", file=sys.stderr)
         return 1
     for path in paths:

@@ -1,86 +1,109 @@
-"""Crash-tolerant rosbag2 recording: a recording is a folder of short, complete bags.
+"""Crash-tolerant rosbag2 recording: one bag, split into storage files that are each finished in turn.
 
-rosbags' writers make a bag readable only when closed (the sqlite3 writer commits on
-close, the MCAP writer writes its summary and footer on close), so a recorder that
-is killed loses its open bag. :class:`SegmentedBagRecorder` therefore writes short
-segments::
+rosbags' writers (and MCAP files generally) are readable only when closed, so a recorder
+that is killed loses its open file. :class:`SplitBagRecorder` therefore splits the bag
+as ``ros2 bag record --max-bag-duration/--max-bag-size`` does, into short files::
 
-    <recording>/segment_000000/{metadata.yaml, segment_000000.mcap}   finished, readable
-    <recording>/segment_000001/...
-    <recording>/.partial/segment_000002/...                          open (or left by a crash)
+    <bag>/metadata.yaml                  lists the finished files (rewritten after each)
+    <bag>/<bag>_0.mcap                   finished, readable
+    <bag>/<bag>_1.mcap
+    <bag>/.partial/<bag>_2/<bag>_2.mcap  open (or left by a crash)
 
-Each segment is written under ``.partial/``, closed, fsynced and renamed into place
-in one atomic step, so every ``segment_*`` folder is a complete rosbag2 bag that
-``ros2 bag info`` / ``ros2 bag play`` accept (metadata version
-:data:`METADATA_VERSION`, the one Jazzy's rosbag2 writes). While a segment is open its
-data is pushed to the file every ``flush_seconds`` (MCAP: the pending chunk is written;
-sqlite3: the transaction is committed), so ``heeltoe_optimizer.bag_salvage`` can
-recover all but the last flush interval of a segment whose recorder was killed.
+The open file is written under ``.partial/``; when it is finished it is closed, fsynced,
+renamed into the bag folder and ``metadata.yaml`` is rewritten atomically (see
+``heeltoe_optimizer.bag_metadata``), so ``ros2 bag info``/``ros2 bag play`` take the
+finished part of the bag at any moment. While a file is open its data are pushed to disk
+every ``flush_seconds`` (MCAP: the pending chunk is finished and written; sqlite3: the
+transaction is committed), so ``heeltoe_optimizer.bag_salvage`` recovers all but the last
+flush interval of a file whose recorder was killed.
 
-The flushing uses two attributes of rosbags 0.11's storage writers that are not part
-of its documented API (``McapWriter.close_chunk``/``bio`` and ``Sqlite3Writer.conn``);
-rosbags is pinned and the salvage tests exercise both.
+MCAP files are written with the ``mcap`` library the way rosbag2_storage_mcap writes
+them: profile ``ros2``, schemas ``ros2msg``, channel metadata ``offered_qos_profiles``
+and ``topic_type_hash``, a ``rosbag2`` metadata record with ``ROS_DISTRO``, uncompressed
+chunks. sqlite3 files are written with rosbags' writer (one thread only: Python's sqlite3
+connections are bound to their thread), whose transaction is committed through its
+``conn`` attribute (not documented API; rosbags is pinned and the salvage tests use it).
+
+A failed write (a full disk: ``OSError``; sqlite3's ``database or disk is full``) stops
+the recording: the open file is left for salvage, every finished file and the metadata
+stay as they were, and every later call raises :class:`RecordingStopped` with the reason.
 """
 
 from __future__ import annotations
 
 import os
 import re
+import shutil
 import signal
+import sqlite3
 import threading
 import time
 from collections.abc import Callable, Iterable, Sequence
+from importlib.metadata import version
 from pathlib import Path
 from types import FrameType, TracebackType
-from typing import Any
+from typing import Any, BinaryIO
 
+import yaml
+from mcap.writer import CompressionType
+from mcap.writer import Writer as McapWriter
 from rosbags.interfaces import Qos
 from rosbags.rosbag2 import StoragePlugin, Writer
-from rosbags.rosbag2.storage_mcap import McapWriter
-from rosbags.rosbag2.storage_sqlite3 import Sqlite3Writer
 from rosbags.typesys import Stores, get_types_from_idl, get_types_from_msg, get_typestore
 from rosbags.typesys.store import Typestore
 
-METADATA_VERSION = 9
-"""rosbag2 metadata version written: 9 is what Jazzy's rosbag2 writes (QoS as a YAML list)."""
+from heeltoe_optimizer.bag_metadata import (
+    METADATA_VERSION,
+    ROS_DISTRO,
+    STORAGE_SUFFIXES,
+    FileSummary,
+    TopicInfo,
+    file_summary,
+    fsync_path,
+    listed_files,
+    qos_yaml,
+    read_metadata,
+    split_file_index,
+    storage_files,
+    write_metadata,
+)
 
-STORAGES: dict[str, StoragePlugin] = {"mcap": StoragePlugin.MCAP, "sqlite3": StoragePlugin.SQLITE3}
-"""Storage name -> rosbags plugin; ``mcap`` is Jazzy's default."""
-
-STORAGE_SUFFIXES: dict[str, str] = {"mcap": ".mcap", "sqlite3": ".db3"}
-
-SEGMENT_PREFIX = "segment_"
 PARTIAL_DIR = ".partial"
-_SEGMENT_RE = re.compile(rf"^{SEGMENT_PREFIX}(\d{{6,}})$")
+MCAP_CHUNK_BYTES = 768 * 1024
+"""Uncompressed MCAP chunk size, rosbag2_storage_mcap's default."""
+
+_IDL_MARK = "=" * 80 + "\nIDL: "
 
 
 class RecorderError(RuntimeError):
     """The recorder was misused (unknown topic, closed, bad settings)."""
 
 
-def segment_name(index: int) -> str:
-    """Folder (and storage file stem) name of segment ``index``."""
-    return f"{SEGMENT_PREFIX}{index:06d}"
+class RecordingStopped(RecorderError):
+    """Writing failed (e.g. the disk is full): the recording stopped; finished files are kept."""
 
 
-def segment_index(path: Path) -> int | None:
-    """The index in a segment folder's name, or None if it is not one."""
-    match = _SEGMENT_RE.match(path.name)
+def split_file_name(bag_dir: Path, index: int, storage: str) -> str:
+    """``<bag>_<index>.<suffix>``: rosbag2's name of a bag's split storage file."""
+    return f"{bag_dir.name}_{index}{STORAGE_SUFFIXES[storage]}"
+
+
+def unfinished_files(bag_dir: str | Path) -> list[Path]:
+    """The folders of files left open in ``.partial/`` (by a crash, or by a recorder still running)."""
+    root = Path(bag_dir)
+    partial = root / PARTIAL_DIR
+    found = [p for p in partial.iterdir() if p.is_dir() and _partial_index(root, p) is not None] \
+        if partial.is_dir() else []
+    return sorted(found, key=lambda p: _partial_index(root, p) or 0)
+
+
+def _partial_index(bag_dir: Path, folder: Path) -> int | None:
+    match = re.fullmatch(rf"{re.escape(bag_dir.name)}_(\d+)", folder.name)
     return int(match.group(1)) if match else None
 
 
-def finished_segments(recording_dir: str | Path) -> list[Path]:
-    """The finished segment bags of a recording, in segment order."""
-    root = Path(recording_dir)
-    found = [p for p in root.iterdir() if p.is_dir() and segment_index(p) is not None] if root.is_dir() else []
-    return sorted(found, key=lambda p: segment_index(p) or 0)
-
-
-def unfinished_segments(recording_dir: str | Path) -> list[Path]:
-    """Segments left open in ``.partial/`` (by a crash, or by a recorder still running)."""
-    partial = Path(recording_dir) / PARTIAL_DIR
-    found = [p for p in partial.iterdir() if p.is_dir() and segment_index(p) is not None] if partial.is_dir() else []
-    return sorted(found, key=lambda p: segment_index(p) or 0)
+def partial_folder_of(bag_dir: Path, index: int) -> Path:
+    return bag_dir / PARTIAL_DIR / f"{bag_dir.name}_{index}"
 
 
 def jazzy_typestore(msg_dirs: Iterable[str | Path] = ()) -> Typestore:
@@ -114,120 +137,215 @@ def types_from_definition(msgtype: str, definition: str, encoding: str = "ros2ms
     return get_types_from_msg(definition, msgtype)
 
 
-def fsync_path(path: Path) -> None:
-    """fsync a file or a folder."""
-    fd = os.open(path, os.O_RDONLY)
-    try:
-        os.fsync(fd)
-    finally:
-        os.close(fd)
+def message_definition(typestore: Typestore, msgtype: str) -> tuple[str, str]:
+    """(definition text, encoding ``ros2msg`` or ``ros2idl``) of ``msgtype`` as bags store it."""
+    text, _ = typestore.generate_msgdef(msgtype, ros_version=2)
+    return text, "ros2idl" if text.startswith(_IDL_MARK) else "ros2msg"
 
 
-def publish_bag_dir(staging: Path, final: Path) -> None:
-    """Make the closed bag folder ``staging`` durable and move it to ``final`` atomically."""
+def _default_open(path: Path) -> BinaryIO:
+    return path.open("xb")
+
+
+class McapFileWriter:
+    """One MCAP storage file, written as rosbag2_storage_mcap writes it (see the module text)."""
+
+    def __init__(self, path: Path, open_stream: Callable[[Path], BinaryIO] = _default_open) -> None:
+        self.path = path
+        self._stream = open_stream(path)
+        self._writer = McapWriter(self._stream, chunk_size=MCAP_CHUNK_BYTES, compression=CompressionType.NONE)
+        self._writer.start(profile="ros2", library=f"heeltoe bag_recorder, mcap {version('mcap')}")
+        self._schemas: dict[str, int] = {}
+
+    def add_topic(self, topic: TopicInfo, definition: str, encoding: str) -> int:
+        """Register ``topic``; return its channel id."""
+        if topic.msgtype not in self._schemas:
+            self._schemas[topic.msgtype] = self._writer.register_schema(topic.msgtype, encoding, definition.encode())
+        return self._writer.register_channel(
+            topic.name, topic.serialization_format, self._schemas[topic.msgtype],
+            {"offered_qos_profiles": qos_yaml(topic.offered_qos_profiles),
+             "topic_type_hash": topic.type_description_hash})
+
+    def write(self, channel: int, timestamp_ns: int, data: bytes) -> None:
+        self._writer.add_message(channel, timestamp_ns, data, timestamp_ns)
+
+    def flush(self) -> None:
+        """Finish the pending chunk and push everything to the file."""
+        self._writer.flush()
+
+    def close(self) -> None:
+        """Write the ``rosbag2`` metadata record, the summary and the footer; fsync; close."""
+        self._writer.add_metadata("rosbag2", {"ROS_DISTRO": ROS_DISTRO})
+        self._writer.finish()
+        self._stream.flush()
+        os.fsync(self._stream.fileno())
+        self._stream.close()
+
+    def abort(self) -> None:
+        """Close without finishing (after a failed write); what reached the file stays for salvage."""
+        try:
+            self._stream.close()
+        except OSError:
+            pass
+
+
+class Sqlite3FileWriter:
+    """One sqlite3 storage file, written with rosbags' writer in its own folder (``<dir>/<dir>.db3``)."""
+
+    def __init__(self, folder: Path) -> None:
+        self._writer = Writer(folder, version=METADATA_VERSION, storage_plugin=StoragePlugin.SQLITE3)
+        self._writer.open()
+        self.path = folder / f"{folder.name}.db3"
+        self._connections: list[Any] = []
+
+    def add_topic(self, topic: TopicInfo, definition: str, encoding: str) -> int:
+        self._connections.append(self._writer.add_connection(
+            topic.name, topic.msgtype, msgdef=definition, rihs01=topic.type_description_hash,
+            serialization_format=topic.serialization_format, offered_qos_profiles=topic.offered_qos_profiles))
+        return len(self._connections) - 1
+
+    def write(self, channel: int, timestamp_ns: int, data: bytes) -> None:
+        self._writer.write(self._connections[channel], timestamp_ns, data)
+
+    def flush(self) -> None:
+        self._writer.storage.conn.commit()
+
+    def close(self) -> None:
+        """Close; the stored bag metadata names the distribution as rosbag2 does (rosbags writes its own name)."""
+        self._writer.close()
+        conn = sqlite3.connect(self.path)
+        try:
+            for (text,) in conn.execute("SELECT metadata FROM metadata").fetchall():
+                info = yaml.safe_load(text)
+                info["ros_distro"] = ROS_DISTRO
+                conn.execute("UPDATE metadata SET metadata = ?", (yaml.safe_dump(info, sort_keys=False),))
+            conn.commit()
+        finally:
+            conn.close()
+        fsync_path(self.path)
+
+    def abort(self) -> None:
+        try:
+            self._writer.storage.conn.close()
+        except (sqlite3.Error, AttributeError):
+            pass
+
+
+def open_file_writer(folder: Path, storage: str,
+                     open_stream: Callable[[Path], BinaryIO] = _default_open) -> McapFileWriter | Sqlite3FileWriter:
+    """A writer of the storage file ``<folder>/<folder name>.<suffix>``; ``folder`` must not exist."""
+    if storage == "mcap":
+        folder.mkdir(parents=True)
+        return McapFileWriter(folder / f"{folder.name}.mcap", open_stream)
+    folder.parent.mkdir(parents=True, exist_ok=True)
+    return Sqlite3FileWriter(folder)
+
+
+def publish_file(written: Path, final: Path) -> None:
+    """Make the closed storage file ``written`` durable under ``final`` (atomic rename), then remove its folder."""
     if final.exists():
         raise RecorderError(f"{final} exists already, not overwriting")
-    for item in staging.iterdir():
-        fsync_path(item)
-    fsync_path(staging)
-    os.rename(staging, final)
+    fsync_path(written)
+    os.rename(written, final)
     fsync_path(final.parent)
-    fsync_path(staging.parent)
+    shutil.rmtree(written.parent)
 
 
-def _flush_storage(writer: Writer) -> None:
-    """Push what a rosbags writer holds in memory or in a transaction to its file."""
-    storage = writer.storage
-    if isinstance(storage, McapWriter):
-        if storage.chunk.msgs:
-            storage.close_chunk()
-        storage.bio.flush()
-    elif isinstance(storage, Sqlite3Writer):
-        storage.conn.commit()
-    else:  # pragma: no cover - only the two plugins above exist in rosbags 0.11
-        raise RecorderError(f"cannot flush storage {type(storage).__name__}")
+class _OpenFile:
+    """The file being written: its writer, channel per topic, and what it has taken."""
 
-
-class _Segment:
-    """One open segment: a rosbags writer in ``.partial/`` and what it has taken."""
-
-    def __init__(self, staging: Path, final: Path, storage: str, version: int) -> None:
-        self.staging = staging
-        self.final = final
-        self.writer = Writer(staging, version=version, storage_plugin=STORAGES[storage])
-        self.writer.set_custom_data("heeltoe_segment", str(segment_index(final)))
-        self.writer.open()
-        self.connections: dict[str, Any] = {}
+    def __init__(self, index: int, writer: McapFileWriter | Sqlite3FileWriter) -> None:
+        self.index = index
+        self.writer = writer
+        self.channels: dict[str, int] = {}
         self.first_timestamp_ns: int | None = None
         self.messages = 0
         self.bytes = 0
 
 
-class SegmentedBagRecorder:
-    """Record serialized messages into a folder of short rosbag2 segments.
+class SplitBagRecorder:
+    """Record serialized messages into one rosbag2 bag split into short storage files.
 
-    A segment is finished before a message whose timestamp is ``segment_seconds`` (s)
-    or more after the segment's first, and after a write that brings it to
-    ``segment_bytes`` payload bytes or ``segment_messages`` messages. Its data reach
-    the file at least every ``flush_seconds`` (s, wall clock; 0: after every write).
-    Thread-safe with MCAP storage; :meth:`request_close` is safe from a signal handler.
-    With sqlite3 storage every call must come from one thread (Python's sqlite3
-    connections are bound to the thread that opened them).
+    A file is finished before a message whose timestamp is ``split_seconds`` (s) or more
+    after the file's first, and after a write that brings it to ``split_bytes`` payload
+    bytes or ``split_messages`` messages. Its data reach the file at least every
+    ``flush_seconds`` (s, wall clock; 0: after every write). Thread-safe with MCAP
+    storage; :meth:`request_close` is safe from a signal handler. A bag folder that
+    exists already is continued (same storage): its listed files stay listed, new files
+    are numbered after every file found. ``open_stream`` opens an MCAP file for writing
+    (a seam for fault injection).
     """
 
     def __init__(
         self,
-        output_dir: str | Path,
+        bag_dir: str | Path,
         *,
         storage: str = "mcap",
-        segment_seconds: float = 10.0,
-        segment_bytes: int = 64 * 2**20,
-        segment_messages: int | None = None,
+        split_seconds: float = 10.0,
+        split_bytes: int = 64 * 2**20,
+        split_messages: int | None = None,
         flush_seconds: float = 1.0,
         typestore: Typestore | None = None,
-        metadata_version: int = METADATA_VERSION,
+        open_stream: Callable[[Path], BinaryIO] = _default_open,
     ) -> None:
-        if storage not in STORAGES:
-            raise RecorderError(f"unknown storage {storage!r}; expected one of {', '.join(STORAGES)}")
-        if segment_seconds <= 0 or segment_bytes <= 0 or (segment_messages is not None and segment_messages <= 0):
-            raise RecorderError("segment limits must be positive")
+        if storage not in STORAGE_SUFFIXES:
+            raise RecorderError(f"unknown storage {storage!r}; expected one of {', '.join(STORAGE_SUFFIXES)}")
+        if split_seconds <= 0 or split_bytes <= 0 or (split_messages is not None and split_messages <= 0):
+            raise RecorderError("split limits must be positive")
         if flush_seconds < 0:
             raise RecorderError("flush_seconds must be >= 0")
-        self.output_dir = Path(output_dir)
+        self.bag_dir = Path(bag_dir)
         self.storage = storage
-        self.segment_ns = int(segment_seconds * 1e9)
-        self.segment_bytes = segment_bytes
-        self.segment_messages = segment_messages
+        self.split_ns = int(split_seconds * 1e9)
+        self.split_bytes = split_bytes
+        self.split_messages = split_messages
         self.flush_seconds = flush_seconds
         self.typestore = typestore or jazzy_typestore()
-        self.metadata_version = metadata_version
-        self.finished: list[Path] = []
-        self._topics: dict[str, tuple[str, tuple[Qos, ...]]] = {}
-        self._segment: _Segment | None = None
+        self.stopped_reason: str | None = None
+        self._open_stream = open_stream
+        self._topics: dict[str, tuple[TopicInfo, str, str]] = {}
+        self._file: _OpenFile | None = None
         self._last_flush = time.monotonic()
         self._closed = False
         self._lock = threading.Lock()
         self._close_requested = False
         self._on_requested_close: Callable[[], None] | None = None
-        self.output_dir.mkdir(parents=True, exist_ok=True)
-        existing = finished_segments(self.output_dir) + unfinished_segments(self.output_dir)
-        self._next_index = 1 + max((segment_index(p) or 0 for p in existing), default=-1)
+        self.bag_dir.mkdir(parents=True, exist_ok=True)
+        existing = read_metadata(self.bag_dir)
+        if existing is not None and existing.get("storage_identifier") != storage:
+            raise RecorderError(f"{self.bag_dir} is a {existing.get('storage_identifier')} bag, not {storage}")
+        self.files: list[FileSummary] = [file_summary(path) for path in listed_files(self.bag_dir)]
+        indices = [split_file_index(self.bag_dir, p) or 0 for p in storage_files(self.bag_dir)]
+        indices += [_partial_index(self.bag_dir, p) or 0 for p in unfinished_files(self.bag_dir)]
+        self._next_index = 1 + max(indices, default=-1)
 
     @property
     def closed(self) -> bool:
         return self._closed
 
-    def add_topic(self, topic: str, msgtype: str, offered_qos_profiles: Sequence[Qos] = ()) -> None:
-        """Declare ``topic`` of ROS type ``msgtype`` (e.g. ``sensor_msgs/msg/JointState``)."""
+    @property
+    def finished(self) -> list[Path]:
+        """The finished storage files of the bag, in order (what ``metadata.yaml`` lists)."""
+        return [summary.path for summary in self.files]
+
+    def add_topic(self, topic: str, msgtype: str, offered_qos_profiles: Sequence[Qos] = (),
+                  type_hash: str | None = None) -> None:
+        """Declare ``topic`` of ROS type ``msgtype`` (e.g. ``sensor_msgs/msg/JointState``).
+
+        ``type_hash`` is the type's RIHS01 hash; default: rosbags' hash of the typestore's
+        definition (equal to rosidl's for types whose nested names rosbags writes as rosidl does).
+        """
         if msgtype not in self.typestore.types:
             raise RecorderError(f"message type {msgtype} is not in the typestore; register its .msg first")
         with self._lock:
             self._check_open()
-            if topic in self._topics and self._topics[topic][0] != msgtype:
-                raise RecorderError(f"topic {topic} was added as {self._topics[topic][0]}, not {msgtype}")
-            self._topics[topic] = (msgtype, tuple(offered_qos_profiles))
-            if self._segment is not None and topic not in self._segment.connections:
-                self._add_connection(self._segment, topic)
+            if topic in self._topics and self._topics[topic][0].msgtype != msgtype:
+                raise RecorderError(f"topic {topic} was added as {self._topics[topic][0].msgtype}, not {msgtype}")
+            info = TopicInfo(topic, msgtype, type_hash or self.typestore.hash_rihs01(msgtype),
+                             tuple(offered_qos_profiles))
+            self._topics[topic] = (info, *message_definition(self.typestore, msgtype))
+            if self._file is not None and topic not in self._file.channels:
+                self._guarded(self._add_channel, self._file, topic)
         self._serve_close_request()
 
     def write(self, topic: str, timestamp_ns: int, data: bytes | memoryview) -> None:
@@ -236,60 +354,60 @@ class SegmentedBagRecorder:
             self._check_open()
             if topic not in self._topics:
                 raise RecorderError(f"topic {topic} was not added")
-            segment = self._segment
-            if (
-                segment is not None
-                and segment.first_timestamp_ns is not None
-                and timestamp_ns - segment.first_timestamp_ns >= self.segment_ns
-            ):
-                self._finish_segment()
-            segment = self._segment or self._open_segment()
-            segment.writer.write(segment.connections[topic], int(timestamp_ns), bytes(data))
-            segment.messages += 1
-            segment.bytes += len(data)
-            if segment.first_timestamp_ns is None:
-                segment.first_timestamp_ns = int(timestamp_ns)
-            if segment.bytes >= self.segment_bytes or (
-                self.segment_messages is not None and segment.messages >= self.segment_messages
-            ):
-                self._finish_segment()
-            else:
-                self._flush_if_due()
+            self._guarded(self._write_locked, topic, int(timestamp_ns), bytes(data))
         self._serve_close_request()
 
+    def _write_locked(self, topic: str, timestamp_ns: int, data: bytes) -> None:
+        current = self._file
+        if (current is not None and current.first_timestamp_ns is not None
+                and timestamp_ns - current.first_timestamp_ns >= self.split_ns):
+            self._finish_file()
+        current = self._file or self._open_file()
+        current.writer.write(current.channels[topic], timestamp_ns, data)
+        current.messages += 1
+        current.bytes += len(data)
+        if current.first_timestamp_ns is None:
+            current.first_timestamp_ns = timestamp_ns
+        if current.bytes >= self.split_bytes or (
+            self.split_messages is not None and current.messages >= self.split_messages
+        ):
+            self._finish_file()
+        else:
+            self._flush_if_due()
+
     def flush_if_due(self) -> None:
-        """Push the open segment's data to its file if ``flush_seconds`` have passed.
+        """Push the open file's data to disk if ``flush_seconds`` have passed.
 
         Writes flush as they go; call this from a timer too, so the tail of a burst
         reaches the file even when no further message arrives.
         """
         with self._lock:
             if not self._closed:
-                self._flush_if_due()
+                self._check_open()
+                self._guarded(self._flush_if_due)
         self._serve_close_request()
 
     def _flush_if_due(self) -> None:
-        if self._segment is not None and time.monotonic() - self._last_flush >= self.flush_seconds:
-            _flush_storage(self._segment.writer)
+        if self._file is not None and time.monotonic() - self._last_flush >= self.flush_seconds:
+            self._file.writer.flush()
             self._last_flush = time.monotonic()
 
     def write_message(self, topic: str, timestamp_ns: int, message: object) -> None:
         """Serialize ``message`` (a rosbags typestore object) with rosbags and record it."""
-        msgtype = self._topics.get(topic, (None,))[0]
-        if msgtype is None:
+        if topic not in self._topics:
             raise RecorderError(f"topic {topic} was not added")
-        self.write(topic, timestamp_ns, self.typestore.serialize_cdr(message, msgtype))
+        self.write(topic, timestamp_ns, self.typestore.serialize_cdr(message, self._topics[topic][0].msgtype))
 
-    def roll(self) -> Path | None:
-        """Finish the open segment now; return its folder (None if none was open)."""
+    def split(self) -> Path | None:
+        """Finish the open file now; return its path in the bag (None if none was open)."""
         with self._lock:
             self._check_open()
-            finished = self._finish_segment() if self._segment is not None else None
+            finished = self._guarded(self._finish_file) if self._file is not None else None
         self._serve_close_request()
         return finished
 
     def close(self) -> None:
-        """Finish the open segment and stop (idempotent)."""
+        """Finish the open file and stop (idempotent; after a stop, only marks the recorder closed)."""
         with self._lock:
             self._close_locked()
         self._serve_close_request()
@@ -299,7 +417,7 @@ class SegmentedBagRecorder:
         self._close_requested = True
         self._serve_close_request()
 
-    def __enter__(self) -> SegmentedBagRecorder:
+    def __enter__(self) -> SplitBagRecorder:
         return self
 
     def __exit__(
@@ -320,48 +438,65 @@ class SegmentedBagRecorder:
             self._on_requested_close()
 
     def _check_open(self) -> None:
+        if self.stopped_reason is not None:
+            raise RecordingStopped(self.stopped_reason)
         if self._closed:
-            raise RecorderError(f"recorder of {self.output_dir} is closed")
+            raise RecorderError(f"recorder of {self.bag_dir} is closed")
+
+    def _guarded(self, action: Callable[..., Any], *args: Any) -> Any:
+        """Run a storage action; on a failed write stop the recording (see the module text)."""
+        try:
+            return action(*args)
+        except (OSError, sqlite3.Error) as exc:
+            open_file, self._file = self._file, None
+            if open_file is not None:
+                open_file.writer.abort()
+            kept = f"{len(self.files)} finished file(s) kept in {self.bag_dir}"
+            unfinished = " (the open file stays in .partial/ for bag_salvage)" if open_file is not None else ""
+            self.stopped_reason = f"recording stopped: {type(exc).__name__}: {exc}; {kept}{unfinished}"
+            raise RecordingStopped(self.stopped_reason) from exc
 
     def _close_locked(self) -> None:
         if self._closed:
             return
         try:
-            if self._segment is not None:
-                self._finish_segment()
+            if self._file is not None and self.stopped_reason is None:
+                self._guarded(self._finish_file)
         finally:
             self._closed = True
+        partial = self.bag_dir / PARTIAL_DIR
+        if partial.is_dir() and not any(partial.iterdir()):
+            partial.rmdir()  # a bag that ros2 bag tools see as rosbag2 writes it
 
-    def _open_segment(self) -> _Segment:
-        name = segment_name(self._next_index)
+    def _open_file(self) -> _OpenFile:
+        index = self._next_index
         self._next_index += 1
-        segment = _Segment(
-            self.output_dir / PARTIAL_DIR / name, self.output_dir / name, self.storage, self.metadata_version
-        )
+        opened = _OpenFile(index, open_file_writer(partial_folder_of(self.bag_dir, index), self.storage,
+                                                   self._open_stream))
+        self._file = opened
         for topic in self._topics:
-            self._add_connection(segment, topic)
-        self._segment = segment
+            self._add_channel(opened, topic)
         self._last_flush = time.monotonic()
-        return segment
+        return opened
 
-    def _add_connection(self, segment: _Segment, topic: str) -> None:
-        msgtype, qos = self._topics[topic]
-        segment.connections[topic] = segment.writer.add_connection(
-            topic, msgtype, typestore=self.typestore, offered_qos_profiles=list(qos)
-        )
+    def _add_channel(self, target: _OpenFile, topic: str) -> None:
+        info, definition, encoding = self._topics[topic]
+        target.channels[topic] = target.writer.add_topic(info, definition, encoding)
 
-    def _finish_segment(self) -> Path:
-        segment = self._segment
-        assert segment is not None
-        self._segment = None
-        segment.writer.close()
-        publish_bag_dir(segment.staging, segment.final)
-        self.finished.append(segment.final)
-        return segment.final
+    def _finish_file(self) -> Path:
+        finishing = self._file
+        assert finishing is not None
+        finishing.writer.close()
+        self._file = None
+        final = self.bag_dir / split_file_name(self.bag_dir, finishing.index, self.storage)
+        publish_file(finishing.writer.path, final)
+        self.files.append(file_summary(final))
+        write_metadata(self.bag_dir, self.storage, self.files)
+        return final
 
 
 def install_close_on_signals(
-    recorder: SegmentedBagRecorder, signals: Sequence[int] = (signal.SIGINT, signal.SIGTERM)
+    recorder: SplitBagRecorder, signals: Sequence[int] = (signal.SIGINT, signal.SIGTERM)
 ) -> None:
     """On any of ``signals``, close ``recorder`` (after a write in progress), then act as before.
 

@@ -1,4 +1,4 @@
-"""ROS 2 node recording the suite's topics into a crash-tolerant segmented rosbag2 recording.
+"""ROS 2 node recording the suite's topics into one crash-tolerant rosbag2 bag, split into files.
 
 Recorded streams (``topics.<stream>`` parameters give the topic names; empty: skipped):
 
@@ -18,9 +18,13 @@ wire, stamped with the node's clock at reception (ns), so nothing is re-serializ
 (``rclpy.serialization`` pads a trailing empty ``float64[]`` in a way rosbags rejects).
 The heeltoe_msgs types are registered in rosbags' typestore from the installed
 ``share/heeltoe_msgs/msg/*.msg`` and ``action/*.action`` files, so every bag carries
-their definitions. Writing goes to ``heeltoe_optimizer.bag_recorder.SegmentedBagRecorder``
+their definitions; each topic's type hash is the one rosidl generated for its type
+(``share/<package>/<msg|action>/<Interface>.json``), as ``ros2 bag record`` takes it
+from the publisher. Writing goes to ``heeltoe_optimizer.bag_recorder.SplitBagRecorder``
 (MCAP by default, ``storage: sqlite3`` selectable). SIGINT and SIGTERM stop spinning
-(rclpy's handlers), the open segment is closed and the node exits 0.
+(rclpy's handlers), the open file is finished and the node exits 0. A failed write (a
+full disk) stops the recording with one error log line; the node stays up, keeps every
+finished file and reports the reason in ``recorder_status``.
 Parameters and their defaults: config/recorder.yaml.
 """
 
@@ -48,7 +52,8 @@ from trajectory_msgs.msg import JointTrajectory
 from heeltoe_dynamics.dynamics_node import EVERY_SAMPLE_QOS
 from heeltoe_msgs.action import OptimizeGait
 from heeltoe_msgs.msg import GaitPattern
-from heeltoe_optimizer.bag_recorder import STORAGES, RecorderError, SegmentedBagRecorder, jazzy_typestore
+from heeltoe_optimizer.bag_metadata import STORAGE_SUFFIXES
+from heeltoe_optimizer.bag_recorder import RecorderError, RecordingStopped, SplitBagRecorder, jazzy_typestore
 from heeltoe_optimizer.pattern_server_node import CONTROLLER_QOS
 from heeltoe_planner.node_main import run_node
 from heeltoe_planner.node_parameters import declare_from_yaml
@@ -129,6 +134,18 @@ def heeltoe_typestore() -> Typestore:
     return typestore
 
 
+def installed_type_hash(msgtype: str) -> str:
+    """The RIHS01 hash rosidl generated for ``msgtype`` (``<package>/<msg|action>/<Name>``), read from
+    the package's installed type description ``share/<package>/<kind>/<Interface>.json``."""
+    package, kind, name = msgtype.split("/")
+    interface = name if kind == "msg" else name.split("_")[0]
+    path = Path(get_package_share_directory(package)) / kind / f"{interface}.json"
+    for entry in json.loads(path.read_text())["type_hashes"]:
+        if entry["type_name"] == msgtype:
+            return str(entry["hash_string"])
+    raise RecorderError(f"{path}: no type hash for {msgtype}")
+
+
 def bag_qos(profile: QoSProfile) -> Qos:
     """rosbags' form of an rclpy QoS profile (the offered QoS stored with a topic)."""
     keep_all = profile.history.name == "KEEP_ALL"
@@ -146,12 +163,12 @@ class RecorderNode(Node):
         super().__init__("recorder_node")
         settings = declare_from_yaml(self, "heeltoe_optimizer", "recorder.yaml")
         storage = str(settings["storage"])
-        if storage not in STORAGES:
-            raise ValueError(f"storage must be one of {tuple(STORAGES)}, is '{storage}'")
+        if storage not in STORAGE_SUFFIXES:
+            raise ValueError(f"storage must be one of {tuple(STORAGE_SUFFIXES)}, is '{storage}'")
         self.output_dir = Path(str(settings["output_dir"])) if settings["output_dir"] else default_output_dir()
-        self.recorder = SegmentedBagRecorder(
-            self.output_dir, storage=storage, segment_seconds=float(settings["segment_seconds"]),
-            segment_bytes=int(float(settings["segment_megabytes"]) * 2**20),
+        self.recorder = SplitBagRecorder(
+            self.output_dir, storage=storage, split_seconds=float(settings["segment_seconds"]),
+            split_bytes=int(float(settings["segment_megabytes"]) * 2**20),
             flush_seconds=float(settings["flush_seconds"]), typestore=heeltoe_typestore())
         self.counts: dict[str, int] = {}
         for stream_name, stream in STREAMS.items():
@@ -159,7 +176,7 @@ class RecorderNode(Node):
             if not topic:
                 continue
             resolved = self.resolve_topic_name(topic)
-            self.recorder.add_topic(resolved, stream.msgtype, [bag_qos(stream.qos)])
+            self.recorder.add_topic(resolved, stream.msgtype, [bag_qos(stream.qos)], installed_type_hash(stream.msgtype))
             self.counts[resolved] = 0
             self.create_subscription(stream.message_class, resolved, self.recording_callback(resolved), stream.qos,
                                      raw=True)
@@ -170,7 +187,13 @@ class RecorderNode(Node):
 
     def recording_callback(self, topic: str):
         def record(data: bytes) -> None:
-            self.recorder.write(topic, self.get_clock().now().nanoseconds, data)
+            if self.recorder.stopped_reason is not None:
+                return
+            try:
+                self.recorder.write(topic, self.get_clock().now().nanoseconds, data)
+            except RecordingStopped as stop:
+                self.get_logger().error(str(stop))
+                return
             self.counts[topic] += 1
             if self.counts[topic] == 1:
                 self.get_logger().info(f"first message on {topic}")
@@ -181,7 +204,11 @@ class RecorderNode(Node):
 
     def report_counts(self) -> None:
         """Flush the open segment if due; log the messages recorded per topic when they changed."""
-        self.recorder.flush_if_due()
+        if self.recorder.stopped_reason is None:
+            try:
+                self.recorder.flush_if_due()
+            except RecordingStopped as stop:
+                self.get_logger().error(str(stop))
         if self.counts != self.reported_counts:
             self.reported_counts = dict(self.counts)
             self.get_logger().info(f"recorded: {self.counts_text()}")
@@ -189,14 +216,16 @@ class RecorderNode(Node):
     def handle_status(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
         """JSON in ``message``: per topic, messages ``recorded`` so far and the ``publishers``
         this node has discovered (a message published before its publisher is discovered
-        here cannot be recorded)."""
+        here cannot be recorded); ``stopped``: why recording stopped, or null.
+        ``success`` is false once recording has stopped."""
         status = {"recorded": self.counts,
-                  "publishers": {topic: self.count_publishers(topic) for topic in self.counts}}
-        response.success, response.message = True, json.dumps(status)
+                  "publishers": {topic: self.count_publishers(topic) for topic in self.counts},
+                  "stopped": self.recorder.stopped_reason}
+        response.success, response.message = self.recorder.stopped_reason is None, json.dumps(status)
         return response
 
     def close(self) -> None:
-        """Finish the open segment; log what was recorded."""
+        """Finish the open file; log what was recorded."""
         self.recorder.close()
         self.get_logger().info(f"closed {self.output_dir}: {self.counts_text()}")
 

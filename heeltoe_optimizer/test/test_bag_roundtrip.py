@@ -1,8 +1,11 @@
-"""Recorded segments read back message for message with rosbags and with mcap + mcap_ros2."""
+"""A recorded bag read back whole, message for message, with rosbags and with mcap + mcap_ros2;
+its metadata, channel metadata and type hashes checked against rosbag2's format and rosidl's hashes."""
 
 from __future__ import annotations
 
 import dataclasses
+import json
+import sqlite3
 from pathlib import Path
 
 import numpy as np
@@ -13,15 +16,14 @@ from mcap_ros2.decoder import DecoderFactory
 from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
 from rosbags.rosbag2 import Reader
 
+from heeltoe_optimizer.bag_metadata import listed_files, read_metadata
 from heeltoe_optimizer.bag_reader import read_recording, recording_typestore
 from heeltoe_optimizer.bag_recorder import (
-    METADATA_VERSION,
     RecorderError,
-    SegmentedBagRecorder,
-    finished_segments,
+    SplitBagRecorder,
     jazzy_typestore,
     register_msg_dir,
-    unfinished_segments,
+    unfinished_files,
 )
 
 HEELTOE_MSGS = Path(__file__).resolve().parents[2] / "heeltoe_msgs" / "msg"
@@ -36,6 +38,19 @@ float64[3] point
 uint8[] phases
 float64[] values
 """
+
+def rosidl_type_hash(msgtype: str) -> str | None:
+    """The hash rosidl generated for a message type, from the installed ``share/<pkg>/msg/<Name>.json``
+    (None when the package is not installed, e.g. the tests' own probe type)."""
+    packages = pytest.importorskip("ament_index_python.packages")
+    package, _, name = msgtype.split("/")
+    try:
+        path = Path(packages.get_package_share_directory(package)) / "msg" / f"{name}.json"
+    except packages.PackageNotFoundError:
+        return None
+    hashes = {e["type_name"]: e["hash_string"] for e in json.loads(path.read_text())["type_hashes"]}
+    return hashes[msgtype]
+
 
 RELIABLE = Qos(
     QosHistory.KEEP_LAST, 10, QosReliability.RELIABLE, QosDurability.VOLATILE,
@@ -132,7 +147,7 @@ def sample_messages(typestore, count: int) -> list[tuple[str, str, int, object]]
 def record(typestore, out: Path, storage: str, messages, **limits) -> list[tuple[str, int, bytes]]:
     """Record ``messages`` with their rosbags serialization; return what was written."""
     written = []
-    with SegmentedBagRecorder(out, storage=storage, typestore=typestore, **limits) as recorder:
+    with SplitBagRecorder(out, storage=storage, typestore=typestore, **limits) as recorder:
         for topic, msgtype in sorted({(m[0], m[1]) for m in messages}):
             recorder.add_topic(topic, msgtype, [RELIABLE] if topic == "/joint_states" else ())
         for topic, msgtype, ns, msg in messages:
@@ -143,57 +158,96 @@ def record(typestore, out: Path, storage: str, messages, **limits) -> list[tuple
 
 
 @pytest.mark.parametrize("storage", ["mcap", "sqlite3"])
-def test_recording_reads_back_message_for_message(tmp_path: Path, typestore, storage: str) -> None:
+def test_recording_is_one_bag_read_back_message_for_message(tmp_path: Path, typestore, storage: str) -> None:
     messages = sample_messages(typestore, 40)
     out = tmp_path / "rec"
-    written = record(typestore, out, storage, messages, segment_messages=9)
-    segments = finished_segments(out)
-    assert len(segments) == -(-len(messages) // 9)
-    assert unfinished_segments(out) == []
+    written = record(typestore, out, storage, messages, split_messages=9)
+    suffix = "mcap" if storage == "mcap" else "db3"
+    files = listed_files(out)
+    assert [f.name for f in files] == [f"rec_{i}.{suffix}" for i in range(-(-len(messages) // 9))]
+    assert sorted(p.name for p in out.iterdir()) == sorted(["metadata.yaml", *(f.name for f in files)])
+    assert unfinished_files(out) == []
 
-    read_back = []
-    for segment in segments:
-        metadata = yaml.safe_load((segment / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
-        assert metadata["version"] == METADATA_VERSION == 9
-        assert metadata["storage_identifier"] == storage
-        assert metadata["relative_file_paths"] == [f"{segment.name}.{'mcap' if storage == 'mcap' else 'db3'}"]
-        with Reader(segment) as reader:
-            assert reader.message_count == metadata["message_count"]
-            for connection, ns, data in reader.messages():
-                read_back.append((connection.topic, ns, bytes(data)))
-                if connection.topic == "/joint_states":
-                    assert connection.ext.offered_qos_profiles == [RELIABLE]
-    assert read_back == written
+    info = read_metadata(out)
+    assert info["version"] == 9 and info["ros_distro"] == "jazzy" and info["storage_identifier"] == storage
+    assert info["relative_file_paths"] == [f.name for f in files] == [entry["path"] for entry in info["files"]]
+    assert [entry["message_count"] for entry in info["files"]] == [9, 9, 9, 9, len(messages) - 36]
+    assert info["message_count"] == len(messages)
+    stamps = [ns for _, _, ns, _ in messages]
+    assert info["starting_time"]["nanoseconds_since_epoch"] == min(stamps)
+    assert info["duration"]["nanoseconds"] == max(stamps) - min(stamps)
+    for entry, chunk in zip(info["files"], [stamps[i:i + 9] for i in range(0, len(stamps), 9)]):
+        assert entry["starting_time"]["nanoseconds_since_epoch"] == min(chunk)
+        assert entry["duration"]["nanoseconds"] == max(chunk) - min(chunk)
+    types = {m[0]: m[1] for m in messages}
+    counted = {t["topic_metadata"]["name"]: t for t in info["topics_with_message_count"]}
+    assert {name: t["message_count"] for name, t in counted.items()} == \
+        {topic: sum(1 for m in messages if m[0] == topic) for topic in types}
+    for name, entry in counted.items():
+        metadata = entry["topic_metadata"]
+        assert metadata["type"] == types[name] and metadata["serialization_format"] == "cdr"
+        independent = rosidl_type_hash(types[name])
+        assert metadata["type_description_hash"] == (independent or typestore.hash_rihs01(types[name]))
+        assert metadata["type_description_hash"].startswith("RIHS01_")
+    assert counted["/joint_states"]["topic_metadata"]["offered_qos_profiles"][0]["reliability"] == "reliable"
+    assert rosidl_type_hash("sensor_msgs/msg/JointState") is not None  # the check above was against rosidl
+
+    with Reader(out) as reader:  # the whole bag, every file
+        assert reader.message_count == len(messages)
+        read_back = [(connection.topic, ns, bytes(data)) for connection, ns, data in reader.messages()]
+        joint_states = next(c for c in reader.connections if c.topic == "/joint_states")
+        assert joint_states.ext.offered_qos_profiles == [RELIABLE]
+    assert sorted(read_back, key=lambda w: w[1]) == sorted(written, key=lambda w: w[1])
 
     by_key = {(m[0], m[2]): m[3] for m in messages}
     merged = list(read_recording(out))
     assert [(m.topic, m.timestamp_ns, m.data) for m in merged] == sorted(written, key=lambda w: w[1])
-    fresh = recording_typestore(out)  # rebuilt from the bags' own definitions
+    fresh = recording_typestore(out)  # rebuilt from the bag's own definitions
     for message in merged:
         decoded = fresh.deserialize_cdr(message.data, message.msgtype)
         assert plain(decoded) == plain(by_key[(message.topic, message.timestamp_ns)])
 
     if storage == "mcap":
         decoded_by_mcap = []
-        for segment in segments:
-            with open(segment / f"{segment.name}.mcap", "rb") as stream:
+        for path in files:
+            with open(path, "rb") as stream:
                 reader = make_reader(stream, decoder_factories=[DecoderFactory()])
+                summary = reader.get_summary()
+                assert reader.get_header().profile == "ros2"
+                assert {s.encoding for s in summary.schemas.values()} == {"ros2msg"}
+                for channel in summary.channels.values():
+                    assert channel.metadata["topic_type_hash"] == counted[channel.topic]["topic_metadata"][
+                        "type_description_hash"]
+                    assert yaml.safe_load(channel.metadata["offered_qos_profiles"] or "[]") == \
+                        counted[channel.topic]["topic_metadata"]["offered_qos_profiles"]
+                assert [(m.name, m.metadata) for m in reader.iter_metadata()] == [("rosbag2", {"ROS_DISTRO": "jazzy"})]
                 for _schema, channel, message, decoded in reader.iter_decoded_messages(log_time_order=False):
                     decoded_by_mcap.append((channel.topic, message.log_time, bytes(message.data)))
                     assert plain(decoded) == plain(by_key[(channel.topic, message.log_time)])
         assert decoded_by_mcap == written
+    else:
+        for path in files:
+            conn = sqlite3.connect(path)
+            hashes = dict(conn.execute("SELECT name, type_description_hash FROM topics"))
+            (stored,), = conn.execute("SELECT metadata FROM metadata")
+            conn.close()
+            assert all(hashes[name] == counted[name]["topic_metadata"]["type_description_hash"] for name in hashes)
+            assert yaml.safe_load(stored)["ros_distro"] == "jazzy"
 
 
-def test_segments_split_by_time_and_bytes(tmp_path: Path, typestore) -> None:
+def test_files_split_by_time_and_bytes(tmp_path: Path, typestore) -> None:
     messages = sample_messages(typestore, 30)  # 10 ms apart
-    by_time = record(typestore, tmp_path / "time", "mcap", messages, segment_seconds=0.05)
-    counts = [Reader(s).__enter__().message_count for s in finished_segments(tmp_path / "time")]
+    by_time = record(typestore, tmp_path / "time", "mcap", messages, split_seconds=0.05)
+    entries = read_metadata(tmp_path / "time")["files"]
+    counts = [entry["message_count"] for entry in entries]
     assert sum(counts) == len(by_time) and max(counts) <= 6 and len(counts) >= 5
-    record(typestore, tmp_path / "bytes", "mcap", messages, segment_bytes=500)
-    for segment in finished_segments(tmp_path / "bytes"):
-        with Reader(segment) as reader:
-            sizes = [len(data) for _, _, data in reader.messages()]
-        assert sum(sizes[:-1]) < 500
+    assert all(entry["duration"]["nanoseconds"] < 50_000_000 for entry in entries)
+    written = record(typestore, tmp_path / "bytes", "mcap", messages, split_bytes=500)
+    sizes = {ns: len(data) for _, ns, data in written}
+    for path in listed_files(tmp_path / "bytes"):
+        with open(path, "rb") as stream:
+            in_file = [sizes[message.log_time] for _, _, message in make_reader(stream).iter_messages()]
+        assert sum(in_file[:-1]) < 500
 
 
 def test_wire_bytes_are_stored_verbatim(tmp_path: Path) -> None:
@@ -202,13 +256,12 @@ def test_wire_bytes_are_stored_verbatim(tmp_path: Path) -> None:
     sensor_msgs = pytest.importorskip("sensor_msgs.msg")
     message = sensor_msgs.JointState(name=["right_hip_pitch"], position=[0.25], velocity=[1.0], effort=[])
     wire = bytes(serialization.serialize_message(message))
-    with SegmentedBagRecorder(tmp_path / "rec") as recorder:
+    with SplitBagRecorder(tmp_path / "rec") as recorder:
         recorder.add_topic("/joint_states", "sensor_msgs/msg/JointState")
         recorder.write("/joint_states", 42, wire)
-    (segment,) = finished_segments(tmp_path / "rec")
-    with Reader(segment) as reader:
+    with Reader(tmp_path / "rec") as reader:
         assert [bytes(data) for _, _, data in reader.messages()] == [wire]
-    with open(segment / f"{segment.name}.mcap", "rb") as stream:
+    with open(tmp_path / "rec" / "rec_0.mcap", "rb") as stream:
         reader = make_reader(stream, decoder_factories=[DecoderFactory()])
         (_, _, _, decoded), = reader.iter_decoded_messages()
     assert list(decoded.name) == ["right_hip_pitch"] and list(decoded.position) == [0.25]
@@ -216,10 +269,10 @@ def test_wire_bytes_are_stored_verbatim(tmp_path: Path) -> None:
 
 def test_recorder_rejects_misuse(tmp_path: Path, typestore) -> None:
     with pytest.raises(RecorderError, match="unknown storage"):
-        SegmentedBagRecorder(tmp_path / "x", storage="rosbag1")
+        SplitBagRecorder(tmp_path / "x", storage="rosbag1")
     with pytest.raises(RecorderError, match="positive"):
-        SegmentedBagRecorder(tmp_path / "x", segment_seconds=0)
-    recorder = SegmentedBagRecorder(tmp_path / "rec", typestore=typestore)
+        SplitBagRecorder(tmp_path / "x", split_seconds=0)
+    recorder = SplitBagRecorder(tmp_path / "rec", typestore=typestore)
     with pytest.raises(RecorderError, match="not in the typestore"):
         recorder.add_topic("/x", "heeltoe_msgs/msg/NoSuchThing")
     with pytest.raises(RecorderError, match="was not added"):
@@ -231,13 +284,15 @@ def test_recorder_rejects_misuse(tmp_path: Path, typestore) -> None:
     recorder.close()
     with pytest.raises(RecorderError, match="closed"):
         recorder.write("/zmp", 1, b"")
-    assert finished_segments(tmp_path / "rec") == []  # no message, no segment
+    assert listed_files(tmp_path / "rec") == [] and list((tmp_path / "rec").iterdir()) == []  # no message, no file
 
 
-def test_new_recorder_continues_numbering(tmp_path: Path, typestore) -> None:
+def test_new_recorder_continues_the_bag(tmp_path: Path, typestore) -> None:
     messages = sample_messages(typestore, 4)[:4]
-    record(typestore, tmp_path / "rec", "mcap", messages, segment_messages=2)
+    record(typestore, tmp_path / "rec", "mcap", messages, split_messages=2)
     record(typestore, tmp_path / "rec", "mcap", messages[:1])
-    assert [s.name for s in finished_segments(tmp_path / "rec")] == [
-        "segment_000000", "segment_000001", "segment_000002",
-    ]
+    assert [p.name for p in listed_files(tmp_path / "rec")] == ["rec_0.mcap", "rec_1.mcap", "rec_2.mcap"]
+    with Reader(tmp_path / "rec") as reader:
+        assert reader.message_count == 5
+    with pytest.raises(RecorderError, match="is a mcap bag, not sqlite3"):
+        SplitBagRecorder(tmp_path / "rec", storage="sqlite3")
