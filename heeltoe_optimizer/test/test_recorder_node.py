@@ -1,8 +1,10 @@
-"""The recorder node over real DDS: a planned run recorded, read back twice, and drawn."""
+"""The recorder node over real DDS: a planned run recorded as one bag, read back twice, and drawn;
+type hashes checked against the publishers' own; a file size limit stops recording, not the node."""
 
 from __future__ import annotations
 
 import json
+import resource
 import signal
 import time
 from pathlib import Path
@@ -12,6 +14,7 @@ import pytest
 from geometry_msgs.msg import PointStamped, WrenchStamped
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
+from rosbags.rosbag2 import Reader
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
@@ -21,7 +24,8 @@ from heeltoe_msgs.action import OptimizeGait
 from heeltoe_msgs.srv import PlanGait
 from heeltoe_optimizer import bag_analysis
 from heeltoe_optimizer.bag_reader import read_recording, recording_typestore
-from heeltoe_optimizer.bag_recorder import finished_segments, unfinished_segments
+from heeltoe_optimizer.bag_metadata import listed_files, read_metadata
+from heeltoe_optimizer.bag_recorder import unfinished_files
 from heeltoe_optimizer.pattern_server_node import CONTROLLER_QOS
 from heeltoe_optimizer.recorder_node import ACTION_FEEDBACK_QOS
 from heeltoe_planner.gait import plan_cycle
@@ -58,10 +62,9 @@ def wait_until_recorder_hears(call_service, topics, timeout: float = 10.0) -> No
 
 
 def mcap_messages(recording: Path, topics: list[str] | None = None) -> list[tuple[str, int, object]]:
-    """(topic, log time ns, decoded message) of every segment, decoded by mcap + mcap_ros2."""
+    """(topic, log time ns, decoded message) of every file of the bag, decoded by mcap + mcap_ros2."""
     decoded = []
-    for segment in finished_segments(recording):
-        (mcap_file,) = segment.glob("*.mcap")
+    for mcap_file in listed_files(recording):
         with open(mcap_file, "rb") as stream:
             reader = make_reader(stream, decoder_factories=[DecoderFactory()])
             for _, channel, message, value in reader.iter_decoded_messages(topics=topics, log_time_order=True):
@@ -72,11 +75,30 @@ def mcap_messages(recording: Path, topics: list[str] | None = None) -> list[tupl
 def mcap_raw(recording: Path, topic: str) -> list[bytes]:
     """The stored bytes of ``topic`` as mcap reads them, undecoded."""
     raw = []
-    for segment in finished_segments(recording):
-        (mcap_file,) = segment.glob("*.mcap")
+    for mcap_file in listed_files(recording):
         with open(mcap_file, "rb") as stream:
             raw += [bytes(message.data) for _, _, message in make_reader(stream).iter_messages(topics=[topic])]
     return raw
+
+
+def channel_type_hashes(recording: Path) -> dict[str, set[str]]:
+    """topic -> the ``topic_type_hash`` of its channel in every MCAP file of the bag."""
+    hashes: dict[str, set[str]] = {}
+    for mcap_file in listed_files(recording):
+        with open(mcap_file, "rb") as stream:
+            for channel in make_reader(stream).get_summary().channels.values():
+                hashes.setdefault(channel.topic, set()).add(channel.metadata["topic_type_hash"])
+    return hashes
+
+
+def publisher_type_hashes(ros_node, topics) -> dict[str, str]:
+    """topic -> the type hash its publishers announce in the ROS graph (what ``ros2 bag record`` stores)."""
+    found = {}
+    for topic in topics:
+        hashes = {str(info.topic_type_hash) for info in ros_node.get_publishers_info_by_topic(topic)}
+        assert len(hashes) == 1 and next(iter(hashes)).startswith("RIHS01_"), (topic, hashes)
+        found[topic] = hashes.pop()
+    return found
 
 
 def test_planned_run_is_recorded_read_back_and_drawn(start_node, ros_node, call_service, spin_until, tmp_path):
@@ -91,6 +113,7 @@ def test_planned_run_is_recorded_read_back_and_drawn(start_node, ros_node, call_
     start_node("heeltoe_dynamics", "dynamics_node", services=["/compute_dynamics"])
     start_node("heeltoe_planner", "planner_node", services=["/plan_gait"], parameters={"publish_default_plan": False})
     wait_until_recorder_hears(call_service, ["/planned_gait", *DYNAMICS_TOPICS])
+    announced = publisher_type_hashes(ros_node, ["/planned_gait", *DYNAMICS_TOPICS])
     params = GaitParameters(speed=1.2 / 3.6, sample_rate=100.0)
     response = call_service(PlanGait, "/plan_gait", PlanGait.Request(parameters=parameters_to_message(params)))
     assert response.success, response.message
@@ -108,8 +131,20 @@ def test_planned_run_is_recorded_read_back_and_drawn(start_node, ros_node, call_
     assert recorder.stop() == 0, recorder.log()
     assert "closed" in recorder.log()
 
-    segments = finished_segments(recording)
-    assert len(segments) >= 2 and not unfinished_segments(recording)
+    files = listed_files(recording)
+    assert len(files) >= 2 and not unfinished_files(recording)
+    assert sorted(p.name for p in recording.iterdir()) == sorted(["metadata.yaml", *(p.name for p in files)])
+    assert [p.name for p in files] == [f"recording_{i}.mcap" for i in range(len(files))]
+    info = read_metadata(recording)
+    assert info["ros_distro"] == "jazzy" and info["storage_identifier"] == "mcap"
+    assert sum(entry["message_count"] for entry in info["files"]) == info["message_count"] == 1 + 5 * params.sample_count
+    listed_hashes = {t["topic_metadata"]["name"]: t["topic_metadata"]["type_description_hash"]
+                     for t in info["topics_with_message_count"]}
+    in_channels = channel_type_hashes(recording)
+    for topic, announced_hash in announced.items():
+        assert in_channels[topic] == {announced_hash} and listed_hashes[topic] == announced_hash, topic
+    with Reader(recording) as reader:
+        assert reader.message_count == info["message_count"]
     typestore = recording_typestore(recording)
     by_rosbags = [(m.topic, m.timestamp_ns, typestore.deserialize_cdr(m.data, m.msgtype))
                   for m in read_recording(recording)]
@@ -150,7 +185,7 @@ def test_bag_analysis_refuses_missing_and_empty_recordings(tmp_path, capsys):
     (tmp_path / "empty").mkdir()
     assert bag_analysis.main([str(tmp_path / "empty")]) == 1
     error = capsys.readouterr().err
-    assert "no finished bag segments" in error and len(error.strip().splitlines()) == 1
+    assert "no finished bag files" in error and len(error.strip().splitlines()) == 1
 
 
 @pytest.mark.parametrize("storage, stop_signal", [("mcap", signal.SIGTERM), ("sqlite3", signal.SIGINT)])
@@ -171,6 +206,7 @@ def test_feedback_trajectory_and_empty_effort_survive_either_storage_and_signal(
     assert spin_until(lambda: all(p.get_subscription_count() for p in publishers.values()), 10)
     wait_until_recorder_hears(call_service, publishers)  # the recorder's own discovery, which the main job waits on
     assert [recorder_status(call_service)["publishers"][topic] for topic in publishers] == [1, 1, 1]
+    announced = publisher_type_hashes(ros_node, publishers)
     sent = 5
     for index in range(sent):
         # effort=[] last: the case rclpy's own serializer pads and rosbags would refuse.
@@ -192,6 +228,9 @@ def test_feedback_trajectory_and_empty_effort_survive_either_storage_and_signal(
     recorder.process.send_signal(stop_signal)
     assert recorder.process.wait(15) == 0, recorder.log()
 
+    info = read_metadata(recording)
+    assert {t["topic_metadata"]["name"]: t["topic_metadata"]["type_description_hash"]
+            for t in info["topics_with_message_count"] if t["topic_metadata"]["name"] in publishers} == announced
     typestore = recording_typestore(recording)
     messages = [(m.topic, typestore.deserialize_cdr(m.data, m.msgtype)) for m in read_recording(recording)]
     states = [value for topic, value in messages if topic == "/joint_states"]
@@ -213,3 +252,44 @@ def test_feedback_trajectory_and_empty_effort_survive_either_storage_and_signal(
         assert [value.position[0] for topic, _, value in decoded if topic == "/joint_states"] == \
             pytest.approx([0.1 * i for i in range(sent)])
         assert len([1 for topic, _, _ in decoded if topic == CONTROLLER_TOPIC]) == sent
+        assert {topic: hashes for topic, hashes in channel_type_hashes(recording).items() if topic in publishers} == \
+            {topic: {announced_hash} for topic, announced_hash in announced.items()}
+
+
+FILE_SIZE_LIMIT = 300_000
+"""bytes: RLIMIT_FSIZE set on the running recorder; a file of one 40 kB message fits, one of 400 kB does not."""
+
+
+def test_file_size_limit_stops_recording_keeps_the_node_and_its_finished_files(
+        start_node, ros_node, call_service, spin_until, tmp_path):
+    """The kernel refuses to grow a file past RLIMIT_FSIZE (EFBIG), as a full disk refuses (ENOSPC)."""
+    recording = tmp_path / "recording"
+    recorder = start_node("heeltoe_optimizer", "recorder_node", services=["/recorder_status"],
+                          parameters={"output_dir": str(recording), "segment_megabytes": 0.01, "status_seconds": 0.2})
+    resource.prlimit(recorder.process.pid, resource.RLIMIT_FSIZE, (FILE_SIZE_LIMIT, FILE_SIZE_LIMIT))
+    publisher = ros_node.create_publisher(JointState, "/joint_states", EVERY_SAMPLE_QOS)
+    assert spin_until(lambda: publisher.get_subscription_count() > 0, 10)
+    wait_until_recorder_hears(call_service, ["/joint_states"])
+    small = 5000  # float64 positions: 40 kB, one file each (splits after 10 kB)
+    for index in range(3):
+        publisher.publish(JointState(name=["right_hip_pitch"], position=[float(index)] * small))
+    deadline = time.monotonic() + 20
+    while recorder_status(call_service)["recorded"]["/joint_states"] < 3 and time.monotonic() < deadline:
+        time.sleep(0.1)
+    publisher.publish(JointState(name=["right_hip_pitch"], position=[3.0] * 50_000))  # 400 kB: over the limit
+    deadline = time.monotonic() + 20
+    while "recording stopped" not in recorder.log() and time.monotonic() < deadline:
+        time.sleep(0.1)
+    response = call_service(Trigger, "/recorder_status", Trigger.Request(), retries=2)
+    status = json.loads(response.message)
+    assert not response.success and "File too large" in status["stopped"], recorder.log()
+    assert "3 finished file(s) kept" in status["stopped"] and recorder.running
+    publisher.publish(JointState(name=["right_hip_pitch"], position=[4.0]))  # ignored, the node stays up
+    assert json.loads(call_service(Trigger, "/recorder_status", Trigger.Request(), retries=2).message)[
+        "recorded"]["/joint_states"] == 3
+    assert sum("recording stopped" in line for line in recorder.log().splitlines()) == 1  # one clear line
+    ros_node.destroy_publisher(publisher)
+    assert recorder.stop() == 0, recorder.log()
+    typestore = recording_typestore(recording)
+    states = [typestore.deserialize_cdr(m.data, m.msgtype) for m in read_recording(recording, ["/joint_states"])]
+    assert [s.position[0] for s in states] == [0.0, 1.0, 2.0] and all(len(s.position) == small for s in states)
