@@ -14,11 +14,13 @@ import pytest
 import rclpy
 from action_msgs.msg import GoalStatus
 from rclpy.executors import MultiThreadedExecutor
+from mcap.reader import make_reader
 from rosbags.highlevel import AnyReader
 
 from heeltoe_msgs.action import OptimizeGait
 from heeltoe_msgs.srv import GetPattern
-from heeltoe_optimizer.bag_recorder import finished_segments, unfinished_segments
+from heeltoe_optimizer.bag_metadata import listed_files, read_metadata
+from heeltoe_optimizer.bag_recorder import unfinished_files
 from heeltoe_optimizer.evaluation import EvaluationSettings, evaluate_gait
 from heeltoe_optimizer.genetic import GAConfig
 from heeltoe_optimizer.optimisation import RunOptions, optimise_gait
@@ -52,13 +54,29 @@ def suite_processes(marker: str) -> list[str]:
 
 
 def read_bag(bag_dir: Path) -> dict[str, int]:
-    """Message count per topic over every finished segment, read with rosbags."""
+    """Message count per topic of the one bag, read whole with rosbags; checked against the mcap
+    reader file by file, against ``metadata.yaml`` (every file of the folder listed) and each
+    channel's type hash against the metadata's."""
     counts: dict[str, int] = {}
-    for segment in finished_segments(bag_dir):
-        with AnyReader([segment]) as reader:
-            for connection, _, raw in reader.messages():
-                reader.deserialize(raw, connection.msgtype)
-                counts[connection.topic] = counts.get(connection.topic, 0) + 1
+    with AnyReader([bag_dir]) as reader:
+        for connection, _, raw in reader.messages():
+            reader.deserialize(raw, connection.msgtype)
+            counts[connection.topic] = counts.get(connection.topic, 0) + 1
+    info = read_metadata(bag_dir)
+    files = listed_files(bag_dir)
+    assert info["ros_distro"] == "jazzy" and [p.name for p in files] == [f"bag_{i}.mcap" for i in range(len(files))]
+    assert sorted(p.name for p in bag_dir.iterdir()) == sorted(["metadata.yaml", *(p.name for p in files)])
+    hashes = {t["topic_metadata"]["name"]: t["topic_metadata"]["type_description_hash"]
+              for t in info["topics_with_message_count"]}
+    by_mcap: dict[str, int] = {}
+    for path in files:
+        with open(path, "rb") as stream:
+            reader = make_reader(stream)
+            for channel in reader.get_summary().channels.values():
+                assert channel.metadata["topic_type_hash"] == hashes[channel.topic] != "", channel.topic
+            for _, channel, _ in reader.iter_messages():
+                by_mcap[channel.topic] = by_mcap.get(channel.topic, 0) + 1
+    assert by_mcap == counts
     return counts
 
 
@@ -97,7 +115,7 @@ def test_ctrl_c_stops_everything_and_leaves_store_and_bag_sound(tmp_path):
     with PatternStore(tmp_path / "patterns.sqlite3", load_robot_model().fingerprint) as store:
         assert store.integrity_problems() == []
         assert len(store.list()) >= 2  # both objectives at 0.5 km/h were committed before the interrupt
-    assert unfinished_segments(tmp_path / "bag") == []
+    assert unfinished_files(tmp_path / "bag") == []
     assert read_bag(tmp_path / "bag")["/optimize_gait/_action/feedback"] > 0
 
 

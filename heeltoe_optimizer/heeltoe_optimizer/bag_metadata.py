@@ -10,14 +10,21 @@ splits them, and one ``metadata.yaml`` (version :data:`METADATA_VERSION`, Jazzy'
 ``ros_distro``. :func:`file_summary` reads what a finished file holds back from the
 file itself (the MCAP summary; the sqlite3 tables), so the metadata of a bag can always
 be rebuilt from its files, which is what ``ros2 bag reindex`` does.
+
+``python -m heeltoe_optimizer.bag_metadata BAG`` prints a bag's metadata laid out as
+rosbag2's ``ros2 bag info`` lays it out (``rosbag2_py`` ``format_bag_meta_data``), for
+machines without the ros2 command line tools.
 """
 
 from __future__ import annotations
 
+import argparse
 import os
 import re
 import sqlite3
-from collections.abc import Iterable, Sequence
+import sys
+import time
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -227,5 +234,62 @@ def storage_files(bag_dir: str | Path) -> list[Path]:
     return sorted(found, key=lambda p: split_file_index(root, p) or 0)
 
 
-def summaries(paths: Iterable[Path]) -> list[FileSummary]:
-    return [file_summary(path) for path in paths]
+def _info_time(ns: int) -> str:
+    """A time as ros2 bag info prints it: local date and time, then seconds since the epoch (ms as an integer)."""
+    seconds, milliseconds = divmod(ns // 1_000_000, 1000)
+    local = time.localtime(seconds)
+    return f"{time.strftime('%b %e %Y %H:%M:%S', local)}.{milliseconds} ({seconds}.{milliseconds})"
+
+
+def _info_size(size: float) -> str:
+    units = ["B", "KiB", "MiB", "GiB", "TiB"]
+    index = 0
+    while size >= 1024 and index < len(units) - 1:
+        size /= 1024
+        index += 1
+    return f"{size:.0f} {units[index]}" if index == 0 else f"{size:.1f} {units[index]}"
+
+
+def bag_info_text(bag_dir: str | Path) -> str:
+    """The bag's ``metadata.yaml`` laid out as ``ros2 bag info`` prints it (bag size: its listed files)."""
+    root = Path(bag_dir)
+    info = read_metadata(root)
+    if info is None:
+        raise BagMetadataError(f"{root}: no {METADATA_FILE} (an unfinished recording: run bag_salvage)")
+    indent = "\n" + " " * 19
+    start = info["starting_time"]["nanoseconds_since_epoch"]
+    duration = info["duration"]["nanoseconds"]
+    seconds, milliseconds = divmod(duration // 1_000_000, 1000)
+    size = sum((root / name).stat().st_size for name in info["relative_file_paths"] if (root / name).exists())
+    topics = [f"Topic: {t['topic_metadata']['name']} | Type: {t['topic_metadata']['type']} | "
+              f"Count: {t['message_count']} | Serialization Format: {t['topic_metadata']['serialization_format']}"
+              for t in info["topics_with_message_count"]]
+    return "\n".join([
+        "",
+        f"Files:             {indent.join(info['relative_file_paths'])}",
+        f"Bag size:          {_info_size(size)}",
+        f"Storage id:        {info['storage_identifier']}",
+        f"ROS Distro:        {info.get('ros_distro') or 'unknown'}",
+        f"Duration:          {seconds}.{milliseconds}s",
+        f"Start:             {_info_time(start)}",
+        f"End:               {_info_time(start + duration)}",
+        f"Messages:          {info['message_count']}",
+        f"Topic information: {indent.join(topics)}",
+        "",
+    ])
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m heeltoe_optimizer.bag_metadata BAG``: exit 0 with the info, 1 with a one-line reason."""
+    parser = argparse.ArgumentParser(prog="bag_metadata", description="print a bag's metadata as ros2 bag info does")
+    parser.add_argument("bag", type=Path)
+    try:
+        print(bag_info_text(parser.parse_args(argv).bag), end="")
+    except (BagMetadataError, OSError, KeyError) as exc:
+        print(f"bag_metadata: {exc}", file=sys.stderr)
+        return 1
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -16,7 +16,7 @@ from mcap_ros2.decoder import DecoderFactory
 from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
 from rosbags.rosbag2 import Reader
 
-from heeltoe_optimizer.bag_metadata import listed_files, read_metadata
+from heeltoe_optimizer.bag_metadata import bag_info_text, listed_files, read_metadata
 from heeltoe_optimizer.bag_reader import read_recording, recording_typestore
 from heeltoe_optimizer.bag_recorder import (
     RecorderError,
@@ -296,3 +296,26 @@ def test_new_recorder_continues_the_bag(tmp_path: Path, typestore) -> None:
         assert reader.message_count == 5
     with pytest.raises(RecorderError, match="is a mcap bag, not sqlite3"):
         SplitBagRecorder(tmp_path / "rec", storage="sqlite3")
+
+
+def test_bag_info_lays_out_the_metadata_as_ros2_bag_info_does(tmp_path: Path, typestore) -> None:
+    messages = sample_messages(typestore, 12)  # 10 ms apart from 1.7e9 s, plus one GaitMetrics 1 ns later
+    out = tmp_path / "rec"
+    record(typestore, out, "mcap", messages, split_messages=5)
+    lines = bag_info_text(out).splitlines()
+    names = [p.name for p in listed_files(out)]
+    assert lines[1] == f"Files:             {names[0]}" and lines[2:1 + len(names)] == [" " * 19 + n for n in names[1:]]
+    size = sum((out / n).stat().st_size for n in names)
+    stamps = [m[2] for m in messages]
+    span_ms = (max(stamps) - min(stamps)) // 1_000_000
+    assert lines[len(names) + 1:len(names) + 5] == [
+        f"Bag size:          {size / 1024:.1f} KiB", "Storage id:        mcap", "ROS Distro:        jazzy",
+        f"Duration:          {span_ms // 1000}.{span_ms % 1000}s"]
+    assert lines[len(names) + 5].endswith("(1700000000.0)") and lines[len(names) + 5].startswith("Start:")
+    assert f"Messages:          {len(messages)}" in lines
+    topic_lines = [line.split("Topic information: ")[-1].strip() for line in lines[len(names) + 8:] if line.strip()]
+    counts = {}
+    for topic, msgtype, _, _ in messages:
+        counts[(topic, msgtype)] = counts.get((topic, msgtype), 0) + 1
+    assert sorted(topic_lines) == sorted(f"Topic: {t} | Type: {m} | Count: {n} | Serialization Format: cdr"
+                                         for (t, m), n in counts.items())
