@@ -18,9 +18,9 @@ wire, stamped with the node's clock at reception (ns), so nothing is re-serializ
 (``rclpy.serialization`` pads a trailing empty ``float64[]`` in a way rosbags rejects).
 The heeltoe_msgs types are registered in rosbags' typestore from the installed
 ``share/heeltoe_msgs/msg/*.msg`` and ``action/*.action`` files, so every bag carries
-their definitions; each topic's type hash is the one rosidl generated for its type
-(``share/<package>/<msg|action>/<Interface>.json``), as ``ros2 bag record`` takes it
-from the publisher. Writing goes to ``heeltoe_optimizer.bag_recorder.SplitBagRecorder``
+their definitions; each message topic's type hash is the one rosidl generated for its
+type (``share/<package>/msg/<Name>.json``), the one its publisher announces and ``ros2 bag
+record`` stores (see :func:`recorded_type_hash` for the action feedback topic). Writing goes to ``heeltoe_optimizer.bag_recorder.SplitBagRecorder``
 (MCAP by default, ``storage: sqlite3`` selectable). SIGINT and SIGTERM stop spinning
 (rclpy's handlers), the open file is finished and the node exits 0. A failed write (a
 full disk) stops the recording with one error log line; the node stays up, keeps every
@@ -146,6 +146,14 @@ def installed_type_hash(msgtype: str) -> str:
     raise RecorderError(f"{path}: no type hash for {msgtype}")
 
 
+def recorded_type_hash(msgtype: str) -> str | None:
+    """The type hash stored with a topic of ``msgtype``: rosidl's for a message type; None (rosbags'
+    hash of the stored definition) for an action's feedback message. A ros2msg definition can name a
+    nested type only as ``<package>/msg/<Name>``, so a reader that checks a hash against the stored
+    definition (rosbags' AnyReader) refuses rosidl's hash, which covers ``<package>/action/<Name>_Feedback``."""
+    return installed_type_hash(msgtype) if msgtype.split("/")[1] == "msg" else None
+
+
 def bag_qos(profile: QoSProfile) -> Qos:
     """rosbags' form of an rclpy QoS profile (the offered QoS stored with a topic)."""
     keep_all = profile.history.name == "KEEP_ALL"
@@ -176,7 +184,8 @@ class RecorderNode(Node):
             if not topic:
                 continue
             resolved = self.resolve_topic_name(topic)
-            self.recorder.add_topic(resolved, stream.msgtype, [bag_qos(stream.qos)], installed_type_hash(stream.msgtype))
+            self.recorder.add_topic(resolved, stream.msgtype, [bag_qos(stream.qos)],
+                                    recorded_type_hash(stream.msgtype))
             self.counts[resolved] = 0
             self.create_subscription(stream.message_class, resolved, self.recording_callback(resolved), stream.qos,
                                      raw=True)

@@ -14,6 +14,7 @@ import pytest
 from geometry_msgs.msg import PointStamped, WrenchStamped
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
+from rosbags.highlevel import AnyReader
 from rosbags.rosbag2 import Reader
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
@@ -36,6 +37,7 @@ from heeltoe_planner.robot_model import JOINT_NAMES, load_robot_model
 DYNAMICS_TOPICS = {"/joint_states": JointState, "/right_foot_wrench": WrenchStamped,
                    "/left_foot_wrench": WrenchStamped, "/zmp": PointStamped, "/zmp_kinematic": PointStamped}
 FEEDBACK_TOPIC = "/optimize_gait/_action/feedback"
+FEEDBACK_TYPE = "heeltoe_msgs/action/OptimizeGait_FeedbackMessage"
 CONTROLLER_TOPIC = "/joint_trajectory_controller/joint_trajectory"
 
 
@@ -228,10 +230,16 @@ def test_feedback_trajectory_and_empty_effort_survive_either_storage_and_signal(
     recorder.process.send_signal(stop_signal)
     assert recorder.process.wait(15) == 0, recorder.log()
 
+    # The feedback's stored ros2msg definition names its nested type heeltoe_msgs/msg/OptimizeGait_Feedback
+    # (the text form cannot say action/): its hash is that of the stored definition, which readers check.
+    typestore = recording_typestore(recording)
+    expected = dict(announced, **{FEEDBACK_TOPIC: typestore.hash_rihs01(FEEDBACK_TYPE)})
+    assert expected[FEEDBACK_TOPIC] != announced[FEEDBACK_TOPIC]
     info = read_metadata(recording)
     assert {t["topic_metadata"]["name"]: t["topic_metadata"]["type_description_hash"]
-            for t in info["topics_with_message_count"] if t["topic_metadata"]["name"] in publishers} == announced
-    typestore = recording_typestore(recording)
+            for t in info["topics_with_message_count"] if t["topic_metadata"]["name"] in publishers} == expected
+    with AnyReader([recording]) as reader:  # checks every stored hash against the stored definition
+        assert {c.topic for c in reader.connections} >= set(publishers)
     messages = [(m.topic, typestore.deserialize_cdr(m.data, m.msgtype)) for m in read_recording(recording)]
     states = [value for topic, value in messages if topic == "/joint_states"]
     feedbacks = [value for topic, value in messages if topic == FEEDBACK_TOPIC]
@@ -253,7 +261,7 @@ def test_feedback_trajectory_and_empty_effort_survive_either_storage_and_signal(
             pytest.approx([0.1 * i for i in range(sent)])
         assert len([1 for topic, _, _ in decoded if topic == CONTROLLER_TOPIC]) == sent
         assert {topic: hashes for topic, hashes in channel_type_hashes(recording).items() if topic in publishers} == \
-            {topic: {announced_hash} for topic, announced_hash in announced.items()}
+            {topic: {stored_hash} for topic, stored_hash in expected.items()}
 
 
 FILE_SIZE_LIMIT = 300_000
