@@ -323,11 +323,6 @@ class SplitBagRecorder:
     def closed(self) -> bool:
         return self._closed
 
-    @property
-    def finished(self) -> list[Path]:
-        """The finished storage files of the bag, in order (what ``metadata.yaml`` lists)."""
-        return [summary.path for summary in self.files]
-
     def add_topic(self, topic: str, msgtype: str, offered_qos_profiles: Sequence[Qos] = (),
                   type_hash: str | None = None) -> None:
         """Declare ``topic`` of ROS type ``msgtype`` (e.g. ``sensor_msgs/msg/JointState``).
@@ -397,14 +392,6 @@ class SplitBagRecorder:
         if topic not in self._topics:
             raise RecorderError(f"topic {topic} was not added")
         self.write(topic, timestamp_ns, self.typestore.serialize_cdr(message, self._topics[topic][0].msgtype))
-
-    def split(self) -> Path | None:
-        """Finish the open file now; return its path in the bag (None if none was open)."""
-        with self._lock:
-            self._check_open()
-            finished = self._guarded(self._finish_file) if self._file is not None else None
-        self._serve_close_request()
-        return finished
 
     def close(self) -> None:
         """Finish the open file and stop (idempotent; after a stop, only marks the recorder closed)."""

@@ -212,7 +212,7 @@ class RecorderNode(Node):
         return ", ".join(f"{topic} {count}" for topic, count in self.counts.items())
 
     def report_counts(self) -> None:
-        """Flush the open segment if due; log the messages recorded per topic when they changed."""
+        """Flush the open file if due; log the messages recorded per topic when they changed."""
         if self.recorder.stopped_reason is None:
             try:
                 self.recorder.flush_if_due()
@@ -234,8 +234,11 @@ class RecorderNode(Node):
         return response
 
     def close(self) -> None:
-        """Finish the open file; log what was recorded."""
-        self.recorder.close()
+        """Finish the open file; log what was recorded (and why recording stopped, if finishing failed)."""
+        try:
+            self.recorder.close()
+        except RecordingStopped as stop:
+            self.get_logger().error(str(stop))
         self.get_logger().info(f"closed {self.output_dir}: {self.counts_text()}")
 
 

@@ -108,7 +108,7 @@ def test_planned_run_is_recorded_read_back_and_drawn(start_node, ros_node, call_
     received = {topic: [] for topic in DYNAMICS_TOPICS}
     subscriptions = [ros_node.create_subscription(kind, topic, received[topic].append, EVERY_SAMPLE_QOS)
                      for topic, kind in DYNAMICS_TOPICS.items()]
-    # Small segments, so the run spans several and the readers must join them.
+    # Small split files, so the run spans several and the readers must join them.
     recorder = start_node("heeltoe_optimizer", "recorder_node", services=["/recorder_status"],
                           parameters={"output_dir": str(recording), "segment_megabytes": 0.1, "status_seconds": 0.2})
     wait_for_recorder(spin_until, ros_node, ["/planned_gait", *DYNAMICS_TOPICS])
