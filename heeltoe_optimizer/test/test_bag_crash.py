@@ -102,6 +102,15 @@ def wait_ready(process: subprocess.Popen) -> None:
     assert line == "ready", process.stderr.read()
 
 
+def read_until_printed(process: subprocess.Popen, number: int) -> str:
+    """What the child prints up to and including ``number``: one finished file and part of the next."""
+    lines = []
+    while not lines or lines[-1].strip() != str(number):
+        lines.append(process.stdout.readline())
+        assert lines[-1] and process.poll() is None, process.stderr.read()
+    return "".join(lines)
+
+
 def finish(process: subprocess.Popen) -> tuple[str, str]:
     """Wait for the child; all it printed after "ready" (communicate() would skip buffered lines)."""
     output = process.stdout.read()
@@ -181,9 +190,10 @@ def test_sigterm_and_sigint_finish_the_open_file(tmp_path: Path, signum: int) ->
     out = tmp_path / "rec"
     process = start_recorder(out, "mcap")
     wait_ready(process)
-    time.sleep(0.2)
+    before = read_until_printed(process, FILE_MESSAGES + 3)
     process.send_signal(signum)
     output, errors = finish(process)
+    output = before + output
     assert process.returncode == (130 if signum == signal.SIGINT else -signal.SIGTERM), errors
     assert unfinished_files(out) == [] and not (out / ".partial").exists()
     assert listed_files(out) == storage_files(out) and len(listed_files(out)) >= 2
@@ -328,19 +338,20 @@ def test_salvage_cli_reports_and_refuses_bad_paths(tmp_path: Path, capsys) -> No
     out = tmp_path / "rec"
     process = start_recorder(out, "mcap")
     wait_ready(process)
-    time.sleep(0.1)
+    read_until_printed(process, FILE_MESSAGES + 3)
     process.send_signal(signal.SIGKILL)
     finish(process)
     unfinished = unfinished_files(out)
+    assert len(listed_files(out)) >= 1 and len(unfinished) <= 1
     assert salvage_main([str(out)]) == 0
     lines = capsys.readouterr().out.strip().splitlines()
-    if unfinished:
+    if unfinished:  # (none if the kill fell between finishing a file and opening the next)
         assert [line.split(":")[0] for line in lines] == [str(p) for p in unfinished]
         assert "salvaged" in lines[0]
-    else:
-        assert lines[0].startswith(f"{out}: no unfinished files")
     assert unfinished_files(out) == []
     assert read_metadata(out)["relative_file_paths"] == [p.name for p in storage_files(out)]
+    assert salvage_main([str(out)]) == 0
+    assert capsys.readouterr().out.startswith(f"{out}: no unfinished files; metadata.yaml lists")
     assert salvage_main([str(tmp_path / "missing")]) == 1
     assert "no such bag folder" in capsys.readouterr().err
 
