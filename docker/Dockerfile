@@ -8,7 +8,7 @@ FROM ros:jazzy-ros-base
 SHELL ["/bin/bash", "-c"]
 RUN apt-get update && apt-get install -y --no-install-recommends \
         python3-pip python3-numpy python3-scipy python3-sympy python3-numba python3-matplotlib python3-yaml \
-        ros-jazzy-common-interfaces ros-jazzy-std-srvs \
+        ros-jazzy-common-interfaces ros-jazzy-std-srvs ros-jazzy-launch-ros \
     && rm -rf /var/lib/apt/lists/*
 
 WORKDIR /opt/heeltoe
@@ -20,6 +20,7 @@ COPY heeltoe_msgs src/heeltoe_msgs
 COPY heeltoe_planner src/heeltoe_planner
 COPY heeltoe_dynamics src/heeltoe_dynamics
 COPY heeltoe_optimizer src/heeltoe_optimizer
+COPY heeltoe_bringup src/heeltoe_bringup
 RUN apt-get update && source /opt/ros/jazzy/setup.bash && rosdep update --rosdistro jazzy \
     && rosdep install --from-paths src --ignore-src -y --rosdistro jazzy \
     && rm -rf /var/lib/apt/lists/*

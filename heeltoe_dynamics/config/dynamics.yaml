@@ -1,5 +1,5 @@
 # Defaults of the dynamics node; SI units.
-dynamics_node:
+/**:                               # any node name: renamed and repeated nodes find these too
   ros__parameters:
     urdf_path: ""                       # empty: the SURENA III planar URDF shipped with heeltoe_planner
     plan_topic: planned_gait            # heeltoe_msgs/GaitPattern from the planner node
@@ -7,3 +7,4 @@ dynamics_node:
     friction_coefficient: 0.6           # Coulomb mu of the constrained split
     rate_consistency_tolerance: 0.5     # largest |change - trapezoid integral of its rate| per step, as a fraction of a step at peak rate: catches wrong units or stale derivatives; planned 200 Hz gaits reach 0.23
     minimum_samples: 10                 # a shorter trajectory is refused
+    playback_rate: 1.0                  # multiple of real time at which a plan's samples are published (stamps follow)

@@ -1,4 +1,5 @@
-"""The dynamics node over real DDS: every sample of a planned cycle, and malformed input."""
+"""The dynamics node over real DDS: every sample of a planned cycle, paced in ROS time; lagging
+subscribers; malformed input."""
 
 import copy
 import math
@@ -6,15 +7,18 @@ import math
 import numpy as np
 import pytest
 from geometry_msgs.msg import PointStamped, WrenchStamped
+from rclpy.qos import QoSProfile
 from sensor_msgs.msg import JointState
+from std_msgs.msg import String
+from visualization_msgs.msg import MarkerArray
 
 from heeltoe_dynamics.dynamics import compute_dynamics
-from heeltoe_dynamics.dynamics_node import EVERY_SAMPLE_QOS
+from heeltoe_dynamics.dynamics_node import ROBOT_DESCRIPTION_QOS
 from heeltoe_msgs.srv import ComputeDynamics, PlanGait
 from heeltoe_planner.gait import plan_cycle
 from heeltoe_planner.gait_parameters import GaitParameters
 from heeltoe_planner.messages import cycle_to_sampled_message, parameters_to_message
-from heeltoe_planner.robot_model import JOINT_NAMES, load_robot_model
+from heeltoe_planner.robot_model import JOINT_NAMES, default_urdf_path, load_robot_model
 
 TOPICS = {"/joint_states": JointState, "/right_foot_wrench": WrenchStamped, "/left_foot_wrench": WrenchStamped,
           "/zmp": PointStamped, "/zmp_kinematic": PointStamped}
@@ -25,30 +29,45 @@ def dynamics(start_node):
     return start_node("heeltoe_dynamics", "dynamics_node", services=["/compute_dynamics"])
 
 
-def test_every_sample_is_published_with_names_and_frames(start_node, ros_node, call_service, spin_until):
-    received = {topic: [] for topic in TOPICS}
-    subscriptions = [ros_node.create_subscription(kind, topic, received[topic].append, EVERY_SAMPLE_QOS)
-                     for topic, kind in TOPICS.items()]
+DEFAULT_QOS = QoSProfile(depth=10)
+"""rclpy's default subscription (reliable, volatile, keep last 10), as a plain ``ros2 topic echo`` of a
+reliable topic subscribes."""
+
+
+def test_a_default_subscriber_receives_every_sample_in_ros_time(start_node, ros_node, call_service, spin_until):
+    received = {topic: [] for topic in (*TOPICS, "/walk_markers")}
+    kinds = {**TOPICS, "/walk_markers": MarkerArray}
+    subscriptions = [ros_node.create_subscription(kind, topic, received[topic].append, DEFAULT_QOS)
+                     for topic, kind in kinds.items()]
     node = start_node("heeltoe_dynamics", "dynamics_node", services=["/compute_dynamics"])
-    assert spin_until(lambda: all(ros_node.count_publishers(t) for t in TOPICS), 10)
+    assert spin_until(lambda: all(ros_node.count_publishers(t) for t in received), 10)
     start_node("heeltoe_planner", "planner_node", services=["/plan_gait"],
                parameters={"publish_default_plan": False})
     params = GaitParameters(speed=1.2 / 3.6)
+    requested = ros_node.get_clock().now().nanoseconds * 1e-9
     response = call_service(PlanGait, "/plan_gait", PlanGait.Request(parameters=parameters_to_message(params)))
     assert response.success, response.message
     count = params.sample_count
     assert spin_until(lambda: all(len(v) >= count for v in received.values()), 30), \
         {t: len(v) for t, v in received.items()}
+    spin_until(lambda: False, 0.5)  # nothing more arrives
     for subscription in subscriptions:
         ros_node.destroy_subscription(subscription)
     assert node.process.poll() is None
+    assert {topic: len(messages) for topic, messages in received.items()} == {topic: count for topic in received}
 
     cycle = plan_cycle(params, load_robot_model())
     expected = compute_dynamics(cycle)
     states = received["/joint_states"]
-    assert len(states) == count and all(list(s.name) == list(JOINT_NAMES) for s in states)
+    assert all(list(s.name) == list(JOINT_NAMES) for s in states)
     stamps = np.array([s.header.stamp.sec + 1e-9 * s.header.stamp.nanosec for s in states])
-    np.testing.assert_allclose(stamps, cycle.time, atol=1e-9)
+    # ROS time: the playback starts after the request, and sample k is stamped start + t_k.
+    assert requested <= stamps[0] < requested + 10.0
+    assert np.all(np.diff(stamps) > 0)
+    np.testing.assert_allclose(stamps - stamps[0], cycle.time - cycle.time[0], atol=2e-9)
+    for topic in TOPICS:
+        np.testing.assert_array_equal([m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec for m in received[topic]],
+                                      stamps, err_msg=topic)
     np.testing.assert_allclose(np.array([s.effort for s in states]), expected.tau, rtol=1e-9, atol=1e-9)
     np.testing.assert_array_equal(np.array([s.position for s in states]), cycle.q[:, :6])
     for side, index in (("right", 0), ("left", 1)):
@@ -66,6 +85,113 @@ def test_every_sample_is_published_with_names_and_frames(start_node, ros_node, c
     assert {p.header.frame_id for p in zmp} == {"world"}
     np.testing.assert_allclose([p.point.x for p in zmp], expected.zmp_reaction, atol=1e-9)
     np.testing.assert_allclose([p.point.x for p in received["/zmp_kinematic"]], expected.zmp_kinematic, atol=1e-6)
+
+    # The markers: each leg's ankle where the planner put it (its own ankle trajectory, from
+    # which the joints were solved), the ZMP sphere at the reaction ZMP, the support on the ground.
+    markers = received["/walk_markers"]
+    assert {m.header.frame_id for array in markers for m in array.markers} == {"world"}
+    for index in (0, 1):
+        ankles = np.array([[array.markers[index].points[2].x, array.markers[index].points[2].z] for array in markers])
+        np.testing.assert_allclose(ankles, cycle.ankle[:, index, :2], atol=1e-9)
+    np.testing.assert_allclose([array.markers[2].pose.position.x for array in markers], expected.zmp_reaction,
+                               atol=1e-9)
+    np.testing.assert_allclose([[p.x for p in array.markers[3].points] for array in markers],
+                               expected.support_interval, atol=1e-9)
+
+
+def test_the_robot_description_reaches_a_late_subscriber(start_node, ros_node, spin_until):
+    start_node("heeltoe_dynamics", "dynamics_node", services=["/compute_dynamics"])
+    received = []
+    subscription = ros_node.create_subscription(String, "/robot_description", received.append, ROBOT_DESCRIPTION_QOS)
+    spin_until(lambda: received, 10)
+    ros_node.destroy_subscription(subscription)
+    assert received and received[0].data == default_urdf_path().read_text()
+
+
+STALLED_SUBSCRIBER = """
+import sys, time
+import rclpy
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from geometry_msgs.msg import PointStamped, WrenchStamped
+from rclpy.qos import QoSProfile
+from sensor_msgs.msg import JointState
+from std_msgs.msg import String
+from visualization_msgs.msg import MarkerArray
+from visualization_msgs.msg import MarkerArray
+rclpy.init()
+node = rclpy.create_node("lagging_subscriber")
+qos = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE)
+counts = {}
+def counter(topic):
+    def count(message):
+        counts[topic] = counts.get(topic, 0) + 1
+    return count
+for topic, kind in (("joint_states", JointState), ("right_foot_wrench", WrenchStamped),
+                    ("left_foot_wrench", WrenchStamped), ("zmp", PointStamped), ("zmp_kinematic", PointStamped),
+                    ("walk_markers", MarkerArray)):
+    node.create_subscription(kind, topic, counter(topic), qos)
+print("subscribed", flush=True)
+if sys.argv[1] == "stall":
+    time.sleep(3600)  # never takes a sample
+else:
+    rclpy.spin(node)  # takes everything until it is killed
+"""
+
+
+def start_subscriber_process(mode, tmp_path):
+    """A separate process with reliable KEEP_ALL subscriptions on every sample topic."""
+    import subprocess
+    import sys
+
+    log = open(tmp_path / f"subscriber_{mode}.log", "w")
+    process = subprocess.Popen([sys.executable, "-c", STALLED_SUBSCRIBER, mode], stdout=log, stderr=subprocess.STDOUT)
+    return process
+
+
+def plan_and_count(call_service, ros_node, spin_until, params):
+    """Plan ``params`` and count what a default subscriber receives on /joint_states."""
+    received = []
+    subscription = ros_node.create_subscription(JointState, "/joint_states", received.append, DEFAULT_QOS)
+    spin_until(lambda: ros_node.count_publishers("/joint_states") > 0, 10)
+    spin_until(lambda: False, 0.5)  # let the publisher match the new subscription
+    response = call_service(PlanGait, "/plan_gait", PlanGait.Request(parameters=parameters_to_message(params)))
+    assert response.success, response.message
+    spin_until(lambda: len(received) >= params.sample_count, 30)
+    ros_node.destroy_subscription(subscription)
+    return len(received)
+
+
+@pytest.mark.parametrize("mode", ["stall", "kill"])
+def test_a_lagging_or_vanished_subscriber_costs_only_its_own_samples(mode, start_node, ros_node, call_service,
+                                                                     spin_until, tmp_path):
+    """A reliable KEEP_ALL subscriber that takes nothing (issue 16: the node died after ~18 plans) or
+    that is SIGKILLed mid-playback: the node keeps publishing, answers services, and a default
+    subscriber still receives every sample of the next plan."""
+    dynamics = start_node("heeltoe_dynamics", "dynamics_node", services=["/compute_dynamics"],
+                          parameters={"playback_rate": 20.0})
+    start_node("heeltoe_planner", "planner_node", services=["/plan_gait"], parameters={"publish_default_plan": False})
+    subscriber = start_subscriber_process(mode, tmp_path)
+    try:
+        assert spin_until(lambda: ros_node.count_subscribers("/joint_states") >= 1, 20)
+        gaits = [GaitParameters(speed=(0.8 + 0.05 * k) / 3.6) for k in range(25 if mode == "stall" else 3)]
+        for index, params in enumerate(gaits):
+            response = call_service(PlanGait, "/plan_gait",
+                                    PlanGait.Request(parameters=parameters_to_message(params)))
+            assert response.success, response.message
+            if mode == "kill" and index == 1:
+                spin_until(lambda: False, 0.05)  # mid-playback (a 20x playback lasts about 0.13 s)
+                subscriber.kill()
+            spin_until(lambda: False, params.cycle_period / 20.0 + 0.05)
+        assert dynamics.process.poll() is None, dynamics.log()
+        good = planned_cycle_message()
+        answer = call_service(ComputeDynamics, "/compute_dynamics", ComputeDynamics.Request(cycles=[good]), timeout=30)
+        assert answer.success and answer.computed[0]
+        params = GaitParameters(speed=1.1 / 3.6)
+        assert plan_and_count(call_service, ros_node, spin_until, params) == params.sample_count
+        assert dynamics.process.poll() is None, dynamics.log()
+    finally:
+        subscriber.kill()
+        subscriber.wait()
 
 
 def planned_cycle_message():

@@ -1,5 +1,5 @@
 # Defaults of the optimiser node; SI units.
-optimizer_node:
+/**:                               # any node name: renamed and repeated nodes find these too
   ros__parameters:
     urdf_path: ""                       # empty: the SURENA III planar URDF shipped with heeltoe_planner
     evaluation: service_loop            # "service_loop" (planner and dynamics services) or "in_process"

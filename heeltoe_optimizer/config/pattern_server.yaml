@@ -1,5 +1,5 @@
 # Defaults of the pattern server node; SI units.
-pattern_server_node:
+/**:                               # any node name: renamed and repeated nodes find these too
   ros__parameters:
     urdf_path: ""                       # empty: the SURENA III planar URDF shipped with heeltoe_planner
     store_path: output/patterns.sqlite3 # the pattern store (heeltoe_optimizer.pattern_store); missing at start-up: exit 2

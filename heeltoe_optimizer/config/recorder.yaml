@@ -1,5 +1,5 @@
 # Defaults of the recorder node; SI units.
-recorder_node:
+/**:                               # any node name: renamed and repeated nodes find these too
   ros__parameters:
     output_dir: ""                      # the recording folder; empty: output/bags/recording_<UTC time>
     storage: mcap                       # "mcap" (Jazzy's default) or "sqlite3"
@@ -14,5 +14,7 @@ recorder_node:
       left_foot_wrench: left_foot_wrench                # geometry_msgs/msg/WrenchStamped
       zmp: zmp                                          # geometry_msgs/msg/PointStamped
       zmp_kinematic: zmp_kinematic                      # geometry_msgs/msg/PointStamped
+      walk_markers: walk_markers                        # visualization_msgs/msg/MarkerArray: stick figure, ZMP, support
+      robot_description: robot_description              # std_msgs/msg/String: the URDF, transient local
       optimizer_feedback: optimize_gait/_action/feedback  # heeltoe_msgs/action/OptimizeGait_FeedbackMessage
       controller_trajectory: joint_trajectory_controller/joint_trajectory  # trajectory_msgs/msg/JointTrajectory from the pattern server

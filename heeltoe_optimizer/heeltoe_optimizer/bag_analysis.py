@@ -6,7 +6,8 @@ Reads every finished segment of a recording made by ``recorder_node`` (via
 ``bag_reader``; types from the definitions stored in the bag), takes the last planned
 cycle on ``/planned_gait`` and the samples the dynamics node published for it on
 ``/joint_states``, ``/{right,left}_foot_wrench``, ``/zmp`` and ``/zmp_kinematic``
-(matched by header stamp: the cycle's stamp plus each sample time), and writes the
+(the last cycle-length run of each, checked by header stamp: the dynamics node stamps
+sample k with its playback start plus t_k / playback_rate), and writes the
 same figures a live run draws, with the plotting functions of
 ``heeltoe_planner.figures`` and ``heeltoe_dynamics.figures``. Foot wrenches arrive in
 the ``{side}_sole`` frame and are turned back to world axes by the recorded foot pitch;
@@ -49,7 +50,8 @@ WRENCH_TOPICS = tuple(f"/{side}_foot_wrench" for side in SIDES)
 ZMP_TOPIC = "/zmp"
 KINEMATIC_ZMP_TOPIC = "/zmp_kinematic"
 STAMP_TOLERANCE = 1e-6
-"""s: a sample's header stamp must equal the cycle stamp plus its planned time within this."""
+"""s: a sample's stamp, less the first sample's, must equal its planned time (scaled by the
+playback rate) within this."""
 
 
 class AnalysisError(Exception):
@@ -75,14 +77,17 @@ def _stamp_seconds(header) -> float:
     return header.stamp.sec + header.stamp.nanosec * 1e-9
 
 
-def _samples_of_cycle(messages: list, topic: str, origin: float, time: np.ndarray) -> list:
-    """The last ``len(time)`` messages of ``topic``, checked to be the cycle's samples by stamp."""
+def _samples_of_cycle(messages: list, topic: str, time: np.ndarray) -> list:
+    """The last ``len(time)`` messages of ``topic``, checked to be the cycle's samples by stamp:
+    their stamps are the cycle's times from its first sample on, at one playback rate."""
     count = time.shape[0]
     if len(messages) < count:
         raise AnalysisError(f"{topic}: {len(messages)} messages recorded for a cycle of {count} samples")
     chosen = messages[-count:]
-    stamps = np.array([_stamp_seconds(message.header) for message in chosen]) - origin
-    if not np.allclose(stamps, time, rtol=0.0, atol=STAMP_TOLERANCE):
+    stamps = np.array([_stamp_seconds(message.header) for message in chosen])
+    offsets, planned = stamps - stamps[0], time - time[0]
+    rate = planned[-1] / offsets[-1] if offsets[-1] > 0 else 0.0
+    if not (rate > 0 and np.allclose(offsets * rate, planned, rtol=0.0, atol=STAMP_TOLERANCE * max(rate, 1.0))):
         raise AnalysisError(f"{topic}: the last {count} messages are not stamped with the planned cycle's times")
     return chosen
 
@@ -109,12 +114,11 @@ def load_run(recording_dir: Path) -> RecordedRun:
         motion = motion_from_message(plan)
     except PatternMessageError as error:
         raise AnalysisError(f"{PLAN_TOPIC}: {error}") from None
-    origin = _stamp_seconds(plan.joint_trajectory.header)
-    states = _samples_of_cycle(decode[JOINT_STATES_TOPIC], JOINT_STATES_TOPIC, origin, motion.time)
+    states = _samples_of_cycle(decode[JOINT_STATES_TOPIC], JOINT_STATES_TOPIC, motion.time)
     foot_pitch = motion.q[:, [0, 3]] + motion.q[:, [1, 4]] + motion.q[:, [2, 5]] + motion.q[:, [8]]
     wrench = np.zeros((motion.time.shape[0], 2, 3))
     for side, topic in enumerate(WRENCH_TOPICS):
-        messages = _samples_of_cycle(decode[topic], topic, origin, motion.time)
+        messages = _samples_of_cycle(decode[topic], topic, motion.time)
         fx = np.array([m.wrench.force.x for m in messages])
         fz = np.array([m.wrench.force.z for m in messages])
         pitch = foot_pitch[:, side]
@@ -122,7 +126,7 @@ def load_run(recording_dir: Path) -> RecordedRun:
         wrench[:, side, 0] = fx * np.cos(pitch) + fz * np.sin(pitch)
         wrench[:, side, 1] = -fx * np.sin(pitch) + fz * np.cos(pitch)
         wrench[:, side, 2] = [m.wrench.torque.y for m in messages]
-    zmp = {topic: np.array([m.point.x for m in _samples_of_cycle(decode[topic], topic, origin, motion.time)])
+    zmp = {topic: np.array([m.point.x for m in _samples_of_cycle(decode[topic], topic, motion.time)])
            for topic in (ZMP_TOPIC, KINEMATIC_ZMP_TOPIC)}
     return RecordedRun(motion=motion, params=parameters_from_message(plan.parameters),
                        tau=np.array([s.effort for s in states], dtype=float), wrench=wrench,

@@ -31,6 +31,7 @@ from typing import TYPE_CHECKING
 import yaml
 
 from heeltoe_dynamics.contacts import SPLITS
+from heeltoe_optimizer.node_table import NODES, SUITE, wired_parameters
 from heeltoe_optimizer.pattern_store import OBJECTIVES
 from heeltoe_planner.ros_environment import apply_to_this_process
 
@@ -104,19 +105,18 @@ def say(message: str) -> None:
 
 
 def node_parameters(settings: RunSettings) -> dict:
-    """The run's parameter overrides, one section per node (a ROS --params-file)."""
-    store = str(settings.store_path)
-    return {
-        "planner_node": {"ros__parameters": {"publish_default_plan": False}},
-        "dynamics_node": {"ros__parameters": {"double_support_split": settings.double_support_split}},
-        "optimizer_node": {"ros__parameters": {
-            "evaluation": "service_loop", "pattern_store": store, "results_file": str(settings.results_file),
-            "checkpoint_dir": str(settings.output / "checkpoints"), "in_process_workers": 1,
-            "feedback_subscribers": 2,  # the recorder and this job's action client
-            "double_support_split": settings.double_support_split}},
-        "pattern_server_node": {"ros__parameters": {"store_path": store, "controller_output": "once"}},
-        "recorder_node": {"ros__parameters": {"output_dir": str(settings.bag_dir)}},
+    """The run's parameter overrides, one section per node (a ROS --params-file): the suite's
+    wiring (node_table) of this run's paths and split, and the job's own choices."""
+    wired = wired_parameters({"store_path": str(settings.store_path), "bag_dir": str(settings.bag_dir),
+                              "split": settings.double_support_split, "results_file": str(settings.results_file),
+                              "checkpoint_dir": str(settings.output / "checkpoints")})
+    own = {
+        "planner_node": {"publish_default_plan": False},
+        "optimizer_node": {"evaluation": "service_loop", "in_process_workers": 1,
+                           "feedback_subscribers": 2},  # the recorder and this job's action client
+        "pattern_server_node": {"controller_output": "once"},
     }
+    return {name: {"ros__parameters": {**wired[name], **own.get(name, {})}} for name in NODES}
 
 
 class ProcessSuite:
@@ -160,15 +160,8 @@ class InProcessSuite:
     def start(self, package: str, executable: str, services: list[str]) -> None:
         import importlib
 
-        module_name = {"planner_node": "heeltoe_planner.planner_node", "dynamics_node": "heeltoe_dynamics.dynamics_node",
-                       "optimizer_node": "heeltoe_optimizer.optimizer_node",
-                       "pattern_server_node": "heeltoe_optimizer.pattern_server_node",
-                       "recorder_node": "heeltoe_optimizer.recorder_node"}[executable]
-        module = importlib.import_module(module_name)
-        node_class = {"planner_node": "PlannerNode", "dynamics_node": "DynamicsNode",
-                      "optimizer_node": "OptimizerNode", "pattern_server_node": "PatternServerNode",
-                      "recorder_node": "RecorderNode"}[executable]
-        node = getattr(module, node_class)()
+        entry = NODES[executable]
+        node = getattr(importlib.import_module(entry.module), entry.node_class)(entry.name)
         self.executor.add_node(node)
         self.nodes[executable] = node
         say(f"composed {executable}")
@@ -435,13 +428,12 @@ def run(settings: RunSettings) -> int:
         suite = InProcessSuite(executor) if settings.single_process else ProcessSuite(settings, parameters_file,
                                                                                       client_node)
         try:
-            suite.start("heeltoe_planner", "planner_node", ["/plan_gait", "/plan_gaits"])
-            suite.start("heeltoe_dynamics", "dynamics_node", ["/compute_dynamics"])
-            suite.start("heeltoe_optimizer", "recorder_node", ["/recorder_status"])
-            suite.start("heeltoe_optimizer", "optimizer_node", ["/evaluate_gaits"])
+            *producers, server = SUITE  # the table lists the server last: it serves the store the optimiser fills
+            for node in producers:
+                suite.start(node.package, node.executable, list(node.services))
             wait_until_recorder_hears(client_node, (FEEDBACK_TOPIC, *SAMPLE_TOPICS))
             summaries = optimise(client_node, settings)
-            suite.start("heeltoe_optimizer", "pattern_server_node", ["/get_pattern", "/list_patterns"])
+            suite.start(server.package, server.executable, list(server.services))
             served = serve_to_controller(client_node, settings)
             record_best_gait(client_node, served["pattern"])
         finally:

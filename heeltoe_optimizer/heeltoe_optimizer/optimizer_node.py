@@ -7,7 +7,8 @@ services (``evaluation: service_loop``, the default) or in this process
 after the running generation and keeps its checkpoint.  Results go to
 ``results_file`` (JSON lines) and, when ``pattern_store`` names one, into the pattern
 store with the full sampled pattern.
-Parameters and their defaults: config/optimizer.yaml.
+Parameters: PARAMETERS below (a run-time change applies to the next goal or
+request); defaults in config/optimizer.yaml.
 
 The action runs in its own callback group on a multithreaded executor, so that the
 service clients' responses are processed while a goal waits for them.
@@ -19,7 +20,8 @@ import hashlib
 import json
 import math
 import time
-from dataclasses import asdict, replace
+from collections.abc import Mapping
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
@@ -33,6 +35,7 @@ from heeltoe_msgs.msg import GaitPattern
 from heeltoe_msgs.srv import EvaluateGaits
 from heeltoe_optimizer.evaluation import OBJECTIVES, EvaluationSettings, GaitMetrics, evaluate_gait
 from heeltoe_optimizer.genetic import GAConfig, GenerationReport
+from heeltoe_optimizer.objectives import ENERGY_MEASURES
 from heeltoe_optimizer.optimisation import GaitOptimum, RunOptions, optimise_gait, problem_key
 from heeltoe_optimizer.optimum_pattern import walking_pattern
 from heeltoe_optimizer.pattern_store import PatternStore, PatternStoreError
@@ -45,10 +48,95 @@ from heeltoe_planner.gait import plan_cycle
 from heeltoe_planner.gait_parameters import GaitParameters
 from heeltoe_planner.messages import cycle_to_message, parameters_from_message, parameters_to_message
 from heeltoe_planner.node_main import run_node
-from heeltoe_planner.node_parameters import declare_from_yaml
+from heeltoe_planner.node_parameters import NodeSettings, ParameterError, ParameterSpec
 from heeltoe_planner.robot_model import JOINT_NAMES, RobotModelError, load_robot_model
 
 EVALUATION_MODES = ("service_loop", "in_process")
+
+PARAMETERS = (
+    ParameterSpec("urdf_path", str, "robot URDF file; empty: the SURENA III planar URDF shipped with heeltoe_planner"),
+    ParameterSpec("evaluation", str, "how a generation is evaluated: through the planner and dynamics services "
+                  "or in this process", choices=EVALUATION_MODES, read_only=False),
+    ParameterSpec("planner_service", str, "heeltoe_msgs/PlanGaits service of the service loop"),
+    ParameterSpec("dynamics_service", str, "heeltoe_msgs/ComputeDynamics service of the service loop"),
+    ParameterSpec("service_timeout", float, "s, deadline of one batch call", above=0.0, read_only=False),
+    ParameterSpec("service_retries", int, "further attempts after a missed deadline", minimum=0, maximum=10,
+                  read_only=False),
+    ParameterSpec("population_size", int, "GA population (Eq. 19; even)", minimum=2, maximum=100_000,
+                  read_only=False),
+    ParameterSpec("crossover_probability", float, "GA crossover probability (Eq. 19)", minimum=0.0, maximum=1.0,
+                  read_only=False),
+    ParameterSpec("mutation_probability", float, "GA mutation probability (Eq. 19)", minimum=0.0, maximum=1.0,
+                  read_only=False),
+    ParameterSpec("max_generations", int, "GA generation cap", minimum=1, maximum=100_000, read_only=False),
+    ParameterSpec("patience", int, "generations without improvement before stopping", minimum=1, maximum=100_000,
+                  read_only=False),
+    ParameterSpec("double_support_split", str, "default double-support force split", choices=SPLITS,
+                  read_only=False),
+    ParameterSpec("friction_coefficient", float, "Coulomb friction coefficient of the constrained split",
+                  above=0.0, read_only=False),
+    ParameterSpec("energy_measure", str, "energy objective: consumed (positive), absolute or signed work",
+                  choices=ENERGY_MEASURES, read_only=False),
+    ParameterSpec("knee_min_angle", float, "rad: the singularity penalty's knee angle", minimum=0.0,
+                  maximum=math.pi / 2, read_only=False),
+    ParameterSpec("power_limit", float, "W per joint: an assumed actuator limit (see penalties.py)", above=0.0,
+                  read_only=False),
+    ParameterSpec("sample_rate", float, "Hz of the evaluated cycles", minimum=10.0, maximum=10_000.0,
+                  read_only=False),
+    ParameterSpec("in_process_workers", int, "processes for in_process evaluation (0: all cores, 1: serial)",
+                  minimum=0, maximum=256, read_only=False),
+    ParameterSpec("results_file", str, "JSON-lines file every result is appended to"),
+    ParameterSpec("pattern_store", str, "SQLite pattern store each optimum is put into; empty: none"),
+    ParameterSpec("checkpoint_dir", str, "folder of the goals' checkpoints"),
+    ParameterSpec("feedback_subscribers", int, "before a goal's first generation, wait until this many feedback "
+                  "subscribers are discovered (0: do not wait)", minimum=0, maximum=100, read_only=False),
+    ParameterSpec("feedback_subscriber_wait", float, "s, longest such wait", minimum=0.0, maximum=600.0,
+                  read_only=False),
+)
+
+
+@dataclass(frozen=True)
+class OptimizerSettings:
+    """What the optimiser node reads, built from its declared parameters (SI units)."""
+
+    urdf_path: str
+    evaluation: str
+    planner_service: str
+    dynamics_service: str
+    service_timeout: float
+    service_retries: int
+    population_size: int
+    crossover_probability: float
+    mutation_probability: float
+    max_generations: int
+    patience: int
+    double_support_split: str
+    friction_coefficient: float
+    energy_measure: str
+    knee_min_angle: float
+    power_limit: float
+    sample_rate: float
+    in_process_workers: int
+    results_file: str
+    pattern_store: str
+    checkpoint_dir: str
+    feedback_subscribers: int
+    feedback_subscriber_wait: float
+
+    @classmethod
+    def from_parameters(cls, values: Mapping[str, object]) -> OptimizerSettings:
+        settings = cls(**values)
+        try:
+            GAConfig(population_size=settings.population_size, max_generations=settings.max_generations,
+                     patience=settings.patience)
+        except ValueError as error:
+            raise ParameterError(f"population_size, max_generations or patience: {error}") from None
+        return settings
+
+    @property
+    def loop_config(self) -> ServiceLoopConfig:
+        return ServiceLoopConfig(planner_service=self.planner_service, dynamics_service=self.dynamics_service,
+                                 timeout=self.service_timeout, retries=self.service_retries)
 
 
 def metrics_to_message(metrics: GaitMetrics) -> GaitMetricsMsg:
@@ -68,25 +156,26 @@ def metrics_to_message(metrics: GaitMetrics) -> GaitMetricsMsg:
 
 
 class OptimizerNode(Node):
-    def __init__(self) -> None:
-        super().__init__("optimizer_node")
-        settings = declare_from_yaml(self, "heeltoe_optimizer", "optimizer.yaml")
-        self.settings = settings
-        self.model = load_robot_model(settings["urdf_path"] or None)
-        if settings["evaluation"] not in EVALUATION_MODES:
-            raise ValueError(f"evaluation must be one of {EVALUATION_MODES}, is '{settings['evaluation']}'")
-        self.loop_config = ServiceLoopConfig(
-            planner_service=settings["planner_service"], dynamics_service=settings["dynamics_service"],
-            timeout=float(settings["service_timeout"]), retries=int(settings["service_retries"]))
-        self.results_file = Path(settings["results_file"])
-        self.store_path = settings["pattern_store"]
-        self.checkpoint_dir = Path(settings["checkpoint_dir"])
+    def __init__(self, node_name: str = "optimizer_node") -> None:
+        super().__init__(node_name)
+        self.parameters = NodeSettings(self, "heeltoe_optimizer", "optimizer.yaml", PARAMETERS,
+                                       OptimizerSettings.from_parameters)
+        settings = self.settings
+        self.model = load_robot_model(settings.urdf_path or None)
+        self.results_file = Path(settings.results_file)
+        self.store_path = settings.pattern_store
+        self.checkpoint_dir = Path(settings.checkpoint_dir)
         group = MutuallyExclusiveCallbackGroup()
         self.action_server = ActionServer(
             self, OptimizeGait, "optimize_gait", execute_callback=self.execute_optimisation,
             goal_callback=lambda _: GoalResponse.ACCEPT, cancel_callback=lambda _: CancelResponse.ACCEPT,
             callback_group=group)
         self.create_service(EvaluateGaits, "evaluate_gaits", self.handle_evaluate_gaits, callback_group=group)
+
+    @property
+    def settings(self) -> OptimizerSettings:
+        """The latest accepted settings (read-only parameters never change)."""
+        return self.parameters.current
 
     def wait_for_feedback_subscribers(self) -> None:
         """Hold a goal until this node has discovered ``feedback_subscribers`` subscribers of
@@ -96,26 +185,26 @@ class OptimizerNode(Node):
         only a subscriber this node has discovered receives feedback: a recorder started
         shortly before would otherwise lose a fast goal's first generations.
         """
-        wanted = int(self.settings["feedback_subscribers"])
+        wanted = self.settings.feedback_subscribers
         topic = self.resolve_topic_name("optimize_gait/_action/feedback")
-        deadline = time.monotonic() + float(self.settings["feedback_subscriber_wait"])
+        deadline = time.monotonic() + self.settings.feedback_subscriber_wait
         while self.count_subscribers(topic) < wanted:
             if time.monotonic() > deadline:
                 self.get_logger().warning(f"{self.count_subscribers(topic)} of {wanted} feedback subscribers "
-                                          f"after {self.settings['feedback_subscriber_wait']} s; optimising anyway")
+                                          f"after {self.settings.feedback_subscriber_wait} s; optimising anyway")
                 return
             time.sleep(0.02)
 
     def evaluation_settings(self, objective: str, split: str) -> EvaluationSettings:
         return EvaluationSettings(
             objective=objective,
-            energy_measure=self.settings["energy_measure"],
-            split=split or self.settings["double_support_split"],
-            friction_coefficient=float(self.settings["friction_coefficient"]),
-            limits=PenaltyLimits(knee_min_angle=float(self.settings["knee_min_angle"]),
-                                 power_limit=float(self.settings["power_limit"])),
-            base=GaitParameters(sample_rate=float(self.settings["sample_rate"])),
-            urdf_path=self.settings["urdf_path"] or None,
+            energy_measure=self.settings.energy_measure,
+            split=split or self.settings.double_support_split,
+            friction_coefficient=self.settings.friction_coefficient,
+            limits=PenaltyLimits(knee_min_angle=self.settings.knee_min_angle,
+                                 power_limit=self.settings.power_limit),
+            base=GaitParameters(sample_rate=self.settings.sample_rate),
+            urdf_path=self.settings.urdf_path or None,
         )
 
     def goal_error(self, goal: OptimizeGait.Goal) -> str:
@@ -137,17 +226,17 @@ class OptimizerNode(Node):
         return ""
 
     def ga_config(self, goal: OptimizeGait.Goal) -> GAConfig:
-        defaults = GAConfig(population_size=int(self.settings["population_size"]),
-                            max_generations=int(self.settings["max_generations"]),
-                            patience=int(self.settings["patience"]))
+        defaults = GAConfig(population_size=self.settings.population_size,
+                            max_generations=self.settings.max_generations,
+                            patience=self.settings.patience)
         return replace(
             defaults,
             population_size=goal.population_size or defaults.population_size,
             max_generations=goal.max_generations or defaults.max_generations,
             crossover_probability=(goal.crossover_probability if goal.crossover_probability >= 0.0
-                                   else float(self.settings["crossover_probability"])),
+                                   else self.settings.crossover_probability),
             mutation_probability=(goal.mutation_probability if goal.mutation_probability >= 0.0
-                                  else float(self.settings["mutation_probability"])),
+                                  else self.settings.mutation_probability),
         )
 
     def execute_optimisation(self, goal_handle) -> OptimizeGait.Result:
@@ -161,21 +250,25 @@ class OptimizerNode(Node):
         self.wait_for_feedback_subscribers()
         settings = self.evaluation_settings(goal.objective, goal.double_support_split)
         loop = None
-        if self.settings["evaluation"] == "service_loop":
-            loop = ServiceLoopEvaluator(self, self.model, goal.speed, settings, self.loop_config)
+        if self.settings.evaluation == "service_loop":
+            loop = ServiceLoopEvaluator(self, self.model, goal.speed, settings, self.settings.loop_config)
         config = self.ga_config(goal)
         identity = hashlib.sha256(f"{problem_key(goal.speed, settings)}|{config!r}|{goal.seed}".encode()).hexdigest()
         checkpoint = self.checkpoint_dir / f"{goal.objective}_{3.6 * goal.speed:.3f}kmh_{identity[:16]}.pkl"
         checkpoint.parent.mkdir(parents=True, exist_ok=True)
 
+        feedback_sent = False
+
         def feedback(report: GenerationReport) -> None:
+            nonlocal feedback_sent
+            feedback_sent = True
             goal_handle.publish_feedback(OptimizeGait.Feedback(
                 generation=report.record.generation, best_fitness=report.record.best_fitness,
                 mean_fitness=report.record.mean_fitness, evaluations_per_second=report.evaluations_per_second,
                 best_parameters=parameters_to_message(decode(report.best_individual, goal.speed, self.model,
                                                              settings.base))))
 
-        options = RunOptions(evaluator=loop, processes=int(self.settings["in_process_workers"]) or None,
+        options = RunOptions(evaluator=loop, processes=self.settings.in_process_workers or None,
                              checkpoint_path=checkpoint, on_generation=feedback,
                              should_cancel=lambda: goal_handle.is_cancel_requested, progress=False)
         try:
@@ -192,6 +285,8 @@ class OptimizerNode(Node):
         finally:
             if loop is not None:
                 loop.close()
+        if not feedback_sent and optimum.result.history:  # resumed from a finished checkpoint: no generation ran
+            feedback(GenerationReport(optimum.result.history[-1], optimum.result.best_individual, 0.0))
         result.generations = optimum.result.generations
         result.best = self.pattern_of(optimum.parameters, optimum.metrics, goal.objective)
         self.record_result(goal, optimum, settings)
@@ -231,9 +326,9 @@ class OptimizerNode(Node):
 
     def evaluate(self, gaits: list[GaitParameters], settings: EvaluationSettings) -> list[GaitMetrics]:
         """Metrics of each gait, by the configured evaluation mode."""
-        if self.settings["evaluation"] == "in_process":
+        if self.settings.evaluation == "in_process":
             return [evaluate_gait(gait, self.model, settings) for gait in gaits]
-        loop = ServiceLoopEvaluator(self, self.model, gaits[0].speed if gaits else 0.0, settings, self.loop_config)
+        loop = ServiceLoopEvaluator(self, self.model, gaits[0].speed if gaits else 0.0, settings, self.settings.loop_config)
         try:
             return loop.evaluate(gaits)
         finally:
@@ -277,7 +372,7 @@ class OptimizerNode(Node):
 
 
 def main(args: list[str] | None = None) -> int:
-    return run_node("optimizer_node", OptimizerNode, args, (RobotModelError, ValueError), threads=4)
+    return run_node("optimizer_node", OptimizerNode, args, (RobotModelError,), threads=4)
 
 
 if __name__ == "__main__":

@@ -35,7 +35,7 @@ errors on every request. A *foreign* store (another robot's fingerprint) is a
 configuration error of the same kind but is answered per request, so a client learns
 why (the message names both fingerprints).
 
-Parameters and their defaults: config/pattern_server.yaml.
+Parameters: PARAMETERS below; defaults in config/pattern_server.yaml.
 """
 
 from __future__ import annotations
@@ -70,7 +70,7 @@ from heeltoe_optimizer.pattern_store import (
 from heeltoe_planner.gait_parameters import GaitParameters
 from heeltoe_planner.messages import samples_to_message
 from heeltoe_planner.node_main import run_node
-from heeltoe_planner.node_parameters import declare_from_yaml
+from heeltoe_planner.node_parameters import NodeSettings, ParameterError, ParameterSpec
 from heeltoe_planner.robot_model import JOINT_NAMES, RobotModelError, load_robot_model
 
 CONTROLLER_OUTPUTS = ("none", "once", "stream")
@@ -140,20 +140,62 @@ MESSAGE_CACHE_SIZE = 64
 """Built pattern messages kept for reuse (each about 150 kB)."""
 
 
+PARAMETERS = (
+    ParameterSpec("urdf_path", str, "robot URDF file; empty: the SURENA III planar URDF shipped with heeltoe_planner"),
+    ParameterSpec("store_path", str, "the pattern store (heeltoe_optimizer.pattern_store); missing: exit 2"),
+    ParameterSpec("exact_speed_tolerance", float, "m/s: a stored speed this close to the request counts as exact",
+                  minimum=0.0, maximum=1.0, read_only=False),
+    ParameterSpec("controller_output", str, "what a served pattern is handed to the controller as",
+                  choices=CONTROLLER_OUTPUTS),
+    ParameterSpec("controller_topic", str, "trajectory_msgs/JointTrajectory topic of ros2_control's JTC"),
+    ParameterSpec("served_cycles", int, "whole cycles in a 'once' trajectory, before its stop point",
+                  minimum=1, maximum=100, read_only=False),
+    ParameterSpec("stop_duration", float, "s from the last walking sample to the stop point (zero velocity)",
+                  above=0.0, read_only=False),
+    ParameterSpec("stream_rate", float, "Hz: chunks per second in 'stream' mode", above=0.0),
+    ParameterSpec("stream_horizon", float, "s of walking per chunk; must exceed 1 / stream_rate", above=0.0),
+    ParameterSpec("stream_lead", float, "s from a request to its stream's first sample", minimum=0.0, maximum=10.0,
+                  read_only=False),
+)
+
+
+@dataclasses.dataclass(frozen=True)
+class ServerSettings:
+    """What the pattern server reads, built from its declared parameters (SI units)."""
+
+    urdf_path: str
+    store_path: str
+    exact_speed_tolerance: float
+    controller_output: str
+    controller_topic: str
+    served_cycles: int
+    stop_duration: float
+    stream_rate: float
+    stream_horizon: float
+    stream_lead: float
+
+    @property
+    def stream_period(self) -> float:
+        return 1.0 / self.stream_rate
+
+    @classmethod
+    def from_parameters(cls, values) -> ServerSettings:
+        settings = cls(**values)
+        if settings.controller_output == "stream" and not settings.stream_period < settings.stream_horizon:
+            raise ParameterError("stream_horizon must exceed one stream period (1 / stream_rate), "
+                                 f"is {settings.stream_horizon} s with a period of {settings.stream_period} s")
+        return settings
+
+
 class PatternServerNode(Node):
-    def __init__(self) -> None:
-        super().__init__("pattern_server_node")
-        settings = declare_from_yaml(self, "heeltoe_optimizer", "pattern_server.yaml")
-        self.model = load_robot_model(settings["urdf_path"] or None)
-        self.exact_tolerance = float(settings["exact_speed_tolerance"])
-        self.controller_output = str(settings["controller_output"])
-        self.served_cycles = int(settings["served_cycles"])
-        self.stop_duration = float(settings["stop_duration"])
-        self.stream_period = 1.0 / float(settings["stream_rate"]) if float(settings["stream_rate"]) > 0 else 0.0
-        self.stream_horizon = float(settings["stream_horizon"])
-        self.stream_lead = float(settings["stream_lead"])
-        self._check_settings()
-        self.store_path = Path(str(settings["store_path"]))
+    def __init__(self, node_name: str = "pattern_server_node") -> None:
+        super().__init__(node_name)
+        self.parameters = NodeSettings(self, "heeltoe_optimizer", "pattern_server.yaml", PARAMETERS,
+                                       ServerSettings.from_parameters)
+        settings = self.parameters.current
+        self.model = load_robot_model(settings.urdf_path or None)
+        self.controller_output = settings.controller_output
+        self.store_path = Path(settings.store_path)
         self.store: PatternStore | None = None
         self.store_problem = ""
         self.message_cache: dict[tuple[int, str], GaitPattern] = {}
@@ -167,32 +209,17 @@ class PatternServerNode(Node):
             self.store_problem = f"foreign pattern store: {error}"
             self.get_logger().error(self.store_problem)
         self.controller_publisher = self.create_publisher(
-            JointTrajectory, str(settings["controller_topic"]), CONTROLLER_QOS)
+            JointTrajectory, settings.controller_topic, CONTROLLER_QOS)
         self.streamed: JointCycle | None = None
         self.stream_start_ns = 0
         self.stream_chunk = 0
         self.stream_timer = None
         if self.controller_output == "stream":
-            self.stream_timer = self.create_timer(self.stream_period, self.publish_stream_chunk)
+            self.stream_timer = self.create_timer(settings.stream_period, self.publish_stream_chunk)
         self.create_service(GetPattern, "get_pattern", self.handle_get_pattern, qos_profile=REQUEST_QUEUE_QOS)
         self.create_service(ListPatterns, "list_patterns", self.handle_list_patterns, qos_profile=REQUEST_QUEUE_QOS)
         self.get_logger().info(f"serving {self.store_path} for robot '{self.model.name}' "
                                f"({self.model.fingerprint[:12]}), controller output '{self.controller_output}'")
-
-    def _check_settings(self) -> None:
-        if self.controller_output not in CONTROLLER_OUTPUTS:
-            raise ValueError(f"controller_output must be one of {CONTROLLER_OUTPUTS}, is '{self.controller_output}'")
-        if not (self.exact_tolerance >= 0.0):
-            raise ValueError(f"exact_speed_tolerance must be >= 0 m/s, is {self.exact_tolerance}")
-        if self.served_cycles < 1:
-            raise ValueError(f"served_cycles must be >= 1, is {self.served_cycles}")
-        if not (self.stop_duration > 0.0):
-            raise ValueError(f"stop_duration must be > 0 s, is {self.stop_duration}")
-        if self.controller_output == "stream" and not (0.0 < self.stream_period < self.stream_horizon):
-            raise ValueError("stream_horizon must exceed one stream period (1 / stream_rate), "
-                             f"is {self.stream_horizon} s with a period of {self.stream_period} s")
-        if not (self.stream_lead >= 0.0):
-            raise ValueError(f"stream_lead must be >= 0 s, is {self.stream_lead}")
 
     def open_store(self) -> PatternStore:
         if self.store is None:
@@ -206,6 +233,7 @@ class PatternServerNode(Node):
         if not math.isfinite(speed):
             raise ServeError(f"speed must be a finite number of m/s, is {speed}")
         store = self.open_store()
+        tolerance = self.parameters.current.exact_speed_tolerance
         span = store.speed_range(objective)
         if span is None:
             held = sorted({summary.objective for summary in store.list()})
@@ -213,10 +241,10 @@ class PatternServerNode(Node):
                 raise ServeError(f"the pattern store {self.store_path} is empty")
             raise ServeError(f"the store holds no {objective} patterns (only {', '.join(held)})")
         low, high = span
-        if not (low - self.exact_tolerance <= speed <= high + self.exact_tolerance):
+        if not (low - tolerance <= speed <= high + tolerance):
             raise ServeError(f"speed {speed:g} m/s is outside the stored {objective} range {low:g}..{high:g} m/s")
         pattern = store.nearest(objective, speed)
-        if abs(pattern.speed - speed) <= self.exact_tolerance:
+        if abs(pattern.speed - speed) <= tolerance:
             return ServedPattern(pattern, True, "")
         return ServedPattern(pattern, False, f"no {objective} pattern stored at {speed:g} m/s; serving the "
                                              f"nearest stored one, at {pattern.speed:g} m/s")
@@ -286,22 +314,24 @@ class PatternServerNode(Node):
         """Publish (``once``) or start streaming (``stream``) the served pattern's joints."""
         if self.controller_output == "none":
             return
+        settings = self.parameters.current
         arrays = pattern.arrays
         cycle = JointCycle.from_arrays(arrays["time"], arrays["q"], arrays["qd"], arrays["qdd"])
         if self.controller_output == "once":
-            self.publish_checked(served_trajectory(cycle, self.served_cycles, self.stop_duration))
+            self.publish_checked(served_trajectory(cycle, settings.served_cycles, settings.stop_duration))
             return
         self.streamed = cycle
         self.stream_chunk = 0
-        self.stream_start_ns = self.get_clock().now().nanoseconds + round(self.stream_lead * 1e9)
+        self.stream_start_ns = self.get_clock().now().nanoseconds + round(settings.stream_lead * 1e9)
         self.publish_stream_chunk()
         self.stream_timer.reset()
 
     def publish_stream_chunk(self) -> None:
         if self.streamed is None:
             return
-        chunk = stream_chunk(self.streamed, self.stream_chunk, self.stream_period, self.stream_horizon,
-                             self.stop_duration, self.stream_start_ns)
+        settings = self.parameters.current
+        chunk = stream_chunk(self.streamed, self.stream_chunk, settings.stream_period, settings.stream_horizon,
+                             settings.stop_duration, self.stream_start_ns)
         self.stream_chunk += 1
         try:
             self.publish_checked(chunk)
@@ -323,7 +353,7 @@ class PatternServerNode(Node):
 
 
 def main(args: list[str] | None = None) -> int:
-    return run_node("pattern_server_node", PatternServerNode, args, (RobotModelError, PatternStoreError, ValueError))
+    return run_node("pattern_server_node", PatternServerNode, args, (RobotModelError, PatternStoreError))
 
 
 if __name__ == "__main__":

@@ -6,9 +6,11 @@ Recorded streams (``topics.<stream>`` parameters give the topic names; empty: sk
 stream               type                                               QoS (as its publisher)
 ==================== ================================================== ============================
 planned_gait         heeltoe_msgs/msg/GaitPattern                       reliable, transient local, 1
-joint_states         sensor_msgs/msg/JointState (with efforts)          reliable, keep all
-right/left_foot_wrench geometry_msgs/msg/WrenchStamped                  reliable, keep all
-zmp, zmp_kinematic   geometry_msgs/msg/PointStamped                     reliable, keep all
+joint_states         sensor_msgs/msg/JointState (with efforts)          reliable, keep last 100
+right/left_foot_wrench geometry_msgs/msg/WrenchStamped                  reliable, keep last 100
+zmp, zmp_kinematic   geometry_msgs/msg/PointStamped                     reliable, keep last 100
+walk_markers         visualization_msgs/msg/MarkerArray                 reliable, keep last 100
+robot_description    std_msgs/msg/String (the URDF)                     reliable, transient local, 1
 optimizer_feedback   heeltoe_msgs/action/OptimizeGait_FeedbackMessage   reliable, volatile, 10
 controller_trajectory trajectory_msgs/msg/JointTrajectory               reliable, volatile, 10
 ==================== ================================================== ============================
@@ -42,16 +44,18 @@ from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, Qo
 from rosbags.typesys import get_types_from_msg
 from rosbags.typesys.store import Typestore
 from sensor_msgs.msg import JointState
+from std_msgs.msg import String
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
+from visualization_msgs.msg import MarkerArray
 
-from heeltoe_dynamics.dynamics_node import EVERY_SAMPLE_QOS
+from heeltoe_dynamics.dynamics_node import ROBOT_DESCRIPTION_QOS, SAMPLE_QOS
 from heeltoe_msgs.action import OptimizeGait
 from heeltoe_msgs.msg import GaitPattern
 from heeltoe_optimizer.bag_recorder import STORAGES, RecorderError, SegmentedBagRecorder, jazzy_typestore
 from heeltoe_optimizer.pattern_server_node import CONTROLLER_QOS
 from heeltoe_planner.node_main import run_node
-from heeltoe_planner.node_parameters import declare_from_yaml
+from heeltoe_planner.node_parameters import NodeSettings, ParameterSpec
 from heeltoe_planner.planner_node import LATEST_PLAN_QOS
 
 ACTION_FEEDBACK_QOS = QoSProfile(depth=10)
@@ -69,11 +73,13 @@ class RecordedStream:
 
 STREAMS: dict[str, RecordedStream] = {
     "planned_gait": RecordedStream(GaitPattern, "heeltoe_msgs/msg/GaitPattern", LATEST_PLAN_QOS),
-    "joint_states": RecordedStream(JointState, "sensor_msgs/msg/JointState", EVERY_SAMPLE_QOS),
-    "right_foot_wrench": RecordedStream(WrenchStamped, "geometry_msgs/msg/WrenchStamped", EVERY_SAMPLE_QOS),
-    "left_foot_wrench": RecordedStream(WrenchStamped, "geometry_msgs/msg/WrenchStamped", EVERY_SAMPLE_QOS),
-    "zmp": RecordedStream(PointStamped, "geometry_msgs/msg/PointStamped", EVERY_SAMPLE_QOS),
-    "zmp_kinematic": RecordedStream(PointStamped, "geometry_msgs/msg/PointStamped", EVERY_SAMPLE_QOS),
+    "joint_states": RecordedStream(JointState, "sensor_msgs/msg/JointState", SAMPLE_QOS),
+    "right_foot_wrench": RecordedStream(WrenchStamped, "geometry_msgs/msg/WrenchStamped", SAMPLE_QOS),
+    "left_foot_wrench": RecordedStream(WrenchStamped, "geometry_msgs/msg/WrenchStamped", SAMPLE_QOS),
+    "zmp": RecordedStream(PointStamped, "geometry_msgs/msg/PointStamped", SAMPLE_QOS),
+    "zmp_kinematic": RecordedStream(PointStamped, "geometry_msgs/msg/PointStamped", SAMPLE_QOS),
+    "walk_markers": RecordedStream(MarkerArray, "visualization_msgs/msg/MarkerArray", SAMPLE_QOS),
+    "robot_description": RecordedStream(String, "std_msgs/msg/String", ROBOT_DESCRIPTION_QOS),
     "optimizer_feedback": RecordedStream(OptimizeGait.Impl.FeedbackMessage,
                                          "heeltoe_msgs/action/OptimizeGait_FeedbackMessage", ACTION_FEEDBACK_QOS),
     "controller_trajectory": RecordedStream(JointTrajectory, "trajectory_msgs/msg/JointTrajectory", CONTROLLER_QOS),
@@ -141,21 +147,49 @@ def default_output_dir() -> Path:
     return Path("output/bags") / datetime.now(timezone.utc).strftime("recording_%Y%m%dT%H%M%SZ")
 
 
+PARAMETERS = (
+    ParameterSpec("output_dir", str, "the recording folder; empty: output/bags/recording_<UTC time>"),
+    ParameterSpec("storage", str, "rosbag2 storage of the recording", choices=tuple(STORAGES)),
+    ParameterSpec("segment_seconds", float, "s of messages per segment before the next one starts", above=0.0),
+    ParameterSpec("segment_megabytes", float, "MiB of payload per segment at most", above=0.0),
+    ParameterSpec("flush_seconds", float, "s between pushes of the open segment's data to its file", above=0.0),
+    ParameterSpec("status_seconds", float, "s between log lines of messages recorded per topic", above=0.0),
+    *(ParameterSpec(f"topics.{name}", str, f"topic of the {stream.msgtype} stream '{name}'; empty: not recorded")
+      for name, stream in STREAMS.items()),
+)
+
+
+@dataclass(frozen=True)
+class RecorderSettings:
+    """What the recorder node reads, built from its declared parameters; ``topics``: stream -> topic."""
+
+    output_dir: str
+    storage: str
+    segment_seconds: float
+    segment_megabytes: float
+    flush_seconds: float
+    status_seconds: float
+    topics: dict[str, str]
+
+    @classmethod
+    def from_parameters(cls, values) -> RecorderSettings:
+        plain = {name: value for name, value in values.items() if not name.startswith("topics.")}
+        return cls(**plain, topics={name: values[f"topics.{name}"] for name in STREAMS})
+
+
 class RecorderNode(Node):
-    def __init__(self) -> None:
-        super().__init__("recorder_node")
-        settings = declare_from_yaml(self, "heeltoe_optimizer", "recorder.yaml")
-        storage = str(settings["storage"])
-        if storage not in STORAGES:
-            raise ValueError(f"storage must be one of {tuple(STORAGES)}, is '{storage}'")
-        self.output_dir = Path(str(settings["output_dir"])) if settings["output_dir"] else default_output_dir()
+    def __init__(self, node_name: str = "recorder_node") -> None:
+        super().__init__(node_name)
+        settings = NodeSettings(self, "heeltoe_optimizer", "recorder.yaml", PARAMETERS,
+                                RecorderSettings.from_parameters).current
+        self.output_dir = Path(settings.output_dir) if settings.output_dir else default_output_dir()
         self.recorder = SegmentedBagRecorder(
-            self.output_dir, storage=storage, segment_seconds=float(settings["segment_seconds"]),
-            segment_bytes=int(float(settings["segment_megabytes"]) * 2**20),
-            flush_seconds=float(settings["flush_seconds"]), typestore=heeltoe_typestore())
+            self.output_dir, storage=settings.storage, segment_seconds=settings.segment_seconds,
+            segment_bytes=int(settings.segment_megabytes * 2**20),
+            flush_seconds=settings.flush_seconds, typestore=heeltoe_typestore())
         self.counts: dict[str, int] = {}
         for stream_name, stream in STREAMS.items():
-            topic = str(settings[f"topics.{stream_name}"])
+            topic = settings.topics[stream_name]
             if not topic:
                 continue
             resolved = self.resolve_topic_name(topic)
@@ -164,9 +198,9 @@ class RecorderNode(Node):
             self.create_subscription(stream.message_class, resolved, self.recording_callback(resolved), stream.qos,
                                      raw=True)
         self.reported_counts: dict[str, int] = {}
-        self.create_timer(float(settings["status_seconds"]), self.report_counts)
+        self.create_timer(settings.status_seconds, self.report_counts)
         self.create_service(Trigger, "recorder_status", self.handle_status)
-        self.get_logger().info(f"recording {len(self.counts)} topics into {self.output_dir} ({storage})")
+        self.get_logger().info(f"recording {len(self.counts)} topics into {self.output_dir} ({settings.storage})")
 
     def recording_callback(self, topic: str):
         def record(data: bytes) -> None:
@@ -202,7 +236,7 @@ class RecorderNode(Node):
 
 
 def main(args: list[str] | None = None) -> int:
-    return run_node("recorder_node", RecorderNode, args, (RecorderError, ValueError, OSError))
+    return run_node("recorder_node", RecorderNode, args, (RecorderError, OSError))
 
 
 if __name__ == "__main__":

@@ -88,8 +88,12 @@ def test_action_reports_every_generation_and_the_same_seed_repeats(suite, optimi
     assert len(best.joint_trajectory.points) > 0
     assert feedback[-1].best_fitness == pytest.approx(best.metrics.energy_per_metre, rel=1e-12)
     assert all(f.evaluations_per_second > 0 for f in feedback)
-    again, _ = run_goal(optimisation_goals, spin_until, goal)  # resumes the finished checkpoint: the same answer
+    again, again_feedback = run_goal(optimisation_goals, spin_until, goal)  # resumes the finished checkpoint
     assert again.result.best.parameters == best.parameters
+    # No generation runs again, yet the client hears of the final one, once.
+    assert [f.generation for f in again_feedback] == [result.result.generations]
+    assert again_feedback[0].best_fitness == feedback[-1].best_fitness
+    assert again_feedback[0].best_parameters == feedback[-1].best_parameters
     with PatternStore(tmp_path / "patterns.sqlite", load_robot_model().fingerprint) as store:
         stored = store.get("min_energy", goal.speed)
     assert "stored as pattern" in result.result.message

@@ -16,7 +16,7 @@ from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
-from heeltoe_dynamics.dynamics_node import EVERY_SAMPLE_QOS
+from heeltoe_dynamics.dynamics_node import SAMPLE_QOS
 from heeltoe_msgs.action import OptimizeGait
 from heeltoe_msgs.srv import PlanGait
 from heeltoe_optimizer import bag_analysis
@@ -82,7 +82,7 @@ def mcap_raw(recording: Path, topic: str) -> list[bytes]:
 def test_planned_run_is_recorded_read_back_and_drawn(start_node, ros_node, call_service, spin_until, tmp_path):
     recording = tmp_path / "recording"
     received = {topic: [] for topic in DYNAMICS_TOPICS}
-    subscriptions = [ros_node.create_subscription(kind, topic, received[topic].append, EVERY_SAMPLE_QOS)
+    subscriptions = [ros_node.create_subscription(kind, topic, received[topic].append, SAMPLE_QOS)
                      for topic, kind in DYNAMICS_TOPICS.items()]
     # Small segments, so the run spans several and the readers must join them.
     recorder = start_node("heeltoe_optimizer", "recorder_node", services=["/recorder_status"],
@@ -163,7 +163,7 @@ def test_feedback_trajectory_and_empty_effort_survive_either_storage_and_signal(
 
     assert recorder_status(call_service)["publishers"][FEEDBACK_TOPIC] == 0
     publishers = {
-        "/joint_states": ros_node.create_publisher(JointState, "/joint_states", EVERY_SAMPLE_QOS),
+        "/joint_states": ros_node.create_publisher(JointState, "/joint_states", SAMPLE_QOS),
         FEEDBACK_TOPIC: ros_node.create_publisher(OptimizeGait.Impl.FeedbackMessage, FEEDBACK_TOPIC,
                                                   ACTION_FEEDBACK_QOS),
         CONTROLLER_TOPIC: ros_node.create_publisher(JointTrajectory, CONTROLLER_TOPIC, CONTROLLER_QOS),

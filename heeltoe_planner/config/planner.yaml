@@ -1,6 +1,6 @@
 # Defaults of the planner node. The gait defaults are Table 3 of Sadedel et al. for the
 # shipped SURENA III model (leg length L_an + L_sh + L_th = 0.813 m) at 1 km/h; SI units.
-planner_node:
+/**:                               # any node name: renamed and repeated nodes find these too
   ros__parameters:
     urdf_path: ""                  # empty: the SURENA III planar URDF shipped with heeltoe_planner
     plan_topic: planned_gait       # heeltoe_msgs/GaitPattern, transient local: late joiners get the latest plan

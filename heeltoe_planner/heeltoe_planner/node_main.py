@@ -3,8 +3,9 @@
 Jazzy's ``rclpy.init()`` is no context manager, so: init, build the node, spin until
 Ctrl-C (SIGINT) or SIGTERM (``ExternalShutdownException``), then close the node (its
 ``close()`` if it has one, e.g. the recorder finishing its bag segment) and shut
-down.  A configuration error while building the node exits with code 2 and a
-one-line reason instead of a traceback.
+down.  A configuration error while building the node (a bad parameter value,
+ParameterError, or one of ``configuration_errors``) exits with code 2 and a one-line
+reason instead of a traceback.
 """
 
 from __future__ import annotations
@@ -14,6 +15,8 @@ from collections.abc import Callable
 import rclpy
 from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
+
+from heeltoe_planner.node_parameters import ParameterError
 
 
 def run_node(name: str, create: Callable[[], Node], args: list[str] | None,
@@ -35,7 +38,7 @@ def run_node(name: str, create: Callable[[], Node], args: list[str] | None,
             rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except configuration_errors as error:
+    except (ParameterError, *configuration_errors) as error:
         print(f"{name}: {error}", flush=True)
         return 2
     finally:

@@ -8,6 +8,7 @@ single plan.  Parameters and their defaults: config/planner.yaml.
 from __future__ import annotations
 
 import dataclasses
+import math
 
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
@@ -16,10 +17,10 @@ from heeltoe_msgs.msg import GaitPattern, SampledCycle
 from heeltoe_msgs.srv import PlanGait, PlanGaits
 from heeltoe_planner.errors import GaitParameterError, GaitPlanningError
 from heeltoe_planner.gait import GaitCycle, plan_cycle
-from heeltoe_planner.gait_parameters import GaitParameters
+from heeltoe_planner.gait_parameters import GaitParameters, validate
 from heeltoe_planner.messages import cycle_to_message, cycle_to_sampled_message, parameters_from_message
 from heeltoe_planner.node_main import run_node
-from heeltoe_planner.node_parameters import declare_from_yaml
+from heeltoe_planner.node_parameters import NodeSettings, ParameterError, ParameterSpec
 from heeltoe_planner.robot_model import RobotModelError, load_robot_model
 
 LATEST_PLAN_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
@@ -39,18 +40,52 @@ class PlanOutcome:
     failure_amount: float = 0.0
 
 
+PARAMETERS = (
+    ParameterSpec("urdf_path", str, "robot URDF file; empty: the SURENA III planar URDF shipped with heeltoe_planner"),
+    ParameterSpec("plan_topic", str, "topic of the latest single plan (heeltoe_msgs/GaitPattern, transient local)"),
+    ParameterSpec("publish_default_plan", bool, "plan the default gait at start-up and publish it"),
+    ParameterSpec("min_knee_angle", float, "rad; a knee straighter than this is an inverse-kinematics failure",
+                  minimum=0.0, maximum=math.pi / 2, read_only=False),
+    *(ParameterSpec(f"default_gait.{field.name}", float,
+                    f"the gait planned at start-up: GaitParameters.{field.name} (SI units)")
+      for field in dataclasses.fields(GaitParameters)),
+)
+
+
+@dataclasses.dataclass(frozen=True)
+class PlannerSettings:
+    """What the planner node reads, built from its declared parameters."""
+
+    urdf_path: str
+    plan_topic: str
+    publish_default_plan: bool
+    min_knee_angle: float
+    default_gait: GaitParameters
+
+    @classmethod
+    def from_parameters(cls, values) -> PlannerSettings:
+        return cls(urdf_path=values["urdf_path"], plan_topic=values["plan_topic"],
+                   publish_default_plan=values["publish_default_plan"], min_knee_angle=values["min_knee_angle"],
+                   default_gait=GaitParameters(**{field.name: values[f"default_gait.{field.name}"]
+                                                  for field in dataclasses.fields(GaitParameters)}))
+
+
 class PlannerNode(Node):
-    def __init__(self) -> None:
-        super().__init__("planner_node")
-        settings = declare_from_yaml(self, "heeltoe_planner", "planner.yaml")
-        self.model = load_robot_model(settings["urdf_path"] or None)
-        self.min_knee_angle = float(settings["min_knee_angle"])
-        self.default_gait = GaitParameters(**{
-            f.name: float(settings[f"default_gait.{f.name}"]) for f in dataclasses.fields(GaitParameters)})
-        self.plan_publisher = self.create_publisher(GaitPattern, settings["plan_topic"], LATEST_PLAN_QOS)
+    def __init__(self, node_name: str = "planner_node") -> None:
+        super().__init__(node_name)
+        self.parameters = NodeSettings(self, "heeltoe_planner", "planner.yaml", PARAMETERS,
+                                       PlannerSettings.from_parameters)
+        settings = self.parameters.current
+        self.model = load_robot_model(settings.urdf_path or None)
+        self.default_gait = settings.default_gait
+        try:
+            validate(self.default_gait, self.model)
+        except GaitParameterError as error:
+            raise ParameterError(f"default_gait.{error}") from None
+        self.plan_publisher = self.create_publisher(GaitPattern, settings.plan_topic, LATEST_PLAN_QOS)
         self.create_service(PlanGait, "plan_gait", self.handle_plan_gait)
         self.create_service(PlanGaits, "plan_gaits", self.handle_plan_gaits)
-        if settings["publish_default_plan"]:
+        if settings.publish_default_plan:
             outcome = self.plan(self.default_gait)
             if outcome.cycle is None:
                 self.get_logger().error(f"default gait cannot be planned: {outcome.message}")
@@ -61,7 +96,7 @@ class PlannerNode(Node):
     def plan(self, params: GaitParameters) -> PlanOutcome:
         """Plan one cycle; every failure becomes a reason, never an exception."""
         try:
-            cycle = plan_cycle(params, self.model, self.min_knee_angle)
+            cycle = plan_cycle(params, self.model, self.parameters.current.min_knee_angle)
         except GaitPlanningError as error:
             field = error.field if isinstance(error, GaitParameterError) else ""
             return PlanOutcome(None, str(error), field, error.kind, error.amount)

@@ -5,7 +5,6 @@ import math
 
 import numpy as np
 import pytest
-import yaml
 
 from heeltoe_msgs.msg import GaitPattern
 from heeltoe_msgs.srv import PlanGait, PlanGaits
@@ -17,7 +16,7 @@ from heeltoe_planner.messages import (
     parameters_to_message,
     seconds_from_duration,
 )
-from heeltoe_planner.node_parameters import defaults_file, flatten
+from heeltoe_planner.node_parameters import yaml_defaults
 from heeltoe_planner.planner_node import LATEST_PLAN_QOS
 from heeltoe_planner.robot_model import JOINT_NAMES, load_robot_model
 
@@ -31,8 +30,7 @@ def planner(start_node):
 
 def test_yaml_defaults_are_table_3():
     model = load_robot_model()
-    document = yaml.safe_load(defaults_file("heeltoe_planner", "planner.yaml").read_text())
-    defaults = flatten(document["planner_node"]["ros__parameters"])
+    defaults = yaml_defaults("heeltoe_planner", "planner.yaml")
     table3 = GaitParameters.table3(model, speed=1 / 3.6, step_length=0.4)
     for field in dataclasses.fields(GaitParameters):
         assert defaults[f"default_gait.{field.name}"] == pytest.approx(getattr(table3, field.name), rel=1e-12), field.name

@@ -1,0 +1,29 @@
+"""Start the whole heeltoe node suite: ``ros2 launch heeltoe_bringup heeltoe.launch.py``.
+
+A thin declarative description of heeltoe_optimizer.node_table (the table the main
+job starts the suite from): one launch argument per suite setting, one node per
+table entry with its package's defaults file and the settings wired to its
+parameters.  Example:
+``ros2 launch heeltoe_bringup heeltoe.launch.py store_path:=/data/patterns.sqlite3 split:=constrained``.
+"""
+
+from ament_index_python.packages import get_package_share_directory
+from launch import LaunchDescription
+from launch.actions import DeclareLaunchArgument
+from launch.conditions import IfCondition
+from launch.substitutions import LaunchConfiguration
+from launch_ros.actions import Node
+
+from heeltoe_optimizer.node_table import SUITE, SUITE_SETTINGS
+
+
+def generate_launch_description() -> LaunchDescription:
+    arguments = [DeclareLaunchArgument(setting.name, default_value=setting.default, description=setting.description)
+                 for setting in SUITE_SETTINGS]
+    nodes = [
+        Node(package=node.package, executable=node.executable, name=node.name, output="screen",
+             parameters=[f"{get_package_share_directory(node.package)}/config/{node.parameters_file}",
+                         {parameter: LaunchConfiguration(setting) for parameter, setting in node.wiring.items()}],
+             condition=IfCondition(LaunchConfiguration(node.started_if)) if node.started_if else None)
+        for node in SUITE]
+    return LaunchDescription([*arguments, *nodes])
