@@ -25,6 +25,9 @@ TOPICS = ("/joint_states", "/right_foot_wrench", "/left_foot_wrench", "/zmp", "/
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--gaits", type=int, default=3)
+    parser.add_argument("--topics", nargs="+", default=list(TOPICS), choices=TOPICS,
+                        help="topics to subscribe to (one rclpy node takes them all)")
+    parser.add_argument("--playback-rate", type=float, help="the dynamics node's playback_rate (default: its own)")
     arguments = parser.parse_args()
     apply_to_this_process()
     import rclpy
@@ -42,23 +45,26 @@ def main() -> int:
     logs = Path(tempfile.mkdtemp(prefix="bench_default_subscriber_"))
     processes = [NodeProcess.start("heeltoe_planner", "planner_node", logs / "planner.log",
                                    ["--ros-args", "-p", "publish_default_plan:=false"]),
-                 NodeProcess.start("heeltoe_dynamics", "dynamics_node", logs / "dynamics.log")]
+                 NodeProcess.start("heeltoe_dynamics", "dynamics_node", logs / "dynamics.log",
+                                   [] if arguments.playback_rate is None
+                                   else ["--ros-args", "-p", f"playback_rate:={arguments.playback_rate}"])]
     rclpy.init()
     node = rclpy.create_node("bench_default_subscriber")
-    stamps: dict[str, list[int]] = {topic: [] for topic in TOPICS}
+    topics = tuple(arguments.topics)
+    stamps: dict[str, list[int]] = {topic: [] for topic in topics}
     def stamp_recorder(topic: str):
         def record(message) -> None:
             stamps[topic].append(message.header.stamp.sec * 1_000_000_000 + message.header.stamp.nanosec)
         return record
 
-    for topic in TOPICS:
+    for topic in topics:
         node.create_subscription(kinds[topic], topic, stamp_recorder(topic), QoSProfile(depth=10))
     try:
         missing = wait_for_services(node, ["/plan_gait", "/compute_dynamics"], 60)
         if missing:
             raise SystemExit(f"nodes did not start: {missing}; logs in {logs}")
         deadline = time.monotonic() + 10
-        while not all(node.count_publishers(t) for t in TOPICS) and time.monotonic() < deadline:
+        while not all(node.count_publishers(t) for t in topics) and time.monotonic() < deadline:
             rclpy.spin_once(node, timeout_sec=0.1)
         client = node.create_client(PlanGait, "/plan_gait")
         expected = 0
@@ -82,9 +88,13 @@ def main() -> int:
                     quiet_since, last = time.monotonic(), total
         elapsed = time.monotonic() - started
         print(f"{arguments.gaits} planned gaits, {expected} samples each topic, {elapsed:.1f} s")
-        for topic in TOPICS:
+        for topic in topics:
             received = stamps[topic]
             increasing = all(b > a for a, b in zip(received, received[1:]))
+            gaps = [(a, b) for a, b in zip(received, received[1:]) if b - a > 1.5 * min(
+                (y - x for x, y in zip(received, received[1:]) if y > x), default=0)]
+            print(f"  {topic:20s} gaps (ns after the first stamp): "
+                  f"{[(a - received[0], b - received[0]) for a, b in gaps][:6]}")
             print(f"  {topic:20s} received {len(received):5d} of {expected} "
                   f"({100 * len(received) / expected:5.1f} %), stamps strictly increasing: {increasing}, "
                   f"first stamp {received[0] * 1e-9 if received else float('nan'):.3f} s")

@@ -151,8 +151,9 @@ def check_rates(motion: SampledMotion, tolerance: float) -> str:
     return ""
 
 
-def stamp(seconds: float) -> Time:
-    sec, nanosec = divmod(int(round(seconds * 1e9)), 1_000_000_000)
+def stamp(nanoseconds: int) -> Time:
+    """A time message of integer ns (a float of seconds since 1970 would resolve only 0.2 us)."""
+    sec, nanosec = divmod(int(nanoseconds), 1_000_000_000)
     return Time(sec=sec, nanosec=nanosec)
 
 
@@ -268,7 +269,7 @@ class DynamicsNode(Node):
     def publish_sample(self, playback: Playback, k: int) -> None:
         """One JointState, two WrenchStamped, two PointStamped and a MarkerArray, stamped alike."""
         motion, result = playback.motion, playback.result
-        time_stamp = stamp(playback.stamps_ns[k] * 1e-9)
+        time_stamp = stamp(playback.stamps_ns[k])
         state = JointState(name=list(JOINT_NAMES), position=motion.q[k, :6].tolist(),
                            velocity=motion.qd[k, :6].tolist(), effort=result.tau[k].tolist())
         state.header.stamp = time_stamp

@@ -7,6 +7,8 @@ import math
 import numpy as np
 import pytest
 from geometry_msgs.msg import PointStamped, WrenchStamped
+from rcl_interfaces.srv import SetParameters
+from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
@@ -34,40 +36,64 @@ DEFAULT_QOS = QoSProfile(depth=10)
 reliable topic subscribes."""
 
 
-def test_a_default_subscriber_receives_every_sample_in_ros_time(start_node, ros_node, call_service, spin_until):
-    received = {topic: [] for topic in (*TOPICS, "/walk_markers")}
+def receive_a_plan(ros_node, call_service, spin_until, topics, params):
+    """Subscribe to ``topics`` at default QoS, plan ``params``; every message received per topic."""
+    received = {topic: [] for topic in topics}
     kinds = {**TOPICS, "/walk_markers": MarkerArray}
-    subscriptions = [ros_node.create_subscription(kind, topic, received[topic].append, DEFAULT_QOS)
-                     for topic, kind in kinds.items()]
-    node = start_node("heeltoe_dynamics", "dynamics_node", services=["/compute_dynamics"])
-    assert spin_until(lambda: all(ros_node.count_publishers(t) for t in received), 10)
-    start_node("heeltoe_planner", "planner_node", services=["/plan_gait"],
-               parameters={"publish_default_plan": False})
-    params = GaitParameters(speed=1.2 / 3.6)
-    requested = ros_node.get_clock().now().nanoseconds * 1e-9
+    subscriptions = [ros_node.create_subscription(kinds[topic], topic, received[topic].append, DEFAULT_QOS)
+                     for topic in topics]
+    assert spin_until(lambda: all(ros_node.count_publishers(t) for t in topics), 10)
+    spin_until(lambda: False, 0.5)  # the publishers match the new subscriptions
     response = call_service(PlanGait, "/plan_gait", PlanGait.Request(parameters=parameters_to_message(params)))
     assert response.success, response.message
-    count = params.sample_count
-    assert spin_until(lambda: all(len(v) >= count for v in received.values()), 30), \
-        {t: len(v) for t, v in received.items()}
+    spin_until(lambda: all(len(v) >= params.sample_count for v in received.values()), 60)
     spin_until(lambda: False, 0.5)  # nothing more arrives
     for subscription in subscriptions:
         ros_node.destroy_subscription(subscription)
-    assert node.process.poll() is None
-    assert {topic: len(messages) for topic, messages in received.items()} == {topic: count for topic in received}
+    return received
 
+
+def ros_nanoseconds(message) -> int:
+    """The header stamp as integer ns (a float of seconds since 1970 resolves only 0.2 us)."""
+    return message.header.stamp.sec * 1_000_000_000 + message.header.stamp.nanosec
+
+
+PLAYBACK_RATE = 0.1
+"""The tests' playback rate.  A default subscriber's queue holds 10 messages, 50 ms of samples
+at the real-time 200 Hz; this one Python process takes six topics (1200 messages/s at
+real time) and, on a shared 2-core machine, was seen to stall for over 200 ms (at a quarter
+of real time it lost 11 consecutive samples of 480).  At a tenth it has 0.5 s of slack."""
+
+
+def test_a_default_subscriber_receives_every_sample_in_ros_time(start_node, ros_node, call_service, spin_until):
+    node = start_node("heeltoe_dynamics", "dynamics_node", services=["/compute_dynamics"],
+                      parameters={"playback_rate": PLAYBACK_RATE})
+    start_node("heeltoe_planner", "planner_node", services=["/plan_gait"],
+               parameters={"publish_default_plan": False})
+    params = GaitParameters(speed=2.0 / 3.6)
+    count = params.sample_count
+    requested = ros_node.get_clock().now().nanoseconds
+    received = receive_a_plan(ros_node, call_service, spin_until, [*TOPICS, "/walk_markers"], params)
+    assert node.process.poll() is None
+    stamps = np.array([ros_nanoseconds(s) for s in received["/joint_states"]])
+    step = np.diff(stamps).min() if len(stamps) > 1 else 0
+    assert {topic: len(messages) for topic, messages in received.items()} == {topic: count for topic in received}, \
+        f"gaps after samples {np.flatnonzero(np.diff(stamps) > 1.5 * step).tolist()} of {len(stamps)}"
+    # ROS time: the playback starts after the request, and sample k is stamped start + t_k / rate.
+    assert requested <= stamps[0] < requested + 10_000_000_000
+    assert np.all(np.diff(stamps) > 0)
     cycle = plan_cycle(params, load_robot_model())
+    np.testing.assert_allclose((stamps - stamps[0]) * 1e-9, (cycle.time - cycle.time[0]) / PLAYBACK_RATE, atol=8e-9)
+    for topic in (*TOPICS, "/walk_markers"):
+        stamped = [array.markers[0] if topic == "/walk_markers" else array for array in received[topic]]
+        np.testing.assert_array_equal([ros_nanoseconds(m) for m in stamped], stamps, err_msg=topic)
+
+    # The next plan continues after the last sample: stamps keep increasing from plan to plan.
+    again = receive_a_plan(ros_node, call_service, spin_until, ["/zmp"], params)["/zmp"]
+    assert len(again) == count and ros_nanoseconds(again[0]) > stamps[-1]
     expected = compute_dynamics(cycle)
     states = received["/joint_states"]
     assert all(list(s.name) == list(JOINT_NAMES) for s in states)
-    stamps = np.array([s.header.stamp.sec + 1e-9 * s.header.stamp.nanosec for s in states])
-    # ROS time: the playback starts after the request, and sample k is stamped start + t_k.
-    assert requested <= stamps[0] < requested + 10.0
-    assert np.all(np.diff(stamps) > 0)
-    np.testing.assert_allclose(stamps - stamps[0], cycle.time - cycle.time[0], atol=2e-9)
-    for topic in TOPICS:
-        np.testing.assert_array_equal([m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec for m in received[topic]],
-                                      stamps, err_msg=topic)
     np.testing.assert_allclose(np.array([s.effort for s in states]), expected.tau, rtol=1e-9, atol=1e-9)
     np.testing.assert_array_equal(np.array([s.position for s in states]), cycle.q[:, :6])
     for side, index in (("right", 0), ("left", 1)):
@@ -108,11 +134,18 @@ def test_the_robot_description_reaches_a_late_subscriber(start_node, ros_node, s
     assert received and received[0].data == default_urdf_path().read_text()
 
 
+def set_playback_rate(call_service, rate: float) -> bool:
+    request = SetParameters.Request(parameters=[Parameter("playback_rate", value=rate).to_parameter_msg()])
+    return call_service(SetParameters, "/dynamics_node/set_parameters", request, retries=2).results[0].successful
+
+
 STALLED_SUBSCRIBER = """
 import sys, time
 import rclpy
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from geometry_msgs.msg import PointStamped, WrenchStamped
+from rcl_interfaces.srv import SetParameters
+from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
@@ -150,7 +183,7 @@ def start_subscriber_process(mode, tmp_path):
 
 def plan_and_count(call_service, ros_node, spin_until, params):
     """Plan ``params`` and count what a default subscriber receives on /joint_states."""
-    received = []
+    received: list = []
     subscription = ros_node.create_subscription(JointState, "/joint_states", received.append, DEFAULT_QOS)
     spin_until(lambda: ros_node.count_publishers("/joint_states") > 0, 10)
     spin_until(lambda: False, 0.5)  # let the publisher match the new subscription
@@ -186,7 +219,8 @@ def test_a_lagging_or_vanished_subscriber_costs_only_its_own_samples(mode, start
         good = planned_cycle_message()
         answer = call_service(ComputeDynamics, "/compute_dynamics", ComputeDynamics.Request(cycles=[good]), timeout=30)
         assert answer.success and answer.computed[0]
-        params = GaitParameters(speed=1.1 / 3.6)
+        assert set_playback_rate(call_service, PLAYBACK_RATE)
+        params = GaitParameters(speed=2.0 / 3.6)
         assert plan_and_count(call_service, ros_node, spin_until, params) == params.sample_count
         assert dynamics.process.poll() is None, dynamics.log()
     finally:

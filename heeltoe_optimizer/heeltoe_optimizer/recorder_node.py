@@ -15,6 +15,7 @@ optimizer_feedback   heeltoe_msgs/action/OptimizeGait_FeedbackMessage   reliable
 controller_trajectory trajectory_msgs/msg/JointTrajectory               reliable, volatile, 10
 ==================== ================================================== ============================
 
+Subscriptions to the reliable volatile streams keep all (RecordedStream.subscription_qos).
 Subscriptions are raw: each message is stored as the CDR bytes that arrived on the
 wire, stamped with the node's clock at reception (ns), so nothing is re-serialized
 (``rclpy.serialization`` pads a trailing empty ``float64[]`` in a way rosbags rejects).
@@ -39,7 +40,7 @@ from typing import Any
 from ament_index_python.packages import get_package_share_directory
 from geometry_msgs.msg import PointStamped, WrenchStamped
 from rclpy.node import Node
-from rclpy.qos import QoSProfile
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
 from rosbags.typesys import get_types_from_msg
 from rosbags.typesys.store import Typestore
@@ -64,11 +65,19 @@ ACTION_FEEDBACK_QOS = QoSProfile(depth=10)
 
 @dataclass(frozen=True)
 class RecordedStream:
-    """One kind of topic the recorder knows: rclpy class, ROS type name and subscription QoS."""
+    """One kind of topic the recorder knows: rclpy class, ROS type name and its publisher's QoS
+    (stored in the bag); the subscription is the same but keeps all of a reliable volatile
+    topic, so no sample is lost while this process is slower than the publisher."""
 
     message_class: Any
     msgtype: str
     qos: QoSProfile
+
+    @property
+    def subscription_qos(self) -> QoSProfile:
+        if self.qos.reliability != ReliabilityPolicy.RELIABLE or self.qos.durability != DurabilityPolicy.VOLATILE:
+            return self.qos
+        return QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE)
 
 
 STREAMS: dict[str, RecordedStream] = {
@@ -195,7 +204,8 @@ class RecorderNode(Node):
             resolved = self.resolve_topic_name(topic)
             self.recorder.add_topic(resolved, stream.msgtype, [bag_qos(stream.qos)])
             self.counts[resolved] = 0
-            self.create_subscription(stream.message_class, resolved, self.recording_callback(resolved), stream.qos,
+            self.create_subscription(stream.message_class, resolved, self.recording_callback(resolved),
+                                     stream.subscription_qos,
                                      raw=True)
         self.reported_counts: dict[str, int] = {}
         self.create_timer(settings.status_seconds, self.report_counts)
