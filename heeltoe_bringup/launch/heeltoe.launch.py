@@ -4,17 +4,18 @@ A thin declarative description of heeltoe_optimizer.node_table (the table the ma
 job starts the suite from): one launch argument per suite setting, one node per
 table entry with its package's defaults file and the settings wired to its
 parameters.  Example:
-``ros2 launch heeltoe_bringup heeltoe.launch.py store_path:=/data/patterns.sqlite3 split:=constrained``.
+``ros2 launch heeltoe_bringup heeltoe.launch.py store_path:=/data/patterns.sqlite3 split:=constrained``;
+with ``speeds_kmh:="0.5 1 1.5"`` it also sends the optimisation goals of those speeds.
 """
 
 from ament_index_python.packages import get_package_share_directory
 from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument
-from launch.conditions import IfCondition
+from launch.conditions import IfCondition, LaunchConfigurationNotEquals
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
-from heeltoe_optimizer.node_table import SUITE, SUITE_SETTINGS
+from heeltoe_optimizer.node_table import GOAL_CLIENT, SUITE, SUITE_SETTINGS
 
 
 def generate_launch_description() -> LaunchDescription:
@@ -26,4 +27,8 @@ def generate_launch_description() -> LaunchDescription:
                          {parameter: LaunchConfiguration(setting) for parameter, setting in node.wiring.items()}],
              condition=IfCondition(LaunchConfiguration(node.started_if)) if node.started_if else None)
         for node in SUITE]
-    return LaunchDescription([*arguments, *nodes])
+    package, executable = GOAL_CLIENT
+    goals = Node(package=package, executable=executable, output="screen",
+                 arguments=["--speeds-kmh", LaunchConfiguration("speeds_kmh"), "--split", LaunchConfiguration("split")],
+                 condition=LaunchConfigurationNotEquals("speeds_kmh", ""))
+    return LaunchDescription([*arguments, *nodes, goals])

@@ -18,7 +18,8 @@ import yaml
 from ament_index_python.packages import get_package_share_directory
 
 from heeltoe_optimizer.main_job import RunSettings, node_parameters
-from heeltoe_optimizer.node_table import NODES, SUITE, SUITE_SETTINGS, wired_parameters
+from heeltoe_optimizer.node_table import GOAL_CLIENT, NODES, SUITE, SUITE_SETTINGS, wired_parameters
+from heeltoe_optimizer.optimise_client import speeds_in_kmh
 from heeltoe_planner.node_parameters import WILDCARD, flatten
 from heeltoe_planner.node_processes import installed_executable
 
@@ -85,6 +86,7 @@ def launch_stand_ins(monkeypatch):
     modules["launch"].LaunchDescription = type("LaunchDescription", (Recorded,), {})
     modules["launch.actions"].DeclareLaunchArgument = type("DeclareLaunchArgument", (Recorded,), {})
     modules["launch.conditions"].IfCondition = type("IfCondition", (Recorded,), {})
+    modules["launch.conditions"].LaunchConfigurationNotEquals = type("LaunchConfigurationNotEquals", (Recorded,), {})
     modules["launch.substitutions"].LaunchConfiguration = type("LaunchConfiguration", (Recorded,), {})
     modules["launch_ros.actions"].Node = type("Node", (Recorded,), {})
     for name, module in modules.items():
@@ -99,8 +101,13 @@ def test_the_launch_file_starts_every_table_node_with_its_defaults(launch_stand_
     description = namespace["generate_launch_description"]()
     entities = description.args[0]
     arguments = [e for e in entities if type(e).__name__ == "DeclareLaunchArgument"]
-    nodes = [e for e in entities if type(e).__name__ == "Node"]
+    *nodes, goals = [e for e in entities if type(e).__name__ == "Node"]
     assert [(a.args[0], a.kwargs["default_value"]) for a in arguments] == [(s.name, s.default) for s in SUITE_SETTINGS]
+    assert (goals.kwargs["package"], goals.kwargs["executable"]) == GOAL_CLIENT
+    assert installed_executable(*GOAL_CLIENT).is_file()
+    assert goals.kwargs["condition"].args == ("speeds_kmh", "")
+    assert [getattr(a, "args", (a,))[0] for a in goals.kwargs["arguments"]] == \
+        ["--speeds-kmh", "speeds_kmh", "--split", "split"]
     assert [(n.kwargs["package"], n.kwargs["executable"], n.kwargs["name"]) for n in nodes] == \
         [(node.package, node.executable, node.name) for node in SUITE]
     for launched, node in zip(nodes, SUITE):
@@ -111,3 +118,10 @@ def test_the_launch_file_starts_every_table_node_with_its_defaults(launch_stand_
         assert (condition is None) == (not node.started_if)
         if condition is not None:
             assert condition.args[0].args[0] == node.started_if
+
+
+def test_the_goal_client_reads_speeds_as_one_launch_argument_or_several():
+    assert speeds_in_kmh(["0.5 1, 1.5"]) == speeds_in_kmh(["0.5", "1", "1.5"]) == (0.5, 1.0, 1.5)
+    for bad in ([""], ["0"], ["-1"], ["fast"]):
+        with pytest.raises(ValueError):
+            speeds_in_kmh(bad)

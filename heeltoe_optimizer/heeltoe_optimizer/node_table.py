@@ -31,6 +31,8 @@ SUITE_SETTINGS: tuple[SuiteSetting, ...] = (
     SuiteSetting("results_file", "output/optimisation_results.jsonl", "JSON-lines file of every optimisation result"),
     SuiteSetting("checkpoint_dir", "output/checkpoints", "folder of the optimisation checkpoints"),
     SuiteSetting("serve", "true", "start the pattern server (it exits at once while the store file does not exist)"),
+    SuiteSetting("speeds_kmh", "", "walking speeds (km/h, e.g. '0.5 1 1.5') to optimise both objectives at, one goal "
+                 "after the other, through GOAL_CLIENT; empty: send no goals"),
 )
 
 
@@ -73,6 +75,10 @@ SUITE: tuple[SuiteNode, ...] = (
 """In data-flow order: the order the main job starts them in (the server once the store is filled)."""
 
 NODES: dict[str, SuiteNode] = {node.name: node for node in SUITE}
+
+GOAL_CLIENT = ("heeltoe_optimizer", "heeltoe_optimise")
+"""(package, executable) of the client the launch file starts with ``speeds_kmh`` set; it is
+given ``--speeds-kmh <speeds_kmh> --split <split>``."""
 
 
 def wired_parameters(values: Mapping[str, str]) -> dict[str, dict[str, str]]:
