@@ -72,7 +72,8 @@ def get_parameter(call_service, node_name: str, name: str) -> object:
 
 
 @pytest.mark.parametrize("node", SUITE, ids=[node.name for node in SUITE])
-def test_a_node_runs_renamed_and_twice_in_one_domain(node, start_node, ros_node, call_service, tmp_path):
+def test_a_node_runs_renamed_and_twice_in_one_domain(node, start_node, ros_node, call_service, spin_until,
+                                                     tmp_path):
     defaults = yaml_defaults(node.package, node.parameters_file)
     names = [f"first_{node.name}", f"second_{node.name}"]
     processes = []
@@ -82,7 +83,7 @@ def test_a_node_runs_renamed_and_twice_in_one_domain(node, start_node, ros_node,
                                     arguments=["--ros-args", "-r", f"__node:={name}"],
                                     parameters=required_parameters(node.executable, tmp_path, name)))
     for name in names:
-        assert name in ros_node.get_node_names()
+        assert spin_until(lambda: name in ros_node.get_node_names(), 10), ros_node.get_node_names()
         # The renamed node found its defaults: a few of its parameters read back as the YAML has them.
         for parameter in sorted(defaults)[:4]:
             if parameter in required_parameters(node.executable, tmp_path, name):
