@@ -147,3 +147,20 @@ def test_bad_goals_are_refused_with_a_reason(suite, optimisation_goals, spin_unt
     assert result.status == GoalStatus.STATUS_ABORTED
     assert reason in result.result.message
     assert node.process.poll() is None
+
+
+def test_the_goal_client_optimises_each_speed_and_exits_0(suite, tmp_path):
+    """heeltoe_optimise (what the launch file's speeds_kmh starts) against the running suite."""
+    import subprocess
+
+    from heeltoe_planner.node_processes import installed_executable
+
+    suite("in_process")
+    command = [str(installed_executable("heeltoe_optimizer", "heeltoe_optimise")), "--speeds-kmh", "0.9 1.1",
+               "--objectives", "min_energy", "--population", "4", "--generations", "1"]
+    finished = subprocess.run(command, capture_output=True, text=True, timeout=240)
+    assert finished.returncode == 0, finished.stdout + finished.stderr
+    done = [line for line in finished.stdout.splitlines() if ": done after" in line]
+    assert len(done) == 2 and "0.90 km/h" in done[0] and "1.10 km/h" in done[1], finished.stdout
+    bad = subprocess.run([*command[:2], "-1"], capture_output=True, text=True, timeout=60)
+    assert bad.returncode == 2 and "speeds must be positive" in bad.stderr
