@@ -160,15 +160,14 @@ class NodeSettings(Generic[Settings]):
         return self.build(values)
 
     def check_change(self, parameters: list[Parameter]) -> SetParametersResult:
-        """Accept a run-time change only if every value and the new combination are usable."""
+        """Accept a run-time change only if every value and the new combination are usable
+        (rclpy has refused read-only parameters and wrong types before this is called)."""
         proposed = self.values()
         for parameter in parameters:
             spec = self.specs.get(parameter.name)
             if spec is None:
                 return SetParametersResult(successful=False, reason=f"{parameter.name} is not a parameter of "
                                                                     f"{self.node.get_name()}")
-            if spec.read_only:  # rclpy refuses these already; said here too, in case
-                return SetParametersResult(successful=False, reason=f"{spec.name} is read-only")
             proposed[parameter.name] = parameter.value
         try:
             self.checked(proposed)
