@@ -116,8 +116,12 @@ def test_action_reports_every_generation_and_the_same_seed_repeats(suite, optimi
     assert len(best.joint_trajectory.points) > 0
     assert feedback[-1].best_fitness == pytest.approx(best.metrics.energy_per_metre, rel=1e-12)
     assert all(f.evaluations_per_second > 0 for f in feedback)
-    again, _ = run_goal(optimisation_goals, spin_until, goal)  # resumes the finished checkpoint: the same answer
+    again, again_feedback = run_goal(optimisation_goals, spin_until, goal)  # resumes the finished checkpoint
     assert again.result.best.parameters == best.parameters
+    # No generation runs again, yet the client hears of the final one, once.
+    assert [f.generation for f in again_feedback] == [result.result.generations]
+    assert again_feedback[0].best_fitness == feedback[-1].best_fitness
+    assert again_feedback[0].best_parameters == feedback[-1].best_parameters
     with PatternStore(tmp_path / "patterns.sqlite", load_robot_model().fingerprint) as store:
         stored = store.get("min_energy", goal.speed)
     assert "stored as pattern" in result.result.message
@@ -174,3 +178,20 @@ def test_bad_goals_are_refused_with_a_reason(suite, optimisation_goals, spin_unt
     assert result.status == GoalStatus.STATUS_ABORTED
     assert reason in result.result.message
     assert node.process.poll() is None
+
+
+def test_the_goal_client_optimises_each_speed_and_exits_0(suite, tmp_path):
+    """heeltoe_optimise (what the launch file's speeds_kmh starts) against the running suite."""
+    import subprocess
+
+    from heeltoe_planner.node_processes import installed_executable
+
+    suite("in_process")
+    command = [str(installed_executable("heeltoe_optimizer", "heeltoe_optimise")), "--speeds-kmh", "0.9 1.1",
+               "--objectives", "min_energy", "--population", "4", "--generations", "1"]
+    finished = subprocess.run(command, capture_output=True, text=True, timeout=240)
+    assert finished.returncode == 0, finished.stdout + finished.stderr
+    done = [line for line in finished.stdout.splitlines() if ": done after" in line]
+    assert len(done) == 2 and "0.90 km/h" in done[0] and "1.10 km/h" in done[1], finished.stdout
+    bad = subprocess.run([*command[:2], "-1"], capture_output=True, text=True, timeout=60)
+    assert bad.returncode == 2 and "speeds must be positive" in bad.stderr
