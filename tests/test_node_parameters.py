@@ -124,13 +124,13 @@ def test_dynamics_refuses_a_bad_change_and_applies_a_good_one(start_node, call_s
         refused = set_parameter(call_service, "dynamics_node", name, value)
         assert not refused.successful and reason in refused.reason, (name, refused.reason)
     assert call_service(ComputeDynamics, "/compute_dynamics", request, timeout=60).results[0].double_support_split == \
-        "pseudoinverse"
+        "constrained"  # the YAML default, unchanged by the refused values
 
-    accepted = set_parameter(call_service, "dynamics_node", "double_support_split", "constrained")
+    accepted = set_parameter(call_service, "dynamics_node", "double_support_split", "pseudoinverse")
     assert accepted.successful, accepted.reason
     result = call_service(ComputeDynamics, "/compute_dynamics", request, timeout=120).results[0]
-    assert result.double_support_split == "constrained"
-    expected = compute_dynamics(cycle, split="constrained")
+    assert result.double_support_split == "pseudoinverse"
+    expected = compute_dynamics(cycle, split="pseudoinverse")
     np.testing.assert_allclose(np.reshape(result.effort, (-1, 6)), expected.tau, rtol=1e-9, atol=1e-9)
 
 
