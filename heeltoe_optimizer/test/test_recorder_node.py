@@ -114,7 +114,7 @@ def test_planned_run_is_recorded_read_back_and_drawn(start_node, ros_node, call_
     wait_for_recorder(spin_until, ros_node, ["/planned_gait", *DYNAMICS_TOPICS])
     start_node("heeltoe_dynamics", "dynamics_node", services=["/compute_dynamics"])
     start_node("heeltoe_planner", "planner_node", services=["/plan_gait"], parameters={"publish_default_plan": False})
-    wait_until_recorder_hears(call_service, ["/planned_gait", *DYNAMICS_TOPICS])
+    wait_until_recorder_hears(call_service, ["/planned_gait", *DYNAMICS_TOPICS, "/walk_markers"])
     announced = publisher_type_hashes(ros_node, ["/planned_gait", *DYNAMICS_TOPICS])
     params = GaitParameters(speed=1.2 / 3.6, sample_rate=100.0)
     response = call_service(PlanGait, "/plan_gait", PlanGait.Request(parameters=parameters_to_message(params)))
@@ -126,7 +126,7 @@ def test_planned_run_is_recorded_read_back_and_drawn(start_node, ros_node, call_
         ros_node.destroy_subscription(subscription)
     # A message lost on loopback is resent after a DDS heartbeat period (seconds): wait until
     # the recorder reports the whole burst.
-    wanted = ["/planned_gait 1,", *(f"{topic} {count}," for topic in DYNAMICS_TOPICS)]
+    wanted = ["/planned_gait 1,", *(f"{topic} {count}," for topic in [*DYNAMICS_TOPICS, "/walk_markers"])]
     deadline = time.monotonic() + 20
     while not all(text in recorder.log() for text in wanted) and time.monotonic() < deadline:
         time.sleep(0.1)
@@ -139,7 +139,8 @@ def test_planned_run_is_recorded_read_back_and_drawn(start_node, ros_node, call_
     assert [p.name for p in files] == [f"recording_{i}.mcap" for i in range(len(files))]
     info = read_metadata(recording)
     assert info["ros_distro"] == "jazzy" and info["storage_identifier"] == "mcap"
-    assert sum(entry["message_count"] for entry in info["files"]) == info["message_count"] == 1 + 5 * params.sample_count
+    # planned_gait and robot_description once each; per sample the five dynamics topics and walk_markers
+    assert sum(entry["message_count"] for entry in info["files"]) == info["message_count"] == 2 + 6 * params.sample_count
     listed_hashes = {t["topic_metadata"]["name"]: t["topic_metadata"]["type_description_hash"]
                      for t in info["topics_with_message_count"]}
     in_channels = channel_type_hashes(recording)
@@ -275,7 +276,7 @@ def test_file_size_limit_stops_recording_keeps_the_node_and_its_finished_files(
     recorder = start_node("heeltoe_optimizer", "recorder_node", services=["/recorder_status"],
                           parameters={"output_dir": str(recording), "segment_megabytes": 0.01, "status_seconds": 0.2})
     resource.prlimit(recorder.process.pid, resource.RLIMIT_FSIZE, (FILE_SIZE_LIMIT, FILE_SIZE_LIMIT))
-    publisher = ros_node.create_publisher(JointState, "/joint_states", EVERY_SAMPLE_QOS)
+    publisher = ros_node.create_publisher(JointState, "/joint_states", SAMPLE_QOS)
     assert spin_until(lambda: publisher.get_subscription_count() > 0, 10)
     wait_until_recorder_hears(call_service, ["/joint_states"])
     small = 5000  # float64 positions: 40 kB, one file each (splits after 10 kB)

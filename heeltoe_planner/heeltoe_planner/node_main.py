@@ -3,7 +3,7 @@
 Jazzy's ``rclpy.init()`` is no context manager, so: init, build the node, spin until
 Ctrl-C (SIGINT) or SIGTERM (``ExternalShutdownException``), then close the node (its
 ``close()`` if it has one, e.g. the recorder finishing its bag segment) and shut
-down.  A configuration error while building the node (a bad parameter value,
+down (also when the signal's shutdown races the executor building its wait set).  A configuration error while building the node (a bad parameter value,
 ParameterError, or one of ``configuration_errors``) exits with code 2 and a one-line
 reason instead of a traceback.
 """
@@ -13,6 +13,7 @@ from __future__ import annotations
 from collections.abc import Callable
 
 import rclpy
+from rclpy._rclpy_pybind11 import RCLError
 from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
 
@@ -38,6 +39,11 @@ def run_node(name: str, create: Callable[[], Node], args: list[str] | None,
             rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except RCLError:
+        # A signal's shutdown can land between the executor's context check and its wait
+        # set's creation; that is a shutdown too, anything else is not.
+        if rclpy.ok():
+            raise
     except (ParameterError, *configuration_errors) as error:
         print(f"{name}: {error}", flush=True)
         return 2
