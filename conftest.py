@@ -66,20 +66,21 @@ def start_node(ros_node, tmp_path: Path) -> Iterator[Callable[..., NodeProcess]]
 
     ``start_node(package, executable, services=[...], parameters={...}, timeout=30)``
     returns once every named service is visible, or fails the test with the
-    node's log.
+    node's log.  ``memory_limit`` (bytes) caps the node's address space, for tests of
+    requests that once exhausted memory.
     """
     started: list[NodeProcess] = []
 
     def start(package: str, executable: str, services: list[str] = (),
               parameters: dict[str, object] | None = None, arguments: list[str] = (),
-              timeout: float = 30.0) -> NodeProcess:
+              timeout: float = 30.0, memory_limit: int | None = None) -> NodeProcess:
         arguments = list(arguments)
         if parameters:
             arguments.append("--ros-args")
             for name, value in parameters.items():
                 arguments += ["-p", f"{name}:={_parameter_text(value)}"]
         node_process = NodeProcess.start(package, executable, tmp_path / f"{executable}-{len(started)}.log",
-                                         arguments)
+                                         arguments, memory_limit=memory_limit)
         started.append(node_process)
         missing = wait_for_services(ros_node, list(services), timeout)
         if missing or not node_process.running:

@@ -7,3 +7,5 @@ dynamics_node:
     friction_coefficient: 0.6           # Coulomb mu of the constrained split
     rate_consistency_tolerance: 0.5     # largest |change - trapezoid integral of its rate| per step, as a fraction of a step at peak rate: catches wrong units or stale derivatives; planned 200 Hz gaits reach 0.23
     minimum_samples: 10                 # a shorter trajectory is refused
+    max_cycles_per_batch: 1000          # compute_dynamics cycles in one request (a GA generation is 100); more is refused before reading
+    max_samples_per_batch: 1000000      # samples summed over a compute_dynamics request; more is refused before reading

@@ -10,6 +10,14 @@ derivation source, this generator, sympy and the method, so a change to either
 regenerates it; the robot's numbers never enter it.  Files are written to a temporary
 name and renamed atomically, so racing processes are safe; numba keeps its compiled
 kernels beside them (``__pycache__``).
+
+Loading runs the cached code, so the cache is trusted only as far as it is private:
+the cache folder (and numba's ``__pycache__`` in it) must be owned by this user and not
+writable by group or others, and so must each module file, else CodeCacheError names
+the folder or file and how to fix it.  Each module has a ``.sha256`` file beside it with
+the hash of its content; the content is read once, its hash checked, and those very
+bytes are compiled and run, so a file changed after it was written (or without its
+hash) is regenerated, never imported.
 """
 
 from __future__ import annotations
@@ -37,6 +45,10 @@ CACHE_ENV_VAR = "HEELTOE_CACHE_DIR"
 _SOURCES = ("derivation.py", "codegen.py", "parameters.py")
 _loaded: dict[str, ModuleType] = {}
 
+
+class CodeCacheError(RuntimeError):
+    """The generated-code cache is not private to this user: its code is not loaded."""
+
 def cache_dir() -> Path:
     """Directory of the generated modules: $HEELTOE_CACHE_DIR, default ~/.cache/heeltoe."""
     return Path(os.environ.get(CACHE_ENV_VAR) or Path.home() / ".cache" / "heeltoe")
@@ -57,28 +69,63 @@ def generated_module_path(module_name: str) -> Path:
     return cache_dir() / f"heeltoe_{module_name}_{cache_key(module_name)}.py"
 
 
+def check_private(path: Path) -> None:
+    """Raise CodeCacheError unless ``path`` is owned by this user and not writable by group or others."""
+    status = path.stat()
+    if status.st_uid != os.getuid():
+        raise CodeCacheError(f"{path} is owned by user id {status.st_uid}, not by this user ({os.getuid()}): "
+                             f"generated code is not loaded from it (set ${CACHE_ENV_VAR} to a folder of your own)")
+    if status.st_mode & 0o022:
+        raise CodeCacheError(f"{path} is writable by group or others (mode {status.st_mode & 0o777:o}): generated "
+                             f"code is not loaded from it (chmod go-w it, or set ${CACHE_ENV_VAR})")
+
+
+def _content_hash_path(path: Path) -> Path:
+    return path.with_name(path.name + ".sha256")
+
+
+def _verified_source(path: Path) -> bytes | None:
+    """The module's bytes if they match the hash recorded beside them, else None (regenerate)."""
+    if not path.exists():
+        return None
+    check_private(path)
+    source = path.read_bytes()
+    try:
+        recorded = _content_hash_path(path).read_text().strip()
+    except OSError:
+        return None
+    return source if hashlib.sha256(source).hexdigest() == recorded else None
+
+
 def load_generated(module_name: str) -> ModuleType:
-    """Import the generated module, generating it first when the cache lacks it."""
+    """Import the generated module, generating it first when the cache lacks it (or it fails its hash)."""
     path = generated_module_path(module_name)
     cached = _loaded.get(str(path))
     if cached is not None:
         return cached
-    if not path.exists():
-        _write_atomically(path, _generate_source(module_name))
+    path.parent.mkdir(mode=0o700, parents=True, exist_ok=True)
+    check_private(path.parent)
+    if (path.parent / "__pycache__").exists():
+        check_private(path.parent / "__pycache__")
+    source = _verified_source(path)
+    if source is None:
+        source = _generate_source(module_name).encode()
+        _write_atomically(path, source)
+        _write_atomically(_content_hash_path(path), hashlib.sha256(source).hexdigest().encode())
     spec = importlib.util.spec_from_file_location(path.stem, path)
     module = importlib.util.module_from_spec(spec)
     sys.modules[path.stem] = module  # numba's kernel cache re-imports the module by name
-    spec.loader.exec_module(module)
+    exec(compile(source, str(path), "exec"), module.__dict__)  # the verified bytes, not a re-read file
     _loaded[str(path)] = module
     return module
 
 
-def _write_atomically(path: Path, text: str) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
+def _write_atomically(path: Path, data: bytes) -> None:
+    path.parent.mkdir(mode=0o700, parents=True, exist_ok=True)
     handle, temporary = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=".tmp")
     try:
-        with os.fdopen(handle, "w") as stream:
-            stream.write(text)
+        with os.fdopen(handle, "wb") as stream:
+            stream.write(data)
             stream.flush()
             os.fsync(stream.fileno())
         os.chmod(temporary, 0o644)

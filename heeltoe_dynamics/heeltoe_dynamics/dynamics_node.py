@@ -6,7 +6,9 @@ local) and publishes, for every sample, stamped with trajectory time:
 ``right_foot_wrench`` / ``left_foot_wrench`` (geometry_msgs/WrenchStamped in the
 ``{side}_sole`` frame) and ``zmp`` / ``zmp_kinematic`` (geometry_msgs/PointStamped in
 ``world``).  Service ``compute_dynamics`` (heeltoe_msgs/ComputeDynamics) serves batches.
-Parameters and their defaults: config/dynamics.yaml.
+Parameters and their defaults: config/dynamics.yaml.  A ``compute_dynamics`` batch
+beyond ``max_cycles_per_batch`` or ``max_samples_per_batch`` is refused with the
+reason before any cycle is read.
 """
 
 from __future__ import annotations
@@ -34,6 +36,7 @@ from heeltoe_planner.messages import (
     motion_from_message,
     motion_from_sampled_message,
 )
+from heeltoe_planner.errors import quoted
 from heeltoe_planner.node_main import run_node
 from heeltoe_planner.node_parameters import declare_from_yaml
 from heeltoe_planner.planner_node import LATEST_PLAN_QOS
@@ -99,6 +102,8 @@ class DynamicsNode(Node):
         self.friction_coefficient = float(settings["friction_coefficient"])
         self.rate_tolerance = float(settings["rate_consistency_tolerance"])
         self.minimum_samples = int(settings["minimum_samples"])
+        self.max_cycles_per_batch = int(settings["max_cycles_per_batch"])
+        self.max_samples_per_batch = int(settings["max_samples_per_batch"])
         if self.split not in SPLITS:
             raise ValueError(f"double_support_split must be one of {SPLITS}, is '{self.split}'")
         self.joint_state_publisher = self.create_publisher(JointState, "joint_states", EVERY_SAMPLE_QOS)
@@ -167,18 +172,36 @@ class DynamicsNode(Node):
                 point.point.x = float(x)
                 publisher.publish(point)
 
+    def batch_error(self, request: ComputeDynamics.Request) -> str:
+        """'' if the batch is within the node's bounds, else why it is refused (counted, not read)."""
+        if len(request.cycles) > self.max_cycles_per_batch:
+            return (f"cycles: {len(request.cycles)} in one batch, more than max_cycles_per_batch "
+                    f"{self.max_cycles_per_batch}")
+        samples = sum(len(cycle.time) for cycle in request.cycles)
+        if samples > self.max_samples_per_batch:
+            return f"cycles: {samples} samples in one batch, more than max_samples_per_batch {self.max_samples_per_batch}"
+        return ""
+
     def handle_compute_dynamics(self, request: ComputeDynamics.Request,
                                 response: ComputeDynamics.Response) -> ComputeDynamics.Response:
         split = request.double_support_split or self.split
         friction = request.friction_coefficient or self.friction_coefficient
         if split not in SPLITS:
-            response.success, response.message = False, f"double_support_split must be one of {SPLITS}, is '{split}'"
+            response.success = False
+            response.message = f"double_support_split must be one of {SPLITS}, is {quoted(split)}"
+            return response
+        response.message = self.batch_error(request)
+        if response.message:
+            response.success = False
             return response
         if not (math.isfinite(friction) and friction > 0.0):
             response.success, response.message = False, f"friction_coefficient must be positive, is {friction}"
             return response
         for cycle in request.cycles:
-            _, result, reason = self.dynamics_of(cycle, split, friction)
+            try:
+                _, result, reason = self.dynamics_of(cycle, split, friction)
+            except MemoryError:  # a bound set too high for this machine: answer, do not die
+                result, reason = None, "out of memory computing this cycle: lower max_samples_per_batch"
             response.computed.append(result is not None)
             response.messages.append(reason)
             response.results.append(DynamicsResultMsg() if result is None else result_to_message(result))

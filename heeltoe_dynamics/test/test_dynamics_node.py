@@ -140,3 +140,43 @@ def test_malformed_trajectories_are_rejected_and_the_node_keeps_serving(dynamics
                              ComputeDynamics.Request(cycles=[good], double_support_split="magic"))
     assert not bad_split.success and "double_support_split" in bad_split.message
     assert dynamics.process.poll() is None
+
+
+def non_finite_time(value):
+    def corrupt(cycle):
+        time = np.array(cycle.time)
+        time[4] = value
+        cycle.time = time
+    return corrupt
+
+
+def test_non_finite_times_are_refused_naming_the_sample(dynamics, call_service):
+    good = planned_cycle_message()
+    cycles = []
+    for value in (math.nan, math.inf, -math.inf):
+        cycle = copy.deepcopy(good)
+        non_finite_time(value)(cycle)
+        cycles.append(cycle)
+    response = call_service(ComputeDynamics, "/compute_dynamics", ComputeDynamics.Request(cycles=[*cycles, good]),
+                            timeout=30)
+    assert response.success and list(response.computed) == [False, False, False, True]
+    assert all(message == "non-finite time at sample 4" for message in response.messages[:3]), response.messages
+    assert dynamics.running
+
+
+def test_oversized_batches_are_refused_before_any_cycle_is_read(start_node, call_service):
+    from heeltoe_msgs.msg import SampledCycle
+
+    node = start_node("heeltoe_dynamics", "dynamics_node", services=["/compute_dynamics"], memory_limit=3 * 2**30)
+    many = call_service(ComputeDynamics, "/compute_dynamics",
+                        ComputeDynamics.Request(cycles=[SampledCycle() for _ in range(10_000)]), timeout=30)
+    assert not many.success and "max_cycles_per_batch" in many.message and len(many.results) == 0
+    long_cycle = SampledCycle(time=np.arange(600_000, dtype=float))  # 2 x 600,000 samples > 1,000,000
+    heavy = call_service(ComputeDynamics, "/compute_dynamics",
+                         ComputeDynamics.Request(cycles=[long_cycle, long_cycle]), timeout=30)
+    assert not heavy.success and "max_samples_per_batch" in heavy.message
+    huge_split = call_service(ComputeDynamics, "/compute_dynamics",
+                              ComputeDynamics.Request(cycles=[], double_support_split="x" * 1_000_000))
+    assert not huge_split.success and len(huge_split.message) < 300 and "1000000 characters" in huge_split.message
+    good = call_service(ComputeDynamics, "/compute_dynamics", ComputeDynamics.Request(cycles=[planned_cycle_message()]))
+    assert good.success and list(good.computed) == [True] and node.running

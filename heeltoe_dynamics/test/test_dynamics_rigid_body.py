@@ -135,3 +135,43 @@ def test_generated_code_is_cached_per_derivation_version(tmp_path, monkeypatch) 
     np.testing.assert_array_equal(
         module.contact_kinematics(q, qd, parameter_vector(MODEL))[0], rigid_body.contact_kinematics(MODEL, q, qd).position
     )
+
+
+def test_a_changed_cached_module_is_regenerated_not_imported(tmp_path, monkeypatch) -> None:
+    """What is checked is the cache, so a one-line module stands in for the sympy output (the
+    real generation is tested above)."""
+    monkeypatch.setenv(codegen.CACHE_ENV_VAR, str(tmp_path))
+    monkeypatch.setattr(codegen, "_loaded", {})
+    monkeypatch.setattr(codegen, "_generate_source", lambda name: f"GENERATED = {name!r}\n")
+    path = codegen.generated_module_path("kinematics")
+    assert codegen.load_generated("kinematics").GENERATED == "kinematics"
+    original = path.read_bytes()
+    marker = tmp_path / "code_ran"
+    path.write_bytes(original + f"open({str(marker)!r}, 'w')\n".encode())  # its .sha256 left as it was
+    monkeypatch.setattr(codegen, "_loaded", {})
+    assert codegen.load_generated("kinematics").GENERATED == "kinematics"
+    assert not marker.exists() and path.read_bytes() == original
+    path.with_name(path.name + ".sha256").unlink()  # no recorded hash: regenerated too
+    monkeypatch.setattr(codegen, "_loaded", {})
+    codegen.load_generated("kinematics")
+    assert path.with_name(path.name + ".sha256").exists()
+
+
+@pytest.mark.parametrize("problem", ["writable_by_others", "owned_by_another_user"])
+def test_generated_code_is_not_loaded_from_a_folder_others_control(tmp_path, monkeypatch, problem) -> None:
+    import os
+
+    folder = tmp_path / "cache"
+    folder.mkdir()
+    if problem == "writable_by_others":
+        folder.chmod(0o777)
+        reason = "writable by group or others"
+    else:
+        if os.getuid() != 0:
+            pytest.skip("only root can give a folder to another user")
+        os.chown(folder, 4242, -1)
+        reason = "not by this user"
+    monkeypatch.setenv(codegen.CACHE_ENV_VAR, str(folder))
+    monkeypatch.setattr(codegen, "_loaded", {})
+    with pytest.raises(codegen.CodeCacheError, match=reason):
+        codegen.load_generated("kinematics")

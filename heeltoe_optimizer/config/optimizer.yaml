@@ -7,6 +7,14 @@ optimizer_node:
     dynamics_service: compute_dynamics  # heeltoe_msgs/ComputeDynamics
     service_timeout: 60.0               # s, deadline of one batch call
     service_retries: 2                  # further attempts after a missed deadline
+    service_availability_timeout: 5.0   # s a service may be absent from the ROS graph (before or during a call) before the attempt fails: a dead server is given up in about 3 x this plus the DDS lease
+    max_concurrent_goals: 1             # goals running at once (1..3); more, or one identical to a running goal, is aborted at once with the reason
+    min_goal_speed: 0.1                 # m/s; a goal outside [min, max] is refused: slower cycles grow long (12 s at 0.6 m steps), faster ones are too short to plan at 200 Hz
+    max_goal_speed: 2.0                 # m/s
+    max_population_size: 1000           # a larger goal population_size is refused before any allocation
+    max_goal_generations: 1000          # a larger goal max_generations is refused
+    max_goal_evaluations: 100000        # population_size * max_generations above this is refused (about a day of evaluation)
+    max_gaits_per_evaluation: 1000      # evaluate_gaits entries in one request; more is refused
     population_size: 100                # Eq. 19
     crossover_probability: 0.8          # Eq. 19
     mutation_probability: 0.2           # Eq. 19

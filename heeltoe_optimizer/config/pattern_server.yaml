@@ -11,3 +11,5 @@ pattern_server_node:
     stream_rate: 10.0                   # Hz: chunks per second in "stream" mode
     stream_horizon: 0.5                 # s of walking per chunk; must exceed 1 / stream_rate so chunks overlap
     stream_lead: 0.1                    # s from the request to the stream's first sample
+    request_queue_depth: 200            # requests kept per service (KEEP_LAST); beyond it DDS drops the oldest
+    request_deadline: 1.0               # s: a request that waited longer in the queue is answered at once with success=false and the reason (0: never)

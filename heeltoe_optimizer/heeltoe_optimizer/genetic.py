@@ -18,6 +18,15 @@ disturb the run.  After every generation a checkpoint (population, generation,
 hall of fame, logbook, generator state) is written atomically; a run killed at
 any point and started again with the same arguments resumes from it and ends
 with exactly the result of an uninterrupted run.
+
+Checkpoints are data, never code: JSON (floats written by ``repr``, so exact; the
+generator state as its 625 integers) with a SHA-256 of the content, which is
+verified before anything in it is used; a file whose checksum does not match was
+changed after it was written and is refused.  The checksum guards against damage and
+careless edits, not against someone who can write the folder and recompute it; such a
+file can still only hold numbers, each checked for type and range before use.  The
+pickle checkpoints of version 1 are not loaded (they could run code): a run finding
+one starts afresh under its new ``.json`` name, or is refused if given the old path.
 """
 
 from __future__ import annotations
@@ -25,9 +34,10 @@ from __future__ import annotations
 import contextlib
 import hashlib
 import math
+import json
 import os
-import pickle
 import random
+import tempfile
 import sys
 import time
 from collections.abc import Callable, Iterator, Sequence
@@ -41,7 +51,8 @@ from tqdm import tqdm
 from heeltoe_optimizer.evaluators import BatchEvaluator
 
 CHECKPOINT_FORMAT = "heeltoe-ga-checkpoint"
-CHECKPOINT_VERSION = 1
+CHECKPOINT_VERSION = 2
+"""2: JSON with a checksum; 1 (pickle) is no longer read."""
 _FITNESS_CLASS = "HeeltoeFitnessMin"
 _INDIVIDUAL_CLASS = "HeeltoeIndividual"
 
@@ -207,22 +218,34 @@ def _previous_path(path: Path) -> Path:
     return path.with_name(path.name + ".prev")
 
 
-def write_checkpoint(path: Path, payload: dict[str, Any]) -> None:
-    """Write ``payload`` to ``path`` atomically, keeping the former file as ``<path>.prev``.
+def _checksum(payload: dict[str, Any]) -> str:
+    """SHA-256 of the payload's canonical JSON (sorted keys, no spaces)."""
+    return hashlib.sha256(json.dumps(payload, sort_keys=True, separators=(",", ":")).encode()).hexdigest()
 
-    The data goes to a temporary file in the same directory, is fsynced, the old
-    checkpoint is renamed to ``.prev`` and the new one renamed into place; the
-    directory is fsynced so the renames survive a crash.
+
+def write_checkpoint(path: Path, payload: dict[str, Any]) -> None:
+    """Write ``payload`` (JSON data) with its checksum to ``path`` atomically, keeping the
+    former file as ``<path>.prev``.
+
+    The data goes to a temporary file of its own in the same directory (so two writers
+    of one path never share one), is fsynced, the old checkpoint is renamed to ``.prev``
+    and the new one renamed into place; the directory is fsynced so the renames survive
+    a crash.
     """
     path = Path(path)
-    temporary = path.with_name(f"{path.name}.tmp.{os.getpid()}")
-    with open(temporary, "wb") as handle:
-        pickle.dump(payload, handle, protocol=pickle.HIGHEST_PROTOCOL)
-        handle.flush()
-        os.fsync(handle.fileno())
-    if path.exists():
-        os.replace(path, _previous_path(path))
-    os.replace(temporary, path)
+    text = json.dumps({"sha256": _checksum(payload), "checkpoint": payload}, sort_keys=True)
+    handle, temporary = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(handle, "w") as stream:
+            stream.write(text)
+            stream.flush()
+            os.fsync(stream.fileno())
+        with contextlib.suppress(FileNotFoundError):  # the first write, or another writer moved it meanwhile
+            os.replace(path, _previous_path(path))
+        os.replace(temporary, path)
+    except BaseException:
+        Path(temporary).unlink(missing_ok=True)
+        raise
     directory = os.open(path.parent, os.O_RDONLY)
     try:
         os.fsync(directory)
@@ -233,7 +256,9 @@ def write_checkpoint(path: Path, payload: dict[str, Any]) -> None:
 def read_checkpoint(path: Path) -> dict[str, Any] | None:
     """The newest readable checkpoint at ``path`` (else its ``.prev``), or None if neither exists.
 
-    Checkpoints are pickles: read only files this program wrote.
+    A file that is not JSON (a torn write, or an old pickle) falls back to ``.prev``; a
+    JSON file whose checksum does not match its content was modified and raises
+    CheckpointError at once, without looking further.
     """
     path = Path(path)
     failures = []
@@ -241,12 +266,18 @@ def read_checkpoint(path: Path) -> dict[str, Any] | None:
         if not candidate.exists():
             continue
         try:
-            with open(candidate, "rb") as handle:
-                payload = pickle.load(handle)
-        except (OSError, pickle.UnpicklingError, EOFError, AttributeError, ValueError) as error:
-            failures.append(f"{candidate}: {error}")
+            document = json.loads(candidate.read_bytes())
+        except (OSError, UnicodeDecodeError, ValueError) as error:
+            failures.append(f"{candidate}: not a JSON checkpoint (pickles of heeltoe < 2 are not loaded): {error}")
             continue
-        if isinstance(payload, dict) and payload.get("format") == CHECKPOINT_FORMAT:
+        payload = document.get("checkpoint") if isinstance(document, dict) else None
+        if not isinstance(payload, dict):
+            failures.append(f"{candidate}: not a {CHECKPOINT_FORMAT}")
+            continue
+        if document.get("sha256") != _checksum(payload):
+            raise CheckpointError(f"{candidate}: checksum mismatch: the checkpoint was modified after it was "
+                                  "written; refused (delete it to start the run afresh)")
+        if payload.get("format") == CHECKPOINT_FORMAT:
             return payload
         failures.append(f"{candidate}: not a {CHECKPOINT_FORMAT}")
     if failures:
@@ -270,19 +301,50 @@ def _checkpoint_payload(state: _RunState, fingerprint: str) -> dict[str, Any]:
     }
 
 
-def _restore(payload: dict[str, Any], config: GAConfig, individual_class: type) -> _RunState:
-    hall_of_fame = tools.HallOfFame(config.hall_of_fame_size)
-    hall_of_fame.update([_individual(individual_class, g, f) for g, f in payload["hall_of_fame"]])
-    return _RunState(
-        generation=payload["generation"],
-        population=[_individual(individual_class, g, f) for g, f in payload["population"]],
-        hall_of_fame=hall_of_fame,
-        logbook=[GenerationRecord(**record) for record in payload["logbook"]],
-        random_state=payload["random_state"],
-        stall=payload["stall"],
-        evaluations=payload["evaluations"],
-        stop_reason=payload["stop_reason"],
-    )
+def _random_state(value: Any) -> tuple:
+    """``random.getstate()`` from its JSON form [version, [625 ints], gauss_next], checked."""
+    version, internal, gauss_next = value
+    state = (int(version), tuple(int(word) for word in internal),
+             None if gauss_next is None else float(gauss_next))
+    random.Random().setstate(state)  # raises ValueError/TypeError for a malformed state
+    return state
+
+
+def _checked_individuals(entries: Any, bounds: Bounds, what: str) -> list[tuple[list[float], float | None]]:
+    checked = []
+    for genes, fitness in entries:
+        genes = [float(g) for g in genes]
+        if len(genes) != bounds.size or not all(lo <= g <= up for g, lo, up in zip(genes, bounds.lower, bounds.upper)):
+            raise ValueError(f"{what}: an individual lies outside the bounds")
+        if fitness is not None and math.isnan(float(fitness)):
+            raise ValueError(f"{what}: a NaN fitness")
+        checked.append((genes, None if fitness is None else float(fitness)))
+    return checked
+
+
+def _restore(payload: dict[str, Any], bounds: Bounds, config: GAConfig, individual_class: type) -> _RunState:
+    """The run state a checkpoint holds; CheckpointError if any value has the wrong type or range."""
+    try:
+        population = _checked_individuals(payload["population"], bounds, "population")
+        fame = _checked_individuals(payload["hall_of_fame"], bounds, "hall_of_fame")
+        stop_reason = payload["stop_reason"]
+        if stop_reason not in (None, "converged", "max_generations", "cancelled"):
+            raise ValueError(f"unknown stop_reason {str(stop_reason)[:40]!r}")
+        hall_of_fame = tools.HallOfFame(config.hall_of_fame_size)
+        hall_of_fame.update([_individual(individual_class, g, f) for g, f in fame])
+        return _RunState(
+            generation=int(payload["generation"]),
+            population=[_individual(individual_class, g, f) for g, f in population],
+            hall_of_fame=hall_of_fame,
+            logbook=[GenerationRecord(int(r["generation"]), float(r["best_fitness"]), float(r["mean_fitness"]),
+                                      int(r["evaluations"])) for r in payload["logbook"]],
+            random_state=_random_state(payload["random_state"]),
+            stall=int(payload["stall"]),
+            evaluations=int(payload["evaluations"]),
+            stop_reason=stop_reason,
+        )
+    except (KeyError, TypeError, ValueError, IndexError) as error:
+        raise CheckpointError(f"checkpoint content is malformed: {error}") from None
 
 
 def _evaluate(evaluator: BatchEvaluator, individuals: list[Any]) -> float:
@@ -361,7 +423,7 @@ def run_ga(
     if payload is not None:
         if payload.get("version") != CHECKPOINT_VERSION or payload.get("fingerprint") != fingerprint:
             raise CheckpointError(f"{path} belongs to a different run (seed, bounds, config or problem)")
-        state = _restore(payload, config, individual_class)
+        state = _restore(payload, bounds, config, individual_class)
         resumed_from = state.generation
         if state.stop_reason is not None:
             return _result(state, resumed_from)

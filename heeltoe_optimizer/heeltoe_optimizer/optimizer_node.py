@@ -9,8 +9,23 @@ after the running generation and keeps its checkpoint.  Results go to
 store with the full sampled pattern.
 Parameters and their defaults: config/optimizer.yaml.
 
-The action runs in its own callback group on a multithreaded executor, so that the
-service clients' responses are processed while a goal waits for them.
+Concurrency: at most ``max_concurrent_goals`` goals run at once; a goal beyond that,
+or one identical to a running goal (same problem, GA settings and seed, hence the same
+checkpoint), is accepted and at once aborted with the reason in its message, so a client
+learns why (an action's goal response carries no reason).  Each running goal holds one
+executor thread while it waits for its service calls; the action's own services, the
+``evaluate_gaits`` service (one request at a time) and the service clients' responses
+each have a callback group of their own, and the executor has ``EXECUTOR_THREADS``
+threads, enough for them all beside ``MAX_CONCURRENT_GOALS_LIMIT`` goals: neither
+``evaluate_gaits`` nor a goal's status, cancel or result waits on a running goal.
+
+Bounded work: a goal's population, generations and their product, its speed, and an
+``evaluate_gaits`` batch are checked against parameters before anything is allocated.
+
+Outputs: an optimum is never lost to a disk fault.  When the pattern store or the
+results file cannot be written, the goal ends with ``success=false`` and a message saying
+what failed, and the optimum is still in the result (``best``) and in whichever output
+could be written.
 """
 
 from __future__ import annotations
@@ -18,6 +33,8 @@ from __future__ import annotations
 import hashlib
 import json
 import math
+import sqlite3
+import threading
 import time
 from dataclasses import asdict, replace
 from pathlib import Path
@@ -40,7 +57,7 @@ from heeltoe_optimizer.penalties import PenaltyLimits
 from heeltoe_optimizer.search_space import decode
 from heeltoe_optimizer.service_client import ServiceCallError
 from heeltoe_optimizer.service_loop import ServiceLoopConfig, ServiceLoopEvaluator
-from heeltoe_planner.errors import GaitPlanningError
+from heeltoe_planner.errors import GaitPlanningError, quoted
 from heeltoe_planner.gait import plan_cycle
 from heeltoe_planner.gait_parameters import GaitParameters
 from heeltoe_planner.messages import cycle_to_message, parameters_from_message, parameters_to_message
@@ -49,6 +66,12 @@ from heeltoe_planner.node_parameters import declare_from_yaml
 from heeltoe_planner.robot_model import JOINT_NAMES, RobotModelError, load_robot_model
 
 EVALUATION_MODES = ("service_loop", "in_process")
+
+MAX_CONCURRENT_GOALS_LIMIT = 3
+"""Highest ``max_concurrent_goals``: each running goal blocks one executor thread."""
+
+EXECUTOR_THREADS = MAX_CONCURRENT_GOALS_LIMIT + 3
+"""Running goals, one ``evaluate_gaits`` request, the action's services and the clients' responses."""
 
 
 def metrics_to_message(metrics: GaitMetrics) -> GaitMetricsMsg:
@@ -77,16 +100,26 @@ class OptimizerNode(Node):
             raise ValueError(f"evaluation must be one of {EVALUATION_MODES}, is '{settings['evaluation']}'")
         self.loop_config = ServiceLoopConfig(
             planner_service=settings["planner_service"], dynamics_service=settings["dynamics_service"],
-            timeout=float(settings["service_timeout"]), retries=int(settings["service_retries"]))
+            timeout=float(settings["service_timeout"]), retries=int(settings["service_retries"]),
+            availability_timeout=float(settings["service_availability_timeout"]))
+        self.max_concurrent_goals = int(settings["max_concurrent_goals"])
+        if not 1 <= self.max_concurrent_goals <= MAX_CONCURRENT_GOALS_LIMIT:
+            raise ValueError(f"max_concurrent_goals must lie in [1, {MAX_CONCURRENT_GOALS_LIMIT}], "
+                             f"is {self.max_concurrent_goals}")
+        self.goals_lock = threading.Lock()
+        self.running_goals: set[str] = set()
+        """Identities (checkpoint names) of the goals running now."""
         self.results_file = Path(settings["results_file"])
         self.store_path = settings["pattern_store"]
         self.checkpoint_dir = Path(settings["checkpoint_dir"])
-        group = MutuallyExclusiveCallbackGroup()
+        # A goal's execution runs as an executor task outside these groups (rclpy's
+        # ActionServer), so the action's goal, cancel and result services answer while it runs.
         self.action_server = ActionServer(
             self, OptimizeGait, "optimize_gait", execute_callback=self.execute_optimisation,
             goal_callback=lambda _: GoalResponse.ACCEPT, cancel_callback=lambda _: CancelResponse.ACCEPT,
-            callback_group=group)
-        self.create_service(EvaluateGaits, "evaluate_gaits", self.handle_evaluate_gaits, callback_group=group)
+            callback_group=MutuallyExclusiveCallbackGroup())
+        self.create_service(EvaluateGaits, "evaluate_gaits", self.handle_evaluate_gaits,
+                            callback_group=MutuallyExclusiveCallbackGroup())
 
     def wait_for_feedback_subscribers(self) -> None:
         """Hold a goal until this node has discovered ``feedback_subscribers`` subscribers of
@@ -122,8 +155,20 @@ class OptimizerNode(Node):
         """'' for a goal that can run, else what is wrong with it."""
         if not (math.isfinite(goal.speed) and goal.speed > 0.0):
             return f"speed must be a positive number of m/s, is {goal.speed}"
+        low, high = float(self.settings["min_goal_speed"]), float(self.settings["max_goal_speed"])
+        if not low <= goal.speed <= high:
+            return f"speed {goal.speed:.6g} m/s lies outside the optimised range [{low:g}, {high:g}] m/s"
         if goal.objective not in OBJECTIVES:
-            return f"objective must be one of {OBJECTIVES}, is '{goal.objective}'"
+            return f"objective must be one of {OBJECTIVES}, is {quoted(goal.objective)}"
+        population = goal.population_size or int(self.settings["population_size"])
+        generations = goal.max_generations or int(self.settings["max_generations"])
+        for name, value, limit in (
+                ("population_size", population, int(self.settings["max_population_size"])),
+                ("max_generations", generations, int(self.settings["max_goal_generations"])),
+                ("population_size * max_generations", population * generations,
+                 int(self.settings["max_goal_evaluations"]))):
+            if value > limit:
+                return f"{name} is {value}, more than this node's limit of {limit}"
         try:
             self.ga_config(goal)
         except ValueError as error:
@@ -133,7 +178,7 @@ class OptimizerNode(Node):
             if value >= 0.0 and not value <= 1.0:
                 return f"{name} must lie in [0, 1], is {value}"
         if goal.double_support_split not in ("", *SPLITS):
-            return f"double_support_split must be pseudoinverse or constrained, is '{goal.double_support_split}'"
+            return f"double_support_split must be pseudoinverse or constrained, is {quoted(goal.double_support_split)}"
         return ""
 
     def ga_config(self, goal: OptimizeGait.Goal) -> GAConfig:
@@ -158,15 +203,46 @@ class OptimizerNode(Node):
             goal_handle.abort()
             result.message = problem
             return result
-        self.wait_for_feedback_subscribers()
         settings = self.evaluation_settings(goal.objective, goal.double_support_split)
+        config = self.ga_config(goal)
+        identity = hashlib.sha256(f"{problem_key(goal.speed, settings)}|{config!r}|{goal.seed}".encode()).hexdigest()
+        checkpoint = self.checkpoint_dir / f"{goal.objective}_{identity[:24]}.json"
+        refusal = self.admit(checkpoint.name)
+        if refusal:
+            goal_handle.abort()
+            result.message = refusal
+            return result
+        try:
+            return self.run_goal(goal_handle, goal, settings, config, checkpoint, result)
+        finally:
+            with self.goals_lock:
+                self.running_goals.discard(checkpoint.name)
+
+    def admit(self, identity: str) -> str:
+        """Register a goal as running; '' if admitted, else why not (the goal policy)."""
+        with self.goals_lock:
+            if identity in self.running_goals:
+                return (f"an identical goal is already running (checkpoint {identity}): wait for its result, "
+                        "or send this goal again once it has ended to get the same optimum")
+            if len(self.running_goals) >= self.max_concurrent_goals:
+                return (f"busy: {len(self.running_goals)} goal(s) running, max_concurrent_goals is "
+                        f"{self.max_concurrent_goals}; send the goal again when one has ended")
+            self.running_goals.add(identity)
+            return ""
+
+    def run_goal(self, goal_handle, goal: OptimizeGait.Goal, settings: EvaluationSettings, config: GAConfig,
+                 checkpoint: Path, result: OptimizeGait.Result) -> OptimizeGait.Result:
+        """Run an admitted goal to its end; every outcome is a result with a message."""
+        self.wait_for_feedback_subscribers()
+        try:
+            checkpoint.parent.mkdir(parents=True, exist_ok=True)
+        except OSError as error:
+            goal_handle.abort()
+            result.message = f"checkpoint folder {checkpoint.parent} cannot be made: {error}"
+            return result
         loop = None
         if self.settings["evaluation"] == "service_loop":
             loop = ServiceLoopEvaluator(self, self.model, goal.speed, settings, self.loop_config)
-        config = self.ga_config(goal)
-        identity = hashlib.sha256(f"{problem_key(goal.speed, settings)}|{config!r}|{goal.seed}".encode()).hexdigest()
-        checkpoint = self.checkpoint_dir / f"{goal.objective}_{3.6 * goal.speed:.3f}kmh_{identity[:16]}.pkl"
-        checkpoint.parent.mkdir(parents=True, exist_ok=True)
 
         def feedback(report: GenerationReport) -> None:
             goal_handle.publish_feedback(OptimizeGait.Feedback(
@@ -194,31 +270,45 @@ class OptimizerNode(Node):
                 loop.close()
         result.generations = optimum.result.generations
         result.best = self.pattern_of(optimum.parameters, optimum.metrics, goal.objective)
-        self.record_result(goal, optimum, settings)
+        recorded = self.record_result(goal, optimum, settings)
         if goal_handle.is_cancel_requested:  # best so far, not an optimum: returned, not stored
             goal_handle.canceled()
             result.message = f"cancelled after generation {optimum.result.generations}; best so far returned"
+            result.message += f"; {recorded}" if recorded else ""
             return result
-        stored = self.store_result(goal, optimum, settings, config)
+        if not result.best.joint_trajectory.points:  # e.g. a speed no gait of the box can walk
+            goal_handle.abort()
+            reasons = "; ".join(optimum.metrics.reasons) or "unknown"
+            result.message = (f"no plannable gait found at {goal.speed:g} m/s after {optimum.result.generations} "
+                              f"generations (best: {reasons}); nothing stored")
+            result.message += f"; {recorded}" if recorded else ""
+            return result
+        stored, stored_message = self.store_result(goal, optimum, settings, config)
+        problems = [text for text in (recorded, "" if stored else stored_message) if text]
+        if problems:  # the optimum is in this result (best) and in the output that could be written
+            goal_handle.abort()
+            result.message = (f"stopped: {optimum.result.stop_reason}; " + "; ".join(problems)
+                              + "; the optimum is kept in this result's best pattern")
+            return result
         goal_handle.succeed()
         result.success = True
-        result.message = f"stopped: {optimum.result.stop_reason}; {stored}"
+        result.message = f"stopped: {optimum.result.stop_reason}; {stored_message}"
         return result
 
     def store_result(self, goal: OptimizeGait.Goal, optimum: GaitOptimum, settings: EvaluationSettings,
-                     config: GAConfig) -> str:
-        """Put the optimum into the pattern store, if one is configured; says what happened."""
+                     config: GAConfig) -> tuple[bool, str]:
+        """Put the optimum into the pattern store, if one is configured: (stored or none configured, what happened)."""
         if not self.store_path:
-            return "no pattern store configured"
+            return True, "no pattern store configured"
         try:
             pattern = walking_pattern(optimum.parameters, optimum.metrics, self.model, settings, config, goal.seed)
             Path(self.store_path).parent.mkdir(parents=True, exist_ok=True)
             with PatternStore(self.store_path, self.model.fingerprint) as store:
                 pattern_id = store.put(pattern)
-        except (GaitPlanningError, PatternStoreError) as error:
+        except (GaitPlanningError, PatternStoreError, sqlite3.Error, OSError) as error:  # e.g. a full disk
             self.get_logger().error(f"optimum not stored: {error}")
-            return f"optimum not stored: {error}"
-        return f"stored as pattern {pattern_id} in {self.store_path}"
+            return False, f"optimum NOT stored in {self.store_path}: {error}"
+        return True, f"stored as pattern {pattern_id} in {self.store_path}"
 
     def pattern_of(self, params: GaitParameters, metrics: GaitMetrics, objective: str) -> GaitPattern:
         """The planned pattern of ``params`` with its metrics (parameters only if unplannable)."""
@@ -239,8 +329,8 @@ class OptimizerNode(Node):
         finally:
             loop.close()
 
-    def record_result(self, goal: OptimizeGait.Goal, optimum: GaitOptimum, settings: EvaluationSettings) -> None:
-        """Append the result to the results file (JSON lines)."""
+    def record_result(self, goal: OptimizeGait.Goal, optimum: GaitOptimum, settings: EvaluationSettings) -> str:
+        """Append the result to the results file (JSON lines); '' if written, else why not."""
         metrics = optimum.metrics
         line = {
             "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
@@ -251,15 +341,24 @@ class OptimizerNode(Node):
             "feasible": metrics.feasible, "reasons": metrics.reasons,
             "robot_model_fingerprint": self.model.fingerprint,
         }
-        self.results_file.parent.mkdir(parents=True, exist_ok=True)
-        with open(self.results_file, "a") as results:
-            results.write(json.dumps(line) + "\n")
+        try:
+            self.results_file.parent.mkdir(parents=True, exist_ok=True)
+            with open(self.results_file, "a") as results:
+                results.write(json.dumps(line) + "\n")
+        except OSError as error:  # e.g. a full disk or a read-only folder
+            self.get_logger().error(f"results file not written: {error}")
+            return f"results file {self.results_file} NOT written: {error}"
+        return ""
 
     def handle_evaluate_gaits(self, request: EvaluateGaits.Request,
                               response: EvaluateGaits.Response) -> EvaluateGaits.Response:
         split = request.double_support_split
         if split not in ("", *SPLITS):
-            response.message = f"double_support_split must be pseudoinverse or constrained, is '{split}'"
+            response.message = f"double_support_split must be pseudoinverse or constrained, is {quoted(split)}"
+            return response
+        limit = int(self.settings["max_gaits_per_evaluation"])
+        if len(request.parameters) > limit:
+            response.message = f"parameters: {len(request.parameters)} gaits, more than max_gaits_per_evaluation {limit}"
             return response
         settings = self.evaluation_settings("min_energy", split)
         try:
@@ -277,7 +376,7 @@ class OptimizerNode(Node):
 
 
 def main(args: list[str] | None = None) -> int:
-    return run_node("optimizer_node", OptimizerNode, args, (RobotModelError, ValueError), threads=4)
+    return run_node("optimizer_node", OptimizerNode, args, (RobotModelError, ValueError), threads=EXECUTOR_THREADS)
 
 
 if __name__ == "__main__":

@@ -35,6 +35,16 @@ errors on every request. A *foreign* store (another robot's fingerprint) is a
 configuration error of the same kind but is answered per request, so a client learns
 why (the message names both fingerprints).
 
+Overload: the request queue of each service is bounded (``request_queue_depth``,
+KEEP_LAST: beyond it DDS drops the oldest requests), and a request is answered at once
+with ``success=false`` and the reason, without any look-up, when it waited in the queue
+longer than ``request_deadline`` s (its client has most likely given up; the time is
+the reception stamp DDS gives each request) or when no client of the service is left in
+the ROS graph.  So after an overload the queue drains at the rate of refusals, not of
+look-ups, and a new client is answered within about ``request_deadline`` s.
+
+A store this process cannot write (read-only filesystem or file) is served read-only.
+
 Parameters and their defaults: config/pattern_server.yaml.
 """
 
@@ -42,10 +52,12 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import time
 from pathlib import Path
 
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.service import Service
 from trajectory_msgs.msg import JointTrajectory
 
 from heeltoe_msgs.msg import GaitMetrics, GaitPattern
@@ -67,6 +79,7 @@ from heeltoe_optimizer.pattern_store import (
     PatternStoreError,
     StoredPattern,
 )
+from heeltoe_planner.errors import quoted
 from heeltoe_planner.gait_parameters import GaitParameters
 from heeltoe_planner.messages import samples_to_message
 from heeltoe_planner.node_main import run_node
@@ -131,10 +144,56 @@ def pattern_message(pattern: StoredPattern) -> GaitPattern:
     return message
 
 
-REQUEST_QUEUE_QOS = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE)
-"""Every request is queued until answered: the default service QoS keeps only the last 10,
-so a controller's burst (e.g. 100 requests per second) would lose requests silently.
-Clients that send bursts should use it for their response queue too."""
+def request_queue_qos(depth: int) -> QoSProfile:
+    """Reliable, the last ``depth`` requests kept: the default service QoS keeps only 10, so a
+    controller's burst (e.g. 100 requests per second) would lose requests silently, and
+    KEEP_ALL lets an overload queue requests without bound.  Clients that send bursts
+    should keep that many responses too."""
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth, reliability=ReliabilityPolicy.RELIABLE)
+
+
+REQUEST_QUEUE_QOS = request_queue_qos(200)
+"""What a client sending bursts should use for its responses (and the server's default depth)."""
+
+
+class _ReceptionRecorder:
+    """A service's rcl handle that notes when DDS received each request it hands out."""
+
+    def __init__(self, handle, received: dict[int, int]) -> None:
+        self._handle, self._received = handle, received
+
+    def __enter__(self):
+        return self._handle.__enter__()
+
+    def __exit__(self, *exc_info):
+        return self._handle.__exit__(*exc_info)
+
+    def service_take_request(self, request_type):
+        request, header = self._handle.service_take_request(request_type)
+        if header is not None:
+            self._received[id(request)] = int(header.received_timestamp)
+        return request, header
+
+    def __getattr__(self, name: str):
+        return getattr(self._handle, name)
+
+
+class ReceptionTimedService(Service):
+    """A Service whose callback can ask when its request arrived (``received_ns``).
+
+    The executor takes each request through ``handle``; this one records the reception
+    stamp of rmw's service info (ns, system clock), which rclpy does not pass on.
+    """
+
+    received: dict[int, int]
+
+    @property
+    def handle(self):
+        return _ReceptionRecorder(super().handle, self.received)
+
+    def received_ns(self, request) -> int:
+        """Reception time of ``request`` (ns since the epoch), 0 if unknown; forgets it."""
+        return self.received.pop(id(request), 0)
 
 MESSAGE_CACHE_SIZE = 64
 """Built pattern messages kept for reuse (each about 150 kB)."""
@@ -152,6 +211,9 @@ class PatternServerNode(Node):
         self.stream_period = 1.0 / float(settings["stream_rate"]) if float(settings["stream_rate"]) > 0 else 0.0
         self.stream_horizon = float(settings["stream_horizon"])
         self.stream_lead = float(settings["stream_lead"])
+        self.request_deadline = float(settings["request_deadline"])
+        self.request_queue_depth = int(settings["request_queue_depth"])
+        self.dropped = 0
         self._check_settings()
         self.store_path = Path(str(settings["store_path"]))
         self.store: PatternStore | None = None
@@ -163,6 +225,8 @@ class PatternServerNode(Node):
             # Every callback of this node is in its default, mutually exclusive group: the
             # store is used by one thread at a time, whichever executor thread that is.
             self.store = PatternStore(self.store_path, self.model.fingerprint, create=False, any_thread=True)
+            if self.store.read_only:
+                self.get_logger().warning(f"{self.store_path} is not writable by this process: served read-only")
         except ForeignStoreError as error:
             self.store_problem = f"foreign pattern store: {error}"
             self.get_logger().error(self.store_problem)
@@ -174,10 +238,33 @@ class PatternServerNode(Node):
         self.stream_timer = None
         if self.controller_output == "stream":
             self.stream_timer = self.create_timer(self.stream_period, self.publish_stream_chunk)
-        self.create_service(GetPattern, "get_pattern", self.handle_get_pattern, qos_profile=REQUEST_QUEUE_QOS)
-        self.create_service(ListPatterns, "list_patterns", self.handle_list_patterns, qos_profile=REQUEST_QUEUE_QOS)
+        self.get_pattern_service = self.create_timed_service(GetPattern, "get_pattern", self.handle_get_pattern)
+        self.list_patterns_service = self.create_timed_service(ListPatterns, "list_patterns",
+                                                               self.handle_list_patterns)
         self.get_logger().info(f"serving {self.store_path} for robot '{self.model.name}' "
                                f"({self.model.fingerprint[:12]}), controller output '{self.controller_output}'")
+
+    def create_timed_service(self, service_type, name: str, callback) -> ReceptionTimedService:
+        service = self.create_service(service_type, name, callback,
+                                      qos_profile=request_queue_qos(self.request_queue_depth))
+        service.__class__ = ReceptionTimedService  # same object, whose handle also records reception times
+        service.received = {}
+        return service
+
+    def stale_request(self, service: ReceptionTimedService, request) -> str:
+        """'' for a request worth serving, else why it is dropped (answered at once with that reason)."""
+        received = service.received_ns(request)
+        if self.count_clients(service.srv_name) == 0:
+            reason = f"dropped: no client of {service.srv_name} is left"
+        elif received and (waited := (time.time_ns() - received) / 1e9) > self.request_deadline > 0.0:
+            reason = (f"dropped: the request waited {waited:.2f} s in the server's queue, more than "
+                      f"request_deadline {self.request_deadline:g} s (the server is overloaded)")
+        else:
+            return ""
+        self.dropped += 1
+        if self.dropped == 1 or self.dropped % 100 == 0:
+            self.get_logger().warning(f"{self.dropped} request(s) dropped so far; latest: {reason}")
+        return reason
 
     def _check_settings(self) -> None:
         if self.controller_output not in CONTROLLER_OUTPUTS:
@@ -193,6 +280,10 @@ class PatternServerNode(Node):
                              f"is {self.stream_horizon} s with a period of {self.stream_period} s")
         if not (self.stream_lead >= 0.0):
             raise ValueError(f"stream_lead must be >= 0 s, is {self.stream_lead}")
+        if not (self.request_deadline >= 0.0):
+            raise ValueError(f"request_deadline must be >= 0 s (0: never drop by age), is {self.request_deadline}")
+        if self.request_queue_depth < 1:
+            raise ValueError(f"request_queue_depth must be >= 1, is {self.request_queue_depth}")
 
     def open_store(self) -> PatternStore:
         if self.store is None:
@@ -202,7 +293,7 @@ class PatternServerNode(Node):
     def find(self, objective: str, speed: float) -> ServedPattern:
         """The pattern for ``(objective, speed)`` by the nearest-stored policy; ServeError if none."""
         if objective not in OBJECTIVES:
-            raise ServeError(f"unknown objective '{objective}'; expected one of {', '.join(OBJECTIVES)}")
+            raise ServeError(f"unknown objective {quoted(objective)}; expected one of {', '.join(OBJECTIVES)}")
         if not math.isfinite(speed):
             raise ServeError(f"speed must be a finite number of m/s, is {speed}")
         store = self.open_store()
@@ -236,6 +327,9 @@ class PatternServerNode(Node):
         return message
 
     def handle_get_pattern(self, request: GetPattern.Request, response: GetPattern.Response) -> GetPattern.Response:
+        response.message = self.stale_request(self.get_pattern_service, request)
+        if response.message:
+            return response
         try:
             served = self.find(request.objective, request.speed)
             response.pattern = self.message_of(served.pattern)
@@ -255,10 +349,13 @@ class PatternServerNode(Node):
 
     def handle_list_patterns(self, request: ListPatterns.Request,
                              response: ListPatterns.Response) -> ListPatterns.Response:
+        response.message = self.stale_request(self.list_patterns_service, request)
+        if response.message:
+            return response
         objective = request.objective or None
         if objective is not None and objective not in OBJECTIVES:
             response.success = False
-            response.message = f"unknown objective '{objective}'; expected one of {', '.join(OBJECTIVES)} or ''"
+            response.message = f"unknown objective {quoted(objective)}; expected one of {', '.join(OBJECTIVES)} or ''"
             return response
         try:
             summaries = self.open_store().list(objective)

@@ -16,6 +16,14 @@ Durability: WAL journal with ``synchronous=FULL``; every write is one
 either wholly stored or absent. Each pattern carries a SHA-256 of its content,
 checked on every read (:class:`CorruptStoreError` on mismatch).
 
+Read-only stores: a store whose file or folder this process cannot write (a read-only
+filesystem, a file mode) is opened read-only (SQLite ``mode=ro``; on a read-only
+filesystem, where SQLite cannot create the WAL index, ``immutable=1``, true there since
+nobody can write it): it is checked and served, and ``put``/``delete`` refuse with a
+reason.  A 0-byte file is refused, not turned into a new store: it is what an
+interrupted copy or a failed creation leaves, and silently starting afresh would hide
+that the patterns are gone.
+
 Schema versions (``PRAGMA user_version``): v1 kept all arrays of a pattern in one
 ``.npz`` blob; v2 (current) keeps one row per array (dtype, shape, raw bytes), a
 content checksum and the creation time as a column. Opening a v1 file migrates it
@@ -28,7 +36,9 @@ import hashlib
 import io
 import json
 import math
+import os
 import sqlite3
+import urllib.parse
 from dataclasses import dataclass, field
 from datetime import datetime, timezone
 from pathlib import Path
@@ -365,7 +375,8 @@ class PatternStore:
     PatternStoreError). One writer at a time; readers in other processes see
     only committed patterns.  ``any_thread``: the object may be used from several
     threads, one at a time (the caller serialises, e.g. a mutually exclusive ROS
-    callback group); by default only the opening thread may use it.
+    callback group); by default only the opening thread may use it.  An existing store
+    this process cannot write is opened read-only (``read_only`` says so).
     """
 
     def __init__(self, path: str | Path, model_fingerprint: str, *, create: bool = True,
@@ -374,16 +385,19 @@ class PatternStore:
         self.model_fingerprint = model_fingerprint
         if not isinstance(model_fingerprint, str) or not model_fingerprint:
             raise ForeignStoreError("a model fingerprint (sha256 hex) is required")
-        exists = self.path.exists() and self.path.stat().st_size > 0
+        exists = self.path.exists()
         if not exists and not create:
             raise PatternStoreError(f"{self.path}: no pattern store here")
+        if exists and self.path.stat().st_size == 0:
+            raise NotAStoreError(f"{self.path}: an empty (0-byte) file, not a heeltoe pattern store: an interrupted "
+                                 "copy or creation leaves one; move it away to create a new store there")
         if exists:
             self._check_header()
-        self._conn = sqlite3.connect(self.path, isolation_level=None, timeout=BUSY_TIMEOUT_MS / 1000,
-                                     check_same_thread=not any_thread)
+        self.read_only = exists and not (os.access(self.path, os.W_OK) and os.access(self.path.parent, os.W_OK))
+        self._conn = self._connect(any_thread)
         try:
             self._configure()
-            self._prepare()
+            self._prepare_read_only() if self.read_only else self._prepare()
         except sqlite3.DatabaseError as exc:
             self._conn.close()
             raise NotAStoreError(f"{self.path}: not a heeltoe pattern store ({exc})") from None
@@ -397,8 +411,23 @@ class PatternStore:
         if head != _SQLITE_MAGIC:
             raise NotAStoreError(f"{self.path}: not a heeltoe pattern store (not an SQLite file)")
 
+    def _connect(self, any_thread: bool) -> sqlite3.Connection:
+        options = {"isolation_level": None, "timeout": BUSY_TIMEOUT_MS / 1000, "check_same_thread": not any_thread}
+        if not self.read_only:
+            return sqlite3.connect(self.path, **options)
+        uri = f"file:{urllib.parse.quote(str(self.path.resolve()))}?mode=ro"
+        conn = sqlite3.connect(uri, uri=True, **options)
+        try:
+            conn.execute("SELECT count(*) FROM sqlite_master").fetchone()
+            return conn
+        except sqlite3.OperationalError:  # a WAL store on a read-only filesystem: no WAL index can be made
+            conn.close()
+            return sqlite3.connect(uri + "&immutable=1", uri=True, **options)
+
     def _configure(self) -> None:
         self._conn.execute(f"PRAGMA busy_timeout = {BUSY_TIMEOUT_MS}")
+        if self.read_only:
+            return
         mode = self._conn.execute("PRAGMA journal_mode = WAL").fetchone()[0]
         if mode.lower() != "wal":
             raise PatternStoreError(f"{self.path}: could not switch to WAL mode (got {mode})")
@@ -437,6 +466,26 @@ class PatternStore:
         if problems != ["ok"]:
             raise CorruptStoreError(f"{self.path}: damaged: {'; '.join(problems[:5])}")
 
+    def _prepare_read_only(self) -> None:
+        """Check a store opened read-only: the same checks as ``_prepare``, nothing created or migrated."""
+        with self._read():
+            version = self._conn.execute("PRAGMA user_version").fetchone()[0]
+            app_id = self._conn.execute("PRAGMA application_id").fetchone()[0]
+            tables = {row[0] for row in self._conn.execute("SELECT name FROM sqlite_master WHERE type='table'")}
+            if app_id != APPLICATION_ID or "meta" not in tables or self._meta("application") != APPLICATION_NAME:
+                raise NotAStoreError(f"{self.path}: not a heeltoe pattern store (opened read-only)")
+            if version != SCHEMA_VERSION:
+                raise PatternStoreError(f"{self.path}: schema v{version}, this heeltoe reads v{SCHEMA_VERSION}; "
+                                        "it is read-only here, so it cannot be migrated: open it writable once")
+            stored_model = self._meta("model_fingerprint")
+            if stored_model != self.model_fingerprint:
+                raise ForeignStoreError(
+                    f"{self.path}: store made for model {stored_model}, not {self.model_fingerprint}"
+                )
+        problems = [row[0] for row in self._conn.execute("PRAGMA quick_check")]
+        if problems != ["ok"]:
+            raise CorruptStoreError(f"{self.path}: damaged: {'; '.join(problems[:5])}")
+
     def _create_schema(self) -> None:
         for statement in (_META_DDL, *_PATTERN_DDL_V2):
             self._conn.execute(statement)
@@ -456,6 +505,9 @@ class PatternStore:
         return None if row is None else row[0]
 
     def _write(self) -> _Transaction:
+        if self.read_only:
+            raise PatternStoreError(f"{self.path}: opened read-only (this process cannot write the file or its "
+                                    "folder): nothing can be put or deleted")
         return _Transaction(self._conn, "BEGIN IMMEDIATE")
 
     def _read(self) -> _Transaction:

@@ -4,7 +4,11 @@ Two failures of plain ``call_async`` are handled here, for every client of the s
 (the optimiser's service loop, the main job, the tests):
 
 * A server that died never answers (rclpy issue 367): every call has a deadline, after
-  which the request is withdrawn and, if ``retries`` allow, sent again.
+  which the request is withdrawn and, if ``retries`` allow, sent again.  A server that
+  leaves the ROS graph while a call waits ends that wait early: a call gives up once the
+  service has been absent for ``availability_timeout`` s, and a retry waits that long for
+  it to come back, so a dead server costs about ``(1 + retries) * availability_timeout``
+  s plus the DDS lease in which its death is noticed, not the calls' deadlines.
 * A client that sees a service may still be unknown to the server: rmw_fastrtps then
   loses the request, or drops the response after waiting 100 ms for the client's reader
   to be matched (rmw_fastrtps issues 390 and 467).  So a client's first request is a
@@ -30,6 +34,9 @@ from rclpy.action import ActionClient
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.node import Node
 from rclpy.task import Future
+
+PRESENCE_POLL = 0.25
+"""s between checks, while a call waits, that its server is still in the ROS graph."""
 
 HANDSHAKE_TIMEOUT = 2.0
 """s, deadline of one handshake exchange; a handshake tries for as long as the call it precedes may take."""
@@ -101,22 +108,30 @@ class ServiceClient:
         self.handshake_every_call = handshake_every_call
         self.shaken = False
 
-    def call(self, request, timeout: float, retries: int = 0):
-        """The response, or ServiceCallError after ``1 + retries`` missed deadlines (``timeout`` s each)."""
+    def call(self, request, timeout: float, retries: int = 0, availability_timeout: float | None = None):
+        """The response, or ServiceCallError after ``1 + retries`` failed attempts.
+
+        An attempt fails when the server misses the deadline of ``timeout`` s, or when it is
+        absent from the ROS graph for ``availability_timeout`` s (default ``timeout``):
+        before the request is sent, or while its answer is awaited (the server died).
+        """
+        absence = timeout if availability_timeout is None else min(availability_timeout, timeout)
+        failures = []
         for attempt in range(1 + retries):
-            if not self.client.wait_for_service(timeout_sec=timeout):
-                self.node.get_logger().warning(f"{self.name} not available (attempt {attempt + 1})")
-                continue
-            if (self.handshake_every_call or not self.shaken) and not self.shake_hands(timeout):
-                self.node.get_logger().warning(f"{self.name} answered no handshake within {timeout} s "
-                                               f"(attempt {attempt + 1})")
-                continue
-            response = self.exchange(request, timeout)
-            if response is not None:
-                return response
-            self.shaken = False
-            self.node.get_logger().warning(f"{self.name} did not answer within {timeout} s (attempt {attempt + 1})")
-        raise ServiceCallError(f"{self.name} did not answer within {timeout} s after {1 + retries} attempts")
+            if not self.client.wait_for_service(timeout_sec=absence):
+                failures.append(f"not available within {absence:g} s")
+            elif (self.handshake_every_call or not self.shaken) and not self.shake_hands(timeout):
+                failures.append(f"answered no handshake within {timeout:g} s")
+            else:
+                response = self.exchange(request, timeout, absence)
+                if response is not None:
+                    return response
+                self.shaken = False
+                failures.append(f"no answer within {timeout:g} s" if self.client.service_is_ready()
+                                else f"left the ROS graph before answering (absent {absence:g} s)")
+            self.node.get_logger().warning(f"{self.name} {failures[-1]} (attempt {attempt + 1})")
+        raise ServiceCallError(f"{self.name} did not answer within {timeout:g} s after {1 + retries} attempts "
+                               f"({'; '.join(failures)})")
 
     def shake_hands(self, timeout: float) -> bool:
         """Send the handshake request until it is answered, for at most about ``timeout`` s."""
@@ -124,11 +139,25 @@ class ServiceClient:
             lambda: self.exchange(self.handshake, HANDSHAKE_TIMEOUT), timeout)
         return self.shaken
 
-    def exchange(self, request, timeout: float):
-        """One request; its response, or None (the request withdrawn) after ``timeout`` s."""
+    def exchange(self, request, timeout: float, absence: float | None = None):
+        """One request; its response, or None (the request withdrawn) after ``timeout`` s, or once
+        the server has been absent from the graph for ``absence`` s (never, if None)."""
         future = self.client.call_async(request)
-        if self.wait(future, timeout) and future.result() is not None:
-            return future.result()
+        deadline = time.monotonic() + timeout
+        absent_since = None
+        while (left := deadline - time.monotonic()) > 0:
+            if self.wait(future, min(left, PRESENCE_POLL)):
+                if future.result() is not None:
+                    return future.result()
+                break
+            if absence is None:
+                continue
+            if self.client.service_is_ready():
+                absent_since = None
+            elif absent_since is None:
+                absent_since = time.monotonic()
+            elif time.monotonic() - absent_since >= absence:
+                break
         future.cancel()
         self.client.remove_pending_request(future)
         return None

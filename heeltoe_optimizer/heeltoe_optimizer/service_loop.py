@@ -40,6 +40,8 @@ class ServiceLoopConfig:
     """Deadline of one batch call (s)."""
     retries: int = 2
     """Further attempts after a call missed its deadline."""
+    availability_timeout: float = 5.0
+    """s a server may be absent from the ROS graph, before or during a call, before the attempt fails."""
 
 
 def metrics_from_messages(params: GaitParameters, model: RobotModel, cycle: SampledCycle,
@@ -71,7 +73,9 @@ class ServiceLoopEvaluator:
         """Metrics of each gait, in order."""
         plans = self.planner.call(
             PlanGaits.Request(parameters=[parameters_to_message(p) for p in parameters]), self.config.timeout,
-            self.config.retries)
+            self.config.retries, self.config.availability_timeout)
+        if not plans.success:
+            raise ServiceLoopError(f"{self.config.planner_service} refused the batch: {plans.message}")
         planned = [index for index, ok in enumerate(plans.planned) if ok]
         outcomes = [unplanned_metrics(reported_planning_violation(plans.failure_kinds[i], plans.failure_amounts[i],
                                                                   plans.messages[i]), self.settings.split)
@@ -80,13 +84,17 @@ class ServiceLoopEvaluator:
             request = ComputeDynamics.Request(cycles=[plans.cycles[i] for i in planned],
                                               double_support_split=self.settings.split,
                                               friction_coefficient=self.settings.friction_coefficient)
-            dynamics = self.dynamics.call(request, self.config.timeout, self.config.retries)
+            dynamics = self.dynamics.call(request, self.config.timeout, self.config.retries,
+                                          self.config.availability_timeout)
             if not dynamics.success:
                 raise ServiceLoopError(f"{self.config.dynamics_service} refused the batch: {dynamics.message}")
             for index, computed, message, result in zip(planned, dynamics.computed, dynamics.messages,
                                                         dynamics.results):
-                if not computed:
-                    raise ServiceLoopError(f"{self.config.dynamics_service} rejected a planned gait: {message}")
+                if not computed:  # this gait fails with the reason; the rest of the batch is scored
+                    outcomes[index] = unplanned_metrics(reported_planning_violation(
+                        "invalid_parameters", 1.0, f"{self.config.dynamics_service} rejected the planned gait: "
+                                                   f"{message}"), self.settings.split)
+                    continue
                 outcomes[index] = metrics_from_messages(parameters[index], self.model, plans.cycles[index], result,
                                                         self.settings)
         return outcomes

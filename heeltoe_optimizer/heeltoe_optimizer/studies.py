@@ -175,7 +175,7 @@ def run_velocity_sweep(
             checkpoint = None
             if checkpoint_dir is not None:
                 checkpoint_dir.mkdir(parents=True, exist_ok=True)
-                checkpoint = checkpoint_dir / f"ga_{objective}_{speed_kmh:.3f}kmh_seed{seed}.pkl"
+                checkpoint = checkpoint_dir / f"ga_{objective}_{speed_kmh:.3f}kmh_seed{seed}.json"
             _log(f"[{len(runs) + 1}/{total}] {speed_kmh:g} km/h {objective}")
             start = time.perf_counter()
             optimum = optimise_gait(

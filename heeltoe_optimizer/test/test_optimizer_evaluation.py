@@ -125,7 +125,7 @@ def test_ga_on_real_gaits_is_the_same_serial_and_pooled():
 
 def test_optimise_gait_returns_the_best_gait_evaluated_and_resumes(tmp_path):
     config = GAConfig(population_size=10, max_generations=2)
-    options = RunOptions(processes=1, checkpoint_path=tmp_path / "ga.pkl", progress=False)
+    options = RunOptions(processes=1, checkpoint_path=tmp_path / "ga.json", progress=False)
     optimum = optimise_gait(SPEED, EvaluationSettings(), config, seed=3, options=options)
     assert optimum.parameters.speed == SPEED
     assert optimum.metrics.fitness("min_energy") == optimum.result.best_fitness

@@ -161,7 +161,7 @@ def test_callback_reports_and_repair_applies():
 
 def test_cancelled_run_resumes_to_the_uninterrupted_result(tmp_path):
     uninterrupted = run_ga(SerialEvaluator(SPHERE), BOUNDS, SMALL, seed=4, progress=False)
-    checkpoint = tmp_path / "ga.pkl"
+    checkpoint = tmp_path / "ga.json"
     polls = iter(range(100))
     cancelled = run_ga(SerialEvaluator(SPHERE), BOUNDS, SMALL, seed=4, checkpoint_path=checkpoint,
                        should_cancel=lambda: next(polls) >= 5, progress=False)
@@ -177,28 +177,93 @@ def test_cancelled_run_resumes_to_the_uninterrupted_result(tmp_path):
 
 
 def test_checkpoint_keeps_the_previous_one_and_falls_back_to_it(tmp_path):
-    path = tmp_path / "ga.pkl"
+    path = tmp_path / "ga.json"
     run_ga(SerialEvaluator(SPHERE), BOUNDS, SMALL, seed=4, checkpoint_path=path, progress=False)
     latest = read_checkpoint(path)
-    previous = pickle.loads((tmp_path / "ga.pkl.prev").read_bytes())
+    previous = json.loads((tmp_path / "ga.json.prev").read_bytes())["checkpoint"]
     assert previous["generation"] == latest["generation"]  # the last write only marked it finished
     assert latest["stop_reason"] is not None and previous["stop_reason"] is None
     path.write_bytes(b"torn write")
     assert read_checkpoint(path)["stop_reason"] is None
-    assert not list(tmp_path.glob("*.tmp.*"))
+    assert not list(tmp_path.glob("*.tmp"))
 
 
 def test_checkpoint_of_another_run_is_refused(tmp_path):
-    path = tmp_path / "ga.pkl"
+    path = tmp_path / "ga.json"
     run_ga(SerialEvaluator(SPHERE), BOUNDS, GAConfig(population_size=10, max_generations=2),
            seed=4, checkpoint_path=path, progress=False)
     with pytest.raises(CheckpointError, match="different run"):
         run_ga(SerialEvaluator(SPHERE), BOUNDS, GAConfig(population_size=10, max_generations=2),
                seed=5, checkpoint_path=path, progress=False)
     write_checkpoint(path, {"format": "something else"})
-    (tmp_path / "ga.pkl.prev").unlink()
+    (tmp_path / "ga.json.prev").unlink()
     with pytest.raises(CheckpointError, match="no readable checkpoint"):
         read_checkpoint(path)
+
+
+class _PlantedCode:
+    """Unpickling this creates the file ``marker``: proof that loading ran code."""
+
+    def __init__(self, marker: Path) -> None:
+        self.marker = marker
+
+    def __reduce__(self):
+        return (Path.touch, (self.marker,))
+
+
+def test_a_planted_pickle_checkpoint_is_not_executed(tmp_path):
+    path, marker = tmp_path / "ga.json", tmp_path / "code_ran"
+    path.write_bytes(pickle.dumps({"format": "heeltoe-ga-checkpoint", "payload": _PlantedCode(marker)}))
+    pickle.loads(path.read_bytes())  # the plant works: unpickling it does run code
+    assert marker.exists()
+    marker.unlink()
+    with pytest.raises(CheckpointError, match="not a JSON checkpoint"):
+        run_ga(SerialEvaluator(SPHERE), BOUNDS, SMALL, seed=4, checkpoint_path=path, progress=False)
+    assert not marker.exists()
+
+
+@pytest.mark.parametrize("edit", ["gene", "random_state", "checksum_recomputed_but_out_of_bounds"])
+def test_a_modified_checkpoint_is_refused_with_the_reason(tmp_path, edit):
+    from heeltoe_optimizer import genetic
+
+    path = tmp_path / "ga.json"
+    config = GAConfig(population_size=10, max_generations=3)
+    run_ga(SerialEvaluator(SPHERE), BOUNDS, config, seed=4, checkpoint_path=path, progress=False)
+    document = json.loads(path.read_text())
+    payload = document["checkpoint"]
+    if edit == "gene":
+        payload["population"][0][0][0] += 1e-3
+    elif edit == "random_state":
+        payload["random_state"][1][5] += 1
+    else:  # someone who recomputes the checksum still cannot smuggle in a value outside the box
+        payload["population"][0][0][0] = 1e9
+        document["sha256"] = genetic._checksum(payload)
+    path.write_text(json.dumps(document))
+    reason = "outside the bounds" if edit.startswith("checksum") else "checksum mismatch"
+    with pytest.raises(CheckpointError, match=reason):
+        run_ga(SerialEvaluator(SPHERE), BOUNDS, config, seed=4, checkpoint_path=path, progress=False)
+
+
+def test_concurrent_writers_of_one_checkpoint_never_collide(tmp_path):
+    import threading
+
+    path, errors = tmp_path / "ga.json", []
+    payload = {"format": "heeltoe-ga-checkpoint", "generation": 1}
+
+    def write_many():
+        try:
+            for _ in range(200):
+                write_checkpoint(path, payload)
+        except OSError as error:
+            errors.append(error)
+
+    writers = [threading.Thread(target=write_many) for _ in range(4)]
+    for writer in writers:
+        writer.start()
+    for writer in writers:
+        writer.join()
+    assert errors == [] and read_checkpoint(path) == payload
+    assert not list(tmp_path.glob("*.tmp"))
 
 
 _RUNNER = textwrap.dedent(
@@ -225,7 +290,7 @@ _RUNNER = textwrap.dedent(
 def _runner_command(tmp_path: Path, name: str) -> list[str]:
     script = tmp_path / "runner.py"
     script.write_text(_RUNNER)
-    return [sys.executable, str(script), str(tmp_path / f"{name}.pkl"), str(tmp_path / f"{name}.json")]
+    return [sys.executable, str(script), str(tmp_path / f"{name}.checkpoint.json"), str(tmp_path / f"{name}.json")]
 
 
 def test_sigkilled_run_resumes_to_the_uninterrupted_result(tmp_path):
@@ -236,7 +301,7 @@ def test_sigkilled_run_resumes_to_the_uninterrupted_result(tmp_path):
     command = _runner_command(tmp_path, "killed")
     process = subprocess.Popen(command, env=env)
     deadline = time.monotonic() + 30
-    checkpoint = tmp_path / "killed.pkl"
+    checkpoint = tmp_path / "killed.checkpoint.json"
     generation = -1
     try:
         while generation < 8 and time.monotonic() < deadline and process.poll() is None:

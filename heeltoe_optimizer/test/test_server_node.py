@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import copy
 import math
+import shutil
 import subprocess
 import time
 from pathlib import Path
@@ -20,7 +21,7 @@ from heeltoe_optimizer.controller_trajectory import (
     served_trajectory,
     stream_chunk,
 )
-from heeltoe_optimizer.pattern_server_node import CONTROLLER_QOS
+from heeltoe_optimizer.pattern_server_node import CONTROLLER_QOS, request_queue_qos
 from heeltoe_optimizer.pattern_store import PatternMetrics, PatternStore, Provenance, WalkingPattern
 from heeltoe_planner.gait import plan_cycle
 from heeltoe_planner.gait_parameters import GaitParameters
@@ -156,7 +157,8 @@ def test_empty_and_foreign_stores_answer_with_the_reason(start_node, call_servic
     assert node.process.poll() is None
 
 
-@pytest.mark.parametrize("content", [None, b"not a store at all, just text\n"], ids=["missing", "not-a-store"])
+@pytest.mark.parametrize("content", [None, b"not a store at all, just text\n", b""],
+                         ids=["missing", "not-a-store", "zero-bytes"])
 def test_missing_or_unreadable_store_exits_2_with_one_line(tmp_path, content):
     path = tmp_path / "patterns.sqlite3"
     if content is not None:
@@ -342,3 +344,84 @@ def test_stream_chunk_refuses_a_horizon_without_overlap():
     joints = JointCycle.from_arrays(cycle.time, cycle.q, cycle.qd, cycle.qdd)
     with pytest.raises(ValueError, match="period < horizon"):
         stream_chunk(joints, 0, 0.1, 0.1, 0.5, 0)
+
+
+# Overload, orphaned requests and a read-only store (issue 16).
+
+BURST = 400
+
+
+def burst_client(ros_node, spin_until):
+    """A get_pattern client whose responses are all kept, proven matched by one answered request."""
+    client = ros_node.create_client(GetPattern, "/get_pattern", qos_profile=request_queue_qos(2 * BURST))
+    assert client.wait_for_service(timeout_sec=10)
+    for _ in range(10):
+        future = client.call_async(GetPattern.Request(speed=0.2, objective="none"))
+        if spin_until(future.done, 2):
+            return client
+        client.remove_pending_request(future)
+    pytest.fail("the server answered no handshake request")
+
+
+def test_requests_that_waited_past_their_deadline_are_refused_at_once(start_node, ros_node, spin_until, call_service,
+                                                                      store_path):
+    server = start_node("heeltoe_optimizer", "pattern_server_node", services=SERVICES,
+                        parameters={"store_path": str(store_path), "request_deadline": 0.3,
+                                    "request_queue_depth": 2 * BURST, "controller_output": "once"})
+    client = burst_client(ros_node, spin_until)
+    futures = [client.call_async(GetPattern.Request(speed=0.2, objective="min_energy")) for _ in range(BURST)]
+    assert spin_until(lambda: all(f.done() for f in futures), 60), "requests left unanswered"
+    responses = [f.result() for f in futures]
+    served = sum(r.success for r in responses)
+    dropped = [r.message for r in responses if not r.success]
+    print(f"{BURST} requests at once: {served} served, {len(dropped)} refused as stale")
+    assert served > 0 and dropped, "a burst this size outlasts a 0.3 s deadline at any plausible service rate"
+    assert all("dropped: the request waited" in message and "request_deadline 0.3 s" in message
+               for message in dropped), dropped[:3]
+    ros_node.destroy_client(client)
+    assert call_service(GetPattern, "/get_pattern", GetPattern.Request(speed=0.2, objective="min_energy")).success
+    assert server.running
+
+
+def test_orphaned_requests_do_not_keep_a_new_client_waiting(start_node, ros_node, spin_until, call_service,
+                                                            store_path):
+    """A client sends a burst and leaves; a new client is answered within seconds (it waited
+    3.5-4.5 minutes before), and the server logs why it dropped the orphans."""
+    server = start_node("heeltoe_optimizer", "pattern_server_node", services=SERVICES,
+                        parameters={"store_path": str(store_path), "request_queue_depth": 2 * BURST,
+                                    "controller_output": "once"})
+    client = burst_client(ros_node, spin_until)
+    for _ in range(BURST):
+        client.call_async(GetPattern.Request(speed=0.2, objective="min_energy"))
+    spin_until(lambda: False, 0.2)  # let the requests leave
+    ros_node.destroy_client(client)
+    left = time.monotonic()
+    answer = call_service(GetPattern, "/get_pattern", GetPattern.Request(speed=0.2, objective="min_energy"),
+                          timeout=10)
+    print(f"a new client was answered {time.monotonic() - left:.2f} s after the burst's client left")
+    assert answer.success and server.running
+    assert "dropped" in server.log()
+
+
+def test_a_store_on_a_read_only_filesystem_is_served(tmp_path, ros_node, call_service, store_path):
+    """The server runs in a mount namespace of its own in which the store's folder is a
+    read-only bind mount: a real EROFS, which root's permission override cannot bypass."""
+    if shutil.which("unshare") is None or subprocess.run(
+            ["unshare", "-m", "true"], capture_output=True).returncode != 0:
+        pytest.skip("no mount namespace here (unshare -m needs CAP_SYS_ADMIN); the read-only seam is tested "
+                    "in test_store_roundtrip")
+    folder = store_path.parent
+    script = (f"mount --bind {folder} {folder} && mount -o remount,ro,bind {folder} && "
+              f"exec {SERVER_EXECUTABLE} --ros-args -p store_path:={store_path} -p controller_output:=none")
+    log = tmp_path.parent / f"{tmp_path.name}-server.log"
+    with open(log, "w") as output:
+        server = subprocess.Popen(["unshare", "-m", "sh", "-c", script], stdout=output, stderr=subprocess.STDOUT,
+                                  start_new_session=True)
+    try:
+        answer = call_service(GetPattern, "/get_pattern", GetPattern.Request(speed=0.2, objective="min_energy"),
+                              timeout=30)
+        assert answer.success, answer.message + log.read_text()
+        assert "served read-only" in log.read_text() and server.poll() is None
+    finally:
+        server.terminate()
+        server.wait(10)

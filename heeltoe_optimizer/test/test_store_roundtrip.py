@@ -175,3 +175,43 @@ def test_tampered_content_is_detected(store_path: Path) -> None:
         with pytest.raises(CorruptStoreError, match="checksum mismatch"):
             store.get("min_energy", 0.5)
         assert any("checksum mismatch" in p for p in store.integrity_problems())
+
+
+def test_a_zero_byte_file_is_refused_not_recreated(store_path: Path) -> None:
+    store_path.write_bytes(b"")
+    for create in (True, False):
+        with pytest.raises(NotAStoreError, match="0-byte"):
+            PatternStore(store_path, MODEL_FINGERPRINT, create=create)
+    assert store_path.read_bytes() == b""
+
+
+def test_a_store_this_process_cannot_write_is_read_only(store_path: Path, monkeypatch) -> None:
+    """The seam: ``os.access`` says what this process may write (root's permission override makes a
+    chmod useless here; test_server_node has a real read-only filesystem where unshare allows)."""
+    from heeltoe_optimizer import pattern_store
+
+    with PatternStore(store_path, MODEL_FINGERPRINT) as store:
+        store.put(make_pattern(3))
+    before = store_path.read_bytes()
+    monkeypatch.setattr(pattern_store.os, "access", lambda path, mode: mode != pattern_store.os.W_OK)
+    with PatternStore(store_path, MODEL_FINGERPRINT, create=False) as store:
+        assert store.read_only
+        assert_same_pattern(store.get("min_energy", make_pattern(3).speed), make_pattern(3))
+        with pytest.raises(PatternStoreError, match="read-only"):
+            store.put(make_pattern(5))
+        with pytest.raises(PatternStoreError, match="read-only"):
+            store.delete("min_energy", make_pattern(3).speed)
+    assert store_path.read_bytes() == before
+
+
+def test_a_read_only_store_needing_migration_says_so(store_path: Path, monkeypatch) -> None:
+    from heeltoe_optimizer import pattern_store
+
+    with PatternStore(store_path, MODEL_FINGERPRINT):
+        pass
+    conn = sqlite3.connect(store_path)
+    conn.execute("PRAGMA user_version = 1")
+    conn.close()
+    monkeypatch.setattr(pattern_store.os, "access", lambda path, mode: mode != pattern_store.os.W_OK)
+    with pytest.raises(PatternStoreError, match="cannot be migrated"):
+        PatternStore(store_path, MODEL_FINGERPRINT, create=False)

@@ -6,6 +6,11 @@ planner_node:
     plan_topic: planned_gait       # heeltoe_msgs/GaitPattern, transient local: late joiners get the latest plan
     publish_default_plan: true     # plan the default gait at start-up and publish it
     min_knee_angle: 0.001          # rad; a knee straighter than this is an inverse-kinematics failure
+    # Bounds on the work of one request, refused with the reason before anything is planned.
+    # One planned sample costs about 3 kB while planning and as a message; see docs in planner_node.py.
+    max_samples_per_cycle: 20000   # 100 s of walking at 200 Hz, or 2.88 s (1 km/h Table 3 cycle) at ~7 kHz
+    max_gaits_per_batch: 1000      # plan_gaits entries; a GA generation is 100 (Eq. 19)
+    max_samples_per_batch: 1000000 # summed over a plan_gaits batch (each entry counted up to max_samples_per_cycle)
     default_gait:
       speed: 0.2777777777777778    # m/s (1 km/h)
       step_length: 0.4             # D_c, m

@@ -42,3 +42,18 @@ class InverseKinematicsError(GaitPlanningError):
         self.time = time
         self.kind = kind
         self.amount = amount
+
+
+ECHO_LIMIT = 64
+"""Characters of a request's text quoted back in an error message."""
+
+
+def quoted(text: str, limit: int = ECHO_LIMIT) -> str:
+    """``text`` in quotes for an error message, cut to ``limit`` characters with its length said.
+
+    A client that sends a megabyte of text must not get a megabyte back.
+    """
+    text = str(text)
+    if len(text) <= limit:
+        return repr(text)
+    return f"{text[:limit]!r}... ({len(text)} characters)"

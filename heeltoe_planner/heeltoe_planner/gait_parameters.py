@@ -202,6 +202,18 @@ def variant(params: GaitParameters, which: GaitVariant | str) -> GaitParameters:
 
 _MAX_FOOT_PITCH = math.pi / 2.0
 _MIN_SAMPLES = 8
+MIN_PHASE_DURATION = 1e-3
+"""s: the shortest phase of a cycle (double support, swing halves, rolls) that is planned.
+
+A ratio of 1e-300 passes every range check yet gives a phase of 1e-300 s, whose
+splines divide by it; a millisecond is below any servo period, so no real gait is refused.
+"""
+
+MIN_STEP_PERIOD = 0.1
+"""s: the shortest step T_c = D_c / V planned, ten steps a second (people manage about three)."""
+
+_BLAMED_SAMPLE_RATE = 200.0
+"""Hz: the usual rate; a cycle too long even at it blames the speed, else the sample rate."""
 
 
 def without_zero_rolls(params: GaitParameters) -> GaitParameters:
@@ -274,12 +286,73 @@ def validate(params: GaitParameters, model: RobotModel) -> None:
         raise GaitParameterError(
             "x_ed", "x_ed + x_sd must be less than step_length so that the hip moves forward"
         )
+    if not math.isfinite(params.cycle_period * params.sample_rate):
+        raise GaitParameterError("speed", f"{params.speed!r} m/s gives a cycle period 2*D_c/V that is not finite")
+    if not params.step_period >= MIN_STEP_PERIOD:
+        raise GaitParameterError("speed", f"{params.speed!r} m/s with step_length {params.step_length!r} m gives a "
+                                          f"step period of {params.step_period:.3g} s, shorter than {MIN_STEP_PERIOD} s")
+    _check_phase_durations(params)
     if params.sample_count < _MIN_SAMPLES:
         raise GaitParameterError(
             "sample_rate", f"gives {params.sample_count} samples per cycle, fewer than {_MIN_SAMPLES}"
         )
     _check_swing_mid_x(params, model)
     _check_reach(params, model)
+
+
+def planned_samples(params: GaitParameters) -> float:
+    """2*D_c/V * sample_rate, the samples of one planned cycle, as a float (inf if it overflows).
+
+    Safe to call on unvalidated parameters: nothing is allocated and nothing raises.
+    """
+    try:
+        return abs(2.0 * params.step_length / params.speed * params.sample_rate)
+    except (ZeroDivisionError, OverflowError, TypeError):
+        return math.inf
+
+
+def check_sample_budget(params: GaitParameters, max_samples: float) -> None:
+    """Raise GaitParameterError if one cycle of ``params`` would hold more than ``max_samples``.
+
+    Checked before ``validate`` and before any array exists, so a request for a billion
+    samples costs microseconds.  The speed is blamed when the cycle is too long even at
+    200 Hz (a very slow walk), else the sample rate.  Non-finite or non-positive fields
+    pass here and are refused by ``validate``.
+    """
+    fields = (params.speed, params.step_length, params.sample_rate)
+    if not all(isinstance(v, (int, float)) and math.isfinite(v) and v > 0.0 for v in fields):
+        return
+    samples = planned_samples(params)
+    if samples <= max_samples:
+        return
+    at_usual_rate = planned_samples(dataclasses.replace(params, sample_rate=_BLAMED_SAMPLE_RATE))
+    field = "speed" if at_usual_rate > max_samples else "sample_rate"
+    raise GaitParameterError(
+        field, f"speed {params.speed:.6g} m/s, step_length {params.step_length:.6g} m and sample_rate "
+               f"{params.sample_rate:.6g} Hz give {samples:.6g} samples per cycle (2*D_c/V*rate), "
+               f"more than the limit of {max_samples:.0f}")
+
+
+def _check_phase_durations(params: GaitParameters) -> None:
+    """Every phase the ratios cut out of the cycle lasts at least MIN_PHASE_DURATION (s)."""
+    single = params.single_support_time
+    phases = [
+        ("double_support_ratio", params.double_support_time),
+        ("double_support_ratio", single),
+        ("swing_mid_ratio", params.swing_mid_time),
+        ("swing_mid_ratio", single - params.swing_mid_time),
+    ]
+    if params.heel_roll_ratio > 0.0:
+        phases += [("heel_roll_ratio", params.heel_roll_time),
+                   ("heel_roll_ratio", params.double_support_time - params.heel_roll_time)]
+    if params.toe_roll_start_ratio < 1.0:
+        phases += [("toe_roll_start_ratio", params.toe_roll_start_time),
+                   ("toe_roll_start_ratio", params.double_support_time - params.toe_roll_start_time)]
+    for field, duration in phases:
+        if not duration >= MIN_PHASE_DURATION:
+            raise GaitParameterError(
+                field, f"{getattr(params, field)!r} gives a phase of {duration:.3g} s, shorter than "
+                       f"{MIN_PHASE_DURATION} s")
 
 
 def _rolled_ankle_x(params: GaitParameters, model: RobotModel) -> tuple[float, float]:

@@ -154,6 +154,7 @@ def motion_from_sampled_message(cycle: SampledCycle, minimum_samples: int = 3) -
     time = np.asarray(cycle.time, dtype=float)
     if time.shape[0] < minimum_samples:
         raise PatternMessageError(f"time: {time.shape[0]} samples, at least {minimum_samples} needed")
+    _finite(time, "time")
     order = [names.index(name) for name in COORDINATES]
     arrays = []
     for attribute in ("positions", "velocities", "accelerations"):

@@ -10,6 +10,7 @@ then SIGKILL if it does not exit in time.
 from __future__ import annotations
 
 import os
+import resource
 import signal
 import subprocess
 import time
@@ -41,13 +42,20 @@ class NodeProcess:
 
     @classmethod
     def start(cls, package: str, executable: str, log_path: Path, arguments: list[str] = (),
-              environment: dict[str, str] | None = None) -> NodeProcess:
+              environment: dict[str, str] | None = None, memory_limit: int | None = None) -> NodeProcess:
+        """Start the executable; ``memory_limit`` (bytes) caps its address space (RLIMIT_AS), so
+        that a request exhausting memory fails fast in the node instead of eating the machine."""
         command = [str(installed_executable(package, executable)), *arguments]
         log_path.parent.mkdir(parents=True, exist_ok=True)
+
+        def limit_memory() -> None:
+            resource.setrlimit(resource.RLIMIT_AS, (memory_limit, memory_limit))
+
         with open(log_path, "w") as log:
             process = subprocess.Popen(command, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
                                        env=dict(os.environ if environment is None else environment),
-                                       start_new_session=True)
+                                       start_new_session=True,
+                                       preexec_fn=None if memory_limit is None else limit_memory)
         return cls(executable, process, log_path)
 
     @property

@@ -323,3 +323,31 @@ def test_rolls_overlap_in_toe_and_heel_double_support():
         assert any(p[rear] == FootPhase.TOE and p[front] == FootPhase.HEEL for p in overlapping)
     default = plan_cycle(CASES["table3"], MODEL).phase.tolist()
     assert not any({p[0], p[1]} == {FootPhase.TOE, FootPhase.HEEL} for p in default)
+
+
+@pytest.mark.parametrize("field, value", [("double_support_ratio", 5e-324), ("swing_mid_ratio", 1 - 1e-9),
+                                          ("heel_roll_ratio", 1e-300), ("toe_roll_start_ratio", 1e-300)])
+def test_a_ratio_cutting_a_phase_below_a_millisecond_names_that_ratio(field, value):
+    import dataclasses
+
+    from heeltoe_planner.errors import GaitParameterError
+    from heeltoe_planner.gait_parameters import MIN_PHASE_DURATION, validate
+
+    params = dataclasses.replace(GaitParameters(), **{field: value})
+    with pytest.raises(GaitParameterError) as refused:
+        validate(params, load_robot_model())
+    assert refused.value.field == field and str(MIN_PHASE_DURATION) in str(refused.value)
+
+
+def test_the_sample_budget_is_checked_without_planning():
+    from heeltoe_planner.errors import GaitParameterError
+    from heeltoe_planner.gait_parameters import check_sample_budget, planned_samples
+
+    table3 = GaitParameters()
+    assert planned_samples(table3) == pytest.approx(table3.sample_count, abs=0.5)  # 2*D_c/V*rate, as planned
+    check_sample_budget(table3, table3.sample_count)  # exactly at the bound: accepted
+    for change, field in (({"sample_rate": 1e9}, "sample_rate"), ({"speed": 1e-6}, "speed")):
+        with pytest.raises(GaitParameterError) as refused:
+            check_sample_budget(GaitParameters(**change), 20_000)
+        assert refused.value.field == field
+    check_sample_budget(GaitParameters(speed=0.0), 20_000)  # left to validate, which names the field

@@ -129,3 +129,51 @@ def test_unreachable_gait_reports_the_inverse_kinematics_amount(planner, call_se
     assert response.failure_kind == expected.value.kind
     assert response.failure_amount == expected.value.amount
     assert response.message == str(expected.value)
+
+
+MEMORY_LIMIT = 3 * 2**30
+"""bytes of address space a node gets in the hostile-request tests: a request that once took
+2-5 GB now fails fast there instead of swapping the machine (an idle node maps about 1.3 GB)."""
+
+OVERSIZED_OR_DEGENERATE = [
+    ({"sample_rate": 1e6}, "sample_rate", "samples per cycle"),  # was an uncaught MemoryError
+    ({"sample_rate": 1e5}, "sample_rate", "samples per cycle"),  # blocked the planner for 42 s
+    ({"speed": 1e-3}, "speed", "samples per cycle"),  # took the planner past 2 GB
+    ({"speed": 50.0}, "speed", "step period"),
+    ({"speed": 1e300}, "speed", "step period"),
+    ({"speed": 5e-324}, "speed", "samples per cycle"),  # 2*D_c/V overflows to inf
+    ({"double_support_ratio": 5e-324}, "double_support_ratio", "phase"),  # was internal_error
+    ({"swing_mid_ratio": 1e-300}, "swing_mid_ratio", "phase"),
+    ({"heel_roll_ratio": 5e-324}, "heel_roll_ratio", "phase"),
+    ({"toe_roll_start_ratio": 1.0 - 1e-12}, "toe_roll_start_ratio", "phase"),
+]
+
+
+@pytest.fixture
+def capped_planner(start_node):
+    return start_node("heeltoe_planner", "planner_node", services=SERVICES, memory_limit=MEMORY_LIMIT)
+
+
+@pytest.mark.parametrize("change, field, reason", OVERSIZED_OR_DEGENERATE,
+                         ids=[f"{next(iter(c))}={next(iter(c.values()))!r}" for c, _, _ in OVERSIZED_OR_DEGENERATE])
+def test_oversized_or_degenerate_gait_is_refused_naming_the_field(capped_planner, call_service, change, field,
+                                                                   reason):
+    message = parameters_to_message(GaitParameters())
+    for name, value in change.items():
+        setattr(message, name, value)
+    response = call_service(PlanGait, "/plan_gait", PlanGait.Request(parameters=message))
+    assert not response.success and response.field == field, response.message
+    assert reason in response.message and response.failure_kind == "invalid_parameters"
+    good = call_service(PlanGait, "/plan_gait", PlanGait.Request(parameters=parameters_to_message(GaitParameters())))
+    assert good.success and capped_planner.running
+
+
+def test_oversized_batches_are_refused_whole_before_planning(capped_planner, call_service):
+    good = parameters_to_message(GaitParameters())
+    many = call_service(PlanGaits, "/plan_gaits", PlanGaits.Request(parameters=[good] * 10_000), timeout=30)
+    assert not many.success and "max_gaits_per_batch" in many.message and len(many.cycles) == 0
+    fine = parameters_to_message(GaitParameters(sample_rate=6000.0))  # 17,280 samples: within one cycle's bound
+    heavy = call_service(PlanGaits, "/plan_gaits", PlanGaits.Request(parameters=[fine] * 100), timeout=30)
+    assert not heavy.success and "max_samples_per_batch" in heavy.message
+    batch = call_service(PlanGaits, "/plan_gaits", PlanGaits.Request(parameters=[good] * 3), timeout=30)
+    assert batch.success and list(batch.planned) == [True] * 3 and capped_planner.running
