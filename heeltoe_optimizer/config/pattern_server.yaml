@@ -13,3 +13,4 @@ pattern_server_node:
     stream_lead: 0.1                    # s from the request to the stream's first sample
     request_queue_depth: 200            # requests kept per service (KEEP_LAST); beyond it DDS drops the oldest
     request_deadline: 1.0               # s: a request that waited longer in the queue is answered at once with success=false and the reason (0: never)
+    request_abandon_after: 5.0          # s: a request that waited longer is dropped without an answer (its client has given up; 0: never)

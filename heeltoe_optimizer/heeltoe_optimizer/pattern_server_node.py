@@ -38,10 +38,13 @@ why (the message names both fingerprints).
 Overload: the request queue of each service is bounded (``request_queue_depth``,
 KEEP_LAST: beyond it DDS drops the oldest requests), and a request is answered at once
 with ``success=false`` and the reason, without any look-up, when it waited in the queue
-longer than ``request_deadline`` s (its client has most likely given up; the time is
-the reception stamp DDS gives each request) or when no client of the service is left in
-the ROS graph.  So after an overload the queue drains at the rate of refusals, not of
-look-ups, and a new client is answered within about ``request_deadline`` s.
+longer than ``request_deadline`` s (the time is the reception stamp DDS gives each
+request).  A request that waited longer than ``request_abandon_after`` s, or that
+arrives when no client of the service is left in the ROS graph, is dropped without an
+answer: its client has gone or given up, and rmw_fastrtps waits up to 100 ms for a
+departed client's reader before it gives up on each response, which is what kept the
+server busy for minutes after its clients left.  So after an overload the queue drains
+at the rate of refusals, not of look-ups.
 
 A store this process cannot write (read-only filesystem or file) is served read-only.
 
@@ -186,10 +189,18 @@ class ReceptionTimedService(Service):
     """
 
     received: dict[int, int]
+    unanswered: set[int]
+    """ids of responses not to send: their clients have gone."""
 
     @property
     def handle(self):
         return _ReceptionRecorder(super().handle, self.received)
+
+    def send_response(self, response, header) -> None:
+        if id(response) in self.unanswered:
+            self.unanswered.discard(id(response))
+            return
+        super().send_response(response, header)
 
     def received_ns(self, request) -> int:
         """Reception time of ``request`` (ns since the epoch), 0 if unknown; forgets it."""
@@ -212,6 +223,7 @@ class PatternServerNode(Node):
         self.stream_horizon = float(settings["stream_horizon"])
         self.stream_lead = float(settings["stream_lead"])
         self.request_deadline = float(settings["request_deadline"])
+        self.request_abandon_after = float(settings["request_abandon_after"])
         self.request_queue_depth = int(settings["request_queue_depth"])
         self.dropped = 0
         self._check_settings()
@@ -248,19 +260,26 @@ class PatternServerNode(Node):
         service = self.create_service(service_type, name, callback,
                                       qos_profile=request_queue_qos(self.request_queue_depth))
         service.__class__ = ReceptionTimedService  # same object, whose handle also records reception times
-        service.received = {}
+        service.received, service.unanswered = {}, set()
         return service
 
-    def stale_request(self, service: ReceptionTimedService, request) -> str:
-        """'' for a request worth serving, else why it is dropped (answered at once with that reason)."""
+    def stale_request(self, service: ReceptionTimedService, request, response) -> str:
+        """'' for a request worth serving, else why it is dropped: refused at once with that reason,
+        or, if its client has gone or surely given up, not answered at all."""
         received = service.received_ns(request)
+        waited = (time.time_ns() - received) / 1e9 if received else 0.0
         if self.count_clients(service.srv_name) == 0:
-            reason = f"dropped: no client of {service.srv_name} is left"
-        elif received and (waited := (time.time_ns() - received) / 1e9) > self.request_deadline > 0.0:
+            reason = f"dropped unanswered: no client of {service.srv_name} is left"
+        elif waited > self.request_abandon_after > 0.0:
+            reason = (f"dropped unanswered: the request waited {waited:.2f} s, more than request_abandon_after "
+                      f"{self.request_abandon_after:g} s (its client has given up)")
+        elif waited > self.request_deadline > 0.0:
             reason = (f"dropped: the request waited {waited:.2f} s in the server's queue, more than "
                       f"request_deadline {self.request_deadline:g} s (the server is overloaded)")
         else:
             return ""
+        if reason.startswith("dropped unanswered"):
+            service.unanswered.add(id(response))
         self.dropped += 1
         if self.dropped == 1 or self.dropped % 100 == 0:
             self.get_logger().warning(f"{self.dropped} request(s) dropped so far; latest: {reason}")
@@ -282,6 +301,8 @@ class PatternServerNode(Node):
             raise ValueError(f"stream_lead must be >= 0 s, is {self.stream_lead}")
         if not (self.request_deadline >= 0.0):
             raise ValueError(f"request_deadline must be >= 0 s (0: never drop by age), is {self.request_deadline}")
+        if not (self.request_abandon_after >= 0.0):
+            raise ValueError(f"request_abandon_after must be >= 0 s (0: never), is {self.request_abandon_after}")
         if self.request_queue_depth < 1:
             raise ValueError(f"request_queue_depth must be >= 1, is {self.request_queue_depth}")
 
@@ -327,7 +348,7 @@ class PatternServerNode(Node):
         return message
 
     def handle_get_pattern(self, request: GetPattern.Request, response: GetPattern.Response) -> GetPattern.Response:
-        response.message = self.stale_request(self.get_pattern_service, request)
+        response.message = self.stale_request(self.get_pattern_service, request, response)
         if response.message:
             return response
         try:
@@ -349,7 +370,7 @@ class PatternServerNode(Node):
 
     def handle_list_patterns(self, request: ListPatterns.Request,
                              response: ListPatterns.Response) -> ListPatterns.Response:
-        response.message = self.stale_request(self.list_patterns_service, request)
+        response.message = self.stale_request(self.list_patterns_service, request, response)
         if response.message:
             return response
         objective = request.objective or None
