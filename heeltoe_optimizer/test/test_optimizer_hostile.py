@@ -181,3 +181,16 @@ def test_an_unwritable_results_file_alone_fails_the_goal_and_the_store_keeps_the
         stored = store.get("min_energy", 1 / 3.6)
     assert stored.metrics.energy_per_metre == done.result.best.metrics.energy_per_metre
     assert node.running
+
+
+def test_one_absurd_gait_fails_alone_in_an_evaluate_gaits_batch(optimiser, call_service):
+    """A hip 1 mm above the ground once failed a whole batch of 51 through the service loop."""
+    node = optimiser("service_loop", service_timeout=30.0)
+    absurd = GaitParameters(hip_height_min=0.001, hip_height_max=0.001)
+    gaits = [GaitParameters()] * 25 + [absurd] + [GaitParameters()] * 25
+    response = call_service(EvaluateGaits, "/evaluate_gaits",
+                            EvaluateGaits.Request(parameters=[parameters_to_message(g) for g in gaits]), timeout=120)
+    assert response.success, response.message
+    assert not response.metrics[25].feasible and response.metrics[25].infeasibility_reasons
+    assert all(m.feasible for i, m in enumerate(response.metrics) if i != 25)
+    assert node.running

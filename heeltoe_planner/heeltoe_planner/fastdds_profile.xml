@@ -9,6 +9,9 @@
     the default 512 kB segment makes a writer wait for readers to free it fragment
     by fragment (3.6 MB round trip: 17.8 ms by default, 7 ms with this segment).
     The segment is a sparse file in /dev/shm; containers need shm of a few hundred MB.
+  * A participant that dies without saying goodbye (SIGKILL, a crash) is removed from the
+    graph when its lease runs out: 5 s here instead of Fast DDS's 20 s, announced every
+    second, so a client notices a dead server within seconds (issue 16).
 -->
 <dds xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
   <profiles>
@@ -28,6 +31,12 @@
     </transport_descriptors>
     <participant profile_name="heeltoe_loopback" is_default_profile="true">
       <rtps>
+        <builtin>
+          <discovery_config>
+            <leaseDuration><sec>5</sec></leaseDuration>
+            <leaseAnnouncement><sec>1</sec></leaseAnnouncement>
+          </discovery_config>
+        </builtin>
         <userTransports>
           <transport_id>heeltoe_shared_memory</transport_id>
           <transport_id>heeltoe_loopback_udp</transport_id>
