@@ -24,6 +24,7 @@ import argparse
 import collections
 import multiprocessing
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -41,7 +42,8 @@ from bench_server import SERVER, STORED_SPEEDS, build_store  # noqa: E402
 CLIENTS = 4
 CONFIGURATIONS = {
     "bounded": [],  # the YAML defaults
-    "reference": ["-p", "request_deadline:=0.0", "-p", "request_queue_depth:=100000"],
+    "reference": ["-p", "request_deadline:=0.0", "-p", "request_abandon_after:=0.0",
+                  "-p", "request_queue_depth:=100000"],
 }
 
 
@@ -67,21 +69,23 @@ def client_process(index: int, rate: float, duration: float, grace: float, deep_
                 break
             client.remove_pending_request(probe)
         sent: list[tuple[float, object]] = []
+        answered: dict[int, float] = {}
         start = time.monotonic()
         count = int(rate * duration)
         for k in range(count):
             while time.monotonic() < start + k / rate:
                 rclpy.spin_once(node, timeout_sec=max(0.0, start + k / rate - time.monotonic()))
             future = client.call_async(GetPattern.Request(speed=STORED_SPEEDS[0], objective="min_energy"))
-            sent_at = time.monotonic()
-            future.add_done_callback(lambda f, t=sent_at: f.__setattr__("latency", time.monotonic() - t))
-            sent.append((sent_at, future))
+            future.add_done_callback(lambda _, k=k: answered.setdefault(k, time.monotonic()))
+            sent.append((time.monotonic(), future))
         deadline = time.monotonic() + grace
-        while time.monotonic() < deadline and not all(f.done() for _, f in sent):
+        while time.monotonic() < deadline and len(answered) < count:
             rclpy.spin_once(node, timeout_sec=0.05)
-        latencies = [f.latency for _, f in sent if f.done() and f.result().success]
-        refusals = [f.result().message.split(" (")[0][:60] for _, f in sent if f.done() and not f.result().success]
-        unanswered = sum(not f.done() for _, f in sent)
+        done = [(k, f.result()) for k, (_, f) in enumerate(sent) if k in answered]
+        latencies = [answered[k] - sent[k][0] for k, response in done if response.success]
+        refusals = [re.sub(r"\d+(\.\d+)? s in", "X s in", response.message.split(" (")[0])
+                    for _, response in done if not response.success]
+        unanswered = count - len(done)
         results.put((latencies, refusals, unanswered, count))
     finally:
         node.destroy_node()

@@ -156,8 +156,12 @@ def served_store(tmp_path):
 
 
 def test_controller_at_100_requests_per_second_gets_every_answer(start_node, served_store):
+    # Capacity: every request must be served, so the overload policy (refusing requests that
+    # waited past request_deadline, dropping those past request_abandon_after) is switched off
+    # here and the queue holds the whole burst; bench/bench_server_overload.py measures the policy.
     start_node("heeltoe_optimizer", "pattern_server_node", services=["/get_pattern"],
-               parameters={"store_path": str(served_store), "controller_output": "none"})
+               parameters={"store_path": str(served_store), "controller_output": "none", "request_deadline": 0.0,
+                           "request_abandon_after": 0.0, "request_queue_depth": 1000})
     node = rclpy.create_node("controller_load")
     executor = MultiThreadedExecutor(num_threads=2)
     executor.add_node(node)

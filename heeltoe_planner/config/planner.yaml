@@ -7,7 +7,8 @@ planner_node:
     publish_default_plan: true     # plan the default gait at start-up and publish it
     min_knee_angle: 0.001          # rad; a knee straighter than this is an inverse-kinematics failure
     # Bounds on the work of one request, refused with the reason before anything is planned.
-    # One planned sample costs about 3 kB while planning and as a message; see docs in planner_node.py.
+    # Measured at 57,600 samples: planning peaks at ~1.1 kB per sample, a plan_gait message adds ~0.7 kB and
+    # ~0.25 ms per sample (loaded 2-core machine), so the bound below costs at most ~40 MB and a few seconds.
     max_samples_per_cycle: 20000   # 100 s of walking at 200 Hz, or 2.88 s (1 km/h Table 3 cycle) at ~7 kHz
     max_gaits_per_batch: 1000      # plan_gaits entries; a GA generation is 100 (Eq. 19)
     max_samples_per_batch: 1000000 # summed over a plan_gaits batch (each entry counted up to max_samples_per_cycle)
