@@ -62,12 +62,15 @@ def client_process(index: int, rate: float, duration: float, grace: float, deep_
     client = node.create_client(GetPattern, "/get_pattern", qos_profile=qos)
     try:
         client.wait_for_service(timeout_sec=30.0)
-        while True:  # handshake: an answered refusal proves both directions are matched
+        for _ in range(30):  # handshake: an answered refusal proves both directions are matched
             probe = client.call_async(GetPattern.Request(speed=STORED_SPEEDS[0], objective="none"))
             rclpy.spin_until_future_complete(node, probe, timeout_sec=2.0)
             if probe.done():
                 break
             client.remove_pending_request(probe)
+        else:
+            results.put(([], [], 0, 0))  # reported as nothing offered: the server never answered
+            return
         sent: list[tuple[float, object]] = []
         answered: dict[int, float] = {}
         start = time.monotonic()
@@ -130,7 +133,7 @@ def run(configuration: str, store: Path, folder: Path, arguments) -> dict:
                    for index in range(CLIENTS)]
         for worker in workers:
             worker.start()
-        reports = [results.get(timeout=arguments.duration + arguments.grace + 90) for _ in workers]
+        reports = [results.get(timeout=arguments.duration + arguments.grace + 120) for _ in workers]
         for worker in workers:
             worker.join(30)
         recovery = recovery_time(arguments.recovery_limit)
