@@ -19,6 +19,8 @@ Publishing never takes the node down: the per-sample publishers keep a bounded
 history (SAMPLE_QOS), and a failed publish (e.g. a reliable subscriber that takes
 nothing) is counted and logged at most every few seconds.  Playback runs in its own
 callback group, so services are answered while a plan plays.
+A ``compute_dynamics`` batch beyond ``max_cycles_per_batch`` or ``max_samples_per_batch``
+is refused with the reason before any cycle is read.
 Parameters: PARAMETERS below; defaults in config/dynamics.yaml.
 """
 
@@ -56,6 +58,7 @@ from heeltoe_planner.messages import (
     motion_from_message,
     motion_from_sampled_message,
 )
+from heeltoe_planner.errors import quoted
 from heeltoe_planner.node_main import run_node
 from heeltoe_planner.node_parameters import NodeSettings, ParameterSpec
 from heeltoe_planner.planner_node import LATEST_PLAN_QOS
@@ -93,6 +96,10 @@ PARAMETERS = (
                   "step, as a fraction of a step at peak rate", above=0.0, read_only=False),
     ParameterSpec("minimum_samples", int, "a shorter trajectory is refused", minimum=3, maximum=1_000_000,
                   read_only=False),
+    ParameterSpec("max_cycles_per_batch", int, "compute_dynamics cycles in one request; more is refused before "
+                  "reading", minimum=1, maximum=100_000, read_only=False),
+    ParameterSpec("max_samples_per_batch", int, "samples summed over a compute_dynamics request; more is refused "
+                  "before reading", minimum=1, maximum=100_000_000, read_only=False),
     ParameterSpec("playback_rate", float, "multiple of real time at which a plan's samples are published "
                   "(applies to the next plan)", minimum=0.01, maximum=100.0, read_only=False),
 )
@@ -108,6 +115,8 @@ class DynamicsSettings:
     friction_coefficient: float
     rate_consistency_tolerance: float
     minimum_samples: int
+    max_cycles_per_batch: int
+    max_samples_per_batch: int
     playback_rate: float
 
     @classmethod
@@ -302,19 +311,39 @@ class DynamicsNode(Node):
                 f"publishing on {publisher.topic_name} failed ({str(error).strip()}); "
                 f"{self.publish_failures} failed publishes so far", throttle_duration_sec=PUBLISH_FAILURE_LOG_PERIOD)
 
+    def batch_error(self, request: ComputeDynamics.Request) -> str:
+        """'' if the batch is within the node's bounds, else why it is refused (counted, not read)."""
+        limits = self.parameters.current
+        if len(request.cycles) > limits.max_cycles_per_batch:
+            return (f"cycles: {len(request.cycles)} in one batch, more than max_cycles_per_batch "
+                    f"{limits.max_cycles_per_batch}")
+        samples = sum(len(cycle.time) for cycle in request.cycles)
+        if samples > limits.max_samples_per_batch:
+            return (f"cycles: {samples} samples in one batch, more than max_samples_per_batch "
+                    f"{limits.max_samples_per_batch}")
+        return ""
+
     def handle_compute_dynamics(self, request: ComputeDynamics.Request,
                                 response: ComputeDynamics.Response) -> ComputeDynamics.Response:
         settings = self.parameters.current
         split = request.double_support_split or settings.double_support_split
         friction = request.friction_coefficient or settings.friction_coefficient
         if split not in SPLITS:
-            response.success, response.message = False, f"double_support_split must be one of {SPLITS}, is '{split}'"
+            response.success = False
+            response.message = f"double_support_split must be one of {SPLITS}, is {quoted(split)}"
+            return response
+        response.message = self.batch_error(request)
+        if response.message:
+            response.success = False
             return response
         if not (math.isfinite(friction) and friction > 0.0):
             response.success, response.message = False, f"friction_coefficient must be positive, is {friction}"
             return response
         for cycle in request.cycles:
-            _, result, reason = self.dynamics_of(cycle, split, friction, settings)
+            try:
+                _, result, reason = self.dynamics_of(cycle, split, friction, settings)
+            except MemoryError:  # a bound set too high for this machine: answer, do not die
+                result, reason = None, "out of memory computing this cycle: lower max_samples_per_batch"
             response.computed.append(result is not None)
             response.messages.append(reason)
             response.results.append(DynamicsResultMsg() if result is None else result_to_message(result))

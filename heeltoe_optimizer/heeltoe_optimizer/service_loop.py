@@ -48,6 +48,8 @@ class ServiceLoopConfig:
     """Deadline of one batch call (s)."""
     retries: int = 2
     """Further attempts after a call missed its deadline."""
+    availability_timeout: float = 5.0
+    """s a server may be absent from the ROS graph, before or during a call, before the attempt fails."""
 
 
 def metrics_from_messages(params: GaitParameters, model: RobotModel, cycle: SampledCycle,
@@ -87,7 +89,9 @@ class ServiceLoopEvaluator:
         """Metrics of each gait, in order."""
         plans = self.planner.call(
             PlanGaits.Request(parameters=[parameters_to_message(p) for p in parameters]), self.config.timeout,
-            self.config.retries)
+            self.config.retries, self.config.availability_timeout)
+        if not plans.success:
+            raise ServiceLoopError(f"{self.config.planner_service} refused the batch: {plans.message}")
         planned = [index for index, ok in enumerate(plans.planned) if ok]
         outcomes = [unplanned_metrics(reported_planning_violation(plans.failure_kinds[i], plans.failure_amounts[i],
                                                                   plans.messages[i]), self.settings)
@@ -101,19 +105,23 @@ class ServiceLoopEvaluator:
             if self.settings.split != "constrained" and needs_physical_contact_check(self.settings):
                 request.double_support_split = "constrained"
                 physical = self.compute(request).results
-            for index, result, constrained in zip(planned, dynamics.results, physical):
+            for index, computed, message, result, constrained in zip(planned, dynamics.computed, dynamics.messages,
+                                                                      dynamics.results, physical):
+                if not computed:  # this gait fails with the reason; the rest of the batch is scored
+                    outcomes[index] = unplanned_metrics(reported_planning_violation(
+                        "invalid_parameters", 1.0, f"{self.config.dynamics_service} rejected the planned gait: "
+                                                   f"{message}"), self.settings)
+                    continue
                 outcomes[index] = metrics_from_messages(parameters[index], self.model, plans.cycles[index], result,
                                                         self.settings, constrained)
         return outcomes
 
     def compute(self, request: ComputeDynamics.Request) -> ComputeDynamics.Response:
-        """One compute_dynamics batch call; ServiceLoopError if it refuses the batch or a gait."""
-        dynamics = self.dynamics.call(request, self.config.timeout, self.config.retries)
+        """One compute_dynamics batch call; ServiceLoopError if it refuses the whole batch."""
+        dynamics = self.dynamics.call(request, self.config.timeout, self.config.retries,
+                                      self.config.availability_timeout)
         if not dynamics.success:
             raise ServiceLoopError(f"{self.config.dynamics_service} refused the batch: {dynamics.message}")
-        for computed, message in zip(dynamics.computed, dynamics.messages):
-            if not computed:
-                raise ServiceLoopError(f"{self.config.dynamics_service} rejected a planned gait: {message}")
         return dynamics
 
     def __call__(self, genomes: list[list[float]]) -> list[float]:
