@@ -29,6 +29,7 @@ __all__ = [
     "InverseKinematicsError",
     "minimum_foot_height",
     "plan_cycle",
+    "solve_motion",
 ]
 
 
@@ -70,7 +71,6 @@ class GaitTrajectory:
         same_feet = all(getattr(model.left, name) == getattr(model.right, name) for name in ("sole", "toe", "heel"))
         self.feet = (right, right if same_feet else FootTrajectory(params, model.left))
         """Right and left foot motions (one shared object when the feet are alike)."""
-        self._hip_offsets = np.array([leg.hip for leg in model.legs]).T[:, :, None]  # (2 coords, 2 legs, 1)
 
     def evaluate(self, times: np.ndarray, min_knee_angle: float = DEFAULT_MIN_KNEE_ANGLE) -> GaitCycle:
         """All coordinates, their analytic rates and accelerations at ``times`` (s).
@@ -80,33 +80,19 @@ class GaitTrajectory:
         would fall below ``min_knee_angle`` (rad).
         """
         times = np.asarray(times, dtype=float)
+        feet = self.evaluate_feet(times)
         count = times.shape[0]
-        hip = self.hip.evaluate(times)  # (3, 2, N)
-        feet = self._evaluate_feet(times)
-        ankle = feet.state.reshape(3, 3, 2, count)
-        hip_joints = np.broadcast_to(hip[:, :, None, :], (3, 2, 2, count)).copy()
-        hip_joints[0] += self._hip_offsets
-        joints = solve_legs(self.model.legs, times, hip_joints, ankle, min_knee_angle)
-        coordinates = np.zeros((3, count, 9))
-        by_leg = coordinates.reshape(3, count, 3, 3)  # [order, sample, right/left/base, 3]
-        by_leg[:, :, :2] = joints.motion.transpose(0, 3, 2, 1)
-        by_leg[:, :, 2, :2] = hip.transpose(0, 2, 1)
-        ankle_by_sample = ankle.transpose(0, 3, 2, 1)
-        return GaitCycle(
-            time=times,
-            q=coordinates[0],
-            qd=coordinates[1],
-            qdd=coordinates[2],
-            ankle=ankle_by_sample[0],
-            ankle_d=ankle_by_sample[1],
-            ankle_dd=ankle_by_sample[2],
-            knee=joints.knee.transpose(2, 1, 0),
-            phase=feet.phase.reshape(2, count).T,
-            params=self.params,
-            model=self.model,
+        return solve_motion(
+            self.params,
+            self.model,
+            times,
+            self.hip.evaluate(times),
+            feet.state.reshape(3, 3, 2, count),
+            feet.phase.reshape(2, count).T,
+            min_knee_angle,
         )
 
-    def _evaluate_feet(self, times: np.ndarray) -> FootMotion:
+    def evaluate_feet(self, times: np.ndarray) -> FootMotion:
         """Both feet at ``times``, right then left stacked along the sample axis (2N)."""
         clocks = [foot_clock(self.params, times, side) for side in (0, 1)]
         if self.feet[0] is self.feet[1]:
@@ -122,6 +108,46 @@ class GaitTrajectory:
         """The uniform sample times of one cycle: k * 2*T_c / N, k = 0..N-1 (s)."""
         count = self.params.sample_count
         return np.arange(count) * (self.params.cycle_period / count)
+
+
+def solve_motion(
+    params: GaitParameters,
+    model: RobotModel,
+    times: np.ndarray,
+    hip: np.ndarray,
+    ankle: np.ndarray,
+    phase: np.ndarray,
+    min_knee_angle: float = DEFAULT_MIN_KNEE_ANGLE,
+) -> GaitCycle:
+    """The samples of a motion given by its hip and ankle paths, the joints by inverse kinematics.
+
+    ``hip`` (3, 2, N): [position, velocity, acceleration] x world [x, z] of the hip (m, s);
+    ``ankle`` (3, 3, 2, N): the same for [x, z, foot pitch] x [right, left]; ``phase``
+    (N, 2) FootPhase per side.  The trunk stays upright.  Raises InverseKinematicsError
+    as ``GaitTrajectory.evaluate`` does.
+    """
+    count = times.shape[0]
+    hip_joints = np.broadcast_to(hip[:, :, None, :], (3, 2, 2, count)).copy()
+    hip_joints[0] += np.array([leg.hip for leg in model.legs]).T[:, :, None]
+    joints = solve_legs(model.legs, times, hip_joints, ankle, min_knee_angle)
+    coordinates = np.zeros((3, count, 9))
+    by_leg = coordinates.reshape(3, count, 3, 3)  # [order, sample, right/left/base, 3]
+    by_leg[:, :, :2] = joints.motion.transpose(0, 3, 2, 1)
+    by_leg[:, :, 2, :2] = hip.transpose(0, 2, 1)
+    ankle_by_sample = ankle.transpose(0, 3, 2, 1)
+    return GaitCycle(
+        time=times,
+        q=coordinates[0],
+        qd=coordinates[1],
+        qdd=coordinates[2],
+        ankle=ankle_by_sample[0],
+        ankle_d=ankle_by_sample[1],
+        ankle_dd=ankle_by_sample[2],
+        knee=joints.knee.transpose(2, 1, 0),
+        phase=np.asarray(phase, dtype=np.int8),
+        params=params,
+        model=model,
+    )
 
 
 def plan_cycle(
