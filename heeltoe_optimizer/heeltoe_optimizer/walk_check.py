@@ -1,0 +1,121 @@
+"""Check a complete walk before it is kept or served: realisability of each segment, then MuJoCo.
+
+``check_walk`` plans the complete walk (heeltoe_planner.walk), computes its dynamics on
+the whole walk with the physically consistent split, checks each segment (start,
+cycles, stop) with ``segment_problems`` and replays it in MuJoCo
+(heeltoe_dynamics.physics_replay) with the pattern's own torques as feedforward.
+
+``segment_problems`` is the one place the realisability definition enters: today the
+ZMP margin, the contact forces, the knee singularity and the ground, from the existing
+penalties and support margin; the realisability module of issue 11 replaces its body.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from heeltoe_dynamics.dynamics import DynamicsResult, compute_dynamics
+from heeltoe_dynamics.physics_replay import PhysicsCheckLimits, PhysicsReplay, PhysicsVerdict, ReplayGains, replay
+from heeltoe_planner.gait_parameters import GaitParameters
+from heeltoe_planner.robot_model import RobotModel
+from heeltoe_planner.walk import CompleteWalk, WalkParameters, WalkSegment, plan_walk
+
+from heeltoe_optimizer.objectives import support_margin
+from heeltoe_optimizer.penalties import (
+    DEFAULT_GROUND_TOLERANCE,
+    DEFAULT_KNEE_MIN_ANGLE,
+    contact_violation,
+    ground_violation,
+    knee_violation,
+)
+
+DEFAULT_ZMP_MARGIN = 0.010
+"""Smallest ZMP distance inside the support (m), the realisability margin of issue 11
+(10 mm, ~4 % of the 262 mm sole)."""
+DEFAULT_SPLIT = "constrained"
+"""The physically consistent double-support split: its torques are the feedforward a robot can use."""
+
+
+def segment_problems(walk: CompleteWalk, dynamics: DynamicsResult, segment: WalkSegment,
+                     zmp_margin: float = DEFAULT_ZMP_MARGIN) -> list[str]:
+    """Why one segment of ``walk`` is not realisable ([] if it is)."""
+    part = walk.part(segment)
+    problems = []
+    margin = support_margin(dynamics.zmp_kinematic[part], dynamics.support_interval[part])
+    worst = int(np.argmin(margin))
+    if not margin[worst] >= zmp_margin:
+        first = int(np.flatnonzero(~(margin >= zmp_margin))[0])
+        problems.append(
+            f"zmp_margin: {1000 * margin[worst]:.1f} mm < {1000 * zmp_margin:.1f} mm at t = "
+            f"{walk.time[part][worst]:.3f} s (first below at t = {walk.time[part][first]:.3f} s)"
+        )
+    for violation in (
+        contact_violation(dynamics.feasible[part], dynamics.reason[part]),
+        knee_violation(walk.q[part], DEFAULT_KNEE_MIN_ANGLE),
+        ground_violation(walk.q[part], walk.model, DEFAULT_GROUND_TOLERANCE),
+    ):
+        if violation is not None:
+            problems.append(violation.reason)
+    return problems
+
+
+@dataclass(frozen=True, eq=False)
+class WalkCheck:
+    """A checked complete walk: its samples, dynamics, per-segment problems and MuJoCo replay."""
+
+    walk: CompleteWalk
+    dynamics: DynamicsResult
+    problems: dict[WalkSegment, list[str]]
+    replay: PhysicsReplay
+
+    @property
+    def realisable(self) -> bool:
+        return not any(self.problems.values())
+
+    @property
+    def verdict(self) -> PhysicsVerdict:
+        return self.replay.verdict
+
+    @property
+    def passed(self) -> bool:
+        """Realisable in every segment and passed the physics replay."""
+        return self.realisable and self.verdict.passed
+
+    def summary(self) -> str:
+        """Human-readable lines: segment problems, then the physics verdict."""
+        lines = [
+            f"{segment.name.lower()}: " + ("realisable" if not problems else "; ".join(problems))
+            for segment, problems in self.problems.items()
+        ]
+        lines.append("physics: " + self.verdict.summary())
+        return "\n".join(lines)
+
+
+def check_walk(
+    params: GaitParameters,
+    model: RobotModel,
+    walk_parameters: WalkParameters | None = None,
+    *,
+    split: str = DEFAULT_SPLIT,
+    feedforward: bool = True,
+    gains: ReplayGains | None = None,
+    limits: PhysicsCheckLimits | None = None,
+) -> WalkCheck:
+    """Plan, check and replay the complete walk of ``params`` (see the module docstring).
+
+    ``feedforward`` False replays with PD alone (a negative control).  Raises
+    GaitPlanningError if the walk cannot be planned.
+    """
+    walk = plan_walk(params, model, walk_parameters)
+    dynamics = compute_dynamics(walk, split=split)
+    return check_planned_walk(walk, dynamics, feedforward=feedforward, gains=gains, limits=limits)
+
+
+def check_planned_walk(walk: CompleteWalk, dynamics: DynamicsResult, *, feedforward: bool = True,
+                       gains: ReplayGains | None = None, limits: PhysicsCheckLimits | None = None) -> WalkCheck:
+    """``check_walk`` on an already planned walk and its dynamics."""
+    problems = {segment: segment_problems(walk, dynamics, segment) for segment in WalkSegment}
+    tau = dynamics.tau if feedforward else np.zeros_like(dynamics.tau)
+    return WalkCheck(walk, dynamics, problems, replay(walk, tau, dynamics.zmp_kinematic, gains, limits))
