@@ -56,16 +56,17 @@ the robot's weight (a CoP of an almost unloaded robot is noise)."""
 class ReplayGains:
     """Joint PD gains of the replay: tau = tau_ff + kp (q_ref - q) + kd (qd_ref - qd).
 
-    kp 300 N m/rad: the stance knee and ankle of the Table 3 gait need 60-80 N m against
-    gravity, so PD alone leaves them ~0.25 rad off; the robot sags and falls within two
+    kp 400 N m/rad: the stance knee and ankle of the Table 3 gait need 60-80 N m against
+    gravity, so PD alone leaves them 0.15-0.2 rad off; the robot sags and falls within two
     seconds (tested), while with the pattern's feedforward the PD only corrects small
-    errors.  kd 15 N m s/rad (kd/kp = 50 ms) damps the heel-strike transients; at half these
-    gains the heel strikes excite errors that grow step by step even with feedforward.
+    errors.  kd 20 N m s/rad (kd/kp = 50 ms) damps the heel-strike transients.  Measured on
+    the Table 3 walk at 1 km/h with feedforward: 240/12 already fails (heel strikes excite
+    errors that grow step by step), 300/15 passes; 400/20 leaves a margin on that side.
     """
 
-    kp: float = 300.0
+    kp: float = 400.0
     """N m/rad"""
-    kd: float = 15.0
+    kd: float = 20.0
     """N m s/rad"""
 
 

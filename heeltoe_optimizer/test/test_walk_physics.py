@@ -1,0 +1,140 @@
+"""Complete walks in dynamics and in MuJoCo: rest at both ends, ZMP in the support, and a
+physics check that passes the Table 3 gait and fails the negative controls.
+
+Independent truths: the statics of a robot at rest (the ZMP is the CoM's x, computed here
+from the URDF's link CoMs by the chain of link pitches; the ground carries m g), the
+MuJoCo model's own mass and inertia tables against the URDF text, and the stored
+margin of the paper-setting optimum in docs/reproduction/sweep.json.
+"""
+
+import json
+import math
+from pathlib import Path
+
+import mujoco
+import numpy as np
+import pytest
+
+from heeltoe_dynamics.dynamics import compute_dynamics
+from heeltoe_dynamics.parameters import GRAVITY
+from heeltoe_dynamics.physics_replay import PhysicsCheckLimits, mjcf_from_model
+from heeltoe_planner.gait_parameters import GaitParameters
+from heeltoe_planner.robot_model import load_robot_model, parse_robot_model
+from heeltoe_planner.walk import WalkSegment, plan_walk
+from heeltoe_optimizer.objectives import support_margin
+from heeltoe_optimizer.walk_check import DEFAULT_SPLIT, DEFAULT_ZMP_MARGIN, check_planned_walk
+
+MODEL = load_robot_model()
+TABLE3 = GaitParameters.table3(MODEL)
+SWEEP = Path(__file__).resolve().parents[2] / "docs" / "reproduction" / "sweep.json"
+
+
+@pytest.fixture(scope="module")
+def table3_walk():
+    walk = plan_walk(TABLE3, MODEL)
+    return walk, compute_dynamics(walk, split=DEFAULT_SPLIT)
+
+
+@pytest.fixture(scope="module")
+def table3_check(table3_walk):
+    return check_planned_walk(*table3_walk)
+
+
+def rotate(pitch, point):
+    """REP 103 rotation about +y of a link-frame (x, z) point (docs/conventions.md)."""
+    x, z = point
+    return np.array([x * math.cos(pitch) + z * math.sin(pitch), -x * math.sin(pitch) + z * math.cos(pitch)])
+
+
+def centre_of_mass_x(q):
+    """World CoM x of the robot at q (Eq. 8 order), by the chain of absolute link pitches."""
+    hip = np.array(q[6:8])
+    trunk_pitch = q[8]
+    weighted = MODEL.trunk.mass * (hip + rotate(trunk_pitch, MODEL.trunk.com))
+    for side, leg in enumerate(MODEL.legs):
+        hip_angle, knee_angle, ankle_angle = q[3 * side:3 * side + 3]
+        joint = hip + rotate(trunk_pitch, leg.hip)
+        pitch = trunk_pitch + hip_angle
+        for link, child, turn in ((leg.thigh, leg.knee, knee_angle), (leg.shank, leg.ankle, ankle_angle), (leg.foot, None, 0.0)):
+            weighted = weighted + link.mass * (joint + rotate(pitch, link.com))
+            if child is not None:
+                joint = joint + rotate(pitch, child)
+                pitch = pitch + turn
+    return weighted[0] / MODEL.total_mass
+
+
+def test_at_rest_the_zmp_is_the_centre_of_mass_and_the_ground_carries_the_weight(table3_walk):
+    walk, dynamics = table3_walk
+    for sample in (0, -1):
+        assert dynamics.zmp_kinematic[sample] == pytest.approx(centre_of_mass_x(walk.q[sample]), abs=1e-9)
+        assert dynamics.wrench[sample, :, 1].sum() == pytest.approx(MODEL.total_mass * GRAVITY, rel=1e-9)
+        assert np.abs(dynamics.wrench[sample, :, 0].sum()) < 1e-9
+
+
+def test_zmp_stays_inside_the_support_with_the_margin_through_start_and_stop(table3_walk):
+    walk, dynamics = table3_walk
+    margin = support_margin(dynamics.zmp_kinematic, dynamics.support_interval)
+    for segment in (WalkSegment.START, WalkSegment.STOP):
+        part = walk.part(segment)
+        assert margin[part].min() >= DEFAULT_ZMP_MARGIN, (segment, margin[part].min())
+        assert dynamics.feasible[part].all()
+
+
+def test_mujoco_model_is_generated_from_the_urdf():
+    physics = mujoco.MjModel.from_xml_string(mjcf_from_model(MODEL))
+    assert physics.nq == 9 and physics.nu == 6
+    assert sum(physics.body_mass) == pytest.approx(MODEL.total_mass, abs=1e-12)
+    trunk = mujoco.mj_name2id(physics, mujoco.mjtObj.mjOBJ_BODY, "trunk")
+    np.testing.assert_allclose(physics.body_ipos[trunk], [0.0, 0.0, 0.315])
+    np.testing.assert_allclose(physics.body_inertia[trunk], [0.251] * 3)
+    # Another URDF, another MuJoCo model: the numbers come from the URDF, not from this module.
+    heavier = parse_robot_model(MODEL.urdf_text.replace('<mass value="20.15"/>', '<mass value="25.0"/>'))
+    physics = mujoco.MjModel.from_xml_string(mjcf_from_model(heavier))
+    assert physics.body_mass[trunk] == 25.0
+
+
+def test_table3_walk_passes_the_physics_check(table3_check):
+    verdict = table3_check.verdict
+    assert table3_check.realisable, table3_check.problems
+    assert verdict.passed, verdict.reason
+    assert not verdict.fell
+    limits = PhysicsCheckLimits()
+    assert abs(verdict.drift) <= limits.max_drift
+    assert verdict.max_trunk_pitch <= limits.max_trunk_pitch
+    assert max(verdict.max_foot_tipping) <= limits.max_foot_tipping
+    assert verdict.cop_zmp_rms <= limits.max_cop_zmp_rms
+    assert verdict.simulated_time == pytest.approx(table3_check.walk.time[-1])
+
+
+def test_measured_cop_follows_the_planned_zmp_in_the_first_weight_shift(table3_check):
+    """While the replay still tracks the plan closely (the start begins in the planned
+    state), the filtered CoP of MuJoCo's contact forces is the planned ZMP: a check of the
+    force plate, two independent computations of one point.  Later on the replay's own
+    tracking errors (~1 cm of drift) move it, which the verdict's RMS measures."""
+    replay = table3_check.replay
+    walk = table3_check.walk
+    for segment in (WalkSegment.START,):
+        part = walk.part(segment)
+        inner = slice(part.start + 10, part.stop - 10)  # away from the filter's edges and the junctions
+        np.testing.assert_allclose(replay.cop[inner], table3_check.dynamics.zmp_kinematic[inner], atol=0.01)
+        np.testing.assert_allclose(replay.vertical_force[inner], MODEL.total_mass * GRAVITY, rtol=0.05)
+
+
+def test_without_feedforward_the_same_gains_cannot_carry_the_walk(table3_walk):
+    check = check_planned_walk(*table3_walk, feedforward=False)
+    assert not check.verdict.passed
+    assert check.verdict.fell, check.verdict.reason
+    assert "fell at" in check.verdict.reason
+
+
+def test_paper_setting_min_energy_optimum_fails_with_its_zmp_reason():
+    runs = json.loads(SWEEP.read_text())["runs"]
+    run = next(r for r in runs if r["objective"] == "min_energy" and r["speed_kmh"] == 1.0)
+    assert run["metrics"]["stability_margin_mm"] < -100.0  # its ZMP leaves the support by > 10 cm
+    walk = plan_walk(GaitParameters(**run["parameters"]), MODEL)
+    check = check_planned_walk(walk, compute_dynamics(walk, split=DEFAULT_SPLIT))
+    assert any(problem.startswith("zmp_margin") for problem in check.problems[WalkSegment.CYCLES])
+    verdict = check.verdict
+    assert not verdict.passed
+    assert "tipped" in verdict.reason and max(verdict.max_foot_tipping) > PhysicsCheckLimits().max_foot_tipping
+    assert verdict.cop_zmp_rms > PhysicsCheckLimits().max_cop_zmp_rms
