@@ -33,6 +33,7 @@ setup(
             "studies = heeltoe_optimizer.studies:main",
             "reproduction_report = heeltoe_optimizer.report:main",
             "heeltoe_run = heeltoe_optimizer.main_job:main",
+            "physics_check = heeltoe_optimizer.physics_check:main",
         ],
     },
 )
