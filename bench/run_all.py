@@ -5,7 +5,8 @@
 Runs, one after the other on this machine: the planner (ms per 200 Hz and 1 kHz cycle,
 against scipy's CubicSpline), the dynamics (generated inverse dynamics against a
 Python loop of Pinocchio RNEA), one full evaluation (plan + dynamics + objectives),
-the service loop against in-process evaluation, and the pattern server over DDS.
+the service loop against in-process evaluation, the pattern server over DDS, and the
+MuJoCo physics check of a complete walk against planning it.
 ``--with-sweep`` also times the default velocity sweep (about 12 minutes on 2 cores).
 """
 
@@ -28,6 +29,7 @@ RUNS = [
     ("service loop, random generation", ["bench_service_loop.py"]),
     ("service loop, plannable generation", ["bench_service_loop.py", "--plannable"]),
     ("pattern server", ["bench_server.py"]),
+    ("physics check of a complete walk", ["bench_physics_check.py"]),
 ]
 
 

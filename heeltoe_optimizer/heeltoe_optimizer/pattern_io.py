@@ -9,9 +9,17 @@ JSON: key, model fingerprint, parameters, metrics, provenance, joint names, and 
 pattern's other arrays (dtype, shape, values; NaN and infinities as JSON's
 non-standard ``NaN``/``Infinity``, which Python reads back).
 
+``export --walk N`` writes the pattern's complete walk instead (heeltoe_planner.walk:
+start from standing, N cycles, stop to standing), planned from its stored parameters
+and its torques computed with the pattern's own double-support split: the same CSV
+columns, then each foot's FootPhase and the walk segment (0 start, 1 cycles, 2 stop);
+the JSON adds ``walk`` (its WalkParameters and junction times) and holds the walk's
+ZMP, support interval and wrenches.  A walk export is not a pattern the store takes
+back (``import`` refuses its header).
+
 Usage::
 
-    pattern_io export --store S --objective O --speed V --csv out.csv --json out.json [--urdf U]
+    pattern_io export --store S --objective O --speed V --csv out.csv --json out.json [--urdf U] [--walk N]
     pattern_io import --store S --csv in.csv --json in.json [--urdf U]
 
 Exit status 0 on success, 1 with a one-line reason on stderr otherwise.
@@ -22,6 +30,7 @@ from __future__ import annotations
 import argparse
 import csv
 import json
+import dataclasses
 import math
 import sys
 from pathlib import Path
@@ -36,7 +45,11 @@ from heeltoe_optimizer.pattern_store import (
     Provenance,
     WalkingPattern,
 )
-from heeltoe_planner.robot_model import BASE_COORDINATES, JOINT_NAMES, RobotModelError, load_robot_model
+from heeltoe_dynamics.dynamics import compute_dynamics
+from heeltoe_optimizer.walk_check import gait_parameters_of
+from heeltoe_planner.errors import GaitPlanningError
+from heeltoe_planner.robot_model import BASE_COORDINATES, JOINT_NAMES, SIDES, RobotModel, RobotModelError, load_robot_model
+from heeltoe_planner.walk import WalkParameters, plan_walk
 
 CSV_ARRAYS = ("time", "q", "qd", "qdd", "tau")
 """Arrays that go to the CSV; every other array goes to the JSON file."""
@@ -58,6 +71,11 @@ def csv_columns() -> list[str]:
         columns += [f"{name}.{label} [{unit}{per}]" for name, unit in coordinates]
     columns += [f"{name}.torque [N m]" for name in JOINT_NAMES]
     return columns
+
+
+def walk_csv_columns() -> list[str]:
+    """The header of a complete walk's CSV: the pattern columns, each foot's phase, the segment."""
+    return csv_columns() + [f"{side}_foot.phase [FootPhase]" for side in SIDES] + ["segment [WalkSegment]"]
 
 
 def _csv_matrix(arrays: dict[str, np.ndarray]) -> np.ndarray:
@@ -99,6 +117,35 @@ def export_pattern(store: PatternStore, objective: str, speed: float, csv_path: 
         "metrics": pattern.metrics.to_dict(),
         "provenance": pattern.provenance.to_dict(),
         "arrays": extra,
+    }
+    json_path.write_text(json.dumps(document, indent=2, allow_nan=True) + "\n")
+
+
+def export_walk(store: PatternStore, objective: str, speed: float, cycles: int, csv_path: Path, json_path: Path,
+                model: RobotModel) -> None:
+    """Write the complete walk (``cycles`` cycles) of the pattern under ``(objective, speed)``."""
+    pattern = store.get(objective, speed)
+    walk_parameters = WalkParameters(cycles=cycles)
+    walk = plan_walk(gait_parameters_of(pattern.parameters), model, walk_parameters)
+    dynamics = compute_dynamics(walk, split=pattern.provenance.double_support_split)
+    matrix = _csv_matrix({"time": walk.time, "q": walk.q, "qd": walk.qd, "qdd": walk.qdd, "tau": dynamics.tau})
+    matrix = np.column_stack([matrix, walk.phase, walk.segment])
+    with csv_path.open("w", newline="") as handle:
+        writer = csv.writer(handle)
+        writer.writerow(walk_csv_columns())
+        writer.writerows([repr(float(x)) for x in row[:-3]] + [str(int(x)) for x in row[-3:]] for row in matrix)
+    arrays = {"zmp": dynamics.zmp_kinematic, "support_interval": dynamics.support_interval, "wrench": dynamics.wrench}
+    document = {
+        "format": JSON_FORMAT + "+walk",
+        "model_fingerprint": pattern.model_fingerprint,
+        "objective": pattern.objective,
+        "speed": pattern.speed,
+        "joint_names": list(pattern.joint_names),
+        "parameters": dict(pattern.parameters),
+        "walk": {**dataclasses.asdict(walk_parameters), "junctions": list(walk.junctions),
+                 "double_support_split": dynamics.split},
+        "arrays": {name: {"dtype": array.dtype.str, "shape": list(array.shape), "values": array.ravel().tolist()}
+                   for name, array in arrays.items()},
     }
     json_path.write_text(json.dumps(document, indent=2, allow_nan=True) + "\n")
 
@@ -167,21 +214,29 @@ def main(argv: list[str] | None = None) -> int:
         if name == "export":
             command.add_argument("--objective", required=True)
             command.add_argument("--speed", type=float, required=True, help="m/s, exact stored key")
+            command.add_argument("--walk", type=int, metavar="N",
+                                 help="export the complete walk with N cycles (start, N cycles, stop) instead")
     args = parser.parse_args(argv)
     try:
         if args.command == "export" and not math.isfinite(args.speed):
             raise PatternIOError("--speed must be finite")
         if args.command == "export" and not args.store.exists():
             raise PatternIOError(f"{args.store}: no such store")
-        fingerprint = load_robot_model(args.urdf).fingerprint
-        with PatternStore(args.store, fingerprint, create=args.command == "import") as store:
-            if args.command == "export":
+        if args.command == "export" and args.walk is not None and args.walk < 1:
+            raise PatternIOError(f"--walk needs at least 1 cycle, is {args.walk}")
+        model = load_robot_model(args.urdf)
+        with PatternStore(args.store, model.fingerprint, create=args.command == "import") as store:
+            if args.command == "export" and args.walk is not None:
+                export_walk(store, args.objective, args.speed, args.walk, args.csv, args.json, model)
+                print(f"exported the complete walk ({args.walk} cycles) of {args.objective} at {args.speed} m/s "
+                      f"to {args.csv} and {args.json}")
+            elif args.command == "export":
                 export_pattern(store, args.objective, args.speed, args.csv, args.json)
                 print(f"exported {args.objective} at {args.speed} m/s to {args.csv} and {args.json}")
             else:
                 pattern_id = store.put(read_exported(args.csv, args.json))
                 print(f"imported {args.csv} + {args.json} into {args.store} as pattern {pattern_id}")
-    except (PatternIOError, PatternStoreError, RobotModelError, OSError) as exc:
+    except (PatternIOError, PatternStoreError, RobotModelError, GaitPlanningError, OSError) as exc:
         print(f"pattern_io: {exc}".splitlines()[0], file=sys.stderr)
         return 1
     return 0

@@ -35,7 +35,7 @@ import numpy as np
 import yaml
 
 from heeltoe_optimizer.pattern_store import PatternStore, PatternStoreError
-from heeltoe_optimizer.walk_check import WalkCheck, check_walk
+from heeltoe_optimizer.walk_check import WalkCheck, check_walk, gait_parameters_of
 from heeltoe_planner.errors import GaitPlanningError
 from heeltoe_planner.gait_parameters import GaitParameters
 from heeltoe_planner.kinematics import forward_kinematics
@@ -85,7 +85,7 @@ def stored_parameters(store: PatternStore, objective: str | None, speed: float |
                       pattern_id: int | None) -> GaitParameters:
     """The gait parameters of a stored pattern, by key or by id."""
     pattern = store.get_by_id(pattern_id) if pattern_id is not None else store.get(objective, speed)
-    return _dataclass_from(GaitParameters, dict(pattern.parameters), f"pattern {pattern.id}")
+    return gait_parameters_of(pattern.parameters)
 
 
 def save_gif(check: WalkCheck, path: Path, model: RobotModel) -> None:
