@@ -4,10 +4,8 @@ pattern_server_node:
     urdf_path: ""                       # empty: the SURENA III planar URDF shipped with heeltoe_planner
     store_path: output/patterns.sqlite3 # the pattern store (heeltoe_optimizer.pattern_store); missing at start-up: exit 2
     exact_speed_tolerance: 1.0e-6       # m/s: a stored speed this close to the request counts as exact
-    controller_output: once             # "none", "once" (publish each served pattern) or "stream" (loop it)
+    controller_output: once             # "none", "once" (publish each served pattern's complete walk) or "stream" (in chunks)
     controller_topic: joint_trajectory_controller/joint_trajectory  # trajectory_msgs/JointTrajectory for ros2_control's JTC
-    served_cycles: 2                    # whole cycles in a "once" trajectory, before its stop point
-    stop_duration: 0.5                  # s from the last walking sample to the stop point (zero velocity)
-    stream_rate: 10.0                   # Hz: chunks per second in "stream" mode
-    stream_horizon: 0.5                 # s of walking per chunk; must exceed 1 / stream_rate so chunks overlap
+    served_cycles: 2                    # gait cycles of the served complete walk, between its start and its stop
+    stream_rate: 10.0                   # Hz: chunks per second in "stream" mode, each from its time to the walk's end
     stream_lead: 0.1                    # s from the request to the stream's first sample

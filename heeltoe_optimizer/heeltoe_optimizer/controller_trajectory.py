@@ -1,26 +1,19 @@
 """A walking pattern as the trajectory ros2_control's joint_trajectory_controller (JTC) accepts.
 
-A stored pattern is one periodic cycle of the six joints (URDF names of
-``heeltoe_planner.robot_model.JOINT_NAMES``), sampled uniformly: ``time (N,)`` s from
-the cycle start, positions rad, velocities rad/s, accelerations rad/s^2. Repeating it
-puts sample ``j`` of the repeated walk at time ``j * dt`` with the values of cycle
-sample ``j mod N`` (the joints return to their start pose after a cycle; the floating
-base is not commanded, so its forward travel needs no offset).
+What a controller is sent is a complete walk (heeltoe_planner.walk): the robot starts
+standing, walks whole gait cycles and stops standing, planned with the same machinery
+and dynamics as the cycle.  Its six joints (URDF names of
+``heeltoe_planner.robot_model.JOINT_NAMES``) are sampled uniformly: ``time (N,)`` s from
+the start, positions rad, velocities rad/s, accelerations rad/s^2; the first and last
+samples are exactly at rest.  So a trajectory ends with zero velocity, as the JTC by
+default (``allow_nonzero_velocity_at_trajectory_end`` false) requires, because the
+robot has come to a stand, not because its joints are frozen mid-stride.
 
-How a served trajectory ends: the JTC by default rejects a trajectory whose last point
-moves (``allow_nonzero_velocity_at_trajectory_end`` false), and a walking cycle never
-stands still. Every trajectory built here therefore ends with a *stop point*: the pose
-the walk reaches one sample after the last one sent (for whole cycles: the cycle's
-start pose), with zero velocity and acceleration, ``stop_duration`` s after the last
-walking sample. The controller's quintic interpolation brings the joints to rest there.
-So a trajectory is valid for a controller in its default settings, and a stream whose
-publisher dies leaves the robot stopping rather than running off the end of a chunk.
-
-Streaming: chunk ``k`` holds the walking samples whose stream time lies in
-``[k * period, k * period + horizon]`` and then its stop point; its
-``header.stamp`` is the stream start plus the time of its first sample, so every chunk
-lies on the same sample grid and the next chunk, starting one ``period`` later and
-overlapping the tail, replaces the stop point before it is reached.
+Streaming: chunk ``k`` holds the walk's samples from stream time ``k * period`` to the
+end of the walk, so every chunk ends standing and a stream whose publisher dies leaves
+the robot finishing its walk and standing; its ``header.stamp`` is the stream start
+plus the time of its first sample, so every chunk lies on the same sample grid and
+replaces the rest of the one before it.  The stream ends with the walk.
 
 :func:`controller_rejection` mirrors the JTC's own validation (Jazzy), and
 :func:`sender_problems` what the JTC does not check but a sender must (NaN, Inf,
@@ -44,13 +37,14 @@ VELOCITY_EPSILON = 1e-6
 
 
 class ControllerTrajectoryError(ValueError):
-    """A cycle or a request cannot be made into a controller trajectory."""
+    """A walk or a request cannot be made into a controller trajectory."""
 
 
 @dataclass(frozen=True)
-class JointCycle:
-    """One periodic cycle of the six joints: ``time (N,)`` s, uniform from 0, step ``dt`` s;
-    ``positions, velocities, accelerations (N, 6)`` in JOINT_NAMES order (rad, rad/s, rad/s^2)."""
+class JointWalk:
+    """A complete walk of the six joints: ``time (N,)`` s, uniform from 0, step ``dt`` s;
+    ``positions, velocities, accelerations (N, 6)`` in JOINT_NAMES order (rad, rad/s, rad/s^2),
+    at rest in the first and last samples."""
 
     time: np.ndarray
     positions: np.ndarray
@@ -58,20 +52,23 @@ class JointCycle:
     accelerations: np.ndarray
 
     @classmethod
-    def from_arrays(cls, time: np.ndarray, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> JointCycle:
-        """From a pattern's ``time (N,)`` and ``q, qd, qdd (N, 9)`` (Eq. 8 order: joints first)."""
+    def from_arrays(cls, time: np.ndarray, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> JointWalk:
+        """From a complete walk's ``time (N,)`` and ``q, qd, qdd (N, 9)`` (Eq. 8 order: joints first)."""
         time = np.asarray(time, dtype=float)
         n = time.shape[0] if time.ndim == 1 else 0
         if n < 2:
-            raise ControllerTrajectoryError(f"a cycle needs at least 2 samples, has {n}")
+            raise ControllerTrajectoryError(f"a walk needs at least 2 samples, has {n}")
         for name, array in (("q", q), ("qd", qd), ("qdd", qdd)):
             if np.shape(array) != (n, len(JOINT_NAMES) + 3):
                 raise ControllerTrajectoryError(f"{name} has shape {np.shape(array)}, expected ({n}, 9)")
         steps = np.diff(time)
         dt = float(time[-1] / (n - 1))
         if time[0] != 0.0 or not np.allclose(steps, dt, rtol=1e-6, atol=1e-12) or dt <= 0.0:
-            raise ControllerTrajectoryError("cycle times must be uniform from 0 and strictly increasing")
+            raise ControllerTrajectoryError("walk times must be uniform from 0 and strictly increasing")
         joints = slice(0, len(JOINT_NAMES))
+        for sample in (0, n - 1):
+            if np.any(np.asarray(qd)[sample, joints] != 0.0) or np.any(np.asarray(qdd)[sample, joints] != 0.0):
+                raise ControllerTrajectoryError(f"a complete walk is at rest at both ends; sample {sample} moves")
         return cls(time, np.asarray(q)[:, joints], np.asarray(qd)[:, joints], np.asarray(qdd)[:, joints])
 
     @property
@@ -83,55 +80,30 @@ class JointCycle:
         """Sample step, s."""
         return float(self.time[-1] / (self.samples - 1))
 
-    @property
-    def period(self) -> float:
-        """Cycle duration N * dt, s."""
-        return self.samples * self.dt
+
+def walk_trajectory(walk: JointWalk, first_sample: int = 0) -> JointTrajectory:
+    """Samples ``first_sample`` to the end of ``walk``; ``time_from_start`` counts from ``first_sample``."""
+    if not 0 <= first_sample < walk.samples:
+        raise ControllerTrajectoryError(f"first sample {first_sample} is outside the walk's {walk.samples} samples")
+    rows = slice(first_sample, walk.samples)
+    offsets = (np.arange(first_sample, walk.samples) - first_sample) * walk.dt
+    return joint_trajectory(JOINT_NAMES, offsets, walk.positions[rows], walk.velocities[rows],
+                            walk.accelerations[rows])
 
 
-def walk_trajectory(cycle: JointCycle, first_sample: int, last_sample: int, stop_duration: float) -> JointTrajectory:
-    """Samples ``first_sample..last_sample`` of the repeated walk, then the stop point.
+def stream_chunk(walk: JointWalk, chunk: int, period: float, stream_start_ns: int) -> JointTrajectory | None:
+    """Chunk ``chunk`` (0, 1, ...) of a stream begun at ``stream_start_ns`` (ROS time, ns), or
+    None once the walk is over.
 
-    ``time_from_start`` counts from sample ``first_sample`` (which is at 0 s); the stop
-    point is ``stop_duration`` s (> 0) after the last walking sample.
+    ``period`` s between chunks; ``header.stamp`` is the stream time of the chunk's first sample.
     """
-    if not (math.isfinite(stop_duration) and stop_duration > 0.0):
-        raise ControllerTrajectoryError(f"stop_duration must be > 0 s, is {stop_duration}")
-    if last_sample < first_sample:
-        raise ControllerTrajectoryError(f"empty sample range {first_sample}..{last_sample}")
-    indices = np.arange(first_sample, last_sample + 1)
-    rows = indices % cycle.samples
-    offsets = (indices - first_sample) * cycle.dt
-    still = np.zeros((1, len(JOINT_NAMES)))
-    stop_row = (last_sample + 1) % cycle.samples
-    time = np.append(offsets, offsets[-1] + stop_duration)
-    positions = np.vstack([cycle.positions[rows], cycle.positions[stop_row]])
-    velocities = np.vstack([cycle.velocities[rows], still])
-    accelerations = np.vstack([cycle.accelerations[rows], still])
-    return joint_trajectory(JOINT_NAMES, time, positions, velocities, accelerations)
-
-
-def served_trajectory(cycle: JointCycle, cycles: int, stop_duration: float) -> JointTrajectory:
-    """``cycles`` (>= 1) whole cycles from the cycle start, then the stop point at the start pose."""
-    if cycles < 1:
-        raise ControllerTrajectoryError(f"cycles must be >= 1, is {cycles}")
-    return walk_trajectory(cycle, 0, cycles * cycle.samples - 1, stop_duration)
-
-
-def stream_chunk(cycle: JointCycle, chunk: int, period: float, horizon: float, stop_duration: float,
-                 stream_start_ns: int) -> JointTrajectory:
-    """Chunk ``chunk`` (0, 1, ...) of a stream begun at ``stream_start_ns`` (ROS time, ns).
-
-    ``period`` s between chunks, ``horizon`` s of walking per chunk (> period, so chunks
-    overlap). ``header.stamp`` is the stream time of the chunk's first sample.
-    """
-    if not (period > 0.0 and horizon > period):
-        raise ControllerTrajectoryError(f"need 0 < period < horizon, got period {period} s, horizon {horizon} s")
-    start = chunk * period
-    first = math.ceil(start / cycle.dt - 1e-9)
-    last = math.floor((start + horizon) / cycle.dt + 1e-9)
-    trajectory = walk_trajectory(cycle, first, last, stop_duration)
-    trajectory.header.stamp = time_from_nanoseconds(stream_start_ns + round(first * cycle.dt * 1e9))
+    if not (math.isfinite(period) and period > 0.0):
+        raise ControllerTrajectoryError(f"the stream period must be > 0 s, is {period}")
+    first = math.ceil(chunk * period / walk.dt - 1e-9)
+    if first >= walk.samples:
+        return None
+    trajectory = walk_trajectory(walk, first)
+    trajectory.header.stamp = time_from_nanoseconds(stream_start_ns + round(first * walk.dt * 1e9))
     return trajectory
 
 

@@ -18,12 +18,13 @@ pattern is honest and fast; a finer speed grid in the store is the remedy for a
 coarse one. A speed outside the stored range is refused, naming the range.
 
 Handing a pattern to a controller (``controller_output``): ``none``; ``once``
-(default): each successful ``get_pattern`` also publishes ``served_cycles`` cycles of
-the pattern as trajectory_msgs/JointTrajectory on ``controller_topic``, ending at rest
-(see ``heeltoe_optimizer.controller_trajectory`` for the stop point and why);
-``stream``: from ``stream_lead`` s after the request, publishes at ``stream_rate`` Hz
-overlapping chunks of ``stream_horizon`` s, each on the same time grid and each ending
-at rest, until the next request replaces the pattern or the node stops. Positions,
+(default): each successful ``get_pattern`` also publishes the pattern's complete walk
+(heeltoe_planner.walk: from standing, ``served_cycles`` cycles, back to standing,
+planned from the stored parameters) as trajectory_msgs/JointTrajectory on
+``controller_topic``, from rest to rest; ``stream``: from ``stream_lead`` s after the
+request, publishes at ``stream_rate`` Hz chunks of the same walk, each from its time
+to the walk's end on one time grid (see ``heeltoe_optimizer.controller_trajectory``),
+until the walk ends, the next request replaces it or the node stops. Positions,
 velocities and accelerations only: no effort field.
 
 Errors (unknown objective, NaN speed, speed outside the stored range, an empty store,
@@ -54,11 +55,11 @@ from heeltoe_msgs.msg import PatternSummary as PatternSummaryMsg
 from heeltoe_msgs.srv import GetPattern, ListPatterns
 from heeltoe_optimizer.controller_trajectory import (
     ControllerTrajectoryError,
-    JointCycle,
+    JointWalk,
     controller_rejection,
     sender_problems,
-    served_trajectory,
     stream_chunk,
+    walk_trajectory,
 )
 from heeltoe_optimizer.pattern_store import (
     OBJECTIVES,
@@ -67,11 +68,14 @@ from heeltoe_optimizer.pattern_store import (
     PatternStoreError,
     StoredPattern,
 )
+from heeltoe_optimizer.walk_check import gait_parameters_of
+from heeltoe_planner.errors import GaitPlanningError
 from heeltoe_planner.gait_parameters import GaitParameters
 from heeltoe_planner.messages import samples_to_message
 from heeltoe_planner.node_main import run_node
 from heeltoe_planner.node_parameters import declare_from_yaml
-from heeltoe_planner.robot_model import JOINT_NAMES, RobotModelError, load_robot_model
+from heeltoe_planner.robot_model import JOINT_NAMES, RobotModel, RobotModelError, load_robot_model
+from heeltoe_planner.walk import WalkParameters, plan_walk
 
 CONTROLLER_OUTPUTS = ("none", "once", "stream")
 
@@ -119,6 +123,16 @@ def metrics_message(pattern: StoredPattern) -> GaitMetrics:
     )
 
 
+def served_walk(pattern: StoredPattern, cycles: int, model: RobotModel) -> JointWalk:
+    """The complete walk (``cycles`` cycles) of a stored pattern's parameters, speed from the key."""
+    try:
+        params = gait_parameters_of({**pattern.parameters, "speed": pattern.speed})
+        walk = plan_walk(params, model, WalkParameters(cycles=cycles))
+    except GaitPlanningError as error:
+        raise ServeError(f"stored pattern {pattern.id} has no complete walk: {error}") from None
+    return JointWalk.from_arrays(walk.time, walk.q, walk.qd, walk.qdd)
+
+
 def pattern_message(pattern: StoredPattern) -> GaitPattern:
     """A stored pattern as heeltoe_msgs/GaitPattern; ServeError if it lacks its samples."""
     missing = [name for name in SAMPLE_ARRAYS if name not in pattern.arrays]
@@ -148,9 +162,7 @@ class PatternServerNode(Node):
         self.exact_tolerance = float(settings["exact_speed_tolerance"])
         self.controller_output = str(settings["controller_output"])
         self.served_cycles = int(settings["served_cycles"])
-        self.stop_duration = float(settings["stop_duration"])
         self.stream_period = 1.0 / float(settings["stream_rate"]) if float(settings["stream_rate"]) > 0 else 0.0
-        self.stream_horizon = float(settings["stream_horizon"])
         self.stream_lead = float(settings["stream_lead"])
         self._check_settings()
         self.store_path = Path(str(settings["store_path"]))
@@ -168,7 +180,7 @@ class PatternServerNode(Node):
             self.get_logger().error(self.store_problem)
         self.controller_publisher = self.create_publisher(
             JointTrajectory, str(settings["controller_topic"]), CONTROLLER_QOS)
-        self.streamed: JointCycle | None = None
+        self.streamed: JointWalk | None = None
         self.stream_start_ns = 0
         self.stream_chunk = 0
         self.stream_timer = None
@@ -186,11 +198,8 @@ class PatternServerNode(Node):
             raise ValueError(f"exact_speed_tolerance must be >= 0 m/s, is {self.exact_tolerance}")
         if self.served_cycles < 1:
             raise ValueError(f"served_cycles must be >= 1, is {self.served_cycles}")
-        if not (self.stop_duration > 0.0):
-            raise ValueError(f"stop_duration must be > 0 s, is {self.stop_duration}")
-        if self.controller_output == "stream" and not (0.0 < self.stream_period < self.stream_horizon):
-            raise ValueError("stream_horizon must exceed one stream period (1 / stream_rate), "
-                             f"is {self.stream_horizon} s with a period of {self.stream_period} s")
+        if self.controller_output == "stream" and not (self.stream_period > 0.0):
+            raise ValueError(f"stream_rate must be > 0 Hz, is {1.0 / self.stream_period if self.stream_period else 0.0}")
         if not (self.stream_lead >= 0.0):
             raise ValueError(f"stream_lead must be >= 0 s, is {self.stream_lead}")
 
@@ -286,12 +295,11 @@ class PatternServerNode(Node):
         """Publish (``once``) or start streaming (``stream``) the served pattern's joints."""
         if self.controller_output == "none":
             return
-        arrays = pattern.arrays
-        cycle = JointCycle.from_arrays(arrays["time"], arrays["q"], arrays["qd"], arrays["qdd"])
+        walk = served_walk(pattern, self.served_cycles, self.model)
         if self.controller_output == "once":
-            self.publish_checked(served_trajectory(cycle, self.served_cycles, self.stop_duration))
+            self.publish_checked(walk_trajectory(walk))
             return
-        self.streamed = cycle
+        self.streamed = walk
         self.stream_chunk = 0
         self.stream_start_ns = self.get_clock().now().nanoseconds + round(self.stream_lead * 1e9)
         self.publish_stream_chunk()
@@ -300,9 +308,11 @@ class PatternServerNode(Node):
     def publish_stream_chunk(self) -> None:
         if self.streamed is None:
             return
-        chunk = stream_chunk(self.streamed, self.stream_chunk, self.stream_period, self.stream_horizon,
-                             self.stop_duration, self.stream_start_ns)
+        chunk = stream_chunk(self.streamed, self.stream_chunk, self.stream_period, self.stream_start_ns)
         self.stream_chunk += 1
+        if chunk is None:  # the walk has ended standing
+            self.streamed = None
+            return
         try:
             self.publish_checked(chunk)
         except ControllerTrajectoryError as error:

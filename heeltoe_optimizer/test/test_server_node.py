@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import copy
 import math
 import subprocess
 import time
@@ -14,11 +13,12 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from heeltoe_msgs.srv import GetPattern, ListPatterns
 from heeltoe_optimizer.controller_trajectory import (
-    JointCycle,
+    ControllerTrajectoryError,
+    JointWalk,
     controller_rejection,
     sender_problems,
-    served_trajectory,
     stream_chunk,
+    walk_trajectory,
 )
 from heeltoe_optimizer.pattern_server_node import CONTROLLER_QOS
 from heeltoe_optimizer.pattern_store import PatternMetrics, PatternStore, Provenance, WalkingPattern
@@ -26,6 +26,7 @@ from heeltoe_planner.gait import plan_cycle
 from heeltoe_planner.gait_parameters import GaitParameters
 from heeltoe_planner.messages import duration_from_seconds, motion_from_message, seconds_from_duration
 from heeltoe_planner.robot_model import JOINT_NAMES, load_robot_model
+from heeltoe_planner.walk import WalkParameters, plan_walk
 
 MODEL = load_robot_model()
 SERVICES = ["/get_pattern", "/list_patterns"]
@@ -184,35 +185,25 @@ def test_served_trajectory_is_what_the_controller_accepts(server, ros_node, call
     ros_node.destroy_subscription(subscription)
     trajectory = received[0]
     assert controller_rejection(trajectory) == "" and sender_problems(trajectory) == ""
-    with PatternStore(store_path, MODEL.fingerprint, create=False) as store:
-        stored = store.get("min_energy", 0.2).arrays
-    n = stored["time"].size
-    cycles = 2  # served_cycles default
-    assert len(trajectory.points) == cycles * n + 1
+    # The complete walk of the stored parameters (speed from the key), served_cycles (2) cycles.
+    walk = plan_walk(GaitParameters(speed=0.2, sample_rate=100.0), MODEL, WalkParameters(cycles=2))
+    assert len(trajectory.points) == walk.time.size
     assert all(len(point.effort) == 0 for point in trajectory.points)
     times = np.array([seconds_from_duration(point.time_from_start) for point in trajectory.points])
-    dt = stored["time"][1]
-    np.testing.assert_allclose(times[:-1], np.arange(cycles * n) * dt, atol=1e-9)
-    assert times[-1] == pytest.approx(times[-2] + 0.5)  # stop_duration default
-    positions = np.array([point.positions for point in trajectory.points])
-    np.testing.assert_array_equal(positions[:n], stored["q"][:, :6])
-    np.testing.assert_array_equal(positions[n:2 * n], stored["q"][:, :6])
-    np.testing.assert_array_equal(positions[-1], stored["q"][0, :6])
-    assert not any(trajectory.points[-1].velocities) and not any(trajectory.points[-1].accelerations)
-    # As the JTC would see the same walk without the stop point: rejected for its final velocity.
-    moving = copy.deepcopy(trajectory)
-    moving.points = moving.points[:-1]
-    assert controller_rejection(moving) == "the last point has non-zero velocity"
-    assert controller_rejection(moving, allow_nonzero_velocity_at_trajectory_end=True) == ""
+    np.testing.assert_allclose(times, walk.time, atol=1e-9)
+    np.testing.assert_array_equal(np.array([point.positions for point in trajectory.points]), walk.q[:, :6])
+    # From rest to rest: the robot stands at both ends, no joint-space stop point is appended.
+    for point in (trajectory.points[0], trajectory.points[-1]):
+        assert not any(point.velocities) and not any(point.accelerations)
+    assert times[-1] == pytest.approx(walk.time[-1]) and times[-1] - times[-2] == pytest.approx(0.01)
 
 
 def test_stream_chunks_continue_on_one_time_grid(start_node, ros_node, call_service, spin_until, store_path):
     received: list[JointTrajectory] = []
     subscription = ros_node.create_subscription(JointTrajectory, CONTROLLER_TOPIC, received.append, CONTROLLER_QOS)
-    rate, horizon = 20.0, 0.2
+    rate = 20.0
     start_node("heeltoe_optimizer", "pattern_server_node", services=SERVICES,
-               parameters={"store_path": str(store_path), "controller_output": "stream",
-                           "stream_rate": rate, "stream_horizon": horizon})
+               parameters={"store_path": str(store_path), "controller_output": "stream", "stream_rate": rate})
     # The stream's first chunk must arrive (the grid check below starts at the cycle's start):
     # after this reader has matched, give the server's writer its discovery message to match too.
     assert spin_until(lambda: subscription.get_publisher_count() > 0, 10)
@@ -220,31 +211,26 @@ def test_stream_chunks_continue_on_one_time_grid(start_node, ros_node, call_serv
     assert get(call_service, 0.3).success
     assert spin_until(lambda: len(received) >= 12, 10), f"{len(received)} chunks"
     ros_node.destroy_subscription(subscription)
-    with PatternStore(store_path, MODEL.fingerprint, create=False) as store:
-        stored = store.get("min_energy", 0.3).arrays
-    n, dt = stored["time"].size, stored["time"][1]
+    walk = plan_walk(GaitParameters(speed=0.3, sample_rate=100.0), MODEL, WalkParameters(cycles=2))
+    dt = walk.time[1]
     chunks = received[:12]
     origin = chunks[0].header.stamp.sec + chunks[0].header.stamp.nanosec * 1e-9
-    previous_end = None
     for index, chunk in enumerate(chunks):
         assert controller_rejection(chunk) == "" and sender_problems(chunk) == "", index
         stamp = chunk.header.stamp.sec + chunk.header.stamp.nanosec * 1e-9 - origin
-        walk = chunk.points[:-1]
-        absolute = stamp + np.array([seconds_from_duration(p.time_from_start) for p in walk])
+        absolute = stamp + np.array([seconds_from_duration(p.time_from_start) for p in chunk.points])
         grid = np.round(absolute / dt).astype(int)
         np.testing.assert_allclose(absolute, grid * dt, atol=1e-6)  # all chunks on one sample grid
         assert np.all(np.diff(grid) == 1)
-        np.testing.assert_array_equal(np.array([p.positions for p in walk]), stored["q"][grid % n, :6])
+        np.testing.assert_array_equal(np.array([p.positions for p in chunk.points]), walk.q[grid, :6])
         assert absolute[0] == pytest.approx(index / rate, abs=dt)  # chunk k starts k periods in
-        if previous_end is not None:
-            assert grid[0] <= previous_end + 1  # no gap: it starts before the previous chunk's walk ends
-        previous_end = grid[-1]
+        assert grid[-1] == walk.time.size - 1  # every chunk runs to the walk's end, standing
         assert not any(chunk.points[-1].velocities)
 
 
 def good_trajectory() -> JointTrajectory:
-    cycle = plan_cycle(GaitParameters(sample_rate=50.0), MODEL)
-    return served_trajectory(JointCycle.from_arrays(cycle.time, cycle.q, cycle.qd, cycle.qdd), 1, 0.5)
+    walk = plan_walk(GaitParameters(sample_rate=50.0), MODEL, WalkParameters(cycles=1))
+    return walk_trajectory(JointWalk.from_arrays(walk.time, walk.q, walk.qd, walk.qdd))
 
 
 def _drop_a_joint(t):
@@ -337,8 +323,25 @@ def test_checker_allowances_and_what_only_the_sender_checks():
     assert controller_rejection(empty_rates) == ""
 
 
-def test_stream_chunk_refuses_a_horizon_without_overlap():
+def test_stream_chunks_end_with_the_walk_and_refuse_a_bad_period():
+    walk = plan_walk(GaitParameters(sample_rate=50.0), MODEL, WalkParameters(cycles=1))
+    joints = JointWalk.from_arrays(walk.time, walk.q, walk.qd, walk.qdd)
+    with pytest.raises(ControllerTrajectoryError, match="period must be > 0"):
+        stream_chunk(joints, 0, 0.0, 0)
+    period = 0.5
+    chunks = []
+    while (chunk := stream_chunk(joints, len(chunks), period, 0)) is not None:
+        chunks.append(chunk)
+    # One chunk per period that starts within the walk, each running to the final rest.
+    assert len(chunks) == math.floor(walk.time[-1] / period + 1e-9) + 1
+    for index, chunk in enumerate(chunks):
+        first = math.ceil(index * period / walk.time[1] - 1e-9)
+        assert len(chunk.points) == walk.time.size - first
+        np.testing.assert_array_equal(chunk.points[-1].positions, walk.q[-1, :6])
+        assert not any(chunk.points[-1].velocities)
+
+
+def test_a_periodic_cycle_is_not_served_as_a_walk():
     cycle = plan_cycle(GaitParameters(sample_rate=50.0), MODEL)
-    joints = JointCycle.from_arrays(cycle.time, cycle.q, cycle.qd, cycle.qdd)
-    with pytest.raises(ValueError, match="period < horizon"):
-        stream_chunk(joints, 0, 0.1, 0.1, 0.5, 0)
+    with pytest.raises(ControllerTrajectoryError, match="at rest at both ends"):
+        JointWalk.from_arrays(cycle.time, cycle.q, cycle.qd, cycle.qdd)
