@@ -4,7 +4,8 @@
 recorder nodes as separate processes (as on a robot), optimises both objectives at
 each default speed through the service loop, stores every optimum, starts the
 pattern server, has a sample controller client request a pattern and check the
-JointTrajectory it receives against joint_trajectory_controller's rules, plans the
+JointTrajectory it receives (the pattern's complete walk, from standing to standing)
+against joint_trajectory_controller's rules and its walk in MuJoCo, plans the
 best gait once more so its torques, wrenches and ZMP are recorded, stops the
 recorder (the bag is closed), and writes a report folder.  ``--single-process``
 composes the same nodes in one executor instead.  Ctrl-C stops everything cleanly.
@@ -114,7 +115,8 @@ def node_parameters(settings: RunSettings) -> dict:
             "checkpoint_dir": str(settings.output / "checkpoints"), "in_process_workers": 1,
             "feedback_subscribers": 2,  # the recorder and this job's action client
             "double_support_split": settings.double_support_split}},
-        "pattern_server_node": {"ros__parameters": {"store_path": store, "controller_output": "once"}},
+        "pattern_server_node": {"ros__parameters": {"store_path": store, "controller_output": "once",
+                                                    "served_cycles": SERVED_CYCLES}},
         "recorder_node": {"ros__parameters": {"output_dir": str(settings.bag_dir)}},
     }
 
@@ -260,14 +262,47 @@ def serve_to_controller(client_node, settings: RunSettings) -> dict:
         if not arrived.wait(10):
             raise RuntimeError("the controller received no trajectory")
         trajectory = received[0]
-        rejection = controller_rejection(trajectory) or sender_problems(trajectory)
+        rejection = controller_rejection(trajectory) or sender_problems(trajectory) or standing_problem(trajectory)
         say(f"controller client: received {len(trajectory.points)} points for {len(trajectory.joint_names)} joints; "
-            + ("accepted by the joint_trajectory_controller rules" if not rejection else f"REJECTED: {rejection}"))
+            + ("accepted by the joint_trajectory_controller rules, from standing to standing" if not rejection
+               else f"REJECTED: {rejection}"))
+        physics = physics_check_of(response.pattern)
+        say(f"controller client: the served walk in MuJoCo: {physics['summary']}")
         return {"speed": settings.served_speed, "points": len(trajectory.points), "exact": response.exact,
-                "accepted": not rejection, "rejection": rejection, "pattern": response.pattern}
+                "accepted": not rejection, "rejection": rejection, "physics": physics, "pattern": response.pattern}
     finally:
         client_node.destroy_subscription(subscription)
         client.destroy()
+
+
+SERVED_CYCLES = 3
+"""Gait cycles of the complete walk served to the sample controller and checked in MuJoCo."""
+
+
+def standing_problem(trajectory) -> str:
+    """'' if the trajectory starts and ends with every joint exactly at rest, else why not."""
+    for which, point in (("first", trajectory.points[0]), ("last", trajectory.points[-1])):
+        if any(point.velocities) or any(point.accelerations):
+            return f"the {which} point is not at rest"
+    return ""
+
+
+def physics_check_of(pattern) -> dict:
+    """The served pattern's complete walk checked in MuJoCo: verdict figures and a summary line."""
+    from heeltoe_optimizer.walk_check import check_walk
+    from heeltoe_planner.errors import GaitPlanningError
+    from heeltoe_planner.messages import parameters_from_message
+    from heeltoe_planner.robot_model import load_robot_model
+    from heeltoe_planner.walk import WalkParameters
+
+    try:
+        check = check_walk(parameters_from_message(pattern.parameters), load_robot_model(),
+                           WalkParameters(cycles=SERVED_CYCLES))
+    except GaitPlanningError as error:
+        return {"passed": False, "realisable": False, "summary": f"FAILED (no complete walk: {error})"}
+    return {"passed": check.passed, "realisable": check.realisable, "summary": check.verdict.summary(),
+            "problems": {segment.name.lower(): problems for segment, problems in check.problems.items()},
+            **check.verdict.as_dict()}
 
 
 FEEDBACK_TOPIC = "/optimize_gait/_action/feedback"
@@ -392,7 +427,8 @@ def write_report(settings: RunSettings, summaries: list[dict], served: dict) -> 
     lines += ["", f"Served to the sample controller: min_energy at {3.6 * served['speed']:.2f} km/h, "
               f"{served['points']} trajectory points, "
               + ("accepted by the joint_trajectory_controller rules." if served["accepted"]
-                 else f"rejected: {served['rejection']}."), "",
+                 else f"rejected: {served['rejection']}."),
+              f"Its complete walk (start, 3 cycles, stop) in MuJoCo: {served['physics']['summary']}.", "",
               "![optima against speed](optima_vs_speed.png)", ""]
     lines += [f"![{path.stem}](figures/{path.name})" for path in figures if path.suffix == ".png"]
     (report / "summary.md").write_text("\n".join(lines) + "\n")

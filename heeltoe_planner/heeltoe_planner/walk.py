@@ -47,6 +47,11 @@ from heeltoe_planner.splines import PiecewisePolynomial
 
 
 
+STANDING_KNEE_BEND = math.radians(5.0)
+"""Least knee bend (rad) of the default standing pose: the paper's 5 deg off the straight-leg
+singularity, which the optimiser's knee penalty also demands."""
+
+
 class WalkSegment(IntEnum):
     """Which part of a complete walk a sample belongs to."""
 
@@ -66,7 +71,8 @@ class WalkParameters:
     stop_hip_ratio: float = 0.75
     """Standing hip x after the stop, likewise."""
     standing_hip_height: float | None = None
-    """Hip height when standing (m); None: the gait's hip_height_min (its double-support height)."""
+    """Hip height when standing (m); None: the gait's hip_height_min (its double-support height),
+    lowered where needed so that both standing legs keep STANDING_KNEE_BEND."""
     start_duration: float | None = None
     """Weight shift from standing into the cycle (s); None: 2 d / v (module docstring)."""
     stop_duration: float | None = None
@@ -134,13 +140,19 @@ class WalkTrajectory:
         self.exit = walk.cycles * params.cycle_period + params.heel_roll_time
         """Cycle time (s) at which the stop leaves the cycle: T_dm1 after the last cycle."""
         dt = 1.0 / params.sample_rate
-        height = params.hip_height_min if walk.standing_hip_height is None else walk.standing_hip_height
+        self.start_feet = self._standing_feet(self.entry)
+        self.stop_feet = self._standing_feet(self.exit)
         entry_hip = self.cycle.hip.evaluate(np.array([self.entry]))[:, :, 0]  # (3, 2)
         exit_hip = self.cycle.hip.evaluate(np.array([self.exit]))[:, :, 0]
-        rear = self._standing_feet(self.entry)[0, 0, 0, 0]
-        start_rest = np.array([rear + walk.start_hip_ratio * params.step_length, height])
-        rear = self._standing_feet(self.exit)[0, 0, 0, 0]
-        stop_rest = np.array([rear + walk.stop_hip_ratio * params.step_length, height])
+        start_x = self.start_feet[0, 0, 0, 0] + walk.start_hip_ratio * params.step_length
+        stop_x = self.stop_feet[0, 0, 0, 0] + walk.stop_hip_ratio * params.step_length
+        if walk.standing_hip_height is not None:
+            height = walk.standing_hip_height
+        else:
+            height = min(params.hip_height_min, *(_reachable_height(model, x, feet[0, :2, :, 0])
+                                                  for x, feet in ((start_x, self.start_feet), (stop_x, self.stop_feet))))
+        start_rest = np.array([start_x, height])
+        stop_rest = np.array([stop_x, height])
         start_duration = _duration(walk.start_duration, entry_hip[0, 0] - start_rest[0], entry_hip[1, 0], "start")
         stop_duration = _duration(walk.stop_duration, stop_rest[0] - exit_hip[0, 0], exit_hip[1, 0], "stop")
         self.start_end = start_duration
@@ -156,8 +168,6 @@ class WalkTrajectory:
         """Hip (x, z) of the start in the time from rest (the walk time)."""
         self.stop_hip = _from_rest(self.end - self.stop_start, stop_rest, exit_hip * np.array([[1.0], [-1.0], [1.0]]))
         """Hip (x, z) of the stop in the time back from the final rest (the junction's rate reversed)."""
-        self.start_feet = self._standing_feet(self.entry)
-        self.stop_feet = self._standing_feet(self.exit)
 
     def _standing_feet(self, cycle_time: float) -> np.ndarray:
         """Both ankles' (3, 3, 2, 1) state at ``cycle_time``, held still (both feet flat there)."""
@@ -216,6 +226,18 @@ class WalkTrajectory:
     def sample_times(self) -> np.ndarray:
         """The walk's uniform sample times k / sample_rate, k = 0..N-1, the last the final rest (s)."""
         return np.arange(self.sample_count) * (1.0 / self.params.sample_rate)
+
+
+def _reachable_height(model: RobotModel, hip_x: float, ankles: np.ndarray) -> float:
+    """Highest hip (m) at ``hip_x`` from which both legs reach their ankles ``ankles`` (2 [x, z], 2 legs)
+    with each knee bent at least STANDING_KNEE_BEND."""
+    heights = []
+    for side, leg in enumerate(model.legs):
+        reach = math.sqrt(leg.thigh_length**2 + leg.shank_length**2
+                          + 2.0 * leg.thigh_length * leg.shank_length * math.cos(STANDING_KNEE_BEND))
+        dx = ankles[0, side] - (hip_x + leg.hip[0])
+        heights.append(ankles[1, side] - leg.hip[1] + math.sqrt(max(reach * reach - dx * dx, 0.0)))
+    return min(heights)
 
 
 def _duration(given: float | None, travel: float, speed: float, which: str) -> float:

@@ -7,6 +7,8 @@ compared with the periodic gait evaluated by the cycle planner.
 """
 
 import dataclasses
+import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -16,7 +18,7 @@ from heeltoe_planner.gait import GaitTrajectory
 from heeltoe_planner.gait_parameters import GaitParameters
 from heeltoe_planner.phases import FootPhase
 from heeltoe_planner.robot_model import load_robot_model
-from heeltoe_planner.walk import WalkParameters, WalkSegment, WalkTrajectory, plan_walk
+from heeltoe_planner.walk import STANDING_KNEE_BEND, WalkParameters, WalkSegment, WalkTrajectory, plan_walk
 
 MODEL = load_robot_model()
 TABLE3 = GaitParameters.table3(MODEL)
@@ -140,3 +142,18 @@ def test_bad_walk_parameters_name_their_field(params, walk, field):
     with pytest.raises(GaitParameterError) as error:
         WalkTrajectory(params, MODEL, walk)
     assert error.value.field == field
+
+
+def test_default_standing_height_keeps_the_knees_off_the_singularity():
+    """A long stance cannot be stood at hip_height_min; the hip is lowered until the
+    straighter standing knee is bent exactly STANDING_KNEE_BEND (5 deg).  The gait: the
+    paper-setting 1.5 km/h min-energy optimum of docs/reproduction (a 0.48 m step)."""
+    sweep = Path(__file__).resolve().parents[2] / "docs" / "reproduction" / "sweep.json"
+    run = next(r for r in json.loads(sweep.read_text())["runs"] if r["objective"] == "min_energy"
+               and r["speed_kmh"] == 1.5)
+    params = GaitParameters(**run["parameters"])
+    walk = plan_walk(params, MODEL, WalkParameters(cycles=1))
+    knees = walk.q[[0, -1]][:, [1, 4]]
+    assert walk.q[0, 7] < params.hip_height_min
+    assert knees.min() == pytest.approx(STANDING_KNEE_BEND, abs=1e-9)
+    assert np.all(knees >= STANDING_KNEE_BEND - 1e-9)
