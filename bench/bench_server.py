@@ -70,7 +70,7 @@ def measure(requests: int, speed: float) -> tuple[list[float], int]:
         latencies, failures = [], 0
         for index in range(requests + 5):  # the first 5 warm up
             start = time.perf_counter()
-            future = client.call_async(GetPattern.Request(speed=speed, objective="min_energy"))
+            future = client.call_async(GetPattern.Request(speed=speed, objective="min_energy", allow_unverified=True))
             rclpy.spin_until_future_complete(node, future, timeout_sec=CALL_TIMEOUT)
             if not future.done():
                 future.cancel()

@@ -170,7 +170,8 @@ def test_controller_at_100_requests_per_second_gets_every_answer(start_node, ser
     for k in range(1000):  # 100 per second for 10 s; every tenth is bad
         bad = k % 10 == 9
         request = GetPattern.Request(speed=float("nan") if bad and k % 20 == 9 else 1.0 / 3.6,
-                                     objective="fastest" if bad and k % 20 == 19 else "min_energy")
+                                     objective="fastest" if bad and k % 20 == 19 else "min_energy",
+                                     allow_unverified=True)  # the test store's patterns are not physics-checked
         requests.append((bad, client.call_async(request)))
         time.sleep(max(0.0, start + (k + 1) / 100.0 - time.monotonic()))
     deadline = time.monotonic() + 30

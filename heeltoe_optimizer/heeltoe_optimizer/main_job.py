@@ -257,6 +257,11 @@ def serve_to_controller(client_node, settings: RunSettings) -> dict:
             time.sleep(0.1)  # the one-shot trajectory is volatile: wait until the server's publisher is known
         time.sleep(0.2)
         response = client.call(GetPattern.Request(speed=settings.served_speed, objective="min_energy"), SERVICE_WAIT)
+        verified = response.success
+        if not response.success and "physics check" in response.message:
+            say(f"controller client: {response.message}; asking again with allow_unverified, for the report")
+            response = client.call(GetPattern.Request(speed=settings.served_speed, objective="min_energy",
+                                                      allow_unverified=True), SERVICE_WAIT)
         if not response.success:
             raise RuntimeError(f"get_pattern failed: {response.message}")
         if not arrived.wait(10):
@@ -269,7 +274,8 @@ def serve_to_controller(client_node, settings: RunSettings) -> dict:
         physics = physics_check_of(response.pattern)
         say(f"controller client: the served walk in MuJoCo: {physics['summary']}")
         return {"speed": settings.served_speed, "points": len(trajectory.points), "exact": response.exact,
-                "accepted": not rejection, "rejection": rejection, "physics": physics, "pattern": response.pattern}
+                "accepted": not rejection, "rejection": rejection, "verified": verified, "physics": physics,
+                "pattern": response.pattern}
     finally:
         client_node.destroy_subscription(subscription)
         client.destroy()
@@ -300,9 +306,34 @@ def physics_check_of(pattern) -> dict:
                            WalkParameters(cycles=SERVED_CYCLES))
     except GaitPlanningError as error:
         return {"passed": False, "realisable": False, "summary": f"FAILED (no complete walk: {error})"}
-    return {"passed": check.passed, "realisable": check.realisable, "summary": check.verdict.summary(),
-            "problems": {segment.name.lower(): problems for segment, problems in check.problems.items()},
-            **check.verdict.as_dict()}
+    return {"summary": check.verdict.summary(), **check.stored_verdict()}
+
+
+def verify_stored_patterns(settings: RunSettings) -> None:
+    """Check every stored optimum's complete walk in MuJoCo and keep the verdict, the start
+    and the stop with it (the server serves only patterns that passed)."""
+    import dataclasses
+
+    from heeltoe_optimizer.pattern_store import PatternStore
+    from heeltoe_optimizer.walk_check import check_walk, gait_parameters_of
+    from heeltoe_planner.errors import GaitPlanningError
+    from heeltoe_planner.robot_model import load_robot_model
+    from heeltoe_planner.walk import WalkParameters
+
+    model = load_robot_model()
+    with PatternStore(settings.store_path, model.fingerprint) as store:
+        for summary in store.list():
+            pattern = store.get_by_id(summary.id)
+            try:
+                check = check_walk(gait_parameters_of(pattern.parameters), model, WalkParameters(cycles=SERVED_CYCLES))
+            except GaitPlanningError as error:
+                verdict, arrays = {"passed": False, "reason": f"no complete walk: {error}"}, {}
+            else:
+                verdict, arrays = check.stored_verdict(), check.segment_arrays()
+            store.put(dataclasses.replace(pattern, arrays={**pattern.arrays, **arrays},
+                                          metrics=dataclasses.replace(pattern.metrics, physics=verdict)))
+            say(f"physics check, {summary.objective} at {3.6 * summary.speed:.2f} km/h: "
+                + ("passed" if verdict["passed"] else f"FAILED ({verdict['reason'] or 'not realisable'})"))
 
 
 FEEDBACK_TOPIC = "/optimize_gait/_action/feedback"
@@ -428,7 +459,8 @@ def write_report(settings: RunSettings, summaries: list[dict], served: dict) -> 
               f"{served['points']} trajectory points, "
               + ("accepted by the joint_trajectory_controller rules." if served["accepted"]
                  else f"rejected: {served['rejection']}."),
-              f"Its complete walk (start, 3 cycles, stop) in MuJoCo: {served['physics']['summary']}.", "",
+              f"Its complete walk (start, {SERVED_CYCLES} cycles, stop) in MuJoCo: {served['physics']['summary']}"
+              + ("." if served["verified"] else " (served only on request: UNVERIFIED)."), "",
               "![optima against speed](optima_vs_speed.png)", ""]
     lines += [f"![{path.stem}](figures/{path.name})" for path in figures if path.suffix == ".png"]
     (report / "summary.md").write_text("\n".join(lines) + "\n")
@@ -477,6 +509,7 @@ def run(settings: RunSettings) -> int:
             suite.start("heeltoe_optimizer", "optimizer_node", ["/evaluate_gaits"])
             wait_until_recorder_hears(client_node, (FEEDBACK_TOPIC, *SAMPLE_TOPICS))
             summaries = optimise(client_node, settings)
+            verify_stored_patterns(settings)
             suite.start("heeltoe_optimizer", "pattern_server_node", ["/get_pattern", "/list_patterns"])
             served = serve_to_controller(client_node, settings)
             record_best_gait(client_node, served["pattern"])

@@ -27,6 +27,10 @@ to the walk's end on one time grid (see ``heeltoe_optimizer.controller_trajector
 until the walk ends, the next request replaces it or the node stops. Positions,
 velocities and accelerations only: no effort field.
 
+Only patterns whose complete walk passed the MuJoCo physics check (the verdict the
+store keeps in the pattern's metrics, heeltoe_optimizer.walk_check) are served, unless
+the request sets ``allow_unverified``; a refusal names the verdict's reason.
+
 Errors (unknown objective, NaN speed, speed outside the stored range, an empty store,
 a store made for another robot model) are answered with ``success=false`` and the
 reason; the node keeps serving. A store file that is missing or not a heeltoe store
@@ -131,6 +135,14 @@ def served_walk(pattern: StoredPattern, cycles: int, model: RobotModel) -> Joint
     except GaitPlanningError as error:
         raise ServeError(f"stored pattern {pattern.id} has no complete walk: {error}") from None
     return JointWalk.from_arrays(walk.time, walk.q, walk.qd, walk.qdd)
+
+
+def unverified_message(pattern: StoredPattern) -> str:
+    """Why a pattern is not served without ``allow_unverified``."""
+    physics = pattern.metrics.physics
+    why = "was never checked" if physics is None else f"failed: {physics.get('reason') or 'not realisable'}"
+    return (f"stored pattern {pattern.id} ({pattern.objective} at {pattern.speed:g} m/s) has not passed the "
+            f"physics check of its complete walk ({why}); set allow_unverified to serve it anyway")
 
 
 def pattern_message(pattern: StoredPattern) -> GaitPattern:
@@ -247,6 +259,8 @@ class PatternServerNode(Node):
     def handle_get_pattern(self, request: GetPattern.Request, response: GetPattern.Response) -> GetPattern.Response:
         try:
             served = self.find(request.objective, request.speed)
+            if not (request.allow_unverified or served.pattern.metrics.physics_passed):
+                raise ServeError(unverified_message(served.pattern))
             response.pattern = self.message_of(served.pattern)
             self.hand_to_controller(served.pattern)
         except (ServeError, ControllerTrajectoryError) as error:

@@ -88,7 +88,9 @@ class PatternMetrics:
     """What a pattern scores.
 
     ``energy_per_metre`` J/m, ``stability_margin_mm`` mm, ``peak_torque`` N m and
-    ``peak_power`` W per joint name, ``feasible`` and the ``reasons`` it is not.
+    ``peak_power`` W per joint name, ``feasible`` and the ``reasons`` it is not;
+    ``physics`` the MuJoCo check of its complete walk (heeltoe_optimizer.walk_check:
+    ``passed``, ``reason`` and the verdict's figures, SI), None if never checked.
     """
 
     energy_per_metre: float
@@ -97,6 +99,12 @@ class PatternMetrics:
     peak_power: Mapping[str, float]
     feasible: bool
     reasons: tuple[str, ...] = ()
+    physics: Mapping[str, Any] | None = None
+
+    @property
+    def physics_passed(self) -> bool:
+        """Whether the complete walk passed the physics check (False if never checked)."""
+        return bool(self.physics is not None and self.physics.get("passed") is True)
 
     def to_dict(self) -> dict[str, Any]:
         """Plain JSON-ready form."""
@@ -107,6 +115,7 @@ class PatternMetrics:
             "peak_power": {str(k): float(v) for k, v in self.peak_power.items()},
             "feasible": bool(self.feasible),
             "reasons": [str(r) for r in self.reasons],
+            **({} if self.physics is None else {"physics": json.loads(json.dumps(dict(self.physics)))}),
         }
 
     @classmethod
@@ -120,6 +129,7 @@ class PatternMetrics:
                 peak_power={str(k): float(v) for k, v in data["peak_power"].items()},
                 feasible=bool(data["feasible"]),
                 reasons=tuple(str(r) for r in data["reasons"]),
+                physics=None if data.get("physics") is None else dict(data["physics"]),
             )
         except (KeyError, TypeError, ValueError, AttributeError) as exc:
             raise InvalidPatternError(f"bad metrics: {exc!r}") from None

@@ -171,9 +171,7 @@ def main(argv: list[str] | None = None) -> int:
         check = check_walk(params, model, walk, feedforward=not args.no_feedforward)
         print(check.summary())
         if args.json is not None:
-            document = {"passed": check.passed, "realisable": check.realisable,
-                        "problems": {segment.name.lower(): problems for segment, problems in check.problems.items()},
-                        "physics": check.verdict.as_dict(), "parameters": dataclasses.asdict(params),
+            document = {**check.stored_verdict(), "parameters": dataclasses.asdict(params),
                         "walk": dataclasses.asdict(walk)}
             args.json.write_text(json.dumps(document, indent=2) + "\n")
         if args.gif is not None:

@@ -13,6 +13,7 @@ penalties and support margin; the realisability module of issue 11 replaces its 
 from __future__ import annotations
 
 import dataclasses
+import json
 from collections.abc import Mapping
 from dataclasses import dataclass
 
@@ -85,6 +86,29 @@ class WalkCheck:
     def passed(self) -> bool:
         """Realisable in every segment and passed the physics replay."""
         return self.realisable and self.verdict.passed
+
+    def stored_verdict(self) -> dict:
+        """The JSON-ready record a store keeps (PatternMetrics.physics): passed, realisable,
+        each segment's problems and the physics verdict's figures (SI), in JSON's own types."""
+        record = {"passed": self.passed, "realisable": self.realisable,
+                  "problems": {segment.name.lower(): list(problems) for segment, problems in self.problems.items()},
+                  **self.verdict.as_dict()}
+        return json.loads(json.dumps(record))
+
+    def segment_arrays(self) -> dict[str, np.ndarray]:
+        """The start and stop as named arrays to keep beside the cycle ("start.q", "stop.tau", ...):
+        walk times (s), q, qd, qdd (N, 9), tau (N, 6), phase (N, 2) int8, ZMP (N,), support (N, 2)."""
+        arrays = {}
+        for segment in (WalkSegment.START, WalkSegment.STOP):
+            part = self.walk.part(segment)
+            prefix = segment.name.lower()
+            for name, values in (("time", self.walk.time), ("q", self.walk.q), ("qd", self.walk.qd),
+                                 ("qdd", self.walk.qdd), ("tau", self.dynamics.tau),
+                                 ("phase", self.walk.phase.astype(np.int8)),
+                                 ("zmp_kinematic", self.dynamics.zmp_kinematic),
+                                 ("support_interval", self.dynamics.support_interval)):
+                arrays[f"{prefix}.{name}"] = np.ascontiguousarray(values[part])
+        return arrays
 
     def summary(self) -> str:
         """Human-readable lines: segment problems, then the physics verdict."""

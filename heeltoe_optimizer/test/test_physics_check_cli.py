@@ -30,7 +30,7 @@ def test_parameter_file_check_passes_table3_and_writes_its_figures(tmp_path: Pat
     document = json.loads(figures.read_text())
     assert document["passed"] is True and document["walk"]["cycles"] == 1
     assert document["parameters"] == dataclasses.asdict(GaitParameters.table3(MODEL))
-    assert abs(document["physics"]["drift"]) < 0.1
+    assert abs(document["drift"]) < 0.1 and document["fell"] is False
 
 
 def test_pd_alone_fails_with_exit_3_and_saves_a_gif(tmp_path: Path, capsys) -> None:

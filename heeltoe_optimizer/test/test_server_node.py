@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import subprocess
 import time
@@ -35,6 +36,8 @@ SERVER_EXECUTABLE = (Path(__file__).resolve().parents[2] / "ros2_ws" / "install"
                      / "heeltoe_optimizer" / "pattern_server_node")
 STORED = {"min_energy": (0.2, 0.3), "max_stability": (0.25,)}
 """Speeds (m/s) of the test store's patterns, per objective."""
+VERIFIED = ("max_stability", 0.25)
+"""The one test pattern stored with a passed physics verdict (the others were never checked)."""
 
 
 def walking_pattern(objective: str, speed: float, fingerprint: str = MODEL.fingerprint) -> WalkingPattern:
@@ -60,7 +63,11 @@ def store_path(tmp_path_factory) -> Path:
     with PatternStore(path, MODEL.fingerprint) as store:
         for objective, speeds in STORED.items():
             for speed in speeds:
-                store.put(walking_pattern(objective, speed))
+                pattern = walking_pattern(objective, speed)
+                if (objective, speed) == VERIFIED:
+                    pattern = dataclasses.replace(pattern, metrics=dataclasses.replace(
+                        pattern.metrics, physics={"passed": True, "reason": ""}))
+                store.put(pattern)
     return path
 
 
@@ -70,8 +77,21 @@ def server(start_node, store_path):
                       parameters={"store_path": str(store_path)})
 
 
-def get(call_service, speed: float, objective: str = "min_energy") -> GetPattern.Response:
-    return call_service(GetPattern, "/get_pattern", GetPattern.Request(speed=speed, objective=objective))
+def get(call_service, speed: float, objective: str = "min_energy", allow_unverified: bool = True
+        ) -> GetPattern.Response:
+    """The test store's patterns were never physics-checked; most tests ask for them anyway."""
+    return call_service(GetPattern, "/get_pattern", GetPattern.Request(speed=speed, objective=objective,
+                                                                       allow_unverified=allow_unverified))
+
+
+def test_only_physics_checked_patterns_are_served_unless_asked_otherwise(server, call_service):
+    refused = get(call_service, 0.3, allow_unverified=False)
+    assert not refused.success
+    assert "has not passed the physics check of its complete walk (was never checked)" in refused.message
+    assert "allow_unverified" in refused.message
+    assert get(call_service, 0.3, allow_unverified=True).success
+    verified = get(call_service, VERIFIED[1], VERIFIED[0], allow_unverified=False)
+    assert verified.success and verified.exact, verified.message
 
 
 def test_exact_request_serves_the_stored_pattern(server, call_service, store_path):

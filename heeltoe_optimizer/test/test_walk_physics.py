@@ -138,3 +138,27 @@ def test_paper_setting_min_energy_optimum_fails_with_its_zmp_reason():
     assert not verdict.passed
     assert "tipped" in verdict.reason and max(verdict.max_foot_tipping) > PhysicsCheckLimits().max_foot_tipping
     assert verdict.cop_zmp_rms > PhysicsCheckLimits().max_cop_zmp_rms
+
+
+def test_the_verdict_start_and_stop_round_trip_through_the_store_bit_exact(table3_check, tmp_path):
+    from heeltoe_optimizer.evaluation import EvaluationSettings, evaluate_gait
+    from heeltoe_optimizer.genetic import GAConfig
+    from heeltoe_optimizer.optimum_pattern import walking_pattern
+    from heeltoe_optimizer.pattern_store import PatternStore
+    import dataclasses
+
+    settings = EvaluationSettings(split=DEFAULT_SPLIT)
+    pattern = walking_pattern(TABLE3, evaluate_gait(TABLE3, MODEL, settings), MODEL, settings, GAConfig(), seed=0)
+    arrays = table3_check.segment_arrays()
+    assert arrays["start.time"][0] == 0.0 and arrays["stop.time"][-1] == table3_check.walk.time[-1]
+    pattern = dataclasses.replace(pattern, arrays={**pattern.arrays, **arrays},
+                                  metrics=dataclasses.replace(pattern.metrics, physics=table3_check.stored_verdict()))
+    with PatternStore(tmp_path / "store.sqlite", MODEL.fingerprint) as store:
+        stored = store.get_by_id(store.put(pattern))
+        assert store.integrity_problems() == []
+    for name, array in arrays.items():
+        assert stored.arrays[name].dtype == array.dtype and stored.arrays[name].tobytes() == array.tobytes(), name
+    assert stored.metrics.physics_passed and stored.metrics.physics == table3_check.stored_verdict()
+    # A pattern stored before the physics check existed reads back unverified.
+    legacy = dataclasses.replace(pattern.metrics, physics=None)
+    assert "physics" not in legacy.to_dict() and not legacy.physics_passed
