@@ -162,3 +162,32 @@ def test_the_verdict_start_and_stop_round_trip_through_the_store_bit_exact(table
     # A pattern stored before the physics check existed reads back unverified.
     legacy = dataclasses.replace(pattern.metrics, physics=None)
     assert "physics" not in legacy.to_dict() and not legacy.physics_passed
+
+
+def test_main_job_keeps_each_stored_optimums_verdict_start_and_stop(tmp_path):
+    """The main job's verification step on a store holding a passing (Table 3, 1 km/h) and a
+    failing (the paper-setting 1 km/h min-energy optimum) pattern."""
+    from heeltoe_optimizer.evaluation import EvaluationSettings, evaluate_gait
+    from heeltoe_optimizer.genetic import GAConfig
+    from heeltoe_optimizer.main_job import RunSettings, verify_stored_patterns
+    from heeltoe_optimizer.optimum_pattern import walking_pattern
+    from heeltoe_optimizer.pattern_store import PatternStore
+
+    runs = json.loads(SWEEP.read_text())["runs"]
+    paper = GaitParameters(**next(r for r in runs if r["objective"] == "min_energy" and r["speed_kmh"] == 1.0)[
+        "parameters"])
+    settings = RunSettings(output=tmp_path, speeds=(TABLE3.speed,))
+    with PatternStore(settings.store_path, MODEL.fingerprint) as store:
+        for objective, params in (("max_stability", TABLE3), ("min_energy", paper)):
+            evaluation = EvaluationSettings(objective=objective, split=DEFAULT_SPLIT)
+            store.put(walking_pattern(params, evaluate_gait(params, MODEL, evaluation), MODEL, evaluation,
+                                      GAConfig(), seed=0))
+    verify_stored_patterns(settings)
+    with PatternStore(settings.store_path, MODEL.fingerprint) as store:
+        good, bad = store.get("max_stability", TABLE3.speed), store.get("min_energy", paper.speed)
+    assert good.metrics.physics_passed and good.metrics.physics["reason"] == ""
+    assert not bad.metrics.physics_passed and "tipped" in bad.metrics.physics["reason"]
+    assert bad.metrics.physics["problems"]["cycles"][0].startswith("zmp_margin")
+    for pattern in (good, bad):
+        assert {"start.q", "stop.q", "start.tau", "stop.phase"} <= set(pattern.arrays)
+        assert np.all(pattern.arrays["start.qd"][0] == 0.0) and np.all(pattern.arrays["stop.qd"][-1] == 0.0)
