@@ -204,10 +204,6 @@ class _Coordinates:
         self.qpos = np.array([physics.jnt_qposadr[j] for j in joints])
         self.qvel = np.array([physics.jnt_dofadr[j] for j in joints])
         self.actuated = self.qvel[: len(JOINT_NAMES)]
-        self.foot_geoms = [
-            {mujoco.mj_name2id(physics, mujoco.mjtObj.mjOBJ_GEOM, f"{side}_{point}") for point in ("heel", "toe")}
-            for side in SIDES
-        ]
 
 
 def replay(
