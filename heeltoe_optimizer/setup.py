@@ -34,6 +34,7 @@ setup(
             "reproduction_report = heeltoe_optimizer.report:main",
             "heeltoe_run = heeltoe_optimizer.main_job:main",
             "heeltoe_optimise = heeltoe_optimizer.optimise_client:main",
+            "physics_check = heeltoe_optimizer.physics_check:main",
         ],
     },
 )

@@ -4,7 +4,8 @@
 recorder nodes as separate processes (as on a robot), optimises both objectives at
 each default speed through the service loop, stores every optimum, starts the
 pattern server, has a sample controller client request a pattern and check the
-JointTrajectory it receives against joint_trajectory_controller's rules, plans the
+JointTrajectory it receives (the pattern's complete walk, from standing to standing)
+against joint_trajectory_controller's rules and its walk in MuJoCo, plans the
 best gait once more so its torques, wrenches and ZMP are recorded, stops the
 recorder (the bag is closed), and writes a report folder.  ``--single-process``
 composes the same nodes in one executor instead.  Ctrl-C stops everything cleanly.
@@ -129,7 +130,7 @@ def node_parameters(settings: RunSettings) -> dict:
         "planner_node": {"publish_default_plan": False},
         "optimizer_node": {"evaluation": "service_loop", "in_process_workers": 1, "constraints": settings.constraints,
                            "feedback_subscribers": 2},  # the recorder and this job's action client
-        "pattern_server_node": {"controller_output": "once"},
+        "pattern_server_node": {"controller_output": "once", "served_cycles": SERVED_CYCLES},
     }
     return {name: {"ros__parameters": {**wired[name], **own.get(name, {})}} for name in NODES}
 
@@ -289,22 +290,87 @@ def serve_to_controller(client_node, settings: RunSettings) -> dict:
         while not client_node.count_publishers(subscription.topic_name) and time.monotonic() < deadline:
             time.sleep(0.1)  # the one-shot trajectory is volatile: wait until the server's publisher is known
         time.sleep(0.2)
-        request = GetPattern.Request(speed=settings.served_speed, objective="min_energy",
-                                     allow_unrealisable=settings.constraints == "paper")
-        response = client.call(request, SERVICE_WAIT)
+        allow_unrealisable = settings.constraints == "paper"
+        response = client.call(GetPattern.Request(speed=settings.served_speed, objective="min_energy",
+                                                  allow_unrealisable=allow_unrealisable), SERVICE_WAIT)
+        verified = response.success
+        if not response.success and "physics check" in response.message:
+            say(f"controller client: {response.message}; asking again with allow_unverified, for the report")
+            response = client.call(GetPattern.Request(speed=settings.served_speed, objective="min_energy",
+                                                      allow_unrealisable=allow_unrealisable, allow_unverified=True),
+                                   SERVICE_WAIT)
         if not response.success:
             raise RuntimeError(f"get_pattern failed: {response.message}")
         if not arrived.wait(10):
             raise RuntimeError("the controller received no trajectory")
         trajectory = received[0]
-        rejection = controller_rejection(trajectory) or sender_problems(trajectory)
+        rejection = controller_rejection(trajectory) or sender_problems(trajectory) or standing_problem(trajectory)
         say(f"controller client: received {len(trajectory.points)} points for {len(trajectory.joint_names)} joints; "
-            + ("accepted by the joint_trajectory_controller rules" if not rejection else f"REJECTED: {rejection}"))
+            + ("accepted by the joint_trajectory_controller rules, from standing to standing" if not rejection
+               else f"REJECTED: {rejection}"))
+        physics = physics_check_of(response.pattern)
+        say(f"controller client: the served walk in MuJoCo: {physics['summary']}")
         return {"speed": settings.served_speed, "points": len(trajectory.points), "exact": response.exact,
-                "accepted": not rejection, "rejection": rejection, "pattern": response.pattern}
+                "accepted": not rejection, "rejection": rejection, "verified": verified, "physics": physics,
+                "pattern": response.pattern}
     finally:
         client_node.destroy_subscription(subscription)
         client.destroy()
+
+
+SERVED_CYCLES = 3
+"""Gait cycles of the complete walk served to the sample controller and checked in MuJoCo."""
+
+
+def standing_problem(trajectory) -> str:
+    """'' if the trajectory starts and ends with every joint exactly at rest, else why not."""
+    for which, point in (("first", trajectory.points[0]), ("last", trajectory.points[-1])):
+        if any(point.velocities) or any(point.accelerations):
+            return f"the {which} point is not at rest"
+    return ""
+
+
+def physics_check_of(pattern) -> dict:
+    """The served pattern's complete walk checked in MuJoCo: verdict figures and a summary line."""
+    from heeltoe_optimizer.walk_check import check_walk
+    from heeltoe_planner.errors import GaitPlanningError
+    from heeltoe_planner.messages import parameters_from_message
+    from heeltoe_planner.robot_model import load_robot_model
+    from heeltoe_planner.walk import WalkParameters
+
+    try:
+        check = check_walk(parameters_from_message(pattern.parameters), load_robot_model(),
+                           WalkParameters(cycles=SERVED_CYCLES))
+    except GaitPlanningError as error:
+        return {"passed": False, "realisable": False, "summary": f"FAILED (no complete walk: {error})"}
+    return {"summary": check.verdict.summary(), **check.stored_verdict()}
+
+
+def verify_stored_patterns(settings: RunSettings) -> None:
+    """Check every stored optimum's complete walk in MuJoCo and keep the verdict, the start
+    and the stop with it (the server serves only patterns that passed)."""
+    import dataclasses
+
+    from heeltoe_optimizer.pattern_store import PatternStore
+    from heeltoe_optimizer.walk_check import check_walk, gait_parameters_of
+    from heeltoe_planner.errors import GaitPlanningError
+    from heeltoe_planner.robot_model import load_robot_model
+    from heeltoe_planner.walk import WalkParameters
+
+    model = load_robot_model()
+    with PatternStore(settings.store_path, model.fingerprint) as store:
+        for summary in store.list():
+            pattern = store.get_by_id(summary.id)
+            try:
+                check = check_walk(gait_parameters_of(pattern.parameters), model, WalkParameters(cycles=SERVED_CYCLES))
+            except GaitPlanningError as error:
+                verdict, arrays = {"passed": False, "reason": f"no complete walk: {error}"}, {}
+            else:
+                verdict, arrays = check.stored_verdict(), check.segment_arrays()
+            store.put(dataclasses.replace(pattern, arrays={**pattern.arrays, **arrays},
+                                          metrics=dataclasses.replace(pattern.metrics, physics=verdict)))
+            say(f"physics check, {summary.objective} at {3.6 * summary.speed:.2f} km/h: "
+                + ("passed" if verdict["passed"] else f"FAILED ({verdict['reason'] or 'not realisable'})"))
 
 
 FEEDBACK_TOPIC = "/optimize_gait/_action/feedback"
@@ -444,7 +510,9 @@ def write_report(settings: RunSettings, summaries: list[dict], served: dict) -> 
     lines += ["", f"Served to the sample controller: min_energy at {3.6 * served['speed']:.2f} km/h, "
               f"{served['points']} trajectory points, "
               + ("accepted by the joint_trajectory_controller rules." if served["accepted"]
-                 else f"rejected: {served['rejection']}."), "",
+                 else f"rejected: {served['rejection']}."),
+              f"Its complete walk (start, {SERVED_CYCLES} cycles, stop) in MuJoCo: {served['physics']['summary']}"
+              + ("." if served["verified"] else " (served only on request: UNVERIFIED)."), "",
               "![optima against speed](optima_vs_speed.png)", ""]
     lines += [f"![{path.stem}](figures/{path.name})" for path in figures if path.suffix == ".png"]
     (report / "summary.md").write_text("\n".join(lines) + "\n")
@@ -492,6 +560,7 @@ def run(settings: RunSettings) -> int:
                 suite.start(node.package, node.executable, list(node.services))
             wait_until_recorder_hears(client_node, (FEEDBACK_TOPIC, *SAMPLE_TOPICS))
             summaries = optimise(client_node, settings)
+            verify_stored_patterns(settings)
             suite.start(server.package, server.executable, list(server.services))
             served = serve_to_controller(client_node, settings)
             record_best_gait(client_node, served["pattern"])

@@ -22,13 +22,18 @@ pattern is honest and fast; a finer speed grid in the store is the remedy for a
 coarse one. A speed outside the stored range is refused, naming the range.
 
 Handing a pattern to a controller (``controller_output``): ``none``; ``once``
-(default): each successful ``get_pattern`` also publishes ``served_cycles`` cycles of
-the pattern as trajectory_msgs/JointTrajectory on ``controller_topic``, ending at rest
-(see ``heeltoe_optimizer.controller_trajectory`` for the stop point and why);
-``stream``: from ``stream_lead`` s after the request, publishes at ``stream_rate`` Hz
-overlapping chunks of ``stream_horizon`` s, each on the same time grid and each ending
-at rest, until the next request replaces the pattern or the node stops. Positions,
+(default): each successful ``get_pattern`` also publishes the pattern's complete walk
+(heeltoe_planner.walk: from standing, ``served_cycles`` cycles, back to standing,
+planned from the stored parameters) as trajectory_msgs/JointTrajectory on
+``controller_topic``, from rest to rest; ``stream``: from ``stream_lead`` s after the
+request, publishes at ``stream_rate`` Hz chunks of the same walk, each from its time
+to the walk's end on one time grid (see ``heeltoe_optimizer.controller_trajectory``),
+until the walk ends, the next request replaces it or the node stops. Positions,
 velocities and accelerations only: no effort field.
+
+Only patterns whose complete walk passed the MuJoCo physics check (the verdict the
+store keeps in the pattern's metrics, heeltoe_optimizer.walk_check) are served, unless
+the request sets ``allow_unverified``; a refusal names the verdict's reason.
 
 Errors (unknown objective, NaN speed, speed outside the stored range, an empty store,
 a store made for another robot model) are answered with ``success=false`` and the
@@ -73,11 +78,11 @@ from heeltoe_msgs.msg import PatternSummary as PatternSummaryMsg
 from heeltoe_msgs.srv import GetPattern, ListPatterns
 from heeltoe_optimizer.controller_trajectory import (
     ControllerTrajectoryError,
-    JointCycle,
+    JointWalk,
     controller_rejection,
     sender_problems,
-    served_trajectory,
     stream_chunk,
+    walk_trajectory,
 )
 from heeltoe_optimizer.pattern_store import (
     OBJECTIVES,
@@ -87,12 +92,14 @@ from heeltoe_optimizer.pattern_store import (
     PatternStoreError,
     StoredPattern,
 )
-from heeltoe_planner.errors import quoted
+from heeltoe_optimizer.walk_check import gait_parameters_of
+from heeltoe_planner.errors import GaitPlanningError, quoted
 from heeltoe_planner.gait_parameters import GaitParameters
 from heeltoe_planner.messages import samples_to_message
 from heeltoe_planner.node_main import run_node
-from heeltoe_planner.node_parameters import NodeSettings, ParameterError, ParameterSpec
-from heeltoe_planner.robot_model import JOINT_NAMES, RobotModelError, load_robot_model
+from heeltoe_planner.node_parameters import NodeSettings, ParameterSpec
+from heeltoe_planner.robot_model import JOINT_NAMES, RobotModel, RobotModelError, load_robot_model
+from heeltoe_planner.walk import WalkParameters, plan_walk
 
 CONTROLLER_OUTPUTS = ("none", "once", "stream")
 
@@ -151,6 +158,24 @@ def unrealisable_reasons(pattern: StoredPattern) -> list[str]:
     failed = [f"{check['kind']}: {check['detail']}" for check in pattern.metrics.checks if not check["passed"]]
     return failed or ["never checked for realisability (stored before the checks existed): evaluate and store it "
                       "again"]
+
+
+def served_walk(pattern: StoredPattern, cycles: int, model: RobotModel) -> JointWalk:
+    """The complete walk (``cycles`` cycles) of a stored pattern's parameters, speed from the key."""
+    try:
+        params = gait_parameters_of({**pattern.parameters, "speed": pattern.speed})
+        walk = plan_walk(params, model, WalkParameters(cycles=cycles))
+    except GaitPlanningError as error:
+        raise ServeError(f"stored pattern {pattern.id} has no complete walk: {error}") from None
+    return JointWalk.from_arrays(walk.time, walk.q, walk.qd, walk.qdd)
+
+
+def unverified_message(pattern: StoredPattern) -> str:
+    """Why a pattern is not served without ``allow_unverified``."""
+    physics = pattern.metrics.physics
+    why = "was never checked" if physics is None else f"failed: {physics.get('reason') or 'not realisable'}"
+    return (f"stored pattern {pattern.id} ({pattern.objective} at {pattern.speed:g} m/s) has not passed the "
+            f"physics check of its complete walk ({why}); set allow_unverified to serve it anyway")
 
 
 def pattern_message(pattern: StoredPattern) -> GaitPattern:
@@ -236,12 +261,9 @@ PARAMETERS = (
     ParameterSpec("controller_output", str, "what a served pattern is handed to the controller as",
                   choices=CONTROLLER_OUTPUTS),
     ParameterSpec("controller_topic", str, "trajectory_msgs/JointTrajectory topic of ros2_control's JTC"),
-    ParameterSpec("served_cycles", int, "whole cycles in a 'once' trajectory, before its stop point",
-                  minimum=1, maximum=100, read_only=False),
-    ParameterSpec("stop_duration", float, "s from the last walking sample to the stop point (zero velocity)",
-                  above=0.0, read_only=False),
+    ParameterSpec("served_cycles", int, "whole cycles of the served complete walk, between its start from "
+                  "standing and its stop to standing", minimum=1, maximum=100, read_only=False),
     ParameterSpec("stream_rate", float, "Hz: chunks per second in 'stream' mode", above=0.0),
-    ParameterSpec("stream_horizon", float, "s of walking per chunk; must exceed 1 / stream_rate", above=0.0),
     ParameterSpec("stream_lead", float, "s from a request to its stream's first sample", minimum=0.0, maximum=10.0,
                   read_only=False),
     ParameterSpec("request_queue_depth", int, "requests each service queues (KEEP_LAST); beyond it DDS drops the "
@@ -263,9 +285,7 @@ class ServerSettings:
     controller_output: str
     controller_topic: str
     served_cycles: int
-    stop_duration: float
     stream_rate: float
-    stream_horizon: float
     stream_lead: float
     request_queue_depth: int
     request_deadline: float
@@ -277,11 +297,7 @@ class ServerSettings:
 
     @classmethod
     def from_parameters(cls, values) -> ServerSettings:
-        settings = cls(**values)
-        if settings.controller_output == "stream" and not settings.stream_period < settings.stream_horizon:
-            raise ParameterError("stream_horizon must exceed one stream period (1 / stream_rate), "
-                                 f"is {settings.stream_horizon} s with a period of {settings.stream_period} s")
-        return settings
+        return cls(**values)
 
 
 class PatternServerNode(Node):
@@ -310,7 +326,7 @@ class PatternServerNode(Node):
             self.get_logger().error(self.store_problem)
         self.controller_publisher = self.create_publisher(
             JointTrajectory, settings.controller_topic, CONTROLLER_QOS)
-        self.streamed: JointCycle | None = None
+        self.streamed: JointWalk | None = None
         self.stream_start_ns = 0
         self.stream_chunk = 0
         self.stream_timer = None
@@ -414,6 +430,8 @@ class PatternServerNode(Node):
             return response
         try:
             served = self.find(request.objective, request.speed, request.allow_unrealisable)
+            if not (request.allow_unverified or served.pattern.metrics.physics_passed):
+                raise ServeError(unverified_message(served.pattern))
             response.pattern = self.message_of(served.pattern)
             self.hand_to_controller(served.pattern)
         except (ServeError, ControllerTrajectoryError) as error:
@@ -467,12 +485,11 @@ class PatternServerNode(Node):
         if self.controller_output == "none":
             return
         settings = self.parameters.current
-        arrays = pattern.arrays
-        cycle = JointCycle.from_arrays(arrays["time"], arrays["q"], arrays["qd"], arrays["qdd"])
+        walk = served_walk(pattern, settings.served_cycles, self.model)
         if self.controller_output == "once":
-            self.publish_checked(served_trajectory(cycle, settings.served_cycles, settings.stop_duration))
+            self.publish_checked(walk_trajectory(walk))
             return
-        self.streamed = cycle
+        self.streamed = walk
         self.stream_chunk = 0
         self.stream_start_ns = self.get_clock().now().nanoseconds + round(settings.stream_lead * 1e9)
         self.publish_stream_chunk()
@@ -482,9 +499,11 @@ class PatternServerNode(Node):
         if self.streamed is None:
             return
         settings = self.parameters.current
-        chunk = stream_chunk(self.streamed, self.stream_chunk, settings.stream_period, settings.stream_horizon,
-                             settings.stop_duration, self.stream_start_ns)
+        chunk = stream_chunk(self.streamed, self.stream_chunk, settings.stream_period, self.stream_start_ns)
         self.stream_chunk += 1
+        if chunk is None:  # the walk has ended standing
+            self.streamed = None
+            return
         try:
             self.publish_checked(chunk)
         except ControllerTrajectoryError as error:

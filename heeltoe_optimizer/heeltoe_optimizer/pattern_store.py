@@ -107,7 +107,9 @@ class PatternMetrics:
     ``peak_power`` W per joint name, ``feasible`` and the ``reasons`` it is not (under the
     constraints it was optimised with); ``realisable`` and the realisability ``checks``,
     each a ``realisability.CheckResult.to_dict()`` (kind, passed, headroom, unit,
-    first_time, detail); none for a pattern never checked.
+    first_time, detail); none for a pattern never checked.  ``physics`` the MuJoCo check
+    of its complete walk (heeltoe_optimizer.walk_check: ``passed``, ``reason`` and the
+    verdict's figures, SI), None if never checked.
     """
 
     energy_per_metre: float
@@ -118,6 +120,7 @@ class PatternMetrics:
     reasons: tuple[str, ...] = ()
     realisable: bool = False
     checks: tuple[Mapping[str, Any], ...] = ()
+    physics: Mapping[str, Any] | None = None
 
     @property
     def checks_passed(self) -> tuple[str, ...]:
@@ -126,6 +129,11 @@ class PatternMetrics:
     @property
     def checks_failed(self) -> tuple[str, ...]:
         return tuple(str(check["kind"]) for check in self.checks if not check["passed"])
+
+    @property
+    def physics_passed(self) -> bool:
+        """Whether the complete walk passed the physics check (False if never checked)."""
+        return bool(self.physics is not None and self.physics.get("passed") is True)
 
     def to_dict(self) -> dict[str, Any]:
         """Plain JSON-ready form."""
@@ -138,6 +146,7 @@ class PatternMetrics:
             "reasons": [str(r) for r in self.reasons],
             "realisable": bool(self.realisable),
             "checks": [dict(check) for check in self.checks],
+            **({} if self.physics is None else {"physics": json.loads(json.dumps(dict(self.physics)))}),
         }
 
     @classmethod
@@ -153,6 +162,7 @@ class PatternMetrics:
                 reasons=tuple(str(r) for r in data["reasons"]),
                 realisable=bool(data.get("realisable", False)),
                 checks=tuple(dict(check) for check in data.get("checks", ())),
+                physics=None if data.get("physics") is None else dict(data["physics"]),
             )
         except (KeyError, TypeError, ValueError, AttributeError) as exc:
             raise InvalidPatternError(f"bad metrics: {exc!r}") from None
