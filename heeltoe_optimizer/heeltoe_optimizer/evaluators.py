@@ -1,7 +1,8 @@
 """Batch evaluators: how a generation's parameter vectors become fitness values.
 
 A batch evaluator is any callable ``(vectors: list[list[float]]) -> Sequence[float]``
-returning one fitness per vector, in order.  The GA only sees that callable, so a
+returning one fitness per vector, in order (or, for the multi-objective search in
+``pareto``, one tuple of floats per vector).  The GA only sees that callable, so a
 ROS service loop, a process pool or a Dask cluster plug in alike.  The per-vector
 fitness handed to the pool and Dask evaluators must be picklable (a top-level
 function, or an instance of a top-level class holding frozen settings) and pure:
@@ -18,8 +19,17 @@ from collections.abc import Callable, Sequence
 from types import TracebackType
 from typing import Any
 
-FitnessFunction = Callable[[Sequence[float]], float]
-BatchEvaluator = Callable[[list[list[float]]], Sequence[float]]
+Fitness = float | tuple[float, ...]
+"""One vector's value: a fitness, or a tuple of objective values."""
+FitnessFunction = Callable[[Sequence[float]], Fitness]
+BatchEvaluator = Callable[[list[list[float]]], Sequence[Fitness]]
+
+
+def plain_fitness(value: Any) -> Fitness:
+    """``value`` as a float, or as a tuple of floats when it is a sequence."""
+    if isinstance(value, (tuple, list)):
+        return tuple(float(v) for v in value)
+    return float(value)
 
 
 class SerialEvaluator:
@@ -28,8 +38,8 @@ class SerialEvaluator:
     def __init__(self, fitness: FitnessFunction) -> None:
         self.fitness = fitness
 
-    def __call__(self, vectors: list[list[float]]) -> list[float]:
-        return [float(self.fitness(vector)) for vector in vectors]
+    def __call__(self, vectors: list[list[float]]) -> list[Fitness]:
+        return [plain_fitness(self.fitness(vector)) for vector in vectors]
 
     def __enter__(self) -> SerialEvaluator:
         return self
@@ -57,10 +67,10 @@ class PoolEvaluator:
         payload = pickle.dumps(fitness)
         self._pool = context.Pool(self.processes, initializer=_load_worker_fitness, initargs=(payload,))
 
-    def __call__(self, vectors: list[list[float]]) -> list[float]:
+    def __call__(self, vectors: list[list[float]]) -> list[Fitness]:
         chunksize = max(1, len(vectors) // (4 * self.processes))
         plain = [[float(x) for x in vector] for vector in vectors]
-        return [float(v) for v in self._pool.map(_worker_fitness_of, plain, chunksize=chunksize)]
+        return [plain_fitness(v) for v in self._pool.map(_worker_fitness_of, plain, chunksize=chunksize)]
 
     def close(self) -> None:
         """Stop the worker processes."""
@@ -100,7 +110,7 @@ def _load_worker_fitness(payload: bytes) -> None:
         _worker_load_failure = f"{type(error).__name__}: {error}"
 
 
-def _worker_fitness_of(vector: list[float]) -> float:
+def _worker_fitness_of(vector: list[float]) -> Fitness:
     if _worker_fitness is None:
         raise WorkerLoadError(f"a pool worker could not load the fitness function ({_worker_load_failure})")
     return _worker_fitness(vector)
@@ -120,9 +130,9 @@ class DaskEvaluator:
         self._owns_client = isinstance(scheduler, str)
         self.client = Client(scheduler) if self._owns_client else scheduler
 
-    def __call__(self, vectors: list[list[float]]) -> list[float]:
+    def __call__(self, vectors: list[list[float]]) -> list[Fitness]:
         futures = self.client.map(self.fitness, vectors, pure=False)
-        return [float(v) for v in self.client.gather(futures)]
+        return [plain_fitness(v) for v in self.client.gather(futures)]
 
     def close(self) -> None:
         """Close the client if this evaluator opened it."""

@@ -1,0 +1,550 @@
+"""The energy-stability trade-off: NSGA-II over the GA's genome, one Pareto front per speed.
+
+Objectives: minimise energy per metre (Eq. 17, J/m) and maximise the stability margin
+(Eq. 18, mm) of the gait a genome (``search_space``) stands for.  Constraints by
+constraint-domination (Deb 2000): a gait without violations dominates any gait with
+some; of two gaits with violations the one with the smaller total violation
+(``constraint_violation``) dominates; two gaits with equal violation (in particular two
+without) compare by Pareto dominance of their objectives.  The domination lives in the
+fitness class (``ConstrainedFitness.dominates``), so DEAP's own NSGA-II selection
+(``selNSGA2``: non-dominated sorting and crowding distance) and its dominance-and-crowding
+tournament (``selTournamentDCD``) apply it unchanged.
+
+Why NSGA-II and not NSGA-III: with two objectives the crowding distance spreads a front
+evenly along its one dimension; NSGA-III's reference directions are meant for many (>= 3)
+objectives, where crowding fails, and would add a choice (their number and scaling)
+without a gain here.
+
+Each generation: tournament (dominance, then crowding) picks ``population_size``
+parents, DEAP's ``varAnd`` applies the same bounded SBX crossover and polynomial
+mutation as the single-objective GA (``genetic``), the changed children are evaluated
+and NSGA-II selects the next population from parents and children (elitist).  The
+front is the population's first non-domination level of gaits without violations.
+
+Quality: the hypervolume of the front (``hypervolume_2d``) against ``ReferencePoint``,
+per generation.  The run stops at ``max_generations``, when the hypervolume has not
+grown by more than ``tolerance`` (relative) for ``patience`` generations, or when
+cancelled.  The same batch evaluators as the GA (serial, pool, Dask, the ROS service
+loop through ``MetricsLoopPoints``) return per genome the ``ObjectivePoint``
+``(energy J/m, margin mm, violation)``.
+
+Reproducibility and resumption as in ``genetic``: the run's own ``random`` state is
+installed only around initialisation, selection and variation, and after every
+generation a checkpoint of plain data (genes, objective points, generator state as
+integers, records) is written with ``genetic.write_checkpoint``; a run started again
+with the same arguments resumes and ends with exactly the uninterrupted run's result.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import hashlib
+import math
+import random
+import sys
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any, Protocol
+
+from deap import algorithms, base, creator, tools
+from deap.tools.emo import assignCrowdingDist
+from tqdm import tqdm
+
+from heeltoe_planner.gait_parameters import GaitParameters
+from heeltoe_planner.robot_model import RobotModel
+
+from heeltoe_optimizer.evaluation import (
+    EvaluationSettings,
+    GaitMetrics,
+    cached_model,
+    evaluate_gait,
+    evaluate_genome,
+)
+from heeltoe_optimizer.evaluators import BatchEvaluator, open_evaluator
+from heeltoe_optimizer.genetic import (
+    CHECKPOINT_FORMAT,
+    Bounds,
+    CheckpointError,
+    StopReason,
+    _run_random,
+    read_checkpoint,
+    write_checkpoint,
+)
+from heeltoe_optimizer.optimisation import RunOptions
+from heeltoe_optimizer.penalties import penalty
+from heeltoe_optimizer.search_space import TABLE5_BOUNDS, decode, repair_hip_order
+
+PARETO_ALGORITHM = "nsga2"
+PARETO_CHECKPOINT_VERSION = 1
+_INDIVIDUAL_CLASS = "HeeltoeParetoIndividual"
+
+ObjectivePoint = tuple[float, float, float]
+"""(energy per metre J/m, stability margin mm, total constraint violation; 0 = none)."""
+Repair = Callable[[list[float]], None]
+
+
+def constraint_violation(metrics: GaitMetrics) -> float:
+    """Total constraint violation of a gait, 0 for none: the one place the Pareto search
+    asks how far a gait is from allowed.
+
+    Today the penalty of its violations (knee, ground, power, contact, planning; see
+    ``penalties``), which orders planning failures behind planned gaits and grows with
+    each violation's amount.
+    """
+    return penalty(metrics.violations)
+
+
+def objective_point(metrics: GaitMetrics, energy_measure: str = "positive") -> ObjectivePoint:
+    """The Pareto search's view of a gait; a non-finite objective (unplanned gait) becomes 0.
+
+    Such a gait always carries a planning violation, so the stand-in value only orders it
+    among gaits with the same violation.
+    """
+    energy = metrics.energy(energy_measure)  # type: ignore[arg-type]
+    margin = metrics.stability_margin_mm
+    return (energy if math.isfinite(energy) else 0.0, margin if math.isfinite(margin) else 0.0,
+            constraint_violation(metrics))
+
+
+@dataclass(frozen=True)
+class ParetoFitness:
+    """Per-genome ``ObjectivePoint`` at ``speed`` (m/s): picklable, pure, deterministic."""
+
+    speed: float
+    settings: EvaluationSettings
+
+    def __call__(self, genome: Sequence[float]) -> ObjectivePoint:
+        return objective_point(evaluate_genome(genome, self.speed, self.settings), self.settings.energy_measure)
+
+
+class MetricsEvaluator(Protocol):
+    """What ``MetricsLoopPoints`` needs of an evaluator of gaits (e.g. ``ServiceLoopEvaluator``)."""
+
+    speed: float
+    model: RobotModel
+    settings: EvaluationSettings
+
+    def evaluate(self, parameters: Sequence[GaitParameters]) -> list[GaitMetrics]: ...
+
+
+class MetricsLoopPoints:
+    """A batch evaluator of ``ObjectivePoint``s over an evaluator of gait metrics (the service loop)."""
+
+    def __init__(self, loop: MetricsEvaluator) -> None:
+        self.loop = loop
+
+    def __call__(self, genomes: list[list[float]]) -> list[ObjectivePoint]:
+        gaits = [decode(g, self.loop.speed, self.loop.model, self.loop.settings.base) for g in genomes]
+        return [objective_point(m, self.loop.settings.energy_measure) for m in self.loop.evaluate(gaits)]
+
+
+@dataclass(frozen=True)
+class ReferencePoint:
+    """Hypervolume reference: the worst energy and the least margin a front member counts with.
+
+    Defaults: 0 mm, the support's edge (a gait with a negative margin tips, so it adds no
+    volume), and 300 J/m, above every single-objective optimum of the reproduction sweep
+    (the costliest, max-stability at 1.25 km/h, 208 J/m) with room for the front's
+    high-margin end.
+    """
+
+    energy_per_metre: float = 300.0
+    stability_margin_mm: float = 0.0
+
+
+@dataclass(frozen=True)
+class ParetoConfig:
+    """NSGA-II settings; variation as the single-objective GA's (Eq. 19 where it gives one)."""
+
+    population_size: int = 100
+    crossover_probability: float = 0.8
+    mutation_probability: float = 0.2
+    max_generations: int = 100
+    patience: int = 15
+    """Generations without hypervolume growth beyond ``tolerance`` before stopping."""
+    tolerance: float = 1e-6
+    """Smallest relative growth of the hypervolume that counts as an improvement."""
+    crossover_eta: float = 15.0
+    mutation_eta: float = 20.0
+    gene_mutation_probability: float | None = None
+    """Per-gene probability inside a mutated individual; ``None`` means 1/genes."""
+    reference: ReferencePoint = field(default_factory=ReferencePoint)
+
+    def __post_init__(self) -> None:
+        if self.population_size < 4 or self.population_size % 4:
+            raise ValueError("population_size must be a multiple of 4 (NSGA-II's pairwise tournament), >= 4")
+        if self.max_generations < 0 or self.patience < 1:
+            raise ValueError("max_generations must be >= 0 and patience >= 1")
+        for name in ("crossover_probability", "mutation_probability"):
+            if not 0.0 <= getattr(self, name) <= 1.0:
+                raise ValueError(f"{name} must lie in [0, 1], is {getattr(self, name)}")
+
+
+@dataclass(frozen=True)
+class FrontMember:
+    genome: tuple[float, ...]
+    energy_per_metre: float
+    """J/m."""
+    stability_margin_mm: float
+
+
+@dataclass(frozen=True)
+class ParetoRecord:
+    """One generation's line: deterministic, identical for identical runs."""
+
+    generation: int
+    hypervolume: float
+    """Of the front against the reference point, J/m x mm."""
+    front_size: int
+    feasible: int
+    """Population members without violations."""
+    min_energy: float
+    """Least energy on the front (J/m); NaN for an empty front."""
+    max_margin: float
+    """Largest margin on the front (mm); NaN for an empty front."""
+    evaluations: int
+
+
+@dataclass(frozen=True)
+class ParetoReport:
+    """What the per-generation callback receives."""
+
+    record: ParetoRecord
+    front: tuple[FrontMember, ...]
+    evaluations_per_second: float
+
+
+@dataclass(frozen=True)
+class ParetoResult:
+    front: tuple[FrontMember, ...]
+    """Non-dominated members without violations, by increasing energy."""
+    history: tuple[ParetoRecord, ...]
+    generations: int
+    evaluations: int
+    stop_reason: StopReason
+    reference: ReferencePoint
+    resumed_from: int | None = None
+
+
+class ConstrainedFitness(base.Fitness):
+    """(energy J/m, margin mm) with weights (-1, +1) and Deb's constraint-domination."""
+
+    weights = (-1.0, 1.0)
+
+    def __init__(self, values: Sequence[float] = ()) -> None:
+        super().__init__(values)
+        self.violation = 0.0
+
+    def dominates(self, other: base.Fitness, obj: slice = slice(None)) -> bool:
+        if self.violation != other.violation:
+            return self.violation < other.violation
+        return super().dominates(other, obj)
+
+    def __hash__(self) -> int:
+        return hash((self.wvalues, self.violation))
+
+    def __eq__(self, other: object) -> bool:
+        return isinstance(other, ConstrainedFitness) and (self.wvalues, self.violation) == (
+            other.wvalues, other.violation)
+
+    def __deepcopy__(self, memo: dict) -> ConstrainedFitness:
+        copy = self.__class__()
+        copy.wvalues, copy.violation = self.wvalues, self.violation
+        return copy
+
+
+def _individual_class() -> type:
+    if not hasattr(creator, _INDIVIDUAL_CLASS):
+        creator.create(_INDIVIDUAL_CLASS, list, fitness=ConstrainedFitness)
+    return getattr(creator, _INDIVIDUAL_CLASS)
+
+
+def _set_point(individual: Any, point: Sequence[float]) -> None:
+    energy, margin, violation = (float(v) for v in point)
+    if any(math.isnan(v) for v in (energy, margin, violation)) or violation < 0.0:
+        raise ValueError(f"evaluator returned {tuple(point)} for {list(individual)}")
+    individual.fitness.values = (energy, margin)
+    individual.fitness.violation = violation
+
+
+def _point(individual: Any) -> list[float]:
+    return [*individual.fitness.values, individual.fitness.violation]
+
+
+def hypervolume_2d(points: Sequence[tuple[float, float]], reference: ReferencePoint) -> float:
+    """Area (J/m x mm) of objective space dominated by ``points`` = (energy, margin) and
+    dominating the reference: energy below ``reference.energy_per_metre``, margin above
+    ``reference.stability_margin_mm``.  Dominated points and points outside add nothing.
+
+    Sweep over margins from the highest down: in the band between two consecutive margins
+    the dominated energies run from the least energy of the points at or above the band to
+    the reference energy.
+    """
+    inside = sorted(((m, e) for e, m in points
+                     if e < reference.energy_per_metre and m > reference.stability_margin_mm), reverse=True)
+    area, least_energy = 0.0, math.inf
+    for index, (margin, energy) in enumerate(inside):
+        least_energy = min(least_energy, energy)
+        below = inside[index + 1][0] if index + 1 < len(inside) else reference.stability_margin_mm
+        area += (margin - below) * (reference.energy_per_metre - least_energy)
+    return area
+
+
+def _front(population: Sequence[Any]) -> tuple[FrontMember, ...]:
+    """The non-dominated members without violations (one per distinct genome), by energy."""
+    feasible = [ind for ind in population if ind.fitness.violation == 0.0]
+    members: dict[tuple[float, ...], FrontMember] = {}
+    for ind in feasible:
+        if not any(other.fitness.dominates(ind.fitness) for other in feasible):
+            energy, margin = ind.fitness.values
+            members.setdefault(tuple(ind), FrontMember(tuple(ind), energy, margin))
+    return tuple(sorted(members.values(), key=lambda m: (m.energy_per_metre, -m.stability_margin_mm, m.genome)))
+
+
+def _record(generation: int, population: Sequence[Any], evaluations: int,
+            reference: ReferencePoint) -> tuple[ParetoRecord, tuple[FrontMember, ...]]:
+    front = _front(population)
+    return ParetoRecord(
+        generation=generation,
+        hypervolume=hypervolume_2d([(m.energy_per_metre, m.stability_margin_mm) for m in front], reference),
+        front_size=len(front),
+        feasible=sum(1 for ind in population if ind.fitness.violation == 0.0),
+        min_energy=min((m.energy_per_metre for m in front), default=math.nan),
+        max_margin=max((m.stability_margin_mm for m in front), default=math.nan),
+        evaluations=evaluations,
+    ), front
+
+
+@dataclass
+class _ParetoState:
+    generation: int
+    population: list[Any]
+    logbook: list[ParetoRecord]
+    random_state: Any
+    stall: int
+    evaluations: int
+    stop_reason: StopReason | None = None
+
+
+def _plain_random_state(state: tuple) -> list:
+    version, internal, gauss_next = state
+    return [int(version), [int(v) for v in internal], gauss_next]
+
+
+def _random_state_from_plain(plain: Sequence) -> tuple:
+    version, internal, gauss_next = plain
+    return int(version), tuple(int(v) for v in internal), gauss_next
+
+
+def _fingerprint(bounds: Bounds, config: ParetoConfig, seed: int, problem_key: str) -> str:
+    return hashlib.sha256(repr((PARETO_ALGORITHM, asdict(bounds), asdict(config), seed, problem_key)).encode()
+                          ).hexdigest()
+
+
+def _checkpoint_payload(state: _ParetoState, fingerprint: str) -> dict[str, Any]:
+    """Plain data only: lists of numbers and strings."""
+    return {
+        "format": CHECKPOINT_FORMAT,
+        "algorithm": PARETO_ALGORITHM,
+        "version": PARETO_CHECKPOINT_VERSION,
+        "fingerprint": fingerprint,
+        "generation": state.generation,
+        "genomes": [[float(g) for g in ind] for ind in state.population],
+        "points": [_point(ind) for ind in state.population],
+        "logbook": [asdict(record) for record in state.logbook],
+        "random_state": _plain_random_state(state.random_state),
+        "stall": state.stall,
+        "evaluations": state.evaluations,
+        "stop_reason": state.stop_reason,
+    }
+
+
+def _restore(payload: dict[str, Any], individual_class: type) -> _ParetoState:
+    population = []
+    for genes, point in zip(payload["genomes"], payload["points"]):
+        individual = individual_class(float(g) for g in genes)
+        _set_point(individual, point)
+        population.append(individual)
+    return _ParetoState(
+        generation=payload["generation"], population=population,
+        logbook=[ParetoRecord(**record) for record in payload["logbook"]],
+        random_state=_random_state_from_plain(payload["random_state"]), stall=payload["stall"],
+        evaluations=payload["evaluations"], stop_reason=payload["stop_reason"])
+
+
+def _evaluate(evaluator: BatchEvaluator, individuals: Sequence[Any]) -> tuple[int, float]:
+    """Give each individual lacking one its point; return (evaluations, evaluations per second)."""
+    pending = [ind for ind in individuals if not ind.fitness.valid]
+    if not pending:
+        return 0, 0.0
+    start = time.perf_counter()
+    points = list(evaluator([list(ind) for ind in pending]))
+    elapsed = time.perf_counter() - start
+    if len(points) != len(pending):
+        raise ValueError(f"evaluator returned {len(points)} points for {len(pending)} vectors")
+    for ind, point in zip(pending, points):
+        _set_point(ind, point)
+    return len(pending), (len(pending) / elapsed if elapsed > 0 else math.inf)
+
+
+def _assign_crowding(population: list[Any]) -> None:
+    """Crowding distances within the population's own fronts, as the tournament needs them."""
+    for front in tools.sortNondominated(population, len(population)):
+        assignCrowdingDist(front)
+
+
+def _result(state: _ParetoState, reference: ReferencePoint, resumed_from: int | None) -> ParetoResult:
+    assert state.stop_reason is not None
+    return ParetoResult(front=_front(state.population), history=tuple(state.logbook), generations=state.generation,
+                        evaluations=state.evaluations, stop_reason=state.stop_reason, reference=reference,
+                        resumed_from=resumed_from)
+
+
+def run_nsga2(
+    evaluator: BatchEvaluator,
+    bounds: Bounds,
+    config: ParetoConfig = ParetoConfig(),
+    seed: int = 0,
+    *,
+    checkpoint_path: Path | str | None = None,
+    problem_key: str = "",
+    repair: Repair | None = None,
+    on_generation: Callable[[ParetoReport], None] | None = None,
+    should_cancel: Callable[[], bool] | None = None,
+    progress: bool = True,
+) -> ParetoResult:
+    """The Pareto front of the evaluator's ``ObjectivePoint``s over ``bounds``; resume from
+    ``checkpoint_path`` if present.
+
+    Arguments as ``genetic.run_ga``'s: ``problem_key`` names what the evaluator computes
+    (a checkpoint of another seed, bounds, config or key is refused), ``repair`` edits a
+    new individual in place, ``should_cancel`` is polled before each generation (a
+    cancelled run returns its front so far and keeps its checkpoint).
+    """
+    individual_class = _individual_class()
+    low, up = list(bounds.lower), list(bounds.upper)
+    toolbox = base.Toolbox()
+    toolbox.register("mate", tools.cxSimulatedBinaryBounded, eta=config.crossover_eta, low=low, up=up)
+    toolbox.register("mutate", tools.mutPolynomialBounded, eta=config.mutation_eta, low=low, up=up,
+                     indpb=config.gene_mutation_probability or 1.0 / bounds.size)
+    fingerprint = _fingerprint(bounds, config, seed, problem_key)
+    path = Path(checkpoint_path) if checkpoint_path is not None else None
+
+    payload = read_checkpoint(path) if path is not None else None
+    resumed_from = None
+    if payload is not None:
+        if (payload.get("algorithm") != PARETO_ALGORITHM or payload.get("version") != PARETO_CHECKPOINT_VERSION
+                or payload.get("fingerprint") != fingerprint):
+            raise CheckpointError(f"{path} belongs to a different run (algorithm, seed, bounds, config or problem)")
+        state = _restore(payload, individual_class)
+        resumed_from = state.generation
+        if state.stop_reason is not None:
+            return _result(state, config.reference, resumed_from)
+    else:
+        state = _ParetoState(generation=0, population=[], logbook=[], random_state=random.Random(seed).getstate(),
+                             stall=0, evaluations=0)
+        with _run_random(state):  # type: ignore[arg-type]  # any object with a random_state
+            state.population = [individual_class(random.uniform(lo, hi) for lo, hi in zip(low, up))
+                                for _ in range(config.population_size)]
+        if repair is not None:
+            for ind in state.population:
+                repair(ind)
+
+    def finish_generation(evaluations: int, rate: float) -> None:
+        record, front = _record(state.generation, state.population, evaluations, config.reference)
+        previous = state.logbook[-1].hypervolume if state.logbook else None
+        if previous is not None:
+            improved = record.hypervolume - previous > config.tolerance * max(abs(previous), 1e-12)
+            state.stall = 0 if improved else state.stall + 1
+        state.logbook.append(record)
+        if path is not None:
+            write_checkpoint(path, _checkpoint_payload(state, fingerprint))
+        if on_generation is not None:
+            on_generation(ParetoReport(record, front, rate))
+
+    bar = tqdm(total=config.max_generations, initial=state.generation, desc="NSGA-II", unit="gen",
+               file=sys.stderr, disable=not progress)
+    try:
+        if not state.logbook:
+            evaluations, rate = _evaluate(evaluator, state.population)
+            state.evaluations += evaluations
+            state.population = tools.selNSGA2(state.population, config.population_size)
+            finish_generation(evaluations, rate)
+        while True:
+            if state.generation >= config.max_generations:
+                state.stop_reason = "max_generations"
+            elif state.stall >= config.patience:
+                state.stop_reason = "converged"
+            elif should_cancel is not None and should_cancel():
+                state.stop_reason = "cancelled"
+                return _result(state, config.reference, resumed_from)
+            if state.stop_reason is not None:
+                if path is not None:
+                    write_checkpoint(path, _checkpoint_payload(state, fingerprint))
+                return _result(state, config.reference, resumed_from)
+
+            _assign_crowding(state.population)
+            with _run_random(state):  # type: ignore[arg-type]
+                parents = tools.selTournamentDCD(state.population, config.population_size)
+                offspring = algorithms.varAnd(parents, toolbox, config.crossover_probability,
+                                              config.mutation_probability)
+            if repair is not None:
+                for ind in offspring:
+                    if not ind.fitness.valid:
+                        repair(ind)
+            evaluations, rate = _evaluate(evaluator, offspring)
+            state.population = tools.selNSGA2(state.population + offspring, config.population_size)
+            state.generation += 1
+            state.evaluations += evaluations
+            finish_generation(evaluations, rate)
+            bar.update(1)
+            bar.set_postfix(hv=f"{state.logbook[-1].hypervolume:.6g}", front=state.logbook[-1].front_size)
+    finally:
+        bar.close()
+
+
+@dataclass(frozen=True)
+class GaitFront:
+    """A front at one speed: the NSGA-II outcome and each member as gait parameters with its metrics."""
+
+    speed: float
+    """m/s."""
+    result: ParetoResult
+    parameters: tuple[GaitParameters, ...]
+    metrics: tuple[GaitMetrics, ...]
+    """Of each member, in the order of ``result.front`` (by increasing energy)."""
+
+
+def pareto_problem_key(speed: float, settings: EvaluationSettings) -> str:
+    """Names what a front search optimises (speed, settings, robot physics): a checkpoint's identity."""
+    return f"{ParetoFitness(speed, settings)!r} model={cached_model(settings.urdf_path).fingerprint}"
+
+
+def optimise_front(
+    speed: float,
+    settings: EvaluationSettings = EvaluationSettings(),
+    config: ParetoConfig = ParetoConfig(),
+    seed: int = 0,
+    options: RunOptions = RunOptions(),
+) -> GaitFront:
+    """NSGA-II over ``TABLE5_BOUNDS`` at ``speed`` (m/s); every front member decoded and evaluated.
+
+    ``options`` as for ``optimisation.optimise_gait``; its ``evaluator``, if given, must
+    return ``ObjectivePoint``s (e.g. ``MetricsLoopPoints`` over the service loop) and its
+    ``on_generation`` receives ``ParetoReport``s.
+    """
+    fitness = ParetoFitness(speed, settings)
+    if options.evaluator is not None:
+        opened: contextlib.AbstractContextManager = contextlib.nullcontext(options.evaluator)
+    else:
+        opened = open_evaluator(fitness, options.processes, options.scheduler_address)
+    with opened as evaluator:
+        result = run_nsga2(evaluator, TABLE5_BOUNDS, config, seed, checkpoint_path=options.checkpoint_path,
+                           problem_key=pareto_problem_key(speed, settings), repair=repair_hip_order,
+                           on_generation=options.on_generation,  # type: ignore[arg-type]
+                           should_cancel=options.should_cancel, progress=options.progress)
+    model = cached_model(settings.urdf_path)
+    parameters = tuple(decode(member.genome, speed, model, settings.base) for member in result.front)
+    return GaitFront(speed, result, parameters, tuple(evaluate_gait(p, model, settings) for p in parameters))

@@ -1,0 +1,193 @@
+"""NSGA-II front search (heeltoe_optimizer.pareto): hypervolume, constraint-domination, fronts, resumption."""
+
+from __future__ import annotations
+
+import json
+import math
+import random
+from dataclasses import dataclass
+
+import moocore
+import numpy as np
+import pytest
+
+from heeltoe_optimizer.evaluation import EvaluationSettings, cached_model, evaluate_gait
+from heeltoe_optimizer.evaluators import DaskEvaluator, PoolEvaluator, SerialEvaluator
+from heeltoe_optimizer.genetic import Bounds, CheckpointError, read_checkpoint
+from heeltoe_optimizer.optimisation import RunOptions
+from heeltoe_optimizer.pareto import (
+    ConstrainedFitness,
+    MetricsLoopPoints,
+    ParetoConfig,
+    ParetoFitness,
+    ReferencePoint,
+    hypervolume_2d,
+    objective_point,
+    optimise_front,
+    run_nsga2,
+)
+from heeltoe_optimizer.search_space import TABLE5_BOUNDS, decode
+
+UNIT_SQUARE = Bounds(names=("x0", "x1"), lower=(0.0, 0.0), upper=(1.0, 1.0))
+UNIT_REFERENCE = ReferencePoint(energy_per_metre=1.0, stability_margin_mm=0.0)
+MIN_X1 = 0.2
+
+
+@dataclass(frozen=True)
+class ConstrainedTradeOff:
+    """energy = x0, margin = sqrt(x0) - x1, allowed only for x1 >= MIN_X1 (violation MIN_X1 - x1).
+
+    The true front is x1 = MIN_X1: margin = sqrt(energy) - MIN_X1; against ``UNIT_REFERENCE`` its
+    hypervolume is the integral over margins m in [0, 1 - MIN_X1] of 1 - (m + MIN_X1)^2.
+    """
+
+    def __call__(self, x: list[float]) -> tuple[float, float, float]:
+        return x[0], math.sqrt(x[0]) - x[1], max(0.0, MIN_X1 - x[1])
+
+
+TRUE_HYPERVOLUME = (1.0 - MIN_X1) - (1.0 - MIN_X1**3) / 3.0
+SMALL = ParetoConfig(population_size=40, max_generations=40, patience=40, reference=UNIT_REFERENCE)
+
+
+def _history(result):
+    return [tuple(vars(record).values()) for record in result.history]
+
+
+def test_hypervolume_matches_moocore_on_random_sets():
+    rng = np.random.default_rng(0)
+    reference = ReferencePoint(energy_per_metre=300.0, stability_margin_mm=-20.0)
+    for size in (1, 2, 5, 30):
+        points = np.column_stack([rng.uniform(50.0, 350.0, size), rng.uniform(-80.0, 120.0, size)])
+        inside = points[(points[:, 0] < 300.0) & (points[:, 1] > -20.0)]
+        # moocore minimises every objective: (energy, -margin) against (E_ref, -m_ref).
+        expected = (moocore.hypervolume(np.column_stack([inside[:, 0], -inside[:, 1]]), ref=[300.0, 20.0])
+                    if len(inside) else 0.0)
+        assert hypervolume_2d([tuple(p) for p in points], reference) == pytest.approx(expected, rel=1e-12)
+
+
+def test_hypervolume_matches_a_grid_count():
+    points = [(1.0, 3.0), (2.0, 5.0), (2.5, 4.0), (4.0, 6.0), (0.5, -1.0)]  # (2.5, 4) is dominated
+    reference = ReferencePoint(energy_per_metre=5.0, stability_margin_mm=0.0)
+    step = 0.01
+    energy, margin = np.meshgrid(np.arange(0.0, 5.0, step) + step / 2, np.arange(0.0, 7.0, step) + step / 2)
+    covered = np.zeros_like(energy, dtype=bool)
+    for e, m in points:
+        covered |= (energy >= e) & (margin <= m)
+    assert hypervolume_2d(points, reference) == pytest.approx(covered.sum() * step * step, abs=1e-9)
+    assert hypervolume_2d(points, reference) == pytest.approx(4 * 3 + 3 * 2 + 1 * 1)
+
+
+def test_constraint_domination_is_debs_rule():
+    def fitness(energy, margin, violation):
+        value = ConstrainedFitness((energy, margin))
+        value.violation = violation
+        return value
+
+    feasible_poor, infeasible_great = fitness(500.0, -50.0, 0.0), fitness(10.0, 200.0, 1e-3)
+    assert feasible_poor.dominates(infeasible_great) and not infeasible_great.dominates(feasible_poor)
+    assert fitness(900.0, -90.0, 1.0).dominates(fitness(10.0, 200.0, 2.0))
+    assert fitness(100.0, 20.0, 0.0).dominates(fitness(110.0, 20.0, 0.0))
+    a, b = fitness(100.0, 20.0, 0.0), fitness(110.0, 30.0, 0.0)
+    assert not a.dominates(b) and not b.dominates(a)
+    assert fitness(1.0, 2.0, 0.0) != fitness(1.0, 2.0, 0.5)  # grouped apart in non-dominated sorting
+
+
+def test_front_approaches_the_known_constrained_front():
+    result = run_nsga2(SerialEvaluator(ConstrainedTradeOff()), UNIT_SQUARE, SMALL, seed=4, progress=False)
+    assert len(result.front) >= 20
+    for member in result.front:
+        assert member.genome[1] >= MIN_X1  # only allowed points
+        true_margin = math.sqrt(member.energy_per_metre) - MIN_X1
+        assert true_margin - 0.02 <= member.stability_margin_mm <= true_margin + 1e-12
+    hypervolumes = [r.hypervolume for r in result.history]
+    # Not monotone: once the first front fills the population, crowding may drop a member.
+    assert hypervolumes[-1] > 1.2 * hypervolumes[0]
+    # A staircase of ~40 points misses about range_e * range_m / (2 * 40) ~ 2 % of the true area.
+    assert 0.95 * TRUE_HYPERVOLUME < hypervolumes[-1] <= TRUE_HYPERVOLUME
+    assert result.history[-1].front_size == len(result.front)
+
+
+def test_same_seed_same_run_other_seed_other_run():
+    first = run_nsga2(SerialEvaluator(ConstrainedTradeOff()), UNIT_SQUARE, SMALL, seed=1, progress=False)
+    second = run_nsga2(SerialEvaluator(ConstrainedTradeOff()), UNIT_SQUARE, SMALL, seed=1, progress=False)
+    other = run_nsga2(SerialEvaluator(ConstrainedTradeOff()), UNIT_SQUARE, SMALL, seed=2, progress=False)
+    assert first.front == second.front and _history(first) == _history(second)
+    assert first.front != other.front
+
+
+def test_cancelled_run_resumes_to_the_uninterrupted_result(tmp_path):
+    evaluator = SerialEvaluator(ConstrainedTradeOff())
+    uninterrupted = run_nsga2(evaluator, UNIT_SQUARE, SMALL, seed=3, progress=False)
+    path = tmp_path / "front.ckpt"
+    polls = iter(range(1000))
+    cancelled = run_nsga2(evaluator, UNIT_SQUARE, SMALL, seed=3, checkpoint_path=path, progress=False,
+                          should_cancel=lambda: next(polls) == 12)
+    assert cancelled.stop_reason == "cancelled" and cancelled.generations == 12
+    payload = read_checkpoint(path)
+    json.dumps(payload)  # plain data: numbers, strings and lists only
+    random.seed(123)  # the caller's generator must not matter
+    resumed = run_nsga2(evaluator, UNIT_SQUARE, SMALL, seed=3, checkpoint_path=path, progress=False)
+    assert resumed.resumed_from == 12
+    assert resumed.front == uninterrupted.front and _history(resumed) == _history(uninterrupted)
+    with pytest.raises(CheckpointError):
+        run_nsga2(evaluator, UNIT_SQUARE, SMALL, seed=4, checkpoint_path=path, progress=False)
+
+
+def test_config_refuses_a_population_the_tournament_cannot_pair():
+    with pytest.raises(ValueError, match="multiple of 4"):
+        ParetoConfig(population_size=30)
+
+
+# --- on gaits ----------------------------------------------------------------------------------
+
+SPEED = 1.0 / 3.6
+TINY = ParetoConfig(population_size=8, max_generations=2)
+
+
+def test_gait_front_members_are_allowed_non_dominated_and_rescored_alike():
+    front = optimise_front(SPEED, EvaluationSettings(), TINY, seed=0, options=RunOptions(processes=1, progress=False))
+    assert front.result.front, "no allowed gait in the tiny run"
+    points = [(m.energy_per_metre, m.stability_margin_mm) for m in front.result.front]
+    for (energy, margin), metrics in zip(points, front.metrics):
+        assert metrics.feasible
+        assert (metrics.energy_per_metre, metrics.stability_margin_mm) == (energy, margin)
+        assert not any(e <= energy and m >= margin and (e, m) != (energy, margin) for e, m in points)
+
+
+class _InProcessLoop:
+    """The service loop's ``evaluate`` done in this process: a second path to the same metrics."""
+
+    def __init__(self, settings: EvaluationSettings) -> None:
+        self.speed, self.settings, self.model = SPEED, settings, cached_model(None)
+
+    def evaluate(self, gaits):
+        return [evaluate_gait(g, self.model, self.settings) for g in gaits]
+
+
+def test_serial_pool_dask_and_loop_adapter_give_the_same_front():
+    from distributed import Client, LocalCluster
+
+    settings = EvaluationSettings()
+    fitness = ParetoFitness(SPEED, settings)
+
+    def run(evaluator):
+        return run_nsga2(evaluator, TABLE5_BOUNDS, TINY, seed=5, progress=False)
+
+    serial = run(SerialEvaluator(fitness))
+    with PoolEvaluator(fitness, processes=2) as pool:
+        pooled = run(pool)
+    with LocalCluster(n_workers=1, threads_per_worker=2, processes=False, dashboard_address=None) as cluster:
+        with Client(cluster) as client, DaskEvaluator(fitness, client) as dask:
+            distributed_run = run(dask)
+    looped = run(MetricsLoopPoints(_InProcessLoop(settings)))
+    assert serial.front == pooled.front == distributed_run.front == looped.front
+    assert _history(serial) == _history(pooled) == _history(distributed_run) == _history(looped)
+
+
+def test_objective_point_of_an_unplannable_gait_carries_its_planning_violation():
+    model = cached_model(None)
+    genome = list(TABLE5_BOUNDS.upper)  # longest steps at the highest hips
+    metrics = evaluate_gait(decode(genome, 2.0, model), model, EvaluationSettings())
+    energy, margin, violation = objective_point(metrics)
+    assert not metrics.feasible and metrics.violations[0].kind in ("inverse_kinematics", "invalid_parameters")
+    assert violation > 0.0 and math.isfinite(energy) and math.isfinite(margin)
