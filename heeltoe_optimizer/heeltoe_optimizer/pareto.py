@@ -76,6 +76,8 @@ from heeltoe_optimizer.optimisation import RunOptions
 from heeltoe_optimizer.penalties import penalty
 from heeltoe_optimizer.search_space import TABLE5_BOUNDS, decode, repair_hip_order
 
+PARETO_OBJECTIVE = "pareto"
+"""The OptimizeGait objective that asks for a front instead of one optimum."""
 PARETO_ALGORITHM = "nsga2"
 PARETO_CHECKPOINT_VERSION = 1
 _INDIVIDUAL_CLASS = "HeeltoeParetoIndividual"

@@ -7,6 +7,7 @@ One command per study, each writing PNG figures and a JSON results file into ``-
     python -m heeltoe_optimizer.studies swing-mid --output DIR # x_am = D_c/2 (printed) vs D_c
     python -m heeltoe_optimizer.studies split   --output DIR   # pseudoinverse vs constrained split
     python -m heeltoe_optimizer.studies all     --output DIR   # the four, in that order
+    python -m heeltoe_optimizer.studies pareto  --output DIR   # fronts per speed and seed (pareto_study)
 
 ``surface`` and ``split`` also use the sweep's optima when ``DIR/sweep.json`` exists (the
 surface around the 1 km/h min-energy optimum, the split of every optimum).
@@ -47,7 +48,7 @@ from heeltoe_planner.gait_parameters import GaitParameters, without_zero_rolls
 from heeltoe_planner.phases import FootPhase
 from heeltoe_planner.robot_model import JOINT_NAMES
 
-from heeltoe_optimizer import study_figures
+from heeltoe_optimizer import pareto_study, study_figures
 from heeltoe_optimizer.evaluation import (
     OBJECTIVES,
     EvaluationSettings,
@@ -60,6 +61,7 @@ from heeltoe_optimizer.evaluation import (
 from heeltoe_optimizer.genetic import GAConfig
 from heeltoe_optimizer.objectives import ENERGY_MEASURES, support_margin
 from heeltoe_optimizer.optimisation import RunOptions, optimise_gait
+from heeltoe_optimizer.pareto import ParetoConfig
 from heeltoe_optimizer.penalties import PenaltyLimits
 
 KMH = 1.0 / 3.6
@@ -71,12 +73,14 @@ DEFAULT_GA = GAConfig(population_size=100, crossover_probability=0.8, mutation_p
                       max_generations=100, patience=15, tolerance=1e-6)
 QUICK_GA = GAConfig(population_size=8, max_generations=2, patience=2, elite_count=2, hall_of_fame_size=4)
 QUICK_SPEEDS_KMH: tuple[float, ...] = (0.75, 1.5)
+QUICK_PARETO = ParetoConfig(population_size=8, max_generations=2, patience=2)
 QUICK_SURFACE_STEP_DEG = 10.0
 PRINTED_SWING_MID_X_RATIO = 0.5
 """x_am / D_c as printed (a quarter of the 2*D_c swing stride)."""
 MID_STRIDE_SWING_MID_X_RATIO = 1.0
 """x_am / D_c if the print means D_c (mid-stride)."""
-FILES = {"sweep": "sweep.json", "surface": "surface.json", "swing-mid": "swing_mid.json", "split": "split.json"}
+FILES = {"sweep": "sweep.json", "surface": "surface.json", "swing-mid": "swing_mid.json", "split": "split.json",
+         "pareto": "pareto.json"}
 
 
 # --- records ------------------------------------------------------------------------------
@@ -485,8 +489,39 @@ def _split(arguments: argparse.Namespace, argv: Sequence[str]) -> dict[str, Any]
     return payload
 
 
+def _pareto(arguments: argparse.Namespace, argv: Sequence[str]) -> dict[str, Any]:
+    output: Path = arguments.output
+    settings = _settings(arguments)
+    quick = QUICK_PARETO if arguments.quick else ParetoConfig()
+    config = dataclasses.replace(
+        quick, population_size=arguments.population or quick.population_size,
+        max_generations=arguments.max_generations if arguments.max_generations is not None else quick.max_generations,
+        patience=arguments.patience or quick.patience)
+    speeds = list(arguments.speeds_kmh) if arguments.speeds_kmh else [SURFACE_SPEED_KMH]
+    seeds = list(arguments.seeds) if arguments.seeds else [arguments.seed]
+    sweep_path = arguments.paper_sweep or output / FILES["sweep"]
+    optima = pareto_study.paper_optima(read_json(sweep_path)) if sweep_path.exists() else []
+    payload = _header(arguments, argv, "pareto") | {
+        "speeds_kmh": speeds, "seeds": seeds, "config": dataclasses.asdict(config),
+        "reference": dataclasses.asdict(config.reference), "settings": settings_record(settings),
+        "paper_optima": optima}
+    start = time.perf_counter()
+
+    def save(outcome: dict[str, Any]) -> None:
+        payload.update(outcome, wall_time_s=time.perf_counter() - start)
+        write_json(output / FILES["pareto"], payload)
+
+    save(pareto_study.run_pareto_study(speeds, seeds, settings, config, arguments.processes,
+                                       not arguments.no_progress, not arguments.no_single_objective, save, _log))
+    study_figures.fronts_figure(payload["fronts"], output, optima, payload["reference"])
+    study_figures.hypervolume_figure(payload["fronts"], output)
+    return payload
+
+
 STUDIES: dict[str, Callable[[argparse.Namespace, Sequence[str]], dict[str, Any]]] = {
-    "sweep": _sweep, "surface": _surface, "swing-mid": _swing_mid, "split": _split}
+    "sweep": _sweep, "surface": _surface, "swing-mid": _swing_mid, "split": _split, "pareto": _pareto}
+ALL_STUDIES = ("sweep", "surface", "swing-mid", "split")
+"""What ``all`` runs: the paper's studies (the Pareto study goes beyond the paper)."""
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -499,6 +534,11 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--speeds-kmh", type=float, nargs="+", help=f"speeds (km/h); default {DEFAULT_SPEEDS_KMH}")
     parser.add_argument("--objectives", nargs="+", choices=OBJECTIVES, default=list(OBJECTIVES))
     parser.add_argument("--seed", type=int, default=0, help="GA seed, the same for every run")
+    parser.add_argument("--seeds", type=int, nargs="+", help="pareto: seeds to run at every speed (default --seed)")
+    parser.add_argument("--no-single-objective", action="store_true",
+                        help="pareto: skip the single-objective GA runs of the end-point comparison")
+    parser.add_argument("--paper-sweep", type=Path,
+                        help="pareto: sweep.json whose optima the figure marks (default OUTPUT/sweep.json)")
     parser.add_argument("--population", type=int, help=f"default {DEFAULT_GA.population_size}")
     parser.add_argument("--max-generations", type=int, help=f"generation cap; default {DEFAULT_GA.max_generations}")
     parser.add_argument("--patience", type=int,
@@ -520,7 +560,7 @@ def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     arguments = build_parser().parse_args(argv)
     arguments.output.mkdir(parents=True, exist_ok=True)
-    for name in STUDIES if arguments.study == "all" else [arguments.study]:
+    for name in ALL_STUDIES if arguments.study == "all" else [arguments.study]:
         start = time.perf_counter()
         STUDIES[name](arguments, argv)
         _log(f"{name}: {time.perf_counter() - start:.1f} s -> {arguments.output / FILES[name]}")

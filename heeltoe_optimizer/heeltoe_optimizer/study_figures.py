@@ -189,3 +189,64 @@ def split_figure(payload: dict[str, Any], output: Path) -> Path:
     path = output / "split_energy.png"
     figure.savefig(path, dpi=DPI)
     return path
+
+
+def fronts_figure(fronts: list[dict[str, Any]], output: Path, paper_optima: list[dict[str, Any]] = (),
+                  reference: dict[str, float] | None = None, name: str = "pareto_fronts.png") -> Path:
+    """Energy (J/m) against margin (mm) of every front, one colour per speed (one line style per
+    seed); the paper-setting optima (``pareto_study.paper_optima``) of the same speeds marked.
+
+    ``fronts`` are ``pareto_study.front_record`` dicts (``speed_kmh``, ``seed``, ``members``);
+    usable from any report holding them.
+    """
+    figure, axes = _figure(1, 1, (7.5, 5.0))
+    axis = axes[0, 0]
+    speeds = sorted({f["speed_kmh"] for f in fronts})
+    colours = {s: f"C{i % 10}" for i, s in enumerate(speeds)}
+    styles = ("-", "--", ":", "-.")
+    seeds = sorted({f["seed"] for f in fronts})
+    for front in sorted(fronts, key=lambda f: (f["speed_kmh"], f["seed"])):
+        members = sorted(front["members"], key=lambda m: m["energy_per_metre"])
+        label = f"{front['speed_kmh']:g} km/h" + (f" seed {front['seed']}" if len(seeds) > 1 else "")
+        axis.plot([m["stability_margin_mm"] for m in members], [m["energy_per_metre"] for m in members],
+                  styles[seeds.index(front["seed"]) % len(styles)], marker=".", color=colours[front["speed_kmh"]],
+                  label=label)
+    for optimum in paper_optima:
+        if optimum["speed_kmh"] in colours:
+            colour = colours[optimum["speed_kmh"]]
+            marker = OBJECTIVE_STYLE[optimum["objective"]][1]
+            axis.plot(optimum["stability_margin_mm"], optimum["energy_per_metre"], marker, color=colour,
+                      markerfacecolor="none", markersize=10, markeredgewidth=1.5)
+    if paper_optima:
+        for objective, (_, marker, text) in OBJECTIVE_STYLE.items():
+            axis.plot([], [], marker, color="0.3", markerfacecolor="none", label=f"paper setting, {text} (GA)")
+    if reference is not None:
+        axis.axvline(reference["stability_margin_mm"], color="0.5", linewidth=0.8)
+        axis.axhline(reference["energy_per_metre"], color="0.5", linewidth=0.8)
+    axis.set_xlabel("stability margin (mm)")
+    axis.set_ylabel("energy per metre (J/m)")
+    axis.set_title("Pareto fronts: energy against stability margin")
+    axis.grid(alpha=0.3)
+    axis.legend(fontsize="x-small", ncol=2)
+    path = output / name
+    figure.savefig(path, dpi=DPI)
+    return path
+
+
+def hypervolume_figure(fronts: list[dict[str, Any]], output: Path) -> Path:
+    """pareto_hypervolume.png: hypervolume and front size per generation of every front search."""
+    figure, axes = _figure(1, 2, (11.0, 4.0))
+    for front in sorted(fronts, key=lambda f: (f["speed_kmh"], f["seed"])):
+        generations = [r["generation"] for r in front["history"]]
+        label = f"{front['speed_kmh']:g} km/h seed {front['seed']}"
+        axes[0, 0].plot(generations, [r["hypervolume"] for r in front["history"]], label=label)
+        axes[0, 1].plot(generations, [r["front_size"] for r in front["history"]], label=label)
+    axes[0, 0].set_ylabel("hypervolume (J/m x mm)")
+    axes[0, 1].set_ylabel("front size (members)")
+    for axis in axes.flat:
+        axis.set_xlabel("generation")
+        axis.grid(alpha=0.3)
+    axes[0, 0].legend(fontsize="x-small")
+    path = output / "pareto_hypervolume.png"
+    figure.savefig(path, dpi=DPI)
+    return path

@@ -1,0 +1,149 @@
+"""The Pareto study: fronts per speed and seed, their hypervolume, and the single-objective optima against them.
+
+``python -m heeltoe_optimizer.studies pareto --output DIR [--speeds-kmh ...] [--seeds 0 1 2]``
+runs, for every (speed, seed), NSGA-II (``pareto``) and the single-objective GA for both
+objectives with the same population, generation cap and evaluator, and records:
+
+- each front (members' genome, parameters, energy J/m, margin mm) and its hypervolume
+  and size per generation, against the stated reference point;
+- the end-point comparison: by how much the front's least energy lies below the
+  min-energy GA optimum's energy (``energy_gap``, J/m; positive: the optimum lies behind
+  the front's end) and the front's largest margin above the max-stability optimum's
+  margin (``margin_gap``, mm), and whether each optimum is weakly dominated by a member;
+- the spread over seeds at each speed: hypervolume, least energy and largest margin per
+  seed, their means and ranges;
+- evaluations per second of each run (wall clock, same evaluator).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import numpy as np
+
+from heeltoe_optimizer.evaluation import EvaluationSettings
+from heeltoe_optimizer.genetic import GAConfig
+from heeltoe_optimizer.optimisation import RunOptions, optimise_gait
+from heeltoe_optimizer.pareto import GaitFront, ParetoConfig, optimise_front
+
+KMH = 1.0 / 3.6
+
+
+def single_objective_config(config: ParetoConfig) -> GAConfig:
+    """The GA with the front search's population, generation cap, variation and patience."""
+    return GAConfig(population_size=config.population_size, crossover_probability=config.crossover_probability,
+                    mutation_probability=config.mutation_probability, max_generations=config.max_generations,
+                    patience=config.patience, crossover_eta=config.crossover_eta, mutation_eta=config.mutation_eta,
+                    gene_mutation_probability=config.gene_mutation_probability)
+
+
+def _json_number(value: Any) -> Any:
+    """A non-finite float as None (JSON has no NaN); anything else unchanged."""
+    return None if isinstance(value, float) and not math.isfinite(value) else value
+
+
+def front_record(front: GaitFront, seed: int, wall_time: float) -> dict[str, Any]:
+    result = front.result
+    return {
+        "speed_kmh": front.speed / KMH, "speed": front.speed, "seed": seed,
+        "members": [{"genome": list(member.genome), "parameters": dataclasses.asdict(params),
+                     "energy_per_metre": member.energy_per_metre, "stability_margin_mm": member.stability_margin_mm}
+                    for member, params in zip(result.front, front.parameters)],
+        "history": [{key: _json_number(value) for key, value in dataclasses.asdict(record).items()}
+                    for record in result.history],
+        "hypervolume": result.history[-1].hypervolume, "front_size": len(result.front),
+        "generations": result.generations, "evaluations": result.evaluations, "stop_reason": result.stop_reason,
+        "wall_time_s": wall_time, "evaluations_per_second": result.evaluations / wall_time,
+    }
+
+
+def end_point_comparison(front: dict[str, Any], min_energy: dict[str, Any], max_stability: dict[str, Any]
+                         ) -> dict[str, Any]:
+    """How far the single-objective optima lie behind (positive) or beyond (negative) the front's ends."""
+    points = [(m["energy_per_metre"], m["stability_margin_mm"]) for m in front["members"]]
+
+    def dominated(run: dict[str, Any]) -> bool:
+        return any(e <= run["energy_per_metre"] and m >= run["stability_margin_mm"] for e, m in points)
+
+    return {
+        "speed_kmh": front["speed_kmh"], "seed": front["seed"],
+        "front_min_energy": min(e for e, _ in points), "ga_min_energy": min_energy["energy_per_metre"],
+        "energy_gap": min_energy["energy_per_metre"] - min(e for e, _ in points),
+        "front_max_margin": max(m for _, m in points), "ga_max_margin": max_stability["stability_margin_mm"],
+        "margin_gap": max(m for _, m in points) - max_stability["stability_margin_mm"],
+        "min_energy_optimum_dominated": dominated(min_energy),
+        "max_stability_optimum_dominated": dominated(max_stability),
+    }
+
+
+def seed_spread(fronts: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Per speed: hypervolume, least energy and largest margin of each seed's front, mean and range."""
+    spread = []
+    for speed in sorted({f["speed_kmh"] for f in fronts}):
+        runs = sorted((f for f in fronts if f["speed_kmh"] == speed), key=lambda f: f["seed"])
+        entry: dict[str, Any] = {"speed_kmh": speed, "seeds": [f["seed"] for f in runs]}
+        for key, values in (("hypervolume", [f["hypervolume"] for f in runs]),
+                            ("min_energy", [f["history"][-1]["min_energy"] for f in runs]),
+                            ("max_margin", [f["history"][-1]["max_margin"] for f in runs]),
+                            ("front_size", [f["front_size"] for f in runs])):
+            known = [v for v in values if v is not None]
+            entry[key] = {"values": values, "mean": float(np.mean(known)) if known else None,
+                          "range": float(np.ptp(known)) if known else None}
+        spread.append(entry)
+    return spread
+
+
+def run_pareto_study(
+    speeds_kmh: Sequence[float], seeds: Sequence[int], settings: EvaluationSettings, config: ParetoConfig,
+    processes: int | None = None, progress: bool = True, single_objective: bool = True,
+    on_run: Callable[[dict[str, Any]], None] | None = None, log: Callable[[str], None] = print,
+) -> dict[str, Any]:
+    """Fronts (and, if ``single_objective``, both GA optima) for every speed (km/h) and seed."""
+    outcome: dict[str, Any] = {"fronts": [], "single_objective": [], "end_points": []}
+    ga_config = single_objective_config(config)
+    for speed_kmh in speeds_kmh:
+        for seed in seeds:
+            start = time.perf_counter()
+            front = optimise_front(speed_kmh * KMH, settings, config, seed,
+                                   RunOptions(processes=processes, progress=progress))
+            record = front_record(front, seed, time.perf_counter() - start)
+            outcome["fronts"].append(record)
+            log(f"front {speed_kmh:g} km/h seed {seed}: {record['front_size']} members, hypervolume "
+                f"{record['hypervolume']:.6g}, {record['evaluations_per_second']:.1f} evaluations/s")
+            if single_objective and record["members"]:
+                optima = {}
+                for objective in ("min_energy", "max_stability"):
+                    start = time.perf_counter()
+                    optimum = optimise_gait(speed_kmh * KMH, dataclasses.replace(settings, objective=objective),
+                                            ga_config, seed, RunOptions(processes=processes, progress=progress))
+                    wall_time = time.perf_counter() - start
+                    optima[objective] = {
+                        "speed_kmh": speed_kmh, "seed": seed, "objective": objective,
+                        "energy_per_metre": optimum.metrics.energy_per_metre,
+                        "stability_margin_mm": optimum.metrics.stability_margin_mm,
+                        "feasible": optimum.metrics.feasible, "genome": list(optimum.result.best_individual),
+                        "evaluations": optimum.result.evaluations, "generations": optimum.result.generations,
+                        "wall_time_s": wall_time, "evaluations_per_second": optimum.result.evaluations / wall_time}
+                    outcome["single_objective"].append(optima[objective])
+                comparison = end_point_comparison(record, optima["min_energy"], optima["max_stability"])
+                outcome["end_points"].append(comparison)
+                log(f"    ends: energy gap {comparison['energy_gap']:+.2f} J/m, margin gap "
+                    f"{comparison['margin_gap']:+.1f} mm")
+            outcome["seed_spread"] = seed_spread(outcome["fronts"])
+            if on_run is not None:
+                on_run(outcome)
+    outcome["seed_spread"] = seed_spread(outcome["fronts"])
+    return outcome
+
+
+def paper_optima(sweep: dict[str, Any]) -> list[dict[str, Any]]:
+    """The paper-setting single-objective optima of a sweep payload (``studies sweep``) as plot points."""
+    return [{"speed_kmh": run["speed_kmh"], "objective": run["objective"],
+             "energy_per_metre": run["metrics"]["energy_per_metre"],
+             "stability_margin_mm": run["metrics"]["stability_margin_mm"]}
+            for run in sweep.get("runs", [])
+            if run["metrics"]["energy_per_metre"] is not None and math.isfinite(run["metrics"]["energy_per_metre"])]

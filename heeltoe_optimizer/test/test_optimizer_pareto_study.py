@@ -1,0 +1,51 @@
+"""The Pareto study (pareto_study, ``studies pareto``): end-point gaps, seed spread, files written."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from heeltoe_optimizer import studies
+from heeltoe_optimizer.pareto import ReferencePoint, hypervolume_2d
+from heeltoe_optimizer.pareto_study import end_point_comparison, seed_spread
+
+
+def _front(seed, members, hypervolume=0.0):
+    return {"speed_kmh": 1.0, "seed": seed, "hypervolume": hypervolume, "front_size": len(members),
+            "members": [{"energy_per_metre": e, "stability_margin_mm": m} for e, m in members],
+            "history": [{"min_energy": min(e for e, _ in members), "max_margin": max(m for _, m in members)}]}
+
+
+def test_end_point_gaps_say_how_far_the_optima_lie_behind_the_ends():
+    front = _front(0, [(80.0, -100.0), (120.0, 20.0), (200.0, 90.0)])
+    behind = end_point_comparison(front, {"energy_per_metre": 85.0, "stability_margin_mm": -120.0},
+                                  {"energy_per_metre": 210.0, "stability_margin_mm": 85.0})
+    assert behind["energy_gap"] == pytest.approx(5.0) and behind["margin_gap"] == pytest.approx(5.0)
+    assert behind["min_energy_optimum_dominated"] and behind["max_stability_optimum_dominated"]
+    beyond = end_point_comparison(front, {"energy_per_metre": 78.0, "stability_margin_mm": -150.0},
+                                  {"energy_per_metre": 250.0, "stability_margin_mm": 100.0})
+    assert beyond["energy_gap"] == pytest.approx(-2.0) and beyond["margin_gap"] == pytest.approx(-10.0)
+    assert not beyond["min_energy_optimum_dominated"] and not beyond["max_stability_optimum_dominated"]
+
+
+def test_seed_spread_collects_each_seed():
+    spread = seed_spread([_front(1, [(90.0, 10.0)], 3.0), _front(0, [(80.0, 30.0), (100.0, 40.0)], 5.0)])
+    (entry,) = spread
+    assert entry["seeds"] == [0, 1]
+    assert entry["hypervolume"] == {"values": [5.0, 3.0], "mean": 4.0, "range": 2.0}
+    assert entry["min_energy"]["values"] == [80.0, 90.0] and entry["max_margin"]["values"] == [40.0, 10.0]
+
+
+def test_quick_study_writes_fronts_records_and_figures(tmp_path):
+    argv = ["pareto", "--quick", "--output", str(tmp_path), "--speeds-kmh", "1.0", "--processes", "1",
+            "--no-progress"]
+    assert studies.main(argv) == 0
+    payload = json.loads((tmp_path / "pareto.json").read_text())
+    reference = ReferencePoint(**payload["reference"])
+    (front,) = payload["fronts"]
+    points = [(m["energy_per_metre"], m["stability_margin_mm"]) for m in front["members"]]
+    assert front["hypervolume"] == pytest.approx(hypervolume_2d(points, reference))
+    assert len(front["history"]) == front["generations"] + 1
+    assert {r["objective"] for r in payload["single_objective"]} == {"min_energy", "max_stability"}
+    assert (tmp_path / "pareto_fronts.png").stat().st_size > 0 and (tmp_path / "pareto_hypervolume.png").exists()
