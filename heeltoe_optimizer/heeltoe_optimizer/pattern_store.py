@@ -18,8 +18,11 @@ checked on every read (:class:`CorruptStoreError` on mismatch).
 
 Schema versions (``PRAGMA user_version``): v1 kept all arrays of a pattern in one
 ``.npz`` blob; v2 (current) keeps one row per array (dtype, shape, raw bytes), a
-content checksum and the creation time as a column. Opening a v1 file migrates it
-in one transaction.
+content checksum and the creation time as a column; v3 (current) adds Pareto fronts:
+a ``fronts`` table (speed, seed, hypervolume and its reference point, settings) and, on
+``patterns``, the ``front_id`` and ``front_member`` of a front member (objective
+:data:`FRONT_OBJECTIVE`), the ``(objective, speed)`` key holding only for patterns
+outside a front.  Opening an older file migrates it step by step in one transaction.
 """
 
 from __future__ import annotations
@@ -33,6 +36,7 @@ from dataclasses import dataclass, field
 from datetime import datetime, timezone
 from pathlib import Path
 from types import TracebackType
+from collections.abc import Sequence
 from typing import Any, Mapping
 
 import numpy as np
@@ -40,7 +44,16 @@ import numpy as np
 OBJECTIVES: tuple[str, ...] = ("min_energy", "max_stability")
 """The objectives a pattern can be optimised for."""
 
-SCHEMA_VERSION = 2
+FRONT_OBJECTIVE = "pareto"
+"""The objective of a pattern stored as a member of a Pareto front (:meth:`PatternStore.put_front`)."""
+
+STORED_OBJECTIVES: tuple[str, ...] = (*OBJECTIVES, FRONT_OBJECTIVE)
+
+FRONT_SELECTIONS: tuple[str, ...] = ("least_energy", "largest_margin")
+"""How :meth:`PatternStore.select_front_member` picks: least energy with a margin of at least
+``min_margin_mm``, or largest margin with an energy of at most ``max_energy``."""
+
+SCHEMA_VERSION = 3
 """The layout this module writes (``PRAGMA user_version``)."""
 
 APPLICATION_ID = 0x48544F45
@@ -207,6 +220,24 @@ class PatternSummary:
     stability_margin_mm: float
     feasible: bool
     created_utc: str
+    front_id: int | None = None
+    """The front this pattern is a member of (objective :data:`FRONT_OBJECTIVE`), else None."""
+    front_member: int | None = None
+
+
+@dataclass(frozen=True)
+class FrontSummary:
+    """One stored Pareto front: ``speed`` m/s, ``hypervolume`` J/m x mm against
+    ``reference`` (``energy_per_metre`` J/m, ``stability_margin_mm`` mm)."""
+
+    id: int
+    speed: float
+    seed: int
+    member_count: int
+    hypervolume: float
+    reference: Mapping[str, float]
+    settings: Mapping[str, Any]
+    created_utc: str
 
 
 def validate_objective(objective: str) -> str:
@@ -306,6 +337,78 @@ CREATE TABLE pattern_arrays (
 )
 
 
+_FRONTS_DDL = """
+CREATE TABLE fronts (
+    id INTEGER PRIMARY KEY AUTOINCREMENT,
+    model_fingerprint TEXT NOT NULL,
+    speed REAL NOT NULL,
+    seed INTEGER NOT NULL,
+    created_utc TEXT NOT NULL,
+    hypervolume REAL NOT NULL,
+    reference_json TEXT NOT NULL,
+    settings_json TEXT NOT NULL
+)
+"""
+
+
+def _pattern_ddl_v3(table: str = "patterns", arrays: str = "pattern_arrays") -> tuple[str, ...]:
+    """v3's pattern tables (under the names given, for the migration's rebuild)."""
+    return (
+        f"""
+CREATE TABLE {table} (
+    id INTEGER PRIMARY KEY AUTOINCREMENT,
+    model_fingerprint TEXT NOT NULL,
+    objective TEXT NOT NULL CHECK (objective IN ({", ".join(repr(o) for o in STORED_OBJECTIVES)})),
+    speed REAL NOT NULL,
+    created_utc TEXT NOT NULL,
+    parameters_json TEXT NOT NULL,
+    metrics_json TEXT NOT NULL,
+    joint_names_json TEXT NOT NULL,
+    provenance_json TEXT NOT NULL,
+    checksum TEXT NOT NULL,
+    front_id INTEGER REFERENCES fronts(id) ON DELETE CASCADE,
+    front_member INTEGER,
+    CHECK ((objective = '{FRONT_OBJECTIVE}') = (front_id IS NOT NULL))
+)
+""",
+        f"""
+CREATE TABLE {arrays} (
+    pattern_id INTEGER NOT NULL REFERENCES {table}(id) ON DELETE CASCADE,
+    name TEXT NOT NULL,
+    dtype TEXT NOT NULL,
+    shape_json TEXT NOT NULL,
+    data BLOB NOT NULL,
+    PRIMARY KEY (pattern_id, name)
+)
+""",
+    )
+
+
+_PATTERN_INDEXES_V3 = (
+    "CREATE UNIQUE INDEX patterns_key ON patterns (objective, speed) WHERE front_id IS NULL",
+    "CREATE INDEX patterns_front ON patterns (front_id, front_member)",
+)
+
+
+def _migrate_v2_to_v3(conn: sqlite3.Connection) -> None:
+    """Add ``fronts`` and rebuild the pattern tables in the v3 layout (the objective check and
+    the key change, which SQLite cannot alter in place), keeping ids, rows and array bytes.
+    Runs inside the caller's write transaction; the renames carry the foreign keys along."""
+    conn.execute(_FRONTS_DDL)
+    for statement in _pattern_ddl_v3("patterns_v3", "pattern_arrays_v3"):
+        conn.execute(statement)
+    columns = ("id, model_fingerprint, objective, speed, created_utc, parameters_json, metrics_json,"
+               " joint_names_json, provenance_json, checksum")
+    conn.execute(f"INSERT INTO patterns_v3 ({columns}) SELECT {columns} FROM patterns")
+    conn.execute("INSERT INTO pattern_arrays_v3 SELECT pattern_id, name, dtype, shape_json, data FROM pattern_arrays")
+    conn.execute("DROP TABLE pattern_arrays")
+    conn.execute("DROP TABLE patterns")
+    conn.execute("ALTER TABLE patterns_v3 RENAME TO patterns")
+    conn.execute("ALTER TABLE pattern_arrays_v3 RENAME TO pattern_arrays")
+    for statement in _PATTERN_INDEXES_V3:
+        conn.execute(statement)
+
+
 def _migrate_v1_to_v2(conn: sqlite3.Connection) -> None:
     """v1 kept every array of a pattern in one ``arrays_npz`` blob and had no checksum or
     ``created_utc`` column; rebuild ``patterns`` in the v2 layout, one ``pattern_arrays``
@@ -344,7 +447,7 @@ def _migrate_v1_to_v2(conn: sqlite3.Connection) -> None:
         _insert_arrays(conn, pid, arrays)
 
 
-_MIGRATIONS = {1: _migrate_v1_to_v2}
+_MIGRATIONS = {1: _migrate_v1_to_v2, 2: _migrate_v2_to_v3}
 """``from_version -> step`` that brings a store to ``from_version + 1``."""
 
 
@@ -438,7 +541,7 @@ class PatternStore:
             raise CorruptStoreError(f"{self.path}: damaged: {'; '.join(problems[:5])}")
 
     def _create_schema(self) -> None:
-        for statement in (_META_DDL, *_PATTERN_DDL_V2):
+        for statement in (_META_DDL, _FRONTS_DDL, *_pattern_ddl_v3(), *_PATTERN_INDEXES_V3):
             self._conn.execute(statement)
         self._conn.executemany(
             "INSERT INTO meta (key, value) VALUES (?, ?)",
@@ -475,11 +578,54 @@ class PatternStore:
 
     def put(self, pattern: WalkingPattern) -> int:
         """Store ``pattern`` in one transaction, replacing any pattern under its key; return its id."""
+        objective = validate_objective(pattern.objective)
+        prepared = self._prepared(pattern, objective)
+        with self._write():
+            self._conn.execute("DELETE FROM patterns WHERE objective = ? AND speed = ?", (objective, prepared[0]))
+            return self._insert(*prepared)
+
+    def put_front(self, members: Sequence[WalkingPattern], *, seed: int, hypervolume: float,
+                  reference: Mapping[str, float], settings: Mapping[str, Any]) -> int:
+        """Store a Pareto front in one transaction: every member (objective :data:`FRONT_OBJECTIVE`,
+        all at one speed, in the order given) as a pattern of a new front; return the front's id.
+
+        ``hypervolume`` J/m x mm against ``reference`` (``energy_per_metre``, ``stability_margin_mm``);
+        ``settings`` what produced the front (JSON-ready).  Earlier fronts are kept.
+        """
+        if not members:
+            raise InvalidPatternError("a front needs at least one member")
+        prepared = []
+        for member in members:
+            if member.objective != FRONT_OBJECTIVE:
+                raise InvalidPatternError(f"a front member's objective is {FRONT_OBJECTIVE!r}, not {member.objective!r}")
+            prepared.append(self._prepared(member, FRONT_OBJECTIVE))
+        speeds = {p[0] for p in prepared}
+        if len(speeds) != 1:
+            raise InvalidPatternError(f"a front's members share one speed, got {sorted(speeds)} m/s")
+        try:
+            reference_json = _dumps({k: float(reference[k]) for k in ("energy_per_metre", "stability_margin_mm")})
+            settings_json = _dumps(dict(settings))
+            hypervolume = float(hypervolume)
+        except (KeyError, TypeError, ValueError) as exc:
+            raise InvalidPatternError(f"bad front description: {exc!r}") from None
+        with self._write():
+            cursor = self._conn.execute(
+                "INSERT INTO fronts (model_fingerprint, speed, seed, created_utc, hypervolume, reference_json,"
+                " settings_json) VALUES (?, ?, ?, ?, ?, ?, ?)",
+                (self.model_fingerprint, speeds.pop(), int(seed), utc_now_iso(), hypervolume, reference_json,
+                 settings_json))
+            front_id = int(cursor.lastrowid)
+            for index, member in enumerate(prepared):
+                self._insert(*member, front=(front_id, index))
+        return front_id
+
+    def _prepared(self, pattern: WalkingPattern, objective: str
+                  ) -> tuple[float, str, dict[str, str], dict[str, np.ndarray], str, str]:
+        """``(speed, objective, documents, arrays, created_utc, checksum)`` of a pattern to insert, or InvalidPatternError."""
         if pattern.model_fingerprint != self.model_fingerprint:
             raise ForeignStoreError(
                 f"pattern made for model {pattern.model_fingerprint}, store serves {self.model_fingerprint}"
             )
-        objective = validate_objective(pattern.objective)
         speed = _validate_speed(pattern.speed)
         arrays = _validate_arrays(pattern.arrays)
         if not isinstance(pattern.metrics, PatternMetrics):
@@ -500,21 +646,69 @@ class PatternStore:
             "provenance": _dumps(pattern.provenance.to_dict()),
         }
         checksum = _content_checksum(self.model_fingerprint, objective, speed, documents, arrays)
-        with self._write():
-            self._conn.execute("DELETE FROM patterns WHERE objective = ? AND speed = ?", (objective, speed))
-            cursor = self._conn.execute(
-                "INSERT INTO patterns (model_fingerprint, objective, speed, created_utc, parameters_json,"
-                " metrics_json, joint_names_json, provenance_json, checksum)"
-                " VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?)",
-                (
-                    self.model_fingerprint, objective, speed, pattern.provenance.created_utc,
-                    documents["parameters"], documents["metrics"], documents["joint_names"],
-                    documents["provenance"], checksum,
-                ),
-            )
-            pattern_id = int(cursor.lastrowid)
-            _insert_arrays(self._conn, pattern_id, arrays)
+        return speed, objective, documents, arrays, pattern.provenance.created_utc, checksum
+
+    def _insert(self, speed: float, objective: str, documents: Mapping[str, str], arrays: Mapping[str, np.ndarray],
+                created_utc: str, checksum: str, front: tuple[int, int] | None = None) -> int:
+        """Insert one prepared pattern inside the caller's write transaction; return its id."""
+        front_id, member = front if front is not None else (None, None)
+        cursor = self._conn.execute(
+            "INSERT INTO patterns (model_fingerprint, objective, speed, created_utc, parameters_json,"
+            " metrics_json, joint_names_json, provenance_json, checksum, front_id, front_member)"
+            " VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+            (self.model_fingerprint, objective, speed, created_utc, documents["parameters"], documents["metrics"],
+             documents["joint_names"], documents["provenance"], checksum, front_id, member),
+        )
+        pattern_id = int(cursor.lastrowid)
+        _insert_arrays(self._conn, pattern_id, arrays)
         return pattern_id
+
+    def fronts(self, min_speed: float | None = None, max_speed: float | None = None) -> list[FrontSummary]:
+        """Stored fronts by speed then id, optionally within ``[min_speed, max_speed]`` m/s."""
+        low = -math.inf if min_speed is None else float(min_speed)
+        high = math.inf if max_speed is None else float(max_speed)
+        with self._read():
+            rows = self._conn.execute(
+                "SELECT f.id, f.speed, f.seed, count(p.id), f.hypervolume, f.reference_json, f.settings_json,"
+                " f.created_utc FROM fronts f LEFT JOIN patterns p ON p.front_id = f.id"
+                " WHERE f.speed >= ? AND f.speed <= ? GROUP BY f.id ORDER BY f.speed, f.id", (low, high)).fetchall()
+        return [FrontSummary(id=fid, speed=speed, seed=seed, member_count=count, hypervolume=hypervolume,
+                             reference=json.loads(reference), settings=json.loads(settings), created_utc=created)
+                for fid, speed, seed, count, hypervolume, reference, settings, created in rows]
+
+    def front_members(self, front_id: int) -> list[PatternSummary]:
+        """The members of front ``front_id`` in their stored order (by increasing energy as the
+        optimiser stores them)."""
+        members = [s for s in self.list(FRONT_OBJECTIVE) if s.front_id == int(front_id)]
+        if not members:
+            raise PatternNotFoundError(f"no front with id {front_id}")
+        return sorted(members, key=lambda s: s.front_member)
+
+    def select_front_member(self, speed: float, selection: str, *, min_margin_mm: float = -math.inf,
+                            max_energy: float = math.inf, front_id: int | None = None) -> StoredPattern:
+        """A feasible front member at exactly ``speed`` (m/s; of front ``front_id`` if given, else
+        of every front at that speed): ``"least_energy"`` among members with a margin of at least
+        ``min_margin_mm`` (mm), or ``"largest_margin"`` among members with an energy of at most
+        ``max_energy`` (J/m).  Ties go to the lower id.
+        """
+        if selection not in FRONT_SELECTIONS:
+            raise InvalidPatternError(f"selection must be one of {FRONT_SELECTIONS}, got {selection!r}")
+        candidates = [s for s in self.list(FRONT_OBJECTIVE)
+                      if s.speed == float(speed) and s.feasible and (front_id is None or s.front_id == front_id)
+                      and s.stability_margin_mm >= min_margin_mm and s.energy_per_metre <= max_energy]
+        if not candidates:
+            at = f"front {front_id}" if front_id is not None else f"{float(speed)!r} m/s"
+            raise PatternNotFoundError(f"no feasible front member at {at} with margin >= {min_margin_mm:g} mm "
+                                       f"and energy <= {max_energy:g} J/m (stored fronts: {self._front_speeds()})")
+        if selection == "least_energy":
+            chosen = min(candidates, key=lambda s: (s.energy_per_metre, s.id))
+        else:
+            chosen = min(candidates, key=lambda s: (-s.stability_margin_mm, s.id))
+        return self.get_by_id(chosen.id)
+
+    def _front_speeds(self) -> str:
+        speeds = sorted({front.speed for front in self.fronts()})
+        return ", ".join(f"{v:g} m/s" for v in speeds) or "none"
 
     def get(self, objective: str, speed: float) -> StoredPattern:
         """The pattern stored under exactly ``(objective, speed)`` (m/s)."""
@@ -559,7 +753,7 @@ class PatternStore:
         args: list[Any] = []
         if objective is not None:
             clauses.append("objective = ?")
-            args.append(validate_objective(objective))
+            args.append(objective if objective == FRONT_OBJECTIVE else validate_objective(objective))
         if min_speed is not None:
             clauses.append("speed >= ?")
             args.append(float(min_speed))
@@ -569,19 +763,19 @@ class PatternStore:
         where = f"WHERE {' AND '.join(clauses)}" if clauses else ""
         with self._read():
             rows = self._conn.execute(
-                f"SELECT id, objective, speed, metrics_json, created_utc FROM patterns {where}"
-                " ORDER BY objective, speed",
+                f"SELECT id, objective, speed, metrics_json, created_utc, front_id, front_member FROM patterns {where}"
+                " ORDER BY objective, speed, front_id, front_member",
                 args,
             ).fetchall()
         summaries = []
-        for pid, obj, spd, metrics_json, created in rows:
+        for pid, obj, spd, metrics_json, created, front_id, front_member in rows:
             metrics = json.loads(metrics_json)
             summaries.append(
                 PatternSummary(
                     id=pid, objective=obj, speed=spd,
                     energy_per_metre=metrics["energy_per_metre"],
                     stability_margin_mm=metrics["stability_margin_mm"],
-                    feasible=metrics["feasible"], created_utc=created,
+                    feasible=metrics["feasible"], created_utc=created, front_id=front_id, front_member=front_member,
                 )
             )
         return summaries

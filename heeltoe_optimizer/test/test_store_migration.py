@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from heeltoe_optimizer.pattern_store import APPLICATION_ID, ForeignStoreError, PatternStore
+from heeltoe_optimizer.pattern_store import APPLICATION_ID, SCHEMA_VERSION, ForeignStoreError, PatternStore
 
 sys.path.insert(0, str(Path(__file__).parent))  # test modules do not import each other under importlib mode
 from test_store_support import MODEL_FINGERPRINT, OTHER_FINGERPRINT, assert_same_pattern, make_pattern
@@ -76,7 +76,7 @@ def test_v1_store_is_migrated_keeping_every_pattern(tmp_path: Path) -> None:
         assert store.put(make_pattern(3, "min_energy", 0.6)) > max(ids)
     conn = sqlite3.connect(path)
     try:
-        assert conn.execute("PRAGMA user_version").fetchone()[0] == 2
+        assert conn.execute("PRAGMA user_version").fetchone()[0] == SCHEMA_VERSION  # v1 -> v2 -> v3
         columns = {row[1] for row in conn.execute("PRAGMA table_info(patterns)")}
         assert "arrays_npz" not in columns and "checksum" in columns
         assert conn.execute("SELECT count(*) FROM pattern_arrays").fetchone()[0] == 3 * 9

@@ -50,7 +50,7 @@ def test_store_is_wal_with_full_sync(store_path: Path) -> None:
     conn = sqlite3.connect(store_path)
     try:
         assert conn.execute("PRAGMA journal_mode").fetchone()[0] == "wal"
-        assert conn.execute("PRAGMA user_version").fetchone()[0] == 2
+        assert conn.execute("PRAGMA user_version").fetchone()[0] == 3  # v3: Pareto fronts
         meta = dict(conn.execute("SELECT key, value FROM meta"))
         assert meta["model_fingerprint"] == MODEL_FINGERPRINT
     finally:
