@@ -12,7 +12,13 @@ non-standard ``NaN``/``Infinity``, which Python reads back).
 Usage::
 
     pattern_io export --store S --objective O --speed V --csv out.csv --json out.json [--urdf U]
+    pattern_io export --store S --id N --csv out.csv --json out.json [--urdf U]
     pattern_io import --store S --csv in.csv --json in.json [--urdf U]
+    pattern_io list --store S [--json] [--urdf U]
+
+``list`` prints every stored pattern (id, objective, speed, energy J/m, margin mm,
+feasible, front and member of a Pareto front member) and every front; ``--json`` as
+one JSON document.
 
 Exit status 0 on success, 1 with a one-line reason on stderr otherwise.
 """
@@ -25,6 +31,7 @@ import json
 import math
 import sys
 from pathlib import Path
+from dataclasses import asdict
 from typing import Any
 
 import numpy as np
@@ -34,6 +41,7 @@ from heeltoe_optimizer.pattern_store import (
     PatternStore,
     PatternStoreError,
     Provenance,
+    StoredPattern,
     WalkingPattern,
 )
 from heeltoe_planner.robot_model import BASE_COORDINATES, JOINT_NAMES, RobotModelError, load_robot_model
@@ -76,7 +84,11 @@ def _csv_matrix(arrays: dict[str, np.ndarray]) -> np.ndarray:
 
 def export_pattern(store: PatternStore, objective: str, speed: float, csv_path: Path, json_path: Path) -> None:
     """Write the pattern stored under ``(objective, speed)`` to ``csv_path`` and ``json_path``."""
-    pattern = store.get(objective, speed)
+    write_exported(store.get(objective, speed), csv_path, json_path)
+
+
+def write_exported(pattern: StoredPattern, csv_path: Path, json_path: Path) -> None:
+    """Write a stored pattern (e.g. ``store.get_by_id(n)``) to ``csv_path`` and ``json_path``."""
     if tuple(pattern.joint_names) != JOINT_NAMES:
         raise PatternIOError(f"pattern joints {pattern.joint_names} are not {JOINT_NAMES}")
     matrix = _csv_matrix(dict(pattern.arrays))
@@ -154,28 +166,62 @@ def read_exported(csv_path: Path, json_path: Path) -> WalkingPattern:
         raise PatternIOError(f"{json_path}: {type(exc).__name__}: {exc}") from None
 
 
+def store_listing(store: PatternStore) -> dict[str, Any]:
+    """Every stored pattern's summary and every front, JSON-ready (speeds m/s, J/m, mm)."""
+    return {"patterns": [asdict(summary) for summary in store.list()],
+            "fronts": [asdict(front) for front in store.fronts()]}
+
+
+def listing_text(listing: dict[str, Any]) -> str:
+    """The listing as an aligned table, patterns then fronts."""
+    lines = [f"{'id':>5}  {'objective':<13} {'speed m/s':>9} {'km/h':>5} {'energy J/m':>10} {'margin mm':>9} "
+             f"{'feasible':<8} front"]
+    for p in listing["patterns"]:
+        front = f"{p['front_id']}#{p['front_member']}" if p["front_id"] is not None else "-"
+        lines.append(f"{p['id']:>5}  {p['objective']:<13} {p['speed']:>9.4f} {3.6 * p['speed']:>5.2f} "
+                     f"{p['energy_per_metre']:>10.2f} {p['stability_margin_mm']:>9.1f} {str(p['feasible']):<8} {front}")
+    for f in listing["fronts"]:
+        lines.append(f"front {f['id']}: {f['speed']:.4f} m/s, seed {f['seed']}, {f['member_count']} members, "
+                     f"hypervolume {f['hypervolume']:.6g} J/m x mm against ({f['reference']['energy_per_metre']:g} J/m, "
+                     f"{f['reference']['stability_margin_mm']:g} mm)")
+    return "\n".join(lines)
+
+
 def main(argv: list[str] | None = None) -> int:
     """CLI entry point (see the module docstring)."""
     parser = argparse.ArgumentParser(prog="pattern_io", description="Export or import heeltoe walking patterns.")
     commands = parser.add_subparsers(dest="command", required=True)
-    for name in ("export", "import"):
+    for name in ("export", "import", "list"):
         command = commands.add_parser(name)
         command.add_argument("--store", type=Path, required=True, help="pattern store file")
+        command.add_argument("--urdf", type=Path, help="robot model (default: heeltoe's URDF)")
+        if name == "list":
+            command.add_argument("--json", action="store_true", help="one JSON document instead of a table")
+            continue
         command.add_argument("--csv", type=Path, required=True, help="samples: time, q, qd, qdd, tau")
         command.add_argument("--json", type=Path, required=True, help="parameters, metrics, provenance")
-        command.add_argument("--urdf", type=Path, help="robot model (default: heeltoe's URDF)")
         if name == "export":
-            command.add_argument("--objective", required=True)
-            command.add_argument("--speed", type=float, required=True, help="m/s, exact stored key")
+            command.add_argument("--objective", help="with --speed: the pattern stored under this key")
+            command.add_argument("--speed", type=float, help="m/s, exact stored key")
+            command.add_argument("--id", type=int, help="instead of --objective/--speed: the pattern with this id")
     args = parser.parse_args(argv)
     try:
-        if args.command == "export" and not math.isfinite(args.speed):
-            raise PatternIOError("--speed must be finite")
-        if args.command == "export" and not args.store.exists():
+        if args.command == "export":
+            if (args.id is None) == (args.objective is None or args.speed is None):
+                raise PatternIOError("export needs either --id or both --objective and --speed")
+            if args.speed is not None and not math.isfinite(args.speed):
+                raise PatternIOError("--speed must be finite")
+        if args.command in ("export", "list") and not args.store.exists():
             raise PatternIOError(f"{args.store}: no such store")
         fingerprint = load_robot_model(args.urdf).fingerprint
         with PatternStore(args.store, fingerprint, create=args.command == "import") as store:
-            if args.command == "export":
+            if args.command == "list":
+                listing = store_listing(store)
+                print(json.dumps(listing, indent=2, allow_nan=True) if args.json else listing_text(listing))
+            elif args.command == "export" and args.id is not None:
+                write_exported(store.get_by_id(args.id), args.csv, args.json)
+                print(f"exported pattern {args.id} to {args.csv} and {args.json}")
+            elif args.command == "export":
                 export_pattern(store, args.objective, args.speed, args.csv, args.json)
                 print(f"exported {args.objective} at {args.speed} m/s to {args.csv} and {args.json}")
             else:

@@ -207,6 +207,9 @@ class StoredPattern(WalkingPattern):
 
     id: int
     checksum: str
+    front_id: int | None = None
+    """The front this pattern is a member of (objective :data:`FRONT_OBJECTIVE`), else None."""
+    front_member: int | None = None
 
 
 @dataclass(frozen=True)
@@ -823,12 +826,12 @@ class PatternStore:
         """Read one pattern inside the caller's read transaction and verify its checksum."""
         row = self._conn.execute(
             "SELECT model_fingerprint, objective, speed, parameters_json, metrics_json,"
-            " joint_names_json, provenance_json, checksum FROM patterns WHERE id = ?",
+            " joint_names_json, provenance_json, checksum, front_id, front_member FROM patterns WHERE id = ?",
             (pattern_id,),
         ).fetchone()
         if row is None:
             raise PatternNotFoundError(f"no pattern with id {pattern_id}")
-        fingerprint, objective, speed, params, metrics, names, provenance, checksum = row
+        fingerprint, objective, speed, params, metrics, names, provenance, checksum, front_id, front_member = row
         if fingerprint != self.model_fingerprint:
             raise ForeignStoreError(f"pattern {pattern_id} was made for model {fingerprint}")
         arrays: dict[str, np.ndarray] = {}
@@ -849,6 +852,8 @@ class PatternStore:
             return StoredPattern(
                 id=pattern_id,
                 checksum=checksum,
+                front_id=front_id,
+                front_member=front_member,
                 model_fingerprint=fingerprint,
                 objective=objective,
                 speed=speed,

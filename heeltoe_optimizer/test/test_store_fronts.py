@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import json
 import sqlite3
 import sys
 from pathlib import Path
@@ -10,6 +11,7 @@ from pathlib import Path
 import pytest
 
 from heeltoe_optimizer import pattern_store
+from heeltoe_optimizer.pattern_io import main, read_exported
 from heeltoe_optimizer.pattern_store import (
     FRONT_OBJECTIVE,
     InvalidPatternError,
@@ -66,6 +68,7 @@ def test_least_energy_with_a_margin_is_the_least_of_a_direct_scan(tmp_path, min_
     allowed = [(e, pid) for pid, e, m, feasible in _scan(path, SPEED) if feasible and m >= min_margin]
     assert chosen.id == min(allowed)[1]
     assert chosen.metrics.stability_margin_mm >= min_margin and chosen.objective == FRONT_OBJECTIVE
+    assert chosen.front_id is not None and chosen.front_member is not None
 
 
 @pytest.mark.parametrize("max_energy", [80.0, 100.0, 104.0, 1000.0])
@@ -135,3 +138,35 @@ def test_v2_store_is_migrated_to_v3_keeping_every_pattern(tmp_path):
         assert conn.execute("SELECT count(*) FROM pattern_arrays").fetchone()[0] == (2 + len(FRONT_A)) * 9
     finally:
         conn.close()
+
+
+def test_cli_lists_every_pattern_with_energy_and_margin_and_exports_a_member_by_id(tmp_path, capsys):
+    path = tmp_path / "fronts.sqlite"
+    _stored(path).close()
+    assert main(["list", "--store", str(path), "--json"]) == 0
+    listing = json.loads(capsys.readouterr().out)
+    conn = sqlite3.connect(path)
+    try:
+        rows = {pid: (objective, json.loads(metrics)) for pid, objective, metrics in
+                conn.execute("SELECT id, objective, metrics_json FROM patterns")}
+    finally:
+        conn.close()
+    assert {p["id"] for p in listing["patterns"]} == set(rows)
+    for entry in listing["patterns"]:
+        objective, metrics = rows[entry["id"]]
+        assert (entry["objective"], entry["energy_per_metre"], entry["stability_margin_mm"]) == (
+            objective, metrics["energy_per_metre"], metrics["stability_margin_mm"])
+    assert [f["member_count"] for f in listing["fronts"]] == [4, 3, 1]
+    assert main(["list", "--store", str(path)]) == 0
+    assert "front 1:" in capsys.readouterr().out
+    chosen = next(p for p in listing["patterns"] if p["front_id"] == 2 and p["front_member"] == 0)
+    csv_path, json_path = tmp_path / "m.csv", tmp_path / "m.json"
+    assert main(["export", "--store", str(path), "--id", str(chosen["id"]), "--csv", str(csv_path),
+                 "--json", str(json_path)]) == 0
+    exported = read_exported(csv_path, json_path)
+    tau = FRONT_B[0].arrays["tau"].copy()
+    tau[0, 0] = exported.arrays["tau"][0, 0]  # a NaN's payload does not survive text (see test_store_pattern_io)
+    assert_same_pattern(exported, dataclasses.replace(FRONT_B[0], arrays={**FRONT_B[0].arrays, "tau": tau}))
+    assert main(["export", "--store", str(path), "--id", "999", "--csv", str(csv_path), "--json", str(json_path)]) == 1
+    assert "no pattern with id 999" in capsys.readouterr().err
+    assert main(["export", "--store", str(path), "--csv", str(csv_path), "--json", str(json_path)]) == 1
