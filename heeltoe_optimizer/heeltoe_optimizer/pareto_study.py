@@ -147,3 +147,54 @@ def paper_optima(sweep: dict[str, Any]) -> list[dict[str, Any]]:
              "stability_margin_mm": run["metrics"]["stability_margin_mm"]}
             for run in sweep.get("runs", [])
             if run["metrics"]["energy_per_metre"] is not None and math.isfinite(run["metrics"]["energy_per_metre"])]
+
+
+def _number(value: float | None, digits: int = 1) -> str:
+    return "n/a" if value is None else f"{value:.{digits}f}"
+
+
+def report_section(payload: dict[str, Any], figures: str = "") -> list[str]:
+    """Markdown lines of a ``studies pareto`` payload: fronts, end-point gaps, seed spread, figures
+    (``figures``: the PNGs' folder relative to the report, '' for the same one)."""
+    reference = payload["reference"]
+    config = payload["config"]
+    lines = [
+        "## Energy-stability trade-off: Pareto fronts (NSGA-II)", "",
+        f"`{payload['command']}`", "",
+        f"NSGA-II over Table 5's genome, population {config['population_size']}, at most "
+        f"{config['max_generations']} generations, split **{payload['settings']['split']}**; constraint-domination "
+        "(gaits without violations first, then by total violation). Hypervolume in J/m x mm against the reference "
+        f"point ({reference['energy_per_metre']:g} J/m, {reference['stability_margin_mm']:g} mm): members with a "
+        "negative margin or more energy add nothing.", "",
+        "| km/h | seed | members | hypervolume | least energy (J/m) | largest margin (mm) | generations | evaluations/s |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for f in payload["fronts"]:
+        last = f["history"][-1]
+        lines.append(f"| {f['speed_kmh']:g} | {f['seed']} | {f['front_size']} | {f['hypervolume']:.0f} | "
+                     f"{_number(last['min_energy'])} | {_number(last['max_margin'])} | {f['generations']} | "
+                     f"{f['evaluations_per_second']:.1f} |")
+    if payload.get("end_points"):
+        lines += ["", "Single-objective GA optima (same population, generations, seed and evaluator) against the "
+                  "front's ends. Energy gap = GA min-energy optimum's energy minus the front's least energy; margin "
+                  "gap = the front's largest margin minus the GA max-stability optimum's margin; positive: the "
+                  "optimum lies behind the front's end.", "",
+                  "| km/h | seed | GA min energy (J/m) | front least (J/m) | energy gap | GA max margin (mm) | "
+                  "front largest (mm) | margin gap | dominated by a member (E / S) |", "|---|---|---|---|---|---|---|---|---|"]
+        for e in payload["end_points"]:
+            lines.append(f"| {e['speed_kmh']:g} | {e['seed']} | {e['ga_min_energy']:.2f} | {e['front_min_energy']:.2f} | "
+                         f"{e['energy_gap']:+.2f} | {e['ga_max_margin']:.1f} | {e['front_max_margin']:.1f} | "
+                         f"{e['margin_gap']:+.1f} | {e['min_energy_optimum_dominated']} / "
+                         f"{e['max_stability_optimum_dominated']} |")
+    for s in payload.get("seed_spread", []):
+        if len(s["seeds"]) > 1:
+            lines += ["", f"Spread over seeds {', '.join(map(str, s['seeds']))} at {s['speed_kmh']:g} km/h: hypervolume "
+                      f"{', '.join(f'{v:.0f}' for v in s['hypervolume']['values'])} (range "
+                      f"{s['hypervolume']['range']:.0f}"
+                      + (f", {s['hypervolume']['range'] / s['hypervolume']['mean']:.1%} of the mean"
+                         if s['hypervolume']['mean'] else "")
+                      + f"); least energy {', '.join(_number(v) for v in s['min_energy']['values'])} J/m; "
+                      f"largest margin {', '.join(_number(v) for v in s['max_margin']['values'])} mm; members "
+                      f"{', '.join(map(str, s['front_size']['values']))}."]
+    return lines + ["", f"![Pareto fronts]({figures}pareto_fronts.png) "
+                        f"![Hypervolume and front size per generation]({figures}pareto_hypervolume.png)", ""]

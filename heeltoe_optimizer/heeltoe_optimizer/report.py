@@ -24,6 +24,7 @@ from typing import Any, Literal
 
 import numpy as np
 
+from heeltoe_optimizer.pareto_study import report_section as pareto_section
 from heeltoe_optimizer.studies import FILES, read_json
 
 Verdict = Literal["agrees", "differs", "undecided"]
@@ -521,6 +522,8 @@ def render(results: Path, output: Path, seed_sweeps: Sequence[Path] = ()) -> Pat
         lines += _swing_mid_section(payloads["swing-mid"])
     if payloads["split"] is not None:
         lines += _split_section(payloads["split"])
+    if payloads["pareto"] is not None:
+        lines += pareto_section(payloads["pareto"])
     path = output / "report.md"
     path.write_text("\n".join(lines) + "\n")
     return path

@@ -6,7 +6,7 @@ import json
 
 import pytest
 
-from heeltoe_optimizer import studies
+from heeltoe_optimizer import report, studies
 from heeltoe_optimizer.pareto import ReferencePoint, hypervolume_2d
 from heeltoe_optimizer.pareto_study import end_point_comparison, seed_spread
 
@@ -49,3 +49,8 @@ def test_quick_study_writes_fronts_records_and_figures(tmp_path):
     assert len(front["history"]) == front["generations"] + 1
     assert {r["objective"] for r in payload["single_objective"]} == {"min_energy", "max_stability"}
     assert (tmp_path / "pareto_fronts.png").stat().st_size > 0 and (tmp_path / "pareto_hypervolume.png").exists()
+    report_path = report.render(tmp_path, tmp_path / "report")
+    text = report_path.read_text()
+    assert "## Energy-stability trade-off: Pareto fronts (NSGA-II)" in text
+    assert f"| 1 | 0 | {front['front_size']} | {front['hypervolume']:.0f} |" in text
+    assert (tmp_path / "report" / "pareto_fronts.png").exists()
