@@ -18,11 +18,18 @@ checked on every read (:class:`CorruptStoreError` on mismatch).
 
 Schema versions (``PRAGMA user_version``): v1 kept all arrays of a pattern in one
 ``.npz`` blob; v2 (current) keeps one row per array (dtype, shape, raw bytes), a
-content checksum and the creation time as a column; v3 (current) adds Pareto fronts:
-a ``fronts`` table (speed, seed, hypervolume and its reference point, settings) and, on
-``patterns``, the ``front_id`` and ``front_member`` of a front member (objective
-:data:`FRONT_OBJECTIVE`), the ``(objective, speed)`` key holding only for patterns
-outside a front.  Opening an older file migrates it step by step in one transaction.
+content checksum and the creation time as a column; v3 adds the ``realisable``
+column (patterns stored before v3 were never checked for realisability and stay
+unrealisable, with no checks recorded, until evaluated and stored again); v4 (current)
+adds Pareto fronts: a ``fronts`` table (speed, seed, hypervolume and its reference
+point, settings) and, on ``patterns``, the ``front_id`` and ``front_member`` of a front
+member (objective :data:`FRONT_OBJECTIVE`), the ``(objective, speed)`` key holding only
+for patterns outside a front.  Opening an older file migrates it step by step in one
+transaction.
+
+Realisability: a pattern is stored as realisable only if its metrics record every
+realisability check (heeltoe_optimizer.realisability) and all passed; a pattern whose
+metrics claim otherwise is refused.  Look-ups take ``realisable_only`` to see only those.
 """
 
 from __future__ import annotations
@@ -53,7 +60,7 @@ FRONT_SELECTIONS: tuple[str, ...] = ("least_energy", "largest_margin")
 """How :meth:`PatternStore.select_front_member` picks: least energy with a margin of at least
 ``min_margin_mm``, or largest margin with an energy of at most ``max_energy``."""
 
-SCHEMA_VERSION = 3
+SCHEMA_VERSION = 4
 """The layout this module writes (``PRAGMA user_version``)."""
 
 APPLICATION_ID = 0x48544F45
@@ -101,7 +108,10 @@ class PatternMetrics:
     """What a pattern scores.
 
     ``energy_per_metre`` J/m, ``stability_margin_mm`` mm, ``peak_torque`` N m and
-    ``peak_power`` W per joint name, ``feasible`` and the ``reasons`` it is not.
+    ``peak_power`` W per joint name, ``feasible`` and the ``reasons`` it is not (under the
+    constraints it was optimised with); ``realisable`` and the realisability ``checks``,
+    each a ``realisability.CheckResult.to_dict()`` (kind, passed, headroom, unit,
+    first_time, detail); none for a pattern never checked.
     """
 
     energy_per_metre: float
@@ -110,6 +120,16 @@ class PatternMetrics:
     peak_power: Mapping[str, float]
     feasible: bool
     reasons: tuple[str, ...] = ()
+    realisable: bool = False
+    checks: tuple[Mapping[str, Any], ...] = ()
+
+    @property
+    def checks_passed(self) -> tuple[str, ...]:
+        return tuple(str(check["kind"]) for check in self.checks if check["passed"])
+
+    @property
+    def checks_failed(self) -> tuple[str, ...]:
+        return tuple(str(check["kind"]) for check in self.checks if not check["passed"])
 
     def to_dict(self) -> dict[str, Any]:
         """Plain JSON-ready form."""
@@ -120,6 +140,8 @@ class PatternMetrics:
             "peak_power": {str(k): float(v) for k, v in self.peak_power.items()},
             "feasible": bool(self.feasible),
             "reasons": [str(r) for r in self.reasons],
+            "realisable": bool(self.realisable),
+            "checks": [dict(check) for check in self.checks],
         }
 
     @classmethod
@@ -133,6 +155,8 @@ class PatternMetrics:
                 peak_power={str(k): float(v) for k, v in data["peak_power"].items()},
                 feasible=bool(data["feasible"]),
                 reasons=tuple(str(r) for r in data["reasons"]),
+                realisable=bool(data.get("realisable", False)),
+                checks=tuple(dict(check) for check in data.get("checks", ())),
             )
         except (KeyError, TypeError, ValueError, AttributeError) as exc:
             raise InvalidPatternError(f"bad metrics: {exc!r}") from None
@@ -223,6 +247,9 @@ class PatternSummary:
     stability_margin_mm: float
     feasible: bool
     created_utc: str
+    realisable: bool = False
+    checks_passed: tuple[str, ...] = ()
+    checks_failed: tuple[str, ...] = ()
     front_id: int | None = None
     """The front this pattern is a member of (objective :data:`FRONT_OBJECTIVE`), else None."""
     front_member: int | None = None
@@ -354,8 +381,8 @@ CREATE TABLE fronts (
 """
 
 
-def _pattern_ddl_v3(table: str = "patterns", arrays: str = "pattern_arrays") -> tuple[str, ...]:
-    """v3's pattern tables (under the names given, for the migration's rebuild)."""
+def _pattern_ddl_v4(table: str = "patterns", arrays: str = "pattern_arrays") -> tuple[str, ...]:
+    """v4's pattern tables (under the names given, for the migration's rebuild)."""
     return (
         f"""
 CREATE TABLE {table} (
@@ -369,6 +396,7 @@ CREATE TABLE {table} (
     joint_names_json TEXT NOT NULL,
     provenance_json TEXT NOT NULL,
     checksum TEXT NOT NULL,
+    realisable INTEGER NOT NULL DEFAULT 0,
     front_id INTEGER REFERENCES fronts(id) ON DELETE CASCADE,
     front_member INTEGER,
     CHECK ((objective = '{FRONT_OBJECTIVE}') = (front_id IS NOT NULL))
@@ -387,28 +415,28 @@ CREATE TABLE {arrays} (
     )
 
 
-_PATTERN_INDEXES_V3 = (
+_PATTERN_INDEXES_V4 = (
     "CREATE UNIQUE INDEX patterns_key ON patterns (objective, speed) WHERE front_id IS NULL",
     "CREATE INDEX patterns_front ON patterns (front_id, front_member)",
 )
 
 
-def _migrate_v2_to_v3(conn: sqlite3.Connection) -> None:
-    """Add ``fronts`` and rebuild the pattern tables in the v3 layout (the objective check and
+def _migrate_v3_to_v4(conn: sqlite3.Connection) -> None:
+    """Add ``fronts`` and rebuild the pattern tables in the v4 layout (the objective check and
     the key change, which SQLite cannot alter in place), keeping ids, rows and array bytes.
     Runs inside the caller's write transaction; the renames carry the foreign keys along."""
     conn.execute(_FRONTS_DDL)
-    for statement in _pattern_ddl_v3("patterns_v3", "pattern_arrays_v3"):
+    for statement in _pattern_ddl_v4("patterns_v4", "pattern_arrays_v4"):
         conn.execute(statement)
     columns = ("id, model_fingerprint, objective, speed, created_utc, parameters_json, metrics_json,"
-               " joint_names_json, provenance_json, checksum")
-    conn.execute(f"INSERT INTO patterns_v3 ({columns}) SELECT {columns} FROM patterns")
-    conn.execute("INSERT INTO pattern_arrays_v3 SELECT pattern_id, name, dtype, shape_json, data FROM pattern_arrays")
+               " joint_names_json, provenance_json, checksum, realisable")
+    conn.execute(f"INSERT INTO patterns_v4 ({columns}) SELECT {columns} FROM patterns")
+    conn.execute("INSERT INTO pattern_arrays_v4 SELECT pattern_id, name, dtype, shape_json, data FROM pattern_arrays")
     conn.execute("DROP TABLE pattern_arrays")
     conn.execute("DROP TABLE patterns")
-    conn.execute("ALTER TABLE patterns_v3 RENAME TO patterns")
-    conn.execute("ALTER TABLE pattern_arrays_v3 RENAME TO pattern_arrays")
-    for statement in _PATTERN_INDEXES_V3:
+    conn.execute("ALTER TABLE patterns_v4 RENAME TO patterns")
+    conn.execute("ALTER TABLE pattern_arrays_v4 RENAME TO pattern_arrays")
+    for statement in _PATTERN_INDEXES_V4:
         conn.execute(statement)
 
 
@@ -450,7 +478,26 @@ def _migrate_v1_to_v2(conn: sqlite3.Connection) -> None:
         _insert_arrays(conn, pid, arrays)
 
 
-_MIGRATIONS = {1: _migrate_v1_to_v2, 2: _migrate_v2_to_v3}
+def _migrate_v2_to_v3(conn: sqlite3.Connection) -> None:
+    """v3 adds the ``realisable`` column; patterns of older stores were never checked: 0."""
+    conn.execute("ALTER TABLE patterns ADD COLUMN realisable INTEGER NOT NULL DEFAULT 0")
+
+
+_REALISABILITY_CHECKS_REQUIRED = ("zmp_margin", "contact_forces", "joint_position")
+"""Checks a pattern's metrics must record, all passed, to be stored as realisable."""
+
+
+def _validate_realisability(metrics: PatternMetrics) -> None:
+    if not metrics.realisable:
+        return
+    missing = [kind for kind in _REALISABILITY_CHECKS_REQUIRED if kind not in metrics.checks_passed]
+    if metrics.checks_failed or missing:
+        raise InvalidPatternError(
+            "a pattern is stored as realisable only if it passed every realisability check; failed: "
+            f"{list(metrics.checks_failed)}, not recorded as passed: {missing}")
+
+
+_MIGRATIONS = {1: _migrate_v1_to_v2, 2: _migrate_v2_to_v3, 3: _migrate_v3_to_v4}
 """``from_version -> step`` that brings a store to ``from_version + 1``."""
 
 
@@ -544,7 +591,7 @@ class PatternStore:
             raise CorruptStoreError(f"{self.path}: damaged: {'; '.join(problems[:5])}")
 
     def _create_schema(self) -> None:
-        for statement in (_META_DDL, _FRONTS_DDL, *_pattern_ddl_v3(), *_PATTERN_INDEXES_V3):
+        for statement in (_META_DDL, _FRONTS_DDL, *_pattern_ddl_v4(), *_PATTERN_INDEXES_V4):
             self._conn.execute(statement)
         self._conn.executemany(
             "INSERT INTO meta (key, value) VALUES (?, ?)",
@@ -633,6 +680,7 @@ class PatternStore:
         arrays = _validate_arrays(pattern.arrays)
         if not isinstance(pattern.metrics, PatternMetrics):
             raise InvalidPatternError("metrics must be a PatternMetrics")
+        _validate_realisability(pattern.metrics)
         if not isinstance(pattern.provenance, Provenance):
             raise InvalidPatternError("provenance must be a Provenance")
         names = tuple(pattern.joint_names)
@@ -649,18 +697,18 @@ class PatternStore:
             "provenance": _dumps(pattern.provenance.to_dict()),
         }
         checksum = _content_checksum(self.model_fingerprint, objective, speed, documents, arrays)
-        return speed, objective, documents, arrays, pattern.provenance.created_utc, checksum
+        return speed, objective, documents, arrays, pattern.provenance.created_utc, checksum, pattern.metrics.realisable
 
     def _insert(self, speed: float, objective: str, documents: Mapping[str, str], arrays: Mapping[str, np.ndarray],
-                created_utc: str, checksum: str, front: tuple[int, int] | None = None) -> int:
+                created_utc: str, checksum: str, realisable: bool, front: tuple[int, int] | None = None) -> int:
         """Insert one prepared pattern inside the caller's write transaction; return its id."""
         front_id, member = front if front is not None else (None, None)
         cursor = self._conn.execute(
             "INSERT INTO patterns (model_fingerprint, objective, speed, created_utc, parameters_json,"
-            " metrics_json, joint_names_json, provenance_json, checksum, front_id, front_member)"
-            " VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+            " metrics_json, joint_names_json, provenance_json, checksum, realisable, front_id, front_member)"
+            " VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
             (self.model_fingerprint, objective, speed, created_utc, documents["parameters"], documents["metrics"],
-             documents["joint_names"], documents["provenance"], checksum, front_id, member),
+             documents["joint_names"], documents["provenance"], checksum, int(realisable), front_id, member),
         )
         pattern_id = int(cursor.lastrowid)
         _insert_arrays(self._conn, pattern_id, arrays)
@@ -688,20 +736,24 @@ class PatternStore:
         return sorted(members, key=lambda s: s.front_member)
 
     def select_front_member(self, speed: float, selection: str, *, min_margin_mm: float = -math.inf,
-                            max_energy: float = math.inf, front_id: int | None = None) -> StoredPattern:
+                            max_energy: float = math.inf, front_id: int | None = None,
+                            realisable_only: bool = False) -> StoredPattern:
         """A feasible front member at exactly ``speed`` (m/s; of front ``front_id`` if given, else
         of every front at that speed): ``"least_energy"`` among members with a margin of at least
         ``min_margin_mm`` (mm), or ``"largest_margin"`` among members with an energy of at most
-        ``max_energy`` (J/m).  Ties go to the lower id.
+        ``max_energy`` (J/m); ``realisable_only``: only realisable members count.  Ties go to the
+        lower id.
         """
         if selection not in FRONT_SELECTIONS:
             raise InvalidPatternError(f"selection must be one of {FRONT_SELECTIONS}, got {selection!r}")
         candidates = [s for s in self.list(FRONT_OBJECTIVE)
-                      if s.speed == float(speed) and s.feasible and (front_id is None or s.front_id == front_id)
+                      if s.speed == float(speed) and s.feasible and (s.realisable or not realisable_only)
+                      and (front_id is None or s.front_id == front_id)
                       and s.stability_margin_mm >= min_margin_mm and s.energy_per_metre <= max_energy]
         if not candidates:
             at = f"front {front_id}" if front_id is not None else f"{float(speed)!r} m/s"
-            raise PatternNotFoundError(f"no feasible front member at {at} with margin >= {min_margin_mm:g} mm "
+            which = "realisable" if realisable_only else "feasible"
+            raise PatternNotFoundError(f"no {which} front member at {at} with margin >= {min_margin_mm:g} mm "
                                        f"and energy <= {max_energy:g} J/m (stored fronts: {self._front_speeds()})")
         if selection == "least_energy":
             chosen = min(candidates, key=lambda s: (s.energy_per_metre, s.id))
@@ -713,15 +765,17 @@ class PatternStore:
         speeds = sorted({front.speed for front in self.fronts()})
         return ", ".join(f"{v:g} m/s" for v in speeds) or "none"
 
-    def get(self, objective: str, speed: float) -> StoredPattern:
-        """The pattern stored under exactly ``(objective, speed)`` (m/s)."""
+    def get(self, objective: str, speed: float, realisable_only: bool = False) -> StoredPattern:
+        """The pattern stored under exactly ``(objective, speed)`` (m/s); ``realisable_only``:
+        PatternNotFoundError unless it is realisable."""
         validate_objective(objective)
         with self._read():
             row = self._conn.execute(
-                "SELECT id FROM patterns WHERE objective = ? AND speed = ?", (objective, float(speed))
+                "SELECT id FROM patterns WHERE objective = ? AND speed = ? AND realisable >= ?",
+                (objective, float(speed), int(realisable_only)),
             ).fetchone()
             if row is None:
-                raise PatternNotFoundError(self._not_found_message(objective, speed))
+                raise PatternNotFoundError(self._not_found_message(objective, speed, realisable_only))
             return self._load(row[0])
 
     def get_by_id(self, pattern_id: int) -> StoredPattern:
@@ -729,20 +783,23 @@ class PatternStore:
         with self._read():
             return self._load(int(pattern_id))
 
-    def nearest(self, objective: str, speed: float, max_distance: float | None = None) -> StoredPattern:
+    def nearest(self, objective: str, speed: float, max_distance: float | None = None,
+                realisable_only: bool = False) -> StoredPattern:
         """The pattern of ``objective`` whose speed is closest to ``speed`` (ties: the slower).
 
-        ``max_distance`` (m/s): raise PatternNotFoundError if the closest is farther.
+        ``max_distance`` (m/s): raise PatternNotFoundError if the closest is farther;
+        ``realisable_only``: only realisable patterns count.
         """
         validate_objective(objective)
         target = float(speed)
         with self._read():
             row = self._conn.execute(
-                "SELECT id, speed FROM patterns WHERE objective = ? ORDER BY abs(speed - ?), speed LIMIT 1",
-                (objective, target),
+                "SELECT id, speed FROM patterns WHERE objective = ? AND realisable >= ?"
+                " ORDER BY abs(speed - ?), speed LIMIT 1",
+                (objective, int(realisable_only), target),
             ).fetchone()
             if row is None or (max_distance is not None and abs(row[1] - target) > max_distance):
-                raise PatternNotFoundError(self._not_found_message(objective, speed))
+                raise PatternNotFoundError(self._not_found_message(objective, speed, realisable_only))
             return self._load(row[0])
 
     def list(
@@ -772,26 +829,29 @@ class PatternStore:
             ).fetchall()
         summaries = []
         for pid, obj, spd, metrics_json, created, front_id, front_member in rows:
-            metrics = json.loads(metrics_json)
+            metrics = PatternMetrics.from_dict(json.loads(metrics_json))
             summaries.append(
                 PatternSummary(
                     id=pid, objective=obj, speed=spd,
-                    energy_per_metre=metrics["energy_per_metre"],
-                    stability_margin_mm=metrics["stability_margin_mm"],
-                    feasible=metrics["feasible"], created_utc=created, front_id=front_id, front_member=front_member,
+                    energy_per_metre=metrics.energy_per_metre,
+                    stability_margin_mm=metrics.stability_margin_mm,
+                    feasible=metrics.feasible, created_utc=created, realisable=metrics.realisable,
+                    checks_passed=metrics.checks_passed, checks_failed=metrics.checks_failed,
+                    front_id=front_id, front_member=front_member,
                 )
             )
         return summaries
 
-    def speed_range(self, objective: str) -> tuple[float, float] | None:
+    def speed_range(self, objective: str, realisable_only: bool = False) -> tuple[float, float] | None:
         """``(slowest, fastest)`` stored speed of ``objective`` (m/s), or None if it has none."""
         validate_objective(objective)
         with self._read():
-            return self._speed_range(objective)
+            return self._speed_range(objective, realisable_only)
 
-    def _speed_range(self, objective: str) -> tuple[float, float] | None:
+    def _speed_range(self, objective: str, realisable_only: bool = False) -> tuple[float, float] | None:
         low, high = self._conn.execute(
-            "SELECT min(speed), max(speed) FROM patterns WHERE objective = ?", (objective,)
+            "SELECT min(speed), max(speed) FROM patterns WHERE objective = ? AND realisable >= ?",
+            (objective, int(realisable_only)),
         ).fetchone()
         return None if low is None else (low, high)
 
@@ -817,10 +877,11 @@ class PatternStore:
                     problems.append(str(exc))
         return problems
 
-    def _not_found_message(self, objective: str, speed: float) -> str:
-        span = self._speed_range(objective)
+    def _not_found_message(self, objective: str, speed: float, realisable_only: bool = False) -> str:
+        span = self._speed_range(objective, realisable_only)
+        which = "realisable " if realisable_only else ""
         stored = "none stored" if span is None else f"stored speeds {span[0]:g}..{span[1]:g} m/s"
-        return f"no {objective} pattern at {float(speed)!r} m/s ({stored})"
+        return f"no {which}{objective} pattern at {float(speed)!r} m/s ({stored})"
 
     def _load(self, pattern_id: int) -> StoredPattern:
         """Read one pattern inside the caller's read transaction and verify its checksum."""

@@ -111,14 +111,16 @@ def test_no_member_satisfies_and_bad_requests_are_refused_with_reasons(tmp_path)
         assert store.fronts() == before  # nothing half-written
 
 
-def test_v2_store_is_migrated_to_v3_keeping_every_pattern(tmp_path):
-    path = tmp_path / "v2.sqlite"
+def test_v3_store_is_migrated_to_v4_keeping_every_pattern(tmp_path):
+    path = tmp_path / "v3.sqlite"
     patterns = [make_pattern(1, "min_energy", 0.3), make_pattern(2, "max_stability", 0.45)]
     ids = write_v1_store(path, patterns)
-    conn = sqlite3.connect(path, isolation_level=None)  # bring it to v2 with v2's own step, as v2 left it
+    conn = sqlite3.connect(path, isolation_level=None)  # bring it to v3 with the earlier steps, as v3 left it
     conn.execute("BEGIN")
     pattern_store._migrate_v1_to_v2(conn)
-    conn.execute("PRAGMA user_version = 2")
+    pattern_store._migrate_v2_to_v3(conn)
+    conn.execute("UPDATE patterns SET realisable = 1 WHERE objective = 'max_stability'")  # kept across v4
+    conn.execute("PRAGMA user_version = 3")
     conn.execute("COMMIT")
     conn.close()
     with PatternStore(path, MODEL_FINGERPRINT, create=False) as store:
@@ -127,14 +129,16 @@ def test_v2_store_is_migrated_to_v3_keeping_every_pattern(tmp_path):
             assert migrated.id == pattern_id
             assert_same_pattern(migrated, pattern)
         assert store.integrity_problems() == []
+        assert store.get("max_stability", 0.45, realisable_only=True).id == ids[1]
         front_id = store.put_front(FRONT_A, seed=0, hypervolume=1.0, reference=REFERENCE, settings={})
         assert store.front_members(front_id)[0].energy_per_metre == 80.0
         replaced = store.put(make_pattern(3, "min_energy", 0.3))  # the key still replaces
         assert store.get("min_energy", 0.3).id == replaced and len(store.list("min_energy")) == 1
     conn = sqlite3.connect(path)
     try:
-        assert conn.execute("PRAGMA user_version").fetchone()[0] == 3
+        assert conn.execute("PRAGMA user_version").fetchone()[0] == 4
         assert conn.execute("PRAGMA foreign_key_check").fetchall() == []
+        assert conn.execute("SELECT realisable FROM patterns WHERE id = ?", (ids[1],)).fetchone() == (1,)
         assert conn.execute("SELECT count(*) FROM pattern_arrays").fetchone()[0] == (2 + len(FRONT_A)) * 9
     finally:
         conn.close()
