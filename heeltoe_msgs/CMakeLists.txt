@@ -11,6 +11,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/GaitPattern.msg"
   "msg/DynamicsResult.msg"
   "msg/PatternSummary.msg"
+  "msg/FrontSummary.msg"
   "msg/SampledCycle.msg"
   "srv/PlanGait.srv"
   "srv/PlanGaits.srv"

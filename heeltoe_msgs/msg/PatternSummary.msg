@@ -1,6 +1,6 @@
 # One stored optimal pattern, without its samples.
 int64 id
-string objective        # "min_energy" or "max_stability"
+string objective        # "min_energy", "max_stability" or "pareto" (a front member)
 float64 speed           # m/s
 float64 energy_per_metre  # J/m
 float64 stability_margin  # m
@@ -8,3 +8,5 @@ string created          # UTC, ISO 8601
 bool realisable         # every realisability check passed (false for patterns stored before the checks: unchecked)
 string[] checks_passed  # kinds of the realisability checks passed
 string[] checks_failed  # kinds of those failed
+int64 front_id          # the front a "pareto" pattern belongs to; 0: none
+uint32 front_member     # its place in that front (by increasing energy)

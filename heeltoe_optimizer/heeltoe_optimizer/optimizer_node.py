@@ -35,7 +35,14 @@ from heeltoe_optimizer.evaluation import CONSTRAINT_SETTINGS, OBJECTIVES, Evalua
 from heeltoe_optimizer.genetic import GAConfig, GenerationReport
 from heeltoe_optimizer.optimisation import GaitOptimum, RunOptions, optimise_gait, problem_key
 from heeltoe_optimizer.optimum_pattern import walking_pattern
-from heeltoe_optimizer.pattern_store import PatternStore, PatternStoreError
+from heeltoe_optimizer.pareto import (
+    GaitFront,
+    MetricsLoopPoints,
+    ParetoConfig,
+    ParetoReport,
+    optimise_front,
+)
+from heeltoe_optimizer.pattern_store import FRONT_OBJECTIVE, PatternStore, PatternStoreError
 from heeltoe_optimizer.realisability import RealisabilityLimits
 from heeltoe_optimizer.search_space import decode
 from heeltoe_optimizer.service_client import ServiceCallError
@@ -132,10 +139,10 @@ class OptimizerNode(Node):
         """'' for a goal that can run, else what is wrong with it."""
         if not (math.isfinite(goal.speed) and goal.speed > 0.0):
             return f"speed must be a positive number of m/s, is {goal.speed}"
-        if goal.objective not in OBJECTIVES:
-            return f"objective must be one of {OBJECTIVES}, is '{goal.objective}'"
+        if goal.objective not in (*OBJECTIVES, FRONT_OBJECTIVE):
+            return f"objective must be one of {(*OBJECTIVES, FRONT_OBJECTIVE)}, is '{goal.objective}'"
         try:
-            self.ga_config(goal)
+            self.pareto_config(goal) if goal.objective == FRONT_OBJECTIVE else self.ga_config(goal)
         except ValueError as error:
             return f"GA settings: {error}"
         for name in ("crossover_probability", "mutation_probability"):
@@ -169,6 +176,8 @@ class OptimizerNode(Node):
             result.message = problem
             return result
         self.wait_for_feedback_subscribers()
+        if goal.objective == FRONT_OBJECTIVE:
+            return self.execute_front_search(goal_handle, goal, result)
         settings = self.evaluation_settings(goal.objective, goal.double_support_split)
         loop = None
         if self.settings["evaluation"] == "service_loop":
@@ -217,6 +226,110 @@ class OptimizerNode(Node):
         result.success = True
         result.message = f"stopped: {optimum.result.stop_reason}; {stored}"
         return result
+
+    def pareto_config(self, goal: OptimizeGait.Goal) -> ParetoConfig:
+        """NSGA-II settings of a goal: the GA's population, generations and variation."""
+        ga = self.ga_config(goal)
+        return ParetoConfig(population_size=ga.population_size, crossover_probability=ga.crossover_probability,
+                            mutation_probability=ga.mutation_probability, max_generations=ga.max_generations,
+                            patience=ga.patience)
+
+    def execute_front_search(self, goal_handle, goal: OptimizeGait.Goal,
+                             result: OptimizeGait.Result) -> OptimizeGait.Result:
+        """A "pareto" goal: NSGA-II at the goal's speed; feedback carries hypervolume and front size."""
+        settings = self.evaluation_settings("min_energy", goal.double_support_split)  # objective unused
+        config = self.pareto_config(goal)
+        loop = None
+        if self.settings["evaluation"] == "service_loop":
+            loop = ServiceLoopEvaluator(self, self.model, goal.speed, settings, self.loop_config)
+        identity = hashlib.sha256(f"{problem_key(goal.speed, settings)}|{config!r}|{goal.seed}".encode()).hexdigest()
+        checkpoint = self.checkpoint_dir / f"pareto_{3.6 * goal.speed:.3f}kmh_{identity[:16]}.ckpt"
+        checkpoint.parent.mkdir(parents=True, exist_ok=True)
+
+        def feedback(report: ParetoReport) -> None:
+            message = OptimizeGait.Feedback(generation=report.record.generation,
+                                            evaluations_per_second=report.evaluations_per_second,
+                                            hypervolume=report.record.hypervolume / 1000.0,
+                                            front_size=report.record.front_size)
+            if report.front:
+                message.best_parameters = parameters_to_message(
+                    decode(report.front[0].genome, goal.speed, self.model, settings.base))
+            goal_handle.publish_feedback(message)
+
+        options = RunOptions(evaluator=MetricsLoopPoints(loop) if loop is not None else None,
+                             processes=int(self.settings["in_process_workers"]) or None, checkpoint_path=checkpoint,
+                             on_generation=feedback,  # type: ignore[arg-type]  # a ParetoReport callback
+                             should_cancel=lambda: goal_handle.is_cancel_requested, progress=False)
+        try:
+            front = optimise_front(goal.speed, settings, config, goal.seed, options)
+        except ServiceCallError as error:
+            goal_handle.abort()
+            result.message = f"{error}; the checkpoint {checkpoint} is kept: send the same goal to resume"
+            return result
+        except Exception as error:  # e.g. an unreadable checkpoint: report it, never an empty result
+            self.get_logger().error(f"front search failed: {error!r}")
+            goal_handle.abort()
+            result.message = f"front search failed: {error}"
+            return result
+        finally:
+            if loop is not None:
+                loop.close()
+        result.generations = front.result.generations
+        result.front = [self.pattern_of(p, m, FRONT_OBJECTIVE) for p, m in zip(front.parameters, front.metrics)]
+        if result.front:
+            result.best = result.front[0]
+        result.hypervolume = front.result.history[-1].hypervolume / 1000.0
+        result.reference_energy = config.reference.energy_per_metre
+        result.reference_margin = config.reference.stability_margin_mm / 1000.0
+        self.record_front(goal, front, settings)
+        if goal_handle.is_cancel_requested:  # a front so far: returned, not stored
+            goal_handle.canceled()
+            result.message = f"cancelled after generation {front.result.generations}; front so far returned"
+            return result
+        stored = self.store_front(goal, front, settings, config)
+        goal_handle.succeed()
+        result.success = True
+        result.message = f"stopped: {front.result.stop_reason}; {len(front.result.front)} front members; {stored}"
+        return result
+
+    def store_front(self, goal: OptimizeGait.Goal, front: GaitFront, settings: EvaluationSettings,
+                    config: ParetoConfig) -> str:
+        """Put every front member into the pattern store as one front, if a store is configured."""
+        if not self.store_path:
+            return "no pattern store configured"
+        if not front.parameters:
+            return "empty front not stored"
+        try:
+            members = [replace(walking_pattern(p, m, self.model, settings, config, goal.seed), objective=FRONT_OBJECTIVE)
+                       for p, m in zip(front.parameters, front.metrics)]
+            Path(self.store_path).parent.mkdir(parents=True, exist_ok=True)
+            with PatternStore(self.store_path, self.model.fingerprint) as store:
+                front_id = store.put_front(
+                    members, seed=goal.seed, hypervolume=front.result.history[-1].hypervolume,
+                    reference=asdict(front.result.reference),
+                    settings={"split": settings.split, "energy_measure": settings.energy_measure, **asdict(config)})
+        except (GaitPlanningError, PatternStoreError) as error:
+            self.get_logger().error(f"front not stored: {error}")
+            return f"front not stored: {error}"
+        return f"stored as front {front_id} in {self.store_path}"
+
+    def record_front(self, goal: OptimizeGait.Goal, front: GaitFront, settings: EvaluationSettings) -> None:
+        """Append a front search's outcome to the results file (JSON line): per-generation
+        hypervolume (J/m x mm) and front size, and every member."""
+        line = {
+            "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+            "objective": FRONT_OBJECTIVE, "speed": goal.speed, "seed": goal.seed,
+            "generations": front.result.generations, "stop_reason": str(front.result.stop_reason),
+            "double_support_split": settings.split, "reference": asdict(front.result.reference),
+            "hypervolume_per_generation": [r.hypervolume for r in front.result.history],
+            "front_size_per_generation": [r.front_size for r in front.result.history],
+            "front": [{"parameters": asdict(p), "energy_per_metre": m.energy_per_metre,
+                       "stability_margin_mm": m.stability_margin_mm} for p, m in zip(front.parameters, front.metrics)],
+            "robot_model_fingerprint": self.model.fingerprint,
+        }
+        self.results_file.parent.mkdir(parents=True, exist_ok=True)
+        with open(self.results_file, "a") as results:
+            results.write(json.dumps(line) + "\n")
 
     def store_result(self, goal: OptimizeGait.Goal, optimum: GaitOptimum, settings: EvaluationSettings,
                      config: GAConfig) -> str:

@@ -74,10 +74,9 @@ from heeltoe_optimizer.genetic import (
 )
 from heeltoe_optimizer.optimisation import RunOptions
 from heeltoe_optimizer.penalties import penalty
+from heeltoe_optimizer.realisability import constrained_fitness
 from heeltoe_optimizer.search_space import TABLE5_BOUNDS, decode, repair_hip_order
 
-PARETO_OBJECTIVE = "pareto"
-"""The OptimizeGait objective that asks for a front instead of one optimum."""
 PARETO_ALGORITHM = "nsga2"
 PARETO_CHECKPOINT_VERSION = 1
 _INDIVIDUAL_CLASS = "HeeltoeParetoIndividual"
@@ -91,11 +90,16 @@ def constraint_violation(metrics: GaitMetrics) -> float:
     """Total constraint violation of a gait, 0 for none: the one place the Pareto search
     asks how far a gait is from allowed.
 
-    Today the penalty of its violations (knee, ground, power, contact, planning; see
-    ``penalties``), which orders planning failures behind planned gaits and grows with
-    each violation's amount.
+    Under the "realisable" constraints (the default) the realisability module's
+    feasibility-first measure (``realisability.constrained_fitness`` of a zero objective:
+    an offset that puts refused gaits behind planned ones, plus the scaled total
+    violation); under the paper's, the paper's penalty (``penalties.penalty``).
     """
-    return penalty(metrics.violations)
+    if not metrics.violations:
+        return 0.0
+    if metrics.constraints == "paper":
+        return penalty(metrics.violations)
+    return constrained_fitness(0.0, metrics.violations)
 
 
 def objective_point(metrics: GaitMetrics, energy_measure: str = "positive") -> ObjectivePoint:

@@ -7,7 +7,15 @@ Services:
   heeltoe_optimizer.realisability) are served unless the request sets
   ``allow_unrealisable``; a refusal names the nearest unrealisable pattern's failed checks.
 - ``list_patterns`` (heeltoe_msgs/ListPatterns): summaries, optionally of one objective,
-  with the checks each pattern passed and failed.
+  with the checks each pattern passed and failed, and every stored Pareto front.
+
+A ``get_pattern`` request with a ``selection`` is answered from the stored Pareto fronts
+at the requested speed (matched within ``exact_speed_tolerance``; no nearest-speed
+fallback, a front is one speed's trade-off): ``least_energy`` is the member
+with the least energy among those with a margin of at least ``min_margin``,
+``largest_margin`` the one with the largest margin among those with an energy of at
+most ``max_energy``, both among realisable members unless ``allow_unrealisable``
+(PatternStore.select_front_member).
 
 Between-speeds policy: **nearest stored pattern**. A request whose speed matches a
 stored one within ``exact_speed_tolerance`` (m/s) gets that pattern with
@@ -52,6 +60,7 @@ from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from trajectory_msgs.msg import JointTrajectory
 
+from heeltoe_msgs.msg import FrontSummary as FrontSummaryMsg
 from heeltoe_msgs.msg import GaitMetrics, GaitPattern
 from heeltoe_msgs.msg import GaitParameters as GaitParametersMsg
 from heeltoe_msgs.msg import PatternSummary as PatternSummaryMsg
@@ -65,6 +74,8 @@ from heeltoe_optimizer.controller_trajectory import (
     stream_chunk,
 )
 from heeltoe_optimizer.pattern_store import (
+    FRONT_OBJECTIVE,
+    FRONT_SELECTIONS,
     OBJECTIVES,
     ForeignStoreError,
     PatternNotFoundError,
@@ -253,6 +264,25 @@ class PatternServerNode(Node):
                                              f"stored at {speed:g} m/s; serving the nearest stored one, at "
                                              f"{pattern.speed:g} m/s" + (f" ({note})" if note else ""))
 
+    def select_from_fronts(self, request: GetPattern.Request) -> StoredPattern:
+        """The front member a selection request asks for (see the module docstring); ServeError if none."""
+        if request.selection not in FRONT_SELECTIONS:
+            raise ServeError(f"unknown selection '{request.selection}'; expected one of {', '.join(FRONT_SELECTIONS)}")
+        for name in ("speed", "min_margin", "max_energy"):
+            if not math.isfinite(getattr(request, name)):
+                raise ServeError(f"{name} must be a finite number, is {getattr(request, name)}")
+        store = self.open_store()
+        speeds = sorted({front.speed for front in store.fronts()})
+        if not speeds:
+            raise ServeError(f"the pattern store {self.store_path} holds no Pareto fronts")
+        nearest = min(speeds, key=lambda speed: (abs(speed - request.speed), speed))
+        if abs(nearest - request.speed) > self.exact_tolerance:
+            raise ServeError(f"no Pareto front stored at {request.speed:g} m/s (fronts at "
+                             f"{', '.join(f'{v:g}' for v in speeds)} m/s)")
+        return store.select_front_member(nearest, request.selection, min_margin_mm=1000.0 * request.min_margin,
+                                         max_energy=request.max_energy if request.max_energy > 0.0 else math.inf,
+                                         realisable_only=not request.allow_unrealisable)
+
     def message_of(self, pattern: StoredPattern) -> GaitPattern:
         """The pattern's message, built once per stored content (id and checksum) and reused.
 
@@ -269,7 +299,12 @@ class PatternServerNode(Node):
 
     def handle_get_pattern(self, request: GetPattern.Request, response: GetPattern.Response) -> GetPattern.Response:
         try:
-            served = self.find(request.objective, request.speed, request.allow_unrealisable)
+            if request.selection:
+                member = self.select_from_fronts(request)
+                served = ServedPattern(member, True, f"front {member.front_id} member {member.front_member}")
+                response.front_id = member.front_id
+            else:
+                served = self.find(request.objective, request.speed, request.allow_unrealisable)
             response.pattern = self.message_of(served.pattern)
             self.hand_to_controller(served.pattern)
         except (ServeError, ControllerTrajectoryError) as error:
@@ -288,12 +323,14 @@ class PatternServerNode(Node):
     def handle_list_patterns(self, request: ListPatterns.Request,
                              response: ListPatterns.Response) -> ListPatterns.Response:
         objective = request.objective or None
-        if objective is not None and objective not in OBJECTIVES:
+        if objective is not None and objective not in (*OBJECTIVES, FRONT_OBJECTIVE):
             response.success = False
-            response.message = f"unknown objective '{objective}'; expected one of {', '.join(OBJECTIVES)} or ''"
+            response.message = (f"unknown objective '{objective}'; expected one of "
+                                f"{', '.join((*OBJECTIVES, FRONT_OBJECTIVE))} or ''")
             return response
         try:
             summaries = self.open_store().list(objective)
+            fronts = self.open_store().fronts()
         except ServeError as error:
             response.success, response.message = False, str(error)
             return response
@@ -309,8 +346,16 @@ class PatternServerNode(Node):
                               energy_per_metre=float(summary.energy_per_metre),
                               stability_margin=float(summary.stability_margin_mm) / 1000.0,
                               created=summary.created_utc, realisable=summary.realisable,
-                              checks_passed=list(summary.checks_passed), checks_failed=list(summary.checks_failed))
+                              checks_passed=list(summary.checks_passed), checks_failed=list(summary.checks_failed),
+                              front_id=summary.front_id or 0, front_member=summary.front_member or 0)
             for summary in summaries]
+        response.fronts = [
+            FrontSummaryMsg(id=front.id, speed=front.speed, seed=front.seed, member_count=front.member_count,
+                            hypervolume=front.hypervolume / 1000.0,
+                            reference_energy=float(front.reference["energy_per_metre"]),
+                            reference_margin=float(front.reference["stability_margin_mm"]) / 1000.0,
+                            created=front.created_utc)
+            for front in fronts]
         response.success = True
         response.message = "" if summaries else f"the pattern store {self.store_path} holds no such patterns"
         return response

@@ -1,5 +1,6 @@
 """The optimiser node over real DDS: the action with feedback and cancel, and the service loop."""
 
+import json
 import math
 
 import numpy as np
@@ -9,6 +10,7 @@ from action_msgs.msg import GoalStatus
 from heeltoe_msgs.action import OptimizeGait
 from heeltoe_msgs.srv import EvaluateGaits
 from heeltoe_optimizer.evaluation import EvaluationSettings, evaluate_gait
+from heeltoe_optimizer.pareto import ReferencePoint, hypervolume_2d
 from heeltoe_optimizer.pattern_store import PatternStore
 from heeltoe_optimizer.recorder_node import ACTION_FEEDBACK_QOS
 from heeltoe_optimizer.service_client import ServiceCallError
@@ -143,3 +145,31 @@ def test_bad_goals_are_refused_with_a_reason(suite, optimisation_goals, spin_unt
     assert result.status == GoalStatus.STATUS_ABORTED
     assert reason in result.result.message
     assert node.process.poll() is None
+
+
+@pytest.mark.parametrize("evaluation", ["service_loop", "in_process"])
+def test_pareto_goal_reports_hypervolume_and_front_size_per_generation(suite, optimisation_goals, spin_until,
+                                                                       evaluation, tmp_path):
+    suite(evaluation)
+    goal = OptimizeGait.Goal(speed=1 / 3.6, objective="pareto", population_size=8, max_generations=3,
+                             crossover_probability=-1.0, mutation_probability=-1.0, seed=2)
+    result, feedback = run_goal(optimisation_goals, spin_until, goal)
+    assert result.status == GoalStatus.STATUS_SUCCEEDED, result.result.message
+    front = result.result.front
+    assert [f.generation for f in feedback] == list(range(result.result.generations + 1))
+    assert front and feedback[-1].front_size == len(front)
+    points = [(p.metrics.energy_per_metre, 1000.0 * p.metrics.stability_margin) for p in front]
+    assert all(p.metrics.feasible for p in front)
+    assert [e for e, _ in points] == sorted(e for e, _ in points)
+    reference = ReferencePoint(result.result.reference_energy, 1000.0 * result.result.reference_margin)
+    assert feedback[-1].hypervolume == pytest.approx(hypervolume_2d(points, reference) / 1000.0, rel=1e-9)
+    assert result.result.hypervolume == feedback[-1].hypervolume
+    line = json.loads((tmp_path / "results.jsonl").read_text().splitlines()[-1])
+    assert line["objective"] == "pareto"
+    assert [h / 1000.0 for h in line["hypervolume_per_generation"]] == pytest.approx([f.hypervolume for f in feedback])
+    assert "stored as front" in result.result.message
+    with PatternStore(tmp_path / "patterns.sqlite", load_robot_model().fingerprint) as store:
+        (stored,) = store.fronts()
+        members = store.front_members(stored.id)
+    assert stored.member_count == len(front) and stored.seed == 2
+    assert [m.energy_per_metre for m in members] == [e for e, _ in points]
