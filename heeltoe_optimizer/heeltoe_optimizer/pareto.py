@@ -75,7 +75,7 @@ from heeltoe_optimizer.genetic import (
 from heeltoe_optimizer.optimisation import RunOptions
 from heeltoe_optimizer.penalties import penalty
 from heeltoe_optimizer.realisability import constrained_fitness
-from heeltoe_optimizer.search_space import TABLE5_BOUNDS, decode, repair_hip_order
+from heeltoe_optimizer.search_space import REFERENCE_GENOMES, TABLE5_BOUNDS, decode, repair_hip_order
 
 PARETO_ALGORITHM = "nsga2"
 PARETO_CHECKPOINT_VERSION = 1
@@ -344,9 +344,10 @@ def _random_state_from_plain(plain: Sequence) -> tuple:
     return int(version), tuple(int(v) for v in internal), gauss_next
 
 
-def _fingerprint(bounds: Bounds, config: ParetoConfig, seed: int, problem_key: str) -> str:
-    return hashlib.sha256(repr((PARETO_ALGORITHM, asdict(bounds), asdict(config), seed, problem_key)).encode()
-                          ).hexdigest()
+def _fingerprint(bounds: Bounds, config: ParetoConfig, seed: int, problem_key: str,
+                 initial: tuple[tuple[float, ...], ...]) -> str:
+    return hashlib.sha256(repr((PARETO_ALGORITHM, asdict(bounds), asdict(config), seed, problem_key, initial)
+                               ).encode()).hexdigest()
 
 
 def _checkpoint_payload(state: _ParetoState, fingerprint: str) -> dict[str, Any]:
@@ -417,6 +418,7 @@ def run_nsga2(
     checkpoint_path: Path | str | None = None,
     problem_key: str = "",
     repair: Repair | None = None,
+    initial: Sequence[Sequence[float]] = (),
     on_generation: Callable[[ParetoReport], None] | None = None,
     should_cancel: Callable[[], bool] | None = None,
     progress: bool = True,
@@ -426,8 +428,9 @@ def run_nsga2(
 
     Arguments as ``genetic.run_ga``'s: ``problem_key`` names what the evaluator computes
     (a checkpoint of another seed, bounds, config or key is refused), ``repair`` edits a
-    new individual in place, ``should_cancel`` is polled before each generation (a
-    cancelled run returns its front so far and keeps its checkpoint).
+    new individual in place, ``initial`` individuals replace the first random ones of the
+    first generation, ``should_cancel`` is polled before each generation (a cancelled run
+    returns its front so far and keeps its checkpoint).
     """
     individual_class = _individual_class()
     low, up = list(bounds.lower), list(bounds.upper)
@@ -435,7 +438,11 @@ def run_nsga2(
     toolbox.register("mate", tools.cxSimulatedBinaryBounded, eta=config.crossover_eta, low=low, up=up)
     toolbox.register("mutate", tools.mutPolynomialBounded, eta=config.mutation_eta, low=low, up=up,
                      indpb=config.gene_mutation_probability or 1.0 / bounds.size)
-    fingerprint = _fingerprint(bounds, config, seed, problem_key)
+    seeds = tuple(tuple(float(g) for g in genes) for genes in initial)
+    if len(seeds) > config.population_size or any(
+            len(genes) != bounds.size or not all(lo <= g <= hi for g, lo, hi in zip(genes, low, up)) for genes in seeds):
+        raise ValueError(f"initial individuals must be at most {config.population_size} vectors inside the bounds")
+    fingerprint = _fingerprint(bounds, config, seed, problem_key, seeds)
     path = Path(checkpoint_path) if checkpoint_path is not None else None
 
     payload = read_checkpoint(path) if path is not None else None
@@ -454,6 +461,8 @@ def run_nsga2(
         with _run_random(state):  # type: ignore[arg-type]  # any object with a random_state
             state.population = [individual_class(random.uniform(lo, hi) for lo, hi in zip(low, up))
                                 for _ in range(config.population_size)]
+        for index, genes in enumerate(seeds):
+            state.population[index] = individual_class(genes)
         if repair is not None:
             for ind in state.population:
                 repair(ind)
@@ -537,7 +546,8 @@ def optimise_front(
 ) -> GaitFront:
     """NSGA-II over ``TABLE5_BOUNDS`` at ``speed`` (m/s); every front member decoded and evaluated.
 
-    ``options`` as for ``optimisation.optimise_gait``; its ``evaluator``, if given, must
+    ``options`` as for ``optimisation.optimise_gait`` (the reference gaits seed the first
+    generation under the "realisable" constraints, as there); its ``evaluator``, if given, must
     return ``ObjectivePoint``s (e.g. ``MetricsLoopPoints`` over the service loop) and its
     ``on_generation`` receives ``ParetoReport``s.
     """
@@ -549,6 +559,8 @@ def optimise_front(
     with opened as evaluator:
         result = run_nsga2(evaluator, TABLE5_BOUNDS, config, seed, checkpoint_path=options.checkpoint_path,
                            problem_key=pareto_problem_key(speed, settings), repair=repair_hip_order,
+                           initial=REFERENCE_GENOMES if options.seed_reference_gaits and settings.constraints == "realisable"
+                           else (),
                            on_generation=options.on_generation,  # type: ignore[arg-type]
                            should_cancel=options.should_cancel, progress=options.progress)
     model = cached_model(settings.urdf_path)

@@ -182,7 +182,7 @@ def test_bad_goals_are_refused_with_a_reason(suite, optimisation_goals, spin_unt
 def test_pareto_goal_reports_hypervolume_and_front_size_per_generation(suite, optimisation_goals, spin_until,
                                                                        evaluation, tmp_path):
     suite(evaluation)
-    goal = OptimizeGait.Goal(speed=1 / 3.6, objective="pareto", population_size=8, max_generations=3,
+    goal = OptimizeGait.Goal(speed=1 / 3.6, objective="pareto", population_size=4, max_generations=2,
                              crossover_probability=-1.0, mutation_probability=-1.0, seed=2)
     result, feedback = run_goal(optimisation_goals, spin_until, goal)
     assert result.status == GoalStatus.STATUS_SUCCEEDED, result.result.message
@@ -190,7 +190,7 @@ def test_pareto_goal_reports_hypervolume_and_front_size_per_generation(suite, op
     assert [f.generation for f in feedback] == list(range(result.result.generations + 1))
     assert front and feedback[-1].front_size == len(front)
     points = [(p.metrics.energy_per_metre, 1000.0 * p.metrics.stability_margin) for p in front]
-    assert all(p.metrics.feasible for p in front)
+    assert all(p.metrics.feasible and p.metrics.realisable for p in front)  # the node's default: realisable
     assert [e for e, _ in points] == sorted(e for e, _ in points)
     reference = ReferencePoint(result.result.reference_energy, 1000.0 * result.result.reference_margin)
     assert feedback[-1].hypervolume == pytest.approx(hypervolume_2d(points, reference) / 1000.0, rel=1e-9)

@@ -133,6 +133,16 @@ def test_cancelled_run_resumes_to_the_uninterrupted_result(tmp_path):
         run_nsga2(evaluator, UNIT_SQUARE, SMALL, seed=4, checkpoint_path=path, progress=False)
 
 
+def test_initial_individuals_start_the_first_generation():
+    on_the_front = (0.25, MIN_X1)  # energy 0.25, margin 0.3: no allowed point dominates it
+    result = run_nsga2(SerialEvaluator(ConstrainedTradeOff()), UNIT_SQUARE,
+                       ParetoConfig(population_size=8, max_generations=0, reference=UNIT_REFERENCE), seed=0,
+                       initial=[on_the_front], progress=False)
+    assert on_the_front in [member.genome for member in result.front]
+    with pytest.raises(ValueError, match="inside the bounds"):
+        run_nsga2(SerialEvaluator(ConstrainedTradeOff()), UNIT_SQUARE, SMALL, initial=[(2.0, 0.0)], progress=False)
+
+
 def test_config_refuses_a_population_the_tournament_cannot_pair():
     with pytest.raises(ValueError, match="multiple of 4"):
         ParetoConfig(population_size=30)
@@ -141,15 +151,19 @@ def test_config_refuses_a_population_the_tournament_cannot_pair():
 # --- on gaits ----------------------------------------------------------------------------------
 
 SPEED = 1.0 / 3.6
-TINY = ParetoConfig(population_size=8, max_generations=2)
+TINY = ParetoConfig(population_size=4, max_generations=1)
+PAPER = EvaluationSettings(split="pseudoinverse", constraints="paper")
+"""The paper's setting: evaluations ~50 times cheaper than the realisable default's, for the paths' equality."""
 
 
-def test_gait_front_members_are_allowed_non_dominated_and_rescored_alike():
+def test_gait_front_members_are_realisable_non_dominated_and_rescored_alike():
+    """Under the realisable default the reference gaits seed the first generation, so even a
+    tiny run has realisable members."""
     front = optimise_front(SPEED, EvaluationSettings(), TINY, seed=0, options=RunOptions(processes=1, progress=False))
-    assert front.result.front, "no allowed gait in the tiny run"
+    assert front.result.front, "no realisable gait in the tiny run"
     points = [(m.energy_per_metre, m.stability_margin_mm) for m in front.result.front]
     for (energy, margin), metrics in zip(points, front.metrics):
-        assert metrics.feasible
+        assert metrics.feasible and metrics.realisable
         assert (metrics.energy_per_metre, metrics.stability_margin_mm) == (energy, margin)
         assert not any(e <= energy and m >= margin and (e, m) != (energy, margin) for e, m in points)
 
@@ -167,11 +181,12 @@ class _InProcessLoop:
 def test_serial_pool_dask_and_loop_adapter_give_the_same_front():
     from distributed import Client, LocalCluster
 
-    settings = EvaluationSettings()
+    settings = PAPER
     fitness = ParetoFitness(SPEED, settings)
 
     def run(evaluator):
-        return run_nsga2(evaluator, TABLE5_BOUNDS, TINY, seed=5, progress=False)
+        return run_nsga2(evaluator, TABLE5_BOUNDS, ParetoConfig(population_size=8, max_generations=2), seed=5,
+                         progress=False)
 
     serial = run(SerialEvaluator(fitness))
     with PoolEvaluator(fitness, processes=2) as pool:
@@ -187,7 +202,7 @@ def test_serial_pool_dask_and_loop_adapter_give_the_same_front():
 def test_objective_point_of_an_unplannable_gait_carries_its_planning_violation():
     model = cached_model(None)
     genome = list(TABLE5_BOUNDS.upper)  # longest steps at the highest hips
-    metrics = evaluate_gait(decode(genome, 2.0, model), model, EvaluationSettings())
+    metrics = evaluate_gait(decode(genome, 2.0, model), model, PAPER)
     energy, margin, violation = objective_point(metrics)
     assert not metrics.feasible and metrics.violations[0].kind in ("inverse_kinematics", "invalid_parameters")
     assert violation > 0.0 and math.isfinite(energy) and math.isfinite(margin)

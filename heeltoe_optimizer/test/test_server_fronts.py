@@ -19,17 +19,19 @@ from test_server_node import MODEL, SERVICES, walking_pattern
 
 KMH = 1.0 / 3.6
 REFERENCE = {"energy_per_metre": 300.0, "stability_margin_mm": 0.0}
-FRONTS = {  # (energy J/m, margin mm, feasible) per member, two runs at 1 km/h and one at 1.5 km/h
+FRONTS = {  # (energy J/m, margin mm, realisable) per member, two runs at 1 km/h and one at 1.5 km/h
     (KMH, 0): [(84.0, -140.0, True), (97.0, 18.0, True), (103.0, 20.0, True), (121.0, 44.0, True)],
     (KMH, 1): [(99.0, 21.5, True), (101.0, 30.0, False), (160.0, 90.0, True)],
     (1.5 * KMH, 0): [(60.0, 120.0, True)],
 }
 
 
-def front_member(speed: float, energy: float, margin: float, feasible: bool):
+def front_member(speed: float, energy: float, margin: float, realisable: bool):
+    """A realisable member, or one the optimiser's constraints allowed that failed a realisability check."""
     pattern = walking_pattern("min_energy", speed)
+    checks = pattern.metrics.checks if realisable else ({**pattern.metrics.checks[1], "passed": False},)
     metrics = dataclasses.replace(pattern.metrics, energy_per_metre=energy, stability_margin_mm=margin,
-                                  feasible=feasible, reasons=() if feasible else ("contact_forces: pulls",))
+                                  realisable=realisable, checks=checks)
     return dataclasses.replace(pattern, objective=FRONT_OBJECTIVE, metrics=metrics)
 
 
@@ -50,8 +52,8 @@ def server(start_node, front_store):
                       parameters={"store_path": str(front_store), "controller_output": "none"})
 
 
-def scan(path: Path, speed: float) -> list[tuple[int, float, float]]:
-    """(id, energy J/m, margin mm) of every feasible front member at ``speed``: plain SQL, no heeltoe code."""
+def scan(path: Path, speed: float, realisable_only: bool = True) -> list[tuple[int, float, float]]:
+    """(id, energy J/m, margin mm) of every (realisable) front member at ``speed``: plain SQL, no heeltoe code."""
     conn = sqlite3.connect(path)
     try:
         rows = conn.execute("SELECT id, metrics_json FROM patterns WHERE front_id IS NOT NULL AND speed = ?",
@@ -59,7 +61,8 @@ def scan(path: Path, speed: float) -> list[tuple[int, float, float]]:
     finally:
         conn.close()
     members = [(pid, json.loads(m)) for pid, m in rows]
-    return [(pid, m["energy_per_metre"], m["stability_margin_mm"]) for pid, m in members if m["feasible"]]
+    return [(pid, m["energy_per_metre"], m["stability_margin_mm"]) for pid, m in members
+            if m["feasible"] and (m["realisable"] or not realisable_only)]
 
 
 def test_least_energy_with_margin_of_20_mm_at_1_kmh(server, call_service, front_store):
@@ -74,6 +77,11 @@ def test_least_energy_with_margin_of_20_mm_at_1_kmh(server, call_service, front_
     with PatternStore(front_store, MODEL.fingerprint, create=False) as store:
         assert store.get_by_id(least_id).front_id == response.front_id != 0
     assert len(response.pattern.joint_trajectory.points) > 0
+    unrealisable_too = call_service(GetPattern, "/get_pattern", GetPattern.Request(
+        speed=KMH, selection="least_energy", min_margin=0.020, allow_unrealisable=True))
+    assert unrealisable_too.success, unrealisable_too.message
+    allowed = [energy for _, energy, margin in scan(front_store, KMH, realisable_only=False) if margin >= 20.0]
+    assert unrealisable_too.pattern.metrics.energy_per_metre == min(allowed) == 101.0
 
 
 def test_largest_margin_within_an_energy(server, call_service, front_store):
@@ -86,7 +94,7 @@ def test_largest_margin_within_an_energy(server, call_service, front_store):
 
 
 @pytest.mark.parametrize("request_fields, reason", [
-    ({"speed": KMH, "selection": "least_energy", "min_margin": 0.5}, "no feasible front member"),
+    ({"speed": KMH, "selection": "least_energy", "min_margin": 0.5}, "no realisable front member"),
     ({"speed": 2 * KMH, "selection": "least_energy"}, "no Pareto front stored at"),
     ({"speed": KMH, "selection": "cheapest"}, "unknown selection"),
     ({"speed": KMH, "selection": "largest_margin", "max_energy": float("nan")}, "max_energy must be a finite"),
