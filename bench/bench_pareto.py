@@ -9,7 +9,7 @@ so their per-evaluation cost differs a little for that reason alone; the overhea
 is the figure that isolates the algorithm.
 
     PYTHONPATH=heeltoe_planner:heeltoe_dynamics:heeltoe_optimizer \\
-        .venv/bin/python bench/bench_pareto.py [--population 40 --generations 10]
+        .venv/bin/python bench/bench_pareto.py [--population 40 --generations 10] [--paper-setting]
 """
 
 from __future__ import annotations
@@ -59,8 +59,12 @@ def main() -> None:
     parser.add_argument("--population", type=int, default=40, help="both runs (multiple of 4; default 40)")
     parser.add_argument("--generations", type=int, default=10, help="both runs (default 10)")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--paper-setting", action="store_true",
+                        help="the paper's setting (pseudoinverse split, printed penalties): ~50x cheaper evaluations, "
+                             "so the selection's share shows most")
     args = parser.parse_args()
-    settings = EvaluationSettings()
+    settings = (EvaluationSettings(split="pseudoinverse", constraints="paper") if args.paper_setting
+                else EvaluationSettings())
     never_converge = args.generations + 1
 
     ga_evaluator = TimedEvaluator(SerialEvaluator(GaitFitness(SPEED, settings)))
@@ -77,7 +81,9 @@ def main() -> None:
                        progress=False)
     front_wall = time.perf_counter() - start
 
-    print(f"1 km/h, population {args.population}, {args.generations} generations, serial in-process evaluator:")
+    setting = "paper setting" if args.paper_setting else "realisable setting (constrained split)"
+    print(f"1 km/h, {setting}, population {args.population}, {args.generations} generations, "
+          "serial in-process evaluator:")
     ga_rate = _report("single-objective GA", ga_wall, ga_evaluator)
     front_rate = _report("NSGA-II front search", front_wall, front_evaluator)
     print(f"  NSGA-II / GA evaluations per second: x{front_rate / ga_rate:.2f}"

@@ -28,6 +28,7 @@ RUNS = [
     ("service loop, random generation", ["bench_service_loop.py"]),
     ("service loop, plannable generation", ["bench_service_loop.py", "--plannable"]),
     ("pattern server", ["bench_server.py"]),
+    ("NSGA-II front search against the GA", ["bench_pareto.py", "--paper-setting"]),
 ]
 
 
