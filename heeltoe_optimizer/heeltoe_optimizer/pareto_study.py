@@ -29,6 +29,7 @@ from heeltoe_optimizer.evaluation import EvaluationSettings
 from heeltoe_optimizer.genetic import GAConfig
 from heeltoe_optimizer.optimisation import RunOptions, optimise_gait
 from heeltoe_optimizer.pareto import GaitFront, ParetoConfig, optimise_front
+from heeltoe_optimizer.pattern_store import PatternStore
 
 KMH = 1.0 / 3.6
 
@@ -198,3 +199,14 @@ def report_section(payload: dict[str, Any], figures: str = "") -> list[str]:
                       f"{', '.join(map(str, s['front_size']['values']))}."]
     return lines + ["", f"![Pareto fronts]({figures}pareto_fronts.png) "
                         f"![Hypervolume and front size per generation]({figures}pareto_hypervolume.png)", ""]
+
+
+def stored_front_records(store: PatternStore) -> list[dict[str, Any]]:
+    """Every front of a pattern store in ``front_record``'s plot form (``speed_kmh``, ``seed``,
+    ``members`` with energy J/m and margin mm), for ``study_figures.fronts_figure`` in a
+    report of what a run stored (e.g. the main job's)."""
+    return [{"speed_kmh": front.speed / KMH, "speed": front.speed, "seed": front.seed, "front_id": front.id,
+             "hypervolume": front.hypervolume,
+             "members": [{"pattern_id": m.id, "energy_per_metre": m.energy_per_metre,
+                          "stability_margin_mm": m.stability_margin_mm} for m in store.front_members(front.id)]}
+            for front in store.fronts()]
