@@ -17,9 +17,14 @@ objectives with the same population, generation cap and evaluator, and records:
 
 from __future__ import annotations
 
+import argparse
 import dataclasses
+import json
 import math
+import os
+import sys
 import time
+from pathlib import Path
 from collections.abc import Callable, Sequence
 from typing import Any
 
@@ -163,7 +168,9 @@ def report_section(payload: dict[str, Any], figures: str = "") -> list[str]:
         "## Energy-stability trade-off: Pareto fronts (NSGA-II)", "",
         f"`{payload['command']}`", "",
         f"NSGA-II over Table 5's genome, population {config['population_size']}, at most "
-        f"{config['max_generations']} generations, split **{payload['settings']['split']}**; constraint-domination "
+        f"{config['max_generations']} generations, split **{payload['settings']['split']}**, constraints "
+        f"**{payload['settings'].get('constraints', 'n/a')}** (\"paper\": the three printed penalties only, the "
+        "paper's reading; \"realisable\": every realisability check); constraint-domination "
         "(gaits without violations first, then by total violation). Hypervolume in J/m x mm against the reference "
         f"point ({reference['energy_per_metre']:g} J/m, {reference['stability_margin_mm']:g} mm): members with a "
         "negative margin or more energy add nothing.", "",
@@ -210,3 +217,28 @@ def stored_front_records(store: PatternStore) -> list[dict[str, Any]]:
              "members": [{"pattern_id": m.id, "energy_per_metre": m.energy_per_metre,
                           "stability_margin_mm": m.stability_margin_mm} for m in store.front_members(front.id)]}
             for front in store.fronts()]
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m heeltoe_optimizer.pareto_study DIR [DIR ...] --output FILE.md``: the Pareto
+    sections of the ``studies pareto`` results in each DIR, as one Markdown page."""
+    parser = argparse.ArgumentParser(prog="python -m heeltoe_optimizer.pareto_study", description=main.__doc__)
+    parser.add_argument("results", type=Path, nargs="+", help="folders holding a pareto.json")
+    parser.add_argument("--output", type=Path, required=True, help="Markdown file to write")
+    arguments = parser.parse_args(argv)
+    missing = [folder for folder in arguments.results if not (folder / "pareto.json").exists()]
+    if missing:
+        print(f"pareto_study: no pareto.json in {', '.join(map(str, missing))}", file=sys.stderr)
+        return 2
+    lines = ["# Energy-stability trade-off", ""]
+    for folder in arguments.results:
+        payload = json.loads((folder / "pareto.json").read_text())
+        relative = os.path.relpath(folder, arguments.output.parent)
+        lines += report_section(payload, f"{relative}/")
+    arguments.output.write_text("\n".join(lines) + "\n")
+    print(arguments.output)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

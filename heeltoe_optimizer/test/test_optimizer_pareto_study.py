@@ -6,7 +6,7 @@ import json
 
 import pytest
 
-from heeltoe_optimizer import report, studies
+from heeltoe_optimizer import pareto_study, report, studies
 from heeltoe_optimizer.pareto import ReferencePoint, hypervolume_2d
 from heeltoe_optimizer.pareto_study import end_point_comparison, seed_spread
 
@@ -54,3 +54,6 @@ def test_quick_study_writes_fronts_records_and_figures(tmp_path):
     assert "## Energy-stability trade-off: Pareto fronts (NSGA-II)" in text
     assert f"| 1 | 0 | {front['front_size']} | {front['hypervolume']:.0f} |" in text
     assert (tmp_path / "report" / "pareto_fronts.png").exists()
+    assert pareto_study.main([str(tmp_path), "--output", str(tmp_path / "report" / "pareto.md")]) == 0
+    page = (tmp_path / "report" / "pareto.md").read_text()
+    assert "](../pareto_fronts.png)" in page and f"{front['hypervolume']:.0f}" in page
