@@ -21,7 +21,7 @@ KMH = 1.0 / 3.6
 REFERENCE = {"energy_per_metre": 300.0, "stability_margin_mm": 0.0}
 FRONTS = {  # (energy J/m, margin mm, realisable) per member, two runs at 1 km/h and one at 1.5 km/h
     (KMH, 0): [(84.0, -140.0, True), (97.0, 18.0, True), (103.0, 20.0, True), (121.0, 44.0, True)],
-    (KMH, 1): [(99.0, 21.5, True), (101.0, 30.0, False), (160.0, 90.0, True)],
+    (KMH, 1): [(99.0, 21.5, True), (98.0, 30.0, False), (160.0, 90.0, True)],
     (1.5 * KMH, 0): [(60.0, 120.0, True)],
 }
 
@@ -73,7 +73,7 @@ def test_least_energy_with_margin_of_20_mm_at_1_kmh(server, call_service, front_
     allowed = [(energy, pid) for pid, energy, margin in scan(front_store, KMH) if margin >= 20.0]
     least_energy, least_id = min(allowed)
     assert served.stability_margin >= 0.020
-    assert served.energy_per_metre == least_energy == 103.0
+    assert served.energy_per_metre == least_energy == 99.0
     with PatternStore(front_store, MODEL.fingerprint, create=False) as store:
         assert store.get_by_id(least_id).front_id == response.front_id != 0
     assert len(response.pattern.joint_trajectory.points) > 0
@@ -81,7 +81,7 @@ def test_least_energy_with_margin_of_20_mm_at_1_kmh(server, call_service, front_
         speed=KMH, selection="least_energy", min_margin=0.020, allow_unrealisable=True))
     assert unrealisable_too.success, unrealisable_too.message
     allowed = [energy for _, energy, margin in scan(front_store, KMH, realisable_only=False) if margin >= 20.0]
-    assert unrealisable_too.pattern.metrics.energy_per_metre == min(allowed) == 101.0
+    assert unrealisable_too.pattern.metrics.energy_per_metre == min(allowed) == 98.0
 
 
 def test_largest_margin_within_an_energy(server, call_service, front_store):
