@@ -30,6 +30,7 @@ RUNS = [
     ("service loop, plannable generation", ["bench_service_loop.py", "--plannable"]),
     ("pattern server", ["bench_server.py"]),
     ("physics check of a complete walk", ["bench_physics_check.py"]),
+    ("NSGA-II front search against the GA", ["bench_pareto.py", "--paper-setting"]),
 ]
 
 

@@ -31,6 +31,7 @@ from typing import Any, Literal
 import numpy as np
 
 from heeltoe_optimizer.evaluation import EvaluationSettings, cached_model, evaluate_gait
+from heeltoe_optimizer.pareto_study import report_section as pareto_section
 from heeltoe_optimizer.penalties import ViolationKind
 from heeltoe_optimizer.studies import FILES, parameters_from_record, read_json
 
@@ -646,6 +647,8 @@ def render(results: Path, output: Path, seed_sweeps: Sequence[Path] = (),
         lines += _swing_mid_section(payloads["swing-mid"])
     if payloads["split"] is not None:
         lines += _split_section(payloads["split"])
+    if payloads["pareto"] is not None:
+        lines += pareto_section(payloads["pareto"])
     path = output / "report.md"
     path.write_text("\n".join(lines) + "\n")
     return path

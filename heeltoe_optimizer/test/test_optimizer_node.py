@@ -1,5 +1,6 @@
 """The optimiser node over real DDS: the action with feedback and cancel, and the service loop."""
 
+import json
 import math
 import sys
 from pathlib import Path
@@ -11,6 +12,7 @@ from action_msgs.msg import GoalStatus
 from heeltoe_msgs.action import OptimizeGait
 from heeltoe_msgs.srv import EvaluateGaits
 from heeltoe_optimizer.evaluation import EvaluationSettings, evaluate_gait
+from heeltoe_optimizer.pareto import ReferencePoint, hypervolume_2d
 from heeltoe_optimizer.pattern_store import PatternStore
 from heeltoe_optimizer.recorder_node import ACTION_FEEDBACK_QOS
 from heeltoe_optimizer.service_client import ServiceCallError
@@ -195,3 +197,31 @@ def test_the_goal_client_optimises_each_speed_and_exits_0(suite, tmp_path):
     assert len(done) == 2 and "0.90 km/h" in done[0] and "1.10 km/h" in done[1], finished.stdout
     bad = subprocess.run([*command[:2], "-1"], capture_output=True, text=True, timeout=60)
     assert bad.returncode == 2 and "speeds must be positive" in bad.stderr
+
+
+@pytest.mark.parametrize("evaluation", ["service_loop", "in_process"])
+def test_pareto_goal_reports_hypervolume_and_front_size_per_generation(suite, optimisation_goals, spin_until,
+                                                                       evaluation, tmp_path):
+    suite(evaluation)
+    goal = OptimizeGait.Goal(speed=1 / 3.6, objective="pareto", population_size=4, max_generations=2,
+                             crossover_probability=-1.0, mutation_probability=-1.0, seed=2)
+    result, feedback = run_goal(optimisation_goals, spin_until, goal)
+    assert result.status == GoalStatus.STATUS_SUCCEEDED, result.result.message
+    front = result.result.front
+    assert [f.generation for f in feedback] == list(range(result.result.generations + 1))
+    assert front and feedback[-1].front_size == len(front)
+    points = [(p.metrics.energy_per_metre, 1000.0 * p.metrics.stability_margin) for p in front]
+    assert all(p.metrics.feasible and p.metrics.realisable for p in front)  # the node's default: realisable
+    assert [e for e, _ in points] == sorted(e for e, _ in points)
+    reference = ReferencePoint(result.result.reference_energy, 1000.0 * result.result.reference_margin)
+    assert feedback[-1].hypervolume == pytest.approx(hypervolume_2d(points, reference) / 1000.0, rel=1e-9)
+    assert result.result.hypervolume == feedback[-1].hypervolume
+    line = json.loads((tmp_path / "results.jsonl").read_text().splitlines()[-1])
+    assert line["objective"] == "pareto"
+    assert [h / 1000.0 for h in line["hypervolume_per_generation"]] == pytest.approx([f.hypervolume for f in feedback])
+    assert "stored as front" in result.result.message
+    with PatternStore(tmp_path / "patterns.sqlite", load_robot_model().fingerprint) as store:
+        (stored,) = store.fronts()
+        members = store.front_members(stored.id)
+    assert stored.member_count == len(front) and stored.seed == 2
+    assert [m.energy_per_metre for m in members] == [e for e, _ in points]

@@ -84,7 +84,7 @@ def test_v1_store_is_migrated_keeping_every_pattern(tmp_path: Path) -> None:
         assert store.put(make_pattern(3, "min_energy", 0.6)) > max(ids)
     conn = sqlite3.connect(path)
     try:
-        assert conn.execute("PRAGMA user_version").fetchone()[0] == SCHEMA_VERSION == 3
+        assert conn.execute("PRAGMA user_version").fetchone()[0] == SCHEMA_VERSION == 4  # v1 -> v2 -> v3 (realisable) -> v4 (fronts)
         columns = {row[1] for row in conn.execute("PRAGMA table_info(patterns)")}
         assert "arrays_npz" not in columns and "checksum" in columns
         assert conn.execute("SELECT count(*) FROM pattern_arrays").fetchone()[0] == 3 * 9

@@ -51,7 +51,7 @@ def test_store_is_wal_with_full_sync(store_path: Path) -> None:
     conn = sqlite3.connect(store_path)
     try:
         assert conn.execute("PRAGMA journal_mode").fetchone()[0] == "wal"
-        assert conn.execute("PRAGMA user_version").fetchone()[0] == SCHEMA_VERSION == 3
+        assert conn.execute("PRAGMA user_version").fetchone()[0] == SCHEMA_VERSION == 4
         meta = dict(conn.execute("SELECT key, value FROM meta"))
         assert meta["model_fingerprint"] == MODEL_FINGERPRINT
     finally:
