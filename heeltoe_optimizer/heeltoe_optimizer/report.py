@@ -522,7 +522,8 @@ def _reproducible_command(payload: dict[str, Any]) -> str:
     the realisable setting, so paper-setting results need --paper-setting)."""
     command = payload["command"]
     settings = payload.get("settings") or next((s["settings"] for s in payload.get("surfaces", [])), {})
-    if settings.get("constraints", "paper") == "paper" and "--paper-setting" not in command:
+    if settings.get("constraints", "paper") == "paper" and "--paper-setting" not in command \
+            and payload.get("study") != "ablation":  # the ablation starts from the paper setting itself
         command += " --paper-setting"
     return command
 
@@ -594,6 +595,44 @@ def _side_by_side_section(paper: list[dict[str, Any]], realisable: list[dict[str
     return lines + [""]
 
 
+def ablation_rows(payload: dict[str, Any]) -> list[dict[str, Any]]:
+    """Per ablation variant: the feasible energy argmin (deg, J/m) and the margin plane's slopes
+    (mm/deg), and how far each moved from the first variant (the baseline)."""
+    rows = []
+    for variant in payload["variants"]:
+        surface = variant["surface"]
+        best = surface["argmin_energy_feasible"]
+        slopes = (math.nan, math.nan) if _block_too_small(surface) else margin_plane(surface)
+        rows.append({"variant": variant["variant"],
+                     "argmin_deg": None if best is None else (math.degrees(best["q_ff"]), math.degrees(best["q_fb"])),
+                     "energy": None if best is None else best["energy_per_metre"],
+                     "slope_fb": slopes[0], "slope_ff": slopes[1]})
+    baseline = rows[0]
+    for row in rows:
+        moved = None
+        if row["argmin_deg"] is not None and baseline["argmin_deg"] is not None:
+            moved = math.hypot(row["argmin_deg"][0] - baseline["argmin_deg"][0],
+                               row["argmin_deg"][1] - baseline["argmin_deg"][1])
+        row["argmin_moved_deg"] = moved
+        row["slope_fb_change"] = row["slope_fb"] - baseline["slope_fb"]
+    return rows
+
+
+def _ablation_section(payload: dict[str, Any]) -> list[str]:
+    lines = ["## Ablations: one modelling choice at a time (Fig. 12 argmin, Fig. 13 margin slope)", "",
+             "The q_ff x q_fb surface around Table 3's gait at 1 km/h, each variant one modelling choice away from "
+             "the paper setting (pseudoinverse split, the paper's penalties, x_am = 0.5 D_c, link centres of mass at "
+             "mid-length). The interpolation of foot pitch and swing between knots is not yet a planner option, so "
+             "it is not ablated here.", "",
+             "| variant | argmin q_ff, q_fb (deg) | energy there (J/m) | argmin moved (deg) | margin slope in q_fb "
+             "(mm/deg) | change | slope in q_ff (mm/deg) |", "|---|---|---|---|---|---|---|"]
+    for row in ablation_rows(payload):
+        argmin = "-" if row["argmin_deg"] is None else f"{row['argmin_deg'][0]:g}, {row['argmin_deg'][1]:g}"
+        lines.append(f"| {row['variant']} | {argmin} | {_fmt(row['energy'], 2)} | {_fmt(row['argmin_moved_deg'])} | "
+                     f"{row['slope_fb']:+.2f} | {row['slope_fb_change']:+.2f} | {row['slope_ff']:+.2f} |")
+    return lines + [""]
+
+
 def render(results: Path, output: Path, seed_sweeps: Sequence[Path] = (),
            realisable_sweep: Path | None = None) -> Path:
     """Write ``output/report.md`` from the results in ``results`` (copying PNGs across if needed).
@@ -646,6 +685,8 @@ def render(results: Path, output: Path, seed_sweeps: Sequence[Path] = (),
         lines += _swing_mid_section(payloads["swing-mid"])
     if payloads["split"] is not None:
         lines += _split_section(payloads["split"])
+    if payloads["ablation"] is not None:
+        lines += _ablation_section(payloads["ablation"])
     path = output / "report.md"
     path.write_text("\n".join(lines) + "\n")
     return path

@@ -6,7 +6,12 @@ One command per study, each writing PNG figures and a JSON results file into ``-
     python -m heeltoe_optimizer.studies surface --output DIR   # Fig. 12-13: grid over q_ff x q_fb
     python -m heeltoe_optimizer.studies swing-mid --output DIR # x_am = D_c/2 (printed) vs D_c
     python -m heeltoe_optimizer.studies split   --output DIR   # pseudoinverse vs constrained split
-    python -m heeltoe_optimizer.studies all     --output DIR   # the four, in that order
+    python -m heeltoe_optimizer.studies ablation --output DIR  # Fig. 12-13 moving one modelling choice at a time
+    python -m heeltoe_optimizer.studies all     --output DIR   # all five, in that order
+
+Every study runs the realisable setting (constrained split, every realisability check a
+constraint) unless ``--paper-setting`` asks for the paper's literal reading (pseudoinverse
+split, only the three printed penalties); ``ablation`` always starts from the paper setting.
 
 ``surface`` and ``split`` also use the sweep's optima when ``DIR/sweep.json`` exists (the
 surface around the 1 km/h min-energy optimum, the split of every optimum).
@@ -76,7 +81,8 @@ PRINTED_SWING_MID_X_RATIO = 0.5
 """x_am / D_c as printed (a quarter of the 2*D_c swing stride)."""
 MID_STRIDE_SWING_MID_X_RATIO = 1.0
 """x_am / D_c if the print means D_c (mid-stride)."""
-FILES = {"sweep": "sweep.json", "surface": "surface.json", "swing-mid": "swing_mid.json", "split": "split.json"}
+FILES = {"sweep": "sweep.json", "surface": "surface.json", "swing-mid": "swing_mid.json", "split": "split.json",
+         "ablation": "ablation.json"}
 
 
 # --- records ------------------------------------------------------------------------------
@@ -495,8 +501,61 @@ def _split(arguments: argparse.Namespace, argv: Sequence[str]) -> dict[str, Any]
     return payload
 
 
+ANTHROPOMETRIC_COM_FRACTION = 0.433
+"""Thigh and shank centre of mass as a fraction of the segment length from its proximal joint
+(Winter's anthropometric tables), the ablation's alternative to the URDF's mid-length."""
+
+
+def anthropometric_urdf(text: str, thigh_length: float, shank_length: float) -> str:
+    """The shipped URDF with thigh and shank centres of mass moved from mid-length to
+    ``ANTHROPOMETRIC_COM_FRACTION`` of the segment from the proximal joint."""
+    for length in sorted({thigh_length, shank_length}):
+        text = text.replace(f'<origin xyz="0 0 {-length / 2:g}" rpy="0 0 0"/>\n      <mass',
+                            f'<origin xyz="0 0 {-ANTHROPOMETRIC_COM_FRACTION * length:.6g}" rpy="0 0 0"/>\n      <mass')
+    return text
+
+
+def run_ablation(base: GaitParameters, grid: Sequence[float], variants: Sequence[tuple[str, EvaluationSettings]]
+                 ) -> list[dict[str, Any]]:
+    """The q_ff x q_fb surface around ``base`` under each (name, settings) variant, each one
+    modelling choice away from the first (the baseline)."""
+    return [{"variant": name, "surface": run_surface(base, grid, grid, settings, name)} for name, settings in variants]
+
+
+def _ablation(arguments: argparse.Namespace, argv: Sequence[str]) -> dict[str, Any]:
+    """Fig. 12's argmin and Fig. 13's margin slope, moving one modelling choice at a time away
+    from the paper setting: the split, x_am, the link centres of mass."""
+    output: Path = arguments.output
+    baseline = dataclasses.replace(_settings(arguments), split="pseudoinverse", constraints="paper")
+    model = cached_model(baseline.urdf_path)
+    urdf = output / "ablation_anthropometric_com.urdf"
+    urdf.write_text(anthropometric_urdf(model.urdf_text, model.right.thigh_length, model.right.shank_length))
+    step = arguments.step_deg or (QUICK_SURFACE_STEP_DEG if arguments.quick else 1.0)
+    grid = angle_grid(arguments.low_deg, arguments.high_deg, step)
+    x_am = baseline.base.swing_mid_x_ratio
+    variants = [
+        ("paper setting", baseline),
+        ("constrained split", dataclasses.replace(baseline, split="constrained")),
+        ("x_am = 0.3 D_c", dataclasses.replace(baseline, base=dataclasses.replace(baseline.base, swing_mid_x_ratio=0.3))),
+        ("x_am = 0.7 D_c", dataclasses.replace(baseline, base=dataclasses.replace(baseline.base, swing_mid_x_ratio=0.7))),
+        (f"thigh/shank CoM at {ANTHROPOMETRIC_COM_FRACTION:g} length", dataclasses.replace(baseline, urdf_path=str(urdf))),
+    ]
+    start = time.perf_counter()
+    runs = []
+    for name, settings in variants:
+        variant_model = cached_model(settings.urdf_path)
+        base = dataclasses.replace(GaitParameters.table3(variant_model, SURFACE_SPEED_KMH * KMH),
+                                   swing_mid_x_ratio=settings.base.swing_mid_x_ratio)
+        _log(f"ablation {name}: {len(grid)} x {len(grid)} points")
+        runs += run_ablation(base, grid, [(name, settings)])
+    payload = _header(arguments, argv, "ablation") | {"variants": runs, "wall_time_s": time.perf_counter() - start,
+                                                      "settings": settings_record(baseline)}
+    write_json(output / FILES["ablation"], payload)
+    return payload
+
+
 STUDIES: dict[str, Callable[[argparse.Namespace, Sequence[str]], dict[str, Any]]] = {
-    "sweep": _sweep, "surface": _surface, "swing-mid": _swing_mid, "split": _split}
+    "sweep": _sweep, "surface": _surface, "swing-mid": _swing_mid, "split": _split, "ablation": _ablation}
 
 
 def build_parser() -> argparse.ArgumentParser:

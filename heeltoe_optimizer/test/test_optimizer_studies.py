@@ -246,3 +246,20 @@ def test_split_claim_threshold():
 
     assert report.claim_split_changes_energy(split([-0.2, -0.15, 0.01])).verdict == "agrees"
     assert report.claim_split_changes_energy(split([-0.02, 0.05, 0.3])).verdict == "differs"
+
+
+def test_ablation_moves_one_choice_at_a_time(quick_results):
+    payload = studies.read_json(quick_results / "ablation.json")
+    names = [variant["variant"] for variant in payload["variants"]]
+    assert names[0] == "paper setting" and len(names) == 5
+    urdf = load_robot_model(quick_results / "ablation_anthropometric_com.urdf")
+    assert urdf.right.thigh.com[1] == pytest.approx(-0.433 * MODEL.right.thigh_length, abs=1e-6)
+    assert urdf.right.shank.com[1] == pytest.approx(-0.433 * MODEL.right.shank_length, abs=1e-6)
+    assert urdf.trunk == MODEL.trunk and urdf.right.foot == MODEL.right.foot  # nothing else moved
+    rows = report.ablation_rows(payload)
+    assert rows[0]["argmin_moved_deg"] == 0.0
+    # Eq. 15's ZMP does not depend on the split: the margin surface is the same (the feasible
+    # masks may differ through the power penalty, which sees the split's torques).
+    paper, constrained = (next(v["surface"] for v in payload["variants"] if v["variant"] == name)
+                          for name in ("paper setting", "constrained split"))
+    assert paper["stability_margin_mm"] == constrained["stability_margin_mm"]
