@@ -251,9 +251,8 @@ def claim_eq20(surface: dict[str, Any]) -> Claim:
     reason = "" if holds else (
         "not established: the surface is shallow near its minimum. The energy measure is ruled out (over a "
         "periodic gait the signed work is ~0, so positive work is half the absolute work and both have the same "
-        "argmin); the candidates left (the assumed link centres of mass, the split, the interpolation of foot "
-        "pitch and swing between knots, x_am, the other parameters held at Table 3 values) are not yet measured "
-        "by one-at-a-time ablations")
+        "argmin). The ablations section measures how far the split, x_am and the assumed centres of mass move "
+        "it; the interpolation of foot pitch and swing between knots is not ablated yet")
     return Claim("12 / Eq. 20", paper, criterion, text, _verdict(holds), reason)
 
 
@@ -278,7 +277,8 @@ def claim_margin_rises_with_q_fb(surface: dict[str, Any]) -> Claim:
                  "" if s_fb > 0.0 else f"the margin rises with q_fb only up to about {peak:g} deg and falls beyond "
                  "it. Cause not established: the assumed centres of mass alone do not explain it (an independent "
                  "model with the same centres of mass finds the margin rising with q_fb, issue 11), and Eq. 15's "
-                 "ZMP does not depend on the split; the interpolation between knots is the untested candidate")
+                 "ZMP does not depend on the split; the ablations section measures x_am and the centres of mass, and the "
+                 "interpolation between knots is the untested candidate")
 
 
 def claim_margin_flat_in_q_ff(surface: dict[str, Any]) -> Claim:
