@@ -44,7 +44,7 @@ def test_every_sample_is_published_with_names_and_frames(start_node, ros_node, c
     assert node.process.poll() is None
 
     cycle = plan_cycle(params, load_robot_model())
-    expected = compute_dynamics(cycle)
+    expected = compute_dynamics(cycle, split="constrained")  # the node's default split (dynamics.yaml)
     states = received["/joint_states"]
     assert len(states) == count and all(list(s.name) == list(JOINT_NAMES) for s in states)
     stamps = np.array([s.header.stamp.sec + 1e-9 * s.header.stamp.nanosec for s in states])
@@ -134,7 +134,7 @@ def test_malformed_trajectories_are_rejected_and_the_node_keeps_serving(dynamics
     for (_, reason), computed, message in zip(MALFORMED, response.computed, response.messages):
         assert not computed and reason in message, message
     assert response.computed[-1] and response.messages[-1] == ""
-    expected = compute_dynamics(plan_cycle(GaitParameters(), load_robot_model()))
+    expected = compute_dynamics(plan_cycle(GaitParameters(), load_robot_model()), split="constrained")  # node default
     np.testing.assert_array_equal(np.reshape(response.results[-1].effort, (-1, 6)), expected.tau)
     bad_split = call_service(ComputeDynamics, "/compute_dynamics",
                              ComputeDynamics.Request(cycles=[good], double_support_split="magic"))
