@@ -91,7 +91,7 @@ def test_a_default_subscriber_receives_every_sample_in_ros_time(start_node, ros_
     # The next plan continues after the last sample: stamps keep increasing from plan to plan.
     again = receive_a_plan(ros_node, call_service, spin_until, ["/zmp"], params)["/zmp"]
     assert len(again) == count and ros_nanoseconds(again[0]) > stamps[-1]
-    expected = compute_dynamics(cycle)
+    expected = compute_dynamics(cycle, split="constrained")  # the node's default split (dynamics.yaml)
     states = received["/joint_states"]
     assert all(list(s.name) == list(JOINT_NAMES) for s in states)
     np.testing.assert_allclose(np.array([s.effort for s in states]), expected.tau, rtol=1e-9, atol=1e-9)
@@ -294,7 +294,7 @@ def test_malformed_trajectories_are_rejected_and_the_node_keeps_serving(dynamics
     for (_, reason), computed, message in zip(MALFORMED, response.computed, response.messages):
         assert not computed and reason in message, message
     assert response.computed[-1] and response.messages[-1] == ""
-    expected = compute_dynamics(plan_cycle(GaitParameters(), load_robot_model()))
+    expected = compute_dynamics(plan_cycle(GaitParameters(), load_robot_model()), split="constrained")  # node default
     np.testing.assert_array_equal(np.reshape(response.results[-1].effort, (-1, 6)), expected.tau)
     bad_split = call_service(ComputeDynamics, "/compute_dynamics",
                              ComputeDynamics.Request(cycles=[good], double_support_split="magic"))
