@@ -30,6 +30,24 @@ except ImportError as error:  # pragma: no cover - a set-up problem, not a test 
 
 REPO = Path(__file__).resolve().parent
 _DOMAIN_KEY = pytest.StashKey[int]()
+_WARM_UP_KEY = pytest.StashKey[float]()
+
+
+def warm_up_generated_dynamics() -> float:
+    """Generate (or verify and load) the cached dynamics code and compile its kernels once,
+    before any test: a fresh clone's first derivation takes ~30 s on a quiet 2-core machine,
+    minutes on a loaded one, which would otherwise fall on whichever node process a test
+    starts first and miss that test's deadlines.  Returns the seconds it took."""
+    from heeltoe_dynamics.dynamics import compute_dynamics
+    from heeltoe_planner.gait import plan_cycle
+    from heeltoe_planner.gait_parameters import GaitParameters
+    from heeltoe_planner.robot_model import load_robot_model
+
+    start = time.perf_counter()
+    cycle = plan_cycle(GaitParameters(sample_rate=50.0), load_robot_model())
+    for split in ("pseudoinverse", "constrained"):
+        compute_dynamics(cycle, split=split)
+    return time.perf_counter() - start
 
 
 def pytest_configure(config: pytest.Config) -> None:
@@ -39,11 +57,13 @@ def pytest_configure(config: pytest.Config) -> None:
     os.environ.update(isolated_environment(domain_id, log_dir=log_dir, base={}))
     remove_orphaned_shared_memory()  # segments of nodes earlier runs SIGKILLed
     config.stash[_DOMAIN_KEY] = domain_id
+    config.stash[_WARM_UP_KEY] = warm_up_generated_dynamics()
 
 
 def pytest_report_header(config: pytest.Config) -> str:
     return (f"ROS_DOMAIN_ID={os.environ['ROS_DOMAIN_ID']} "
-            f"ROS_AUTOMATIC_DISCOVERY_RANGE={os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE']}")
+            f"ROS_AUTOMATIC_DISCOVERY_RANGE={os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE']}; "
+            f"generated dynamics code ready in {config.stash[_WARM_UP_KEY]:.1f} s")
 
 
 @pytest.fixture(scope="session")
