@@ -138,7 +138,8 @@ def sample_messages(typestore, count: int) -> list[tuple[str, str, int, object]]
             energy_per_metre=120.5, energy_per_metre_absolute=150.0, net_work_per_metre=0.1,
             stability_margin=0.02, feasible=True, infeasibility_reasons=[], joint_names=["a", "b"],
             peak_torque=np.array([50.0, 60.0]), peak_power=np.array([10.0, 20.0]),
-            double_support_split="pseudoinverse",
+            double_support_split="pseudoinverse", constraints="paper", realisable=False,
+            checks_passed=["knee_singularity"], realisability_reasons=["zmp_margin: -146.3 mm at 1.134 s"],
         )
         messages.append(("/gait_metrics", "heeltoe_msgs/msg/GaitMetrics", ns + 1, msg))
     return messages
