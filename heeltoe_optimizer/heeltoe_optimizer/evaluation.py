@@ -31,6 +31,7 @@ import numpy as np
 
 from heeltoe_dynamics.dynamics import DynamicsResult, compute_dynamics
 from heeltoe_planner.errors import GaitPlanningError
+from heeltoe_planner.foot_trajectory import FootInterpolation
 from heeltoe_planner.gait import plan_cycle
 from heeltoe_planner.gait_parameters import GaitParameters
 from heeltoe_planner.robot_model import JOINT_NAMES, RobotModel, load_robot_model
@@ -79,6 +80,8 @@ class EvaluationSettings:
     """Supplies every gait field the genome does not set (timing ratios, swing height, sample rate)."""
     urdf_path: str | None = None
     """Robot model file; None is the shipped model."""
+    interpolation: FootInterpolation = field(default_factory=FootInterpolation)
+    """The feet's curves between the paper's knots (default: the planner's original)."""
 
     def __post_init__(self) -> None:
         if self.objective not in OBJECTIVES:
@@ -217,7 +220,7 @@ def evaluate_with_dynamics(params: GaitParameters, model: RobotModel, settings: 
                            check_contacts: bool = True) -> tuple[GaitMetrics, DynamicsResult | None]:
     """``evaluate_gait`` and the dynamics it scored (None for a gait the planner refused)."""
     try:
-        cycle = plan_cycle(params, model)
+        cycle = plan_cycle(params, model, interpolation=settings.interpolation)
     except GaitPlanningError as error:
         return unplanned_metrics(planning_violation(error), settings), None
     dynamics = compute_dynamics(cycle, split=settings.split, friction_coefficient=settings.friction_coefficient)

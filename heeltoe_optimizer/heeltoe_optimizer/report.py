@@ -596,18 +596,29 @@ def _side_by_side_section(paper: list[dict[str, Any]], realisable: list[dict[str
     return lines + [""]
 
 
+def base_margin(surface: dict[str, Any]) -> float | None:
+    """The margin (mm) of the surface's base gait (e.g. Table 3's), if its q_ff, q_fb lie on the grid."""
+    base = surface["base_parameters"]
+    rows = [i for i, q_fb in enumerate(surface["q_fb"]) if math.isclose(q_fb, base["q_fb"], abs_tol=1e-9)]
+    columns = [j for j, q_ff in enumerate(surface["q_ff"]) if math.isclose(q_ff, base["q_ff"], abs_tol=1e-9)]
+    if not rows or not columns:
+        return None
+    return surface["stability_margin_mm"][rows[0]][columns[0]]
+
+
 def ablation_rows(payload: dict[str, Any]) -> list[dict[str, Any]]:
-    """Per ablation variant: the feasible energy argmin (deg, J/m) and the margin plane's slopes
-    (mm/deg), and how far each moved from the first variant (the baseline)."""
+    """Per ablation variant: the modelling choice it varies, the feasible energy argmin (deg,
+    J/m), the base gait's margin (mm) and the margin plane's slopes (mm/deg), and how far each
+    moved from the first variant (the baseline)."""
     rows = []
     for variant in payload["variants"]:
         surface = variant["surface"]
         best = surface["argmin_energy_feasible"]
         slopes = (math.nan, math.nan) if _block_too_small(surface) else margin_plane(surface)
-        rows.append({"variant": variant["variant"],
+        rows.append({"variant": variant["variant"], "choice": variant.get("choice"),
                      "argmin_deg": None if best is None else (math.degrees(best["q_ff"]), math.degrees(best["q_fb"])),
                      "energy": None if best is None else best["energy_per_metre"],
-                     "slope_fb": slopes[0], "slope_ff": slopes[1]})
+                     "base_margin": base_margin(surface), "slope_fb": slopes[0], "slope_ff": slopes[1]})
     baseline = rows[0]
     for row in rows:
         moved = None
@@ -619,18 +630,49 @@ def ablation_rows(payload: dict[str, Any]) -> list[dict[str, Any]]:
     return rows
 
 
+def interpolation_spread(rows: Sequence[dict[str, Any]]) -> dict[str, Any] | None:
+    """Over the baseline and the interpolation variants of ``ablation_rows``: the range (min,
+    max) of the base gait's margin (mm) and of the q_fb margin slope (mm/deg), and the largest
+    argmin move (deg); None without interpolation variants."""
+    chosen = [row for row in rows if row["choice"] in ("baseline", "interpolation")]
+    if not any(row["choice"] == "interpolation" for row in chosen):
+        return None
+    margins = [row["base_margin"] for row in chosen if row["base_margin"] is not None]
+    slopes = [row["slope_fb"] for row in chosen if math.isfinite(row["slope_fb"])]
+    moves = [row["argmin_moved_deg"] for row in chosen if row["argmin_moved_deg"] is not None]
+    return {"variants": len(chosen),
+            "margin": (min(margins), max(margins)) if margins else None,
+            "slope_fb": (min(slopes), max(slopes)) if slopes else None,
+            "argmin_moved_deg": max(moves) if moves else None}
+
+
 def _ablation_section(payload: dict[str, Any]) -> list[str]:
     lines = ["## Ablations: one modelling choice at a time (Fig. 12 argmin, Fig. 13 margin slope)", "",
              "The q_ff x q_fb surface around Table 3's gait at 1 km/h, each variant one modelling choice away from "
              "the paper setting (pseudoinverse split, the paper's penalties, x_am = 0.5 D_c, link centres of mass at "
-             "mid-length). The interpolation of foot pitch and swing between knots is not yet a planner option, so "
-             "it is not ablated here.", "",
-             "| variant | argmin q_ff, q_fb (deg) | energy there (J/m) | argmin moved (deg) | margin slope in q_fb "
-             "(mm/deg) | change | slope in q_ff (mm/deg) |", "|---|---|---|---|---|---|---|"]
-    for row in ablation_rows(payload):
+             "mid-length, foot pitch and swing ankle as clamped C2 splines through the paper's knots). The paper asks "
+             "only for \"appropriate spline curves\" with continuous speed and acceleration; the interpolation "
+             "variants are other C2 curves through the same knots (`heeltoe_planner.foot_trajectory.FootInterpolation`"
+             "). Table 3's margin is that of its grid point (q_ff = q_fb = 10 deg).", "",
+             "| variant | argmin q_ff, q_fb (deg) | energy there (J/m) | argmin moved (deg) | Table 3 margin (mm) | "
+             "margin slope in q_fb (mm/deg) | change | slope in q_ff (mm/deg) |", "|---|---|---|---|---|---|---|---|"]
+    rows = ablation_rows(payload)
+    for row in rows:
         argmin = "-" if row["argmin_deg"] is None else f"{row['argmin_deg'][0]:g}, {row['argmin_deg'][1]:g}"
         lines.append(f"| {row['variant']} | {argmin} | {_fmt(row['energy'], 2)} | {_fmt(row['argmin_moved_deg'])} | "
-                     f"{row['slope_fb']:+.2f} | {row['slope_fb_change']:+.2f} | {row['slope_ff']:+.2f} |")
+                     f"{_fmt(row['base_margin'])} | {row['slope_fb']:+.2f} | {row['slope_fb_change']:+.2f} | "
+                     f"{row['slope_ff']:+.2f} |")
+    spread = interpolation_spread(rows)
+    if spread is not None:
+        margin, slope = spread["margin"], spread["slope_fb"]
+        lines += ["", f"Uncertainty from the interpolation the paper leaves open (the paper setting and its "
+                  f"{spread['variants'] - 1} interpolation variants): Table 3's margin at 1 km/h lies between "
+                  + ("-" if margin is None else f"{margin[0]:.1f} and {margin[1]:.1f} mm (spread "
+                                                 f"{margin[1] - margin[0]:.1f} mm)")
+                  + ", the Fig. 13 margin slope in q_fb between "
+                  + ("-" if slope is None else f"{slope[0]:+.2f} and {slope[1]:+.2f} mm/deg (spread "
+                                              f"{slope[1] - slope[0]:.2f} mm/deg)")
+                  + ", and the Fig. 12 argmin moves by up to " + _fmt(spread["argmin_moved_deg"]) + " deg."]
     return lines + [""]
 
 

@@ -49,6 +49,7 @@ from typing import Any
 import numpy as np
 
 from heeltoe_dynamics.contacts import SPLITS
+from heeltoe_planner.foot_trajectory import FootInterpolation, PitchInterpolation, SwingInterpolation
 from heeltoe_planner.gait_parameters import GaitParameters, without_zero_rolls
 from heeltoe_planner.phases import FootPhase
 from heeltoe_planner.robot_model import JOINT_NAMES
@@ -143,6 +144,8 @@ def settings_record(settings: EvaluationSettings) -> dict[str, Any]:
         "ground_tolerance": settings.limits.ground_tolerance,
         "swing_mid_x_ratio": settings.base.swing_mid_x_ratio,
         "sample_rate": settings.base.sample_rate,
+        "pitch_interpolation": settings.interpolation.pitch.value,
+        "swing_interpolation": settings.interpolation.swing.value,
     }
 
 
@@ -553,9 +556,19 @@ def run_ablation(base: GaitParameters, grid: Sequence[float], variants: Sequence
     return [{"variant": name, "surface": run_surface(base, grid, grid, settings, name)} for name, settings in variants]
 
 
+INTERPOLATION_VARIANTS: tuple[tuple[str, FootInterpolation], ...] = (
+    ("foot pitch: quintic at rest at every knot", FootInterpolation(pitch=PitchInterpolation.REST_QUINTIC)),
+    ("foot pitch: shape-preserving quintic", FootInterpolation(pitch=PitchInterpolation.SHAPE_PRESERVING)),
+    ("swing ankle: quintic, apex at the mid knot", FootInterpolation(swing=SwingInterpolation.APEX_QUINTIC)),
+)
+"""The ablation's alternatives to the planner's clamped splines between the paper's knots
+(the paper asks only for "appropriate spline curves" with continuous speed and acceleration)."""
+
+
 def _ablation(arguments: argparse.Namespace, argv: Sequence[str]) -> dict[str, Any]:
     """Fig. 12's argmin and Fig. 13's margin slope, moving one modelling choice at a time away
-    from the paper setting: the split, x_am, the link centres of mass."""
+    from the paper setting: the split, x_am, the link centres of mass, the interpolation of
+    foot pitch and swing between the knots.  Each variant's record names its ``choice``."""
     output: Path = arguments.output
     baseline = dataclasses.replace(_settings(arguments), split="pseudoinverse", constraints="paper")
     model = cached_model(baseline.urdf_path)
@@ -563,22 +576,25 @@ def _ablation(arguments: argparse.Namespace, argv: Sequence[str]) -> dict[str, A
     urdf.write_text(anthropometric_urdf(model.urdf_text, model.right.thigh_length, model.right.shank_length))
     step = arguments.step_deg or (QUICK_SURFACE_STEP_DEG if arguments.quick else 1.0)
     grid = angle_grid(arguments.low_deg, arguments.high_deg, step)
-    x_am = baseline.base.swing_mid_x_ratio
     variants = [
-        ("paper setting", baseline),
-        ("constrained split", dataclasses.replace(baseline, split="constrained")),
-        ("x_am = 0.3 D_c", dataclasses.replace(baseline, base=dataclasses.replace(baseline.base, swing_mid_x_ratio=0.3))),
-        ("x_am = 0.7 D_c", dataclasses.replace(baseline, base=dataclasses.replace(baseline.base, swing_mid_x_ratio=0.7))),
-        (f"thigh/shank CoM at {ANTHROPOMETRIC_COM_FRACTION:g} length", dataclasses.replace(baseline, urdf_path=str(urdf))),
+        ("paper setting", "baseline", baseline),
+        ("constrained split", "split", dataclasses.replace(baseline, split="constrained")),
+        *[(f"x_am = {ratio:g} D_c", "x_am",
+           dataclasses.replace(baseline, base=dataclasses.replace(baseline.base, swing_mid_x_ratio=ratio)))
+          for ratio in (0.3, 0.7)],
+        (f"thigh/shank CoM at {ANTHROPOMETRIC_COM_FRACTION:g} length", "centre of mass",
+         dataclasses.replace(baseline, urdf_path=str(urdf))),
+        *[(name, "interpolation", dataclasses.replace(baseline, interpolation=interpolation))
+          for name, interpolation in INTERPOLATION_VARIANTS],
     ]
     start = time.perf_counter()
     runs = []
-    for name, settings in variants:
+    for name, choice, settings in variants:
         variant_model = cached_model(settings.urdf_path)
         base = dataclasses.replace(GaitParameters.table3(variant_model, SURFACE_SPEED_KMH * KMH),
                                    swing_mid_x_ratio=settings.base.swing_mid_x_ratio)
         _log(f"ablation {name}: {len(grid)} x {len(grid)} points")
-        runs += run_ablation(base, grid, [(name, settings)])
+        runs += [run | {"choice": choice} for run in run_ablation(base, grid, [(name, settings)])]
     payload = _header(arguments, argv, "ablation") | {"variants": runs, "wall_time_s": time.perf_counter() - start,
                                                       "settings": settings_record(baseline)}
     write_json(output / FILES["ablation"], payload)

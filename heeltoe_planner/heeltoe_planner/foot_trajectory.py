@@ -6,12 +6,17 @@ swinging on [T_d, T_c], rolling on its heel on [T_c, T_c + T_dm1] and flat at
 x = 2*D_c on [T_c + T_dm1, 2*T_c].  The left foot is the same motion delayed by T_c and
 shifted forward by D_c (``foot_clock``).  While the foot rolls, its ankle follows from q_f by rigid
 rotation about the fixed contact edge, so the contact point neither slides nor sinks.
+
+The paper fixes the knots and asks for "appropriate spline curves" with continuous speed
+and acceleration, leaving the kind of curve open; ``FootInterpolation`` selects it (the
+default is the planner's original choice), every option C2 through the same knots.
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from enum import Enum
 
 import numpy as np
 
@@ -25,6 +30,8 @@ from heeltoe_planner.splines import (
     concatenate,
     constant,
     in_sorted_runs,
+    quintic_hermite,
+    shape_preserving_rates,
 )
 
 _PHASE_ORDER = np.array(
@@ -39,6 +46,67 @@ class FootMotion:
 
     state: np.ndarray
     phase: np.ndarray
+
+
+class PitchInterpolation(Enum):
+    """How the foot pitch q_f passes its knots (T_dm2, T_d, T_d + T_sm, T_c, T_c + T_dm1)."""
+
+    CLAMPED = "clamped"
+    """One C2 spline, cubic inside, quartic end pieces, rate and acceleration 0 at both ends (default)."""
+    REST_QUINTIC = "rest-quintic"
+    """A quintic per interval with rate and acceleration 0 at every knot: each knot pitch is a
+    pose the foot passes at rest, so q_f never leaves the range of its knot values."""
+    SHAPE_PRESERVING = "shape-preserving"
+    """A quintic per interval with PCHIP (Fritsch-Butland) knot rates and zero knot
+    accelerations: rate 0 at the extremes q_fb and -q_ff, no overshoot between monotone knots."""
+
+
+class SwingInterpolation(Enum):
+    """How the swing ankle (x, z) passes lift-off, the mid-swing knot (x_am, L_an + z_am) and heel strike."""
+
+    CLAMPED = "clamped"
+    """One C2 spline (quartic halves) matching the rolling foot's rate and acceleration at both ends (default)."""
+    APEX_QUINTIC = "apex-quintic"
+    """A quintic per half with the same ends; at the mid knot the ankle moves at the mean swing
+    speed in x, with zero vertical rate (z_am read as the top of the swing) and zero acceleration."""
+
+
+@dataclass(frozen=True)
+class FootInterpolation:
+    """The curves between the paper's foot knots; the default is the planner's original one."""
+
+    pitch: PitchInterpolation = PitchInterpolation.CLAMPED
+    swing: SwingInterpolation = SwingInterpolation.CLAMPED
+
+    def label(self) -> str:
+        """E.g. "pitch clamped, swing apex-quintic"."""
+        return f"pitch {self.pitch.value}, swing {self.swing.value}"
+
+
+def _pitch_curve(knots: list[float], values: list[float], kind: PitchInterpolation) -> PiecewisePolynomial:
+    """q_f (rad) through ``values`` at ``knots`` (s), at rest (rate, acceleration 0) at both ends."""
+    if kind is PitchInterpolation.CLAMPED:
+        return clamped_spline(knots, values, (0.0, 0.0), (0.0, 0.0))
+    if kind is PitchInterpolation.REST_QUINTIC:
+        rates = np.zeros(len(knots))
+    else:
+        rates = shape_preserving_rates(knots, values)
+    return quintic_hermite(knots, np.array(values), rates, np.zeros(len(knots)))
+
+
+def _swing_curve(
+    knots: list[float], lift_off: tuple[np.ndarray, ...], mid: tuple[float, float],
+    strike: tuple[np.ndarray, ...], kind: SwingInterpolation,
+) -> PiecewisePolynomial:
+    """Swing ankle (x, z) over ``knots`` = [T_d, T_d + T_sm, T_c] (s), joining the rolling
+    states ``lift_off`` and ``strike`` (x, z, x', z', x'', z'') to C2."""
+    if kind is SwingInterpolation.CLAMPED:
+        return clamped_spline(knots, [lift_off[:2], mid, strike[:2]], lift_off[2:], strike[2:])
+    mean_speed = (float(strike[0]) - float(lift_off[0])) / (knots[2] - knots[0])
+    values = np.array([lift_off[:2], mid, strike[:2]], dtype=float)
+    rates = np.array([lift_off[2:4], (mean_speed, 0.0), strike[2:4]], dtype=float)
+    accelerations = np.array([lift_off[4:], (0.0, 0.0), strike[4:]], dtype=float)
+    return quintic_hermite(knots, values, rates, accelerations)
 
 
 def _rolling_ankle(
@@ -80,7 +148,7 @@ def foot_clock(params: GaitParameters, times: np.ndarray, side: int) -> tuple[np
 class FootTrajectory:
     """One foot's continuous motion over the right foot's cycle [0, 2*T_c) (see foot_clock)."""
 
-    def __init__(self, params: GaitParameters, leg: Leg) -> None:
+    def __init__(self, params: GaitParameters, leg: Leg, interpolation: FootInterpolation = FootInterpolation()) -> None:
         period = params.cycle_period
         step = params.step_period
         double = params.double_support_time
@@ -92,8 +160,8 @@ class FootTrajectory:
         pitch_knots = [toe_roll_start, double, swing_mid, step, heel_roll_end]
         pitch_values = [0.0, params.q_fb, params.q_fm, -params.q_ff, 0.0]
         keep = [0] + [i for i in range(1, 5) if pitch_knots[i] > pitch_knots[i - 1]]
-        rolling_pitch = clamped_spline(
-            [pitch_knots[i] for i in keep], [pitch_values[i] for i in keep], (0.0, 0.0), (0.0, 0.0)
+        rolling_pitch = _pitch_curve(
+            [pitch_knots[i] for i in keep], [pitch_values[i] for i in keep], interpolation.pitch
         )
         self.pitch: PiecewisePolynomial = concatenate(
             [constant(0.0, toe_roll_start, 0.0), rolling_pitch, constant(heel_roll_end, period, 0.0)]
@@ -107,12 +175,7 @@ class FootTrajectory:
         lift_off = _rolling_ankle(self.toe_contact, leg.toe, *self.pitch.derivatives_at(double)[:, 0])
         strike = _rolling_ankle(self.heel_contact, leg.heel, *self.pitch.derivatives_at(step)[:, 0])
         mid_values = (params.swing_mid_x, leg.ankle_height + params.swing_height)
-        self.swing = clamped_spline(
-            [double, swing_mid, step],
-            [lift_off[:2], mid_values, strike[:2]],
-            lift_off[2:],
-            strike[2:],
-        )
+        self.swing = _swing_curve([double, swing_mid, step], lift_off, mid_values, strike, interpolation.swing)
         """Swing ankle (x, z) over [T_d, T_c] (m), matching the rolling motion to C2 at both ends."""
         self._pivots = [(self.toe_contact, leg.toe)] * 2 + [None] + [(self.heel_contact, leg.heel)] * 2
         """Per phase of ``phase_starts``: the (ground point, foot-frame offset) it pivots on, None in swing."""

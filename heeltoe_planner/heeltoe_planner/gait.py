@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from heeltoe_planner.errors import GaitParameterError, GaitPlanningError, InverseKinematicsError
-from heeltoe_planner.foot_trajectory import FootMotion, FootTrajectory, foot_clock
+from heeltoe_planner.foot_trajectory import FootInterpolation, FootMotion, FootTrajectory, foot_clock
 from heeltoe_planner.gait_parameters import GaitParameters, validate
 from heeltoe_planner.hip_trajectory import HipTrajectory
 from heeltoe_planner.inverse_kinematics import DEFAULT_MIN_KNEE_ANGLE, solve_legs
@@ -59,17 +59,19 @@ class GaitCycle:
 class GaitTrajectory:
     """The continuous planned motion of hip, feet and joints for ``params`` on ``model``.
 
-    Raises GaitParameterError if ``validate`` rejects the parameters.
+    ``interpolation`` selects the feet's curves between the paper's knots (default: the
+    planner's original).  Raises GaitParameterError if ``validate`` rejects the parameters.
     """
 
-    def __init__(self, params: GaitParameters, model: RobotModel) -> None:
+    def __init__(self, params: GaitParameters, model: RobotModel,
+                 interpolation: FootInterpolation = FootInterpolation()) -> None:
         validate(params, model)
         self.params = params
         self.model = model
         self.hip = HipTrajectory(params)
-        right = FootTrajectory(params, model.right)
+        right = FootTrajectory(params, model.right, interpolation)
         same_feet = all(getattr(model.left, name) == getattr(model.right, name) for name in ("sole", "toe", "heel"))
-        self.feet = (right, right if same_feet else FootTrajectory(params, model.left))
+        self.feet = (right, right if same_feet else FootTrajectory(params, model.left, interpolation))
         """Right and left foot motions (one shared object when the feet are alike)."""
 
     def evaluate(self, times: np.ndarray, min_knee_angle: float = DEFAULT_MIN_KNEE_ANGLE) -> GaitCycle:
@@ -151,10 +153,12 @@ def solve_motion(
 
 
 def plan_cycle(
-    params: GaitParameters, model: RobotModel, min_knee_angle: float = DEFAULT_MIN_KNEE_ANGLE
+    params: GaitParameters, model: RobotModel, min_knee_angle: float = DEFAULT_MIN_KNEE_ANGLE,
+    interpolation: FootInterpolation = FootInterpolation(),
 ) -> GaitCycle:
-    """Plan one gait cycle sampled at ``params.sample_rate`` (docs/conventions.md)."""
-    trajectory = GaitTrajectory(params, model)
+    """Plan one gait cycle sampled at ``params.sample_rate`` (docs/conventions.md), the feet
+    interpolated between their knots as ``interpolation`` says."""
+    trajectory = GaitTrajectory(params, model, interpolation)
     return trajectory.evaluate(trajectory.sample_times(), min_knee_angle)
 
 

@@ -238,3 +238,51 @@ def constant(start: float, stop: float, value: float) -> PiecewisePolynomial:
     coefficients = np.zeros((1, 1, _MAX_DEGREE + 1))
     coefficients[0, 0, 0] = value
     return PiecewisePolynomial(np.array([start, stop]), coefficients, [0])
+
+
+def quintic_hermite(
+    knots: Sequence[float], values: np.ndarray, rates: np.ndarray, accelerations: np.ndarray
+) -> PiecewisePolynomial:
+    """The piecewise quintic taking, at every knot, the given value, rate and acceleration.
+
+    ``values``, ``rates``, ``accelerations`` (n+1, dims) (or (n+1,) for one dimension);
+    each interval's quintic is fixed by the six end conditions, so the curve is C2 by
+    construction, whatever the knot rates and accelerations are.
+    """
+    knots = np.asarray(knots, dtype=float)
+    lengths = np.diff(knots)
+    if np.any(lengths <= 0.0):
+        raise ValueError(f"spline knots must increase strictly, got {knots}")
+    states = [np.asarray(array, dtype=float).reshape(len(knots), -1) for array in (values, rates, accelerations)]
+    dims = states[0].shape[1]
+    coefficients = np.zeros((len(lengths), dims, _MAX_DEGREE + 1))
+    start_rows = np.zeros((3, _MAX_DEGREE + 1))
+    start_rows[0, 0], start_rows[1, 1], start_rows[2, 2] = 1.0, 1.0, 2.0
+    for segment, length in enumerate(lengths.tolist()):
+        matrix = np.vstack((start_rows, np.array(_end_rows(_MAX_DEGREE, length))))
+        rhs = np.vstack([state[segment] for state in states] + [state[segment + 1] for state in states])
+        coefficients[segment] = np.linalg.solve(matrix, rhs).T
+    return PiecewisePolynomial(knots, coefficients, [_MAX_DEGREE] * len(lengths))
+
+
+def shape_preserving_rates(knots: Sequence[float], values: Sequence[float]) -> np.ndarray:
+    """Knot rates (n+1,) of a monotone (Fritsch-Butland, as PCHIP) Hermite interpolant, zero at both ends.
+
+    An interior knot where the neighbouring chords change sign (a local extremum) or one
+    is flat gets rate 0; elsewhere the weighted harmonic mean of the two chord slopes,
+    which keeps the curve between its knot values on each interval where they are monotone.
+    The zero end rates join a foot that rests before and after.
+    """
+    knots = np.asarray(knots, dtype=float)
+    values = np.asarray(values, dtype=float)
+    lengths = np.diff(knots)
+    slopes = np.diff(values) / lengths
+    rates = np.zeros(len(knots))
+    for k in range(1, len(knots) - 1):
+        before, after = slopes[k - 1], slopes[k]
+        if before * after <= 0.0:
+            continue
+        weight_before = 2.0 * lengths[k] + lengths[k - 1]
+        weight_after = lengths[k] + 2.0 * lengths[k - 1]
+        rates[k] = (weight_before + weight_after) / (weight_before / before + weight_after / after)
+    return rates

@@ -9,7 +9,13 @@ import math
 import numpy as np
 import pytest
 
-from heeltoe_planner.foot_trajectory import FootTrajectory, foot_clock
+from heeltoe_planner.foot_trajectory import (
+    FootInterpolation,
+    FootTrajectory,
+    PitchInterpolation,
+    SwingInterpolation,
+    foot_clock,
+)
 from heeltoe_planner.gait import (
     GaitTrajectory,
     InverseKinematicsError,
@@ -44,9 +50,25 @@ def params(request):
     return CASES[request.param]
 
 
+INTERPOLATIONS = {
+    "default": FootInterpolation(),
+    "rest-pitch": FootInterpolation(pitch=PitchInterpolation.REST_QUINTIC),
+    "shape-preserving-pitch": FootInterpolation(pitch=PitchInterpolation.SHAPE_PRESERVING),
+    "apex-swing": FootInterpolation(swing=SwingInterpolation.APEX_QUINTIC),
+    "shape-preserving-pitch-apex-swing": FootInterpolation(PitchInterpolation.SHAPE_PRESERVING,
+                                                           SwingInterpolation.APEX_QUINTIC),
+}
+"""Every test of ``trajectory`` (knots, rolling contact, derivatives, C2 continuity) runs under each."""
+
+
+@pytest.fixture(params=list(INTERPOLATIONS), scope="module")
+def interpolation(request):
+    return INTERPOLATIONS[request.param]
+
+
 @pytest.fixture(scope="module")
-def trajectory(params):
-    return GaitTrajectory(params, MODEL)
+def trajectory(params, interpolation):
+    return GaitTrajectory(params, MODEL, interpolation)
 
 
 @pytest.fixture(scope="module")
@@ -234,7 +256,9 @@ def finite_difference_errors(trajectory, times, step):
 
 
 def test_analytic_derivatives_match_finite_differences_at_second_order(trajectory, params):
-    step = 5e-4 * params.step_period
+    # 2.5e-4 T_c (5e-4 before the quintic interpolations, whose larger fourth derivatives at
+    # 2 km/h put the central difference's truncation error just past the 5e-3 bound).
+    step = 2.5e-4 * params.step_period
     times = away_from_knots(params, 60, 3 * step)
     coarse = finite_difference_errors(trajectory, times, step)
     fine = finite_difference_errors(trajectory, times, step / 2)
