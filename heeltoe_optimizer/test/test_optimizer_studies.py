@@ -8,13 +8,16 @@ import json
 import math
 from pathlib import Path
 
+import numpy as np
 import pytest
 
+from heeltoe_dynamics.dynamics import compute_dynamics
+from heeltoe_planner.gait import plan_cycle
 from heeltoe_planner.gait_parameters import GaitParameters
 from heeltoe_planner.robot_model import load_robot_model
 
 from heeltoe_optimizer import report, studies
-from heeltoe_optimizer.evaluation import EvaluationSettings, evaluate_gait
+from heeltoe_optimizer.evaluation import EvaluationSettings, evaluate_gait, evaluate_with_dynamics
 
 MODEL = load_robot_model()
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
@@ -251,7 +254,14 @@ def test_split_claim_threshold():
 def test_ablation_moves_one_choice_at_a_time(quick_results):
     payload = studies.read_json(quick_results / "ablation.json")
     names = [variant["variant"] for variant in payload["variants"]]
-    assert names[0] == "paper setting" and len(names) == 5
+    assert names[0] == "paper setting" and len(names) == 8
+    assert [variant["choice"] for variant in payload["variants"]] == [
+        "baseline", "split", "x_am", "x_am", "centre of mass", "interpolation", "interpolation", "interpolation"]
+    # Each interpolation variant changes only the interpolation from the paper setting.
+    baseline_settings = payload["variants"][0]["surface"]["settings"]
+    changed = [{key for key, value in variant["surface"]["settings"].items() if baseline_settings[key] != value}
+               for variant in payload["variants"][5:]]
+    assert changed == [{"pitch_interpolation"}, {"pitch_interpolation"}, {"swing_interpolation"}]
     urdf = load_robot_model(quick_results / "ablation_anthropometric_com.urdf")
     assert urdf.right.thigh.com[1] == pytest.approx(-0.433 * MODEL.right.thigh_length, abs=1e-6)
     assert urdf.right.shank.com[1] == pytest.approx(-0.433 * MODEL.right.shank_length, abs=1e-6)
@@ -263,3 +273,26 @@ def test_ablation_moves_one_choice_at_a_time(quick_results):
     paper, constrained = (next(v["surface"] for v in payload["variants"] if v["variant"] == name)
                           for name in ("paper setting", "constrained split"))
     assert paper["stability_margin_mm"] == constrained["stability_margin_mm"]
+
+
+def test_interpolation_spread_covers_the_baseline_and_the_interpolation_variants_only():
+    def row(choice, margin, slope, moved):
+        return {"choice": choice, "base_margin": margin, "slope_fb": slope, "argmin_moved_deg": moved}
+
+    rows = [row("baseline", -20.0, -1.0, 0.0), row("split", -90.0, -9.0, 7.0),
+            row("interpolation", -26.5, -0.4, 1.0), row("interpolation", -18.0, -1.5, math.sqrt(2.0))]
+    spread = report.interpolation_spread(rows)
+    assert spread == {"variants": 3, "margin": (-26.5, -18.0), "slope_fb": (-1.5, -0.4),
+                      "argmin_moved_deg": math.sqrt(2.0)}
+    assert report.interpolation_spread(rows[:2]) is None  # an ablation run before the interpolation variants
+
+
+def test_the_interpolation_setting_reaches_the_planner():
+    params = GaitParameters.table3(MODEL, studies.KMH)
+    default = EvaluationSettings(split="pseudoinverse", constraints="paper")
+    other = dataclasses.replace(default, interpolation=studies.INTERPOLATION_VARIANTS[0][1])
+    _, planned = evaluate_with_dynamics(params, MODEL, other)
+    direct = compute_dynamics(plan_cycle(params, MODEL, interpolation=other.interpolation), split="pseudoinverse")
+    np.testing.assert_array_equal(planned.zmp_kinematic, direct.zmp_kinematic)
+    _, original = evaluate_with_dynamics(params, MODEL, default)
+    assert np.abs(original.zmp_kinematic - planned.zmp_kinematic).max() > 1e-3  # m: a different motion
