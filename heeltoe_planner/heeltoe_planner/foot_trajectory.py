@@ -55,10 +55,11 @@ class PitchInterpolation(Enum):
     """One C2 spline, cubic inside, quartic end pieces, rate and acceleration 0 at both ends (default)."""
     REST_QUINTIC = "rest-quintic"
     """A quintic per interval with rate and acceleration 0 at every knot: each knot pitch is a
-    pose the foot passes at rest, so q_f never leaves the range of its knot values."""
+    pose the foot passes at rest, and q_f moves monotonically (10s^3 - 15s^4 + 6s^5) between knots."""
     SHAPE_PRESERVING = "shape-preserving"
     """A quintic per interval with PCHIP (Fritsch-Butland) knot rates and zero knot
-    accelerations: rate 0 at the extremes q_fb and -q_ff, no overshoot between monotone knots."""
+    accelerations: rate 0 at local extremes such as q_fb and -q_ff, the harmonic mean of the
+    chord slopes where the knots run monotonically (e.g. through q_fm in swing)."""
 
 
 class SwingInterpolation(Enum):
@@ -77,10 +78,6 @@ class FootInterpolation:
 
     pitch: PitchInterpolation = PitchInterpolation.CLAMPED
     swing: SwingInterpolation = SwingInterpolation.CLAMPED
-
-    def label(self) -> str:
-        """E.g. "pitch clamped, swing apex-quintic"."""
-        return f"pitch {self.pitch.value}, swing {self.swing.value}"
 
 
 def _pitch_curve(knots: list[float], values: list[float], kind: PitchInterpolation) -> PiecewisePolynomial:

@@ -1,4 +1,5 @@
-"""Small C2 piecewise polynomials: periodic cubic splines and splines clamped to order 2.
+"""Small C2 piecewise polynomials: periodic cubic splines, splines clamped to order 2 and
+quintic Hermite curves through given knot states.
 
 Each curve is built by solving one small linear system (all output dimensions at once,
 as columns of the right-hand side) with LAPACK dgesv directly: numpy.linalg.solve's
@@ -269,9 +270,9 @@ def shape_preserving_rates(knots: Sequence[float], values: Sequence[float]) -> n
     """Knot rates (n+1,) of a monotone (Fritsch-Butland, as PCHIP) Hermite interpolant, zero at both ends.
 
     An interior knot where the neighbouring chords change sign (a local extremum) or one
-    is flat gets rate 0; elsewhere the weighted harmonic mean of the two chord slopes,
-    which keeps the curve between its knot values on each interval where they are monotone.
-    The zero end rates join a foot that rests before and after.
+    is flat gets rate 0; elsewhere the weighted harmonic mean of the two chord slopes (the
+    rates with which PCHIP's cubic stays monotone where its knots are).  The zero end rates
+    join a curve at rest before and after.
     """
     knots = np.asarray(knots, dtype=float)
     values = np.asarray(values, dtype=float)
