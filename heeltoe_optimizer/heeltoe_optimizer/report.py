@@ -252,8 +252,8 @@ def claim_eq20(surface: dict[str, Any]) -> Claim:
     reason = "" if holds else (
         "not established: the surface is shallow near its minimum. The energy measure is ruled out (over a "
         "periodic gait the signed work is ~0, so positive work is half the absolute work and both have the same "
-        "argmin). The ablations section measures how far the split, x_am and the assumed centres of mass move "
-        "it; the interpolation of foot pitch and swing between knots is not ablated yet")
+        "argmin). The ablations section measures how far the split, x_am, the assumed centres of mass and the "
+        "interpolation of foot pitch and swing between knots move it, one at a time")
     return Claim("12 / Eq. 20", paper, criterion, text, _verdict(holds), reason)
 
 
@@ -278,8 +278,8 @@ def claim_margin_rises_with_q_fb(surface: dict[str, Any]) -> Claim:
                  "" if s_fb > 0.0 else f"the margin rises with q_fb only up to about {peak:g} deg and falls beyond "
                  "it. Cause not established: the assumed centres of mass alone do not explain it (an independent "
                  "model with the same centres of mass finds the margin rising with q_fb, issue 11), and Eq. 15's "
-                 "ZMP does not depend on the split; the ablations section measures x_am and the centres of mass, and the "
-                 "interpolation between knots is the untested candidate")
+                 "ZMP does not depend on the split; the ablations section measures x_am, the centres of mass and the "
+                 "interpolation between knots one at a time, and the margin's spread over interpolations")
 
 
 def claim_margin_flat_in_q_ff(surface: dict[str, Any]) -> Claim:
