@@ -25,7 +25,7 @@ from heeltoe_optimizer.evaluation import EvaluationSettings, evaluate_gait
 from heeltoe_optimizer.genetic import GAConfig
 from heeltoe_optimizer.optimisation import RunOptions, optimise_gait
 from heeltoe_optimizer.optimum_pattern import walking_pattern
-from heeltoe_optimizer.pattern_server_node import REQUEST_QUEUE_QOS
+from heeltoe_optimizer.pattern_server_node import request_queue_qos
 from heeltoe_optimizer.pattern_store import PatternStore
 from heeltoe_planner.gait_parameters import GaitParameters
 from heeltoe_planner.messages import parameters_from_message
@@ -192,7 +192,8 @@ def test_controller_at_100_requests_per_second_gets_every_answer(start_node, ser
     executor.add_node(node)
     spinner = threading.Thread(target=executor.spin, daemon=True)
     spinner.start()
-    client = node.create_client(GetPattern, "/get_pattern", qos_profile=REQUEST_QUEUE_QOS)
+    # The client keeps as many responses as it has requests out, as a bursting client must.
+    client = node.create_client(GetPattern, "/get_pattern", qos_profile=request_queue_qos(BURST_REQUESTS))
     assert client.wait_for_service(timeout_sec=10)
     requests = []
     start = time.monotonic()
