@@ -338,10 +338,17 @@ class OptimizerNode(Node):
             goal_handle.abort()
             result.message = problem
             return result
-        if goal.objective == FRONT_OBJECTIVE:
-            return self.execute_front_search(goal_handle, goal, result)
+        if goal.objective == FRONT_OBJECTIVE:  # NSGA-II; the evaluation's objective is unused
+            settings = self.evaluation_settings("min_energy", goal.double_support_split)
+            return self.run_admitted(goal_handle, goal, settings, self.pareto_config(goal), result,
+                                     self.run_front_search)
         settings = self.evaluation_settings(goal.objective, goal.double_support_split)
-        config = self.ga_config(goal)
+        return self.run_admitted(goal_handle, goal, settings, self.ga_config(goal), result, self.run_goal)
+
+    def run_admitted(self, goal_handle, goal: OptimizeGait.Goal, settings: EvaluationSettings,
+                     config: GAConfig | ParetoConfig, result: OptimizeGait.Result, run) -> OptimizeGait.Result:
+        """Admit a goal by the goal policy (its identity, which names its checkpoint, must not be
+        running), ``run(goal_handle, goal, settings, config, checkpoint, result)`` it, release it."""
         identity = hashlib.sha256(f"{problem_key(goal.speed, settings)}|{config!r}|{goal.seed}".encode()).hexdigest()
         checkpoint = self.checkpoint_dir / f"{goal.objective}_{identity[:24]}.json"
         refusal = self.admit(checkpoint.name)
@@ -350,7 +357,7 @@ class OptimizerNode(Node):
             result.message = refusal
             return result
         try:
-            return self.run_goal(goal_handle, goal, settings, config, checkpoint, result)
+            return run(goal_handle, goal, settings, config, checkpoint, result)
         finally:
             with self.goals_lock:
                 self.running_goals.discard(checkpoint.name)
@@ -448,27 +455,10 @@ class OptimizerNode(Node):
                             mutation_probability=ga.mutation_probability, max_generations=ga.max_generations,
                             patience=ga.patience)
 
-    def execute_front_search(self, goal_handle, goal: OptimizeGait.Goal,
-                             result: OptimizeGait.Result) -> OptimizeGait.Result:
-        """A "pareto" goal: NSGA-II at the goal's speed; feedback carries hypervolume and front size."""
-        settings = self.evaluation_settings("min_energy", goal.double_support_split)  # objective unused
-        config = self.pareto_config(goal)
-        identity = hashlib.sha256(f"{problem_key(goal.speed, settings)}|{config!r}|{goal.seed}".encode()).hexdigest()
-        checkpoint = self.checkpoint_dir / f"{FRONT_OBJECTIVE}_{identity[:24]}.json"
-        refusal = self.admit(checkpoint.name)
-        if refusal:
-            goal_handle.abort()
-            result.message = refusal
-            return result
-        try:
-            return self.run_front_search(goal_handle, goal, settings, config, checkpoint, result)
-        finally:
-            with self.goals_lock:
-                self.running_goals.discard(checkpoint.name)
-
     def run_front_search(self, goal_handle, goal: OptimizeGait.Goal, settings: EvaluationSettings,
                          config: ParetoConfig, checkpoint: Path, result: OptimizeGait.Result) -> OptimizeGait.Result:
-        """Run an admitted "pareto" goal to its end; every outcome is a result with a message."""
+        """Run an admitted "pareto" goal (NSGA-II at the goal's speed; feedback carries hypervolume
+        and front size) to its end; every outcome is a result with a message."""
         self.wait_for_feedback_subscribers()
         try:
             checkpoint.parent.mkdir(parents=True, exist_ok=True)
