@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import os
 import signal
 import subprocess
@@ -26,7 +27,7 @@ from heeltoe_optimizer.genetic import GAConfig
 from heeltoe_optimizer.optimisation import RunOptions, optimise_gait
 from heeltoe_optimizer.optimum_pattern import walking_pattern
 from heeltoe_optimizer.pattern_server_node import REQUEST_QUEUE_QOS
-from heeltoe_optimizer.pattern_store import PatternStore
+from heeltoe_optimizer.pattern_store import FRONT_OBJECTIVE, PatternStore
 from heeltoe_planner.gait_parameters import GaitParameters
 from heeltoe_planner.messages import parameters_from_message
 from heeltoe_planner.robot_model import load_robot_model
@@ -82,13 +83,14 @@ def read_bag(bag_dir: Path) -> dict[str, int]:
 
 @pytest.mark.parametrize("mode", [[], ["--single-process"]], ids=["processes", "single-process"])
 def test_the_whole_loop_optimises_stores_serves_and_records(tmp_path, mode):
-    job = main_job(tmp_path, "--speeds-kmh", "1.0", "--population", "6", "--generations", "2", *mode)
+    job = main_job(tmp_path, "--speeds-kmh", "1.0", "--population", "6", "--generations", "2",
+                   "--front-population", "8", "--front-generations", "1", *mode)
     output, _ = job.communicate(timeout=600)
     assert job.returncode == 0, output
     assert "accepted by the joint_trajectory_controller rules" in output
     with PatternStore(tmp_path / "patterns.sqlite3", load_robot_model().fingerprint) as store:
         assert store.integrity_problems() == []
-        assert {s.objective for s in store.list()} == {"min_energy", "max_stability"}
+        assert {s.objective for s in store.list()} - {"pareto"} == {"min_energy", "max_stability"}
         stored = store.get("min_energy", 1.0 / 3.6)
     # The stored optimum is what the library computes for its parameters.
     params = GaitParameters(**stored.parameters)
@@ -96,9 +98,47 @@ def test_the_whole_loop_optimises_stores_serves_and_records(tmp_path, mode):
                                                             EvaluationSettings()).energy_per_metre
     counts = read_bag(tmp_path / "bag")
     assert counts["/joint_states"] >= params.sample_count
-    assert counts["/optimize_gait/_action/feedback"] == 2 * 3  # generations 0..2 for both objectives
+    assert counts["/optimize_gait/_action/feedback"] == 2 * 3 + 2  # generations 0..2 per objective, 0..1 front
     assert (tmp_path / "report" / "summary.md").read_text().count("| min_energy |") == 1
     assert suite_processes(str(tmp_path / "parameters.yaml")) == []
+
+
+def non_dominated(points: list[tuple[float, float]]) -> list[tuple[float, float]]:
+    """The (energy, margin) points no other point dominates (less or equal energy, more or equal
+    margin, one strictly), by a direct pairwise scan."""
+    return [p for p in points if not any(q[0] <= p[0] and q[1] >= p[1] and q != p for q in points)]
+
+
+def test_the_default_run_stores_a_front_per_speed_and_answers_a_front_request(tmp_path):
+    job = main_job(tmp_path)  # the main job's defaults: 0.5, 1 and 1.5 km/h, fronts on
+    output, _ = job.communicate(timeout=900)
+    assert job.returncode == 0, output
+    model = load_robot_model()
+    with PatternStore(tmp_path / "patterns.sqlite3", model.fingerprint) as store:
+        fronts = store.fronts()
+        assert sorted(round(3.6 * front.speed, 9) for front in fronts) == [0.5, 1.0, 1.5]
+        for front in fronts:
+            members = store.front_members(front.id)
+            assert all(m.realisable and m.feasible for m in members), front
+            points = [(m.energy_per_metre, m.stability_margin_mm) for m in members]
+            assert len(non_dominated(points)) == len(points) >= 8, (front, points)
+        # The front request's answer is the least-energy realisable member with >= 20 mm at 1 km/h.
+        candidates = [m for m in store.list(FRONT_OBJECTIVE) if m.speed == 1.0 / 3.6 and m.realisable and m.feasible
+                      and m.stability_margin_mm >= 20.0]
+        least = min(candidates, key=lambda m: m.energy_per_metre)
+        chosen = store.get_by_id(least.id)
+    answer = json.loads((tmp_path / "report" / "summary.json").read_text())["front_request"]
+    assert answer["success"] and answer["front_id"] == least.front_id, answer
+    assert answer["energy_per_metre"] == least.energy_per_metre
+    assert answer["stability_margin_mm"] == pytest.approx(least.stability_margin_mm, rel=1e-12)
+    # The stored member's metrics are what the library computes for its parameters.
+    metrics = evaluate_gait(GaitParameters(**chosen.parameters), model, EvaluationSettings())
+    assert (metrics.energy_per_metre, metrics.stability_margin_mm) == pytest.approx(
+        (least.energy_per_metre, least.stability_margin_mm), rel=1e-9)
+    summary = (tmp_path / "report" / "summary.md").read_text()
+    assert "not physics-checked" in summary and "![Pareto fronts](pareto_fronts.png)" in summary
+    assert (tmp_path / "report" / "pareto_fronts.png").stat().st_size > 0
+    assert sum(line.startswith(f"| {v} | ") for v in ("0.50", "1.00", "1.50") for line in summary.splitlines()) == 3
 
 
 def test_ctrl_c_stops_everything_and_leaves_store_and_bag_sound(tmp_path):

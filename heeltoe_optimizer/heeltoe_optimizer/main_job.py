@@ -7,7 +7,11 @@ pattern server, has a sample controller client request a pattern and check the
 JointTrajectory it receives (the pattern's complete walk, from standing to standing)
 against joint_trajectory_controller's rules and its walk in MuJoCo, plans the
 best gait once more so its torques, wrenches and ZMP are recorded, stops the
-recorder (the bag is closed), and writes a report folder.  ``--single-process``
+recorder (the bag is closed), and writes a report folder.  At each speed it also
+computes a Pareto front (energy against realisability margin, NSGA-II, goal objective
+"pareto"), stores it, and the sample controller asks the front for "least energy with a
+margin of at least 20 mm" (front members are not physics-checked: asked with
+``allow_unverified``, labelled so).  ``--single-process``
 composes the same nodes in one executor instead.  Ctrl-C stops everything cleanly.
 
 Defaults are small enough for a few minutes on 2 cores and optimise REALISABLE gaits
@@ -66,6 +70,12 @@ class RunSettings:
     """"realisable" or "paper" (--paper-setting), see heeltoe_optimizer.evaluation."""
     single_process: bool = False
     served_speed: float = field(default=1.0 / 3.6)
+    front_population: int = 24
+    """NSGA-II population of the front at each speed (a multiple of 4); 0: no fronts."""
+    front_generations: int = 18
+    """NSGA-II generation cap of each front (fewer leave fronts of 2-9 members at the default speeds)."""
+    paper_sweep: Path = Path("docs/reproduction/sweep.json")
+    """The reproduction sweep whose paper-setting optima the fronts figure marks (if it exists)."""
 
     @property
     def store_path(self) -> Path:
@@ -99,6 +109,11 @@ def parse_arguments(argv: list[str] | None) -> RunSettings:
     parser.add_argument("--paper-setting", action="store_true",
                         help="the paper's literal modelling: pseudoinverse split, only the three printed penalties "
                              "(optima may be unrealisable; labelled)")
+    parser.add_argument("--front-population", type=int, default=RunSettings.front_population,
+                        help="NSGA-II population of the Pareto front at each speed (multiple of 4; 0: no fronts)")
+    parser.add_argument("--front-generations", type=int, default=RunSettings.front_generations, help="NSGA-II generation cap of each front")
+    parser.add_argument("--paper-sweep", type=Path, default=RunSettings.paper_sweep,
+                        help="sweep.json (studies sweep) whose paper-setting optima the fronts figure marks")
     parser.add_argument("--single-process", action="store_true", help="compose the nodes in one process")
     args = parser.parse_args(argv)
     speeds_kmh = args.speeds_kmh or ([0.5 + 0.25 * k for k in range(7)] if args.paper else [0.5, 1.0, 1.5])
@@ -107,13 +122,17 @@ def parse_arguments(argv: list[str] | None) -> RunSettings:
     population = args.population or (100 if args.paper else 16)
     if population < 2 or population % 2:
         parser.error(f"--population must be an even number >= 2, got {population}")
+    if args.front_population < 0 or args.front_population % 4 or args.front_generations < 1:
+        parser.error(f"--front-population must be 0 or a multiple of 4 and --front-generations >= 1, got "
+                     f"{args.front_population} and {args.front_generations}")
     speeds = tuple(v / 3.6 for v in speeds_kmh)
     return RunSettings(
         output=args.output, speeds=speeds, population_size=population,
         max_generations=args.generations or (60 if args.paper else 6), seed=args.seed,
         double_support_split=args.split or ("pseudoinverse" if args.paper_setting else "constrained"),
         constraints="paper" if args.paper_setting else "realisable", single_process=args.single_process,
-        served_speed=min(speeds, key=lambda v: abs(v - 1.0 / 3.6)))
+        served_speed=min(speeds, key=lambda v: abs(v - 1.0 / 3.6)), front_population=args.front_population,
+        front_generations=args.front_generations, paper_sweep=args.paper_sweep)
 
 
 def say(message: str) -> None:
@@ -243,6 +262,72 @@ def optimise(client_node, settings: RunSettings) -> list[dict]:
     return summaries
 
 
+def optimise_fronts(client_node, settings: RunSettings) -> list[dict]:
+    """One "pareto" OptimizeGait goal per speed (NSGA-II, stored as a front by the optimiser);
+    prints hypervolume and front size per generation; returns one summary per goal."""
+    from heeltoe_msgs.action import OptimizeGait
+    from heeltoe_optimizer.service_client import OptimizeGaitClient
+
+    action = OptimizeGaitClient(client_node)
+    summaries = []
+    started = time.monotonic()
+    for index, speed in enumerate(settings.speeds, 1):
+        label = f"front {3.6 * speed:4.2f} km/h ({index}/{len(settings.speeds)})"
+
+        def progress(message, label=label) -> None:
+            feedback = message.feedback
+            say(f"  {label}: generation {feedback.generation:3d}/{settings.front_generations}  hypervolume "
+                f"{1000 * feedback.hypervolume:10.0f} J/m x mm  members {feedback.front_size:3d}  "
+                f"{feedback.evaluations_per_second:6.1f} evaluations/s")
+
+        goal = OptimizeGait.Goal(speed=speed, objective="pareto", population_size=settings.front_population,
+                                 max_generations=settings.front_generations, crossover_probability=-1.0,
+                                 mutation_probability=-1.0, seed=settings.seed,
+                                 double_support_split=settings.double_support_split)
+        goal_started = time.monotonic()
+        result = action.result(action.send(goal, progress, timeout=SERVICE_WAIT), 3600).result
+        say(f"{label}: {'done' if result.success else 'FAILED'} after {result.generations} generations: "
+            f"{len(result.front)} members ({result.message})")
+        summaries.append({"speed": speed, "success": result.success, "message": result.message,
+                          "generations": result.generations, "members": len(result.front),
+                          "wall_time_s": time.monotonic() - goal_started})
+    say(f"fronts finished in {time.monotonic() - started:.0f} s")
+    action.destroy()
+    return summaries
+
+
+FRONT_REQUEST_MARGIN = 0.020
+"""m: the sample controller's front request, "least energy with a margin of at least this"."""
+
+
+def request_from_front(client_node, settings: RunSettings) -> dict:
+    """The sample controller asks the stored fronts for the least energy with a margin of at
+    least FRONT_REQUEST_MARGIN at the served speed.  Front members have no physics-check
+    verdict, so the request sets allow_unverified (and the report says so)."""
+    from heeltoe_msgs.srv import GetPattern
+    from heeltoe_optimizer.service_client import ServiceClient
+
+    client = ServiceClient(client_node, GetPattern, "get_pattern")
+    try:
+        response = client.call(GetPattern.Request(speed=settings.served_speed, selection="least_energy",
+                                                  min_margin=FRONT_REQUEST_MARGIN,
+                                                  allow_unrealisable=settings.constraints == "paper",
+                                                  allow_unverified=True), SERVICE_WAIT)
+    finally:
+        client.destroy()
+    asked = (f"least energy with margin >= {1000 * FRONT_REQUEST_MARGIN:.0f} mm at "
+             f"{3.6 * settings.served_speed:.2f} km/h")
+    if not response.success:
+        say(f"controller client: front request ({asked}) refused: {response.message}")
+        return {"asked": asked, "success": False, "message": response.message}
+    metrics = response.pattern.metrics
+    say(f"controller client: front request ({asked}): {response.message}, {metrics.energy_per_metre:.2f} J/m, "
+        f"margin {1000 * metrics.stability_margin:.1f} mm (not physics-checked)")
+    return {"asked": asked, "success": True, "message": response.message, "front_id": response.front_id,
+            "energy_per_metre": metrics.energy_per_metre, "stability_margin_mm": 1000 * metrics.stability_margin,
+            "realisable": metrics.realisable}
+
+
 def physical_check(parameters_message, objective: str) -> dict:
     """The pattern's realisability and energy under the physical (constrained) split, whatever
     split the run used: margin (mm), contact feasibility, joint-limit headroom (deg), J/m."""
@@ -359,7 +444,7 @@ def verify_stored_patterns(settings: RunSettings) -> None:
 
     model = load_robot_model()
     with PatternStore(settings.store_path, model.fingerprint) as store:
-        for summary in store.list():
+        for summary in (s for objective in OBJECTIVES for s in store.list(objective)):  # not front members
             pattern = store.get_by_id(summary.id)
             try:
                 check = check_walk(gait_parameters_of(pattern.parameters), model, WalkParameters(cycles=SERVED_CYCLES))
@@ -451,8 +536,55 @@ def record_best_gait(client_node, pattern) -> None:
         status.destroy()
 
 
-def write_report(settings: RunSettings, summaries: list[dict], served: dict) -> list[Path]:
-    """Figures from the bag, a speed summary figure, and summary.md with the key numbers."""
+def front_report(settings: RunSettings, fronts: list[dict], front_request: dict | None) -> tuple[list[str], list[Path]]:
+    """The stored fronts as a figure (paper-setting optima of ``settings.paper_sweep`` marked) and a
+    table, and the front request's answer: (summary.md lines, figures)."""
+    from heeltoe_optimizer.pareto_study import paper_optima, stored_front_records
+    from heeltoe_optimizer.pattern_store import PatternStore
+    from heeltoe_optimizer.study_figures import fronts_figure
+    from heeltoe_planner.robot_model import load_robot_model
+
+    with PatternStore(settings.store_path, load_robot_model().fingerprint, create=False) as store:
+        records = [{**record, "speed_kmh": round(record["speed_kmh"], 6)}  # matches the sweep's speeds
+                   for record in stored_front_records(store)]
+        stored = store.fronts()
+        realisable = {front.id: sum(m.realisable for m in store.front_members(front.id)) for front in stored}
+    references = {json.dumps(dict(front.reference), sort_keys=True) for front in stored}
+    reference = dict(stored[0].reference) if len(references) == 1 else None
+    optima = (paper_optima(json.loads(settings.paper_sweep.read_text())) if settings.paper_sweep.exists() else [])
+    lines = ["## Pareto fronts: energy against realisability margin (NSGA-II)", "",
+             f"Population {settings.front_population}, at most {settings.front_generations} generations, seed "
+             f"{settings.seed}, same evaluation path and constraints as the single-objective runs; every member "
+             "stored (not physics-checked). Hypervolume against the reference point "
+             + (f"({reference['energy_per_metre']:g} J/m, {reference['stability_margin_mm']:g} mm)." if reference
+                else "stored with each front.")
+             + ("" if optima else f" No paper-setting optima marked ({settings.paper_sweep} not found)."), "",
+             "| speed (km/h) | members | realisable | hypervolume (J/m x mm) | least energy (J/m) | largest margin (mm) | "
+             "time (s) |", "|---|---|---|---|---|---|---|"]
+    times = {round(3.6 * f["speed"], 6): f["wall_time_s"] for f in fronts}
+    for record in records:
+        energies = [m["energy_per_metre"] for m in record["members"]]
+        margins = [m["stability_margin_mm"] for m in record["members"]]
+        lines.append(f"| {record['speed_kmh']:.2f} | {len(record['members'])} | {realisable[record['front_id']]} | "
+                     f"{record['hypervolume']:.0f} | {min(energies):.2f} | {max(margins):.1f} | "
+                     f"{times.get(record['speed_kmh'], math.nan):.0f} |")
+    failed = [f for f in fronts if not f["success"] or not f["members"]]
+    lines += [f"- front at {3.6 * f['speed']:.2f} km/h: {f['message']}" for f in failed]
+    if front_request is not None:
+        lines += ["", f"Front request of the sample controller ({front_request['asked']}): " + (
+            f"{front_request['message']}, {front_request['energy_per_metre']:.2f} J/m, margin "
+            f"{front_request['stability_margin_mm']:.1f} mm; not physics-checked (asked with allow_unverified)."
+            if front_request["success"] else f"refused: {front_request['message']}.")]
+    figures = []
+    if records:
+        figures.append(fronts_figure(records, settings.report_dir, optima, reference))
+        lines += ["", f"![Pareto fronts]({figures[0].name})"]
+    return lines + [""], figures
+
+
+def write_report(settings: RunSettings, summaries: list[dict], served: dict, fronts: list[dict] = (),
+                 front_request: dict | None = None) -> list[Path]:
+    """Figures from the bag, a speed summary figure, the fronts, and summary.md with the key numbers."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -514,11 +646,14 @@ def write_report(settings: RunSettings, summaries: list[dict], served: dict) -> 
               f"Its complete walk (start, {SERVED_CYCLES} cycles, stop) in MuJoCo: {served['physics']['summary']}"
               + ("." if served["verified"] else " (served only on request: UNVERIFIED)."), "",
               "![optima against speed](optima_vs_speed.png)", ""]
+    front_lines, front_figures = front_report(settings, list(fronts), front_request) if fronts else ([], [])
+    lines += front_lines
     lines += [f"![{path.stem}](figures/{path.name})" for path in figures if path.suffix == ".png"]
     (report / "summary.md").write_text("\n".join(lines) + "\n")
     (report / "summary.json").write_text(json.dumps(
-        {"runs": summaries, "served": {k: v for k, v in served.items() if k != "pattern"}}, indent=2))
-    return [report / "summary.md", speed_figure, *figures]
+        {"runs": summaries, "served": {k: v for k, v in served.items() if k != "pattern"}, "fronts": list(fronts),
+         "front_request": front_request}, indent=2))
+    return [report / "summary.md", speed_figure, *front_figures, *figures]
 
 
 @contextmanager
@@ -560,15 +695,17 @@ def run(settings: RunSettings) -> int:
                 suite.start(node.package, node.executable, list(node.services))
             wait_until_recorder_hears(client_node, (FEEDBACK_TOPIC, *SAMPLE_TOPICS))
             summaries = optimise(client_node, settings)
+            fronts = optimise_fronts(client_node, settings) if settings.front_population else []
             verify_stored_patterns(settings)
             suite.start(server.package, server.executable, list(server.services))
             served = serve_to_controller(client_node, settings)
+            front_request = request_from_front(client_node, settings) if settings.front_population else None
             record_best_gait(client_node, served["pattern"])
         finally:
             suite.stop()
             if suite.leftovers():
                 say(f"WARNING: still running: {suite.leftovers()}")
-    outputs = write_report(settings, summaries, served)
+    outputs = write_report(settings, summaries, served, fronts, front_request)
     say("outputs:")
     for label, path in (("pattern store", settings.store_path), ("bag (rosbag2, MCAP)", settings.bag_dir),
                         ("optimisation results", settings.results_file), ("node logs", settings.output / "logs")):
