@@ -35,7 +35,7 @@ import signal
 import sys
 import threading
 import time
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -111,7 +111,8 @@ def parse_arguments(argv: list[str] | None) -> RunSettings:
                              "(optima may be unrealisable; labelled)")
     parser.add_argument("--front-population", type=int, default=RunSettings.front_population,
                         help="NSGA-II population of the Pareto front at each speed (multiple of 4; 0: no fronts)")
-    parser.add_argument("--front-generations", type=int, default=RunSettings.front_generations, help="NSGA-II generation cap of each front")
+    parser.add_argument("--front-generations", type=int, default=RunSettings.front_generations,
+                        help="NSGA-II generation cap of each front")
     parser.add_argument("--paper-sweep", type=Path, default=RunSettings.paper_sweep,
                         help="sweep.json (studies sweep) whose paper-setting optima the fronts figure marks")
     parser.add_argument("--single-process", action="store_true", help="compose the nodes in one process")
@@ -536,7 +537,8 @@ def record_best_gait(client_node, pattern) -> None:
         status.destroy()
 
 
-def front_report(settings: RunSettings, fronts: list[dict], front_request: dict | None) -> tuple[list[str], list[Path]]:
+def front_report(settings: RunSettings, fronts: Sequence[dict], front_request: dict | None
+                 ) -> tuple[list[str], list[Path]]:
     """The stored fronts as a figure (paper-setting optima of ``settings.paper_sweep`` marked) and a
     table, and the front request's answer: (summary.md lines, figures)."""
     from heeltoe_optimizer.pareto_study import paper_optima, stored_front_records
@@ -559,7 +561,7 @@ def front_report(settings: RunSettings, fronts: list[dict], front_request: dict 
              + (f"({reference['energy_per_metre']:g} J/m, {reference['stability_margin_mm']:g} mm)." if reference
                 else "stored with each front.")
              + ("" if optima else f" No paper-setting optima marked ({settings.paper_sweep} not found)."), "",
-             "| speed (km/h) | members | realisable | hypervolume (J/m x mm) | least energy (J/m) | largest margin (mm) | "
+             "| speed (km/h) | members (non-dominated) | realisable | hypervolume (J/m x mm) | least energy (J/m) | largest margin (mm) | "
              "time (s) |", "|---|---|---|---|---|---|---|"]
     times = {round(3.6 * f["speed"], 6): f["wall_time_s"] for f in fronts}
     for record in records:
@@ -582,7 +584,7 @@ def front_report(settings: RunSettings, fronts: list[dict], front_request: dict 
     return lines + [""], figures
 
 
-def write_report(settings: RunSettings, summaries: list[dict], served: dict, fronts: list[dict] = (),
+def write_report(settings: RunSettings, summaries: list[dict], served: dict, fronts: Sequence[dict] = (),
                  front_request: dict | None = None) -> list[Path]:
     """Figures from the bag, a speed summary figure, the fronts, and summary.md with the key numbers."""
     import matplotlib
@@ -646,7 +648,7 @@ def write_report(settings: RunSettings, summaries: list[dict], served: dict, fro
               f"Its complete walk (start, {SERVED_CYCLES} cycles, stop) in MuJoCo: {served['physics']['summary']}"
               + ("." if served["verified"] else " (served only on request: UNVERIFIED)."), "",
               "![optima against speed](optima_vs_speed.png)", ""]
-    front_lines, front_figures = front_report(settings, list(fronts), front_request) if fronts else ([], [])
+    front_lines, front_figures = front_report(settings, fronts, front_request) if fronts else ([], [])
     lines += front_lines
     lines += [f"![{path.stem}](figures/{path.name})" for path in figures if path.suffix == ".png"]
     (report / "summary.md").write_text("\n".join(lines) + "\n")
