@@ -561,8 +561,8 @@ def front_report(settings: RunSettings, fronts: Sequence[dict], front_request: d
              + (f"({reference['energy_per_metre']:g} J/m, {reference['stability_margin_mm']:g} mm)." if reference
                 else "stored with each front.")
              + ("" if optima else f" No paper-setting optima marked ({settings.paper_sweep} not found)."), "",
-             "| speed (km/h) | members (non-dominated) | realisable | hypervolume (J/m x mm) | least energy (J/m) | largest margin (mm) | "
-             "time (s) |", "|---|---|---|---|---|---|---|"]
+             "| speed (km/h) | members (non-dominated) | realisable | hypervolume (J/m x mm) | least energy (J/m) | "
+             "largest margin (mm) | time (s) |", "|---|---|---|---|---|---|---|"]
     times = {round(3.6 * f["speed"], 6): f["wall_time_s"] for f in fronts}
     for record in records:
         energies = [m["energy_per_metre"] for m in record["members"]]
