@@ -433,7 +433,7 @@ class PatternServerNode(Node):
         if not speeds:
             raise ServeError(f"the pattern store {self.store_path} holds no Pareto fronts")
         nearest = min(speeds, key=lambda speed: (abs(speed - request.speed), speed))
-        if abs(nearest - request.speed) > self.exact_tolerance:
+        if abs(nearest - request.speed) > self.parameters.current.exact_speed_tolerance:
             raise ServeError(f"no Pareto front stored at {request.speed:g} m/s (fronts at "
                              f"{', '.join(f'{v:g}' for v in speeds)} m/s)")
         return store.select_front_member(nearest, request.selection, min_margin_mm=1000.0 * request.min_margin,
