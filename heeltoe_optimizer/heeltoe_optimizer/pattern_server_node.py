@@ -56,11 +56,13 @@ Overload: the request queue of each service is bounded (``request_queue_depth``,
 KEEP_LAST: beyond it DDS drops the oldest requests), and a request is answered at once
 with ``success=false`` and the reason, without any look-up, when it waited in the queue
 longer than ``request_deadline`` s (the time is the reception stamp DDS gives each
-request).  A request that waited longer than ``request_abandon_after`` s, or that
-arrives when no client of the service is left in the ROS graph, is dropped without an
-answer: its client has gone or given up, and rmw_fastrtps waits up to 100 ms for a
-departed client's reader before it gives up on each response, which is what kept the
-server busy for minutes after its clients left.  So after an overload the queue drains
+request).  A request that waited longer than ``request_abandon_after`` s, or longer
+than ``request_deadline`` s when no client of the service is left in the ROS graph, is
+dropped without an answer: its client has gone or given up, and rmw_fastrtps waits up
+to 100 ms for a departed client's reader before it gives up on each response, which is
+what kept the server busy for minutes after its clients left.  A fresh request is never
+dropped for a missing client: this node may not have discovered a new client yet when
+that client's first requests arrive.  So after an overload the queue drains
 at the rate of refusals, not of look-ups.
 
 A store this process cannot write (read-only filesystem or file) is served read-only.
@@ -362,14 +364,17 @@ class PatternServerNode(Node):
         limits = self.parameters.current
         received = service.received_ns(request)
         waited = (time.time_ns() - received) / 1e9 if received else 0.0
-        if self.count_clients(service.srv_name) == 0:
-            reason = f"dropped unanswered: no client of {service.srv_name} is left"
-        elif waited > limits.request_abandon_after > 0.0:
+        if waited > limits.request_abandon_after > 0.0:
             reason = (f"dropped unanswered: the request waited {waited:.2f} s, more than request_abandon_after "
                       f"{limits.request_abandon_after:g} s (its client has given up)")
         elif waited > limits.request_deadline > 0.0:
-            reason = (f"dropped: the request waited {waited:.2f} s in the server's queue, more than "
-                      f"request_deadline {limits.request_deadline:g} s (the server is overloaded)")
+            # Only a request already past its deadline asks the graph: a fresh request's client
+            # may not be discovered by this node yet although its requests have arrived.
+            if self.count_clients(service.srv_name) == 0:
+                reason = f"dropped unanswered: no client of {service.srv_name} is left"
+            else:
+                reason = (f"dropped: the request waited {waited:.2f} s in the server's queue, more than "
+                          f"request_deadline {limits.request_deadline:g} s (the server is overloaded)")
         else:
             return ""
         if reason.startswith("dropped unanswered"):
