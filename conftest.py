@@ -1,7 +1,7 @@
 """Session-wide test set-up for every heeltoe package and the integration tests.
 
 Before any test imports rclpy, the session claims a ROS domain of its own and keeps
-DDS on loopback (heeltoe_planner.ros_environment, the one place these are set).
+DDS on loopback (heeltoe_ros.ros_environment, the one place these are set).
 Fixtures here start installed node executables as real processes in that domain
 and give tests an rclpy node to talk to them.
 """
@@ -20,8 +20,8 @@ try:
     # named heeltoe_x.test.* would otherwise make the source folder shadow the package.
     import heeltoe_dynamics  # noqa: F401
     import heeltoe_optimizer  # noqa: F401
-    from heeltoe_planner.node_processes import NodeProcess, wait_for_services
-    from heeltoe_planner.ros_environment import claim_domain_id, isolated_environment, remove_orphaned_shared_memory
+    from heeltoe_ros.node_processes import NodeProcess, wait_for_services
+    from heeltoe_ros.ros_environment import claim_domain_id, isolated_environment, remove_orphaned_shared_memory
 except ImportError as error:  # pragma: no cover - a set-up problem, not a test failure
     raise SystemExit(
         "heeltoe is not built or its environment is not sourced: run scripts/test.sh "
@@ -174,13 +174,13 @@ def spin_wait(spin_until):
 def call_service(ros_node, spin_wait):
     """``call_service(service_type, name, request, timeout=10, retries=0)``: the response, or a failed test.
 
-    The call goes through heeltoe_optimizer.service_client.ServiceClient: it has a
+    The call goes through heeltoe_optimizer.ros.service_client.ServiceClient: it has a
     deadline and is preceded by a handshake, here before every call, since a test may
     have restarted the server since its last call.  ``retries`` resend the request after
     a missed deadline, which may serve it twice: use them only for requests without side
     effects, such as a Trigger (which has no handshake request) that only reads.
     """
-    from heeltoe_optimizer.service_client import ServiceCallError, ServiceClient
+    from heeltoe_optimizer.ros.service_client import ServiceCallError, ServiceClient
 
     clients = {}
 
@@ -201,10 +201,10 @@ def call_service(ros_node, spin_wait):
 
 @pytest.fixture
 def optimisation_goals(ros_node, spin_wait):
-    """``optimisation_goals()``: a new heeltoe_optimizer.service_client.OptimizeGaitClient of
+    """``optimisation_goals()``: a new heeltoe_optimizer.ros.service_client.OptimizeGaitClient of
     ``/optimize_gait`` for the test node, destroyed after the test.  Start the optimiser with
     ``feedback_subscribers`` >= 1, so that it waits for the client's feedback subscriber."""
-    from heeltoe_optimizer.service_client import OptimizeGaitClient
+    from heeltoe_optimizer.ros.service_client import OptimizeGaitClient
 
     clients = []
 

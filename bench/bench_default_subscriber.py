@@ -17,7 +17,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from heeltoe_planner.ros_environment import apply_to_this_process
+from heeltoe_ros.ros_environment import apply_to_this_process
 
 TOPICS = ("/joint_states", "/right_foot_wrench", "/left_foot_wrench", "/zmp", "/zmp_kinematic")
 
@@ -37,8 +37,8 @@ def main() -> int:
 
     from heeltoe_msgs.srv import PlanGait
     from heeltoe_planner.gait_parameters import GaitParameters
-    from heeltoe_planner.messages import parameters_to_message
-    from heeltoe_planner.node_processes import NodeProcess, wait_for_services
+    from heeltoe_planner.ros.messages import parameters_to_message
+    from heeltoe_ros.node_processes import NodeProcess, wait_for_services
 
     kinds = {"/joint_states": JointState, "/right_foot_wrench": WrenchStamped, "/left_foot_wrench": WrenchStamped,
              "/zmp": PointStamped, "/zmp_kinematic": PointStamped}

@@ -23,7 +23,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from heeltoe_planner.ros_environment import apply_to_this_process
+from heeltoe_ros.ros_environment import apply_to_this_process
 
 MEMORY_LIMIT = 3 * 2**30
 
@@ -47,11 +47,11 @@ def main(argv: list[str] | None = None) -> int:
     from heeltoe_msgs.action import OptimizeGait
     from heeltoe_msgs.msg import SampledCycle
     from heeltoe_msgs.srv import ComputeDynamics, PlanGait, PlanGaits
-    from heeltoe_optimizer.service_client import OptimizeGaitClient, ServiceClient
+    from heeltoe_optimizer.ros.service_client import OptimizeGaitClient, ServiceClient
     from heeltoe_planner.gait import plan_cycle
     from heeltoe_planner.gait_parameters import GaitParameters
-    from heeltoe_planner.messages import cycle_to_sampled_message, parameters_to_message
-    from heeltoe_planner.node_processes import NodeProcess, wait_for_services
+    from heeltoe_planner.ros.messages import cycle_to_sampled_message, parameters_to_message
+    from heeltoe_ros.node_processes import NodeProcess, wait_for_services
     from heeltoe_planner.robot_model import load_robot_model
 
     rclpy.init()

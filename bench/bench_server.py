@@ -4,7 +4,7 @@
 
 Builds a temporary store with planned Table 3 cycles at two speeds, starts the
 installed ``pattern_server_node`` as a subprocess in a ROS domain of its own
-(loopback only, via heeltoe_planner.ros_environment), then sends ``--requests``
+(loopback only, via heeltoe_ros.ros_environment), then sends ``--requests``
 sequential get_pattern calls (each with a deadline) and prints requests per second
 and the median and p99 round-trip latency (ms). ``--speed`` between the stored
 speeds measures the nearest-pattern path.
@@ -23,10 +23,10 @@ from pathlib import Path
 
 import numpy as np
 
-from heeltoe_planner.ros_environment import apply_to_this_process
+from heeltoe_ros.ros_environment import apply_to_this_process
 
 REPO = Path(__file__).resolve().parents[1]
-SERVER = REPO / "ros2_ws" / "install" / "heeltoe_optimizer" / "lib" / "heeltoe_optimizer" / "pattern_server_node"
+SERVER = REPO / "ros2_ws" / "install" / "heeltoe_patterns" / "lib" / "heeltoe_patterns" / "pattern_server_node"
 STORED_SPEEDS = (0.25, 0.35)
 """m/s of the benchmark store's min_energy patterns."""
 CALL_TIMEOUT = 10.0
@@ -35,7 +35,7 @@ CALL_TIMEOUT = 10.0
 
 def build_store(path: Path, sample_rate: float) -> int:
     """A store with a planned cycle per stored speed; returns the samples per cycle of the first."""
-    from heeltoe_optimizer.pattern_store import PatternMetrics, PatternStore, Provenance, WalkingPattern
+    from heeltoe_patterns.pattern_store import PatternMetrics, PatternStore, Provenance, WalkingPattern
     from heeltoe_planner.gait import plan_cycle
     from heeltoe_planner.gait_parameters import GaitParameters
     from heeltoe_planner.robot_model import JOINT_NAMES, load_robot_model

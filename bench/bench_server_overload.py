@@ -34,7 +34,7 @@ from pathlib import Path
 
 import numpy as np
 
-from heeltoe_planner.ros_environment import apply_to_this_process
+from heeltoe_ros.ros_environment import apply_to_this_process
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bench_server import SERVER, STORED_SPEEDS, build_store  # noqa: E402
@@ -54,7 +54,7 @@ def client_process(index: int, rate: float, duration: float, grace: float, deep_
     from rclpy.qos import QoSProfile
 
     from heeltoe_msgs.srv import GetPattern
-    from heeltoe_optimizer.pattern_server_node import request_queue_qos
+    from heeltoe_patterns.ros.pattern_server_node import request_queue_qos
 
     rclpy.init()
     node = rclpy.create_node(f"bench_overload_client_{index}")

@@ -21,7 +21,7 @@ import threading
 import time
 from pathlib import Path
 
-from heeltoe_planner.ros_environment import apply_to_this_process
+from heeltoe_ros.ros_environment import apply_to_this_process
 
 
 def main() -> int:
@@ -41,8 +41,8 @@ def main() -> int:
     from heeltoe_optimizer.evaluation import EvaluationSettings, GaitFitness
     from heeltoe_optimizer.evaluators import SerialEvaluator
     from heeltoe_optimizer.search_space import TABLE5_BOUNDS, decode
-    from heeltoe_optimizer.service_loop import ServiceLoopEvaluator
-    from heeltoe_planner.node_processes import NodeProcess, wait_for_services
+    from heeltoe_optimizer.ros.service_loop import ServiceLoopEvaluator
+    from heeltoe_ros.node_processes import NodeProcess, wait_for_services
     from heeltoe_planner.errors import GaitPlanningError
     from heeltoe_planner.gait import plan_cycle
     from heeltoe_planner.robot_model import load_robot_model

@@ -46,7 +46,7 @@ def main() -> int:
     args = parser.parse_args()
     runs = list(RUNS)
     if args.with_sweep:
-        runs.append(("velocity sweep", ["-m", "heeltoe_optimizer.studies", "sweep", "--no-progress", "--output",
+        runs.append(("velocity sweep", ["-m", "heeltoe_optimizer.reproduction.studies", "sweep", "--no-progress", "--output",
                                         tempfile.mkdtemp(prefix="heeltoe-sweep-")]))
     print(f"heeltoe benchmarks on {machine()}", flush=True)
     failed = []

@@ -17,8 +17,11 @@ RUN pip3 install --no-cache-dir --break-system-packages \
         deap==1.4.4 rosbags==0.11.9 tqdm==4.70.1 mcap==1.6.0 mujoco==4.0.0 dask==2026.8.0 distributed==2026.8.0
 
 COPY heeltoe_msgs src/heeltoe_msgs
+COPY heeltoe_ros src/heeltoe_ros
 COPY heeltoe_planner src/heeltoe_planner
 COPY heeltoe_dynamics src/heeltoe_dynamics
+COPY heeltoe_patterns src/heeltoe_patterns
+COPY heeltoe_recording src/heeltoe_recording
 COPY heeltoe_optimizer src/heeltoe_optimizer
 COPY heeltoe_bringup src/heeltoe_bringup
 RUN apt-get update && source /opt/ros/jazzy/setup.bash && rosdep update --rosdistro jazzy \

@@ -1,4 +1,4 @@
-"""ament_python package heeltoe_bringup: the launch file that starts the whole heeltoe node suite."""
+"""ament_python package heeltoe_bringup: the launch file and the main job that start the whole heeltoe node suite, the goal client."""
 
 from glob import glob
 
@@ -19,6 +19,12 @@ setup(
     zip_safe=False,
     maintainer="heeltoe developers",
     maintainer_email="heeltoe@example.com",
-    description="The launch file that starts the whole heeltoe node suite with its parameter files.",
+    description="The launch file and the main job that start the whole heeltoe node suite with its parameter files; the optimisation goal client.",
     license="Apache-2.0",
+    entry_points={
+        "console_scripts": [
+            "heeltoe_run = heeltoe_bringup.main_job:main",
+            "heeltoe_optimise = heeltoe_bringup.optimise_client:main",
+        ],
+    },
 )

@@ -24,7 +24,7 @@ setup(
     license="Apache-2.0",
     entry_points={
         "console_scripts": [
-            "dynamics_node = heeltoe_dynamics.dynamics_node:main",
+            "dynamics_node = heeltoe_dynamics.ros.dynamics_node:main",
             "dynamics_figures = heeltoe_dynamics.figures:main",
         ],
     },

@@ -3,12 +3,14 @@
 <package format="3">
   <name>heeltoe_optimizer</name>
   <version>0.1.0</version>
-  <description>Energy and stability objectives, genetic optimisation across speeds, the pattern store and server, bag recording.</description>
+  <description>Energy and stability objectives, realisability, genetic and Pareto optimisation across speeds; the optimiser node; paper-reproduction studies.</description>
   <maintainer email="heeltoe@example.com">heeltoe developers</maintainer>
   <license>Apache-2.0</license>
 
   <exec_depend>heeltoe_dynamics</exec_depend>
   <exec_depend>heeltoe_planner</exec_depend>
+  <exec_depend>heeltoe_patterns</exec_depend>
+  <exec_depend>heeltoe_ros</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>heeltoe_msgs</exec_depend>
   <exec_depend>std_srvs</exec_depend>

@@ -1,4 +1,4 @@
-"""ament_python package heeltoe_optimizer: Energy and stability objectives, genetic optimisation across speeds, the pattern store and server, bag recording."""
+"""ament_python package heeltoe_optimizer: Energy and stability objectives, realisability, genetic and Pareto optimisation across speeds; the optimiser node; paper-reproduction studies."""
 
 from glob import glob
 
@@ -20,20 +20,13 @@ setup(
     zip_safe=False,
     maintainer="heeltoe developers",
     maintainer_email="heeltoe@example.com",
-    description="Energy and stability objectives, genetic optimisation across speeds, the pattern store and server, bag recording.",
+    description="Energy and stability objectives, realisability, genetic and Pareto optimisation across speeds; the optimiser node; paper-reproduction studies.",
     license="Apache-2.0",
     entry_points={
         "console_scripts": [
-            "optimizer_node = heeltoe_optimizer.optimizer_node:main",
-            "pattern_io = heeltoe_optimizer.pattern_io:main",
-            "bag_salvage = heeltoe_optimizer.bag_salvage:main",
-            "pattern_server_node = heeltoe_optimizer.pattern_server_node:main",
-            "recorder_node = heeltoe_optimizer.recorder_node:main",
-            "bag_analysis = heeltoe_optimizer.bag_analysis:main",
-            "studies = heeltoe_optimizer.studies:main",
-            "reproduction_report = heeltoe_optimizer.report:main",
-            "heeltoe_run = heeltoe_optimizer.main_job:main",
-            "heeltoe_optimise = heeltoe_optimizer.optimise_client:main",
+            "optimizer_node = heeltoe_optimizer.ros.optimizer_node:main",
+            "studies = heeltoe_optimizer.reproduction.studies:main",
+            "reproduction_report = heeltoe_optimizer.reproduction.report:main",
             "physics_check = heeltoe_optimizer.physics_check:main",
         ],
     },

@@ -7,6 +7,7 @@
   <maintainer email="heeltoe@example.com">heeltoe developers</maintainer>
   <license>Apache-2.0</license>
 
+  <exec_depend>heeltoe_ros</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>heeltoe_msgs</exec_depend>
   <exec_depend>trajectory_msgs</exec_depend>

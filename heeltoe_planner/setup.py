@@ -10,7 +10,7 @@ setup(
     name=PACKAGE,
     version="0.1.0",
     packages=find_packages(exclude=["test"]),
-    package_data={PACKAGE: ["urdf/*.urdf", "fastdds_profile.xml"]},
+    package_data={PACKAGE: ["urdf/*.urdf"]},
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),
@@ -25,7 +25,7 @@ setup(
     license="Apache-2.0",
     entry_points={
         "console_scripts": [
-            "planner_node = heeltoe_planner.planner_node:main",
+            "planner_node = heeltoe_planner.ros.planner_node:main",
             "plan_figures = heeltoe_planner.figures:main",
         ],
     },

@@ -1,6 +1,6 @@
 # Source this file (bash) to use the built heeltoe workspace: the virtual environment,
 # the ROS 2 Jazzy wheels' prefix, the colcon install, and DDS kept on loopback in a
-# domain of this shell's own (see heeltoe_planner/ros_environment.py).
+# domain of this shell's own (see heeltoe_ros/ros_environment.py).
 _heeltoe_repo="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 _heeltoe_venv="$_heeltoe_repo/.venv"
 export VIRTUAL_ENV="$_heeltoe_venv"
@@ -12,7 +12,7 @@ if [ -f "$_heeltoe_repo/ros2_ws/install/setup.bash" ]; then
   # shellcheck disable=SC1091
   COLCON_CURRENT_PREFIX="$_heeltoe_repo/ros2_ws/install" . "$_heeltoe_repo/ros2_ws/install/setup.bash"
 fi
-eval "$("$_heeltoe_venv/bin/python" "$_heeltoe_repo/heeltoe_planner/heeltoe_planner/ros_environment.py" --export)"
+eval "$("$_heeltoe_venv/bin/python" "$_heeltoe_repo/heeltoe_ros/heeltoe_ros/ros_environment.py" --export)"
 export ROS_LOG_DIR="${ROS_LOG_DIR:-$_heeltoe_repo/output/ros_logs}"
 export HEELTOE_CACHE_DIR="${HEELTOE_CACHE_DIR:-$_heeltoe_repo/.heeltoe-cache}"
 unset _heeltoe_repo _heeltoe_venv

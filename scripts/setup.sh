@@ -66,7 +66,7 @@ fi
 export AMENT_PREFIX_PATH="$venv${AMENT_PREFIX_PATH:+:$AMENT_PREFIX_PATH}"
 export CMAKE_PREFIX_PATH="$venv${CMAKE_PREFIX_PATH:+:$CMAKE_PREFIX_PATH}"
 export PATH="$venv/bin:$PATH"
-sources="$(cd "$repo" && git ls-files -co --exclude-standard -- heeltoe_msgs heeltoe_planner heeltoe_dynamics heeltoe_optimizer heeltoe_bringup \
+sources="$(cd "$repo" && git ls-files -co --exclude-standard -- heeltoe_msgs heeltoe_ros heeltoe_planner heeltoe_dynamics heeltoe_patterns heeltoe_recording heeltoe_optimizer heeltoe_bringup \
   | grep -vE '(^|/)(test|tests)/' | sort)"
 wanted_build="$( (echo "$sources"; cd "$repo" && echo "$sources" | xargs -r cat 2>/dev/null) | sha256sum | cut -d' ' -f1)"
 build_stamp="$workspace/install/.heeltoe-sources"

@@ -20,21 +20,21 @@ from rosbags.highlevel import AnyReader
 
 from heeltoe_msgs.action import OptimizeGait
 from heeltoe_msgs.srv import GetPattern
-from heeltoe_optimizer.bag_metadata import listed_files, read_metadata
-from heeltoe_optimizer.bag_recorder import unfinished_files
+from heeltoe_recording.bag_metadata import listed_files, read_metadata
+from heeltoe_recording.bag_recorder import unfinished_files
 from heeltoe_optimizer.evaluation import EvaluationSettings, evaluate_gait
 from heeltoe_optimizer.genetic import GAConfig
 from heeltoe_optimizer.optimisation import RunOptions, optimise_gait
 from heeltoe_optimizer.optimum_pattern import walking_pattern
-from heeltoe_optimizer.pattern_server_node import request_queue_qos
-from heeltoe_optimizer.pattern_store import FRONT_OBJECTIVE, PatternStore
+from heeltoe_patterns.ros.pattern_server_node import request_queue_qos
+from heeltoe_patterns.pattern_store import FRONT_OBJECTIVE, PatternStore
 from heeltoe_planner.gait_parameters import GaitParameters
-from heeltoe_planner.messages import parameters_from_message
+from heeltoe_planner.ros.messages import parameters_from_message
 from heeltoe_planner.robot_model import load_robot_model
 
 
 def main_job(output: Path, *arguments: str) -> subprocess.Popen:
-    return subprocess.Popen([sys.executable, "-m", "heeltoe_optimizer.main_job", "--output", str(output),
+    return subprocess.Popen([sys.executable, "-m", "heeltoe_bringup.main_job", "--output", str(output),
                              *arguments], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
                             start_new_session=True, env=dict(os.environ))
 
@@ -224,7 +224,7 @@ def test_controller_at_100_requests_per_second_gets_every_answer(start_node, ser
     # bad one with its reason.  How fast the server answers is a benchmark's matter
     # (bench/bench_server.py, bench/bench_server_overload.py), so the answers may take until
     # the deadline below, far longer than the burst.
-    start_node("heeltoe_optimizer", "pattern_server_node", services=["/get_pattern"],
+    start_node("heeltoe_patterns", "pattern_server_node", services=["/get_pattern"],
                parameters={"store_path": str(served_store), "controller_output": "none", "request_deadline": 0.0,
                            "request_abandon_after": 0.0, "request_queue_depth": 1000})
     node = rclpy.create_node("controller_load")

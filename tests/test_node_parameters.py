@@ -18,13 +18,13 @@ from rcl_interfaces.srv import GetParameters, SetParameters
 
 from heeltoe_dynamics.dynamics import compute_dynamics
 from heeltoe_msgs.srv import ComputeDynamics, PlanGait
-from heeltoe_optimizer.node_table import SUITE
-from heeltoe_optimizer.pattern_store import PatternStore
+from heeltoe_bringup.node_table import SUITE
+from heeltoe_patterns.pattern_store import PatternStore
 from heeltoe_planner.gait import plan_cycle
 from heeltoe_planner.gait_parameters import GaitParameters
-from heeltoe_planner.messages import cycle_to_sampled_message, parameters_to_message
-from heeltoe_planner.node_parameters import yaml_defaults
-from heeltoe_planner.node_processes import NodeProcess
+from heeltoe_planner.ros.messages import cycle_to_sampled_message, parameters_to_message
+from heeltoe_ros.node_parameters import yaml_defaults
+from heeltoe_ros.node_processes import NodeProcess
 from heeltoe_planner.robot_model import load_robot_model
 
 
@@ -142,8 +142,8 @@ BAD_START_UPS = [
     ("heeltoe_dynamics", "dynamics_node", "friction_coefficient", "1"),  # an integer for a double
     ("heeltoe_optimizer", "optimizer_node", "evaluation", "magic"),
     ("heeltoe_optimizer", "optimizer_node", "population_size", "7"),
-    ("heeltoe_optimizer", "pattern_server_node", "served_cycles", "0"),
-    ("heeltoe_optimizer", "recorder_node", "storage", "zip"),
+    ("heeltoe_patterns", "pattern_server_node", "served_cycles", "0"),
+    ("heeltoe_recording", "recorder_node", "storage", "zip"),
 ]
 
 

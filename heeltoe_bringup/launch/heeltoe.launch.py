@@ -1,6 +1,6 @@
 """Start the whole heeltoe node suite: ``ros2 launch heeltoe_bringup heeltoe.launch.py``.
 
-A thin declarative description of heeltoe_optimizer.node_table (the table the main
+A thin declarative description of heeltoe_bringup.node_table (the table the main
 job starts the suite from): one launch argument per suite setting, one node per
 table entry with its package's defaults file and the settings wired to its
 parameters.  Example:
@@ -15,7 +15,7 @@ from launch.conditions import IfCondition, LaunchConfigurationNotEquals
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
-from heeltoe_optimizer.node_table import GOAL_CLIENT, SUITE, SUITE_SETTINGS
+from heeltoe_bringup.node_table import GOAL_CLIENT, SUITE, SUITE_SETTINGS
 
 
 def generate_launch_description() -> LaunchDescription:

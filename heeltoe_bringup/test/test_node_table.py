@@ -17,11 +17,11 @@ import pytest
 import yaml
 from ament_index_python.packages import get_package_share_directory
 
-from heeltoe_optimizer.main_job import RunSettings, node_parameters
-from heeltoe_optimizer.node_table import GOAL_CLIENT, NODES, SUITE, SUITE_SETTINGS, wired_parameters
-from heeltoe_optimizer.optimise_client import speeds_in_kmh
-from heeltoe_planner.node_parameters import WILDCARD, flatten
-from heeltoe_planner.node_processes import installed_executable
+from heeltoe_bringup.main_job import RunSettings, node_parameters
+from heeltoe_bringup.node_table import GOAL_CLIENT, NODES, SUITE, SUITE_SETTINGS, wired_parameters
+from heeltoe_bringup.optimise_client import speeds_in_kmh
+from heeltoe_ros.node_parameters import WILDCARD, flatten
+from heeltoe_ros.node_processes import installed_executable
 
 SETTINGS = {setting.name: setting for setting in SUITE_SETTINGS}
 

@@ -15,11 +15,11 @@ from std_msgs.msg import String
 from visualization_msgs.msg import MarkerArray
 
 from heeltoe_dynamics.dynamics import compute_dynamics
-from heeltoe_dynamics.dynamics_node import ROBOT_DESCRIPTION_QOS
+from heeltoe_dynamics.ros.dynamics_node import ROBOT_DESCRIPTION_QOS
 from heeltoe_msgs.srv import ComputeDynamics, PlanGait
 from heeltoe_planner.gait import plan_cycle
 from heeltoe_planner.gait_parameters import GaitParameters
-from heeltoe_planner.messages import cycle_to_sampled_message, parameters_to_message
+from heeltoe_planner.ros.messages import cycle_to_sampled_message, parameters_to_message
 from heeltoe_planner.robot_model import JOINT_NAMES, default_urdf_path, load_robot_model
 
 TOPICS = {"/joint_states": JointState, "/right_foot_wrench": WrenchStamped, "/left_foot_wrench": WrenchStamped,

@@ -43,7 +43,7 @@ from heeltoe_optimizer.objectives import (
     peak_abs,
     stability_margin_mm,
 )
-from heeltoe_optimizer.pattern_store import OBJECTIVES
+from heeltoe_patterns.pattern_store import OBJECTIVES
 from heeltoe_optimizer.penalties import PAPER_PENALTY_KINDS, Violation, penalty, planning_violation
 from heeltoe_optimizer.realisability import (
     RealisabilityLimits,

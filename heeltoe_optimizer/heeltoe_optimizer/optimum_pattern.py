@@ -15,7 +15,7 @@ import numpy as np
 from heeltoe_dynamics.dynamics import compute_dynamics
 from heeltoe_optimizer.evaluation import EvaluationSettings, GaitMetrics
 from heeltoe_optimizer.genetic import GAConfig
-from heeltoe_optimizer.pattern_store import PatternMetrics, Provenance, WalkingPattern
+from heeltoe_patterns.pattern_store import PatternMetrics, Provenance, WalkingPattern
 from heeltoe_planner.gait import plan_cycle
 from heeltoe_planner.gait_parameters import GaitParameters
 from heeltoe_planner.robot_model import JOINT_NAMES, RobotModel

@@ -34,7 +34,7 @@ from typing import Any
 import numpy as np
 import yaml
 
-from heeltoe_optimizer.pattern_store import PatternStore, PatternStoreError
+from heeltoe_patterns.pattern_store import PatternStore, PatternStoreError
 from heeltoe_optimizer.walk_check import WalkCheck, check_walk, gait_parameters_of
 from heeltoe_planner.errors import GaitPlanningError
 from heeltoe_planner.gait_parameters import GaitParameters

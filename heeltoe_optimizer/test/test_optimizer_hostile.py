@@ -12,9 +12,9 @@ from action_msgs.msg import GoalStatus
 
 from heeltoe_msgs.action import OptimizeGait
 from heeltoe_msgs.srv import EvaluateGaits
-from heeltoe_optimizer.pattern_store import PatternStore
+from heeltoe_patterns.pattern_store import PatternStore
 from heeltoe_planner.gait_parameters import GaitParameters
-from heeltoe_planner.messages import parameters_to_message
+from heeltoe_planner.ros.messages import parameters_to_message
 from heeltoe_planner.robot_model import load_robot_model
 
 MEMORY_LIMIT = 3 * 2**30

@@ -13,12 +13,12 @@ from heeltoe_msgs.action import OptimizeGait
 from heeltoe_msgs.srv import EvaluateGaits
 from heeltoe_optimizer.evaluation import EvaluationSettings, evaluate_gait
 from heeltoe_optimizer.pareto import ReferencePoint, hypervolume_2d
-from heeltoe_optimizer.pattern_store import PatternStore
-from heeltoe_optimizer.recorder_node import ACTION_FEEDBACK_QOS
-from heeltoe_optimizer.service_client import ServiceCallError
+from heeltoe_patterns.pattern_store import PatternStore
+from heeltoe_recording.ros.recorder_node import ACTION_FEEDBACK_QOS
+from heeltoe_optimizer.ros.service_client import ServiceCallError
 from heeltoe_planner.gait import plan_cycle
 from heeltoe_planner.gait_parameters import GaitParameters, variant
-from heeltoe_planner.messages import parameters_from_message, parameters_to_message
+from heeltoe_planner.ros.messages import parameters_from_message, parameters_to_message
 from heeltoe_planner.robot_model import load_robot_model
 
 sys.path.insert(0, str(Path(__file__).parent))  # test modules do not import each other under importlib mode
@@ -186,10 +186,10 @@ def test_the_goal_client_optimises_each_speed_and_exits_0(suite, tmp_path):
     """heeltoe_optimise (what the launch file's speeds_kmh starts) against the running suite."""
     import subprocess
 
-    from heeltoe_planner.node_processes import installed_executable
+    from heeltoe_ros.node_processes import installed_executable
 
     suite("in_process")
-    command = [str(installed_executable("heeltoe_optimizer", "heeltoe_optimise")), "--speeds-kmh", "0.9 1.1",
+    command = [str(installed_executable("heeltoe_bringup", "heeltoe_optimise")), "--speeds-kmh", "0.9 1.1",
                "--objectives", "min_energy", "--population", "4", "--generations", "1"]
     finished = subprocess.run(command, capture_output=True, text=True, timeout=240)
     assert finished.returncode == 0, finished.stdout + finished.stderr

@@ -6,9 +6,9 @@ import json
 
 import pytest
 
-from heeltoe_optimizer import pareto_study, report, studies
+from heeltoe_optimizer.reproduction import pareto_study, report, studies
 from heeltoe_optimizer.pareto import ReferencePoint, hypervolume_2d
-from heeltoe_optimizer.pareto_study import end_point_comparison, seed_spread
+from heeltoe_optimizer.reproduction.pareto_study import end_point_comparison, seed_spread
 
 
 def _front(seed, members, hypervolume=0.0):

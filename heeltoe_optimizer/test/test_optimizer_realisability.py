@@ -32,7 +32,7 @@ from heeltoe_optimizer.realisability import (
     constrained_fitness,
     total_violation,
 )
-from heeltoe_optimizer.pattern_store import InvalidPatternError, PatternNotFoundError, PatternStore
+from heeltoe_patterns.pattern_store import InvalidPatternError, PatternNotFoundError, PatternStore
 from heeltoe_optimizer.search_space import TABLE3_GENOME, decode
 
 sys.path.insert(0, str(Path(__file__).parent))  # test modules do not import each other under importlib mode

@@ -16,7 +16,7 @@ from heeltoe_planner.gait import plan_cycle
 from heeltoe_planner.gait_parameters import GaitParameters
 from heeltoe_planner.robot_model import load_robot_model
 
-from heeltoe_optimizer import report, studies
+from heeltoe_optimizer.reproduction import report, studies
 from heeltoe_optimizer.evaluation import EvaluationSettings, evaluate_gait, evaluate_with_dynamics
 
 MODEL = load_robot_model()
@@ -85,8 +85,8 @@ def test_quick_surface_swing_mid_and_split_files_are_well_formed(quick_results):
 def test_report_renders_from_quick_results(quick_results, tmp_path):
     path = report.render(quick_results, tmp_path)
     text = path.read_text()
-    assert text.startswith("# Reproduction") and text.count("python -m heeltoe_optimizer.studies all --quick") == 1
-    assert "python -m heeltoe_optimizer.report --results" in text
+    assert text.startswith("# Reproduction") and text.count("python -m heeltoe_optimizer.reproduction.studies all --quick") == 1
+    assert "python -m heeltoe_optimizer.reproduction.report --results" in text
     assert (tmp_path / "fig10_sweep_objectives.png").exists()
     assert sum(line.startswith("| 13 |") for line in text.splitlines()) == 3 and "12 / Eq. 20" in text
     assert "**the realisable setting**" in text and "## Realisability of the main sweep's optima" in text

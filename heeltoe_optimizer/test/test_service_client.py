@@ -11,7 +11,7 @@ from rclpy.callback_groups import ReentrantCallbackGroup
 
 from heeltoe_msgs.action import OptimizeGait
 from heeltoe_msgs.srv import PlanGait
-from heeltoe_optimizer.service_client import (
+from heeltoe_optimizer.ros.service_client import (
     HANDSHAKE_TIMEOUT,
     OptimizeGaitClient,
     RegisteringActionClient,
@@ -20,7 +20,7 @@ from heeltoe_optimizer.service_client import (
     done_within,
 )
 from heeltoe_planner.gait_parameters import GaitParameters
-from heeltoe_planner.messages import parameters_to_message
+from heeltoe_planner.ros.messages import parameters_to_message
 
 
 def real_request(speed: float) -> PlanGait.Request:

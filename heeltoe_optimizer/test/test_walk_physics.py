@@ -145,7 +145,7 @@ def test_the_verdict_start_and_stop_round_trip_through_the_store_bit_exact(table
     from heeltoe_optimizer.evaluation import EvaluationSettings, evaluate_gait
     from heeltoe_optimizer.genetic import GAConfig
     from heeltoe_optimizer.optimum_pattern import walking_pattern
-    from heeltoe_optimizer.pattern_store import PatternStore
+    from heeltoe_patterns.pattern_store import PatternStore
     import dataclasses
 
     settings = EvaluationSettings(split=DEFAULT_SPLIT)
@@ -170,9 +170,9 @@ def test_main_job_keeps_each_stored_optimums_verdict_start_and_stop(tmp_path):
     failing (the paper-setting 1 km/h min-energy optimum) pattern."""
     from heeltoe_optimizer.evaluation import EvaluationSettings, evaluate_gait
     from heeltoe_optimizer.genetic import GAConfig
-    from heeltoe_optimizer.main_job import RunSettings, verify_stored_patterns
+    from heeltoe_bringup.main_job import RunSettings, verify_stored_patterns
     from heeltoe_optimizer.optimum_pattern import walking_pattern
-    from heeltoe_optimizer.pattern_store import PatternStore
+    from heeltoe_patterns.pattern_store import PatternStore
 
     runs = json.loads(SWEEP.read_text())["runs"]
     paper = GaitParameters(**next(r for r in runs if r["objective"] == "min_energy" and r["speed_kmh"] == 1.0)[

@@ -10,14 +10,14 @@ from heeltoe_msgs.msg import GaitPattern
 from heeltoe_msgs.srv import PlanGait, PlanGaits
 from heeltoe_planner.gait import plan_cycle
 from heeltoe_planner.gait_parameters import GaitParameters
-from heeltoe_planner.messages import (
+from heeltoe_planner.ros.messages import (
     motion_from_message,
     motion_from_sampled_message,
     parameters_to_message,
     seconds_from_duration,
 )
-from heeltoe_planner.node_parameters import yaml_defaults
-from heeltoe_planner.planner_node import LATEST_PLAN_QOS
+from heeltoe_ros.node_parameters import yaml_defaults
+from heeltoe_planner.ros.planner_node import LATEST_PLAN_QOS
 from heeltoe_planner.robot_model import JOINT_NAMES, load_robot_model
 
 SERVICES = ["/plan_gait", "/plan_gaits"]

@@ -1,0 +1,244 @@
+"""The Pareto study: fronts per speed and seed, their hypervolume, and the single-objective optima against them.
+
+``python -m heeltoe_optimizer.reproduction.studies pareto --output DIR [--speeds-kmh ...] [--seeds 0 1 2]``
+runs, for every (speed, seed), NSGA-II (``pareto``) and the single-objective GA for both
+objectives with the same population, generation cap and evaluator, and records:
+
+- each front (members' genome, parameters, energy J/m, margin mm) and its hypervolume
+  and size per generation, against the stated reference point;
+- the end-point comparison: by how much the front's least energy lies below the
+  min-energy GA optimum's energy (``energy_gap``, J/m; positive: the optimum lies behind
+  the front's end) and the front's largest margin above the max-stability optimum's
+  margin (``margin_gap``, mm), and whether each optimum is weakly dominated by a member;
+- the spread over seeds at each speed: hypervolume, least energy and largest margin per
+  seed, their means and ranges;
+- evaluations per second of each run (wall clock, same evaluator).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import math
+import os
+import sys
+import time
+from pathlib import Path
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import numpy as np
+
+from heeltoe_optimizer.evaluation import EvaluationSettings
+from heeltoe_optimizer.genetic import GAConfig
+from heeltoe_optimizer.optimisation import RunOptions, optimise_gait
+from heeltoe_optimizer.pareto import GaitFront, ParetoConfig, optimise_front
+from heeltoe_patterns.pattern_store import PatternStore
+
+KMH = 1.0 / 3.6
+
+
+def single_objective_config(config: ParetoConfig) -> GAConfig:
+    """The GA with the front search's population, generation cap, variation and patience."""
+    return GAConfig(population_size=config.population_size, crossover_probability=config.crossover_probability,
+                    mutation_probability=config.mutation_probability, max_generations=config.max_generations,
+                    patience=config.patience, crossover_eta=config.crossover_eta, mutation_eta=config.mutation_eta,
+                    gene_mutation_probability=config.gene_mutation_probability)
+
+
+def _json_number(value: Any) -> Any:
+    """A non-finite float as None (JSON has no NaN); anything else unchanged."""
+    return None if isinstance(value, float) and not math.isfinite(value) else value
+
+
+def front_record(front: GaitFront, seed: int, wall_time: float) -> dict[str, Any]:
+    result = front.result
+    return {
+        "speed_kmh": front.speed / KMH, "speed": front.speed, "seed": seed,
+        "members": [{"genome": list(member.genome), "parameters": dataclasses.asdict(params),
+                     "energy_per_metre": member.energy_per_metre, "stability_margin_mm": member.stability_margin_mm}
+                    for member, params in zip(result.front, front.parameters)],
+        "history": [{key: _json_number(value) for key, value in dataclasses.asdict(record).items()}
+                    for record in result.history],
+        "hypervolume": result.history[-1].hypervolume, "front_size": len(result.front),
+        "generations": result.generations, "evaluations": result.evaluations, "stop_reason": result.stop_reason,
+        "wall_time_s": wall_time, "evaluations_per_second": result.evaluations / wall_time,
+    }
+
+
+def end_point_comparison(front: dict[str, Any], min_energy: dict[str, Any], max_stability: dict[str, Any]
+                         ) -> dict[str, Any]:
+    """How far the single-objective optima lie behind (positive) or beyond (negative) the front's ends."""
+    points = [(m["energy_per_metre"], m["stability_margin_mm"]) for m in front["members"]]
+
+    def dominated(run: dict[str, Any]) -> bool:
+        return any(e <= run["energy_per_metre"] and m >= run["stability_margin_mm"] for e, m in points)
+
+    return {
+        "speed_kmh": front["speed_kmh"], "seed": front["seed"],
+        "front_min_energy": min(e for e, _ in points), "ga_min_energy": min_energy["energy_per_metre"],
+        "energy_gap": min_energy["energy_per_metre"] - min(e for e, _ in points),
+        "front_max_margin": max(m for _, m in points), "ga_max_margin": max_stability["stability_margin_mm"],
+        "margin_gap": max(m for _, m in points) - max_stability["stability_margin_mm"],
+        "min_energy_optimum_dominated": dominated(min_energy),
+        "max_stability_optimum_dominated": dominated(max_stability),
+    }
+
+
+def seed_spread(fronts: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Per speed: hypervolume, least energy and largest margin of each seed's front, mean and range."""
+    spread = []
+    for speed in sorted({f["speed_kmh"] for f in fronts}):
+        runs = sorted((f for f in fronts if f["speed_kmh"] == speed), key=lambda f: f["seed"])
+        entry: dict[str, Any] = {"speed_kmh": speed, "seeds": [f["seed"] for f in runs]}
+        for key, values in (("hypervolume", [f["hypervolume"] for f in runs]),
+                            ("min_energy", [f["history"][-1]["min_energy"] for f in runs]),
+                            ("max_margin", [f["history"][-1]["max_margin"] for f in runs]),
+                            ("front_size", [f["front_size"] for f in runs])):
+            known = [v for v in values if v is not None]
+            entry[key] = {"values": values, "mean": float(np.mean(known)) if known else None,
+                          "range": float(np.ptp(known)) if known else None}
+        spread.append(entry)
+    return spread
+
+
+def run_pareto_study(
+    speeds_kmh: Sequence[float], seeds: Sequence[int], settings: EvaluationSettings, config: ParetoConfig,
+    processes: int | None = None, progress: bool = True, single_objective: bool = True,
+    on_run: Callable[[dict[str, Any]], None] | None = None, log: Callable[[str], None] = print,
+) -> dict[str, Any]:
+    """Fronts (and, if ``single_objective``, both GA optima) for every speed (km/h) and seed."""
+    outcome: dict[str, Any] = {"fronts": [], "single_objective": [], "end_points": []}
+    ga_config = single_objective_config(config)
+    for speed_kmh in speeds_kmh:
+        for seed in seeds:
+            start = time.perf_counter()
+            front = optimise_front(speed_kmh * KMH, settings, config, seed,
+                                   RunOptions(processes=processes, progress=progress))
+            record = front_record(front, seed, time.perf_counter() - start)
+            outcome["fronts"].append(record)
+            log(f"front {speed_kmh:g} km/h seed {seed}: {record['front_size']} members, hypervolume "
+                f"{record['hypervolume']:.6g}, {record['evaluations_per_second']:.1f} evaluations/s")
+            if single_objective and record["members"]:
+                optima = {}
+                for objective in ("min_energy", "max_stability"):
+                    start = time.perf_counter()
+                    optimum = optimise_gait(speed_kmh * KMH, dataclasses.replace(settings, objective=objective),
+                                            ga_config, seed, RunOptions(processes=processes, progress=progress))
+                    wall_time = time.perf_counter() - start
+                    optima[objective] = {
+                        "speed_kmh": speed_kmh, "seed": seed, "objective": objective,
+                        "energy_per_metre": optimum.metrics.energy_per_metre,
+                        "stability_margin_mm": optimum.metrics.stability_margin_mm,
+                        "feasible": optimum.metrics.feasible, "genome": list(optimum.result.best_individual),
+                        "evaluations": optimum.result.evaluations, "generations": optimum.result.generations,
+                        "wall_time_s": wall_time, "evaluations_per_second": optimum.result.evaluations / wall_time}
+                    outcome["single_objective"].append(optima[objective])
+                comparison = end_point_comparison(record, optima["min_energy"], optima["max_stability"])
+                outcome["end_points"].append(comparison)
+                log(f"    ends: energy gap {comparison['energy_gap']:+.2f} J/m, margin gap "
+                    f"{comparison['margin_gap']:+.1f} mm")
+            outcome["seed_spread"] = seed_spread(outcome["fronts"])
+            if on_run is not None:
+                on_run(outcome)
+    outcome["seed_spread"] = seed_spread(outcome["fronts"])
+    return outcome
+
+
+def paper_optima(sweep: dict[str, Any]) -> list[dict[str, Any]]:
+    """The paper-setting single-objective optima of a sweep payload (``studies sweep``) as plot points."""
+    return [{"speed_kmh": run["speed_kmh"], "objective": run["objective"],
+             "energy_per_metre": run["metrics"]["energy_per_metre"],
+             "stability_margin_mm": run["metrics"]["stability_margin_mm"]}
+            for run in sweep.get("runs", [])
+            if run["metrics"]["energy_per_metre"] is not None and math.isfinite(run["metrics"]["energy_per_metre"])]
+
+
+def _number(value: float | None, digits: int = 1) -> str:
+    return "n/a" if value is None else f"{value:.{digits}f}"
+
+
+def report_section(payload: dict[str, Any], figures: str = "") -> list[str]:
+    """Markdown lines of a ``studies pareto`` payload: fronts, end-point gaps, seed spread, figures
+    (``figures``: the PNGs' folder relative to the report, '' for the same one)."""
+    reference = payload["reference"]
+    config = payload["config"]
+    lines = [
+        "## Energy-stability trade-off: Pareto fronts (NSGA-II)", "",
+        f"`{payload['command']}`", "",
+        f"NSGA-II over Table 5's genome, population {config['population_size']}, at most "
+        f"{config['max_generations']} generations, split **{payload['settings']['split']}**, constraints "
+        f"**{payload['settings'].get('constraints', 'n/a')}** (\"paper\": the three printed penalties only, the "
+        "paper's reading; \"realisable\": every realisability check); constraint-domination "
+        "(gaits without violations first, then by total violation). Hypervolume in J/m x mm against the reference "
+        f"point ({reference['energy_per_metre']:g} J/m, {reference['stability_margin_mm']:g} mm): members with a "
+        "negative margin or more energy add nothing.", "",
+        "| km/h | seed | members | hypervolume | least energy (J/m) | largest margin (mm) | generations | evaluations/s |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for f in payload["fronts"]:
+        last = f["history"][-1]
+        lines.append(f"| {f['speed_kmh']:g} | {f['seed']} | {f['front_size']} | {f['hypervolume']:.0f} | "
+                     f"{_number(last['min_energy'])} | {_number(last['max_margin'])} | {f['generations']} | "
+                     f"{f['evaluations_per_second']:.1f} |")
+    if payload.get("end_points"):
+        lines += ["", "Single-objective GA optima (same population, generations, seed and evaluator) against the "
+                  "front's ends. Energy gap = GA min-energy optimum's energy minus the front's least energy; margin "
+                  "gap = the front's largest margin minus the GA max-stability optimum's margin; positive: the "
+                  "optimum lies behind the front's end.", "",
+                  "| km/h | seed | GA min energy (J/m) | front least (J/m) | energy gap | GA max margin (mm) | "
+                  "front largest (mm) | margin gap | dominated by a member (E / S) |", "|---|---|---|---|---|---|---|---|---|"]
+        for e in payload["end_points"]:
+            lines.append(f"| {e['speed_kmh']:g} | {e['seed']} | {e['ga_min_energy']:.2f} | {e['front_min_energy']:.2f} | "
+                         f"{e['energy_gap']:+.2f} | {e['ga_max_margin']:.1f} | {e['front_max_margin']:.1f} | "
+                         f"{e['margin_gap']:+.1f} | {e['min_energy_optimum_dominated']} / "
+                         f"{e['max_stability_optimum_dominated']} |")
+    for s in payload.get("seed_spread", []):
+        if len(s["seeds"]) > 1:
+            lines += ["", f"Spread over seeds {', '.join(map(str, s['seeds']))} at {s['speed_kmh']:g} km/h: hypervolume "
+                      f"{', '.join(f'{v:.0f}' for v in s['hypervolume']['values'])} (range "
+                      f"{s['hypervolume']['range']:.0f}"
+                      + (f", {s['hypervolume']['range'] / s['hypervolume']['mean']:.1%} of the mean"
+                         if s['hypervolume']['mean'] else "")
+                      + f"); least energy {', '.join(_number(v) for v in s['min_energy']['values'])} J/m; "
+                      f"largest margin {', '.join(_number(v) for v in s['max_margin']['values'])} mm; members "
+                      f"{', '.join(map(str, s['front_size']['values']))}."]
+    return lines + ["", f"![Pareto fronts]({figures}pareto_fronts.png) "
+                        f"![Hypervolume and front size per generation]({figures}pareto_hypervolume.png)", ""]
+
+
+def stored_front_records(store: PatternStore) -> list[dict[str, Any]]:
+    """Every front of a pattern store in ``front_record``'s plot form (``speed_kmh``, ``seed``,
+    ``members`` with energy J/m and margin mm), for ``study_figures.fronts_figure`` in a
+    report of what a run stored (e.g. the main job's)."""
+    return [{"speed_kmh": front.speed / KMH, "speed": front.speed, "seed": front.seed, "front_id": front.id,
+             "hypervolume": front.hypervolume,
+             "members": [{"pattern_id": m.id, "energy_per_metre": m.energy_per_metre,
+                          "stability_margin_mm": m.stability_margin_mm} for m in store.front_members(front.id)]}
+            for front in store.fronts()]
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m heeltoe_optimizer.reproduction.pareto_study DIR [DIR ...] --output FILE.md``: the Pareto
+    sections of the ``studies pareto`` results in each DIR, as one Markdown page."""
+    parser = argparse.ArgumentParser(prog="python -m heeltoe_optimizer.reproduction.pareto_study", description=main.__doc__)
+    parser.add_argument("results", type=Path, nargs="+", help="folders holding a pareto.json")
+    parser.add_argument("--output", type=Path, required=True, help="Markdown file to write")
+    arguments = parser.parse_args(argv)
+    missing = [folder for folder in arguments.results if not (folder / "pareto.json").exists()]
+    if missing:
+        print(f"pareto_study: no pareto.json in {', '.join(map(str, missing))}", file=sys.stderr)
+        return 2
+    lines = ["# Energy-stability trade-off", ""]
+    for folder in arguments.results:
+        payload = json.loads((folder / "pareto.json").read_text())
+        relative = os.path.relpath(folder, arguments.output.parent)
+        lines += report_section(payload, f"{relative}/")
+    arguments.output.write_text("\n".join(lines) + "\n")
+    print(arguments.output)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,658 @@
+"""Reproduction studies of Sections 5-6: velocity sweep, q_ff x q_fb surfaces, x_am, split.
+
+One command per study, each writing PNG figures and a JSON results file into ``--output``::
+
+    python -m heeltoe_optimizer.reproduction.studies sweep   --output DIR   # Fig. 10-11: GA per speed and objective
+    python -m heeltoe_optimizer.reproduction.studies surface --output DIR   # Fig. 12-13: grid over q_ff x q_fb
+    python -m heeltoe_optimizer.reproduction.studies swing-mid --output DIR # x_am = D_c/2 (printed) vs D_c
+    python -m heeltoe_optimizer.reproduction.studies split   --output DIR   # pseudoinverse vs constrained split
+    python -m heeltoe_optimizer.reproduction.studies ablation --output DIR  # Fig. 12-13 moving one modelling choice at a time
+    python -m heeltoe_optimizer.reproduction.studies all     --output DIR   # the five above, in that order
+    python -m heeltoe_optimizer.reproduction.studies pareto  --output DIR   # fronts per speed and seed (pareto_study)
+
+Every study runs the realisable setting (constrained split, every realisability check a
+constraint) unless ``--paper-setting`` asks for the paper's literal reading (pseudoinverse
+split, only the three printed penalties); ``ablation`` always starts from the paper setting.
+
+``surface`` and ``split`` also use the sweep's optima when ``DIR/sweep.json`` exists (the
+surface around the 1 km/h min-energy optimum, the split of every optimum).
+
+The sweep runs the DEAP GA of ``genetic`` over Table 5's genome (``search_space``) once per
+(speed, objective), all with the same seed, evaluated on a ``PoolEvaluator`` over every
+core by default.  GA defaults: Eq. 19's population 100, crossover 0.8, mutation 0.2; the
+paper gives no generation count, so a run stops when its best fitness has not improved by
+more than 1e-6 for 15 generations ("converged") or at 100 generations ("max_generations").
+Each (speed, objective) result is written to the JSON as soon as it is known, and a run
+given ``--checkpoint-dir`` resumes after a kill.
+
+JSON conventions: SI units (m, rad, m/s, J/m, N m, W) except the stability margin, in mm as
+Eq. 18 defines it, and speeds also given in km/h as the paper plots them; a value that
+could not be computed (unplannable gait) is null.  Every file records the split, energy
+measure and penalty limits that produced it, and the command line that made it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import collections
+import dataclasses
+import json
+import math
+import os
+import shlex
+import sys
+import time
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from heeltoe_dynamics.contacts import SPLITS
+from heeltoe_planner.foot_trajectory import FootInterpolation, PitchInterpolation, SwingInterpolation
+from heeltoe_planner.gait_parameters import GaitParameters, without_zero_rolls
+from heeltoe_planner.phases import FootPhase
+from heeltoe_planner.robot_model import JOINT_NAMES
+
+from heeltoe_optimizer.reproduction import pareto_study, study_figures
+from heeltoe_optimizer.evaluation import (
+    OBJECTIVES,
+    EvaluationSettings,
+    GaitMetrics,
+    Objective,
+    cached_model,
+    evaluate_gait,
+    evaluate_with_dynamics,
+)
+from heeltoe_optimizer.genetic import GAConfig
+from heeltoe_optimizer.objectives import ENERGY_MEASURES, support_margin
+from heeltoe_optimizer.optimisation import RunOptions, optimise_gait
+from heeltoe_optimizer.pareto import ParetoConfig
+from heeltoe_optimizer.realisability import RealisabilityLimits
+
+KMH = 1.0 / 3.6
+"""One km/h in m/s."""
+DEFAULT_SPEEDS_KMH: tuple[float, ...] = (0.5, 0.75, 1.0, 1.25, 1.5, 1.75, 2.0)
+SURFACE_SPEED_KMH = 1.0
+"""Speed of the paper's Fig. 12-13 surfaces."""
+DEFAULT_GA = GAConfig(population_size=100, crossover_probability=0.8, mutation_probability=0.2,
+                      max_generations=100, patience=15, tolerance=1e-6)
+QUICK_GA = GAConfig(population_size=8, max_generations=2, patience=2, elite_count=2, hall_of_fame_size=4)
+QUICK_SPEEDS_KMH: tuple[float, ...] = (0.75, 1.5)
+QUICK_PARETO = ParetoConfig(population_size=8, max_generations=2, patience=2)
+QUICK_SURFACE_STEP_DEG = 10.0
+PRINTED_SWING_MID_X_RATIO = 0.5
+"""x_am / D_c as printed (a quarter of the 2*D_c swing stride)."""
+MID_STRIDE_SWING_MID_X_RATIO = 1.0
+"""x_am / D_c if the print means D_c (mid-stride)."""
+FILES = {"sweep": "sweep.json", "surface": "surface.json", "swing-mid": "swing_mid.json", "split": "split.json",
+         "pareto": "pareto.json", "ablation": "ablation.json"}
+
+
+# --- records ------------------------------------------------------------------------------
+
+
+def _number(value: float) -> float | None:
+    """``value`` as a JSON number, or None if it is not finite."""
+    value = float(value)
+    return value if math.isfinite(value) else None
+
+
+def _numbers(values: Sequence[float]) -> list[float | None]:
+    return [_number(v) for v in values]
+
+
+def metrics_record(metrics: GaitMetrics) -> dict[str, Any]:
+    """A GaitMetrics as JSON: energies J/m, margin mm, peaks N m and W per joint."""
+    return {
+        "energy_per_metre": _number(metrics.energy_per_metre),
+        "energy_per_metre_absolute": _number(metrics.energy_per_metre_absolute),
+        "net_work_per_metre": _number(metrics.net_work_per_metre),
+        "stability_margin_mm": _number(metrics.stability_margin_mm),
+        "peak_torque": dict(zip(JOINT_NAMES, _numbers(metrics.peak_torque))),
+        "peak_power": dict(zip(JOINT_NAMES, _numbers(metrics.peak_power))),
+        "feasible": metrics.feasible,
+        "violations": [str(v.kind) for v in metrics.violations],
+        "reasons": metrics.reasons,
+        "double_support_split": metrics.double_support_split,
+        "constraints": metrics.constraints,
+        "realisable": metrics.realisable,
+        "checks": [] if metrics.realisability is None else metrics.realisability.to_dicts(),
+    }
+
+
+def parameters_record(params: GaitParameters) -> dict[str, float]:
+    """Every field of ``params`` (SI units, timing as ratios)."""
+    return dataclasses.asdict(params)
+
+
+def parameters_from_record(record: dict[str, float]) -> GaitParameters:
+    """Inverse of ``parameters_record``."""
+    return GaitParameters(**record)
+
+
+def settings_record(settings: EvaluationSettings) -> dict[str, Any]:
+    """What, besides the gait, decided the scores: split, energy measure, friction, limits."""
+    return {
+        "split": settings.split,
+        "constraints": settings.constraints,
+        "zmp_margin": settings.limits.zmp_margin,
+        "energy_measure": settings.energy_measure,
+        "friction_coefficient": settings.friction_coefficient,
+        "knee_min_angle": settings.limits.knee_min_angle,
+        "power_limit": settings.limits.power_limit,
+        "ground_tolerance": settings.limits.ground_tolerance,
+        "swing_mid_x_ratio": settings.base.swing_mid_x_ratio,
+        "sample_rate": settings.base.sample_rate,
+        "pitch_interpolation": settings.interpolation.pitch.value,
+        "swing_interpolation": settings.interpolation.swing.value,
+    }
+
+
+def write_json(path: Path, payload: dict[str, Any]) -> None:
+    """Write ``payload`` as strict JSON (no NaN) atomically to ``path``."""
+    temporary = path.with_name(f"{path.name}.tmp.{os.getpid()}")
+    temporary.write_text(json.dumps(payload, indent=1, allow_nan=False) + "\n")
+    os.replace(temporary, path)
+
+
+def read_json(path: Path) -> dict[str, Any]:
+    return json.loads(Path(path).read_text())
+
+
+def _log(message: str) -> None:
+    print(message, file=sys.stderr, flush=True)
+
+
+# --- a. velocity sweep ---------------------------------------------------------------------
+
+
+def run_velocity_sweep(
+    speeds_kmh: Sequence[float],
+    objectives: Sequence[Objective],
+    settings: EvaluationSettings,
+    config: GAConfig,
+    seed: int,
+    processes: int | None = None,
+    checkpoint_dir: Path | None = None,
+    progress: bool = True,
+    on_run: Callable[[list[dict[str, Any]]], None] | None = None,
+) -> list[dict[str, Any]]:
+    """One GA per (speed in km/h, objective); ``settings.objective`` is replaced per run.
+
+    Returns one record per run: speed, best genome, decoded parameters, metrics, GA
+    outcome (generations, stop reason, evaluations, best-so-far history), wall time (s)
+    and split.  ``on_run`` receives the records so far after every run.
+    """
+    runs: list[dict[str, Any]] = []
+    total = len(speeds_kmh) * len(objectives)
+    for speed_kmh in speeds_kmh:
+        for objective in objectives:
+            run_settings = dataclasses.replace(settings, objective=objective)
+            checkpoint = None
+            if checkpoint_dir is not None:
+                checkpoint_dir.mkdir(parents=True, exist_ok=True)
+                checkpoint = checkpoint_dir / f"ga_{objective}_{speed_kmh:.3f}kmh_seed{seed}.json"
+            _log(f"[{len(runs) + 1}/{total}] {speed_kmh:g} km/h {objective}")
+            start = time.perf_counter()
+            optimum = optimise_gait(
+                speed_kmh * KMH,
+                run_settings,
+                config,
+                seed,
+                RunOptions(processes=processes, checkpoint_path=checkpoint, progress=progress),
+            )
+            wall_time = time.perf_counter() - start
+            result = optimum.result
+            record = {
+                "speed_kmh": speed_kmh,
+                "speed": speed_kmh * KMH,
+                "objective": objective,
+                "seed": seed,
+                "best_genome": list(result.best_individual),
+                "best_fitness": result.best_fitness,
+                "parameters": parameters_record(optimum.parameters),
+                "metrics": metrics_record(optimum.metrics),
+                "generations": result.generations,
+                "stop_reason": result.stop_reason,
+                "evaluations": result.evaluations,
+                "resumed_from": result.resumed_from,
+                "best_fitness_history": [r.best_fitness for r in result.history],
+                "wall_time_s": wall_time,
+                "split": run_settings.split,
+                "first_realisable_generation": optimum.first_realisable_generation,
+            }
+            runs.append(record)
+            m = optimum.metrics
+            _log(
+                f"    {result.stop_reason} after {result.generations} generations, {result.evaluations} "
+                f"evaluations, {wall_time:.1f} s: {m.energy_per_metre:.2f} J/m, {m.stability_margin_mm:.1f} mm"
+                + ("" if m.feasible else f", INFEASIBLE ({'; '.join(m.reasons)})")
+                + ("" if m.realisable else ", NOT REALISABLE")
+            )
+            if on_run is not None:
+                on_run(runs)
+    return runs
+
+
+# --- b. q_ff x q_fb surfaces -----------------------------------------------------------------
+
+
+def surface_parameters(base: GaitParameters, q_ff: float, q_fb: float) -> GaitParameters:
+    """``base`` with heel-strike pitch ``q_ff`` and toe-roll pitch ``q_fb`` (rad).
+
+    An angle of 0 removes that motion and its rolling interval (``variant``), as the GA's
+    ``decode`` does; a non-zero angle on a base without that motion restores Table 3's
+    rolling ratios (T_dm1 = 0.3 T_d, T_dm2 = 0.7 T_d).
+    """
+    table3 = GaitParameters()
+    params = dataclasses.replace(
+        base,
+        q_ff=q_ff,
+        q_fb=q_fb,
+        heel_roll_ratio=base.heel_roll_ratio or table3.heel_roll_ratio,
+        toe_roll_start_ratio=base.toe_roll_start_ratio if base.toe_roll_start_ratio < 1.0
+        else table3.toe_roll_start_ratio,
+    )
+    return without_zero_rolls(params)
+
+
+def run_surface(
+    base: GaitParameters,
+    q_ff_values: Sequence[float],
+    q_fb_values: Sequence[float],
+    settings: EvaluationSettings,
+    label: str,
+) -> dict[str, Any]:
+    """Energy per metre and margin of ``base`` over a q_ff x q_fb grid (rad).
+
+    Arrays are indexed ``[i_fb][i_ff]``; a point with any violation is infeasible (its
+    planned values are still stored, null when it could not be planned) and its violation
+    kinds are counted.  The argmin of the settings' energy measure is taken over feasible
+    points, and separately over every planned point.
+    """
+    model = cached_model(settings.urdf_path)
+    shape = (len(q_fb_values), len(q_ff_values))
+    energy, energy_absolute, margin = np.full(shape, np.nan), np.full(shape, np.nan), np.full(shape, np.nan)
+    feasible = np.zeros(shape, dtype=bool)
+    reasons: list[list[list[str]]] = [[[] for _ in q_ff_values] for _ in q_fb_values]
+    counts: collections.Counter[str] = collections.Counter()
+    for i, q_fb in enumerate(q_fb_values):
+        for j, q_ff in enumerate(q_ff_values):
+            metrics = evaluate_gait(surface_parameters(base, q_ff, q_fb), model, settings)
+            energy[i, j] = metrics.energy(settings.energy_measure)
+            energy_absolute[i, j] = metrics.energy_per_metre_absolute
+            margin[i, j] = metrics.stability_margin_mm
+            feasible[i, j] = metrics.feasible
+            reasons[i][j] = [str(v.kind) for v in metrics.violations]
+            counts.update(reasons[i][j])
+
+    def argmin(mask: np.ndarray) -> dict[str, float] | None:
+        if not mask.any():
+            return None
+        i, j = np.unravel_index(np.argmin(np.where(mask, energy, np.inf)), shape)
+        return {"q_ff": float(q_ff_values[j]), "q_fb": float(q_fb_values[i]), "energy_per_metre": float(energy[i, j]),
+                "stability_margin_mm": float(margin[i, j])}
+
+    return {
+        "label": label,
+        "speed": base.speed,
+        "speed_kmh": base.speed / KMH,
+        "base_parameters": parameters_record(base),
+        "q_ff": [float(v) for v in q_ff_values],
+        "q_fb": [float(v) for v in q_fb_values],
+        "energy_per_metre": [_numbers(row) for row in energy],
+        "energy_per_metre_absolute": [_numbers(row) for row in energy_absolute],
+        "stability_margin_mm": [_numbers(row) for row in margin],
+        "feasible": feasible.tolist(),
+        "violations": reasons,
+        "infeasible_count": int((~feasible).sum()),
+        "violation_counts": dict(sorted(counts.items())),
+        "argmin_energy_feasible": argmin(feasible),
+        "argmin_energy_planned": argmin(np.isfinite(energy)),
+        "settings": settings_record(settings),
+    }
+
+
+def angle_grid(low_deg: float, high_deg: float, step_deg: float) -> list[float]:
+    """Angles from ``low_deg`` to ``high_deg`` inclusive every ``step_deg``, in rad."""
+    count = int(math.floor((high_deg - low_deg) / step_deg + 1e-9)) + 1
+    return [math.radians(low_deg + k * step_deg) for k in range(count)]
+
+
+def optimum_at(sweep: dict[str, Any], objective: Objective, speed_kmh: float) -> dict[str, Any] | None:
+    """The sweep run of ``objective`` at ``speed_kmh``, or None."""
+    for run in sweep["runs"]:
+        if run["objective"] == objective and math.isclose(run["speed_kmh"], speed_kmh):
+            return run
+    return None
+
+
+# --- c. x_am = D_c/2 or D_c ------------------------------------------------------------------
+
+
+def single_support_mask(phase: np.ndarray) -> np.ndarray:
+    """Samples (N,) at which exactly one foot is in contact, from phases (N, 2)."""
+    swinging = np.asarray(phase) == FootPhase.SWING
+    return swinging.sum(axis=1) == 1
+
+
+def run_swing_mid(
+    speeds_kmh: Sequence[float], ratios: Sequence[float], settings: EvaluationSettings
+) -> dict[str, Any]:
+    """Table 3's gait at each speed with each x_am / D_c ratio: ZMP in single support, margin, energy.
+
+    Per case: metrics (all energies, overall margin mm), the single-support margin (mm) and
+    the ZMP's offset (m) from the middle of the support foot's sole interval in single
+    support (min, mean, max), and at the figure speed the ZMP and support interval arrays.
+    """
+    model = cached_model(settings.urdf_path)
+    cases = []
+    traces = []
+    for speed_kmh in speeds_kmh:
+        for ratio in ratios:
+            params = dataclasses.replace(GaitParameters.table3(model, speed_kmh * KMH), swing_mid_x_ratio=ratio)
+            metrics, dynamics = evaluate_with_dynamics(params, model, settings)
+            case: dict[str, Any] = {"speed_kmh": speed_kmh, "swing_mid_x_ratio": ratio, "swing_mid_x": params.swing_mid_x,
+                                    "metrics": metrics_record(metrics)}
+            if dynamics is not None:
+                single = single_support_mask(dynamics.phase)
+                offset = dynamics.zmp_kinematic - dynamics.support_interval.mean(axis=1)
+                case["single_support_margin_mm"] = float(
+                    1000.0 * support_margin(dynamics.zmp_kinematic[single], dynamics.support_interval[single]).min())
+                case["single_support_zmp_offset"] = {
+                    "min": float(offset[single].min()), "mean": float(offset[single].mean()),
+                    "max": float(offset[single].max())}
+                if math.isclose(speed_kmh, SURFACE_SPEED_KMH):
+                    traces.append({"swing_mid_x_ratio": ratio, "time": dynamics.time.tolist(),
+                                   "zmp": dynamics.zmp_kinematic.tolist(),
+                                   "support_interval": dynamics.support_interval.tolist()})
+            cases.append(case)
+    return {"study": "swing_mid", "ratios": list(ratios), "speeds_kmh": list(speeds_kmh), "cases": cases,
+            "traces": traces, "settings": settings_record(settings)}
+
+
+# --- d. split sensitivity --------------------------------------------------------------------
+
+
+def run_split(gaits: Sequence[tuple[str, GaitParameters]], settings: EvaluationSettings) -> dict[str, Any]:
+    """Each labelled gait's metrics under every double-support split (``SPLITS``).
+
+    Per gait and split the metrics; per gait the relative change of each energy measure
+    from the pseudoinverse (Eq. 14) to the constrained split.
+    """
+    model = cached_model(settings.urdf_path)
+    rows = []
+    for label, params in gaits:
+        by_split = {split: evaluate_gait(params, model, dataclasses.replace(settings, split=split)) for split in SPLITS}
+        change = {}
+        for measure in ENERGY_MEASURES[:2]:
+            reference, other = by_split["pseudoinverse"].energy(measure), by_split["constrained"].energy(measure)
+            change[measure] = _number((other - reference) / reference) if reference else None
+        rows.append({"label": label, "speed_kmh": params.speed / KMH, "parameters": parameters_record(params),
+                     "metrics": {split: metrics_record(m) for split, m in by_split.items()},
+                     "relative_change": change})
+    return {"study": "split", "splits": list(SPLITS), "gaits": rows, "settings": settings_record(settings)}
+
+
+# --- command line ----------------------------------------------------------------------------
+
+
+def _settings(arguments: argparse.Namespace) -> EvaluationSettings:
+    """The realisable setting, or with --paper-setting the paper's literal reading
+    (pseudoinverse split, only the three printed penalties); --split overrides the split."""
+    return EvaluationSettings(
+        split=arguments.split or ("pseudoinverse" if arguments.paper_setting else "constrained"),
+        constraints="paper" if arguments.paper_setting else "realisable",
+        energy_measure=arguments.energy_measure,
+        limits=RealisabilityLimits(power_limit=arguments.power_limit),
+        base=GaitParameters(swing_mid_x_ratio=arguments.swing_mid_x_ratio),
+    )
+
+
+def _header(arguments: argparse.Namespace, argv: Sequence[str], study: str) -> dict[str, Any]:
+    return {"study": study, "command": "python -m heeltoe_optimizer.reproduction.studies " + shlex.join(argv),
+            "quick": arguments.quick}
+
+
+def _speeds(arguments: argparse.Namespace) -> list[float]:
+    if arguments.speeds_kmh:
+        return list(arguments.speeds_kmh)
+    return list(QUICK_SPEEDS_KMH if arguments.quick else DEFAULT_SPEEDS_KMH)
+
+
+def _sweep(arguments: argparse.Namespace, argv: Sequence[str]) -> dict[str, Any]:
+    output: Path = arguments.output
+    settings = _settings(arguments)
+    quick = QUICK_GA if arguments.quick else DEFAULT_GA
+    config = dataclasses.replace(
+        quick,
+        population_size=arguments.population or quick.population_size,
+        max_generations=arguments.max_generations if arguments.max_generations is not None else quick.max_generations,
+        patience=arguments.patience or quick.patience,
+    )
+    payload = _header(arguments, argv, "velocity_sweep") | {
+        "speeds_kmh": _speeds(arguments),
+        "objectives": list(arguments.objectives),
+        "ga": dataclasses.asdict(config),
+        "seed": arguments.seed,
+        "processes": arguments.processes or os.cpu_count(),
+        "settings": settings_record(settings),
+        "runs": [],
+    }
+    start = time.perf_counter()
+
+    def save(runs: list[dict[str, Any]]) -> None:
+        payload["runs"] = runs
+        payload["wall_time_s"] = time.perf_counter() - start
+        write_json(output / FILES["sweep"], payload)
+
+    save(run_velocity_sweep(payload["speeds_kmh"], arguments.objectives, settings, config, arguments.seed,
+                            arguments.processes, arguments.checkpoint_dir, not arguments.no_progress, save))
+    study_figures.sweep_figures(payload, output)
+    return payload
+
+
+def _surface(arguments: argparse.Namespace, argv: Sequence[str]) -> dict[str, Any]:
+    output: Path = arguments.output
+    settings = _settings(arguments)
+    model = cached_model(settings.urdf_path)
+    step = arguments.step_deg or (QUICK_SURFACE_STEP_DEG if arguments.quick else 1.0)
+    grid = angle_grid(arguments.low_deg, arguments.high_deg, step)
+    speed = SURFACE_SPEED_KMH * KMH
+    bases = [("table3", dataclasses.replace(GaitParameters.table3(model, speed),
+                                            swing_mid_x_ratio=settings.base.swing_mid_x_ratio))]
+    sweep_path = output / FILES["sweep"]
+    if sweep_path.exists():
+        run = optimum_at(read_json(sweep_path), "min_energy", SURFACE_SPEED_KMH)
+        if run is not None:
+            bases.append(("min_energy_optimum", parameters_from_record(run["parameters"])))
+    start = time.perf_counter()
+    surfaces = []
+    for label, base in bases:
+        _log(f"surface around {label}: {len(grid)} x {len(grid)} points")
+        surfaces.append(run_surface(base, grid, grid, settings, label))
+    payload = _header(arguments, argv, "surface") | {"surfaces": surfaces, "wall_time_s": time.perf_counter() - start}
+    write_json(output / FILES["surface"], payload)
+    study_figures.surface_figures(payload, output)
+    return payload
+
+
+def _swing_mid(arguments: argparse.Namespace, argv: Sequence[str]) -> dict[str, Any]:
+    output: Path = arguments.output
+    start = time.perf_counter()
+    speeds = sorted(set(_speeds(arguments)) | {SURFACE_SPEED_KMH})
+    result = run_swing_mid(speeds, (PRINTED_SWING_MID_X_RATIO, MID_STRIDE_SWING_MID_X_RATIO), _settings(arguments))
+    payload = _header(arguments, argv, "swing_mid") | result | {"wall_time_s": time.perf_counter() - start}
+    write_json(output / FILES["swing-mid"], payload)
+    study_figures.swing_mid_figure(payload, output)
+    return payload
+
+
+def _split(arguments: argparse.Namespace, argv: Sequence[str]) -> dict[str, Any]:
+    output: Path = arguments.output
+    settings = _settings(arguments)
+    model = cached_model(settings.urdf_path)
+    gaits = [(f"table3 {v:g} km/h", dataclasses.replace(GaitParameters.table3(model, v * KMH),
+                                                       swing_mid_x_ratio=settings.base.swing_mid_x_ratio))
+             for v in _speeds(arguments)]
+    sweep_path = output / FILES["sweep"]
+    if sweep_path.exists():
+        for run in read_json(sweep_path)["runs"]:
+            gaits.append((f"{run['objective']} {run['speed_kmh']:g} km/h", parameters_from_record(run["parameters"])))
+    start = time.perf_counter()
+    payload = _header(arguments, argv, "split") | run_split(gaits, settings) | {"wall_time_s": time.perf_counter() - start}
+    write_json(output / FILES["split"], payload)
+    study_figures.split_figure(payload, output)
+    return payload
+
+
+def _pareto(arguments: argparse.Namespace, argv: Sequence[str]) -> dict[str, Any]:
+    output: Path = arguments.output
+    settings = _settings(arguments)
+    quick = QUICK_PARETO if arguments.quick else ParetoConfig()
+    config = dataclasses.replace(
+        quick, population_size=arguments.population or quick.population_size,
+        max_generations=arguments.max_generations if arguments.max_generations is not None else quick.max_generations,
+        patience=arguments.patience or quick.patience)
+    speeds = list(arguments.speeds_kmh) if arguments.speeds_kmh else [SURFACE_SPEED_KMH]
+    seeds = list(arguments.seeds) if arguments.seeds else [arguments.seed]
+    sweep_path = arguments.paper_sweep or output / FILES["sweep"]
+    optima = pareto_study.paper_optima(read_json(sweep_path)) if sweep_path.exists() else []
+    payload = _header(arguments, argv, "pareto") | {
+        "speeds_kmh": speeds, "seeds": seeds, "config": dataclasses.asdict(config),
+        "reference": dataclasses.asdict(config.reference), "settings": settings_record(settings),
+        "paper_optima": optima}
+    start = time.perf_counter()
+
+    def save(outcome: dict[str, Any]) -> None:
+        payload.update(outcome, wall_time_s=time.perf_counter() - start)
+        write_json(output / FILES["pareto"], payload)
+
+    save(pareto_study.run_pareto_study(speeds, seeds, settings, config, arguments.processes,
+                                       not arguments.no_progress, not arguments.no_single_objective, save, _log))
+    study_figures.fronts_figure(payload["fronts"], output, optima, payload["reference"])
+    study_figures.hypervolume_figure(payload["fronts"], output)
+
+
+ANTHROPOMETRIC_COM_FRACTION = 0.433
+"""Thigh and shank centre of mass as a fraction of the segment length from its proximal joint
+(Winter's anthropometric tables), the ablation's alternative to the URDF's mid-length."""
+
+
+def anthropometric_urdf(text: str, thigh_length: float, shank_length: float) -> str:
+    """The shipped URDF with thigh and shank centres of mass moved from mid-length to
+    ``ANTHROPOMETRIC_COM_FRACTION`` of the segment from the proximal joint."""
+    for length in sorted({thigh_length, shank_length}):
+        text = text.replace(f'<origin xyz="0 0 {-length / 2:g}" rpy="0 0 0"/>\n      <mass',
+                            f'<origin xyz="0 0 {-ANTHROPOMETRIC_COM_FRACTION * length:.6g}" rpy="0 0 0"/>\n      <mass')
+    return text
+
+
+def run_ablation(base: GaitParameters, grid: Sequence[float], variants: Sequence[tuple[str, EvaluationSettings]]
+                 ) -> list[dict[str, Any]]:
+    """The q_ff x q_fb surface around ``base`` under each (name, settings) variant, each one
+    modelling choice away from the first (the baseline)."""
+    return [{"variant": name, "surface": run_surface(base, grid, grid, settings, name)} for name, settings in variants]
+
+
+INTERPOLATION_VARIANTS: tuple[tuple[str, FootInterpolation], ...] = (
+    ("foot pitch: quintic at rest at every knot", FootInterpolation(pitch=PitchInterpolation.REST_QUINTIC)),
+    ("foot pitch: shape-preserving quintic", FootInterpolation(pitch=PitchInterpolation.SHAPE_PRESERVING)),
+    ("swing ankle: quintic, apex at the mid knot", FootInterpolation(swing=SwingInterpolation.APEX_QUINTIC)),
+)
+"""The ablation's alternatives to the planner's clamped splines between the paper's knots
+(the paper asks only for "appropriate spline curves" with continuous speed and acceleration)."""
+
+
+def _ablation(arguments: argparse.Namespace, argv: Sequence[str]) -> dict[str, Any]:
+    """Fig. 12's argmin and Fig. 13's margin slope, moving one modelling choice at a time away
+    from the paper setting: the split, x_am, the link centres of mass, the interpolation of
+    foot pitch and swing between the knots.  Each variant's record names its ``choice``."""
+    output: Path = arguments.output
+    baseline = dataclasses.replace(_settings(arguments), split="pseudoinverse", constraints="paper")
+    model = cached_model(baseline.urdf_path)
+    urdf = output / "ablation_anthropometric_com.urdf"
+    urdf.write_text(anthropometric_urdf(model.urdf_text, model.right.thigh_length, model.right.shank_length))
+    step = arguments.step_deg or (QUICK_SURFACE_STEP_DEG if arguments.quick else 1.0)
+    grid = angle_grid(arguments.low_deg, arguments.high_deg, step)
+    variants = [
+        ("paper setting", "baseline", baseline),
+        ("constrained split", "split", dataclasses.replace(baseline, split="constrained")),
+        *[(f"x_am = {ratio:g} D_c", "x_am",
+           dataclasses.replace(baseline, base=dataclasses.replace(baseline.base, swing_mid_x_ratio=ratio)))
+          for ratio in (0.3, 0.7)],
+        (f"thigh/shank CoM at {ANTHROPOMETRIC_COM_FRACTION:g} length", "centre of mass",
+         dataclasses.replace(baseline, urdf_path=str(urdf))),
+        *[(name, "interpolation", dataclasses.replace(baseline, interpolation=interpolation))
+          for name, interpolation in INTERPOLATION_VARIANTS],
+    ]
+    start = time.perf_counter()
+    runs = []
+    for name, choice, settings in variants:
+        variant_model = cached_model(settings.urdf_path)
+        base = dataclasses.replace(GaitParameters.table3(variant_model, SURFACE_SPEED_KMH * KMH),
+                                   swing_mid_x_ratio=settings.base.swing_mid_x_ratio)
+        _log(f"ablation {name}: {len(grid)} x {len(grid)} points")
+        runs += [run | {"choice": choice} for run in run_ablation(base, grid, [(name, settings)])]
+    payload = _header(arguments, argv, "ablation") | {"variants": runs, "wall_time_s": time.perf_counter() - start,
+                                                      "settings": settings_record(baseline)}
+    write_json(output / FILES["ablation"], payload)
+    return payload
+
+
+STUDIES: dict[str, Callable[[argparse.Namespace, Sequence[str]], dict[str, Any]]] = {
+    "sweep": _sweep, "surface": _surface, "swing-mid": _swing_mid, "split": _split, "ablation": _ablation,
+    "pareto": _pareto}
+ALL_STUDIES = ("sweep", "surface", "swing-mid", "split", "ablation")
+"""What ``all`` runs: the paper's studies and their ablation (the Pareto study goes beyond the paper)."""
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="python -m heeltoe_optimizer.reproduction.studies", description=__doc__.split("\n")[0])
+    parser.add_argument("study", choices=[*STUDIES, "all"])
+    parser.add_argument("--output", type=Path, default=Path("output/studies"), help="folder for PNGs and JSON")
+    parser.add_argument("--quick", action="store_true",
+                        help=f"test preset: speeds {QUICK_SPEEDS_KMH} km/h, population {QUICK_GA.population_size}, "
+                             f"{QUICK_GA.max_generations} generations, surface every {QUICK_SURFACE_STEP_DEG:g} deg")
+    parser.add_argument("--speeds-kmh", type=float, nargs="+", help=f"speeds (km/h); default {DEFAULT_SPEEDS_KMH}")
+    parser.add_argument("--objectives", nargs="+", choices=OBJECTIVES, default=list(OBJECTIVES))
+    parser.add_argument("--seed", type=int, default=0, help="GA seed, the same for every run")
+    parser.add_argument("--seeds", type=int, nargs="+", help="pareto: seeds to run at every speed (default --seed)")
+    parser.add_argument("--no-single-objective", action="store_true",
+                        help="pareto: skip the single-objective GA runs of the end-point comparison")
+    parser.add_argument("--paper-sweep", type=Path,
+                        help="pareto: sweep.json whose optima the figure marks (default OUTPUT/sweep.json)")
+    parser.add_argument("--population", type=int, help=f"default {DEFAULT_GA.population_size}")
+    parser.add_argument("--max-generations", type=int, help=f"generation cap; default {DEFAULT_GA.max_generations}")
+    parser.add_argument("--patience", type=int,
+                        help=f"stop after this many generations without improvement; default {DEFAULT_GA.patience}")
+    parser.add_argument("--processes", type=int, help="evaluation processes (default: all cores; 1: serial)")
+    parser.add_argument("--checkpoint-dir", type=Path, help="GA checkpoints, to resume a killed sweep")
+    parser.add_argument("--no-progress", action="store_true", help="no per-generation progress bar")
+    parser.add_argument("--paper-setting", action="store_true",
+                        help="the paper's literal reading: pseudoinverse split (not physically consistent), only the "
+                             "three printed penalties; default: realisable gaits, constrained split")
+    parser.add_argument("--split", choices=SPLITS, help="double-support split (overrides the setting's)")
+    parser.add_argument("--energy-measure", choices=ENERGY_MEASURES[:2], default="positive")
+    parser.add_argument("--power-limit", type=float, default=RealisabilityLimits().power_limit, help="W per joint")
+    parser.add_argument("--swing-mid-x-ratio", type=float, default=PRINTED_SWING_MID_X_RATIO, help="x_am / D_c")
+    parser.add_argument("--low-deg", type=float, default=0.0, help="surface grid start (deg)")
+    parser.add_argument("--high-deg", type=float, default=20.0, help="surface grid end (deg)")
+    parser.add_argument("--step-deg", type=float, help="surface grid step (deg); default 1")
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    arguments = build_parser().parse_args(argv)
+    arguments.output.mkdir(parents=True, exist_ok=True)
+    for name in ALL_STUDIES if arguments.study == "all" else [arguments.study]:
+        start = time.perf_counter()
+        STUDIES[name](arguments, argv)
+        _log(f"{name}: {time.perf_counter() - start:.1f} s -> {arguments.output / FILES[name]}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

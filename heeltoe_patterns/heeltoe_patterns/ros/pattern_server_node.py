@@ -1,0 +1,581 @@
+"""ROS 2 node serving stored optimal walking patterns to clients and to a joint controller.
+
+Services:
+
+- ``get_pattern`` (heeltoe_msgs/GetPattern): the pattern of an objective at a speed (m/s).
+  Only realisable patterns (every realisability check passed, see
+  heeltoe_optimizer.realisability) are served unless the request sets
+  ``allow_unrealisable``; a refusal names the nearest unrealisable pattern's failed checks.
+- ``list_patterns`` (heeltoe_msgs/ListPatterns): summaries, optionally of one objective,
+  with the checks each pattern passed and failed, and every stored Pareto front.
+
+A ``get_pattern`` request with a ``selection`` is answered from the stored Pareto fronts
+at the requested speed (matched within ``exact_speed_tolerance``; no nearest-speed
+fallback, a front is one speed's trade-off): ``least_energy`` is the member
+with the least energy among those with a margin of at least ``min_margin``,
+``largest_margin`` the one with the largest margin among those with an energy of at
+most ``max_energy``, both among realisable members unless ``allow_unrealisable``
+(PatternStore.select_front_member).
+
+Between-speeds policy: **nearest stored pattern**. A request whose speed matches a
+stored one within ``exact_speed_tolerance`` (m/s) gets that pattern with
+``exact=true``; a speed between the slowest and the fastest stored speed of the
+objective gets the stored pattern nearest in speed (ties: the slower) with
+``exact=false`` and a message naming the speed served. Why not interpolate the gait
+parameters and re-plan: a stored pattern is the optimiser's answer, planned and scored
+by the dynamics (feasible, its energy and ZMP margin known); the parameters of two
+optima need not interpolate to a feasible, let alone optimal, gait, and checking one
+would need the planner and the dynamics inside a request. Serving the nearest known
+pattern is honest and fast; a finer speed grid in the store is the remedy for a
+coarse one. A speed outside the stored range is refused, naming the range.
+
+Handing a pattern to a controller (``controller_output``): ``none``; ``once``
+(default): each successful ``get_pattern`` also publishes the pattern's complete walk
+(heeltoe_planner.walk: from standing, ``served_cycles`` cycles, back to standing,
+planned from the stored parameters) as trajectory_msgs/JointTrajectory on
+``controller_topic``, from rest to rest; ``stream``: from ``stream_lead`` s after the
+request, publishes at ``stream_rate`` Hz chunks of the same walk, each from its time
+to the walk's end on one time grid (see ``heeltoe_patterns.controller_trajectory``),
+until the walk ends, the next request replaces it or the node stops. Positions,
+velocities and accelerations only: no effort field.
+
+Only patterns whose complete walk passed the MuJoCo physics check (the verdict the
+store keeps in the pattern's metrics, heeltoe_optimizer.walk_check) are served, unless
+the request sets ``allow_unverified``; a refusal names the verdict's reason.
+
+Errors (unknown objective, NaN speed, speed outside the stored range, an empty store,
+a store made for another robot model) are answered with ``success=false`` and the
+reason; the node keeps serving. A store file that is missing or not a heeltoe store
+at start-up stops the node with exit code 2 and a one-line reason: a server without
+its store has nothing to serve, and a loud start-up failure is easier to notice than
+errors on every request. A *foreign* store (another robot's fingerprint) is a
+configuration error of the same kind but is answered per request, so a client learns
+why (the message names both fingerprints).
+
+Overload: the request queue of each service is bounded (``request_queue_depth``,
+KEEP_LAST: beyond it DDS drops the oldest requests), and a request is answered at once
+with ``success=false`` and the reason, without any look-up, when it waited in the queue
+longer than ``request_deadline`` s (the time is the reception stamp DDS gives each
+request).  A request that waited longer than ``request_abandon_after`` s, or longer
+than ``request_deadline`` s when no client of the service is left in the ROS graph, is
+dropped without an answer: its client has gone or given up, and rmw_fastrtps waits up
+to 100 ms for a departed client's reader before it gives up on each response, which is
+what kept the server busy for minutes after its clients left.  A fresh request is never
+dropped for a missing client: this node may not have discovered a new client yet when
+that client's first requests arrive.  So after an overload the queue drains
+at the rate of refusals, not of look-ups.
+
+A store this process cannot write (read-only filesystem or file) is served read-only.
+
+Parameters: PARAMETERS below; defaults in config/pattern_server.yaml.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from pathlib import Path
+
+from rclpy.node import Node
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.service import Service
+from trajectory_msgs.msg import JointTrajectory
+
+from heeltoe_msgs.msg import FrontSummary as FrontSummaryMsg
+from heeltoe_msgs.msg import GaitMetrics, GaitPattern
+from heeltoe_msgs.msg import GaitParameters as GaitParametersMsg
+from heeltoe_msgs.msg import PatternSummary as PatternSummaryMsg
+from heeltoe_msgs.srv import GetPattern, ListPatterns
+from heeltoe_patterns.controller_trajectory import (
+    ControllerTrajectoryError,
+    JointWalk,
+    controller_rejection,
+    sender_problems,
+    stream_chunk,
+    walk_trajectory,
+)
+from heeltoe_patterns.pattern_store import (
+    FRONT_OBJECTIVE,
+    FRONT_SELECTIONS,
+    OBJECTIVES,
+    ForeignStoreError,
+    PatternNotFoundError,
+    PatternStore,
+    PatternStoreError,
+    StoredPattern,
+)
+from heeltoe_optimizer.walk_check import gait_parameters_of
+from heeltoe_planner.errors import GaitPlanningError, quoted
+from heeltoe_planner.gait_parameters import GaitParameters
+from heeltoe_planner.ros.messages import samples_to_message
+from heeltoe_ros.node_main import run_node
+from heeltoe_ros.node_parameters import NodeSettings, ParameterSpec
+from heeltoe_planner.robot_model import JOINT_NAMES, RobotModel, RobotModelError, load_robot_model
+from heeltoe_planner.walk import WalkParameters, plan_walk
+
+CONTROLLER_OUTPUTS = ("none", "once", "stream")
+
+CONTROLLER_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+"""What joint_trajectory_controller's ``~/joint_trajectory`` subscription expects (reliable, volatile)."""
+
+SAMPLE_ARRAYS = ("time", "q", "qd", "qdd", "phase")
+"""Arrays a stored pattern needs to be served."""
+
+
+class ServeError(Exception):
+    """A request that cannot be served; the message is the client's answer."""
+
+
+@dataclasses.dataclass(frozen=True)
+class ServedPattern:
+    """What a successful look-up found: the stored pattern and whether its speed was the one asked for."""
+
+    pattern: StoredPattern
+    exact: bool
+    message: str
+
+
+def gait_parameters_message(pattern: StoredPattern) -> GaitParametersMsg:
+    """The stored parameters (GaitParameters field names, SI) as a message; speed from the key."""
+    message = GaitParametersMsg()
+    for field in dataclasses.fields(GaitParameters):
+        if field.name in pattern.parameters:
+            setattr(message, field.name, float(pattern.parameters[field.name]))
+    message.speed = float(pattern.speed)
+    return message
+
+
+def metrics_message(pattern: StoredPattern) -> GaitMetrics:
+    """The stored metrics (margin mm -> m) with per-joint peaks in JOINT_NAMES order (0 if absent)."""
+    metrics = pattern.metrics
+    return GaitMetrics(
+        energy_per_metre=float(metrics.energy_per_metre),
+        stability_margin=float(metrics.stability_margin_mm) / 1000.0,
+        feasible=bool(metrics.feasible),
+        infeasibility_reasons=list(metrics.reasons),
+        joint_names=list(JOINT_NAMES),
+        peak_torque=[float(metrics.peak_torque.get(name, 0.0)) for name in JOINT_NAMES],
+        peak_power=[float(metrics.peak_power.get(name, 0.0)) for name in JOINT_NAMES],
+        double_support_split=pattern.provenance.double_support_split,
+        realisable=bool(metrics.realisable),
+        checks_passed=list(metrics.checks_passed),
+        realisability_reasons=unrealisable_reasons(pattern),
+    )
+
+
+def unrealisable_reasons(pattern: StoredPattern) -> list[str]:
+    """Why a stored pattern is not realisable: each failed check, or that it was never checked."""
+    if pattern.metrics.realisable:
+        return []
+    failed = [f"{check['kind']}: {check['detail']}" for check in pattern.metrics.checks if not check["passed"]]
+    return failed or ["never checked for realisability (stored before the checks existed): evaluate and store it "
+                      "again"]
+
+
+def served_walk(pattern: StoredPattern, cycles: int, model: RobotModel) -> JointWalk:
+    """The complete walk (``cycles`` cycles) of a stored pattern's parameters, speed from the key."""
+    try:
+        params = gait_parameters_of({**pattern.parameters, "speed": pattern.speed})
+        walk = plan_walk(params, model, WalkParameters(cycles=cycles))
+    except GaitPlanningError as error:
+        raise ServeError(f"stored pattern {pattern.id} has no complete walk: {error}") from None
+    return JointWalk.from_arrays(walk.time, walk.q, walk.qd, walk.qdd)
+
+
+def unverified_message(pattern: StoredPattern) -> str:
+    """Why a pattern is not served without ``allow_unverified``."""
+    physics = pattern.metrics.physics
+    why = "was never checked" if physics is None else f"failed: {physics.get('reason') or 'not realisable'}"
+    return (f"stored pattern {pattern.id} ({pattern.objective} at {pattern.speed:g} m/s) has not passed the "
+            f"physics check of its complete walk ({why}); set allow_unverified to serve it anyway")
+
+
+def pattern_message(pattern: StoredPattern) -> GaitPattern:
+    """A stored pattern as heeltoe_msgs/GaitPattern; ServeError if it lacks its samples."""
+    missing = [name for name in SAMPLE_ARRAYS if name not in pattern.arrays]
+    if missing:
+        raise ServeError(f"stored pattern {pattern.id} lacks arrays {', '.join(missing)}")
+    arrays = pattern.arrays
+    message = samples_to_message(arrays["time"], arrays["q"], arrays["qd"], arrays["qdd"], arrays["phase"],
+                                 pattern.model_fingerprint, gait_parameters_message(pattern), pattern.objective)
+    message.metrics = metrics_message(pattern)
+    return message
+
+
+def request_queue_qos(depth: int) -> QoSProfile:
+    """Reliable, the last ``depth`` requests kept: the default service QoS keeps only 10, so a
+    controller's burst (e.g. 100 requests per second) would lose requests silently, and
+    KEEP_ALL lets an overload queue requests without bound.  Clients that send bursts
+    should keep that many responses too."""
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth, reliability=ReliabilityPolicy.RELIABLE)
+
+
+REQUEST_QUEUE_QOS = request_queue_qos(200)
+"""What a client sending bursts should use for its responses (and the server's default depth)."""
+
+
+class _ReceptionRecorder:
+    """A service's rcl handle that notes when DDS received each request it hands out."""
+
+    def __init__(self, handle, received: dict[int, int]) -> None:
+        self._handle, self._received = handle, received
+
+    def __enter__(self):
+        return self._handle.__enter__()
+
+    def __exit__(self, *exc_info):
+        return self._handle.__exit__(*exc_info)
+
+    def service_take_request(self, request_type):
+        request, header = self._handle.service_take_request(request_type)
+        if header is not None:
+            self._received[id(request)] = int(header.received_timestamp)
+        return request, header
+
+    def __getattr__(self, name: str):
+        return getattr(self._handle, name)
+
+
+class ReceptionTimedService(Service):
+    """A Service whose callback can ask when its request arrived (``received_ns``).
+
+    The executor takes each request through ``handle``; this one records the reception
+    stamp of rmw's service info (ns, system clock), which rclpy does not pass on.
+    """
+
+    received: dict[int, int]
+    unanswered: set[int]
+    """ids of responses not to send: their clients have gone."""
+
+    @property
+    def handle(self):
+        return _ReceptionRecorder(super().handle, self.received)
+
+    def send_response(self, response, header) -> None:
+        if id(response) in self.unanswered:
+            self.unanswered.discard(id(response))
+            return
+        super().send_response(response, header)
+
+    def received_ns(self, request) -> int:
+        """Reception time of ``request`` (ns since the epoch), 0 if unknown; forgets it."""
+        return self.received.pop(id(request), 0)
+
+MESSAGE_CACHE_SIZE = 64
+"""Built pattern messages kept for reuse (each about 150 kB)."""
+
+
+PARAMETERS = (
+    ParameterSpec("urdf_path", str, "robot URDF file; empty: the SURENA III planar URDF shipped with heeltoe_planner"),
+    ParameterSpec("store_path", str, "the pattern store (heeltoe_patterns.pattern_store); missing: exit 2"),
+    ParameterSpec("exact_speed_tolerance", float, "m/s: a stored speed this close to the request counts as exact",
+                  minimum=0.0, maximum=1.0, read_only=False),
+    ParameterSpec("controller_output", str, "what a served pattern is handed to the controller as",
+                  choices=CONTROLLER_OUTPUTS),
+    ParameterSpec("controller_topic", str, "trajectory_msgs/JointTrajectory topic of ros2_control's JTC"),
+    ParameterSpec("served_cycles", int, "whole cycles of the served complete walk, between its start from "
+                  "standing and its stop to standing", minimum=1, maximum=100, read_only=False),
+    ParameterSpec("stream_rate", float, "Hz: chunks per second in 'stream' mode", above=0.0),
+    ParameterSpec("stream_lead", float, "s from a request to its stream's first sample", minimum=0.0, maximum=10.0,
+                  read_only=False),
+    ParameterSpec("request_queue_depth", int, "requests each service queues (KEEP_LAST); beyond it DDS drops the "
+                  "oldest", minimum=1, maximum=100_000),
+    ParameterSpec("request_deadline", float, "s a request may wait in the queue before it is refused at once "
+                  "(0: never)", minimum=0.0, maximum=3600.0, read_only=False),
+    ParameterSpec("request_abandon_after", float, "s after which a waiting request is dropped unanswered, its "
+                  "client having given up (0: never)", minimum=0.0, maximum=3600.0, read_only=False),
+)
+
+
+@dataclasses.dataclass(frozen=True)
+class ServerSettings:
+    """What the pattern server reads, built from its declared parameters (SI units)."""
+
+    urdf_path: str
+    store_path: str
+    exact_speed_tolerance: float
+    controller_output: str
+    controller_topic: str
+    served_cycles: int
+    stream_rate: float
+    stream_lead: float
+    request_queue_depth: int
+    request_deadline: float
+    request_abandon_after: float
+
+    @property
+    def stream_period(self) -> float:
+        return 1.0 / self.stream_rate
+
+    @classmethod
+    def from_parameters(cls, values) -> ServerSettings:
+        return cls(**values)
+
+
+class PatternServerNode(Node):
+    def __init__(self, node_name: str = "pattern_server_node") -> None:
+        super().__init__(node_name)
+        self.parameters = NodeSettings(self, "heeltoe_patterns", "pattern_server.yaml", PARAMETERS,
+                                       ServerSettings.from_parameters)
+        settings = self.parameters.current
+        self.model = load_robot_model(settings.urdf_path or None)
+        self.controller_output = settings.controller_output
+        self.store_path = Path(settings.store_path)
+        self.dropped = 0
+        self.store: PatternStore | None = None
+        self.store_problem = ""
+        self.message_cache: dict[tuple[int, str], GaitPattern] = {}
+        if not self.store_path.is_file():
+            raise PatternStoreError(f"{self.store_path}: no pattern store file")
+        try:
+            # Every callback of this node is in its default, mutually exclusive group: the
+            # store is used by one thread at a time, whichever executor thread that is.
+            self.store = PatternStore(self.store_path, self.model.fingerprint, create=False, any_thread=True)
+            if self.store.read_only:
+                self.get_logger().warning(f"{self.store_path} is not writable by this process: served read-only")
+        except ForeignStoreError as error:
+            self.store_problem = f"foreign pattern store: {error}"
+            self.get_logger().error(self.store_problem)
+        self.controller_publisher = self.create_publisher(
+            JointTrajectory, settings.controller_topic, CONTROLLER_QOS)
+        self.streamed: JointWalk | None = None
+        self.stream_start_ns = 0
+        self.stream_chunk = 0
+        self.stream_timer = None
+        if self.controller_output == "stream":
+            self.stream_timer = self.create_timer(settings.stream_period, self.publish_stream_chunk)
+        self.get_pattern_service = self.create_timed_service(GetPattern, "get_pattern", self.handle_get_pattern)
+        self.list_patterns_service = self.create_timed_service(ListPatterns, "list_patterns",
+                                                               self.handle_list_patterns)
+        self.get_logger().info(f"serving {self.store_path} for robot '{self.model.name}' "
+                               f"({self.model.fingerprint[:12]}), controller output '{self.controller_output}'")
+
+    def create_timed_service(self, service_type, name: str, callback) -> ReceptionTimedService:
+        service = self.create_service(service_type, name, callback,
+                                      qos_profile=request_queue_qos(self.parameters.current.request_queue_depth))
+        service.__class__ = ReceptionTimedService  # same object, whose handle also records reception times
+        service.received, service.unanswered = {}, set()
+        return service
+
+    def stale_request(self, service: ReceptionTimedService, request, response) -> str:
+        """'' for a request worth serving, else why it is dropped: refused at once with that reason,
+        or, if its client has gone or surely given up, not answered at all."""
+        limits = self.parameters.current
+        received = service.received_ns(request)
+        waited = (time.time_ns() - received) / 1e9 if received else 0.0
+        if waited > limits.request_abandon_after > 0.0:
+            reason = (f"dropped unanswered: the request waited {waited:.2f} s, more than request_abandon_after "
+                      f"{limits.request_abandon_after:g} s (its client has given up)")
+        elif waited > limits.request_deadline > 0.0:
+            # Only a request already past its deadline asks the graph: a fresh request's client
+            # may not be discovered by this node yet although its requests have arrived.
+            if self.count_clients(service.srv_name) == 0:
+                reason = f"dropped unanswered: no client of {service.srv_name} is left"
+            else:
+                reason = (f"dropped: the request waited {waited:.2f} s in the server's queue, more than "
+                          f"request_deadline {limits.request_deadline:g} s (the server is overloaded)")
+        else:
+            return ""
+        if reason.startswith("dropped unanswered"):
+            service.unanswered.add(id(response))
+        self.dropped += 1
+        if self.dropped == 1 or self.dropped % 100 == 0:
+            self.get_logger().warning(f"{self.dropped} request(s) dropped so far; latest: {reason}")
+        return reason
+
+    def open_store(self) -> PatternStore:
+        if self.store is None:
+            raise ServeError(self.store_problem)
+        return self.store
+
+    def find(self, objective: str, speed: float, allow_unrealisable: bool = False) -> ServedPattern:
+        """The pattern for ``(objective, speed)`` by the nearest-stored policy among the
+        realisable patterns (among all with ``allow_unrealisable``); ServeError if none."""
+        if objective not in OBJECTIVES:
+            raise ServeError(f"unknown objective {quoted(objective)}; expected one of {', '.join(OBJECTIVES)}")
+        if not math.isfinite(speed):
+            raise ServeError(f"speed must be a finite number of m/s, is {speed}")
+        store = self.open_store()
+        tolerance = self.parameters.current.exact_speed_tolerance
+        span = store.speed_range(objective)
+        if span is None:
+            held = sorted({summary.objective for summary in store.list()})
+            if not held:
+                raise ServeError(f"the pattern store {self.store_path} is empty")
+            raise ServeError(f"the store holds no {objective} patterns (only {', '.join(held)})")
+        low, high = span
+        if not (low - tolerance <= speed <= high + tolerance):
+            raise ServeError(f"speed {speed:g} m/s is outside the stored {objective} range {low:g}..{high:g} m/s")
+        nearest = store.nearest(objective, speed)
+        pattern = nearest
+        note = "" if nearest.metrics.realisable else (
+            f"the {objective} pattern at {nearest.speed:g} m/s is not realisable: "
+            + "; ".join(unrealisable_reasons(nearest)))
+        if not allow_unrealisable and not nearest.metrics.realisable:
+            try:
+                pattern = store.nearest(objective, speed, realisable_only=True)
+            except PatternNotFoundError:
+                raise ServeError(f"no realisable {objective} pattern stored; {note} (set allow_unrealisable to "
+                                 "fetch it anyway)") from None
+        elif note:
+            note = f"serving an unrealisable pattern as asked: {note}"
+        if abs(pattern.speed - speed) <= tolerance:
+            return ServedPattern(pattern, True, note)
+        return ServedPattern(pattern, False, f"no {'' if allow_unrealisable else 'realisable '}{objective} pattern "
+                                             f"stored at {speed:g} m/s; serving the nearest stored one, at "
+                                             f"{pattern.speed:g} m/s" + (f" ({note})" if note else ""))
+
+    def select_from_fronts(self, request: GetPattern.Request) -> StoredPattern:
+        """The front member a selection request asks for (see the module docstring); ServeError if none."""
+        if request.selection not in FRONT_SELECTIONS:
+            raise ServeError(f"unknown selection '{request.selection}'; expected one of {', '.join(FRONT_SELECTIONS)}")
+        for name in ("speed", "min_margin", "max_energy"):
+            if not math.isfinite(getattr(request, name)):
+                raise ServeError(f"{name} must be a finite number, is {getattr(request, name)}")
+        store = self.open_store()
+        speeds = sorted({front.speed for front in store.fronts()})
+        if not speeds:
+            raise ServeError(f"the pattern store {self.store_path} holds no Pareto fronts")
+        nearest = min(speeds, key=lambda speed: (abs(speed - request.speed), speed))
+        if abs(nearest - request.speed) > self.parameters.current.exact_speed_tolerance:
+            raise ServeError(f"no Pareto front stored at {request.speed:g} m/s (fronts at "
+                             f"{', '.join(f'{v:g}' for v in speeds)} m/s)")
+        return store.select_front_member(nearest, request.selection, min_margin_mm=1000.0 * request.min_margin,
+                                         max_energy=request.max_energy if request.max_energy > 0.0 else math.inf,
+                                         realisable_only=not request.allow_unrealisable)
+
+    def message_of(self, pattern: StoredPattern) -> GaitPattern:
+        """The pattern's message, built once per stored content (id and checksum) and reused.
+
+        Building the ~1000 trajectory points costs more than serving them; a stored
+        pattern never changes (a replacement gets a new id), so its message is cached.
+        """
+        key = (pattern.id, pattern.checksum)
+        message = self.message_cache.get(key)
+        if message is None:
+            if len(self.message_cache) >= MESSAGE_CACHE_SIZE:
+                self.message_cache.pop(next(iter(self.message_cache)))
+            message = self.message_cache[key] = pattern_message(pattern)
+        return message
+
+    def handle_get_pattern(self, request: GetPattern.Request, response: GetPattern.Response) -> GetPattern.Response:
+        response.message = self.stale_request(self.get_pattern_service, request, response)
+        if response.message:
+            return response
+        try:
+            if request.selection:
+                member = self.select_from_fronts(request)
+                served = ServedPattern(member, True, f"front {member.front_id} member {member.front_member}")
+                response.front_id = member.front_id
+            else:
+                served = self.find(request.objective, request.speed, request.allow_unrealisable)
+            if not (request.allow_unverified or served.pattern.metrics.physics_passed):
+                raise ServeError(unverified_message(served.pattern))
+            response.pattern = self.message_of(served.pattern)
+            self.hand_to_controller(served.pattern)
+        except (ServeError, ControllerTrajectoryError) as error:
+            response.success, response.message = False, str(error)
+            return response
+        except PatternStoreError as error:
+            response.success, response.message = False, f"pattern store error: {error}"
+            return response
+        except Exception as error:  # a bug must not take the server down
+            self.get_logger().error(f"get_pattern failed unexpectedly: {error!r}")
+            response.success, response.message = False, f"internal error: {error!r}"
+            return response
+        response.success, response.exact, response.message = True, served.exact, served.message
+        return response
+
+    def handle_list_patterns(self, request: ListPatterns.Request,
+                             response: ListPatterns.Response) -> ListPatterns.Response:
+        response.message = self.stale_request(self.list_patterns_service, request, response)
+        if response.message:
+            return response
+        objective = request.objective or None
+        if objective is not None and objective not in (*OBJECTIVES, FRONT_OBJECTIVE):
+            response.success = False
+            response.message = (f"unknown objective {quoted(objective)}; expected one of "
+                                f"{', '.join((*OBJECTIVES, FRONT_OBJECTIVE))} or ''")
+            return response
+        try:
+            summaries = self.open_store().list(objective)
+            fronts = self.open_store().fronts()
+        except ServeError as error:
+            response.success, response.message = False, str(error)
+            return response
+        except PatternStoreError as error:
+            response.success, response.message = False, f"pattern store error: {error}"
+            return response
+        except Exception as error:  # a bug (or a locked database) must not take the server down
+            self.get_logger().error(f"list_patterns failed unexpectedly: {error!r}")
+            response.success, response.message = False, f"internal error: {error!r}"
+            return response
+        response.patterns = [
+            PatternSummaryMsg(id=summary.id, objective=summary.objective, speed=float(summary.speed),
+                              energy_per_metre=float(summary.energy_per_metre),
+                              stability_margin=float(summary.stability_margin_mm) / 1000.0,
+                              created=summary.created_utc, realisable=summary.realisable,
+                              checks_passed=list(summary.checks_passed), checks_failed=list(summary.checks_failed),
+                              front_id=summary.front_id or 0, front_member=summary.front_member or 0)
+            for summary in summaries]
+        response.fronts = [
+            FrontSummaryMsg(id=front.id, speed=front.speed, seed=front.seed, member_count=front.member_count,
+                            hypervolume=front.hypervolume / 1000.0,
+                            reference_energy=float(front.reference["energy_per_metre"]),
+                            reference_margin=float(front.reference["stability_margin_mm"]) / 1000.0,
+                            created=front.created_utc)
+            for front in fronts]
+        response.success = True
+        response.message = "" if summaries else f"the pattern store {self.store_path} holds no such patterns"
+        return response
+
+    def hand_to_controller(self, pattern: StoredPattern) -> None:
+        """Publish (``once``) or start streaming (``stream``) the served pattern's joints."""
+        if self.controller_output == "none":
+            return
+        settings = self.parameters.current
+        walk = served_walk(pattern, settings.served_cycles, self.model)
+        if self.controller_output == "once":
+            self.publish_checked(walk_trajectory(walk))
+            return
+        self.streamed = walk
+        self.stream_chunk = 0
+        self.stream_start_ns = self.get_clock().now().nanoseconds + round(settings.stream_lead * 1e9)
+        self.publish_stream_chunk()
+        self.stream_timer.reset()
+
+    def publish_stream_chunk(self) -> None:
+        if self.streamed is None:
+            return
+        settings = self.parameters.current
+        chunk = stream_chunk(self.streamed, self.stream_chunk, settings.stream_period, self.stream_start_ns)
+        self.stream_chunk += 1
+        if chunk is None:  # the walk has ended standing
+            self.streamed = None
+            return
+        try:
+            self.publish_checked(chunk)
+        except ControllerTrajectoryError as error:
+            self.get_logger().error(f"stream stopped: {error}")
+            self.streamed = None
+
+    def publish_checked(self, trajectory: JointTrajectory) -> None:
+        """Publish only what a controller accepts and what is safe to send."""
+        reason = controller_rejection(trajectory) or sender_problems(trajectory)
+        if reason:
+            raise ControllerTrajectoryError(f"the served trajectory would be unsafe or rejected: {reason}")
+        self.controller_publisher.publish(trajectory)
+
+    def destroy_node(self) -> None:
+        if self.store is not None:
+            self.store.close()
+        super().destroy_node()
+
+
+def main(args: list[str] | None = None) -> int:
+    return run_node("pattern_server_node", PatternServerNode, args, (RobotModelError, PatternStoreError))
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,26 @@
+<?xml version="1.0"?>
+<?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypenamespace="http://www.w3.org/2001/XMLSchema"?>
+<package format="3">
+  <name>heeltoe_recording</name>
+  <version>0.1.0</version>
+  <description>Crash-tolerant rosbag2 recording of the suite's topics, its reader, salvage and analysis; the recorder node.</description>
+  <maintainer email="heeltoe@example.com">heeltoe developers</maintainer>
+  <license>Apache-2.0</license>
+
+  <exec_depend>heeltoe_ros</exec_depend>
+  <exec_depend>heeltoe_msgs</exec_depend>
+  <exec_depend>heeltoe_planner</exec_depend>
+  <exec_depend>heeltoe_dynamics</exec_depend>
+  <exec_depend>rclpy</exec_depend>
+  <exec_depend>std_msgs</exec_depend>
+  <exec_depend>std_srvs</exec_depend>
+  <exec_depend>sensor_msgs</exec_depend>
+  <exec_depend>geometry_msgs</exec_depend>
+  <exec_depend>trajectory_msgs</exec_depend>
+  <exec_depend>visualization_msgs</exec_depend>
+  <test_depend>python3-pytest</test_depend>
+
+  <export>
+    <build_type>ament_python</build_type>
+  </export>
+</package>

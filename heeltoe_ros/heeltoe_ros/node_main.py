@@ -1,0 +1,57 @@
+"""The body of every heeltoe node executable's ``main``: init, spin, stop cleanly.
+
+Jazzy's ``rclpy.init()`` is no context manager, so: init, build the node, spin until
+Ctrl-C (SIGINT) or SIGTERM (``ExternalShutdownException``), then close the node (its
+``close()`` if it has one, e.g. the recorder finishing its bag segment) and shut
+down (also when the signal's shutdown races the executor building its wait set).  A configuration error while building the node (a bad parameter value,
+ParameterError, or one of ``configuration_errors``) exits with code 2 and a one-line
+reason instead of a traceback.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import rclpy
+from rclpy._rclpy_pybind11 import RCLError
+from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.node import Node
+
+from heeltoe_ros.node_parameters import ParameterError
+
+
+def run_node(name: str, create: Callable[[], Node], args: list[str] | None,
+             configuration_errors: tuple[type[Exception], ...], threads: int = 1) -> int:
+    """Spin the node ``create()`` builds; returns the process exit code.
+
+    ``threads`` > 1 spins a MultiThreadedExecutor (for nodes whose callbacks wait on
+    other callbacks, such as an action that calls services).
+    """
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = create()
+        if threads > 1:
+            executor = MultiThreadedExecutor(num_threads=threads)
+            executor.add_node(node)
+            executor.spin()
+        else:
+            rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except RCLError:
+        # A signal's shutdown can land between the executor's context check and its wait
+        # set's creation; that is a shutdown too, anything else is not.
+        if rclpy.ok():
+            raise
+    except (ParameterError, *configuration_errors) as error:
+        print(f"{name}: {error}", flush=True)
+        return 2
+    finally:
+        if node is not None:
+            close = getattr(node, "close", None)
+            if close is not None:
+                close()
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
