@@ -438,7 +438,8 @@ def verify_stored_patterns(settings: RunSettings) -> None:
     import dataclasses
 
     from heeltoe_patterns.pattern_store import PatternStore
-    from heeltoe_optimizer.walk_check import check_walk, gait_parameters_of
+    from heeltoe_optimizer.walk_check import check_walk
+    from heeltoe_planner.gait_parameters import gait_parameters_of
     from heeltoe_planner.errors import GaitPlanningError
     from heeltoe_planner.robot_model import load_robot_model
     from heeltoe_planner.walk import WalkParameters

@@ -35,7 +35,8 @@ import numpy as np
 import yaml
 
 from heeltoe_patterns.pattern_store import PatternStore, PatternStoreError
-from heeltoe_optimizer.walk_check import WalkCheck, check_walk, gait_parameters_of
+from heeltoe_optimizer.walk_check import WalkCheck, check_walk
+from heeltoe_planner.gait_parameters import gait_parameters_of
 from heeltoe_planner.errors import GaitPlanningError
 from heeltoe_planner.gait_parameters import GaitParameters
 from heeltoe_planner.kinematics import forward_kinematics

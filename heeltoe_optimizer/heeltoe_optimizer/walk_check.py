@@ -12,16 +12,13 @@ URDF's joint limits, knee, ground, power) to each segment.
 
 from __future__ import annotations
 
-import dataclasses
 import json
-from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
 
 from heeltoe_dynamics.dynamics import DynamicsResult, compute_dynamics
 from heeltoe_dynamics.physics_replay import PhysicsCheckLimits, PhysicsReplay, PhysicsVerdict, ReplayGains, replay
-from heeltoe_planner.errors import GaitParameterError
 from heeltoe_planner.gait_parameters import GaitParameters
 from heeltoe_planner.robot_model import RobotModel
 from heeltoe_planner.walk import CompleteWalk, WalkParameters, WalkSegment, plan_walk
@@ -128,12 +125,3 @@ def check_planned_walk(walk: CompleteWalk, dynamics: DynamicsResult, *, feedforw
     tau = dynamics.tau if feedforward else np.zeros_like(dynamics.tau)
     return WalkCheck(walk, dynamics, problems, replay(walk, tau, dynamics.zmp_kinematic, gains, limits))
 
-
-def gait_parameters_of(parameters: Mapping[str, float]) -> GaitParameters:
-    """The GaitParameters of a stored pattern's ``parameters`` (names -> SI values); fields left
-    out keep their defaults.  GaitParameterError names an unknown field."""
-    names = {field.name for field in dataclasses.fields(GaitParameters)}
-    for name in parameters:
-        if name not in names:
-            raise GaitParameterError(name, "is not a GaitParameters field")
-    return GaitParameters(**{name: float(value) for name, value in parameters.items()})

@@ -53,8 +53,7 @@ from heeltoe_patterns.pattern_store import (
     StoredPattern,
     WalkingPattern,
 )
-from heeltoe_dynamics.dynamics import compute_dynamics
-from heeltoe_optimizer.walk_check import gait_parameters_of
+from heeltoe_planner.gait_parameters import gait_parameters_of
 from heeltoe_planner.errors import GaitPlanningError
 from heeltoe_planner.robot_model import BASE_COORDINATES, JOINT_NAMES, SIDES, RobotModel, RobotModelError, load_robot_model
 from heeltoe_planner.walk import WalkParameters, plan_walk
@@ -129,7 +128,12 @@ def write_exported(pattern: StoredPattern, csv_path: Path, json_path: Path) -> N
 
 
 def export_walk(pattern: StoredPattern, cycles: int, csv_path: Path, json_path: Path, model: RobotModel) -> None:
-    """Write the complete walk (``cycles`` cycles) of a stored pattern."""
+    """Write the complete walk (``cycles`` cycles) of a stored pattern, with its joint torques.
+
+    The torques need heeltoe_dynamics (sympy, numba), imported here only: the rest of the
+    pattern package, and the pattern server, run without it."""
+    from heeltoe_dynamics.dynamics import compute_dynamics
+
     walk_parameters = WalkParameters(cycles=cycles)
     walk = plan_walk(gait_parameters_of(pattern.parameters), model, walk_parameters)
     dynamics = compute_dynamics(walk, split=pattern.provenance.double_support_split)

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
 from enum import Enum
 
@@ -168,6 +169,16 @@ def from_vector(vector: np.ndarray, base: GaitParameters | None = None) -> GaitP
         raise ValueError(f"expected a vector of {len(OPTIMISATION_PARAMETERS)} values, got shape {values.shape}")
     base = GaitParameters() if base is None else base
     return dataclasses.replace(base, **{name: float(v) for name, v in zip(OPTIMISATION_PARAMETERS, values)})
+
+
+def gait_parameters_of(parameters: Mapping[str, float]) -> GaitParameters:
+    """The GaitParameters of a stored pattern's ``parameters`` (names -> SI values); fields left
+    out keep their defaults.  GaitParameterError names an unknown field."""
+    names = {field.name for field in dataclasses.fields(GaitParameters)}
+    for name in parameters:
+        if name not in names:
+            raise GaitParameterError(name, "is not a GaitParameters field")
+    return GaitParameters(**{name: float(value) for name, value in parameters.items()})
 
 
 class GaitVariant(Enum):

@@ -78,7 +78,6 @@ import time
 from pathlib import Path
 
 from rclpy.node import Node
-from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.service import Service
 from trajectory_msgs.msg import JointTrajectory
 
@@ -105,19 +104,17 @@ from heeltoe_patterns.pattern_store import (
     PatternStoreError,
     StoredPattern,
 )
-from heeltoe_optimizer.walk_check import gait_parameters_of
+from heeltoe_planner.gait_parameters import gait_parameters_of
 from heeltoe_planner.errors import GaitPlanningError, quoted
 from heeltoe_planner.gait_parameters import GaitParameters
 from heeltoe_planner.ros.messages import samples_to_message
 from heeltoe_ros.node_main import run_node
 from heeltoe_ros.node_parameters import NodeSettings, ParameterSpec
+from heeltoe_ros.qos import CONTROLLER_QOS, request_queue_qos
 from heeltoe_planner.robot_model import JOINT_NAMES, RobotModel, RobotModelError, load_robot_model
 from heeltoe_planner.walk import WalkParameters, plan_walk
 
 CONTROLLER_OUTPUTS = ("none", "once", "stream")
-
-CONTROLLER_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
-"""What joint_trajectory_controller's ``~/joint_trajectory`` subscription expects (reliable, volatile)."""
 
 SAMPLE_ARRAYS = ("time", "q", "qd", "qdd", "phase")
 """Arrays a stored pattern needs to be served."""
@@ -202,17 +199,6 @@ def pattern_message(pattern: StoredPattern) -> GaitPattern:
     message.metrics = metrics_message(pattern)
     return message
 
-
-def request_queue_qos(depth: int) -> QoSProfile:
-    """Reliable, the last ``depth`` requests kept: the default service QoS keeps only 10, so a
-    controller's burst (e.g. 100 requests per second) would lose requests silently, and
-    KEEP_ALL lets an overload queue requests without bound.  Clients that send bursts
-    should keep that many responses too."""
-    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth, reliability=ReliabilityPolicy.RELIABLE)
-
-
-REQUEST_QUEUE_QOS = request_queue_qos(200)
-"""What a client sending bursts should use for its responses (and the server's default depth)."""
 
 
 class _ReceptionRecorder:
