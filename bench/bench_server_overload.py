@@ -54,7 +54,7 @@ def client_process(index: int, rate: float, duration: float, grace: float, deep_
     from rclpy.qos import QoSProfile
 
     from heeltoe_msgs.srv import GetPattern
-    from heeltoe_patterns.ros.pattern_server_node import request_queue_qos
+    from heeltoe_ros.qos import request_queue_qos
 
     rclpy.init()
     node = rclpy.create_node(f"bench_overload_client_{index}")

@@ -26,7 +26,7 @@ from heeltoe_optimizer.evaluation import EvaluationSettings, evaluate_gait
 from heeltoe_optimizer.genetic import GAConfig
 from heeltoe_optimizer.optimisation import RunOptions, optimise_gait
 from heeltoe_optimizer.optimum_pattern import walking_pattern
-from heeltoe_patterns.ros.pattern_server_node import request_queue_qos
+from heeltoe_ros.qos import request_queue_qos
 from heeltoe_patterns.pattern_store import FRONT_OBJECTIVE, PatternStore
 from heeltoe_planner.gait_parameters import GaitParameters
 from heeltoe_planner.ros.messages import parameters_from_message

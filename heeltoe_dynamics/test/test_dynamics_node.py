@@ -15,7 +15,7 @@ from std_msgs.msg import String
 from visualization_msgs.msg import MarkerArray
 
 from heeltoe_dynamics.dynamics import compute_dynamics
-from heeltoe_dynamics.ros.dynamics_node import ROBOT_DESCRIPTION_QOS
+from heeltoe_ros.qos import ROBOT_DESCRIPTION_QOS
 from heeltoe_msgs.srv import ComputeDynamics, PlanGait
 from heeltoe_planner.gait import plan_cycle
 from heeltoe_planner.gait_parameters import GaitParameters

@@ -14,7 +14,7 @@ from heeltoe_msgs.srv import EvaluateGaits
 from heeltoe_optimizer.evaluation import EvaluationSettings, evaluate_gait
 from heeltoe_optimizer.pareto import ReferencePoint, hypervolume_2d
 from heeltoe_patterns.pattern_store import PatternStore
-from heeltoe_recording.ros.recorder_node import ACTION_FEEDBACK_QOS
+from heeltoe_ros.qos import ACTION_FEEDBACK_QOS
 from heeltoe_optimizer.ros.service_client import ServiceCallError
 from heeltoe_planner.gait import plan_cycle
 from heeltoe_planner.gait_parameters import GaitParameters, variant

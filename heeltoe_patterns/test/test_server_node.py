@@ -23,7 +23,7 @@ from heeltoe_patterns.controller_trajectory import (
     stream_chunk,
     walk_trajectory,
 )
-from heeltoe_patterns.ros.pattern_server_node import CONTROLLER_QOS, request_queue_qos
+from heeltoe_ros.qos import CONTROLLER_QOS, request_queue_qos
 from heeltoe_patterns.pattern_store import PatternMetrics, PatternStore, Provenance, WalkingPattern
 from heeltoe_planner.gait import plan_cycle
 from heeltoe_planner.gait_parameters import GaitParameters

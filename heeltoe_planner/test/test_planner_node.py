@@ -17,7 +17,7 @@ from heeltoe_planner.ros.messages import (
     seconds_from_duration,
 )
 from heeltoe_ros.node_parameters import yaml_defaults
-from heeltoe_planner.ros.planner_node import LATEST_PLAN_QOS
+from heeltoe_ros.qos import LATEST_PLAN_QOS
 from heeltoe_planner.robot_model import JOINT_NAMES, load_robot_model
 
 SERVICES = ["/plan_gait", "/plan_gaits"]

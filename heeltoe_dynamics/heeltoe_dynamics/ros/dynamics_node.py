@@ -38,7 +38,6 @@ from rclpy._rclpy_pybind11 import RCLError
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.node import Node
 from rclpy.publisher import Publisher
-from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 from visualization_msgs.msg import MarkerArray
@@ -61,7 +60,7 @@ from heeltoe_planner.ros.messages import (
 from heeltoe_planner.errors import quoted
 from heeltoe_ros.node_main import run_node
 from heeltoe_ros.node_parameters import NodeSettings, ParameterSpec
-from heeltoe_planner.ros.planner_node import LATEST_PLAN_QOS
+from heeltoe_ros.qos import LATEST_PLAN_QOS, ROBOT_DESCRIPTION_QOS, SAMPLE_QOS
 from heeltoe_planner.robot_model import (
     JOINT_NAMES,
     SIDES,
@@ -71,12 +70,6 @@ from heeltoe_planner.robot_model import (
     load_robot_model,
 )
 
-SAMPLE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE)
-"""Reliable with a bounded history (0.5 s at 200 Hz): a subscriber that falls further
-behind loses its oldest samples instead of filling the publisher's resources."""
-
-ROBOT_DESCRIPTION_QOS = LATEST_PLAN_QOS
-"""Reliable, transient local, depth 1: as robot_state_publisher offers ``robot_description``."""
 
 MAX_SAMPLES_PER_TICK = 4
 """A late playback tick catches up by at most this many samples per topic, well inside a

@@ -13,7 +13,6 @@ import dataclasses
 import math
 
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
 from heeltoe_msgs.msg import GaitPattern, SampledCycle
 from heeltoe_msgs.srv import PlanGait, PlanGaits
@@ -23,12 +22,8 @@ from heeltoe_planner.gait_parameters import GaitParameters, check_sample_budget,
 from heeltoe_planner.ros.messages import cycle_to_message, cycle_to_sampled_message, parameters_from_message
 from heeltoe_ros.node_main import run_node
 from heeltoe_ros.node_parameters import NodeSettings, ParameterError, ParameterSpec
+from heeltoe_ros.qos import LATEST_PLAN_QOS
 from heeltoe_planner.robot_model import RobotModelError, load_robot_model
-
-LATEST_PLAN_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
-"""A subscriber that joins late still receives the latest plan."""
-
 
 @dataclasses.dataclass(frozen=True)
 class PlanOutcome:

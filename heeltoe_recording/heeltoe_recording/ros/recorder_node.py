@@ -54,18 +54,19 @@ from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
 from visualization_msgs.msg import MarkerArray
 
-from heeltoe_dynamics.ros.dynamics_node import ROBOT_DESCRIPTION_QOS, SAMPLE_QOS
 from heeltoe_msgs.action import OptimizeGait
 from heeltoe_msgs.msg import GaitPattern
 from heeltoe_recording.bag_metadata import STORAGE_SUFFIXES
 from heeltoe_recording.bag_recorder import RecorderError, RecordingStopped, SplitBagRecorder, jazzy_typestore
-from heeltoe_patterns.ros.pattern_server_node import CONTROLLER_QOS
 from heeltoe_ros.node_main import run_node
 from heeltoe_ros.node_parameters import NodeSettings, ParameterSpec
-from heeltoe_planner.ros.planner_node import LATEST_PLAN_QOS
-
-ACTION_FEEDBACK_QOS = QoSProfile(depth=10)
-"""rclpy's ActionServer default feedback QoS (reliable, volatile, keep last 10)."""
+from heeltoe_ros.qos import (
+    ACTION_FEEDBACK_QOS,
+    CONTROLLER_QOS,
+    LATEST_PLAN_QOS,
+    ROBOT_DESCRIPTION_QOS,
+    SAMPLE_QOS,
+)
 
 
 @dataclass(frozen=True)
