@@ -21,7 +21,8 @@ try:
     import heeltoe_dynamics  # noqa: F401
     import heeltoe_optimizer  # noqa: F401
     from heeltoe_ros.node_processes import NodeProcess, wait_for_services
-    from heeltoe_ros.ros_environment import claim_domain_id, isolated_environment, remove_orphaned_shared_memory
+    from heeltoe_ros.ros_environment import claim_domain_id, isolated_environment
+    from heeltoe_testing.shared_memory import remove_orphaned_shared_memory
 except ImportError as error:  # pragma: no cover - a set-up problem, not a test failure
     raise SystemExit(
         "heeltoe is not built or its environment is not sourced: run scripts/test.sh "

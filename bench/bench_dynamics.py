@@ -1,6 +1,6 @@
 """Benchmark of heeltoe_dynamics: generated inverse dynamics vs Pinocchio RNEA, and one cycle.
 
-    PYTHONPATH=heeltoe_planner:heeltoe_dynamics .venv/bin/python bench/bench_dynamics.py
+    PYTHONPATH=heeltoe_planner:heeltoe_dynamics:. .venv/bin/python bench/bench_dynamics.py
 """
 
 from __future__ import annotations
@@ -13,7 +13,7 @@ import numpy as np
 
 from heeltoe_dynamics.contacts import SPLITS
 from heeltoe_dynamics.dynamics import compute_dynamics
-from heeltoe_dynamics.pinocchio_reference import PinocchioReference
+from heeltoe_testing.pinocchio_reference import PinocchioReference
 from heeltoe_dynamics.rigid_body import inverse_dynamics
 from heeltoe_planner.gait import plan_cycle
 from heeltoe_planner.gait_parameters import GaitParameters

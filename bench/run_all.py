@@ -48,6 +48,8 @@ def main() -> int:
     if args.with_sweep:
         runs.append(("velocity sweep", ["-m", "heeltoe_optimizer.reproduction.studies", "sweep", "--no-progress", "--output",
                                         tempfile.mkdtemp(prefix="heeltoe-sweep-")]))
+    # The repository root on the path: bench_dynamics imports heeltoe_testing (test support, not installed).
+    environment = {**os.environ, "PYTHONPATH": os.pathsep.join(filter(None, [str(BENCH.parent), os.environ.get("PYTHONPATH")]))}
     print(f"heeltoe benchmarks on {machine()}", flush=True)
     failed = []
     for title, arguments in runs:
@@ -55,7 +57,7 @@ def main() -> int:
         command = [sys.executable, *([str(BENCH / arguments[0])] if arguments[0].endswith(".py") else []),
                    *(arguments[1:] if arguments[0].endswith(".py") else arguments)]
         started = time.perf_counter()
-        status = subprocess.call(command)
+        status = subprocess.call(command, env=environment)
         print(f"({title}: {time.perf_counter() - started:.0f} s wall, exit code {status})", flush=True)
         if status:
             failed.append(title)

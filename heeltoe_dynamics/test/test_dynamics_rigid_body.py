@@ -8,7 +8,7 @@ import pytest
 
 from heeltoe_dynamics import codegen, rigid_body
 from heeltoe_dynamics.parameters import LINK_NAMES, parameter_vector
-from heeltoe_dynamics.pinocchio_reference import PinocchioReference
+from heeltoe_testing.pinocchio_reference import PinocchioReference
 from heeltoe_planner.robot_model import load_robot_model
 
 MODEL = load_robot_model()

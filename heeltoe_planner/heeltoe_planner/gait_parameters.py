@@ -24,8 +24,6 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from enum import Enum
 
-import numpy as np
-
 from heeltoe_planner.errors import GaitParameterError
 from heeltoe_planner.robot_model import RobotModel, load_robot_model
 
@@ -155,20 +153,6 @@ OPTIMISATION_PARAMETERS: tuple[str, ...] = (
     "q_fm",
 )
 """The 8 optimisation variables of Table 5, in its order (SI units)."""
-
-
-def to_vector(params: GaitParameters) -> np.ndarray:
-    """The OPTIMISATION_PARAMETERS of ``params`` as a float64 vector (m, rad)."""
-    return np.array([getattr(params, name) for name in OPTIMISATION_PARAMETERS], dtype=float)
-
-
-def from_vector(vector: np.ndarray, base: GaitParameters | None = None) -> GaitParameters:
-    """``base`` (default GaitParameters()) with the OPTIMISATION_PARAMETERS set from ``vector``."""
-    values = np.asarray(vector, dtype=float)
-    if values.shape != (len(OPTIMISATION_PARAMETERS),):
-        raise ValueError(f"expected a vector of {len(OPTIMISATION_PARAMETERS)} values, got shape {values.shape}")
-    base = GaitParameters() if base is None else base
-    return dataclasses.replace(base, **{name: float(v) for name, v in zip(OPTIMISATION_PARAMETERS, values)})
 
 
 def gait_parameters_of(parameters: Mapping[str, float]) -> GaitParameters:

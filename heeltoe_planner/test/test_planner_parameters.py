@@ -12,12 +12,11 @@ from heeltoe_planner.gait_parameters import (
     GaitParameterError,
     GaitParameters,
     GaitVariant,
-    from_vector,
-    to_vector,
     validate,
     variant,
 )
 from heeltoe_planner.robot_model import load_robot_model
+from heeltoe_testing.gait_vectors import from_vector, to_vector
 
 MODEL = load_robot_model()
 

@@ -14,7 +14,7 @@ import numpy as np
 
 from heeltoe_planner.robot_model import JOINT_NAMES, RobotModel
 
-from .parameters import GRAVITY
+from heeltoe_dynamics.parameters import GRAVITY
 
 BASE_JOINTS: tuple[str, ...] = ("base_x", "base_z", "base_pitch")
 

@@ -1,9 +1,9 @@
-"""ros_environment: clean-up of shared memory left by killed DDS participants."""
+"""heeltoe_testing.shared_memory: clean-up of shared memory left by killed DDS participants."""
 
 import mmap
 import os
 
-from heeltoe_ros.ros_environment import remove_orphaned_shared_memory
+from heeltoe_testing.shared_memory import remove_orphaned_shared_memory
 
 
 def test_orphaned_fast_dds_segments_are_removed_and_mapped_ones_kept(tmp_path):
