@@ -18,8 +18,11 @@ import pytest
 try:
     # Import the installed packages first: under --import-mode=importlib a test module
     # named heeltoe_x.test.* would otherwise make the source folder shadow the package.
+    import heeltoe_bringup  # noqa: F401
     import heeltoe_dynamics  # noqa: F401
     import heeltoe_optimizer  # noqa: F401
+    import heeltoe_patterns  # noqa: F401
+    import heeltoe_recording  # noqa: F401
     from heeltoe_ros.node_processes import NodeProcess, wait_for_services
     from heeltoe_ros.ros_environment import claim_domain_id, isolated_environment
     from heeltoe_testing.shared_memory import remove_orphaned_shared_memory
