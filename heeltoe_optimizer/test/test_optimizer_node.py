@@ -22,7 +22,7 @@ from heeltoe_planner.ros.messages import parameters_from_message, parameters_to_
 from heeltoe_planner.robot_model import load_robot_model
 
 sys.path.insert(0, str(Path(__file__).parent))  # test modules do not import each other under importlib mode
-from realisability_cases import CASES, EXPECTED_TEXT, case_parameters  # noqa: E402
+from heeltoe_testing.realisability_cases import CASES, EXPECTED_TEXT, case_parameters  # noqa: E402
 
 PLANNER = ("heeltoe_planner", "planner_node", ["/plan_gaits"])
 DYNAMICS = ("heeltoe_dynamics", "dynamics_node", ["/compute_dynamics"])

@@ -36,7 +36,7 @@ from heeltoe_patterns.pattern_store import InvalidPatternError, PatternNotFoundE
 from heeltoe_optimizer.search_space import TABLE3_GENOME, decode
 
 sys.path.insert(0, str(Path(__file__).parent))  # test modules do not import each other under importlib mode
-from realisability_cases import (  # noqa: E402
+from heeltoe_testing.realisability_cases import (  # noqa: E402
     ANKLE_BEYOND_LIMIT,
     CASES,
     DEG,

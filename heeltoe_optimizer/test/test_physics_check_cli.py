@@ -15,7 +15,7 @@ from heeltoe_planner.gait_parameters import GaitParameters
 from heeltoe_planner.robot_model import load_robot_model
 
 sys.path.insert(0, str(Path(__file__).parent))  # test modules do not import each other under importlib mode
-from test_store_support import make_pattern
+from heeltoe_testing.store_support import make_pattern
 
 MODEL = load_robot_model()
 

@@ -131,8 +131,11 @@ def export_walk(pattern: StoredPattern, cycles: int, csv_path: Path, json_path: 
     """Write the complete walk (``cycles`` cycles) of a stored pattern, with its joint torques.
 
     The torques need heeltoe_dynamics (sympy, numba), imported here only: the rest of the
-    pattern package, and the pattern server, run without it."""
-    from heeltoe_dynamics.dynamics import compute_dynamics
+    pattern package, and the pattern server, run without it.  PatternIOError if it is not installed."""
+    try:
+        from heeltoe_dynamics.dynamics import compute_dynamics
+    except ImportError as error:
+        raise PatternIOError(f"export --walk needs heeltoe_dynamics for the torques ({error})") from error
 
     walk_parameters = WalkParameters(cycles=cycles)
     walk = plan_walk(gait_parameters_of(pattern.parameters), model, walk_parameters)

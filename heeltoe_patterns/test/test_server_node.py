@@ -32,7 +32,7 @@ from heeltoe_planner.robot_model import JOINT_NAMES, load_robot_model
 from heeltoe_planner.walk import WalkParameters, plan_walk
 
 sys.path.insert(0, str(Path(__file__).parent))  # test modules do not import each other under importlib mode
-from realisability_cases import CASES, EXPECTED_TEXT, case_pattern  # noqa: E402
+from heeltoe_testing.realisability_cases import CASES, EXPECTED_TEXT, case_pattern  # noqa: E402
 
 MODEL = load_robot_model()
 SERVICES = ["/get_pattern", "/list_patterns"]

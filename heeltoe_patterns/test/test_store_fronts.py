@@ -23,7 +23,7 @@ from heeltoe_patterns.pattern_store import (
 
 sys.path.insert(0, str(Path(__file__).parent))  # test modules do not import each other under importlib mode
 from test_store_migration import write_v1_store
-from test_store_support import MODEL_FINGERPRINT, assert_same_pattern, make_pattern
+from heeltoe_testing.store_support import MODEL_FINGERPRINT, assert_same_pattern, make_pattern
 
 SPEED = 1.0 / 3.6
 REFERENCE = {"energy_per_metre": 300.0, "stability_margin_mm": 0.0}

@@ -20,7 +20,7 @@ HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))  # test modules do not import each other under importlib mode
 
 from heeltoe_patterns.pattern_store import PatternStore  # noqa: E402
-from test_store_support import MODEL_FINGERPRINT, assert_same_pattern, make_pattern  # noqa: E402
+from heeltoe_testing.store_support import MODEL_FINGERPRINT, assert_same_pattern, make_pattern  # noqa: E402
 
 OBJECTIVES = ("min_energy", "max_stability")
 

@@ -1,4 +1,4 @@
-"""Shared fixtures-as-functions for the pattern store tests (no tests here)."""
+"""Shared fixtures-as-functions for the pattern store tests."""
 
 from __future__ import annotations
 
