@@ -38,9 +38,6 @@ from typing import TYPE_CHECKING
 if TYPE_CHECKING:
     import sympy as sp
 
-METHODS: tuple[str, ...] = ("lagrange", "kane")
-"""Ways to derive the equations of motion: LagrangesMethod or KanesMethod."""
-
 CACHE_ENV_VAR = "HEELTOE_CACHE_DIR"
 _SOURCES = ("derivation.py", "codegen.py", "parameters.py")
 _loaded: dict[str, ModuleType] = {}

@@ -21,7 +21,6 @@ satisfy -L_ab <= -My / Fz <= L_af.
 from __future__ import annotations
 
 import functools
-import itertools
 from dataclasses import dataclass
 
 import numba
@@ -32,6 +31,14 @@ from heeltoe_planner.robot_model import SIDES, RobotModel
 
 from .parameters import CONTACT_POINTS
 from .rigid_body import ContactKinematics
+from .small_linear_algebra import (
+    active_set_search,
+    active_set_table,
+    batched_minimum_norm_rows_solution,
+    minimum_norm_rows_solution,
+    orthogonal_complement,
+    solve_small,
+)
 
 SPLITS: tuple[str, ...] = ("pseudoinverse", "constrained")
 """Ways to split the ground reaction between the feet in double support."""
@@ -124,28 +131,70 @@ def solve_contacts(
     if phase.size and (phase.min() < 0 or phase.max() >= len(FootPhase)):
         raise ValueError(f"foot phases must be FootPhase values 0-{len(FootPhase) - 1}, got {np.unique(phase)}")
     count = phase.shape[0]
-    jacobian = _contact_jacobian(phase, kinematics)
-    inequalities = _inequality_table(model, float(friction_coefficient))[np.arange(2), phase]  # (N, 2, 5, 3)
+    table = _inequality_table(model, float(friction_coefficient))
     if split == "pseudoinverse":
+        jacobian = _contact_jacobian(phase, kinematics)
         tau, force = _minimum_norm(jacobian, generalized_forces, _SLOTS_USED[phase].reshape(count, 6))
         unsplittable = np.zeros(count, dtype=bool)
     else:
-        tau, force, unsplittable = _least_torque_by_phase(phase, jacobian, generalized_forces, inequalities)
-    scale = np.maximum(np.max(np.abs(generalized_forces[:, 6:]), axis=1), 1.0) * _RELATIVE_TOLERANCE
-    residual = generalized_forces - _generalized(tau, jacobian, force)
-    unrealisable = np.max(np.abs(residual), axis=1) > scale * 1e3
-    side_force = force.reshape(count, 2, 3)
-    violated = np.einsum("nsrc,nsc->nsr", inequalities, side_force).reshape(count, -1) > scale[:, None]
-    problems = (
-        violated @ (1 << np.arange(len(_INEQUALITY_NAMES)))
-        | unrealisable.astype(np.int64) << _UNREALISABLE_BIT
-        | unsplittable.astype(np.int64) << _UNSPLITTABLE_BIT
+        tau, force, unsplittable = _least_torque(phase, kinematics, generalized_forces, table)
+    wrench = np.empty((count, 2, 3))
+    problems = np.empty(count, dtype=np.int64)
+    _check_contacts_kernel(
+        np.ascontiguousarray(phase, dtype=np.int64), np.ascontiguousarray(kinematics.position),
+        np.ascontiguousarray(kinematics.jacobian), np.ascontiguousarray(kinematics.pitch_jacobian),
+        np.ascontiguousarray(generalized_forces, dtype=float), tau, np.ascontiguousarray(force), unsplittable, table,
+        _POINT, _SOLE, _SLOTS_USED, _RELATIVE_TOLERANCE, _UNREALISABLE_BIT, _UNSPLITTABLE_BIT, wrench, problems,
     )
     codes, sample_code = np.unique(problems, return_inverse=True)
     reason = np.array([_describe(int(code)) for code in codes], dtype=str)[sample_code.reshape(-1)]
-    return ContactSolution(
-        tau=tau, wrench=_wrench_about_sole(phase, kinematics, side_force), feasible=problems == 0, reason=reason
-    )
+    return ContactSolution(tau=tau, wrench=wrench, feasible=problems == 0, reason=reason)
+
+
+@numba.njit(cache=True)
+def _check_contacts_kernel(
+    phase: np.ndarray, position: np.ndarray, jacobian: np.ndarray, pitch_jacobian: np.ndarray, forces: np.ndarray,
+    tau: np.ndarray, force: np.ndarray, unsplittable: np.ndarray, table: np.ndarray, point: np.ndarray, sole: int,
+    slots_used: np.ndarray, relative_tolerance: float, unrealisable_bit: int, unsplittable_bit: int,
+    wrench: np.ndarray, problems: np.ndarray,
+) -> None:
+    """Per sample n: problems[n], the bit set of the broken contact conditions (bit 5 side +
+    row of ``table``, G F > tolerance), of a residual Q - S^T tau - J_c^T F above 1e3
+    tolerances (the contacts cannot produce the motion) and of ``unsplittable``; wrench[n]
+    (2, 3) the padded (N, 6) forces at their contact points as (Fx, Fz, My) about each sole
+    point (My gains the edge force's moment about it; zero for a sole)."""
+    rows_per_side = table.shape[2]
+    residual = np.empty(9)
+    for n in range(phase.shape[0]):
+        scale = max(np.max(np.abs(forces[n, 6:])), 1.0) * relative_tolerance
+        for i in range(9):
+            residual[i] = forces[n, i] - (tau[n, i] if i < 6 else 0.0)
+        bits = 0
+        for side in range(2):
+            foot = phase[n, side]
+            contact = point[foot]
+            fx, fz, my = force[n, 3 * side], force[n, 3 * side + 1], force[n, 3 * side + 2]
+            for component in range(3):
+                if not slots_used[foot, component]:
+                    continue
+                value = force[n, 3 * side + component]
+                for i in range(9):
+                    row = jacobian[n, side, contact, component, i] if component < 2 else pitch_jacobian[n, side, i]
+                    residual[i] -= row * value
+            for r in range(rows_per_side):
+                g = table[side, foot, r]
+                if g[0] * fx + g[1] * fz + g[2] * my > scale:
+                    bits |= 1 << (side * rows_per_side + r)
+            lever_x = position[n, side, contact, 0] - position[n, side, sole, 0]
+            lever_z = position[n, side, contact, 1] - position[n, side, sole, 1]
+            wrench[n, side, 0] = fx
+            wrench[n, side, 1] = fz
+            wrench[n, side, 2] = my + lever_z * fx - lever_x * fz
+        if np.max(np.abs(residual)) > scale * 1e3:
+            bits |= 1 << unrealisable_bit
+        if unsplittable[n]:
+            bits |= 1 << unsplittable_bit
+        problems[n] = bits
 
 
 def _describe(problems: int) -> str:
@@ -157,13 +206,6 @@ def _describe(problems: int) -> str:
         texts.append("no split with Fz >= 0, |Fx| <= mu Fz and CoP under the feet")
     texts += sorted({name for bit, name in enumerate(_INEQUALITY_NAMES) if problems >> bit & 1})
     return "; ".join(texts)
-
-
-def _generalized(tau: np.ndarray, jacobian: np.ndarray, force: np.ndarray) -> np.ndarray:
-    """S^T tau + J_c^T F: (n, 9)."""
-    result = np.einsum("nci,nc->ni", jacobian, force)
-    result[:, :6] += tau
-    return result
 
 
 def _minimum_norm(jacobian: np.ndarray, forces: np.ndarray, used: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -182,263 +224,160 @@ def _minimum_norm(jacobian: np.ndarray, forces: np.ndarray, used: np.ndarray) ->
 
 def _minimum_norm_solution(matrix: np.ndarray, rhs: np.ndarray) -> np.ndarray:
     """pinv(matrix) rhs per sample, for (n, r, c) matrices: matrix^T (matrix matrix^T)^-1 rhs
-    where the r rows are clearly independent (``_independent_rows_solution``), the
+    where the r rows are clearly independent (``batched_minimum_norm_rows_solution``), the
     pseudoinverse elsewhere (c < r, or rows dependent to rounding, e.g. two edges at one point)."""
     count, rows, columns = matrix.shape
     solution = np.zeros((count, columns))
     solved = np.zeros(count, dtype=bool)
     if columns >= rows:
-        _independent_rows_solution(np.ascontiguousarray(matrix), np.ascontiguousarray(rhs), solution, solved)
+        batched_minimum_norm_rows_solution(np.ascontiguousarray(matrix), np.ascontiguousarray(rhs), solution, solved)
     rest = np.flatnonzero(~solved)
     if rest.size:
         solution[rest] = np.einsum("ncr,nr->nc", np.linalg.pinv(matrix[rest]), rhs[rest])
     return solution
 
 
-@numba.njit(cache=True)
-def _independent_rows_solution(matrix: np.ndarray, rhs: np.ndarray, solution: np.ndarray, solved: np.ndarray) -> None:
-    """Per sample k: y = (M M^T)^-1 rhs by Cholesky and solution[k] = M^T y, solved[k] set;
-    skipped (solved[k] left False) when a pivot is not clearly positive, i.e. the rows of M
-    are dependent to rounding."""
-    count, rows, columns = matrix.shape
-    gram = np.empty((rows, rows))
-    y = np.empty(rows)
-    for k in range(count):
-        m = matrix[k]
-        scale = 0.0
-        for i in range(rows):
-            for j in range(i + 1):
-                total = 0.0
-                for c in range(columns):
-                    total += m[i, c] * m[j, c]
-                gram[i, j] = total
-            scale = max(scale, gram[i, i])
-        definite = True
-        for j in range(rows):  # in place: gram's lower triangle becomes L, M M^T = L L^T
-            pivot = gram[j, j]
-            for q in range(j):
-                pivot -= gram[j, q] * gram[j, q]
-            if pivot <= 1e-12 * scale:
-                definite = False
-                break
-            pivot = np.sqrt(pivot)
-            gram[j, j] = pivot
-            for i in range(j + 1, rows):
-                total = gram[i, j]
-                for q in range(j):
-                    total -= gram[i, q] * gram[j, q]
-                gram[i, j] = total / pivot
-        if not definite:
-            continue
-        for i in range(rows):  # L z = rhs
-            total = rhs[k, i]
-            for q in range(i):
-                total -= gram[i, q] * y[q]
-            y[i] = total / gram[i, i]
-        for i in range(rows - 1, -1, -1):  # L^T y = z
-            total = y[i]
-            for q in range(i + 1, rows):
-                total -= gram[q, i] * y[q]
-            y[i] = total / gram[i, i]
-        for c in range(columns):
-            total = 0.0
-            for i in range(rows):
-                total += m[i, c] * y[i]
-            solution[k, c] = total
-        solved[k] = True
-
-
-def _least_torque_by_phase(
-    phase: np.ndarray, jacobian: np.ndarray, forces: np.ndarray, inequalities: np.ndarray
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """``_least_torque`` for each phase pair on its used force slots; padded (N, 6) forces."""
-    count = phase.shape[0]
-    tau, force = np.zeros((count, 6)), np.zeros((count, 6))
-    unsplittable = np.zeros(count, dtype=bool)
-    pair_code = phase[:, 0] * 4 + phase[:, 1]
-    for code in np.unique(pair_code):
-        samples = np.flatnonzero(pair_code == code)
-        first = samples[0]
-        slots = np.flatnonzero(_SLOTS_USED[phase[first]].reshape(-1))
-        block = np.zeros((2 * _INEQUALITIES_PER_SIDE, 6))  # both sides' rows, block-diagonal
-        for side in range(2):
-            block[side * _INEQUALITIES_PER_SIDE : (side + 1) * _INEQUALITIES_PER_SIDE, 3 * side : 3 * side + 3] = (
-                inequalities[first, side]
-            )
-        rows = block[:, slots]
-        rows = rows[np.any(rows != 0.0, axis=1)]
-        group_jacobian = jacobian[samples][:, slots]
-        tau[samples], group_force, unsplittable[samples] = _least_torque(group_jacobian, forces[samples], rows)
-        force[samples[:, None], slots] = group_force
-    return tau, force, unsplittable
+_ACTIVE_SETS, _ACTIVE_SET_SIZES = active_set_table(2 * _INEQUALITIES_PER_SIDE, 3)
+"""Candidate active sets of the constrained split: at most 3 (the most free force
+components, two soles) of the at most 10 inequality rows of a sample."""
 
 
 def _least_torque(
-    jacobian: np.ndarray, forces: np.ndarray, inequalities: np.ndarray
+    phase: np.ndarray, kinematics: ContactKinematics, forces: np.ndarray, table: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """min sum(tau^2) over the forces meeting the base rows and G F <= 0; exact active-set search.
-
-    Returns tau, F and a mask of samples with no feasible split (those keep the
-    unconstrained least-torque split).
-    """
-    count, contacts, _ = jacobian.shape
-    if contacts == 0:
-        return forces[:, :6].copy(), np.zeros((count, 0)), np.zeros(count, dtype=bool)
-    base = np.swapaxes(jacobian[:, :, 6:], 1, 2)  # (n, 3, nc): base rows of J_c^T
-    joints = np.swapaxes(jacobian[:, :, :6], 1, 2)  # (n, 6, nc)
-    particular = _minimum_norm_solution(base, forces[:, 6:])
-    free = max(contacts - 3, 0)
-    if free == 0:
-        force = particular
-        return forces[:, :6] - np.einsum("nij,nj->ni", joints, force), force, np.zeros(count, dtype=bool)
-    # Q of base^T = Q R: its first 3 columns hold the range of base^T, the others its
-    # orthogonal complement, i.e. (a basis of) the null space of base.
-    null_space = np.linalg.qr(np.swapaxes(base, 1, 2), mode="complete")[0][:, :, 3:]  # (n, nc, d)
-    offset = forces[:, :6] - np.einsum("nij,nj->ni", joints, particular)
-    gain = joints @ null_space  # tau = offset - gain z
-    hessian = np.swapaxes(gain, 1, 2) @ gain
-    hessian += np.eye(free) * (1e-12 * np.trace(hessian, axis1=1, axis2=2)[:, None, None] + 1e-12)
-    linear = np.einsum("nji,nj->ni", gain, offset)
-    constraint = inequalities @ null_space  # (n, m, d): G N z <= -G F_p
-    bound = -particular @ inequalities.T
-    tolerance = np.maximum(np.max(np.abs(forces[:, 6:]), axis=1), 1.0) * _RELATIVE_TOLERANCE
-    inverse_hessian = np.linalg.inv(hessian)
-    unconstrained = np.einsum("nij,nj->ni", inverse_hessian, linear)
-    best_z = unconstrained.copy()
-    best_cost = np.full(count, np.inf)
-    active_sets, sizes = _active_sets(inequalities.shape[0], free)
-    _active_set_search(*(np.ascontiguousarray(array) for array in (
-        unconstrained, inverse_hessian, constraint, bound, offset, gain, tolerance)), active_sets, sizes,
-        best_z, best_cost)
-    force = particular + np.einsum("nij,nj->ni", null_space, best_z)
-    tau = offset - np.einsum("nij,nj->ni", gain, best_z)
-    return tau, force, ~np.isfinite(best_cost)
-
-
-@functools.lru_cache(maxsize=None)
-def _active_sets(rows: int, largest: int) -> tuple[np.ndarray, np.ndarray]:
-    """Every set of at most ``largest`` of ``rows`` constraints, smallest first: (J, largest)
-    row indices (the first sizes[j] of row j used) and (J,) sizes."""
-    sets = [active for size in range(largest + 1) for active in itertools.combinations(range(rows), size)]
-    table = np.full((len(sets), max(largest, 1)), -1, dtype=np.int64)
-    for index, active in enumerate(sets):
-        table[index, : len(active)] = active
-    return table, np.array([len(active) for active in sets], dtype=np.int64)
-
-
-@numba.njit(cache=True)
-def _active_set_search(
-    unconstrained: np.ndarray, inverse_hessian: np.ndarray, constraint: np.ndarray, bound: np.ndarray,
-    offset: np.ndarray, gain: np.ndarray, tolerance: np.ndarray, active_sets: np.ndarray, sizes: np.ndarray,
-    best_z: np.ndarray, best_cost: np.ndarray,
-) -> None:
-    """Per sample n, the equality-constrained optimum of each active set in turn (z minimising
-    |offset - gain z|^2 with constraint rows A at their bound): the cheapest feasible one goes
-    to best_z[n], best_cost[n] (left at inf if none is feasible), and the search stops at the
-    first that also has multipliers >= 0, the KKT point and so the optimum of the convex QP."""
-    count, rows, free = constraint.shape
-    z = np.empty(free)
-    projected = np.empty((free, free))
-    schur = np.empty((free, free))
-    gap = np.empty(free)
-    multiplier = np.empty(free)
-    for n in range(count):
-        for j in range(active_sets.shape[0]):
-            size = sizes[j]
-            z[:] = unconstrained[n]
-            optimal = True
-            if size > 0:
-                for r in range(size):
-                    row = active_sets[j, r]
-                    for a in range(free):
-                        total = 0.0
-                        for b in range(free):
-                            total += constraint[n, row, b] * inverse_hessian[n, b, a]
-                        projected[r, a] = total
-                    total = -bound[n, row]
-                    for a in range(free):
-                        total += constraint[n, row, a] * z[a]
-                    gap[r] = total
-                for r in range(size):
-                    for c in range(size):
-                        total = 0.0
-                        for a in range(free):
-                            total += projected[r, a] * constraint[n, active_sets[j, c], a]
-                        schur[r, c] = total
-                diagonal = 1.0
-                for r in range(size):
-                    diagonal *= schur[r, r]
-                determinant = _solve_small(schur, gap, size, multiplier)
-                if not (diagonal > 0.0 and abs(determinant) > 1e-10 * abs(diagonal)):
-                    continue  # the active rows are dependent: no candidate
-                for a in range(free):
-                    for r in range(size):
-                        z[a] -= projected[r, a] * multiplier[r]
-                for r in range(size):
-                    if multiplier[r] < -tolerance[n]:
-                        optimal = False
-            feasible = True
-            for row in range(rows):
-                total = -bound[n, row]
-                for a in range(free):
-                    total += constraint[n, row, a] * z[a]
-                if total > tolerance[n]:
-                    feasible = False
-                    break
-            if not feasible:
-                continue
-            cost = 0.0
-            for i in range(offset.shape[1]):
-                residual = offset[n, i]
-                for a in range(free):
-                    residual -= gain[n, i, a] * z[a]
-                cost += residual * residual
-            if cost < best_cost[n]:
-                best_cost[n] = cost
-                best_z[n] = z
-            if optimal:
-                break
-
-
-@numba.njit(cache=True)
-def _solve_small(matrix: np.ndarray, rhs: np.ndarray, size: int, solution: np.ndarray) -> float:
-    """solution[:size] = matrix[:size, :size]^-1 rhs[:size] by LU with partial pivoting (as
-    LAPACK's gesv); returns the determinant (0 and solution untouched if exactly singular)."""
-    lu = matrix[:size, :size].copy()
-    b = rhs[:size].copy()
-    determinant = 1.0
-    for c in range(size):
-        pivot = c
-        for r in range(c + 1, size):
-            if abs(lu[r, c]) > abs(lu[pivot, c]):
-                pivot = r
-        if lu[pivot, c] == 0.0:
-            return 0.0
-        if pivot != c:
-            for k in range(size):
-                lu[c, k], lu[pivot, k] = lu[pivot, k], lu[c, k]
-            b[c], b[pivot] = b[pivot], b[c]
-            determinant = -determinant
-        determinant *= lu[c, c]
-        for r in range(c + 1, size):
-            factor = lu[r, c] / lu[c, c]
-            for k in range(c, size):
-                lu[r, k] -= factor * lu[c, k]
-            b[r] -= factor * b[c]
-    for r in range(size - 1, -1, -1):
-        total = b[r]
-        for k in range(r + 1, size):
-            total -= lu[r, k] * solution[k]
-        solution[r] = total / lu[r, r]
-    return determinant
-
-
-def _wrench_about_sole(phase: np.ndarray, kinematics: ContactKinematics, side_force: np.ndarray) -> np.ndarray:
-    """(N, 2, 3) per side (Fx, Fz, My) about the sole point from the (N, 2, 3) forces at the
-    contact points: My gains the moment of (Fx, Fz) about the sole point (zero for a sole)."""
+    """min sum(tau^2) over the forces meeting the base rows of Eq. 13 and G F <= 0, per sample
+    (``_least_torque_kernel``): tau (N, 6), padded forces (N, 6) and a mask of samples with
+    no feasible split (those keep the least-torque split of the equalities alone)."""
     count = phase.shape[0]
-    samples, sides = np.arange(count)[:, None], np.arange(2)[None, :]
-    lever = kinematics.position[samples, sides, _POINT[phase]] - kinematics.position[:, :, _SOLE]
-    wrench = side_force.copy()
-    wrench[..., 2] += lever[..., 1] * side_force[..., 0] - lever[..., 0] * side_force[..., 1]
-    return wrench
+    tau, force = np.zeros((count, 6)), np.zeros((count, 6))
+    unsplittable = np.zeros(count, dtype=bool)
+    _least_torque_kernel(
+        np.ascontiguousarray(phase, dtype=np.int64), np.ascontiguousarray(kinematics.jacobian),
+        np.ascontiguousarray(kinematics.pitch_jacobian), np.ascontiguousarray(forces, dtype=float), table,
+        _POINT, _SLOTS_USED, _ACTIVE_SETS, _ACTIVE_SET_SIZES, _RELATIVE_TOLERANCE, tau, force, unsplittable,
+    )
+    return tau, force, unsplittable
+
+
+@numba.njit(cache=True)
+def _least_torque_kernel(
+    phase: np.ndarray, jacobian: np.ndarray, pitch_jacobian: np.ndarray, forces: np.ndarray, table: np.ndarray,
+    point: np.ndarray, slots_used: np.ndarray, active_sets: np.ndarray, sizes: np.ndarray, relative_tolerance: float,
+    tau: np.ndarray, force: np.ndarray, unsplittable: np.ndarray,
+) -> None:
+    """Per sample n, on the force slots its phases use (nc of the 6, side-major):
+
+    the base rows B F = Q_base (B the base columns of J_c^T, 3 x nc) have the minimum-norm
+    particular solution F_p, and every solution is F_p + N z with N (nc x nc-3) a basis of
+    B's null space; tau = offset - gain z with offset = Q_joints - J^T F_p and gain = J^T N.
+    The least sum(tau^2) with the unit inequality rows G F <= 0 (the nonzero rows of
+    ``table`` for both sides) is found by ``active_set_search`` over z; fewer than 4 used
+    slots leave no freedom (F = F_p).
+    """
+    count = phase.shape[0]
+    rows = np.empty((6, 9))  # the used rows of J_c, one per force slot
+    slots = np.empty(6, dtype=np.int64)
+    base = np.empty((3, 6))
+    gram, y = np.empty((3, 3)), np.empty(3)
+    particular, offset, solution = np.empty(6), np.empty(6), np.empty(6)
+    gain, hessian, inverse_hessian = np.empty((6, 3)), np.empty((3, 3)), np.empty((3, 3))
+    unit, column, linear, unconstrained, best_z = np.empty(3), np.empty(3), np.empty(3), np.empty(3), np.empty(3)
+    inequality = np.empty((2 * table.shape[2], 6))
+    constraint, bound = np.empty((2 * table.shape[2], 3)), np.empty(2 * table.shape[2])
+    for n in range(count):
+        used = 0
+        for side in range(2):
+            for component in range(3):
+                if slots_used[phase[n, side], component]:
+                    if component < 2:
+                        rows[used] = jacobian[n, side, point[phase[n, side]], component]
+                    else:
+                        rows[used] = pitch_jacobian[n, side]
+                    slots[used] = 3 * side + component
+                    used += 1
+        if used == 0:
+            tau[n] = forces[n, :6]
+            continue
+        for i in range(3):
+            for c in range(used):
+                base[i, c] = rows[c, 6 + i]
+        if used < 3 or not minimum_norm_rows_solution(base[:, :used], forces[n, 6:], gram, y, particular[:used]):
+            particular[:used] = np.linalg.pinv(base[:, :used]) @ forces[n, 6:]
+        for i in range(6):  # offset = Q_joints - J_joints^T F_p
+            total = forces[n, i]
+            for c in range(used):
+                total -= rows[c, i] * particular[c]
+            offset[i] = total
+        free = used - 3
+        if free <= 0:
+            tau[n] = offset
+            for c in range(used):
+                force[n, slots[c]] = particular[c]
+            continue
+        null_space = orthogonal_complement(base[:, :used].T.copy())  # (nc, free)
+        for i in range(6):
+            for a in range(free):
+                total = 0.0
+                for c in range(used):
+                    total += rows[c, i] * null_space[c, a]
+                gain[i, a] = total
+        trace = 0.0
+        for a in range(free):
+            for b in range(free):
+                total = 0.0
+                for i in range(6):
+                    total += gain[i, a] * gain[i, b]
+                hessian[a, b] = total
+            trace += hessian[a, a]
+        for a in range(free):
+            hessian[a, a] += 1e-12 * trace + 1e-12
+        for a in range(free):
+            unit[:free] = 0.0
+            unit[a] = 1.0
+            solve_small(hessian, unit, free, column)
+            inverse_hessian[:free, a] = column[:free]
+        for a in range(free):
+            total = 0.0
+            for i in range(6):
+                total += gain[i, a] * offset[i]
+            linear[a] = total
+        for a in range(free):
+            total = 0.0
+            for b in range(free):
+                total += inverse_hessian[a, b] * linear[b]
+            unconstrained[a] = total
+        count_rows = 0
+        for side in range(2):  # both sides' rows on the used slots, zero rows dropped
+            for r in range(table.shape[2]):
+                nonzero = False
+                for c in range(used):
+                    value = table[side, phase[n, side], r, slots[c] % 3] if slots[c] // 3 == side else 0.0
+                    inequality[count_rows, c] = value
+                    nonzero = nonzero or value != 0.0
+                if nonzero:
+                    count_rows += 1
+        for r in range(count_rows):  # G N z <= -G F_p
+            for a in range(free):
+                total = 0.0
+                for c in range(used):
+                    total += inequality[r, c] * null_space[c, a]
+                constraint[r, a] = total
+            total = 0.0
+            for c in range(used):
+                total -= inequality[r, c] * particular[c]
+            bound[r] = total
+        tolerance = max(np.max(np.abs(forces[n, 6:])), 1.0) * relative_tolerance
+        cost = active_set_search(unconstrained[:free], inverse_hessian[:free, :free], constraint[:count_rows, :free],
+                                 bound[:count_rows], offset, gain[:, :free], tolerance, active_sets, sizes,
+                                 best_z[:free])
+        unsplittable[n] = not np.isfinite(cost)
+        for i in range(6):
+            total = offset[i]
+            for a in range(free):
+                total -= gain[i, a] * best_z[a]
+            tau[n, i] = total
+        for c in range(used):
+            total = particular[c]
+            for a in range(free):
+                total += null_space[c, a] * best_z[a]
+            force[n, slots[c]] = total

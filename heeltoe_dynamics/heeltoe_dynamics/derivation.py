@@ -17,8 +17,7 @@ from sympy.physics import mechanics as me
 
 from heeltoe_planner.robot_model import SIDES
 
-from .codegen import METHODS
-from .parameters import CONTACT_POINTS, JOINT_ORIGINS, LINK_NAMES, parameter_names
+from .parameters import CONTACT_POINTS, JOINT_ORIGINS, LINK_NAMES, METHODS, parameter_names
 
 N_COORDINATES = 9
 

@@ -11,6 +11,9 @@ import numpy as np
 
 from heeltoe_planner.robot_model import SIDES, RobotModel
 
+METHODS: tuple[str, ...] = ("lagrange", "kane")
+"""Ways to derive the equations of motion (``derivation``): LagrangesMethod or KanesMethod."""
+
 GRAVITY = 9.81
 """Gravitational acceleration (m/s^2), along -z."""
 

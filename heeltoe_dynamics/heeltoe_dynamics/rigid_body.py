@@ -14,8 +14,8 @@ import numpy as np
 
 from heeltoe_planner.robot_model import RobotModel
 
-from .codegen import METHODS, load_generated
-from .parameters import parameter_vector
+from .codegen import load_generated
+from .parameters import METHODS, parameter_vector
 
 
 def _dynamics(method: str) -> ModuleType:

@@ -362,7 +362,7 @@ def test_kane_gives_the_same_result_and_inputs_are_checked(cycle) -> None:
 
 def test_small_solve_matches_lapack_and_pivots():
     """The constrained split's k x k (k <= 3) solve against numpy's LAPACK solve and det."""
-    from heeltoe_dynamics.contacts import _solve_small
+    from heeltoe_dynamics.small_linear_algebra import solve_small as _solve_small
 
     rng = np.random.default_rng(5)
     cases = [rng.normal(size=(k, k)) for k in (1, 2, 3) for _ in range(20)]

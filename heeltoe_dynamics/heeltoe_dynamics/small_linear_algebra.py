@@ -1,0 +1,270 @@
+"""Dense linear algebra on tiny matrices (at most 9 x 12), compiled by numba for use inside
+per-sample kernels, where a LAPACK call's overhead would exceed the arithmetic.
+
+Used by ``contacts``: the minimum-norm solution of the base rows of Eq. 13, a basis of
+their null space, and the exact active-set search of the constrained split's small
+convex QP.  Every function works on one sample's arrays and allocates little, so a
+kernel can call it once per sample.
+"""
+
+from __future__ import annotations
+
+import itertools
+
+import numba
+import numpy as np
+
+
+@numba.njit(cache=True)
+def minimum_norm_rows_solution(matrix: np.ndarray, rhs: np.ndarray, gram: np.ndarray, y: np.ndarray,
+                               solution: np.ndarray) -> bool:
+    """solution = M^T (M M^T)^-1 rhs for one (r, c) matrix M, r <= c, by Cholesky of M M^T
+    (``gram`` (r, r) and ``y`` (r,) scratch): the minimum-norm solution of M x = rhs.
+
+    Returns False (``solution`` unspecified) when a pivot is not clearly positive, i.e. the
+    rows of M are dependent to rounding; the caller then takes the pseudoinverse.
+    """
+    rows, columns = matrix.shape
+    scale = 0.0
+    for i in range(rows):
+        for j in range(i + 1):
+            total = 0.0
+            for c in range(columns):
+                total += matrix[i, c] * matrix[j, c]
+            gram[i, j] = total
+        scale = max(scale, gram[i, i])
+    for j in range(rows):  # in place: gram's lower triangle becomes L, M M^T = L L^T
+        pivot = gram[j, j]
+        for q in range(j):
+            pivot -= gram[j, q] * gram[j, q]
+        if pivot <= 1e-12 * scale:
+            return False
+        pivot = np.sqrt(pivot)
+        gram[j, j] = pivot
+        for i in range(j + 1, rows):
+            total = gram[i, j]
+            for q in range(j):
+                total -= gram[i, q] * gram[j, q]
+            gram[i, j] = total / pivot
+    for i in range(rows):  # L z = rhs
+        total = rhs[i]
+        for q in range(i):
+            total -= gram[i, q] * y[q]
+        y[i] = total / gram[i, i]
+    for i in range(rows - 1, -1, -1):  # L^T y = z
+        total = y[i]
+        for q in range(i + 1, rows):
+            total -= gram[q, i] * y[q]
+        y[i] = total / gram[i, i]
+    for c in range(columns):
+        total = 0.0
+        for i in range(rows):
+            total += matrix[i, c] * y[i]
+        solution[c] = total
+    return True
+
+
+@numba.njit(cache=True)
+def batched_minimum_norm_rows_solution(matrix: np.ndarray, rhs: np.ndarray, solution: np.ndarray,
+                                       solved: np.ndarray) -> None:
+    """``minimum_norm_rows_solution`` of each sample k of (n, r, c) ``matrix`` and (n, r)
+    ``rhs`` into solution[k], solved[k] set; solved[k] left False where the rows are dependent."""
+    count, rows, _ = matrix.shape
+    gram = np.empty((rows, rows))
+    y = np.empty(rows)
+    for k in range(count):
+        solved[k] = minimum_norm_rows_solution(matrix[k], rhs[k], gram, y, solution[k])
+
+
+@numba.njit(cache=True)
+def minimum_norm_solution(matrix: np.ndarray, rhs: np.ndarray) -> np.ndarray:
+    """pinv(matrix) rhs for one (r, c) matrix: by ``minimum_norm_rows_solution`` where the
+    rows are clearly independent, by the SVD pseudoinverse otherwise (c < r, or dependent rows)."""
+    rows, columns = matrix.shape
+    solution = np.zeros(columns)
+    if columns >= rows and minimum_norm_rows_solution(matrix, rhs, np.empty((rows, rows)), np.empty(rows), solution):
+        return solution
+    return np.linalg.pinv(matrix) @ rhs
+
+
+@numba.njit(cache=True)
+def orthogonal_complement(columns: np.ndarray) -> np.ndarray:
+    """(n, n - k): an orthonormal basis of the complement of the span of the k columns of
+    ``columns`` (n, k), k <= n: the last n - k columns of Q in the complete Householder QR
+    ``columns = Q R`` (as LAPACK's geqrf/orgqr; a column already zero below the diagonal
+    is left unreflected)."""
+    n, k = columns.shape
+    work = columns.copy()
+    reflectors = np.zeros((k, n))
+    for j in range(k):
+        norm = 0.0
+        for i in range(j, n):
+            norm += work[i, j] * work[i, j]
+        norm = np.sqrt(norm)
+        if norm == 0.0:
+            continue
+        alpha = work[j, j]
+        beta = -norm if alpha >= 0.0 else norm
+        v = reflectors[j]
+        v[j] = alpha - beta
+        for i in range(j + 1, n):
+            v[i] = work[i, j]
+        length = 0.0
+        for i in range(j, n):
+            length += v[i] * v[i]
+        for i in range(j, n):
+            v[i] /= np.sqrt(length)
+        for c in range(j, k):  # work = (I - 2 v v^T) work
+            dot = 0.0
+            for i in range(j, n):
+                dot += v[i] * work[i, c]
+            for i in range(j, n):
+                work[i, c] -= 2.0 * v[i] * dot
+    basis = np.zeros((n, n - k))
+    for c in range(n - k):
+        basis[k + c, c] = 1.0
+    for j in range(k - 1, -1, -1):  # basis = H_0 H_1 ... H_{k-1} [e_k ... e_{n-1}]
+        v = reflectors[j]
+        for c in range(n - k):
+            dot = 0.0
+            for i in range(j, n):
+                dot += v[i] * basis[i, c]
+            for i in range(j, n):
+                basis[i, c] -= 2.0 * v[i] * dot
+    return basis
+
+
+def active_set_table(rows: int, largest: int) -> tuple[np.ndarray, np.ndarray]:
+    """Every set of at most ``largest`` of ``rows`` constraints, smallest first and each size in
+    lexicographic order: (J, largest) row indices (the first sizes[j] of row j used) and (J,)
+    sizes.  The sets of fewer rows are the subsequence of those whose indices are all below
+    their count, in the same order."""
+    sets = [active for size in range(largest + 1) for active in itertools.combinations(range(rows), size)]
+    table = np.full((len(sets), max(largest, 1)), -1, dtype=np.int64)
+    for index, active in enumerate(sets):
+        table[index, : len(active)] = active
+    return table, np.array([len(active) for active in sets], dtype=np.int64)
+
+
+@numba.njit(cache=True)
+def active_set_search(
+    unconstrained: np.ndarray, inverse_hessian: np.ndarray, constraint: np.ndarray, bound: np.ndarray,
+    offset: np.ndarray, gain: np.ndarray, tolerance: float, active_sets: np.ndarray, sizes: np.ndarray,
+    best_z: np.ndarray,
+) -> float:
+    """min |offset - gain z|^2 subject to constraint z <= bound, for one sample: z (d,), d <= 3.
+
+    ``unconstrained`` is the free optimum and ``inverse_hessian`` (d, d) the inverse of the
+    cost's Hessian (gain^T gain, regularised).  The active sets of ``active_sets, sizes``
+    (``active_set_table``) with at most d rows, all of them rows of ``constraint`` (m, d),
+    are tried in order: each one's equality-constrained optimum (its rows at their bound)
+    that is feasible to ``tolerance`` and cheaper than the best so far goes to ``best_z``,
+    and the search stops at the first that also has multipliers >= -tolerance, the KKT point
+    and so the optimum of the convex QP.  Returns the best cost, inf if no set is feasible
+    (``best_z`` then keeps ``unconstrained``).
+    """
+    rows, free = constraint.shape
+    z = np.empty(free)
+    projected = np.empty((free, free))
+    schur = np.empty((free, free))
+    gap = np.empty(free)
+    multiplier = np.empty(free)
+    best_z[:] = unconstrained
+    best_cost = np.inf
+    for j in range(active_sets.shape[0]):
+        size = sizes[j]
+        if size > free:
+            break  # the table is ordered by size
+        outside = False
+        for r in range(size):
+            if active_sets[j, r] >= rows:
+                outside = True
+        if outside:
+            continue
+        z[:] = unconstrained
+        optimal = True
+        if size > 0:
+            for r in range(size):
+                row = active_sets[j, r]
+                for a in range(free):
+                    total = 0.0
+                    for b in range(free):
+                        total += constraint[row, b] * inverse_hessian[b, a]
+                    projected[r, a] = total
+                total = -bound[row]
+                for a in range(free):
+                    total += constraint[row, a] * z[a]
+                gap[r] = total
+            for r in range(size):
+                for c in range(size):
+                    total = 0.0
+                    for a in range(free):
+                        total += projected[r, a] * constraint[active_sets[j, c], a]
+                    schur[r, c] = total
+            diagonal = 1.0
+            for r in range(size):
+                diagonal *= schur[r, r]
+            determinant = solve_small(schur, gap, size, multiplier)
+            if not (diagonal > 0.0 and abs(determinant) > 1e-10 * abs(diagonal)):
+                continue  # the active rows are dependent: no candidate
+            for a in range(free):
+                for r in range(size):
+                    z[a] -= projected[r, a] * multiplier[r]
+            for r in range(size):
+                if multiplier[r] < -tolerance:
+                    optimal = False
+        feasible = True
+        for row in range(rows):
+            total = -bound[row]
+            for a in range(free):
+                total += constraint[row, a] * z[a]
+            if total > tolerance:
+                feasible = False
+                break
+        if not feasible:
+            continue
+        cost = 0.0
+        for i in range(offset.shape[0]):
+            residual = offset[i]
+            for a in range(free):
+                residual -= gain[i, a] * z[a]
+            cost += residual * residual
+        if cost < best_cost:
+            best_cost = cost
+            best_z[:] = z
+        if optimal:
+            break
+    return best_cost
+
+
+@numba.njit(cache=True)
+def solve_small(matrix: np.ndarray, rhs: np.ndarray, size: int, solution: np.ndarray) -> float:
+    """solution[:size] = matrix[:size, :size]^-1 rhs[:size] by LU with partial pivoting (as
+    LAPACK's gesv); returns the determinant (0 and solution untouched if exactly singular)."""
+    lu = matrix[:size, :size].copy()
+    b = rhs[:size].copy()
+    determinant = 1.0
+    for c in range(size):
+        pivot = c
+        for r in range(c + 1, size):
+            if abs(lu[r, c]) > abs(lu[pivot, c]):
+                pivot = r
+        if lu[pivot, c] == 0.0:
+            return 0.0
+        if pivot != c:
+            for k in range(size):
+                lu[c, k], lu[pivot, k] = lu[pivot, k], lu[c, k]
+            b[c], b[pivot] = b[pivot], b[c]
+            determinant = -determinant
+        determinant *= lu[c, c]
+        for r in range(c + 1, size):
+            factor = lu[r, c] / lu[c, c]
+            for k in range(c, size):
+                lu[r, k] -= factor * lu[c, k]
+            b[r] -= factor * b[c]
+    for r in range(size - 1, -1, -1):
+        total = b[r]
+        for k in range(r + 1, size):
+            total -= lu[r, k] * solution[k]
+        solution[r] = total / lu[r, r]
+    return determinant
