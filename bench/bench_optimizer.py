@@ -1,10 +1,14 @@
 """Benchmark of the optimiser's inner loop: one full gait evaluation, and evaluations/s.
 
-Prints the median time of one evaluation (plan + dynamics + objectives and realisability
-checks) of Table 3's gait at the sample rate given, on one core, split into its stages;
-the same full evaluation under the default (constrained split, realisable constraints)
-against the previous default (pseudoinverse split, the paper's penalties) in the same run;
-and the evaluations per second of a batch of random genomes, serial and on a process pool.
+Prints the min and median time of one evaluation (plan + dynamics + objectives and
+realisability checks) of Table 3's gait at the sample rate given, on one core, split into
+its stages and timed interleaved with the yardstick: a Python loop over Pinocchio's RNEA
+on the same samples (inverse dynamics alone); the same full evaluation under the default
+(constrained split, realisable constraints) against the previous default (pseudoinverse
+split, the paper's penalties); and the evaluations per second of a batch of random genomes
+and of plannable ones, serial, on a process pool and on a Dask LocalCluster of as many
+worker processes.  Targets (issue 17): full evaluation <= 1.0 ms and no slower than the
+Pinocchio loop; pool and Dask >= 1.8x serial on plannable genomes with 2 workers.
 
     PYTHONPATH=heeltoe_planner:heeltoe_dynamics:heeltoe_optimizer \\
         .venv/bin/python bench/bench_optimizer.py
@@ -26,24 +30,30 @@ import time
 from collections.abc import Callable
 
 from heeltoe_dynamics.dynamics import compute_dynamics
+from heeltoe_dynamics.pinocchio_reference import PinocchioReference
+from heeltoe_planner.errors import GaitPlanningError
 from heeltoe_planner.gait import plan_cycle
 from heeltoe_planner.gait_parameters import GaitParameters
 
 from heeltoe_optimizer.evaluation import EvaluationSettings, GaitFitness, cached_model, evaluate_gait
-from heeltoe_optimizer.evaluators import PoolEvaluator, SerialEvaluator
+from heeltoe_optimizer.evaluators import DaskEvaluator, PoolEvaluator, SerialEvaluator
 from heeltoe_optimizer.search_space import TABLE5_BOUNDS, decode, repair_hip_order
 
 TABLE3_GENOME = (0.4, 0.15, 0.1, 0.87, 0.9, math.radians(10), math.radians(10), 0.0)
 
 
-def _median_ms(action: Callable[[], object], repeats: int) -> float:
-    action()  # warm-up: generated code loaded, caches filled
-    times = []
-    for _ in range(repeats):
-        start = time.perf_counter()
+def _interleaved_ms(actions: dict[str, Callable[[], object]], repeats: int) -> dict[str, tuple[float, float]]:
+    """(min, median) ms of each action, timed in turn ``repeats`` times after one warm-up
+    each (generated code loaded, caches filled), so load on the machine hits all alike."""
+    for action in actions.values():
         action()
-        times.append(time.perf_counter() - start)
-    return 1e3 * statistics.median(times)
+    times: dict[str, list[float]] = {name: [] for name in actions}
+    for _ in range(repeats):
+        for name, action in actions.items():
+            start = time.perf_counter()
+            action()
+            times[name].append(time.perf_counter() - start)
+    return {name: (1e3 * min(values), 1e3 * statistics.median(values)) for name, values in times.items()}
 
 
 def _random_genomes(count: int, seed: int) -> list[list[float]]:
@@ -56,11 +66,57 @@ def _random_genomes(count: int, seed: int) -> list[list[float]]:
     return genomes
 
 
-def _rate(evaluator: Callable[[list[list[float]]], object], genomes: list[list[float]]) -> float:
-    evaluator(genomes[:4])  # warm-up (pool workers import and generate-load the dynamics)
-    start = time.perf_counter()
-    evaluator(genomes)
-    return len(genomes) / (time.perf_counter() - start)
+def _plannable_genomes(count: int, seed: int, speed: float, settings: EvaluationSettings) -> list[list[float]]:
+    """``count`` random Table 5 genomes the planner accepts at ``speed`` (m/s)."""
+    rng = random.Random(seed)
+    model = cached_model(settings.urdf_path)
+    genomes: list[list[float]] = []
+    while len(genomes) < count:
+        genome = [rng.uniform(lo, up) for lo, up in zip(TABLE5_BOUNDS.lower, TABLE5_BOUNDS.upper)]
+        repair_hip_order(genome)
+        try:
+            plan_cycle(decode(genome, speed, model, settings.base), model)
+        except GaitPlanningError:
+            continue
+        genomes.append(genome)
+    return genomes
+
+
+def _rate(evaluator: Callable[[list[list[float]]], object], genomes: list[list[float]], repeats: int = 3) -> float:
+    """Best evaluations/s of ``repeats`` runs over ``genomes``, after a warm-up batch that
+    reaches every worker (each loads the compiled kernels once)."""
+    evaluator(genomes[: min(len(genomes), 32)])
+    best = 0.0
+    for _ in range(repeats):
+        start = time.perf_counter()
+        evaluator(genomes)
+        best = max(best, len(genomes) / (time.perf_counter() - start))
+    return best
+
+
+def _throughput(fitness: GaitFitness, batches: dict[str, list[list[float]]], processes: int | None,
+                with_dask: bool) -> None:
+    """Serial, pool and (optionally) Dask evaluations/s of each batch, with their ratios."""
+    serial = {name: _rate(SerialEvaluator(fitness), genomes) for name, genomes in batches.items()}
+    with PoolEvaluator(fitness, processes=processes) as pool:
+        pooled = {name: _rate(pool, genomes) for name, genomes in batches.items()}
+        processes = pool.processes
+    dasked: dict[str, float] = {}
+    if with_dask:
+        from distributed import Client, LocalCluster
+
+        with LocalCluster(n_workers=processes, threads_per_worker=1, processes=True, dashboard_address=None) as cluster, \
+                Client(cluster) as client, DaskEvaluator(fitness, client) as dask:
+            dasked = {name: _rate(dask, genomes) for name, genomes in batches.items()}
+    for name, genomes in batches.items():
+        print(f"{len(genomes)} {name} genomes:")
+        print(f"  serial              {serial[name]:7.1f} evaluations/s")
+        print(f"  pool of {processes:<2d}          {pooled[name]:7.1f} evaluations/s  (x{pooled[name] / serial[name]:.2f}"
+              f"{'; target >= x1.80' if name == 'plannable' else ''})")
+        if dasked:
+            print(f"  Dask, {processes} workers     {dasked[name]:7.1f} evaluations/s  (x{dasked[name] / serial[name]:.2f}"
+                  f"{'; target >= x1.80' if name == 'plannable' else ''})")
+    print(f"  (load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores at the end: the ratios need the cores free)")
 
 
 def main() -> None:
@@ -70,6 +126,7 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=200, help="timed single evaluations")
     parser.add_argument("--batch", type=int, default=400, help="random genomes per throughput run")
     parser.add_argument("--processes", type=int, default=None, help="pool size (default: all cores)")
+    parser.add_argument("--no-dask", action="store_true", help="leave out the Dask LocalCluster")
     args = parser.parse_args()
 
     base = dataclasses.replace(GaitParameters(), sample_rate=args.sample_rate)
@@ -79,33 +136,37 @@ def main() -> None:
     params = decode(TABLE3_GENOME, speed, model, base)
     cycle = plan_cycle(params, model)
 
-    plan_ms = _median_ms(lambda: plan_cycle(params, model), args.repeats)
-    dynamics_ms = _median_ms(lambda: compute_dynamics(cycle, split=args.split), args.repeats)
-    total_ms = _median_ms(lambda: evaluate_gait(params, model, settings), args.repeats)
-    print(f"Table 3 gait at 1 km/h, {params.sample_count} samples ({args.sample_rate:g} Hz), split {args.split}")
-    print(f"  plan_cycle          {plan_ms:7.2f} ms (median of {args.repeats})")
-    print(f"  compute_dynamics    {dynamics_ms:7.2f} ms")
-    print(f"  full evaluation     {total_ms:7.2f} ms  (objectives + checks: "
-          f"{total_ms - plan_ms - dynamics_ms:.2f} ms)")
+    reference = PinocchioReference(model)
+    times = _interleaved_ms({
+        "plan": lambda: plan_cycle(params, model),
+        "dynamics": lambda: compute_dynamics(cycle, split=args.split),
+        "full": lambda: evaluate_gait(params, model, settings),
+        "pinocchio": lambda: reference.rnea(cycle.q, cycle.qd, cycle.qdd),
+    }, args.repeats)
+    print(f"Table 3 gait at 1 km/h, {params.sample_count} samples ({args.sample_rate:g} Hz), split {args.split}, "
+          f"min / median of {args.repeats} interleaved runs on one core:")
+    for name, label in (("plan", "plan_cycle"), ("dynamics", "compute_dynamics"), ("full", "full evaluation"),
+                        ("pinocchio", "Pinocchio RNEA loop")):
+        print(f"  {label:<22}{times[name][0]:7.3f} / {times[name][1]:7.3f} ms")
+    full, pinocchio = times["full"][1], times["pinocchio"][1]
+    print(f"  objectives + checks   about {full - times['plan'][1] - times['dynamics'][1]:.3f} ms (by difference)")
+    print(f"  full evaluation / Pinocchio RNEA loop (inverse dynamics alone) = {full / pinocchio:.2f}  "
+          f"(target <= 1.00; median {full:.3f} ms, target <= 1.0 ms)")
     default = EvaluationSettings(base=base)
     previous = EvaluationSettings(split="pseudoinverse", constraints="paper", base=base)
-    default_ms = _median_ms(lambda: evaluate_gait(params, model, default), args.repeats)
-    previous_ms = _median_ms(lambda: evaluate_gait(params, model, previous, check_contacts=False), args.repeats)
+    compared = _interleaved_ms({
+        "default": lambda: evaluate_gait(params, model, default),
+        "previous": lambda: evaluate_gait(params, model, previous, check_contacts=False),
+    }, args.repeats)
     print("one full evaluation, same run, median on one core:")
-    print(f"  default: constrained split, every realisability check        {default_ms:7.2f} ms")
-    print(f"  previous default: pseudoinverse split, the paper's penalties {previous_ms:7.2f} ms  "
-          f"(default / previous = {default_ms / previous_ms:.2f})")
+    print(f"  default: constrained split, every realisability check        {compared['default'][1]:7.3f} ms")
+    print(f"  previous default: pseudoinverse split, the paper's penalties {compared['previous'][1]:7.3f} ms  "
+          f"(default / previous = {compared['default'][1] / compared['previous'][1]:.2f})")
 
     fitness = GaitFitness(speed, settings)
-    genomes = _random_genomes(args.batch, seed=1)
-    serial = _rate(SerialEvaluator(fitness), genomes)
-    with PoolEvaluator(fitness, processes=args.processes) as pool:
-        pooled = _rate(pool, genomes)
-        processes = pool.processes
-    print(f"{args.batch} random genomes in the Table 5 box (unplannable ones are cheap):")
-    print(f"  serial              {serial:7.1f} evaluations/s")
-    print(f"  pool of {processes:<2d}          {pooled:7.1f} evaluations/s  (x{pooled / serial:.2f})")
-
+    batches = {"random (unplannable ones are cheap)": _random_genomes(args.batch, seed=1),
+               "plannable": _plannable_genomes(args.batch, seed=2, speed=speed, settings=settings)}
+    _throughput(fitness, batches, args.processes, not args.no_dask)
 
 if __name__ == "__main__":
     main()

@@ -121,18 +121,28 @@ class DaskEvaluator:
 
     ``scheduler`` is a scheduler address (``"tcp://host:8786"``; the evaluator
     then owns the client and closes it) or an existing ``distributed.Client``.
+    The fitness is sent to every worker once (scattered, broadcast), and a batch goes
+    out as a few chunks per worker (``chunks_per_worker``), each task evaluating one
+    chunk: a task per vector would cost Dask's per-task overhead (about a millisecond)
+    per evaluation of about the same duration.
     """
 
-    def __init__(self, fitness: FitnessFunction, scheduler: Any) -> None:
+    def __init__(self, fitness: FitnessFunction, scheduler: Any, chunks_per_worker: int = 4) -> None:
         from distributed import Client
 
         self.fitness = fitness
+        self.chunks_per_worker = chunks_per_worker
         self._owns_client = isinstance(scheduler, str)
         self.client = Client(scheduler) if self._owns_client else scheduler
+        self._fitness_future = self.client.scatter(fitness, broadcast=True, hash=False)
 
     def __call__(self, vectors: list[list[float]]) -> list[Fitness]:
-        futures = self.client.map(self.fitness, vectors, pure=False)
-        return [plain_fitness(v) for v in self.client.gather(futures)]
+        workers = max(1, len(self.client.scheduler_info().get("workers", {})))
+        chunk = max(1, -(-len(vectors) // (self.chunks_per_worker * workers)))
+        chunks = [[[float(x) for x in vector] for vector in vectors[start : start + chunk]]
+                  for start in range(0, len(vectors), chunk)]
+        futures = self.client.map(_evaluate_chunk, chunks, fitness=self._fitness_future, pure=False)
+        return [plain_fitness(v) for values in self.client.gather(futures) for v in values]
 
     def close(self) -> None:
         """Close the client if this evaluator opened it."""
@@ -149,6 +159,11 @@ class DaskEvaluator:
         traceback: TracebackType | None,
     ) -> None:
         self.close()
+
+
+def _evaluate_chunk(vectors: list[list[float]], fitness: FitnessFunction) -> list[Fitness]:
+    """One Dask task: the fitness of each vector of a chunk, in order."""
+    return [fitness(vector) for vector in vectors]
 
 
 def open_evaluator(
