@@ -40,7 +40,8 @@ if TYPE_CHECKING:
 
 CACHE_ENV_VAR = "HEELTOE_CACHE_DIR"
 _SOURCES = ("derivation.py", "codegen.py", "parameters.py")
-_loaded: dict[str, ModuleType] = {}
+_loaded: dict[tuple[str, str | None], ModuleType] = {}
+"""Loaded modules by (name, $HEELTOE_CACHE_DIR): the derivation sources are read once per process."""
 
 
 class CodeCacheError(RuntimeError):
@@ -96,10 +97,10 @@ def _verified_source(path: Path) -> bytes | None:
 
 def load_generated(module_name: str) -> ModuleType:
     """Import the generated module, generating it first when the cache lacks it (or it fails its hash)."""
-    path = generated_module_path(module_name)
-    cached = _loaded.get(str(path))
-    if cached is not None:
+    cached = _loaded.get((module_name, os.environ.get(CACHE_ENV_VAR)))
+    if cached is not None:  # the fast path of every dynamics call: no path built, no file touched
         return cached
+    path = generated_module_path(module_name)
     path.parent.mkdir(mode=0o700, parents=True, exist_ok=True)
     check_private(path.parent)
     if (path.parent / "__pycache__").exists():
@@ -113,7 +114,7 @@ def load_generated(module_name: str) -> ModuleType:
     module = importlib.util.module_from_spec(spec)
     sys.modules[path.stem] = module  # numba's kernel cache re-imports the module by name
     exec(compile(source, str(path), "exec"), module.__dict__)  # the verified bytes, not a re-read file
-    _loaded[str(path)] = module
+    _loaded[(module_name, os.environ.get(CACHE_ENV_VAR))] = module
     return module
 
 
