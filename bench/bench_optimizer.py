@@ -22,6 +22,7 @@ for _variable in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_variable, "1")  # one core per evaluation: set before numpy loads
 
 import argparse
+import contextlib
 import dataclasses
 import math
 import random
@@ -82,40 +83,46 @@ def _plannable_genomes(count: int, seed: int, speed: float, settings: Evaluation
     return genomes
 
 
-def _rate(evaluator: Callable[[list[list[float]]], object], genomes: list[list[float]], repeats: int = 3) -> float:
-    """Best evaluations/s of ``repeats`` runs over ``genomes``, after a warm-up batch that
-    reaches every worker (each loads the compiled kernels once)."""
-    evaluator(genomes[: min(len(genomes), 32)])
-    best = 0.0
-    for _ in range(repeats):
-        start = time.perf_counter()
-        evaluator(genomes)
-        best = max(best, len(genomes) / (time.perf_counter() - start))
-    return best
+def _rates(evaluators: dict[str, Callable[[list[list[float]]], object]], genomes: list[list[float]],
+           rounds: int) -> dict[str, list[float]]:
+    """Evaluations/s of each evaluator over ``genomes``, ``rounds`` times in turn (so a change
+    of the machine's load hits all alike), after a warm-up batch that reaches every worker
+    (each loads the compiled kernels once)."""
+    for evaluator in evaluators.values():
+        evaluator(genomes[: min(len(genomes), 32)])
+    rates: dict[str, list[float]] = {name: [] for name in evaluators}
+    for _ in range(rounds):
+        for name, evaluator in evaluators.items():
+            start = time.perf_counter()
+            evaluator(genomes)
+            rates[name].append(len(genomes) / (time.perf_counter() - start))
+    return rates
 
 
 def _throughput(fitness: GaitFitness, batches: dict[str, list[list[float]]], processes: int | None,
-                with_dask: bool) -> None:
-    """Serial, pool and (optionally) Dask evaluations/s of each batch, with their ratios."""
-    serial = {name: _rate(SerialEvaluator(fitness), genomes) for name, genomes in batches.items()}
-    with PoolEvaluator(fitness, processes=processes) as pool:
-        pooled = {name: _rate(pool, genomes) for name, genomes in batches.items()}
-        processes = pool.processes
-    dasked: dict[str, float] = {}
-    if with_dask:
-        from distributed import Client, LocalCluster
+                with_dask: bool, rounds: int) -> None:
+    """Serial, pool and (optionally) Dask evaluations/s of each batch: the median over rounds,
+    and the median of each round's ratio to the serial run beside it."""
+    with contextlib.ExitStack() as stack:
+        pool = stack.enter_context(PoolEvaluator(fitness, processes=processes))
+        evaluators: dict[str, Callable[[list[list[float]]], object]] = {
+            "serial": SerialEvaluator(fitness), f"pool of {pool.processes}": pool}
+        if with_dask:
+            from distributed import Client, LocalCluster
 
-        with LocalCluster(n_workers=processes, threads_per_worker=1, processes=True, dashboard_address=None) as cluster, \
-                Client(cluster) as client, DaskEvaluator(fitness, client) as dask:
-            dasked = {name: _rate(dask, genomes) for name, genomes in batches.items()}
-    for name, genomes in batches.items():
-        print(f"{len(genomes)} {name} genomes:")
-        print(f"  serial              {serial[name]:7.1f} evaluations/s")
-        print(f"  pool of {processes:<2d}          {pooled[name]:7.1f} evaluations/s  (x{pooled[name] / serial[name]:.2f}"
-              f"{'; target >= x1.80' if name == 'plannable' else ''})")
-        if dasked:
-            print(f"  Dask, {processes} workers     {dasked[name]:7.1f} evaluations/s  (x{dasked[name] / serial[name]:.2f}"
-                  f"{'; target >= x1.80' if name == 'plannable' else ''})")
+            cluster = stack.enter_context(LocalCluster(n_workers=pool.processes, threads_per_worker=1, processes=True,
+                                                       dashboard_address=None))
+            client = stack.enter_context(Client(cluster))
+            evaluators[f"Dask, {pool.processes} workers"] = stack.enter_context(DaskEvaluator(fitness, client))
+        for batch, genomes in batches.items():
+            rates = _rates(evaluators, genomes, rounds)
+            print(f"{len(genomes)} {batch} genomes, median of {rounds} interleaved rounds:")
+            for name, values in rates.items():
+                line = f"  {name:<18}{statistics.median(values):7.1f} evaluations/s"
+                if name != "serial":
+                    ratio = statistics.median(v / s for v, s in zip(values, rates["serial"]))
+                    line += f"  (x{ratio:.2f}{'; target >= x1.80' if batch == 'plannable' else ''})"
+                print(line)
     print(f"  (load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores at the end: the ratios need the cores free)")
 
 
@@ -126,6 +133,7 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=200, help="timed single evaluations")
     parser.add_argument("--batch", type=int, default=400, help="random genomes per throughput run")
     parser.add_argument("--processes", type=int, default=None, help="pool size (default: all cores)")
+    parser.add_argument("--rounds", type=int, default=5, help="interleaved throughput rounds")
     parser.add_argument("--no-dask", action="store_true", help="leave out the Dask LocalCluster")
     args = parser.parse_args()
 
@@ -166,7 +174,7 @@ def main() -> None:
     fitness = GaitFitness(speed, settings)
     batches = {"random (unplannable ones are cheap)": _random_genomes(args.batch, seed=1),
                "plannable": _plannable_genomes(args.batch, seed=2, speed=speed, settings=settings)}
-    _throughput(fitness, batches, args.processes, not args.no_dask)
+    _throughput(fitness, batches, args.processes, not args.no_dask, args.rounds)
 
 if __name__ == "__main__":
     main()
