@@ -284,6 +284,7 @@ def _least_torque_kernel(
     unit, column, linear, unconstrained, best_z = np.empty(3), np.empty(3), np.empty(3), np.empty(3), np.empty(3)
     inequality = np.empty((2 * table.shape[2], 6))
     constraint, bound = np.empty((2 * table.shape[2], 3)), np.empty(2 * table.shape[2])
+    optimum = -1  # the previous sample's optimal active set, tried first when the phases are the same
     for n in range(count):
         used = 0
         for side in range(2):
@@ -367,9 +368,11 @@ def _least_torque_kernel(
                 total -= inequality[r, c] * particular[c]
             bound[r] = total
         tolerance = max(np.max(np.abs(forces[n, 6:])), 1.0) * relative_tolerance
-        cost = active_set_search(unconstrained[:free], inverse_hessian[:free, :free], constraint[:count_rows, :free],
-                                 bound[:count_rows], offset, gain[:, :free], tolerance, active_sets, sizes,
-                                 best_z[:free])
+        same_phases = n > 0 and phase[n, 0] == phase[n - 1, 0] and phase[n, 1] == phase[n - 1, 1]
+        cost, optimum = active_set_search(unconstrained[:free], inverse_hessian[:free, :free],
+                                          constraint[:count_rows, :free], bound[:count_rows], offset, gain[:, :free],
+                                          tolerance, active_sets, sizes, best_z[:free],
+                                          optimum if same_phases else -1)
         unsplittable[n] = not np.isfinite(cost)
         for i in range(6):
             total = offset[i]

@@ -147,21 +147,80 @@ def active_set_table(rows: int, largest: int) -> tuple[np.ndarray, np.ndarray]:
 
 
 @numba.njit(cache=True)
+def _active_set_candidate(
+    active: np.ndarray, size: int, unconstrained: np.ndarray, inverse_hessian: np.ndarray, constraint: np.ndarray,
+    bound: np.ndarray, offset: np.ndarray, gain: np.ndarray, tolerance: float, z: np.ndarray,
+    projected: np.ndarray, schur: np.ndarray, gap: np.ndarray, multiplier: np.ndarray,
+) -> tuple[float, bool]:
+    """The optimum z of |offset - gain z|^2 with the constraint rows ``active[:size]`` at their
+    bound: (its cost, whether its multipliers are all >= -tolerance), cost inf when the rows
+    are dependent or z breaks a row of ``constraint`` by more than ``tolerance``."""
+    rows, free = constraint.shape
+    z[:] = unconstrained
+    optimal = True
+    if size > 0:
+        for r in range(size):
+            row = active[r]
+            for a in range(free):
+                total = 0.0
+                for b in range(free):
+                    total += constraint[row, b] * inverse_hessian[b, a]
+                projected[r, a] = total
+            total = -bound[row]
+            for a in range(free):
+                total += constraint[row, a] * z[a]
+            gap[r] = total
+        for r in range(size):
+            for c in range(size):
+                total = 0.0
+                for a in range(free):
+                    total += projected[r, a] * constraint[active[c], a]
+                schur[r, c] = total
+        diagonal = 1.0
+        for r in range(size):
+            diagonal *= schur[r, r]
+        determinant = solve_small(schur, gap, size, multiplier)
+        if not (diagonal > 0.0 and abs(determinant) > 1e-10 * abs(diagonal)):
+            return np.inf, False  # the active rows are dependent: no candidate
+        for a in range(free):
+            for r in range(size):
+                z[a] -= projected[r, a] * multiplier[r]
+        for r in range(size):
+            if multiplier[r] < -tolerance:
+                optimal = False
+    for row in range(rows):
+        total = -bound[row]
+        for a in range(free):
+            total += constraint[row, a] * z[a]
+        if total > tolerance:
+            return np.inf, False
+    cost = 0.0
+    for i in range(offset.shape[0]):
+        residual = offset[i]
+        for a in range(free):
+            residual -= gain[i, a] * z[a]
+        cost += residual * residual
+    return cost, optimal
+
+
+@numba.njit(cache=True)
 def active_set_search(
     unconstrained: np.ndarray, inverse_hessian: np.ndarray, constraint: np.ndarray, bound: np.ndarray,
     offset: np.ndarray, gain: np.ndarray, tolerance: float, active_sets: np.ndarray, sizes: np.ndarray,
-    best_z: np.ndarray,
-) -> float:
+    best_z: np.ndarray, first: int,
+) -> tuple[float, int]:
     """min |offset - gain z|^2 subject to constraint z <= bound, for one sample: z (d,), d <= 3.
 
     ``unconstrained`` is the free optimum and ``inverse_hessian`` (d, d) the inverse of the
-    cost's Hessian (gain^T gain, regularised).  The active sets of ``active_sets, sizes``
-    (``active_set_table``) with at most d rows, all of them rows of ``constraint`` (m, d),
-    are tried in order: each one's equality-constrained optimum (its rows at their bound)
-    that is feasible to ``tolerance`` and cheaper than the best so far goes to ``best_z``,
-    and the search stops at the first that also has multipliers >= -tolerance, the KKT point
-    and so the optimum of the convex QP.  Returns the best cost, inf if no set is feasible
-    (``best_z`` then keeps ``unconstrained``).
+    cost's Hessian (gain^T gain, regularised).  The set ``active_sets[first]`` (e.g. the
+    previous sample's optimum; -1 for none) is tried first and taken if it is a KKT point
+    (feasible to ``tolerance``, multipliers >= -tolerance), the optimum of the convex QP.
+    Otherwise the active sets of ``active_sets, sizes`` (``active_set_table``) with at most
+    d rows, all of them rows of ``constraint`` (m, d), are tried in order: each one's
+    equality-constrained optimum that is feasible and cheaper than the best so far goes to
+    ``best_z``, and the search stops at the first KKT point.  Returns the best cost (inf if
+    no set is feasible; ``best_z`` then keeps ``unconstrained``) and the index of the KKT
+    set (-1 if none was found).
     """
     rows, free = constraint.shape
     z = np.empty(free)
@@ -170,6 +229,13 @@ def active_set_search(
     gap = np.empty(free)
     multiplier = np.empty(free)
     best_z[:] = unconstrained
+    if 0 <= first < active_sets.shape[0] and sizes[first] <= free and np.all(active_sets[first, : sizes[first]] < rows):
+        cost, optimal = _active_set_candidate(active_sets[first], sizes[first], unconstrained, inverse_hessian,
+                                              constraint, bound, offset, gain, tolerance, z, projected, schur, gap,
+                                              multiplier)
+        if optimal and np.isfinite(cost):
+            best_z[:] = z
+            return cost, first
     best_cost = np.inf
     for j in range(active_sets.shape[0]):
         size = sizes[j]
@@ -181,60 +247,14 @@ def active_set_search(
                 outside = True
         if outside:
             continue
-        z[:] = unconstrained
-        optimal = True
-        if size > 0:
-            for r in range(size):
-                row = active_sets[j, r]
-                for a in range(free):
-                    total = 0.0
-                    for b in range(free):
-                        total += constraint[row, b] * inverse_hessian[b, a]
-                    projected[r, a] = total
-                total = -bound[row]
-                for a in range(free):
-                    total += constraint[row, a] * z[a]
-                gap[r] = total
-            for r in range(size):
-                for c in range(size):
-                    total = 0.0
-                    for a in range(free):
-                        total += projected[r, a] * constraint[active_sets[j, c], a]
-                    schur[r, c] = total
-            diagonal = 1.0
-            for r in range(size):
-                diagonal *= schur[r, r]
-            determinant = solve_small(schur, gap, size, multiplier)
-            if not (diagonal > 0.0 and abs(determinant) > 1e-10 * abs(diagonal)):
-                continue  # the active rows are dependent: no candidate
-            for a in range(free):
-                for r in range(size):
-                    z[a] -= projected[r, a] * multiplier[r]
-            for r in range(size):
-                if multiplier[r] < -tolerance:
-                    optimal = False
-        feasible = True
-        for row in range(rows):
-            total = -bound[row]
-            for a in range(free):
-                total += constraint[row, a] * z[a]
-            if total > tolerance:
-                feasible = False
-                break
-        if not feasible:
-            continue
-        cost = 0.0
-        for i in range(offset.shape[0]):
-            residual = offset[i]
-            for a in range(free):
-                residual -= gain[i, a] * z[a]
-            cost += residual * residual
+        cost, optimal = _active_set_candidate(active_sets[j], size, unconstrained, inverse_hessian, constraint, bound,
+                                              offset, gain, tolerance, z, projected, schur, gap, multiplier)
         if cost < best_cost:
             best_cost = cost
             best_z[:] = z
-        if optimal:
-            break
-    return best_cost
+        if optimal and np.isfinite(cost):
+            return best_cost, j
+    return best_cost, -1
 
 
 @numba.njit(cache=True)
