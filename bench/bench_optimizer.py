@@ -36,7 +36,7 @@ from heeltoe_planner.errors import GaitPlanningError
 from heeltoe_planner.gait import plan_cycle
 from heeltoe_planner.gait_parameters import GaitParameters
 
-from heeltoe_optimizer.evaluation import EvaluationSettings, GaitFitness, cached_model, evaluate_gait
+from heeltoe_optimizer.evaluation import EvaluationSettings, GaitFitness, cached_model, evaluate_gait, score_motion
 from heeltoe_optimizer.evaluators import DaskEvaluator, PoolEvaluator, SerialEvaluator
 from heeltoe_optimizer.search_space import TABLE5_BOUNDS, decode, repair_hip_order
 
@@ -145,19 +145,22 @@ def main() -> None:
     cycle = plan_cycle(params, model)
 
     reference = PinocchioReference(model)
+    dynamics = compute_dynamics(cycle, split=args.split)
     times = _interleaved_ms({
         "plan": lambda: plan_cycle(params, model),
         "dynamics": lambda: compute_dynamics(cycle, split=args.split),
+        "checks": lambda: score_motion(params, model, cycle.q, cycle.qd, dynamics.tau, dynamics.zmp_kinematic,
+                                       dynamics.support_interval, dynamics.feasible, dynamics.reason, settings),
         "full": lambda: evaluate_gait(params, model, settings),
         "pinocchio": lambda: reference.rnea(cycle.q, cycle.qd, cycle.qdd),
     }, args.repeats)
     print(f"Table 3 gait at 1 km/h, {params.sample_count} samples ({args.sample_rate:g} Hz), split {args.split}, "
           f"min / median of {args.repeats} interleaved runs on one core:")
-    for name, label in (("plan", "plan_cycle"), ("dynamics", "compute_dynamics"), ("full", "full evaluation"),
+    for name, label in (("plan", "plan_cycle"), ("dynamics", "compute_dynamics"),
+                        ("checks", "objectives + checks"), ("full", "full evaluation"),
                         ("pinocchio", "Pinocchio RNEA loop")):
         print(f"  {label:<22}{times[name][0]:7.3f} / {times[name][1]:7.3f} ms")
     full, pinocchio = times["full"][1], times["pinocchio"][1]
-    print(f"  objectives + checks   about {full - times['plan'][1] - times['dynamics'][1]:.3f} ms (by difference)")
     print(f"  full evaluation / Pinocchio RNEA loop (inverse dynamics alone) = {full / pinocchio:.2f}  "
           f"(target <= 1.00; median {full:.3f} ms, target <= 1.0 ms)")
     default = EvaluationSettings(base=base)
