@@ -24,11 +24,6 @@ import pytest
 REPO = Path(__file__).resolve().parents[1]
 PACKAGES = sorted(path.parent.name for path in REPO.glob("heeltoe_*/setup.py"))
 
-KNOWN_MODULE_CYCLES = {frozenset({"heeltoe_dynamics.codegen", "heeltoe_dynamics.derivation"})}
-"""Module cycles issue 17 removes (codegen <-> derivation); each must still be a cycle, so
-that the exemption is deleted with it."""
-
-
 @dataclass(frozen=True)
 class Import:
     importer: str
@@ -161,6 +156,11 @@ def test_the_import_graph_sees_every_package_and_the_known_edges():
     assert ("heeltoe_bringup.main_job", "heeltoe_bringup.node_table") in edges
 
 
+def test_the_cycle_finder_finds_a_cycle_and_only_it():
+    # The check below can fail: a two-module cycle with a tail is found, the tail is not in it.
+    assert cycles({"a", "b", "c", "d"}, {("a", "b"), ("b", "a"), ("b", "c"), ("c", "d")}) == [{"a", "b"}]
+
+
 def test_no_cycle_between_packages():
     edges = {(package_of(edge.importer), package_of(edge.imported)) for edge in import_graph()}
     edges = {(source, target) for source, target in edges if source != target}
@@ -171,8 +171,7 @@ def test_no_cycle_between_modules():
     graph = import_graph()
     nodes = {edge.importer for edge in graph} | {edge.imported for edge in graph}
     found = {frozenset(component) for component in cycles(nodes, {(e.importer, e.imported) for e in graph})}
-    assert found - KNOWN_MODULE_CYCLES == set(), "import cycles between modules"
-    assert KNOWN_MODULE_CYCLES <= found, "a known cycle is gone: remove it from KNOWN_MODULE_CYCLES"
+    assert found == set(), "import cycles between modules"
 
 
 def test_module_level_imports_of_other_packages_are_declared_in_package_xml():
