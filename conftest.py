@@ -60,6 +60,14 @@ def pytest_configure(config: pytest.Config) -> None:
     config.stash[_WARM_UP_KEY] = warm_up_generated_dynamics()
 
 
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    """Every test that uses the session's rclpy node (every node fixture does) is a ``ros`` test;
+    tests that start rclpy or node processes without these fixtures carry the marker themselves."""
+    for item in items:
+        if "ros_node" in getattr(item, "fixturenames", ()):
+            item.add_marker(pytest.mark.ros)
+
+
 def pytest_report_header(config: pytest.Config) -> str:
     return (f"ROS_DOMAIN_ID={os.environ['ROS_DOMAIN_ID']} "
             f"ROS_AUTOMATIC_DISCOVERY_RANGE={os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE']}; "
@@ -80,6 +88,37 @@ def ros_node():
         rclpy.try_shutdown()
 
 
+class NodeStarter:
+    """Starts installed node executables for tests, waiting for their services, and stops them."""
+
+    def __init__(self, ros_node, log_dir: Path) -> None:
+        self.ros_node = ros_node
+        self.log_dir = log_dir
+        self.started: list[NodeProcess] = []
+
+    def start(self, package: str, executable: str, services: list[str] = (),
+              parameters: dict[str, object] | None = None, arguments: list[str] = (),
+              timeout: float = 30.0, memory_limit: int | None = None) -> NodeProcess:
+        arguments = list(arguments)
+        if parameters:
+            arguments.append("--ros-args")
+            for name, value in parameters.items():
+                arguments += ["-p", f"{name}:={_parameter_text(value)}"]
+        node_process = NodeProcess.start(package, executable, self.log_dir / f"{executable}-{len(self.started)}.log",
+                                         arguments, memory_limit=memory_limit)
+        self.started.append(node_process)
+        missing = wait_for_services(self.ros_node, list(services), timeout)
+        if missing or not node_process.running:
+            node_process.stop()
+            pytest.fail(f"{executable} did not offer {missing} within {timeout} s "
+                        f"(exit code {node_process.process.returncode}); log:\n{node_process.log()}")
+        return node_process
+
+    def stop_all(self) -> None:
+        while self.started:
+            self.started.pop().stop()
+
+
 @pytest.fixture
 def start_node(ros_node, tmp_path: Path) -> Iterator[Callable[..., NodeProcess]]:
     """Start installed node executables; each is stopped cleanly when the test ends.
@@ -89,29 +128,79 @@ def start_node(ros_node, tmp_path: Path) -> Iterator[Callable[..., NodeProcess]]
     node's log.  ``memory_limit`` (bytes) caps the node's address space, for tests of
     requests that once exhausted memory.
     """
-    started: list[NodeProcess] = []
+    starter = NodeStarter(ros_node, tmp_path)
+    yield starter.start
+    starter.stop_all()
 
-    def start(package: str, executable: str, services: list[str] = (),
-              parameters: dict[str, object] | None = None, arguments: list[str] = (),
-              timeout: float = 30.0, memory_limit: int | None = None) -> NodeProcess:
-        arguments = list(arguments)
-        if parameters:
-            arguments.append("--ros-args")
-            for name, value in parameters.items():
-                arguments += ["-p", f"{name}:={_parameter_text(value)}"]
-        node_process = NodeProcess.start(package, executable, tmp_path / f"{executable}-{len(started)}.log",
-                                         arguments, memory_limit=memory_limit)
-        started.append(node_process)
-        missing = wait_for_services(ros_node, list(services), timeout)
-        if missing or not node_process.running:
-            node_process.stop()
-            pytest.fail(f"{executable} did not offer {missing} within {timeout} s "
-                        f"(exit code {node_process.process.returncode}); log:\n{node_process.log()}")
-        return node_process
 
-    yield start
-    for node_process in reversed(started):
-        node_process.stop()
+class SharedNodes:
+    """Nodes kept running across consecutive tests of a module that only ask them questions
+    (no parameter change, no kill, no state a later test could see), so that each is not
+    started per test.  A test that does not use ``shared_node`` stops them all first
+    (``_stop_shared_nodes_unless_used``), and starting a shared node stops those the current
+    test has not asked for.  So no shared node runs while a test starts nodes of its own, and
+    two shared nodes run together only when one test asked for both."""
+
+    def __init__(self, ros_node, log_dir: Path) -> None:
+        self.ros_node = ros_node
+        self.log_dir = log_dir
+        self.running: dict[str, NodeStarter] = {}
+        self.asked: set[str] = set()
+        """Keys of the nodes the current test asked for."""
+        self.starts = 0
+
+    def begin_test(self) -> None:
+        self.asked = set()
+
+    def get(self, package: str, executable: str, services: list[str] = (),
+            parameters: dict[str, object] | None = None, arguments: list[str] = (),
+            timeout: float = 30.0, memory_limit: int | None = None) -> NodeProcess:
+        key = repr((package, executable, sorted(services), sorted((parameters or {}).items()), list(arguments),
+                    memory_limit))
+        self.asked.add(key)
+        starter = self.running.get(key)
+        if starter is None or not starter.started[-1].running:
+            for other in [k for k in self.running if k not in self.asked]:
+                self.running.pop(other).stop_all()
+            self.starts += 1
+            starter = self.running[key] = NodeStarter(self.ros_node, self.log_dir / f"start-{self.starts}")
+            starter.start(package, executable, services, parameters, arguments, timeout, memory_limit)
+        return starter.started[-1]
+
+    def stop_all(self) -> None:
+        while self.running:
+            self.running.popitem()[1].stop_all()
+
+
+_SHARED_NODES_KEY = pytest.StashKey[SharedNodes]()
+
+
+@pytest.fixture(scope="module")
+def shared_nodes(request, ros_node, tmp_path_factory) -> Iterator[SharedNodes]:
+    """The module's SharedNodes, all stopped when the module's tests end."""
+    nodes = SharedNodes(ros_node, tmp_path_factory.mktemp("shared_nodes"))
+    request.config.stash[_SHARED_NODES_KEY] = nodes
+    yield nodes
+    nodes.stop_all()
+    del request.config.stash[_SHARED_NODES_KEY]
+
+
+@pytest.fixture
+def shared_node(shared_nodes) -> Callable[..., NodeProcess]:
+    """``shared_node(...)``, arguments as ``start_node``'s: the running node started with exactly
+    these arguments by an earlier test of this module, else a new one, kept for the next test.
+    Only for tests that leave the node as they found it: a test that changes a node's
+    parameters, stops or kills it, or needs its start-up state starts its own (``start_node``)."""
+    shared_nodes.begin_test()
+    return shared_nodes.get
+
+
+@pytest.fixture(autouse=True)
+def _stop_shared_nodes_unless_used(request) -> None:
+    if "shared_nodes" not in request.fixturenames:
+        nodes = request.config.stash.get(_SHARED_NODES_KEY, None)
+        if nodes is not None:
+            nodes.stop_all()
 
 
 def _parameter_text(value: object) -> str:

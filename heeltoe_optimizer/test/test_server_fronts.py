@@ -53,8 +53,9 @@ def front_store(tmp_path_factory) -> Path:
 
 
 @pytest.fixture
-def server(start_node, front_store):
-    return start_node("heeltoe_optimizer", "pattern_server_node", services=SERVICES,
+def server(shared_node, front_store):
+    """One server for the module: every test here only reads."""
+    return shared_node("heeltoe_optimizer", "pattern_server_node", services=SERVICES,
                       parameters={"store_path": str(front_store), "controller_output": "none"})
 
 

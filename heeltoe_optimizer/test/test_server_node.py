@@ -82,8 +82,9 @@ def store_path(tmp_path_factory) -> Path:
 
 
 @pytest.fixture
-def server(start_node, store_path):
-    return start_node("heeltoe_optimizer", "pattern_server_node", services=SERVICES,
+def server(shared_node, store_path):
+    """A server the tests that only read share; a test that needs other settings starts its own."""
+    return shared_node("heeltoe_optimizer", "pattern_server_node", services=SERVICES,
                       parameters={"store_path": str(store_path)})
 
 

@@ -25,7 +25,14 @@ SERVICES = ["/plan_gait", "/plan_gaits"]
 
 @pytest.fixture
 def planner(start_node):
+    """A planner of the test's own: it is stopped, or its start-up plan is what is checked."""
     return start_node("heeltoe_planner", "planner_node", services=SERVICES)
+
+
+@pytest.fixture
+def shared_planner(shared_node):
+    """A planner the tests that only send requests share (a refused request changes nothing)."""
+    return shared_node("heeltoe_planner", "planner_node", services=SERVICES)
 
 
 def test_yaml_defaults_are_table_3():
@@ -37,7 +44,7 @@ def test_yaml_defaults_are_table_3():
     assert table3.q_ff == pytest.approx(math.radians(10)) and table3.x_ed == pytest.approx(0.15 * 0.4)
 
 
-def test_plan_matches_the_library_and_is_a_valid_trajectory(planner, call_service):
+def test_plan_matches_the_library_and_is_a_valid_trajectory(shared_planner, call_service):
     params = GaitParameters(speed=1.5 / 3.6)
     response = call_service(PlanGait, "/plan_gait", PlanGait.Request(parameters=parameters_to_message(params)))
     assert response.success, response.message
@@ -81,7 +88,7 @@ BAD_REQUESTS = [
 
 
 @pytest.mark.parametrize("change, field", BAD_REQUESTS, ids=[f for _, f in BAD_REQUESTS])
-def test_bad_request_names_the_field_and_the_node_keeps_serving(planner, call_service, change, field):
+def test_bad_request_names_the_field_and_the_node_keeps_serving(shared_planner, call_service, change, field):
     message = parameters_to_message(GaitParameters())
     for name, value in change.items():
         setattr(message, name, value)
@@ -91,10 +98,10 @@ def test_bad_request_names_the_field_and_the_node_keeps_serving(planner, call_se
     assert field in response.message
     assert (response.failure_kind, response.failure_amount) == ("invalid_parameters", 1.0)
     good = call_service(PlanGait, "/plan_gait", PlanGait.Request(parameters=parameters_to_message(GaitParameters())))
-    assert good.success and planner.process.poll() is None
+    assert good.success and shared_planner.process.poll() is None
 
 
-def test_batch_plans_each_entry_on_its_own(planner, call_service):
+def test_batch_plans_each_entry_on_its_own(shared_planner, call_service):
     good = parameters_to_message(GaitParameters())
     bad = parameters_to_message(GaitParameters())
     bad.speed = -1.0
@@ -115,7 +122,7 @@ def test_node_stops_cleanly_on_sigint(planner):
     assert planner.stop() == 0, planner.log()
 
 
-def test_unreachable_gait_reports_the_inverse_kinematics_amount(planner, call_service):
+def test_unreachable_gait_reports_the_inverse_kinematics_amount(shared_planner, call_service):
     from heeltoe_planner.errors import InverseKinematicsError
     from heeltoe_planner.gait_parameters import variant
 
@@ -148,8 +155,9 @@ OVERSIZED_OR_DEGENERATE = [
 
 
 @pytest.fixture
-def capped_planner(start_node):
-    return start_node("heeltoe_planner", "planner_node", services=SERVICES, memory_limit=MEMORY_LIMIT)
+def capped_planner(shared_node):
+    """Shared by the tests below: each ends by checking that the node still plans a good gait."""
+    return shared_node("heeltoe_planner", "planner_node", services=SERVICES, memory_limit=MEMORY_LIMIT)
 
 
 @pytest.mark.parametrize("change, field, reason", OVERSIZED_OR_DEGENERATE,
