@@ -37,7 +37,9 @@ def warm_up_generated_dynamics() -> float:
     """Generate (or verify and load) the cached dynamics code and compile its kernels once,
     before any test: a fresh clone's first derivation takes ~30 s on a quiet 2-core machine,
     minutes on a loaded one, which would otherwise fall on whichever node process a test
-    starts first and miss that test's deadlines.  Returns the seconds it took."""
+    starts first and miss that test's deadlines.  Kane's method, which only tests use (as the
+    second derivation), is generated here too, so that no test's time includes a derivation.
+    On a warm cache this only loads the modules (about 2 s).  Returns the seconds it took."""
     from heeltoe_dynamics.dynamics import compute_dynamics
     from heeltoe_planner.gait import plan_cycle
     from heeltoe_planner.gait_parameters import GaitParameters
@@ -47,6 +49,7 @@ def warm_up_generated_dynamics() -> float:
     cycle = plan_cycle(GaitParameters(sample_rate=50.0), load_robot_model())
     for split in ("pseudoinverse", "constrained"):
         compute_dynamics(cycle, split=split)
+    compute_dynamics(cycle, method="kane")
     return time.perf_counter() - start
 
 
@@ -91,9 +94,10 @@ def ros_node():
 class NodeStarter:
     """Starts installed node executables for tests, waiting for their services, and stops them."""
 
-    def __init__(self, ros_node, log_dir: Path) -> None:
+    def __init__(self, ros_node, log_dir: Path, before_start: Callable[[], None] = lambda: None) -> None:
         self.ros_node = ros_node
         self.log_dir = log_dir
+        self.before_start = before_start
         self.started: list[NodeProcess] = []
 
     def start(self, package: str, executable: str, services: list[str] = (),
@@ -104,6 +108,7 @@ class NodeStarter:
             arguments.append("--ros-args")
             for name, value in parameters.items():
                 arguments += ["-p", f"{name}:={_parameter_text(value)}"]
+        self.before_start()
         node_process = NodeProcess.start(package, executable, self.log_dir / f"{executable}-{len(self.started)}.log",
                                          arguments, memory_limit=memory_limit)
         self.started.append(node_process)
@@ -120,15 +125,21 @@ class NodeStarter:
 
 
 @pytest.fixture
-def start_node(ros_node, tmp_path: Path) -> Iterator[Callable[..., NodeProcess]]:
+def start_node(request, ros_node, tmp_path: Path) -> Iterator[Callable[..., NodeProcess]]:
     """Start installed node executables; each is stopped cleanly when the test ends.
 
     ``start_node(package, executable, services=[...], parameters={...}, timeout=30)``
     returns once every named service is visible, or fails the test with the
     node's log.  ``memory_limit`` (bytes) caps the node's address space, for tests of
-    requests that once exhausted memory.
+    requests that once exhausted memory.  Shared nodes (``shared_node``) the test has not
+    asked for are stopped first.
     """
-    starter = NodeStarter(ros_node, tmp_path)
+    def stop_unasked_shared_nodes() -> None:
+        shared = request.config.stash.get(_SHARED_NODES_KEY, None)
+        if shared is not None:
+            shared.stop_unasked()
+
+    starter = NodeStarter(ros_node, tmp_path, stop_unasked_shared_nodes)
     yield starter.start
     starter.stop_all()
 
@@ -137,9 +148,9 @@ class SharedNodes:
     """Nodes kept running across consecutive tests of a module that only ask them questions
     (no parameter change, no kill, no state a later test could see), so that each is not
     started per test.  A test that does not use ``shared_node`` stops them all first
-    (``_stop_shared_nodes_unless_used``), and starting a shared node stops those the current
-    test has not asked for.  So no shared node runs while a test starts nodes of its own, and
-    two shared nodes run together only when one test asked for both."""
+    (``_stop_shared_nodes_unless_used``), and starting a node, shared or the test's own,
+    stops the shared nodes the current test has not asked for.  So no shared node answers on a
+    name a node started after it offers unless one test asked for both."""
 
     def __init__(self, ros_node, log_dir: Path) -> None:
         self.ros_node = ros_node
@@ -160,12 +171,15 @@ class SharedNodes:
         self.asked.add(key)
         starter = self.running.get(key)
         if starter is None or not starter.started[-1].running:
-            for other in [k for k in self.running if k not in self.asked]:
-                self.running.pop(other).stop_all()
+            self.stop_unasked()
             self.starts += 1
             starter = self.running[key] = NodeStarter(self.ros_node, self.log_dir / f"start-{self.starts}")
             starter.start(package, executable, services, parameters, arguments, timeout, memory_limit)
         return starter.started[-1]
+
+    def stop_unasked(self) -> None:
+        for key in [key for key in self.running if key not in self.asked]:
+            self.running.pop(key).stop_all()
 
     def stop_all(self) -> None:
         while self.running:

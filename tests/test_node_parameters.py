@@ -7,8 +7,12 @@ value at start-up ends the process with exit code 2 and a line naming the parame
 
 from __future__ import annotations
 
+import json
 import math
+import subprocess
+import sys
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -147,19 +151,74 @@ BAD_START_UPS = [
 ]
 
 
-@pytest.mark.parametrize("package, executable, name, value", BAD_START_UPS,
-                         ids=[f"{case[1]}-{case[2]}={case[3]}" for case in BAD_START_UPS])
-def test_a_bad_value_at_start_up_exits_2_naming_the_parameter(package, executable, name, value, tmp_path):
-    process = NodeProcess.start(package, executable, tmp_path / "node.log", ["--ros-args", "-p", f"{name}:={value}"])
-    deadline = time.monotonic() + 60
-    while process.running and time.monotonic() < deadline:
-        time.sleep(0.1)
-    code = process.stop()
-    log = process.log()
+def assert_exits_2_naming(executable: str, name: str, code: int | None, log: str) -> None:
+    """Exit code 2, no traceback, and exactly one line ``<executable>: ...`` that names ``name``."""
     assert code == 2, log
     assert "Traceback" not in log, log
     reason = [line for line in log.splitlines() if line.startswith(f"{executable}: ")]
     assert len(reason) == 1 and name in reason[0], log
+
+
+@pytest.mark.ros
+def test_an_installed_executable_given_a_bad_value_exits_2_naming_the_parameter(tmp_path):
+    """End to end, once: the installed executable (what ``ros2 run`` starts); every other bad
+    value goes through the same ``main`` in one process below."""
+    package, executable, name, value = BAD_START_UPS[0]
+    process = NodeProcess.start(package, executable, tmp_path / "node.log", ["--ros-args", "-p", f"{name}:={value}"])
+    deadline = time.monotonic() + 60
+    while process.running and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert_exits_2_naming(executable, name, process.stop(), process.log())
+
+
+START_UPS_IN_ONE_PROCESS = """
+import importlib, json, os, signal, sys, threading, traceback
+for module, arguments, log in json.loads(sys.argv[1]):
+    # A node that accepts the value spins: Ctrl-C it after 60 s (it then exits 0, not 2).
+    interrupt = threading.Timer(60.0, os.kill, (os.getpid(), signal.SIGINT))
+    interrupt.start()
+    saved = os.dup(1), os.dup(2)
+    with open(log, "w") as output:  # the case's stdout and stderr, rcl's own output included
+        os.dup2(output.fileno(), 1)
+        os.dup2(output.fileno(), 2)
+        try:
+            code = importlib.import_module(module).main(arguments)
+        except BaseException:
+            traceback.print_exc()
+            code = None
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os.dup2(saved[0], 1)
+        os.dup2(saved[1], 2)
+    interrupt.cancel()
+    print(json.dumps(code), flush=True)
+"""
+"""Runs each node module's ``main(arguments)`` (what its executable runs) in turn, one process for
+all: rclpy is initialised and shut down per call, as in a process of its own."""
+
+
+@pytest.fixture(scope="module")
+def bad_start_up_outcomes(tmp_path_factory) -> dict[tuple[str, str, str, str], tuple[int | None, str]]:
+    """(exit code, output) of each BAD_START_UPS case's ``main``."""
+    folder = tmp_path_factory.mktemp("bad_start_ups")
+    modules = {node.executable: node.module for node in SUITE}
+    cases = [(modules[executable], ["--ros-args", "-p", f"{name}:={value}"], str(folder / f"{index}.log"))
+             for index, (_, executable, name, value) in enumerate(BAD_START_UPS)]
+    finished = subprocess.run([sys.executable, "-c", START_UPS_IN_ONE_PROCESS, json.dumps(cases)],
+                              capture_output=True, text=True, timeout=300)
+    codes = [json.loads(line) for line in finished.stdout.splitlines()]
+    assert len(codes) == len(cases), finished.stdout + finished.stderr
+    return {case: (code, Path(log).read_text(errors="replace"))
+            for case, code, (_, _, log) in zip(BAD_START_UPS, codes, cases)}
+
+
+@pytest.mark.ros
+@pytest.mark.parametrize("package, executable, name, value", BAD_START_UPS,
+                         ids=[f"{case[1]}-{case[2]}={case[3]}" for case in BAD_START_UPS])
+def test_a_bad_value_at_start_up_exits_2_naming_the_parameter(package, executable, name, value,
+                                                              bad_start_up_outcomes):
+    code, log = bad_start_up_outcomes[(package, executable, name, value)]
+    assert_exits_2_naming(executable, name, code, log)
 
 
 def test_the_yaml_defaults_are_under_the_wildcard_key_and_valid():

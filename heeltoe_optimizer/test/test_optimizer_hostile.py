@@ -6,6 +6,7 @@ Every test ends by checking that the node is alive and still runs a good goal.
 import json
 import pickle
 import time
+from pathlib import Path
 
 import pytest
 from action_msgs.msg import GoalStatus
@@ -39,13 +40,26 @@ def optimiser(start_node, tmp_path):
             start_node("heeltoe_planner", "planner_node", services=["/plan_gaits"],
                        parameters={"publish_default_plan": False})
             start_node("heeltoe_dynamics", "dynamics_node", services=["/compute_dynamics"])
-        settings = {"evaluation": evaluation, "results_file": str(tmp_path / "results.jsonl"),
-                    "checkpoint_dir": str(tmp_path / "checkpoints"), "pattern_store": str(tmp_path / "patterns.sqlite"),
-                    "in_process_workers": 1, "feedback_subscribers": 1, "feedback_subscriber_wait": 20.0,
-                    **parameters}
-        return start_node("heeltoe_optimizer", "optimizer_node", services=["/evaluate_gaits"], parameters=settings,
-                          memory_limit=memory_limit)
+        return start_node("heeltoe_optimizer", "optimizer_node", services=["/evaluate_gaits"],
+                          parameters=optimiser_settings(evaluation, tmp_path, **parameters), memory_limit=memory_limit)
     return start
+
+
+def optimiser_settings(evaluation: str, folder: Path, **parameters) -> dict[str, object]:
+    """The optimiser's parameters: outputs in ``folder``, one worker, the test's action client awaited."""
+    return {"evaluation": evaluation, "results_file": str(folder / "results.jsonl"),
+            "checkpoint_dir": str(folder / "checkpoints"), "pattern_store": str(folder / "patterns.sqlite"),
+            "in_process_workers": 1, "feedback_subscribers": 1, "feedback_subscriber_wait": 20.0, **parameters}
+
+
+@pytest.fixture
+def capped_optimiser(shared_node, tmp_path_factory):
+    """One memory-capped in-process optimiser shared by the hostile-goal cases: each goal is
+    refused before anything runs, and each case then runs a good goal of its own seed on it."""
+    folder = tmp_path_factory.getbasetemp() / "capped_optimiser"
+    folder.mkdir(exist_ok=True)
+    return shared_node("heeltoe_optimizer", "optimizer_node", services=["/evaluate_gaits"],
+                       parameters=optimiser_settings("in_process", folder), memory_limit=MEMORY_LIMIT)
 
 
 def outcome(optimisation_goals, goal, timeout: float = 120.0):
@@ -72,14 +86,14 @@ HOSTILE_GOALS = [
 
 @pytest.mark.parametrize("change, reason", HOSTILE_GOALS, ids=[next(iter(c)) + str(len(str(next(iter(c.values())))))
                                                                for c, _ in HOSTILE_GOALS])
-def test_hostile_goal_is_refused_at_once_with_the_reason(optimiser, optimisation_goals, change, reason):
-    node = optimiser(memory_limit=MEMORY_LIMIT)
+def test_hostile_goal_is_refused_at_once_with_the_reason(capped_optimiser, optimisation_goals, change, reason):
+    node = capped_optimiser
     start = time.monotonic()
     refused = outcome(optimisation_goals, small_goal(**change), timeout=30)
     print(f"{change!s:.60}: refused in {time.monotonic() - start:.2f} s")
     assert refused.status == GoalStatus.STATUS_ABORTED and not refused.result.success
     assert reason in refused.result.message and len(refused.result.message) < 300, refused.result.message[:300]
-    assert_alive_and_working(node, optimisation_goals)
+    assert_alive_and_working(node, optimisation_goals, seed=100 + HOSTILE_GOALS.index((change, reason)))
 
 
 def test_a_goal_no_gait_can_walk_is_not_a_success(optimiser, optimisation_goals, tmp_path):

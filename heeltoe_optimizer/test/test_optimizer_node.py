@@ -28,22 +28,37 @@ PLANNER = ("heeltoe_planner", "planner_node", ["/plan_gaits"])
 DYNAMICS = ("heeltoe_dynamics", "dynamics_node", ["/compute_dynamics"])
 
 
-@pytest.fixture
-def suite(start_node, tmp_path):
-    """Planner, dynamics and optimiser nodes; the optimiser in the given evaluation mode."""
+def start_suite(shared_node, start_optimiser, folder: Path, evaluation: str, **parameters):
+    """Planner, dynamics and optimiser nodes, the optimiser started by ``start_optimiser``
+    (start_node or shared_node) in the given evaluation mode with its outputs in ``folder``.
+    Planner and dynamics are shared by the module's tests: the optimiser only asks them for
+    plans and dynamics, which change nothing in them."""
+    shared_node(*PLANNER[:2], services=PLANNER[2], parameters={"publish_default_plan": False})
+    shared_node(*DYNAMICS[:2], services=DYNAMICS[2])
+    # feedback_subscribers 1: a goal waits until the optimiser has discovered the test's
+    # action client, whose feedback would otherwise be lost to endpoint matching.
+    return start_optimiser("heeltoe_optimizer", "optimizer_node", services=["/evaluate_gaits"],
+                           parameters={"evaluation": evaluation, "results_file": str(folder / "results.jsonl"),
+                                       "checkpoint_dir": str(folder / "checkpoints"), "service_timeout": 20.0,
+                                       "pattern_store": str(folder / "patterns.sqlite"),
+                                       "in_process_workers": 1, "feedback_subscribers": 1,
+                                       "feedback_subscriber_wait": 20.0, **parameters})
 
-    def start(evaluation: str = "service_loop", **parameters):
-        # feedback_subscribers 1: a goal waits until the optimiser has discovered the test's
-        # action client, whose feedback would otherwise be lost to endpoint matching.
-        start_node(*PLANNER[:2], services=PLANNER[2], parameters={"publish_default_plan": False})
-        start_node(*DYNAMICS[:2], services=DYNAMICS[2])
-        return start_node("heeltoe_optimizer", "optimizer_node", services=["/evaluate_gaits"],
-                          parameters={"evaluation": evaluation, "results_file": str(tmp_path / "results.jsonl"),
-                                      "checkpoint_dir": str(tmp_path / "checkpoints"), "service_timeout": 20.0,
-                                      "pattern_store": str(tmp_path / "patterns.sqlite"),
-                                      "in_process_workers": 1, "feedback_subscribers": 1,
-                                      "feedback_subscriber_wait": 20.0, **parameters})
-    return start
+
+@pytest.fixture
+def suite(shared_node, start_node, tmp_path):
+    """``suite(evaluation, **parameters)``: an optimiser of the test's own, outputs in tmp_path."""
+    return lambda evaluation="service_loop", **parameters: start_suite(shared_node, start_node, tmp_path,
+                                                                       evaluation, **parameters)
+
+
+@pytest.fixture
+def shared_suite(shared_node, tmp_path_factory):
+    """``shared_suite(evaluation)``: an optimiser shared by tests that only evaluate gaits or send
+    goals refused before they run (so nothing is written to its outputs)."""
+    folder = tmp_path_factory.getbasetemp() / "shared_optimiser_suite"
+    folder.mkdir(exist_ok=True)
+    return lambda evaluation="service_loop": start_suite(shared_node, shared_node, folder, evaluation)
 
 
 def run_goal(optimisation_goals, spin_until, goal, cancel_after_feedback=False, timeout=120.0):
@@ -57,8 +72,8 @@ def run_goal(optimisation_goals, spin_until, goal, cancel_after_feedback=False, 
     return goals.result(handle, timeout), feedback
 
 
-def test_service_loop_and_in_process_evaluation_agree_exactly(suite, call_service):
-    suite("service_loop")
+def test_service_loop_and_in_process_evaluation_agree_exactly(shared_suite, call_service):
+    shared_suite("service_loop")
     model = load_robot_model()
     gaits = [GaitParameters(), GaitParameters(speed=1.5 / 3.6, q_fb=math.radians(14), q_ff=math.radians(6)),
              variant(GaitParameters(), "no-heel-off"),  # unreachable: an inverse-kinematics penalty
@@ -81,10 +96,10 @@ def test_service_loop_and_in_process_evaluation_agree_exactly(suite, call_servic
     assert "speed" in response.metrics[3].infeasibility_reasons[0]
 
 
-def test_evaluate_gaits_gives_each_unrealisable_gait_its_specific_reason(suite, call_service):
+def test_evaluate_gaits_gives_each_unrealisable_gait_its_specific_reason(shared_suite, call_service):
     """Over DDS through the service loop (node defaults: constrained split, realisable
     constraints), against in-process evaluation of the same gaits."""
-    suite("service_loop")
+    shared_suite("service_loop")
     model = load_robot_model()
     names = list(CASES)
     gaits = [case_parameters(name, model) for name in names]
@@ -170,8 +185,8 @@ def test_cancel_stops_after_a_generation(suite, optimisation_goals, spin_until):
 @pytest.mark.parametrize("change, reason", [
     ({"speed": 0.0}, "speed"), ({"objective": "fastest"}, "objective"), ({"population_size": 7}, "population_size"),
     ({"crossover_probability": 1.5}, "crossover_probability"), ({"double_support_split": "magic"}, "split")])
-def test_bad_goals_are_refused_with_a_reason(suite, optimisation_goals, spin_until, change, reason):
-    node = suite("in_process")
+def test_bad_goals_are_refused_with_a_reason(shared_suite, optimisation_goals, spin_until, change, reason):
+    node = shared_suite("in_process")
     goal = OptimizeGait.Goal(speed=0.3, objective="min_energy", population_size=8, max_generations=1,
                              crossover_probability=-1.0, mutation_probability=-1.0)
     for name, value in change.items():

@@ -188,6 +188,7 @@ def test_empty_and_foreign_stores_answer_with_the_reason(start_node, call_servic
     assert node.process.poll() is None
 
 
+@pytest.mark.ros  # starts the server executable
 @pytest.mark.parametrize("content", [None, b"not a store at all, just text\n", b""],
                          ids=["missing", "not-a-store", "zero-bytes"])
 def test_missing_or_unreadable_store_exits_2_with_one_line(tmp_path, content):
