@@ -38,18 +38,25 @@ def warm_up_generated_dynamics() -> float:
     before any test: a fresh clone's first derivation takes ~30 s on a quiet 2-core machine,
     minutes on a loaded one, which would otherwise fall on whichever node process a test
     starts first and miss that test's deadlines.  Kane's method, which only tests use (as the
-    second derivation), is generated here too, so that no test's time includes a derivation.
-    On a warm cache this only loads the modules (about 2 s).  Returns the seconds it took."""
+    second derivation), and the kernels only tests call (mass matrix, bias and gravity forces)
+    are generated and compiled here too, so that no test's time includes a derivation or a
+    compilation.  On a warm cache this only loads them (about 2 s).  Returns the seconds it took."""
+    from heeltoe_dynamics import codegen, rigid_body
     from heeltoe_dynamics.dynamics import compute_dynamics
     from heeltoe_planner.gait import plan_cycle
     from heeltoe_planner.gait_parameters import GaitParameters
     from heeltoe_planner.robot_model import load_robot_model
 
     start = time.perf_counter()
-    cycle = plan_cycle(GaitParameters(sample_rate=50.0), load_robot_model())
+    model = load_robot_model()
+    cycle = plan_cycle(GaitParameters(sample_rate=50.0), model)
     for split in ("pseudoinverse", "constrained"):
         compute_dynamics(cycle, split=split)
-    compute_dynamics(cycle, method="kane")
+    for method in codegen.METHODS:
+        compute_dynamics(cycle, method=method)
+        rigid_body.mass_matrix(model, cycle.q, method)
+        rigid_body.bias_forces(model, cycle.q, cycle.qd, method)
+        rigid_body.gravity_forces(model, cycle.q, method)
     return time.perf_counter() - start
 
 

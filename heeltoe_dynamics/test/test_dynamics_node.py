@@ -3,6 +3,7 @@ subscribers; malformed input."""
 
 import copy
 import math
+import time
 
 import numpy as np
 import pytest
@@ -27,8 +28,9 @@ TOPICS = {"/joint_states": JointState, "/right_foot_wrench": WrenchStamped, "/le
 
 
 @pytest.fixture
-def dynamics(start_node):
-    return start_node("heeltoe_dynamics", "dynamics_node", services=["/compute_dynamics"])
+def dynamics(shared_node):
+    """One dynamics node for the tests that only send it bad and good requests."""
+    return shared_node("heeltoe_dynamics", "dynamics_node", services=["/compute_dynamics"])
 
 
 DEFAULT_QOS = QoSProfile(depth=10)
@@ -58,11 +60,16 @@ def ros_nanoseconds(message) -> int:
     return message.header.stamp.sec * 1_000_000_000 + message.header.stamp.nanosec
 
 
-PLAYBACK_RATE = 0.1
+SAMPLE_RATE = 50.0
+"""Hz of the gaits whose every sample is counted: a quarter of the default 200 Hz, with the
+playback rate four times higher, so the same messages per second arrive as at 200 Hz and a
+tenth of real time, in a quarter of the time (every sample arriving does not depend on how many)."""
+PLAYBACK_RATE = 0.4
 """The tests' playback rate.  A default subscriber's queue holds 10 messages, 50 ms of samples
 at the real-time 200 Hz; this one Python process takes six topics (1200 messages/s at
 real time) and, on a shared 2-core machine, was seen to stall for over 200 ms (at a quarter
-of real time it lost 11 consecutive samples of 480).  At a tenth it has 0.5 s of slack."""
+of real time it lost 11 consecutive samples of 480).  At 20 messages per second and topic
+(SAMPLE_RATE * PLAYBACK_RATE, a tenth of the real-time 200 Hz) it has 0.5 s of slack."""
 
 
 def test_a_default_subscriber_receives_every_sample_in_ros_time(start_node, ros_node, call_service, spin_until):
@@ -70,7 +77,7 @@ def test_a_default_subscriber_receives_every_sample_in_ros_time(start_node, ros_
                       parameters={"playback_rate": PLAYBACK_RATE})
     start_node("heeltoe_planner", "planner_node", services=["/plan_gait"],
                parameters={"publish_default_plan": False})
-    params = GaitParameters(speed=2.0 / 3.6)
+    params = GaitParameters(speed=2.0 / 3.6, sample_rate=SAMPLE_RATE)
     count = params.sample_count
     requested = ros_node.get_clock().now().nanoseconds
     received = receive_a_plan(ros_node, call_service, spin_until, [*TOPICS, "/walk_markers"], params)
@@ -181,12 +188,27 @@ def start_subscriber_process(mode, tmp_path):
     return process
 
 
+def quiet_for(received: list, seconds: float):
+    """A condition that holds once ``received`` has not grown for ``seconds``."""
+    last = [len(received), time.monotonic()]
+
+    def quiet() -> bool:
+        if len(received) != last[0]:
+            last[:] = [len(received), time.monotonic()]
+        return time.monotonic() - last[1] >= seconds
+    return quiet
+
+
 def plan_and_count(call_service, ros_node, spin_until, params):
     """Plan ``params`` and count what a default subscriber receives on /joint_states."""
     received: list = []
     subscription = ros_node.create_subscription(JointState, "/joint_states", received.append, DEFAULT_QOS)
     spin_until(lambda: ros_node.count_publishers("/joint_states") > 0, 10)
     spin_until(lambda: False, 0.5)  # let the publisher match the new subscription
+    # The plan before may still be playing (late, behind a stalled subscriber): its samples are
+    # not this plan's, so count only after half a second without any.
+    assert spin_until(quiet_for(received, 0.5), 60), f"{len(received)} samples and still arriving"
+    received.clear()
     response = call_service(PlanGait, "/plan_gait", PlanGait.Request(parameters=parameters_to_message(params)))
     assert response.success, response.message
     spin_until(lambda: len(received) >= params.sample_count, 30)
@@ -220,7 +242,7 @@ def test_a_lagging_or_vanished_subscriber_costs_only_its_own_samples(mode, start
         answer = call_service(ComputeDynamics, "/compute_dynamics", ComputeDynamics.Request(cycles=[good]), timeout=30)
         assert answer.success and answer.computed[0]
         assert set_playback_rate(call_service, PLAYBACK_RATE)
-        params = GaitParameters(speed=2.0 / 3.6)
+        params = GaitParameters(speed=2.0 / 3.6, sample_rate=SAMPLE_RATE)
         assert plan_and_count(call_service, ros_node, spin_until, params) == params.sample_count
         assert dynamics.process.poll() is None, dynamics.log()
     finally:
