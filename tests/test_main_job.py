@@ -81,6 +81,9 @@ def read_bag(bag_dir: Path) -> dict[str, int]:
     return counts
 
 
+@pytest.mark.e2e
+@pytest.mark.ros
+@pytest.mark.slow
 @pytest.mark.parametrize("mode", [[], ["--single-process"]], ids=["processes", "single-process"])
 def test_the_whole_loop_optimises_stores_serves_and_records(tmp_path, mode):
     job = main_job(tmp_path, "--speeds-kmh", "1.0", "--population", "6", "--generations", "2",
@@ -109,6 +112,9 @@ def non_dominated(points: list[tuple[float, float]]) -> list[tuple[float, float]
     return [p for p in points if not any(q[0] <= p[0] and q[1] >= p[1] and q != p for q in points)]
 
 
+@pytest.mark.e2e
+@pytest.mark.ros
+@pytest.mark.slow
 def test_the_default_run_stores_a_front_per_speed_and_answers_a_front_request(tmp_path):
     job = main_job(tmp_path)  # the main job's defaults: 0.5, 1 and 1.5 km/h, fronts on
     output, _ = job.communicate(timeout=900)
@@ -141,8 +147,12 @@ def test_the_default_run_stores_a_front_per_speed_and_answers_a_front_request(tm
     assert sum(line.startswith(f"| {v} | ") for v in ("0.50", "1.00", "1.50") for line in summary.splitlines()) == 3
 
 
+@pytest.mark.e2e
+@pytest.mark.ros
+@pytest.mark.slow
 def test_ctrl_c_stops_everything_and_leaves_store_and_bag_sound(tmp_path):
-    job = main_job(tmp_path, "--speeds-kmh", "0.5", "1.0", "1.5", "--population", "10", "--generations", "30")
+    # 5 generations: the interrupt lands in generation 3 of the second speed, as it would in a longer run.
+    job = main_job(tmp_path, "--speeds-kmh", "0.5", "1.0", "1.5", "--population", "10", "--generations", "5")
     lines = []
     for line in job.stdout:
         lines.append(line)
@@ -170,6 +180,7 @@ def optimiser_suite(start_node, tmp_path):
     return dynamics
 
 
+@pytest.mark.slow  # two optimisations and an in-process reference run
 def test_killed_dynamics_node_fails_the_goal_cleanly_and_a_restart_resumes_it(optimiser_suite, start_node,
                                                                              optimisation_goals, spin_until):
     goal = OptimizeGait.Goal(speed=1.0 / 3.6, objective="min_energy", population_size=8, max_generations=6,
@@ -213,10 +224,17 @@ def served_store(tmp_path):
     return path
 
 
-BURST_REQUESTS = 500
-"""5 s at 100 requests per second."""
+BURST_REQUESTS = 300
+"""3 s at 100 requests per second: more requests than the server answers meanwhile (it measured
+42 requests/s sequential, bench/bench_server.py) and more outstanding answers than a default
+queue keeps (REQUEST_QUEUE_QOS: 200), and the first second of the burst, in which the server may
+not yet have discovered the client (CI once lost 88 requests there), is in it as in a longer one."""
+ANSWER_DEADLINE = 90.0
+"""s after the burst for every answer: at the measured 42 requests/s the burst is answered
+about 7 s after it began; this allows a server ten times slower than that, as on a loaded machine."""
 
 
+@pytest.mark.slow  # a 3 s burst and its answers
 def test_controller_at_100_requests_per_second_gets_every_answer(start_node, served_store):
     # No request is lost: with the overload policy (refusing requests that waited past
     # request_deadline, dropping those past request_abandon_after) switched off and a queue
@@ -244,9 +262,11 @@ def test_controller_at_100_requests_per_second_gets_every_answer(start_node, ser
                                      allow_unverified=True)  # the test store's patterns are not physics-checked
         requests.append((bad, client.call_async(request)))
         time.sleep(max(0.0, start + (k + 1) / 100.0 - time.monotonic()))
-    deadline = time.monotonic() + 90
+    deadline = time.monotonic() + ANSWER_DEADLINE
     while not all(f.done() for _, f in requests) and time.monotonic() < deadline:
         time.sleep(0.05)
+    print(f"{sum(f.done() for _, f in requests)} of {BURST_REQUESTS} answered {time.monotonic() - start:.1f} s "
+          "after the burst began")
     executor.shutdown()
     node.destroy_node()
     answered = [f.result() for _, f in requests if f.done()]

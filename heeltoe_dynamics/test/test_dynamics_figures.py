@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
+import pytest
+
 from heeltoe_dynamics.figures import main
 
 
+@pytest.mark.slow  # draws three figures
 def test_figures_cli_writes_three_pngs(tmp_path, capsys) -> None:
     assert main(["--speed-kmh", "1.0", "--split", "constrained", "--output-dir", str(tmp_path)]) == 0
     written = sorted(path.name for path in tmp_path.glob("*.png"))

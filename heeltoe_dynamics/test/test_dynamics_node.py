@@ -72,6 +72,7 @@ of real time it lost 11 consecutive samples of 480).  At 20 messages per second 
 (SAMPLE_RATE * PLAYBACK_RATE, a tenth of the real-time 200 Hz) it has 0.5 s of slack."""
 
 
+@pytest.mark.slow  # two slowed-down playbacks
 def test_a_default_subscriber_receives_every_sample_in_ros_time(start_node, ros_node, call_service, spin_until):
     node = start_node("heeltoe_dynamics", "dynamics_node", services=["/compute_dynamics"],
                       parameters={"playback_rate": PLAYBACK_RATE})
@@ -216,6 +217,7 @@ def plan_and_count(call_service, ros_node, spin_until, params):
     return len(received)
 
 
+@pytest.mark.slow  # 25 plans behind a stalled subscriber, then a counted playback
 @pytest.mark.parametrize("mode", ["stall", "kill"])
 def test_a_lagging_or_vanished_subscriber_costs_only_its_own_samples(mode, start_node, ros_node, call_service,
                                                                      spin_until, tmp_path):

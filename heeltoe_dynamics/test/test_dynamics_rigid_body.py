@@ -37,6 +37,7 @@ def test_lagrange_and_kane_agree_at_random_states() -> None:
         assert relative_error(lagrange, kane) < 1e-10, name
 
 
+@pytest.mark.slow  # derives both methods' equations with sympy (1-2 min)
 def test_symbolic_equations_have_the_structure_of_a_free_planar_body() -> None:
     import sympy as sp
 
@@ -124,6 +125,7 @@ def test_link_kinematics_match_finite_differences() -> None:
     np.testing.assert_allclose(np.einsum("t,t...->...", stencil, pitch), links.pitch_acceleration, atol=1e-7)
 
 
+@pytest.mark.slow  # generates and compiles the kinematics module afresh
 def test_generated_code_is_cached_per_derivation_version(tmp_path, monkeypatch) -> None:
     monkeypatch.setenv(codegen.CACHE_ENV_VAR, str(tmp_path))
     path = codegen.generated_module_path("kinematics")

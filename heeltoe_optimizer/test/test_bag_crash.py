@@ -164,6 +164,7 @@ def check_killed_recording(out: Path, printed: int) -> None:
             assert report.kept_at == out / SALVAGED_DIR / report.source.name and report.kept_at.is_dir()
 
 
+@pytest.mark.slow  # ten recorder processes per storage
 @pytest.mark.parametrize("storage", ["mcap", "sqlite3"])
 def test_sigkill_at_random_moments_loses_at_most_the_unflushed_write(tmp_path: Path, storage: str) -> None:
     rng = random.Random(f"heeltoe-{storage}")
@@ -203,6 +204,7 @@ def test_sigterm_and_sigint_finish_the_open_file(tmp_path: Path, signum: int) ->
     assert printed > 0 and printed <= len(numbers) <= printed + 1
 
 
+@pytest.mark.slow  # a recorder process filling files to its limit
 @pytest.mark.parametrize("storage", ["mcap", "sqlite3"])
 def test_file_size_limit_stops_recording_keeps_the_process_and_every_finished_file(tmp_path: Path, storage) -> None:
     """RLIMIT_FSIZE makes the kernel refuse to grow a file (EFBIG), as a full disk refuses (ENOSPC)."""

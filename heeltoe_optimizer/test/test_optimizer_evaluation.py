@@ -116,6 +116,7 @@ def test_genomes_decode_to_their_gaits_and_fitness_crosses_process_boundaries(ta
     assert pickle.loads(pickle.dumps(fitness))(list(TABLE3_GENOME)) == fitness(list(TABLE3_GENOME))
 
 
+@pytest.mark.slow  # starts a process pool
 def test_ga_on_real_gaits_is_the_same_serial_and_pooled():
     fitness = GaitFitness(SPEED, EvaluationSettings())
     config = GAConfig(population_size=12, max_generations=2)

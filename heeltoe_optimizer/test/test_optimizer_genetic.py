@@ -103,6 +103,7 @@ def test_global_random_state_neither_disturbs_nor_is_disturbed():
     assert random.random() == expected_after != expected_next
 
 
+@pytest.mark.slow  # starts a process pool and a dask cluster
 def test_serial_pool_and_dask_give_the_same_run():
     from distributed import Client, LocalCluster
 
@@ -293,6 +294,7 @@ def _runner_command(tmp_path: Path, name: str) -> list[str]:
     return [sys.executable, str(script), str(tmp_path / f"{name}.checkpoint.json"), str(tmp_path / f"{name}.json")]
 
 
+@pytest.mark.slow  # three GA runner processes
 def test_sigkilled_run_resumes_to_the_uninterrupted_result(tmp_path):
     env = dict(os.environ, PYTHONPATH=os.pathsep.join(sys.path))
     subprocess.run(_runner_command(tmp_path, "whole"), env=env, check=True, timeout=60)

@@ -197,6 +197,7 @@ def test_bad_goals_are_refused_with_a_reason(shared_suite, optimisation_goals, s
     assert node.process.poll() is None
 
 
+@pytest.mark.slow  # two optimisations through the goal client
 def test_the_goal_client_optimises_each_speed_and_exits_0(suite, tmp_path):
     """heeltoe_optimise (what the launch file's speeds_kmh starts) against the running suite."""
     import subprocess

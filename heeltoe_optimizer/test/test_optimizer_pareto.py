@@ -107,6 +107,7 @@ def test_front_approaches_the_known_constrained_front():
     assert result.history[-1].front_size == len(result.front)
 
 
+@pytest.mark.slow  # three NSGA-II runs
 def test_same_seed_same_run_other_seed_other_run():
     first = run_nsga2(SerialEvaluator(ConstrainedTradeOff()), UNIT_SQUARE, SMALL, seed=1, progress=False)
     second = run_nsga2(SerialEvaluator(ConstrainedTradeOff()), UNIT_SQUARE, SMALL, seed=1, progress=False)
@@ -178,6 +179,7 @@ class _InProcessLoop:
         return [evaluate_gait(g, self.model, self.settings) for g in gaits]
 
 
+@pytest.mark.slow  # starts a process pool and a dask cluster
 def test_serial_pool_dask_and_loop_adapter_give_the_same_front():
     from distributed import Client, LocalCluster
 

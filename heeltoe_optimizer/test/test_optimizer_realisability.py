@@ -212,6 +212,7 @@ def _physical_distribution_exists(cycle, dynamics, n: int) -> bool:
     return result.status == 0
 
 
+@pytest.mark.slow  # a linprog per checked sample as the reference
 def test_contact_feasibility_agrees_with_linprog(paper_optimum, table3):
     for _, cycle, dynamics in (table3, paper_optimum):
         samples = range(0, cycle.time.size, 3)

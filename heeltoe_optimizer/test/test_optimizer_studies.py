@@ -44,6 +44,7 @@ def _assert_pngs(folder: Path, names: list[str]) -> None:
         assert data.startswith(PNG_MAGIC) and len(data) > 5000, name
 
 
+@pytest.mark.slow  # quick_results runs all four studies
 def test_quick_sweep_writes_one_complete_record_per_speed_and_objective(quick_results):
     sweep = _strict_json(quick_results / "sweep.json")
     assert sweep["speeds_kmh"] == list(studies.QUICK_SPEEDS_KMH)
@@ -64,6 +65,7 @@ def test_quick_sweep_writes_one_complete_record_per_speed_and_objective(quick_re
     _assert_pngs(quick_results, ["fig10_sweep_objectives.png", "fig11_sweep_parameters.png", "sweep_convergence.png"])
 
 
+@pytest.mark.slow  # quick_results runs all four studies
 def test_quick_surface_swing_mid_and_split_files_are_well_formed(quick_results):
     surface = _strict_json(quick_results / "surface.json")["surfaces"][0]
     assert surface["label"] == "table3" and len(surface["q_ff"]) == 3
@@ -82,6 +84,7 @@ def test_quick_surface_swing_mid_and_split_files_are_well_formed(quick_results):
                                  "swing_mid_zmp.png", "split_energy.png"])
 
 
+@pytest.mark.slow  # quick_results runs all four studies
 def test_report_renders_from_quick_results(quick_results, tmp_path):
     path = report.render(quick_results, tmp_path)
     text = path.read_text()
@@ -92,6 +95,7 @@ def test_report_renders_from_quick_results(quick_results, tmp_path):
     assert "**the realisable setting**" in text and "## Realisability of the main sweep's optima" in text
 
 
+@pytest.mark.slow  # quick_results runs all four studies
 def test_report_sets_a_realisable_sweep_beside_the_main_one(quick_results, tmp_path):
     sweep = studies.read_json(quick_results / "sweep.json")
     rows = report.realisability_rows(sweep)
@@ -251,6 +255,7 @@ def test_split_claim_threshold():
     assert report.claim_split_changes_energy(split([-0.02, 0.05, 0.3])).verdict == "differs"
 
 
+@pytest.mark.slow  # quick_results runs all four studies
 def test_ablation_moves_one_choice_at_a_time(quick_results):
     payload = studies.read_json(quick_results / "ablation.json")
     names = [variant["variant"] for variant in payload["variants"]]

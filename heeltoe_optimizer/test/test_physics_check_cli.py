@@ -33,6 +33,7 @@ def test_parameter_file_check_passes_table3_and_writes_its_figures(tmp_path: Pat
     assert abs(document["drift"]) < 0.1 and document["fell"] is False
 
 
+@pytest.mark.slow  # simulates the fall and renders it as a GIF
 def test_pd_alone_fails_with_exit_3_and_saves_a_gif(tmp_path: Path, capsys) -> None:
     params = tmp_path / "table3.json"
     params.write_text(json.dumps({"walk": {"cycles": 1}}))

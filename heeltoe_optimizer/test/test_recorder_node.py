@@ -103,6 +103,7 @@ def publisher_type_hashes(ros_node, topics) -> dict[str, str]:
     return found
 
 
+@pytest.mark.slow  # a recorded playback, read twice and drawn (GIF)
 def test_planned_run_is_recorded_read_back_and_drawn(start_node, ros_node, call_service, spin_until, tmp_path):
     recording = tmp_path / "recording"
     received = {topic: [] for topic in DYNAMICS_TOPICS}

@@ -16,6 +16,8 @@ import sys
 import time
 from pathlib import Path
 
+import pytest
+
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))  # test modules do not import each other under importlib mode
 
@@ -79,6 +81,7 @@ def test_reader_sees_only_complete_patterns_while_writer_writes(tmp_path: Path) 
     assert len(seen) >= 5, "the reader saw too few patterns to mean anything"
 
 
+@pytest.mark.slow  # writer processes killed at random moments
 def test_writer_killed_at_random_moments_loses_nothing_committed(tmp_path: Path) -> None:
     rng = random.Random(20260512)
     store_path = tmp_path / "patterns.sqlite"

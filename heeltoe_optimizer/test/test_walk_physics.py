@@ -128,6 +128,7 @@ def test_without_feedforward_the_same_gains_cannot_carry_the_walk(table3_walk):
     assert "fell at" in check.verdict.reason
 
 
+@pytest.mark.slow  # a MuJoCo replay of the paper-setting optimum
 def test_paper_setting_min_energy_optimum_fails_with_its_zmp_reason():
     runs = json.loads(SWEEP.read_text())["runs"]
     run = next(r for r in runs if r["objective"] == "min_energy" and r["speed_kmh"] == 1.0)
@@ -165,6 +166,7 @@ def test_the_verdict_start_and_stop_round_trip_through_the_store_bit_exact(table
     assert "physics" not in legacy.to_dict() and not legacy.physics_passed
 
 
+@pytest.mark.slow  # MuJoCo replays of several walks
 def test_main_job_keeps_each_stored_optimums_verdict_start_and_stop(tmp_path):
     """The main job's verification step on a store holding a passing (Table 3, 1 km/h) and a
     failing (the paper-setting 1 km/h min-energy optimum) pattern."""
