@@ -115,6 +115,7 @@ def non_dominated(points: list[tuple[float, float]]) -> list[tuple[float, float]
 @pytest.mark.e2e
 @pytest.mark.ros
 @pytest.mark.slow
+@pytest.mark.timeout(900)  # the job's own deadline below: pytest.ini's 300 s cut it on a loaded machine
 def test_the_default_run_stores_a_front_per_speed_and_answers_a_front_request(tmp_path):
     job = main_job(tmp_path)  # the main job's defaults: 0.5, 1 and 1.5 km/h, fronts on
     output, _ = job.communicate(timeout=900)
