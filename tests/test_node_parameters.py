@@ -28,7 +28,7 @@ from heeltoe_planner.gait import plan_cycle
 from heeltoe_planner.gait_parameters import GaitParameters
 from heeltoe_planner.messages import cycle_to_sampled_message, parameters_to_message
 from heeltoe_planner.node_parameters import yaml_defaults
-from heeltoe_planner.node_processes import NodeProcess
+from heeltoe_planner.node_processes import NodeProcess, wait_for_services
 from heeltoe_planner.robot_model import load_robot_model
 
 
@@ -80,12 +80,12 @@ def test_a_node_runs_renamed_and_twice_in_one_domain(node, start_node, ros_node,
                                                      tmp_path):
     defaults = yaml_defaults(node.package, node.parameters_file)
     names = [f"first_{node.name}", f"second_{node.name}"]
-    processes = []
-    for name in names:
-        processes.append(start_node(node.package, node.executable,
-                                    services=[f"/{name}/get_parameters", *node.services],
-                                    arguments=["--ros-args", "-r", f"__node:={name}"],
-                                    parameters=required_parameters(node.executable, tmp_path, name)))
+    # Both instances start at once; each must then offer its services within 30 s.
+    processes = [start_node(node.package, node.executable, arguments=["--ros-args", "-r", f"__node:={name}"],
+                            parameters=required_parameters(node.executable, tmp_path, name)) for name in names]
+    missing = wait_for_services(ros_node, [*(f"/{name}/get_parameters" for name in names), *node.services], 30.0)
+    assert not missing and all(process.running for process in processes), (
+        missing, [(process.process.returncode, process.log()) for process in processes])
     for name in names:
         assert spin_until(lambda: name in ros_node.get_node_names(), 10), ros_node.get_node_names()
         # The renamed node found its defaults: a few of its parameters read back as the YAML has them.
