@@ -230,9 +230,11 @@ BURST_REQUESTS = 300
 42 requests/s sequential, bench/bench_server.py) and more outstanding answers than a default
 queue keeps (REQUEST_QUEUE_QOS: 200), and the first second of the burst, in which the server may
 not yet have discovered the client (CI once lost 88 requests there), is in it as in a longer one."""
-ANSWER_DEADLINE = 90.0
-"""s after the burst for every answer: at the measured 42 requests/s the burst is answered
-about 7 s after it began; this allows a server ten times slower than that, as on a loaded machine."""
+ANSWER_DEADLINE = 180.0
+"""s after the burst for every answer (a cap for a failing run; a passing one waits only for
+the last answer).  At the benchmark's 42 requests/s the burst is answered about 7 s after it
+began; on 2 cores at load average 9 this test measured 43 s (7 requests/s), so this allows a
+server four times slower still."""
 
 
 @pytest.mark.slow  # a 3 s burst and its answers
