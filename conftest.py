@@ -41,16 +41,26 @@ def warm_up_generated_dynamics() -> float:
     """Generate (or verify and load) the cached dynamics code and compile its kernels once,
     before any test: a fresh clone's first derivation takes ~30 s on a quiet 2-core machine,
     minutes on a loaded one, which would otherwise fall on whichever node process a test
-    starts first and miss that test's deadlines.  Returns the seconds it took."""
+    starts first and miss that test's deadlines.  Kane's method, which only tests use (as the
+    second derivation), and the kernels only tests call (mass matrix, bias and gravity forces)
+    are generated and compiled here too, so that no test's time includes a derivation or a
+    compilation.  On a warm cache this only loads them (about 2 s).  Returns the seconds it took."""
+    from heeltoe_dynamics import codegen, rigid_body
     from heeltoe_dynamics.dynamics import compute_dynamics
     from heeltoe_planner.gait import plan_cycle
     from heeltoe_planner.gait_parameters import GaitParameters
     from heeltoe_planner.robot_model import load_robot_model
 
     start = time.perf_counter()
-    cycle = plan_cycle(GaitParameters(sample_rate=50.0), load_robot_model())
+    model = load_robot_model()
+    cycle = plan_cycle(GaitParameters(sample_rate=50.0), model)
     for split in ("pseudoinverse", "constrained"):
         compute_dynamics(cycle, split=split)
+    for method in codegen.METHODS:
+        compute_dynamics(cycle, method=method)
+        rigid_body.mass_matrix(model, cycle.q, method)
+        rigid_body.bias_forces(model, cycle.q, cycle.qd, method)
+        rigid_body.gravity_forces(model, cycle.q, method)
     return time.perf_counter() - start
 
 
@@ -62,6 +72,14 @@ def pytest_configure(config: pytest.Config) -> None:
     remove_orphaned_shared_memory()  # segments of nodes earlier runs SIGKILLed
     config.stash[_DOMAIN_KEY] = domain_id
     config.stash[_WARM_UP_KEY] = warm_up_generated_dynamics()
+
+
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    """Every test that uses the session's rclpy node (every node fixture does) is a ``ros`` test;
+    tests that start rclpy or node processes without these fixtures carry the marker themselves."""
+    for item in items:
+        if "ros_node" in getattr(item, "fixturenames", ()):
+            item.add_marker(pytest.mark.ros)
 
 
 def pytest_report_header(config: pytest.Config) -> str:
@@ -84,18 +102,16 @@ def ros_node():
         rclpy.try_shutdown()
 
 
-@pytest.fixture
-def start_node(ros_node, tmp_path: Path) -> Iterator[Callable[..., NodeProcess]]:
-    """Start installed node executables; each is stopped cleanly when the test ends.
+class NodeStarter:
+    """Starts installed node executables for tests, waiting for their services, and stops them."""
 
-    ``start_node(package, executable, services=[...], parameters={...}, timeout=30)``
-    returns once every named service is visible, or fails the test with the
-    node's log.  ``memory_limit`` (bytes) caps the node's address space, for tests of
-    requests that once exhausted memory.
-    """
-    started: list[NodeProcess] = []
+    def __init__(self, ros_node, log_dir: Path, before_start: Callable[[], None] = lambda: None) -> None:
+        self.ros_node = ros_node
+        self.log_dir = log_dir
+        self.before_start = before_start
+        self.started: list[NodeProcess] = []
 
-    def start(package: str, executable: str, services: list[str] = (),
+    def start(self, package: str, executable: str, services: list[str] = (),
               parameters: dict[str, object] | None = None, arguments: list[str] = (),
               timeout: float = 30.0, memory_limit: int | None = None) -> NodeProcess:
         arguments = list(arguments)
@@ -103,19 +119,113 @@ def start_node(ros_node, tmp_path: Path) -> Iterator[Callable[..., NodeProcess]]
             arguments.append("--ros-args")
             for name, value in parameters.items():
                 arguments += ["-p", f"{name}:={_parameter_text(value)}"]
-        node_process = NodeProcess.start(package, executable, tmp_path / f"{executable}-{len(started)}.log",
+        self.before_start()
+        node_process = NodeProcess.start(package, executable, self.log_dir / f"{executable}-{len(self.started)}.log",
                                          arguments, memory_limit=memory_limit)
-        started.append(node_process)
-        missing = wait_for_services(ros_node, list(services), timeout)
+        self.started.append(node_process)
+        missing = wait_for_services(self.ros_node, list(services), timeout)
         if missing or not node_process.running:
             node_process.stop()
             pytest.fail(f"{executable} did not offer {missing} within {timeout} s "
                         f"(exit code {node_process.process.returncode}); log:\n{node_process.log()}")
         return node_process
 
-    yield start
-    for node_process in reversed(started):
-        node_process.stop()
+    def stop_all(self) -> None:
+        while self.started:
+            self.started.pop().stop()
+
+
+@pytest.fixture
+def start_node(request, ros_node, tmp_path: Path) -> Iterator[Callable[..., NodeProcess]]:
+    """Start installed node executables; each is stopped cleanly when the test ends.
+
+    ``start_node(package, executable, services=[...], parameters={...}, timeout=30)``
+    returns once every named service is visible, or fails the test with the
+    node's log.  ``memory_limit`` (bytes) caps the node's address space, for tests of
+    requests that once exhausted memory.  Shared nodes (``shared_node``) the test has not
+    asked for are stopped first.
+    """
+    def stop_unasked_shared_nodes() -> None:
+        shared = request.config.stash.get(_SHARED_NODES_KEY, None)
+        if shared is not None:
+            shared.stop_unasked()
+
+    starter = NodeStarter(ros_node, tmp_path, stop_unasked_shared_nodes)
+    yield starter.start
+    starter.stop_all()
+
+
+class SharedNodes:
+    """Nodes kept running across consecutive tests of a module that only ask them questions
+    (no parameter change, no kill, no state a later test could see), so that each is not
+    started per test.  A test that does not use ``shared_node`` stops them all first
+    (``_stop_shared_nodes_unless_used``), and starting a node, shared or the test's own,
+    stops the shared nodes the current test has not asked for.  So no shared node answers on a
+    name a node started after it offers unless one test asked for both."""
+
+    def __init__(self, ros_node, log_dir: Path) -> None:
+        self.ros_node = ros_node
+        self.log_dir = log_dir
+        self.running: dict[str, NodeStarter] = {}
+        self.asked: set[str] = set()
+        """Keys of the nodes the current test asked for."""
+        self.starts = 0
+
+    def begin_test(self) -> None:
+        self.asked = set()
+
+    def get(self, package: str, executable: str, services: list[str] = (),
+            parameters: dict[str, object] | None = None, arguments: list[str] = (),
+            timeout: float = 30.0, memory_limit: int | None = None) -> NodeProcess:
+        key = repr((package, executable, sorted(services), sorted((parameters or {}).items()), list(arguments),
+                    memory_limit))
+        self.asked.add(key)
+        starter = self.running.get(key)
+        if starter is None or not starter.started[-1].running:
+            self.stop_unasked()
+            self.starts += 1
+            starter = self.running[key] = NodeStarter(self.ros_node, self.log_dir / f"start-{self.starts}")
+            starter.start(package, executable, services, parameters, arguments, timeout, memory_limit)
+        return starter.started[-1]
+
+    def stop_unasked(self) -> None:
+        for key in [key for key in self.running if key not in self.asked]:
+            self.running.pop(key).stop_all()
+
+    def stop_all(self) -> None:
+        while self.running:
+            self.running.popitem()[1].stop_all()
+
+
+_SHARED_NODES_KEY = pytest.StashKey[SharedNodes]()
+
+
+@pytest.fixture(scope="module")
+def shared_nodes(request, ros_node, tmp_path_factory) -> Iterator[SharedNodes]:
+    """The module's SharedNodes, all stopped when the module's tests end."""
+    nodes = SharedNodes(ros_node, tmp_path_factory.mktemp("shared_nodes"))
+    request.config.stash[_SHARED_NODES_KEY] = nodes
+    yield nodes
+    nodes.stop_all()
+    del request.config.stash[_SHARED_NODES_KEY]
+
+
+@pytest.fixture
+def shared_node(shared_nodes) -> Callable[..., NodeProcess]:
+    """``shared_node(...)``, arguments as ``start_node``'s: the running node started with exactly
+    these arguments by an earlier test of this module, else a new one, kept for the next test.
+    Only for tests that leave the node as they found it: a test that changes a node's
+    parameters, stops or kills it, or needs its start-up state starts its own (``start_node``)."""
+    shared_nodes.begin_test()
+    return shared_nodes.get
+
+
+@pytest.fixture(autouse=True)
+def _stop_shared_nodes_unless_used(request) -> None:
+    if "shared_nodes" not in request.fixturenames:
+        nodes = request.config.stash.get(_SHARED_NODES_KEY, None)
+        if nodes is not None:
+            nodes.stop_all()
 
 
 def _parameter_text(value: object) -> str:

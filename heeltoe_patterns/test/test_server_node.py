@@ -82,8 +82,9 @@ def store_path(tmp_path_factory) -> Path:
 
 
 @pytest.fixture
-def server(start_node, store_path):
-    return start_node("heeltoe_patterns", "pattern_server_node", services=SERVICES,
+def server(shared_node, store_path):
+    """A server the tests that only read share; a test that needs other settings starts its own."""
+    return shared_node("heeltoe_patterns", "pattern_server_node", services=SERVICES,
                       parameters={"store_path": str(store_path)})
 
 
@@ -187,6 +188,7 @@ def test_empty_and_foreign_stores_answer_with_the_reason(start_node, call_servic
     assert node.process.poll() is None
 
 
+@pytest.mark.ros  # starts the server executable
 @pytest.mark.parametrize("content", [None, b"not a store at all, just text\n", b""],
                          ids=["missing", "not-a-store", "zero-bytes"])
 def test_missing_or_unreadable_store_exits_2_with_one_line(tmp_path, content):
