@@ -45,7 +45,8 @@ def warm_up_generated_dynamics() -> float:
     second derivation), and the kernels only tests call (mass matrix, bias and gravity forces)
     are generated and compiled here too, so that no test's time includes a derivation or a
     compilation.  On a warm cache this only loads them (about 2 s).  Returns the seconds it took."""
-    from heeltoe_dynamics import codegen, rigid_body
+    from heeltoe_dynamics import rigid_body
+    from heeltoe_dynamics.parameters import METHODS
     from heeltoe_dynamics.dynamics import compute_dynamics
     from heeltoe_planner.gait import plan_cycle
     from heeltoe_planner.gait_parameters import GaitParameters
@@ -56,7 +57,7 @@ def warm_up_generated_dynamics() -> float:
     cycle = plan_cycle(GaitParameters(sample_rate=50.0), model)
     for split in ("pseudoinverse", "constrained"):
         compute_dynamics(cycle, split=split)
-    for method in codegen.METHODS:
+    for method in METHODS:
         compute_dynamics(cycle, method=method)
         rigid_body.mass_matrix(model, cycle.q, method)
         rigid_body.bias_forces(model, cycle.q, cycle.qd, method)

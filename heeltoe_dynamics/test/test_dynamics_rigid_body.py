@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from heeltoe_dynamics import codegen, rigid_body
-from heeltoe_dynamics.parameters import LINK_NAMES, parameter_vector
+from heeltoe_dynamics.parameters import LINK_NAMES, METHODS, parameter_vector
 from heeltoe_testing.pinocchio_reference import PinocchioReference
 from heeltoe_planner.robot_model import load_robot_model
 
@@ -46,7 +46,7 @@ def test_symbolic_equations_have_the_structure_of_a_free_planar_body() -> None:
     symbols = plain_symbols()
     p = symbols.parameters
     total_mass = sum(p[f"m_{link}"] for link in LINK_NAMES)
-    for method in codegen.METHODS:
+    for method in METHODS:
         equations = derive_equations(method, symbols)
         mass_matrix = equations.mass_matrix
         assert sp.expand(mass_matrix - mass_matrix.T) == sp.zeros(9, 9), method
@@ -66,7 +66,7 @@ def test_bias_is_quadratic_in_rates_and_mass_matrix_positive_definite() -> None:
     coriolis = rigid_body.coriolis_forces(MODEL, q, qd)
     np.testing.assert_allclose(rigid_body.coriolis_forces(MODEL, q, 2.0 * qd), 4.0 * coriolis, rtol=1e-10, atol=1e-9)
     assert np.all(np.linalg.eigvalsh(rigid_body.mass_matrix(MODEL, q)) > 0.0)
-    for method in codegen.METHODS:
+    for method in METHODS:
         direct = rigid_body.inverse_dynamics(MODEL, q, qd, qdd, method=method)
         composed = np.einsum("nij,nj->ni", rigid_body.mass_matrix(MODEL, q, method), qdd)
         composed += rigid_body.bias_forces(MODEL, q, qd, method)
@@ -82,7 +82,7 @@ def reference() -> PinocchioReference:
 def test_inverse_dynamics_matches_pinocchio_rnea(reference) -> None:
     q, qd, qdd = random_states(100, seed=3)
     expected = reference.rnea(q, qd, qdd)
-    for method in codegen.METHODS:
+    for method in METHODS:
         ours = rigid_body.inverse_dynamics(MODEL, q, qd, qdd, method=method)
         assert relative_error(ours, expected) < 1e-8, method
 
