@@ -10,8 +10,11 @@ best gait once more so its torques, wrenches and ZMP are recorded, stops the
 recorder (the bag is closed), and writes a report folder.  At each speed it also
 computes a Pareto front (energy against realisability margin, NSGA-II, goal objective
 "pareto"), stores it, and the sample controller asks the front for "least energy with a
-margin of at least 20 mm" (front members are not physics-checked: asked with
-``allow_unverified``, labelled so).  ``--single-process``
+margin of at least 20 mm".  The optimiser checks each optimum's complete walk in MuJoCo
+before storing it (``physics_check: optima``); front members are stored unverified, to
+keep the run short (about 3 s each, 50-60 members), so the server refuses the front
+request with its reason and the controller asks again with ``allow_unverified``, labelled
+so.  The summary gives every stored pattern's verdict.  ``--single-process``
 composes the same nodes in one executor instead.  Ctrl-C stops everything cleanly.
 
 Defaults are small enough for a few minutes on 2 cores and optimise REALISABLE gaits
@@ -149,7 +152,8 @@ def node_parameters(settings: RunSettings) -> dict:
     own = {
         "planner_node": {"publish_default_plan": False},
         "optimizer_node": {"evaluation": "service_loop", "in_process_workers": 1, "constraints": settings.constraints,
-                           "feedback_subscribers": 2},  # the recorder and this job's action client
+                           "feedback_subscribers": 2,  # the recorder and this job's action client
+                           "physics_check": "optima", "physics_check_cycles": SERVED_CYCLES},
         "pattern_server_node": {"controller_output": "once", "served_cycles": SERVED_CYCLES},
     }
     return {name: {"ros__parameters": {**wired[name], **own.get(name, {})}} for name in NODES}
@@ -303,30 +307,38 @@ FRONT_REQUEST_MARGIN = 0.020
 
 def request_from_front(client_node, settings: RunSettings) -> dict:
     """The sample controller asks the stored fronts for the least energy with a margin of at
-    least FRONT_REQUEST_MARGIN at the served speed.  Front members have no physics-check
-    verdict, so the request sets allow_unverified (and the report says so)."""
+    least FRONT_REQUEST_MARGIN at the served speed, among physics-checked members; refused
+    for want of one, it asks again with allow_unverified, for the report (labelled so)."""
     from heeltoe_msgs.srv import GetPattern
     from heeltoe_optimizer.service_client import ServiceClient
 
     client = ServiceClient(client_node, GetPattern, "get_pattern")
-    try:
-        response = client.call(GetPattern.Request(speed=settings.served_speed, selection="least_energy",
-                                                  min_margin=FRONT_REQUEST_MARGIN,
-                                                  allow_unrealisable=settings.constraints == "paper",
-                                                  allow_unverified=True), SERVICE_WAIT)
-    finally:
-        client.destroy()
     asked = (f"least energy with margin >= {1000 * FRONT_REQUEST_MARGIN:.0f} mm at "
              f"{3.6 * settings.served_speed:.2f} km/h")
+    try:
+        def ask(allow_unverified: bool):
+            return client.call(GetPattern.Request(speed=settings.served_speed, selection="least_energy",
+                                                  min_margin=FRONT_REQUEST_MARGIN,
+                                                  allow_unrealisable=settings.constraints == "paper",
+                                                  allow_unverified=allow_unverified), SERVICE_WAIT)
+
+        response = ask(False)
+        verified, refusal = response.success, response.message
+        if not response.success and "physics-checked" in response.message:
+            say(f"controller client: front request ({asked}) refused: {response.message[:300]}; asking again "
+                "with allow_unverified, for the report")
+            response = ask(True)
+    finally:
+        client.destroy()
     if not response.success:
         say(f"controller client: front request ({asked}) refused: {response.message}")
-        return {"asked": asked, "success": False, "message": response.message}
+        return {"asked": asked, "success": False, "message": response.message, "verified": False}
     metrics = response.pattern.metrics
     say(f"controller client: front request ({asked}): {response.message}, {metrics.energy_per_metre:.2f} J/m, "
-        f"margin {1000 * metrics.stability_margin:.1f} mm (not physics-checked)")
+        f"margin {1000 * metrics.stability_margin:.1f} mm" + ("" if verified else " (not physics-checked)"))
     return {"asked": asked, "success": True, "message": response.message, "front_id": response.front_id,
             "energy_per_metre": metrics.energy_per_metre, "stability_margin_mm": 1000 * metrics.stability_margin,
-            "realisable": metrics.realisable}
+            "realisable": metrics.realisable, "verified": verified, "refusal": "" if verified else refusal}
 
 
 def physical_check(parameters_message, objective: str) -> dict:
@@ -432,31 +444,77 @@ def physics_check_of(pattern) -> dict:
     return {"summary": check.verdict.summary(), **check.stored_verdict()}
 
 
-def verify_stored_patterns(settings: RunSettings) -> None:
-    """Check every stored optimum's complete walk in MuJoCo and keep the verdict, the start
-    and the stop with it (the server serves only patterns that passed)."""
-    import dataclasses
+def verify_stored_patterns(settings: RunSettings) -> list[dict]:
+    """Every stored pattern's physics verdict, one row each (optima, then front members).
 
-    from heeltoe_optimizer.pattern_store import PatternStore
-    from heeltoe_optimizer.walk_check import check_walk, gait_parameters_of
-    from heeltoe_planner.errors import GaitPlanningError
+    The optimiser checks each optimum before storing it; an optimum stored without a verdict
+    (an optimiser with ``physics_check: none``) is checked here and stored again with the
+    verdict, its start and stop and their metrics (the server serves only patterns that passed).
+    """
+    from heeltoe_optimizer.pattern_store import FRONT_OBJECTIVE, PatternStore
+    from heeltoe_optimizer.walk_check import verified_pattern
     from heeltoe_planner.robot_model import load_robot_model
-    from heeltoe_planner.walk import WalkParameters
 
     model = load_robot_model()
+    rows = []
     with PatternStore(settings.store_path, model.fingerprint) as store:
-        for summary in (s for objective in OBJECTIVES for s in store.list(objective)):  # not front members
-            pattern = store.get_by_id(summary.id)
-            try:
-                check = check_walk(gait_parameters_of(pattern.parameters), model, WalkParameters(cycles=SERVED_CYCLES))
-            except GaitPlanningError as error:
-                verdict, arrays = {"passed": False, "reason": f"no complete walk: {error}"}, {}
-            else:
-                verdict, arrays = check.stored_verdict(), check.segment_arrays()
-            store.put(dataclasses.replace(pattern, arrays={**pattern.arrays, **arrays},
-                                          metrics=dataclasses.replace(pattern.metrics, physics=verdict)))
-            say(f"physics check, {summary.objective} at {3.6 * summary.speed:.2f} km/h: "
-                + ("passed" if verdict["passed"] else f"FAILED ({verdict['reason'] or 'not realisable'})"))
+        for summary in (s for objective in OBJECTIVES for s in store.list(objective)):
+            if not summary.physics_checked:
+                store.put(verified_pattern(store.get_by_id(summary.id), model, SERVED_CYCLES))
+        for summary in (s for objective in (*OBJECTIVES, FRONT_OBJECTIVE) for s in store.list(objective)):
+            metrics = store.get_by_id(summary.id).metrics
+            physics = dict(metrics.physics or {})
+            rows.append({"id": summary.id, "objective": summary.objective, "speed": summary.speed,
+                         "front_id": summary.front_id, "front_member": summary.front_member,
+                         "checked": summary.physics_checked, "passed": summary.physics_passed,
+                         "reason": summary.physics_reason,
+                         **{name: physics.get(name) for name in ("drift", "cop_zmp_rms", "max_trunk_pitch", "fell")},
+                         "segments": metrics.segments})
+            if summary.objective != FRONT_OBJECTIVE:
+                say(f"physics check, {summary.objective} at {3.6 * summary.speed:.2f} km/h: "
+                    + ("passed" if summary.physics_passed else f"FAILED ({summary.physics_reason})"))
+    members = [row for row in rows if row["objective"] == FRONT_OBJECTIVE]
+    if members:
+        say(f"physics check of front members: {sum(row['checked'] for row in members)} of {len(members)} checked, "
+            f"{sum(row['passed'] for row in members)} passed")
+    return rows
+
+
+def physics_table(verdicts: Sequence[dict]) -> list[str]:
+    """summary.md lines: each stored optimum's verdict, figures and start/stop metrics; front members counted."""
+    def segment(figures: dict | None) -> str:
+        if figures is None:
+            return "-"
+        per_metre = figures["energy_per_metre"]
+        return (f"{figures['duration_s']:.2f} s, {figures['energy_J']:.1f} J"
+                + ("" if per_metre is None else f" ({per_metre:.0f} J/m)")
+                + f", margin {figures['stability_margin_mm']:.1f} mm, peak {max(figures['peak_torque'].values()):.0f} N m")
+
+    lines = ["## Physics check of every stored pattern (MuJoCo)", "",
+             f"Each optimum's complete walk (start from standing, {SERVED_CYCLES} cycles, stop to standing) replayed "
+             "with its own torques as feedforward plus joint PD (heeltoe_dynamics.physics_replay); start and stop "
+             "metrics under the physical split (energy: positive joint work; margin: smallest ZMP distance to the "
+             "support's edges; peak: largest joint torque).", "",
+             "| pattern | verdict | drift (mm) | CoP-ZMP RMS (mm) | max trunk pitch (deg) | start | stop |",
+             "|---|---|---|---|---|---|---|"]
+    for row in (r for r in verdicts if r["front_id"] is None):
+        verdict = "passed" if row["passed"] else f"FAILED: {row['reason']}"
+        replayed = row["drift"] is not None  # a walk that could not be planned was never replayed
+        figures = (f"{1000 * row['drift']:+.1f} | {1000 * row['cop_zmp_rms']:.1f} | "
+                   f"{math.degrees(row['max_trunk_pitch']):.2f}") if replayed else "- | - | -"
+        segments = row["segments"] or {}
+        lines.append(f"| {row['objective']} at {3.6 * row['speed']:.2f} km/h (id {row['id']}) | {verdict} | "
+                     f"{figures} | {segment(segments.get('start'))} | {segment(segments.get('stop'))} |")
+    members = [r for r in verdicts if r["front_id"] is not None]
+    if members:
+        lines += ["", f"Front members: {sum(r['checked'] for r in members)} of {len(members)} physics-checked, "
+                  f"{sum(r['passed'] for r in members)} passed"
+                  + ("" if all(r["checked"] for r in members) else
+                     " (the run's optimiser stores members unverified, `physics_check: optima`: the server's front "
+                     "selection skips them unless asked with allow_unverified)") + "."]
+        lines += [f"- front {r['front_id']} member {r['front_member']} ({3.6 * r['speed']:.2f} km/h): FAILED: "
+                  f"{r['reason']}" for r in members if r["checked"] and not r["passed"]]
+    return lines + [""]
 
 
 FEEDBACK_TOPIC = "/optimize_gait/_action/feedback"
@@ -575,7 +633,10 @@ def front_report(settings: RunSettings, fronts: Sequence[dict], front_request: d
     if front_request is not None:
         lines += ["", f"Front request of the sample controller ({front_request['asked']}): " + (
             f"{front_request['message']}, {front_request['energy_per_metre']:.2f} J/m, margin "
-            f"{front_request['stability_margin_mm']:.1f} mm; not physics-checked (asked with allow_unverified)."
+            f"{front_request['stability_margin_mm']:.1f} mm"
+            + ("; passed the physics check." if front_request["verified"] else
+               f"; not physics-checked (refused without allow_unverified: {front_request['refusal'][:200]}...; "
+               "asked again with allow_unverified).")
             if front_request["success"] else f"refused: {front_request['message']}.")]
     figures = []
     if records:
@@ -585,7 +646,7 @@ def front_report(settings: RunSettings, fronts: Sequence[dict], front_request: d
 
 
 def write_report(settings: RunSettings, summaries: list[dict], served: dict, fronts: Sequence[dict] = (),
-                 front_request: dict | None = None) -> list[Path]:
+                 front_request: dict | None = None, verdicts: Sequence[dict] = ()) -> list[Path]:
     """Figures from the bag, a speed summary figure, the fronts, and summary.md with the key numbers."""
     import matplotlib
 
@@ -648,13 +709,14 @@ def write_report(settings: RunSettings, summaries: list[dict], served: dict, fro
               f"Its complete walk (start, {SERVED_CYCLES} cycles, stop) in MuJoCo: {served['physics']['summary']}"
               + ("." if served["verified"] else " (served only on request: UNVERIFIED)."), "",
               "![optima against speed](optima_vs_speed.png)", ""]
+    lines += physics_table(verdicts) if verdicts else []
     front_lines, front_figures = front_report(settings, fronts, front_request) if fronts else ([], [])
     lines += front_lines
     lines += [f"![{path.stem}](figures/{path.name})" for path in figures if path.suffix == ".png"]
     (report / "summary.md").write_text("\n".join(lines) + "\n")
     (report / "summary.json").write_text(json.dumps(
         {"runs": summaries, "served": {k: v for k, v in served.items() if k != "pattern"}, "fronts": list(fronts),
-         "front_request": front_request}, indent=2))
+         "front_request": front_request, "physics": list(verdicts)}, indent=2))
     return [report / "summary.md", speed_figure, *front_figures, *figures]
 
 
@@ -698,7 +760,7 @@ def run(settings: RunSettings) -> int:
             wait_until_recorder_hears(client_node, (FEEDBACK_TOPIC, *SAMPLE_TOPICS))
             summaries = optimise(client_node, settings)
             fronts = optimise_fronts(client_node, settings) if settings.front_population else []
-            verify_stored_patterns(settings)
+            verdicts = verify_stored_patterns(settings)
             suite.start(server.package, server.executable, list(server.services))
             served = serve_to_controller(client_node, settings)
             front_request = request_from_front(client_node, settings) if settings.front_population else None
@@ -707,7 +769,7 @@ def run(settings: RunSettings) -> int:
             suite.stop()
             if suite.leftovers():
                 say(f"WARNING: still running: {suite.leftovers()}")
-    outputs = write_report(settings, summaries, served, fronts, front_request)
+    outputs = write_report(settings, summaries, served, fronts, front_request, verdicts)
     say("outputs:")
     for label, path in (("pattern store", settings.store_path), ("bag (rosbag2, MCAP)", settings.bag_dir),
                         ("optimisation results", settings.results_file), ("node logs", settings.output / "logs")):

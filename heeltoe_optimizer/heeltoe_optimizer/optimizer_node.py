@@ -6,7 +6,9 @@ services (``evaluation: service_loop``, the default) or in this process
 (generation, best and mean fitness, evaluations per second); a cancelled goal stops
 after the running generation and keeps its checkpoint.  Results go to
 ``results_file`` (JSON lines) and, when ``pattern_store`` names one, into the pattern
-store with the full sampled pattern.
+store with the full sampled pattern, after the MuJoCo check of its complete walk
+(``physics_check``, see PHYSICS_CHECKS): the verdict, the start and stop samples and
+their own metrics are stored with it.
 Parameters: PARAMETERS below (a run-time change applies to the next goal or
 request); defaults in config/optimizer.yaml.
 
@@ -67,6 +69,7 @@ from heeltoe_optimizer.realisability import RealisabilityLimits
 from heeltoe_optimizer.search_space import decode
 from heeltoe_optimizer.service_client import ServiceCallError
 from heeltoe_optimizer.service_loop import ServiceLoopConfig, ServiceLoopEvaluator
+from heeltoe_optimizer.walk_check import verified_pattern
 from heeltoe_planner.errors import GaitPlanningError, quoted
 from heeltoe_planner.gait import plan_cycle
 from heeltoe_planner.gait_parameters import GaitParameters
@@ -138,12 +141,25 @@ PARAMETERS = (
                   minimum=0, maximum=256, read_only=False),
     ParameterSpec("results_file", str, "JSON-lines file every result is appended to"),
     ParameterSpec("pattern_store", str, "SQLite pattern store each optimum is put into; empty: none"),
+    ParameterSpec("physics_check", str, "which stored patterns get the MuJoCo check of their complete walk first: "
+                  "all (optima and front members), optima (front members stored unverified), none",
+                  choices=PHYSICS_CHECKS, read_only=False),
+    ParameterSpec("physics_check_cycles", int, "gait cycles of the checked complete walk (the pattern server's "
+                  "served_cycles)", minimum=1, maximum=20, read_only=False),
     ParameterSpec("checkpoint_dir", str, "folder of the goals' checkpoints"),
     ParameterSpec("feedback_subscribers", int, "before a goal's first generation, wait until this many feedback "
                   "subscribers are discovered (0: do not wait)", minimum=0, maximum=100, read_only=False),
     ParameterSpec("feedback_subscriber_wait", float, "s, longest such wait", minimum=0.0, maximum=600.0,
                   read_only=False),
 )
+
+
+PHYSICS_CHECKS = ("all", "optima", "none")
+"""Values of ``physics_check``.  A pattern is stored as good only once its complete walk passed
+the MuJoCo replay (heeltoe_optimizer.walk_check); one not checked is stored unverified and the
+pattern server refuses it unless asked with allow_unverified.  The check costs 2-5 s per pattern
+(about 3 s at 1 km/h, bench/bench_physics_check.py), little beside a GA run, but a front of 20
+members costs a minute: "optima" leaves the members unverified for a quicker run."""
 
 
 @dataclass(frozen=True)
@@ -181,6 +197,8 @@ class OptimizerSettings:
     in_process_workers: int
     results_file: str
     pattern_store: str
+    physics_check: str
+    physics_check_cycles: int
     checkpoint_dir: str
     feedback_subscribers: int
     feedback_subscriber_wait: float
@@ -203,6 +221,15 @@ class OptimizerSettings:
         return ServiceLoopConfig(planner_service=self.planner_service, dynamics_service=self.dynamics_service,
                                  timeout=self.service_timeout, retries=self.service_retries,
                                  availability_timeout=self.service_availability_timeout)
+
+
+def physics_note(metrics) -> str:
+    """The stored pattern's physics verdict in a result message."""
+    if metrics.physics is None:
+        return "not physics-checked: served only with allow_unverified"
+    if metrics.physics_passed:
+        return "passed the physics check of its complete walk"
+    return f"FAILED the physics check of its complete walk: {metrics.physics_reason}; served only with allow_unverified"
 
 
 def metrics_to_message(metrics: GaitMetrics) -> GaitMetricsMsg:
@@ -535,6 +562,9 @@ class OptimizerNode(Node):
         try:
             members = [replace(walking_pattern(p, m, self.model, settings, config, goal.seed), objective=FRONT_OBJECTIVE)
                        for p, m in zip(front.parameters, front.metrics)]
+            if self.settings.physics_check == "all":
+                members = [verified_pattern(member, self.model, self.settings.physics_check_cycles)
+                           for member in members]
             Path(self.store_path).parent.mkdir(parents=True, exist_ok=True)
             with PatternStore(self.store_path, self.model.fingerprint) as store:
                 front_id = store.put_front(
@@ -544,7 +574,10 @@ class OptimizerNode(Node):
         except (GaitPlanningError, PatternStoreError, OSError, sqlite3.Error) as error:
             self.get_logger().error(f"front not stored: {error}")
             return False, f"front not stored: {error}"
-        return True, f"stored as front {front_id} in {self.store_path}"
+        passed = sum(member.metrics.physics_passed for member in members)
+        checked = (f"{passed} of {len(members)} passed the physics check" if self.settings.physics_check == "all"
+                   else "members not physics-checked (physics_check: " + self.settings.physics_check + ")")
+        return True, f"stored as front {front_id} in {self.store_path} ({checked})"
 
     def record_front(self, goal: OptimizeGait.Goal, front: GaitFront, settings: EvaluationSettings) -> None:
         """Append a front search's outcome to the results file (JSON line): per-generation
@@ -571,13 +604,15 @@ class OptimizerNode(Node):
             return True, "no pattern store configured"
         try:
             pattern = walking_pattern(optimum.parameters, optimum.metrics, self.model, settings, config, goal.seed)
+            if self.settings.physics_check != "none":
+                pattern = verified_pattern(pattern, self.model, self.settings.physics_check_cycles)
             Path(self.store_path).parent.mkdir(parents=True, exist_ok=True)
             with PatternStore(self.store_path, self.model.fingerprint) as store:
                 pattern_id = store.put(pattern)
         except (GaitPlanningError, PatternStoreError, sqlite3.Error, OSError) as error:  # e.g. a full disk
             self.get_logger().error(f"optimum not stored: {error}")
             return False, f"optimum NOT stored in {self.store_path}: {error}"
-        return True, f"stored as pattern {pattern_id} in {self.store_path}"
+        return True, f"stored as pattern {pattern_id} in {self.store_path} ({physics_note(pattern.metrics)})"
 
     def pattern_of(self, params: GaitParameters, metrics: GaitMetrics, objective: str) -> GaitPattern:
         """The planned pattern of ``params`` with its metrics (parameters only if unplannable)."""

@@ -25,8 +25,10 @@ Usage::
     pattern_io list --store S [--json] [--urdf U]
 
 ``list`` prints every stored pattern (id, objective, speed, energy J/m, margin mm,
-feasible, front and member of a Pareto front member) and every front; ``--json`` as
-one JSON document.
+feasible, front and member of a Pareto front member, physics verdict of its complete
+walk: passed, FAILED or unchecked, with the reason below; then the start's and the
+stop's own duration, energy, energy per metre, ZMP margin and peak torque) and every
+front; ``--json`` as one JSON document.
 
 Exit status 0 on success, 1 with a one-line reason on stderr otherwise.
 """
@@ -212,14 +214,31 @@ def store_listing(store: PatternStore) -> dict[str, Any]:
             "fronts": [asdict(front) for front in store.fronts()]}
 
 
+def segment_text(figures: dict[str, Any]) -> str:
+    """One walk segment's figures (walk_check.segment_metrics) as a short line."""
+    per_metre = figures["energy_per_metre"]
+    peak_joint = max(figures["peak_torque"], key=figures["peak_torque"].get)
+    return (f"{figures['duration_s']:.2f} s, travel {1000 * figures['travel_m']:.0f} mm, energy "
+            f"{figures['energy_J']:.1f} J" + ("" if per_metre is None else f" ({per_metre:.1f} J/m)")
+            + f", ZMP margin {figures['stability_margin_mm']:.1f} mm, peak torque "
+            f"{figures['peak_torque'][peak_joint]:.1f} N m ({peak_joint})")
+
+
 def listing_text(listing: dict[str, Any]) -> str:
     """The listing as an aligned table, patterns then fronts."""
     lines = [f"{'id':>5}  {'objective':<13} {'speed m/s':>9} {'km/h':>5} {'energy J/m':>10} {'margin mm':>9} "
-             f"{'feasible':<8} front"]
+             f"{'feasible':<8} {'front':<6} physics"]
     for p in listing["patterns"]:
         front = f"{p['front_id']}#{p['front_member']}" if p["front_id"] is not None else "-"
+        physics = "passed" if p["physics_passed"] else "FAILED" if p["physics_checked"] else "unchecked"
         lines.append(f"{p['id']:>5}  {p['objective']:<13} {p['speed']:>9.4f} {3.6 * p['speed']:>5.2f} "
-                     f"{p['energy_per_metre']:>10.2f} {p['stability_margin_mm']:>9.1f} {str(p['feasible']):<8} {front}")
+                     f"{p['energy_per_metre']:>10.2f} {p['stability_margin_mm']:>9.1f} {str(p['feasible']):<8} "
+                     f"{front:<6} {physics}")
+        if p["physics_checked"] and not p["physics_passed"]:
+            lines.append(f"{'':7}physics: {p['physics_reason']}")
+        for name in ("start", "stop"):
+            if p["segments"] is not None:
+                lines.append(f"{'':7}{name}: {segment_text(p['segments'][name])}")
     for f in listing["fronts"]:
         lines.append(f"front {f['id']}: {f['speed']:.4f} m/s, seed {f['seed']}, {f['member_count']} members, "
                      f"hypervolume {f['hypervolume']:.6g} J/m x mm against ({f['reference']['energy_per_metre']:g} J/m, "

@@ -41,7 +41,9 @@ velocities and accelerations only: no effort field.
 
 Only patterns whose complete walk passed the MuJoCo physics check (the verdict the
 store keeps in the pattern's metrics, heeltoe_optimizer.walk_check) are served, unless
-the request sets ``allow_unverified``; a refusal names the verdict's reason.
+the request sets ``allow_unverified``; a refusal names the verdict's reason.  A front
+selection skips members that have not passed and, if that leaves none, names each
+skipped member's reason.  ``list_patterns`` gives each pattern's verdict.
 
 Errors (unknown objective, NaN speed, speed outside the stored range, an empty store,
 a store made for another robot model) are answered with ``success=false`` and the
@@ -443,7 +445,8 @@ class PatternServerNode(Node):
                              f"{', '.join(f'{v:g}' for v in speeds)} m/s)")
         return store.select_front_member(nearest, request.selection, min_margin_mm=1000.0 * request.min_margin,
                                          max_energy=request.max_energy if request.max_energy > 0.0 else math.inf,
-                                         realisable_only=not request.allow_unrealisable)
+                                         realisable_only=not request.allow_unrealisable,
+                                         verified_only=not request.allow_unverified)
 
     def message_of(self, pattern: StoredPattern) -> GaitPattern:
         """The pattern's message, built once per stored content (id and checksum) and reused.
@@ -517,7 +520,9 @@ class PatternServerNode(Node):
                               stability_margin=float(summary.stability_margin_mm) / 1000.0,
                               created=summary.created_utc, realisable=summary.realisable,
                               checks_passed=list(summary.checks_passed), checks_failed=list(summary.checks_failed),
-                              front_id=summary.front_id or 0, front_member=summary.front_member or 0)
+                              front_id=summary.front_id or 0, front_member=summary.front_member or 0,
+                              physics_checked=summary.physics_checked, physics_passed=summary.physics_passed,
+                              physics_reason=summary.physics_reason)
             for summary in summaries]
         response.fronts = [
             FrontSummaryMsg(id=front.id, speed=front.speed, seed=front.seed, member_count=front.member_count,

@@ -123,7 +123,10 @@ class PatternMetrics:
     each a ``realisability.CheckResult.to_dict()`` (kind, passed, headroom, unit,
     first_time, detail); none for a pattern never checked.  ``physics`` the MuJoCo check
     of its complete walk (heeltoe_optimizer.walk_check: ``passed``, ``reason`` and the
-    verdict's figures, SI), None if never checked.
+    verdict's figures, SI), None if never checked; ``segments`` the start's, the cycles'
+    and the stop's own figures in that walk (walk_check.segment_metrics: duration s,
+    travel m, energy J, energy per metre J/m, ZMP margin mm, peak torque N m per joint),
+    None if never checked.
     """
 
     energy_per_metre: float
@@ -135,6 +138,7 @@ class PatternMetrics:
     realisable: bool = False
     checks: tuple[Mapping[str, Any], ...] = ()
     physics: Mapping[str, Any] | None = None
+    segments: Mapping[str, Mapping[str, Any]] | None = None
 
     @property
     def checks_passed(self) -> tuple[str, ...]:
@@ -149,6 +153,14 @@ class PatternMetrics:
         """Whether the complete walk passed the physics check (False if never checked)."""
         return bool(self.physics is not None and self.physics.get("passed") is True)
 
+    @property
+    def physics_reason(self) -> str:
+        """Why the pattern is not physics-verified: '' if it passed, else the verdict's reason,
+        'not realisable' for a failed walk without one, or 'never checked'."""
+        if self.physics is None:
+            return "never checked"
+        return "" if self.physics_passed else str(self.physics.get("reason") or "not realisable")
+
     def to_dict(self) -> dict[str, Any]:
         """Plain JSON-ready form."""
         return {
@@ -161,6 +173,7 @@ class PatternMetrics:
             "realisable": bool(self.realisable),
             "checks": [dict(check) for check in self.checks],
             **({} if self.physics is None else {"physics": json.loads(json.dumps(dict(self.physics)))}),
+            **({} if self.segments is None else {"segments": json.loads(json.dumps(dict(self.segments)))}),
         }
 
     @classmethod
@@ -177,6 +190,7 @@ class PatternMetrics:
                 realisable=bool(data.get("realisable", False)),
                 checks=tuple(dict(check) for check in data.get("checks", ())),
                 physics=None if data.get("physics") is None else dict(data["physics"]),
+                segments=None if data.get("segments") is None else {str(k): dict(v) for k, v in data["segments"].items()},
             )
         except (KeyError, TypeError, ValueError, AttributeError) as exc:
             raise InvalidPatternError(f"bad metrics: {exc!r}") from None
@@ -273,6 +287,13 @@ class PatternSummary:
     front_id: int | None = None
     """The front this pattern is a member of (objective :data:`FRONT_OBJECTIVE`), else None."""
     front_member: int | None = None
+    physics_checked: bool = False
+    """Whether its complete walk was replayed in the physics engine (PatternMetrics.physics)."""
+    physics_passed: bool = False
+    physics_reason: str = "never checked"
+    """PatternMetrics.physics_reason: '' if it passed."""
+    segments: Mapping[str, Mapping[str, Any]] | None = None
+    """PatternMetrics.segments: the start's, cycles' and stop's own figures, None if never checked."""
 
 
 @dataclass(frozen=True)
@@ -799,12 +820,14 @@ class PatternStore:
 
     def select_front_member(self, speed: float, selection: str, *, min_margin_mm: float = -math.inf,
                             max_energy: float = math.inf, front_id: int | None = None,
-                            realisable_only: bool = False) -> StoredPattern:
+                            realisable_only: bool = False, verified_only: bool = False) -> StoredPattern:
         """A feasible front member at exactly ``speed`` (m/s; of front ``front_id`` if given, else
         of every front at that speed): ``"least_energy"`` among members with a margin of at least
         ``min_margin_mm`` (mm), or ``"largest_margin"`` among members with an energy of at most
-        ``max_energy`` (J/m); ``realisable_only``: only realisable members count.  Ties go to the
-        lower id.
+        ``max_energy`` (J/m); ``realisable_only``: only realisable members count; ``verified_only``:
+        only members whose complete walk passed the physics check count (members that would
+        otherwise qualify are skipped, and if that leaves none, the error names each one's
+        reason).  Ties go to the lower id.
         """
         if selection not in FRONT_SELECTIONS:
             raise InvalidPatternError(f"selection must be one of {FRONT_SELECTIONS}, got {selection!r}")
@@ -812,11 +835,20 @@ class PatternStore:
                       if s.speed == float(speed) and s.feasible and (s.realisable or not realisable_only)
                       and (front_id is None or s.front_id == front_id)
                       and s.stability_margin_mm >= min_margin_mm and s.energy_per_metre <= max_energy]
+        at = f"front {front_id}" if front_id is not None else f"{float(speed)!r} m/s"
+        which = "realisable" if realisable_only else "feasible"
         if not candidates:
-            at = f"front {front_id}" if front_id is not None else f"{float(speed)!r} m/s"
-            which = "realisable" if realisable_only else "feasible"
             raise PatternNotFoundError(f"no {which} front member at {at} with margin >= {min_margin_mm:g} mm "
                                        f"and energy <= {max_energy:g} J/m (stored fronts: {self._front_speeds()})")
+        if verified_only:
+            unverified = [s for s in candidates if not s.physics_passed]
+            candidates = [s for s in candidates if s.physics_passed]
+            if not candidates:
+                reasons = "; ".join(f"member {s.front_member} of front {s.front_id}: {s.physics_reason}"
+                                    for s in unverified)
+                raise PatternNotFoundError(f"no physics-checked {which} front member at {at} with margin >= "
+                                           f"{min_margin_mm:g} mm and energy <= {max_energy:g} J/m; "
+                                           f"{len(unverified)} qualify otherwise but have not passed ({reasons})")
         if selection == "least_energy":
             chosen = min(candidates, key=lambda s: (s.energy_per_metre, s.id))
         else:
@@ -899,7 +931,9 @@ class PatternStore:
                     stability_margin_mm=metrics.stability_margin_mm,
                     feasible=metrics.feasible, created_utc=created, realisable=metrics.realisable,
                     checks_passed=metrics.checks_passed, checks_failed=metrics.checks_failed,
-                    front_id=front_id, front_member=front_member,
+                    front_id=front_id, front_member=front_member, physics_checked=metrics.physics is not None,
+                    physics_passed=metrics.physics_passed, physics_reason=metrics.physics_reason,
+                    segments=metrics.segments,
                 )
             )
         return summaries

@@ -7,7 +7,10 @@ cycles, stop) with ``segment_problems`` and replays it in MuJoCo
 
 ``segment_problems`` applies the one realisability definition
 (heeltoe_optimizer.realisability.check_motion: ZMP margin, physical contact forces, the
-URDF's joint limits, knee, ground, power) to each segment.
+URDF's joint limits, knee, ground, power) to each segment; ``segment_metrics`` gives
+each segment's own figures (duration, hip travel, energy, energy per metre, ZMP margin,
+peak torques), and ``verified_pattern`` attaches the verdict, the start and stop samples
+and those figures to a pattern before it is stored.
 """
 
 from __future__ import annotations
@@ -16,20 +19,54 @@ import dataclasses
 import json
 from collections.abc import Mapping
 from dataclasses import dataclass
+from typing import Any, TypeVar
 
 import numpy as np
 
 from heeltoe_dynamics.dynamics import DynamicsResult, compute_dynamics
 from heeltoe_dynamics.physics_replay import PhysicsCheckLimits, PhysicsReplay, PhysicsVerdict, ReplayGains, replay
-from heeltoe_planner.errors import GaitParameterError
+from heeltoe_planner.errors import GaitParameterError, GaitPlanningError
 from heeltoe_planner.gait_parameters import GaitParameters
-from heeltoe_planner.robot_model import RobotModel
+from heeltoe_planner.robot_model import JOINT_NAMES, RobotModel
 from heeltoe_planner.walk import CompleteWalk, WalkParameters, WalkSegment, plan_walk
 
+from heeltoe_optimizer.objectives import joint_power, support_margin
 from heeltoe_optimizer.realisability import RealisabilityLimits, check_motion
 
 DEFAULT_SPLIT = "constrained"
 """The physically consistent double-support split: its torques are the feedforward a robot can use."""
+MIN_TRAVEL_FOR_ENERGY_PER_METRE = 0.05
+"""Hip travel (m) below which a segment's energy per metre is not given (None): a weight
+shift of a few cm would divide its work by almost nothing."""
+
+
+def segment_metrics(walk: CompleteWalk, dynamics: DynamicsResult) -> dict[str, dict[str, Any]]:
+    """Each segment's own figures, JSON-ready, keyed "start", "cycles", "stop".
+
+    ``duration_s`` (s, its samples times the sample period), ``travel_m`` (hip x at its end
+    minus at its start, m), ``energy_J`` (the positive joint work, Eq. 17's default measure:
+    sum of max(tau qd, 0) over joints and samples times the sample period), ``energy_per_metre``
+    (J/m, energy over travel; None below MIN_TRAVEL_FOR_ENERGY_PER_METRE), ``stability_margin_mm``
+    (smallest signed ZMP distance to the support's edges, mm, positive inside) and
+    ``peak_torque`` (largest |tau| per joint name, N m), all under ``dynamics``' split.
+    """
+    dt = float(walk.time[1] - walk.time[0])
+    joints = len(JOINT_NAMES)
+    figures = {}
+    for segment in WalkSegment:
+        part = walk.part(segment)
+        work = float(np.maximum(joint_power(dynamics.tau[part], walk.qd[part, :joints]), 0.0).sum() * dt)
+        travel = float(walk.q[part.stop - 1, 6] - walk.q[part.start, 6])
+        figures[segment.name.lower()] = {
+            "duration_s": (part.stop - part.start) * dt,
+            "travel_m": travel,
+            "energy_J": work,
+            "energy_per_metre": work / travel if travel >= MIN_TRAVEL_FOR_ENERGY_PER_METRE else None,
+            "stability_margin_mm": float(1000.0 * support_margin(dynamics.zmp_kinematic[part],
+                                                                  dynamics.support_interval[part]).min()),
+            "peak_torque": dict(zip(JOINT_NAMES, map(float, np.abs(dynamics.tau[part]).max(axis=0)))),
+        }
+    return figures
 
 
 def segment_problems(walk: CompleteWalk, dynamics: DynamicsResult, segment: WalkSegment,
@@ -91,6 +128,10 @@ class WalkCheck:
                 arrays[f"{prefix}.{name}"] = np.ascontiguousarray(values[part])
         return arrays
 
+    def segment_metrics(self) -> dict[str, dict[str, Any]]:
+        """Each segment's figures (see the module function ``segment_metrics``)."""
+        return segment_metrics(self.walk, self.dynamics)
+
     def summary(self) -> str:
         """Human-readable lines: segment problems, then the physics verdict."""
         lines = [
@@ -137,3 +178,26 @@ def gait_parameters_of(parameters: Mapping[str, float]) -> GaitParameters:
         if name not in names:
             raise GaitParameterError(name, "is not a GaitParameters field")
     return GaitParameters(**{name: float(value) for name, value in parameters.items()})
+
+
+Pattern = TypeVar("Pattern")
+
+
+def verified_pattern(pattern: Pattern, model: RobotModel, cycles: int) -> Pattern:
+    """``pattern`` (a pattern_store WalkingPattern: ``parameters``, ``speed``, ``metrics``,
+    ``arrays``) with its complete walk of ``cycles`` cycles checked: ``metrics.physics`` the
+    stored verdict, ``metrics.segments`` each segment's figures, and the start's and stop's
+    samples added to its arrays (bit-exact, ``WalkCheck.segment_arrays``).  A walk that
+    cannot be planned gets a failed verdict naming why, and neither segments nor arrays.
+    """
+    walk_parameters = WalkParameters(cycles=cycles)
+    try:
+        check = check_walk(gait_parameters_of({**pattern.parameters, "speed": pattern.speed}), model,
+                           walk_parameters)
+    except GaitPlanningError as error:
+        verdict: dict[str, Any] = {"passed": False, "realisable": False, "reason": f"no complete walk: {error}"}
+        return dataclasses.replace(pattern, metrics=dataclasses.replace(pattern.metrics, physics=verdict,
+                                                                         segments=None))
+    return dataclasses.replace(pattern, arrays={**pattern.arrays, **check.segment_arrays()},
+                               metrics=dataclasses.replace(pattern.metrics, physics=check.stored_verdict(),
+                                                           segments=json.loads(json.dumps(check.segment_metrics()))))
