@@ -192,3 +192,80 @@ def test_main_job_keeps_each_stored_optimums_verdict_start_and_stop(tmp_path):
     for pattern in (good, bad):
         assert {"start.q", "stop.q", "start.tau", "stop.phase"} <= set(pattern.arrays)
         assert np.all(pattern.arrays["start.qd"][0] == 0.0) and np.all(pattern.arrays["stop.qd"][-1] == 0.0)
+
+
+def test_one_more_cycle_adds_one_cycles_work_and_two_steps_to_the_cycles_segment_only():
+    """Segment metrics against the periodic cycle's own energy (Eq. 17 on plan_cycle, through
+    evaluate_gait): the start and stop of a walk do not depend on how many cycles lie between
+    them, and one more cycle adds exactly one cycle's work and 2 D_c of travel."""
+    from heeltoe_optimizer.evaluation import EvaluationSettings, evaluate_gait
+    from heeltoe_optimizer.walk_check import segment_metrics
+    from heeltoe_planner.walk import WalkParameters
+
+    figures = []
+    for cycles in (1, 2):
+        walk = plan_walk(TABLE3, MODEL, WalkParameters(cycles=cycles))
+        figures.append(segment_metrics(walk, compute_dynamics(walk, split=DEFAULT_SPLIT)))
+    one, two = figures
+    for segment in ("start", "stop"):
+        for name in ("duration_s", "travel_m", "energy_J", "stability_margin_mm"):
+            assert two[segment][name] == pytest.approx(one[segment][name], rel=1e-9, abs=1e-9), (segment, name)
+    cycle = evaluate_gait(TABLE3, MODEL, EvaluationSettings(split=DEFAULT_SPLIT))
+    distance = 2.0 * TABLE3.step_length
+    assert two["cycles"]["travel_m"] - one["cycles"]["travel_m"] == pytest.approx(distance, abs=1e-9)
+    # The walk samples the cycle on a grid shifted by a fraction of a sample: the rectangle
+    # rule's results differ by O(dt) at the support changes (0.17 % for Table 3), under 0.5 %.
+    added_work = two["cycles"]["energy_J"] - one["cycles"]["energy_J"]
+    assert added_work == pytest.approx(cycle.energy_per_metre * distance, rel=0.005)
+    assert one["cycles"]["energy_per_metre"] is not None and one["start"]["duration_s"] > 0.0
+
+
+def test_start_and_stop_metrics_hold_the_margin_and_the_walks_own_torques(table3_walk):
+    from heeltoe_optimizer.walk_check import segment_metrics
+
+    walk, dynamics = table3_walk
+    figures = segment_metrics(walk, dynamics)
+    dt = 1.0 / TABLE3.sample_rate
+    assert sum(f["duration_s"] for f in figures.values()) == pytest.approx(walk.time[-1] + dt, abs=1e-9)
+    for segment in (WalkSegment.START, WalkSegment.STOP):
+        part, name = walk.part(segment), segment.name.lower()
+        assert figures[name]["stability_margin_mm"] >= 1000.0 * DEFAULT_ZMP_MARGIN
+        assert figures[name]["stability_margin_mm"] == pytest.approx(
+            1000.0 * support_margin(dynamics.zmp_kinematic[part], dynamics.support_interval[part]).min())
+        assert list(figures[name]["peak_torque"]) == list(MODEL_JOINTS)
+        assert max(figures[name]["peak_torque"].values()) == pytest.approx(np.abs(dynamics.tau[part]).max())
+        # The hip moves forward in a weight shift, by less than a step.
+        assert 0.0 < figures[name]["travel_m"] < TABLE3.step_length
+
+
+MODEL_JOINTS = ("right_hip_pitch", "right_knee_pitch", "right_ankle_pitch",
+                "left_hip_pitch", "left_knee_pitch", "left_ankle_pitch")
+
+
+def test_verified_pattern_keeps_verdict_segments_start_and_stop_through_the_store(table3_check, tmp_path):
+    import dataclasses
+
+    from heeltoe_optimizer.evaluation import EvaluationSettings, evaluate_gait
+    from heeltoe_optimizer.genetic import GAConfig
+    from heeltoe_optimizer.optimum_pattern import walking_pattern
+    from heeltoe_optimizer.pattern_store import PatternStore
+    from heeltoe_optimizer.walk_check import verified_pattern
+
+    settings = EvaluationSettings(split=DEFAULT_SPLIT)
+    pattern = walking_pattern(TABLE3, evaluate_gait(TABLE3, MODEL, settings), MODEL, settings, GAConfig(), seed=0)
+    verified = verified_pattern(pattern, MODEL, cycles=3)  # table3_check's walk: WalkParameters() has 3 cycles
+    assert verified.metrics.physics == table3_check.stored_verdict()
+    for name, array in table3_check.segment_arrays().items():
+        assert verified.arrays[name].tobytes() == array.tobytes(), name
+    # A walk that cannot be planned (no instant with both feet flat: T_dm2 < T_dm1) is stored as failed.
+    broken = dataclasses.replace(pattern, parameters={**pattern.parameters, "toe_roll_start_ratio": 0.2})
+    refused = verified_pattern(broken, MODEL, cycles=3)
+    assert not refused.metrics.physics_passed and refused.metrics.segments is None
+    assert refused.metrics.physics_reason.startswith("no complete walk: ") and "toe_roll_start_ratio" in \
+        refused.metrics.physics_reason
+    with PatternStore(tmp_path / "store.sqlite", MODEL.fingerprint) as store:
+        stored = store.get_by_id(store.put(verified))
+        (summary,) = store.list()
+    assert stored.metrics.segments == verified.metrics.segments and stored.metrics.physics_passed
+    assert summary.physics_checked and summary.physics_passed and summary.physics_reason == ""
+    assert summary.segments["start"]["energy_J"] == verified.metrics.segments["start"]["energy_J"]
