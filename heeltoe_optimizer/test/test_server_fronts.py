@@ -31,12 +31,20 @@ PHYSICS_PASSED = {"passed": True, "reason": ""}
 in test_walk_physics), so the server's default gating serves them."""
 
 
-def front_member(speed: float, energy: float, margin: float, realisable: bool):
+CHECKED_SPEED = 1.25 * KMH
+CHECKED_FRONT = [  # (energy J/m, margin mm, MuJoCo verdict): failed, never checked, passed; all realisable
+    (90.0, 30.0, {"passed": False, "reason": "fell at t = 1.00 s"}),
+    (100.0, 40.0, None),
+    (120.0, 50.0, PHYSICS_PASSED),
+]
+
+
+def front_member(speed: float, energy: float, margin: float, realisable: bool, physics=PHYSICS_PASSED):
     """A realisable member, or one the optimiser's constraints allowed that failed a realisability check."""
     pattern = walking_pattern("min_energy", speed)
     checks = pattern.metrics.checks if realisable else ({**pattern.metrics.checks[1], "passed": False},)
     metrics = dataclasses.replace(pattern.metrics, energy_per_metre=energy, stability_margin_mm=margin,
-                                  realisable=realisable, checks=checks, physics=PHYSICS_PASSED)
+                                  realisable=realisable, checks=checks, physics=physics)
     return dataclasses.replace(pattern, objective=FRONT_OBJECTIVE, metrics=metrics)
 
 
@@ -49,6 +57,9 @@ def front_store(tmp_path_factory) -> Path:
         for (speed, seed), members in FRONTS.items():
             store.put_front([front_member(speed, *m) for m in members], seed=seed, hypervolume=float(seed),
                             reference=REFERENCE, settings={})
+        store.put_front([front_member(CHECKED_SPEED, energy, margin, True, physics)
+                         for energy, margin, physics in CHECKED_FRONT], seed=0, hypervolume=0.0,
+                        reference=REFERENCE, settings={})
     return path
 
 
@@ -114,8 +125,43 @@ def test_unanswerable_selections_are_refused_with_the_reason(server, call_servic
 def test_list_patterns_lists_fronts_and_members(server, call_service):
     response = call_service(ListPatterns, "/list_patterns", ListPatterns.Request(objective="pareto"))
     assert response.success, response.message
-    assert [(f.speed, f.seed, f.member_count) for f in response.fronts] == [
-        (speed, seed, len(members)) for (speed, seed), members in FRONTS.items()]
+    assert [(f.speed, f.seed, f.member_count) for f in response.fronts] == sorted(
+        [(speed, seed, len(members)) for (speed, seed), members in FRONTS.items()]
+        + [(CHECKED_SPEED, 0, len(CHECKED_FRONT))])
     assert sorted((p.front_id, p.front_member) for p in response.patterns) == sorted(
         (front.id, index) for front in response.fronts for index in range(front.member_count))
     assert all(p.objective == "pareto" for p in response.patterns)
+
+
+def test_a_selection_skips_members_that_did_not_pass_the_physics_check(server, call_service):
+    ask = dict(speed=CHECKED_SPEED, selection="least_energy", min_margin=0.020)
+    response = call_service(GetPattern, "/get_pattern", GetPattern.Request(**ask))
+    assert response.success, response.message
+    assert response.pattern.metrics.energy_per_metre == 120.0  # the failed (90) and the unchecked (100) skipped
+    anyway = call_service(GetPattern, "/get_pattern", GetPattern.Request(**ask, allow_unverified=True))
+    assert anyway.success and anyway.pattern.metrics.energy_per_metre == 90.0
+    # Only the failed and the unchecked member cost at most 110 J/m: refused, naming each one's reason.
+    refused = call_service(GetPattern, "/get_pattern", GetPattern.Request(
+        speed=CHECKED_SPEED, selection="largest_margin", max_energy=110.0))
+    assert not refused.success
+    assert "no physics-checked" in refused.message and "2 qualify otherwise" in refused.message
+    assert "member 0 of front" in refused.message and "fell at t = 1.00 s" in refused.message
+    assert "member 1 of front" in refused.message and "never checked" in refused.message
+
+
+def test_list_patterns_gives_each_patterns_physics_verdict(server, call_service, front_store):
+    response = call_service(ListPatterns, "/list_patterns", ListPatterns.Request(objective="pareto"))
+    assert response.success, response.message
+    conn = sqlite3.connect(front_store)
+    try:
+        stored = {pid: json.loads(metrics).get("physics") for pid, metrics in
+                  conn.execute("SELECT id, metrics_json FROM patterns WHERE front_id IS NOT NULL")}
+    finally:
+        conn.close()
+    for summary in response.patterns:
+        physics = stored[summary.id]
+        assert summary.physics_checked == (physics is not None)
+        assert summary.physics_passed == bool(physics and physics["passed"])
+        assert summary.physics_reason == ("never checked" if physics is None else physics["reason"])
+    assert sorted(p.physics_reason for p in response.patterns if p.speed == CHECKED_SPEED) == [
+        "", "fell at t = 1.00 s", "never checked"]

@@ -187,3 +187,24 @@ def test_stored_fronts_plot_with_the_paper_optima(tmp_path):
     optima = [{"speed_kmh": 1.0, "objective": "min_energy", "energy_per_metre": 84.0, "stability_margin_mm": -146.0}]
     path = fronts_figure(records, tmp_path, optima, REFERENCE)
     assert path.stat().st_size > 10_000
+
+
+def test_verified_only_selection_skips_members_without_a_passed_physics_check(tmp_path):
+    """Members as the optimiser stores them with physics_check "all" (verdicts) or "optima" (none)."""
+    def checked(pattern, physics):
+        return dataclasses.replace(pattern, metrics=dataclasses.replace(pattern.metrics, physics=physics))
+
+    front = [checked(member(21, 70.0, 30.0), {"passed": False, "reason": "left foot tipped 7.0 deg"}),
+             member(22, 75.0, 35.0),  # never checked
+             checked(member(23, 90.0, 40.0), {"passed": True, "reason": ""})]
+    with PatternStore(tmp_path / "fronts.sqlite", MODEL_FINGERPRINT) as store:
+        store.put_front(front, seed=0, hypervolume=1.0, reference=REFERENCE, settings={})
+        assert store.select_front_member(SPEED, "least_energy").metrics.energy_per_metre == 70.0
+        chosen = store.select_front_member(SPEED, "least_energy", verified_only=True)
+        assert chosen.metrics.energy_per_metre == 90.0 and chosen.metrics.physics_passed
+        with pytest.raises(PatternNotFoundError, match="2 qualify otherwise") as refused:
+            store.select_front_member(SPEED, "largest_margin", max_energy=80.0, verified_only=True)
+        assert "member 0 of front 1: left foot tipped 7.0 deg" in str(refused.value)
+        assert "member 1 of front 1: never checked" in str(refused.value)
+        assert [(s.physics_checked, s.physics_passed) for s in store.front_members(1)] == [
+            (True, False), (False, False), (True, True)]
