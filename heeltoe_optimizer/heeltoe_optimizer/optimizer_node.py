@@ -87,6 +87,14 @@ EXECUTOR_THREADS = MAX_CONCURRENT_GOALS_LIMIT + 3
 """Running goals, one ``evaluate_gaits`` request, the action's services and the clients' responses."""
 
 
+PHYSICS_CHECKS = ("all", "optima", "none")
+"""Values of ``physics_check``.  A pattern is stored as good only once its complete walk passed
+the MuJoCo replay (heeltoe_optimizer.walk_check); one not checked is stored unverified and the
+pattern server refuses it unless asked with allow_unverified.  The check costs 2-5 s per pattern
+(about 3 s at 1 km/h, bench/bench_physics_check.py), little beside a GA run, but a front of 20
+members costs a minute: "optima" leaves the members unverified for a quicker run."""
+
+
 PARAMETERS = (
     ParameterSpec("urdf_path", str, "robot URDF file; empty: the SURENA III planar URDF shipped with heeltoe_planner"),
     ParameterSpec("evaluation", str, "how a generation is evaluated: through the planner and dynamics services "
@@ -152,14 +160,6 @@ PARAMETERS = (
     ParameterSpec("feedback_subscriber_wait", float, "s, longest such wait", minimum=0.0, maximum=600.0,
                   read_only=False),
 )
-
-
-PHYSICS_CHECKS = ("all", "optima", "none")
-"""Values of ``physics_check``.  A pattern is stored as good only once its complete walk passed
-the MuJoCo replay (heeltoe_optimizer.walk_check); one not checked is stored unverified and the
-pattern server refuses it unless asked with allow_unverified.  The check costs 2-5 s per pattern
-(about 3 s at 1 km/h, bench/bench_physics_check.py), little beside a GA run, but a front of 20
-members costs a minute: "optima" leaves the members unverified for a quicker run."""
 
 
 @dataclass(frozen=True)

@@ -134,6 +134,10 @@ def test_action_reports_every_generation_and_the_same_seed_repeats(suite, optimi
     # Seeded with the reference gaits, the first generation already holds a realisable gait.
     assert best.metrics.realisable and result.result.first_realisable_generation == 0
     assert stored.metrics.realisable and "zmp_margin" in stored.metrics.checks_passed
+    # Checked in MuJoCo before it was stored (physics_check: all, the default): verdict, start and stop.
+    assert "passed the physics check of its complete walk" in result.result.message
+    assert stored.metrics.physics_passed and set(stored.metrics.segments) == {"start", "cycles", "stop"}
+    assert np.all(stored.arrays["start.qd"][0] == 0.0) and np.all(stored.arrays["stop.qd"][-1] == 0.0)
 
 
 def test_a_goal_waits_for_the_feedback_subscribers_it_was_told_of(suite, ros_node, optimisation_goals,
@@ -202,7 +206,8 @@ def test_the_goal_client_optimises_each_speed_and_exits_0(suite, tmp_path):
 @pytest.mark.parametrize("evaluation", ["service_loop", "in_process"])
 def test_pareto_goal_reports_hypervolume_and_front_size_per_generation(suite, optimisation_goals, spin_until,
                                                                        evaluation, tmp_path):
-    suite(evaluation)
+    physics_check = "all" if evaluation == "in_process" else "optima"  # both policies, each run once
+    suite(evaluation, physics_check=physics_check)
     goal = OptimizeGait.Goal(speed=1 / 3.6, objective="pareto", population_size=4, max_generations=2,
                              crossover_probability=-1.0, mutation_probability=-1.0, seed=2)
     result, feedback = run_goal(optimisation_goals, spin_until, goal)
@@ -224,4 +229,9 @@ def test_pareto_goal_reports_hypervolume_and_front_size_per_generation(suite, op
         (stored,) = store.fronts()
         members = store.front_members(stored.id)
     assert stored.member_count == len(front) and stored.seed == 2
+    if physics_check == "all":
+        assert all(m.physics_checked for m in members) and f"of {len(members)} passed the physics check" in \
+            result.result.message
+    else:
+        assert not any(m.physics_checked for m in members) and "members not physics-checked" in result.result.message
     assert [m.energy_per_metre for m in members] == [e for e, _ in points]

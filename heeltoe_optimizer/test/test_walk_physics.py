@@ -242,7 +242,8 @@ MODEL_JOINTS = ("right_hip_pitch", "right_knee_pitch", "right_ankle_pitch",
                 "left_hip_pitch", "left_knee_pitch", "left_ankle_pitch")
 
 
-def test_verified_pattern_keeps_verdict_segments_start_and_stop_through_the_store(table3_check, tmp_path):
+def test_verified_pattern_keeps_verdict_segments_start_and_stop_through_the_store(table3_check, tmp_path,
+                                                                                   capsys):
     import dataclasses
 
     from heeltoe_optimizer.evaluation import EvaluationSettings, evaluate_gait
@@ -269,3 +270,24 @@ def test_verified_pattern_keeps_verdict_segments_start_and_stop_through_the_stor
     assert stored.metrics.segments == verified.metrics.segments and stored.metrics.physics_passed
     assert summary.physics_checked and summary.physics_passed and summary.physics_reason == ""
     assert summary.segments["start"]["energy_J"] == verified.metrics.segments["start"]["energy_J"]
+    # pattern_io list shows the verdict and the start's and stop's own figures.
+    from heeltoe_optimizer.pattern_io import main
+
+    with PatternStore(tmp_path / "store.sqlite", MODEL.fingerprint) as store:
+        store.put(refused)  # same key: replaces the verified one
+    assert main(["list", "--store", str(tmp_path / "store.sqlite")]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[0].split()[-1] == "physics" and lines[1].split()[-1] == "FAILED"
+    assert lines[2].strip().startswith("physics: no complete walk:")
+    with PatternStore(tmp_path / "store.sqlite", MODEL.fingerprint) as store:
+        store.put(verified)
+    assert main(["list", "--store", str(tmp_path / "store.sqlite")]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    start = verified.metrics.segments["start"]
+    assert lines[1].split()[-1] == "passed"
+    assert lines[2].strip() == (f"start: {start['duration_s']:.2f} s, travel {1000 * start['travel_m']:.0f} mm, "
+                                f"energy {start['energy_J']:.1f} J ({start['energy_per_metre']:.1f} J/m), ZMP margin "
+                                f"{start['stability_margin_mm']:.1f} mm, peak torque "
+                                f"{max(start['peak_torque'].values()):.1f} N m ("
+                                f"{max(start['peak_torque'], key=start['peak_torque'].get)})")
+    assert lines[3].strip().startswith("stop: ")
