@@ -107,10 +107,15 @@ class WalkCheck:
 
     def stored_verdict(self) -> dict:
         """The JSON-ready record a store keeps (PatternMetrics.physics): passed, realisable,
-        each segment's problems and the physics verdict's figures (SI), in JSON's own types."""
+        each segment's problems and the physics verdict's figures (SI), in JSON's own types.
+        Its ``reason`` names each unrealisable segment with the kinds of check it failed, then
+        the replay's failed criteria ('' when passed)."""
+        unrealisable = [f"{segment.name.lower()} not realisable ({', '.join(p.split(':')[0] for p in problems)})"
+                        for segment, problems in self.problems.items() if problems]
         record = {"passed": self.passed, "realisable": self.realisable,
                   "problems": {segment.name.lower(): list(problems) for segment, problems in self.problems.items()},
-                  **self.verdict.as_dict()}
+                  **self.verdict.as_dict(),
+                  "reason": "; ".join([*unrealisable, *([self.verdict.reason] if self.verdict.reason else [])])}
         return json.loads(json.dumps(record))
 
     def segment_arrays(self) -> dict[str, np.ndarray]:

@@ -291,3 +291,17 @@ def test_verified_pattern_keeps_verdict_segments_start_and_stop_through_the_stor
                                 f"{max(start['peak_torque'].values()):.1f} N m ("
                                 f"{max(start['peak_torque'], key=start['peak_torque'].get)})")
     assert lines[3].strip().startswith("stop: ")
+
+
+def test_a_start_too_short_for_its_hip_travel_is_refused_naming_the_start():
+    """A weight shift of 0.2 s instead of the default 2 d / v (0.63 s for Table 3) needs a hip
+    acceleration no support can carry: the start's own check refuses it (the cycles and the
+    stop stay realisable), and the stored verdict names the start first."""
+    from heeltoe_optimizer.walk_check import check_walk
+    from heeltoe_planner.walk import WalkParameters
+
+    check = check_walk(TABLE3, MODEL, WalkParameters(start_duration=0.2))
+    assert check.problems[WalkSegment.CYCLES] == [] and check.problems[WalkSegment.STOP] == []
+    assert check.problems[WalkSegment.START][0].startswith("zmp_margin")
+    verdict = check.stored_verdict()
+    assert not verdict["passed"] and verdict["reason"].startswith("start not realisable (zmp_margin")

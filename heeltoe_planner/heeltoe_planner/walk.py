@@ -21,9 +21,16 @@ speed v: the hip's mean speed is then half its junction speed and, for zero junc
 acceleration, the quintic is d (2 s^3 - s^4) of normalised time s, whose speed and
 acceleration 12 s (1 - s) d / T^2 never change sign: the hip moves once, without
 a counter-movement, and the ZMP goes back (start) or forward (stop) once.  Its peak
-acceleration is 0.75 v^2 / d, so a fast gait, whose double-support hip speed is about
-twice its mean speed, needs a travel d the stance cannot give; such a walk is planned
-and its ZMP check fails (see ``heeltoe_optimizer.walk_check``).
+acceleration is 0.75 v^2 / d.
+
+Speed range (measured with ``heeltoe_optimizer.walk_check`` on the realisable optima of
+docs/reproduction/realisable/sweep.json, 0.5-2 km/h, and a GA optimum at 2.5 km/h): the
+default weight shifts keep the ZMP at least 97 mm inside the double support at every
+speed, so gait initiation needs no dedicated first step there; what ends the range is the
+cycle itself (no realisable cycle was found at 2 km/h and above: the hip needs more than the
+assumed 400 W).  A weight shift too short for its travel (``start_duration`` or
+``stop_duration`` given) is planned and refused by the segment's realisability check,
+which names the segment; such a walk is never stored as good.
 
 The first and last samples have exactly zero joint and base velocity and acceleration:
 each quintic is written in the time from rest, with zero first and second coefficients.
