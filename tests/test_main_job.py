@@ -11,6 +11,7 @@ import threading
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 import rclpy
 from action_msgs.msg import GoalStatus
@@ -24,10 +25,12 @@ from heeltoe_optimizer.bag_metadata import listed_files, read_metadata
 from heeltoe_optimizer.bag_recorder import unfinished_files
 from heeltoe_optimizer.evaluation import EvaluationSettings, evaluate_gait
 from heeltoe_optimizer.genetic import GAConfig
+from heeltoe_optimizer.objectives import support_margin
 from heeltoe_optimizer.optimisation import RunOptions, optimise_gait
 from heeltoe_optimizer.optimum_pattern import walking_pattern
 from heeltoe_optimizer.pattern_server_node import request_queue_qos
 from heeltoe_optimizer.pattern_store import FRONT_OBJECTIVE, PatternStore
+from heeltoe_optimizer.realisability import DEFAULT_ZMP_MARGIN
 from heeltoe_planner.gait_parameters import GaitParameters
 from heeltoe_planner.messages import parameters_from_message
 from heeltoe_planner.robot_model import load_robot_model
@@ -96,6 +99,22 @@ def test_the_whole_loop_optimises_stores_serves_and_records(tmp_path, mode):
     params = GaitParameters(**stored.parameters)
     assert stored.metrics.energy_per_metre == evaluate_gait(params, load_robot_model(),
                                                             EvaluationSettings()).energy_per_metre
+    # Its complete walk (start, 3 cycles, stop), checked by the optimiser before it was stored:
+    # every joint and the base exactly at rest at both ends, the ZMP inside the support with the
+    # realisability margin at every sample of start and stop, and MuJoCo walks it to the end standing.
+    arrays = stored.arrays
+    for first_or_last in (arrays["start.qd"][0], arrays["start.qdd"][0], arrays["stop.qd"][-1], arrays["stop.qdd"][-1]):
+        assert np.all(first_or_last == 0.0)  # 6 joints, hip x, hip z, trunk pitch
+    for segment in ("start", "stop"):
+        margin = support_margin(arrays[f"{segment}.zmp_kinematic"], arrays[f"{segment}.support_interval"])
+        assert margin.min() >= DEFAULT_ZMP_MARGIN, (segment, margin.min())
+    physics = stored.metrics.physics
+    assert physics["passed"] and not physics["fell"], physics["reason"]
+    assert physics["simulated_time"] == pytest.approx(arrays["stop.time"][-1])
+    assert "physics check, min_energy at 1.00 km/h: passed" in output and "from standing to standing" in output
+    row = next(line for line in (tmp_path / "report" / "summary.md").read_text().splitlines()
+               if line.startswith("| min_energy at 1.00 km/h"))
+    assert f"| passed | {1000 * physics['drift']:+.1f} | {1000 * physics['cop_zmp_rms']:.1f} |" in row
     counts = read_bag(tmp_path / "bag")
     assert counts["/joint_states"] >= params.sample_count
     assert counts["/optimize_gait/_action/feedback"] == 2 * 3 + 2  # generations 0..2 per objective, 0..1 front

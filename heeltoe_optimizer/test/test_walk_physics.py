@@ -170,7 +170,7 @@ def test_main_job_keeps_each_stored_optimums_verdict_start_and_stop(tmp_path):
     failing (the paper-setting 1 km/h min-energy optimum) pattern."""
     from heeltoe_optimizer.evaluation import EvaluationSettings, evaluate_gait
     from heeltoe_optimizer.genetic import GAConfig
-    from heeltoe_optimizer.main_job import RunSettings, verify_stored_patterns
+    from heeltoe_optimizer.main_job import RunSettings, physics_table, verify_stored_patterns
     from heeltoe_optimizer.optimum_pattern import walking_pattern
     from heeltoe_optimizer.pattern_store import PatternStore
 
@@ -183,9 +183,18 @@ def test_main_job_keeps_each_stored_optimums_verdict_start_and_stop(tmp_path):
             evaluation = EvaluationSettings(objective=objective, split=DEFAULT_SPLIT)
             store.put(walking_pattern(params, evaluate_gait(params, MODEL, evaluation), MODEL, evaluation,
                                       GAConfig(), seed=0))
-    verify_stored_patterns(settings)
+    rows = verify_stored_patterns(settings)
     with PatternStore(settings.store_path, MODEL.fingerprint) as store:
         good, bad = store.get("max_stability", TABLE3.speed), store.get("min_energy", paper.speed)
+    # One summary row per stored pattern, with the verdict's figures and the segments' own metrics.
+    by_objective = {row["objective"]: row for row in rows}
+    assert len(rows) == 2 and by_objective["max_stability"]["passed"] and not by_objective["min_energy"]["passed"]
+    for row, pattern in ((by_objective["max_stability"], good), (by_objective["min_energy"], bad)):
+        assert row["drift"] == pattern.metrics.physics["drift"] and row["segments"] == pattern.metrics.segments
+    table = physics_table(rows)
+    assert sum(line.startswith("| max_stability at 1.00 km/h") and "| passed |" in line for line in table) == 1
+    assert sum(line.startswith("| min_energy at 1.00 km/h") and "FAILED: cycles not realisable (zmp_margin" in line
+               for line in table) == 1
     assert good.metrics.physics_passed and good.metrics.physics["reason"] == ""
     assert not bad.metrics.physics_passed and "tipped" in bad.metrics.physics["reason"]
     assert bad.metrics.physics["problems"]["cycles"][0].startswith("zmp_margin")
