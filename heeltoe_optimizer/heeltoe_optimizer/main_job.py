@@ -609,23 +609,26 @@ def front_report(settings: RunSettings, fronts: Sequence[dict], front_request: d
                    for record in stored_front_records(store)]
         stored = store.fronts()
         realisable = {front.id: sum(m.realisable for m in store.front_members(front.id)) for front in stored}
+        verified = {front.id: sum(m.physics_passed for m in store.front_members(front.id)) for front in stored}
     references = {json.dumps(dict(front.reference), sort_keys=True) for front in stored}
     reference = dict(stored[0].reference) if len(references) == 1 else None
     optima = (paper_optima(json.loads(settings.paper_sweep.read_text())) if settings.paper_sweep.exists() else [])
     lines = ["## Pareto fronts: energy against realisability margin (NSGA-II)", "",
              f"Population {settings.front_population}, at most {settings.front_generations} generations, seed "
              f"{settings.seed}, same evaluation path and constraints as the single-objective runs; every member "
-             "stored (not physics-checked). Hypervolume against the reference point "
+             "stored (physics-checked only with the optimiser's `physics_check: all`). Hypervolume against the "
+             "reference point "
              + (f"({reference['energy_per_metre']:g} J/m, {reference['stability_margin_mm']:g} mm)." if reference
                 else "stored with each front.")
              + ("" if optima else f" No paper-setting optima marked ({settings.paper_sweep} not found)."), "",
-             "| speed (km/h) | members (non-dominated) | realisable | hypervolume (J/m x mm) | least energy (J/m) | "
-             "largest margin (mm) | time (s) |", "|---|---|---|---|---|---|---|"]
+             "| speed (km/h) | members (non-dominated) | realisable | passed MuJoCo | hypervolume (J/m x mm) | "
+             "least energy (J/m) | largest margin (mm) | time (s) |", "|---|---|---|---|---|---|---|---|"]
     times = {round(3.6 * f["speed"], 6): f["wall_time_s"] for f in fronts}
     for record in records:
         energies = [m["energy_per_metre"] for m in record["members"]]
         margins = [m["stability_margin_mm"] for m in record["members"]]
         lines.append(f"| {record['speed_kmh']:.2f} | {len(record['members'])} | {realisable[record['front_id']]} | "
+                     f"{verified[record['front_id']]} | "
                      f"{record['hypervolume']:.0f} | {min(energies):.2f} | {max(margins):.1f} | "
                      f"{times.get(record['speed_kmh'], math.nan):.0f} |")
     failed = [f for f in fronts if not f["success"] or not f["members"]]
