@@ -10,7 +10,7 @@ its heel and toe points, on a ground plane z = 0.  Only feet touch the ground.
 
 Each joint is driven by the pattern's own torque as feedforward plus a joint PD on the
 planned angles and rates (``ReplayGains``).  The gains are low: without the feedforward,
-PD alone leaves the stance knee tens of degrees off (see ``ReplayGains``), so a pattern
+PD alone lets the robot fall (see ``ReplayGains``), so a pattern
 passes only if its own dynamics are right and its ZMP stays in the support.
 
 Recorded against the plan: fell or not (and when), forward drift of the hip at the end,
@@ -56,17 +56,22 @@ the robot's weight (a CoP of an almost unloaded robot is noise)."""
 class ReplayGains:
     """Joint PD gains of the replay: tau = tau_ff + kp (q_ref - q) + kd (qd_ref - qd).
 
-    kp 400 N m/rad: the stance knee and ankle of the Table 3 gait need 60-80 N m against
-    gravity, so PD alone leaves them 0.15-0.2 rad off; the robot sags and falls within two
-    seconds (tested), while with the pattern's feedforward the PD only corrects small
-    errors.  kd 20 N m s/rad (kd/kp = 50 ms) damps the heel-strike transients.  Measured on
-    the Table 3 walk at 1 km/h with feedforward: 240/12 already fails (heel strikes excite
-    errors that grow step by step), 300/15 passes; 400/20 leaves a margin on that side.
+    kp 600 N m/rad: the stance knee and ankle of the Table 3 gait need 60-80 N m against
+    gravity, so PD alone leaves them about 0.1 rad off; without the feedforward the Table 3
+    walk falls at 3.6 s (tested), while with the pattern's feedforward the PD only corrects
+    small errors.  kd 30 N m s/rad (kd/kp = 50 ms) damps the heel-strike transients.
+    Measured (3-cycle walks, kd = kp / 20), on both sides: with feedforward, heel strikes
+    excite tracking errors that grow step by step when kp is too low: the Table 3 walk at
+    1 km/h fails at 240, the Table 3 walk at 0.5 km/h and realisable GA optima at 1 km/h
+    (margins above 60 mm) still fail at 400 (CoP-ZMP RMS 51-94 mm, errors growing over the
+    cycles) and pass at 600 with 4-6 mm; without feedforward, kp 600 falls, while from
+    kp 1000 PD alone keeps the Table 3 walk standing (it then fails on drift and CoP only).
+    600 is the middle of that window.
     """
 
-    kp: float = 400.0
+    kp: float = 600.0
     """N m/rad"""
-    kd: float = 20.0
+    kd: float = 30.0
     """N m s/rad"""
 
 

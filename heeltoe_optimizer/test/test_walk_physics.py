@@ -314,3 +314,13 @@ def test_a_start_too_short_for_its_hip_travel_is_refused_naming_the_start():
     assert check.problems[WalkSegment.START][0].startswith("zmp_margin")
     verdict = check.stored_verdict()
     assert not verdict["passed"] and verdict["reason"].startswith("start not realisable (zmp_margin")
+
+
+def test_a_slow_realisable_walk_passes_at_the_default_gains():
+    """The lower side of ReplayGains' window: the Table 3 gait at 0.5 km/h (19 s, 3 cycles),
+    realisable, whose tracking errors grew step by step to a failed check at kp 400."""
+    params = GaitParameters.table3(MODEL, speed=0.5 / 3.6)
+    walk = plan_walk(params, MODEL)
+    check = check_planned_walk(walk, compute_dynamics(walk, split=DEFAULT_SPLIT))
+    assert check.realisable, check.problems
+    assert check.verdict.passed, check.verdict.reason
