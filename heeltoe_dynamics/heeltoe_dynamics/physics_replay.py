@@ -62,9 +62,9 @@ class ReplayGains:
     small errors.  kd 30 N m s/rad (kd/kp = 50 ms) damps the heel-strike transients.
     Measured (3-cycle walks, kd = kp / 20), on both sides: with feedforward, heel strikes
     excite tracking errors that grow step by step when kp is too low: the Table 3 walk at
-    1 km/h fails at 240, the Table 3 walk at 0.5 km/h and realisable GA optima at 1 km/h
-    (margins above 60 mm) still fail at 400 (CoP-ZMP RMS 51-94 mm, errors growing over the
-    cycles) and pass at 600 with 4-6 mm; without feedforward, kp 600 falls, while from
+    1 km/h fails at 240; of the 12 realisable optima of docs/reproduction/realisable (0.5-1.75
+    km/h) 3 fail at 400 (CoP-ZMP RMS 41-139 mm, errors growing over the cycles) and all pass
+    at 600, as do small-GA optima at 1 km/h that failed at 400; without feedforward, kp 600 falls, while from
     kp 1000 PD alone keeps the Table 3 walk standing (it then fails on drift and CoP only).
     600 is the middle of that window.
     """

@@ -316,11 +316,16 @@ def test_a_start_too_short_for_its_hip_travel_is_refused_naming_the_start():
     assert not verdict["passed"] and verdict["reason"].startswith("start not realisable (zmp_margin")
 
 
-def test_a_slow_realisable_walk_passes_at_the_default_gains():
-    """The lower side of ReplayGains' window: the Table 3 gait at 0.5 km/h (19 s, 3 cycles),
-    realisable, whose tracking errors grew step by step to a failed check at kp 400."""
-    params = GaitParameters.table3(MODEL, speed=0.5 / 3.6)
-    walk = plan_walk(params, MODEL)
+REALISABLE_SWEEP = SWEEP.parent / "realisable" / "sweep.json"
+
+
+@pytest.mark.parametrize("objective, speed_kmh", [("max_stability", 0.75), ("min_energy", 1.0)])
+def test_realisable_optima_pass_at_the_default_gains(objective, speed_kmh):
+    """The lower side of ReplayGains' window: realisable optima of the realisable sweep whose
+    tracking errors grew over the cycles to a failed check at kp 400 (CoP-ZMP RMS 139 and 69 mm)."""
+    run = next(r for r in json.loads(REALISABLE_SWEEP.read_text())["runs"]
+               if r["objective"] == objective and r["speed_kmh"] == speed_kmh)
+    walk = plan_walk(GaitParameters(**run["parameters"]), MODEL)
     check = check_planned_walk(walk, compute_dynamics(walk, split=DEFAULT_SPLIT))
     assert check.realisable, check.problems
     assert check.verdict.passed, check.verdict.reason
