@@ -201,8 +201,10 @@ def verified_pattern(pattern: Pattern, model: RobotModel, cycles: int) -> Patter
                            walk_parameters)
     except GaitPlanningError as error:
         verdict: dict[str, Any] = {"passed": False, "realisable": False, "reason": f"no complete walk: {error}"}
-        return dataclasses.replace(pattern, metrics=dataclasses.replace(pattern.metrics, physics=verdict,
-                                                                         segments=None))
+        cycle_arrays = {name: array for name, array in pattern.arrays.items()
+                        if not name.startswith(("start.", "stop."))}  # an earlier check's start and stop go
+        return dataclasses.replace(pattern, arrays=cycle_arrays,
+                                   metrics=dataclasses.replace(pattern.metrics, physics=verdict, segments=None))
     return dataclasses.replace(pattern, arrays={**pattern.arrays, **check.segment_arrays()},
                                metrics=dataclasses.replace(pattern.metrics, physics=check.stored_verdict(),
                                                            segments=json.loads(json.dumps(check.segment_metrics()))))

@@ -268,9 +268,10 @@ def test_verified_pattern_keeps_verdict_segments_start_and_stop_through_the_stor
     for name, array in table3_check.segment_arrays().items():
         assert verified.arrays[name].tobytes() == array.tobytes(), name
     # A walk that cannot be planned (no instant with both feet flat: T_dm2 < T_dm1) is stored as failed.
-    broken = dataclasses.replace(pattern, parameters={**pattern.parameters, "toe_roll_start_ratio": 0.2})
+    broken = dataclasses.replace(verified, parameters={**pattern.parameters, "toe_roll_start_ratio": 0.2})
     refused = verified_pattern(broken, MODEL, cycles=3)
     assert not refused.metrics.physics_passed and refused.metrics.segments is None
+    assert set(refused.arrays) == set(pattern.arrays)  # the earlier check's start and stop are gone
     assert refused.metrics.physics_reason.startswith("no complete walk: ") and "toe_roll_start_ratio" in \
         refused.metrics.physics_reason
     with PatternStore(tmp_path / "store.sqlite", MODEL.fingerprint) as store:
