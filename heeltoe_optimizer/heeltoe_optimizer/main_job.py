@@ -490,7 +490,7 @@ def physics_table(verdicts: Sequence[dict]) -> list[str]:
                 + ("" if per_metre is None else f" ({per_metre:.0f} J/m)")
                 + f", margin {figures['stability_margin_mm']:.1f} mm, peak {max(figures['peak_torque'].values()):.0f} N m")
 
-    lines = ["## Physics check of every stored pattern (MuJoCo)", "",
+    lines = ["## Physics check of every stored optimum (MuJoCo)", "",
              f"Each optimum's complete walk (start from standing, {SERVED_CYCLES} cycles, stop to standing) replayed "
              "with its own torques as feedforward plus joint PD (heeltoe_dynamics.physics_replay); start and stop "
              "metrics under the physical split (energy: positive joint work; margin: smallest ZMP distance to the "
