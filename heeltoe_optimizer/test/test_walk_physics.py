@@ -145,7 +145,7 @@ def test_the_verdict_start_and_stop_round_trip_through_the_store_bit_exact(table
     from heeltoe_optimizer.evaluation import EvaluationSettings, evaluate_gait
     from heeltoe_optimizer.genetic import GAConfig
     from heeltoe_optimizer.optimum_pattern import walking_pattern
-    from heeltoe_optimizer.pattern_store import PatternStore
+    from heeltoe_patterns.pattern_store import PatternStore
     import dataclasses
 
     settings = EvaluationSettings(split=DEFAULT_SPLIT)
@@ -170,9 +170,9 @@ def test_main_job_keeps_each_stored_optimums_verdict_start_and_stop(tmp_path):
     failing (the paper-setting 1 km/h min-energy optimum) pattern."""
     from heeltoe_optimizer.evaluation import EvaluationSettings, evaluate_gait
     from heeltoe_optimizer.genetic import GAConfig
-    from heeltoe_optimizer.main_job import RunSettings, physics_table, verify_stored_patterns
+    from heeltoe_bringup.main_job import RunSettings, physics_table, verify_stored_patterns
     from heeltoe_optimizer.optimum_pattern import walking_pattern
-    from heeltoe_optimizer.pattern_store import PatternStore
+    from heeltoe_patterns.pattern_store import PatternStore
 
     runs = json.loads(SWEEP.read_text())["runs"]
     paper = GaitParameters(**next(r for r in runs if r["objective"] == "min_energy" and r["speed_kmh"] == 1.0)[
@@ -258,7 +258,7 @@ def test_verified_pattern_keeps_verdict_segments_start_and_stop_through_the_stor
     from heeltoe_optimizer.evaluation import EvaluationSettings, evaluate_gait
     from heeltoe_optimizer.genetic import GAConfig
     from heeltoe_optimizer.optimum_pattern import walking_pattern
-    from heeltoe_optimizer.pattern_store import PatternStore
+    from heeltoe_patterns.pattern_store import PatternStore
     from heeltoe_optimizer.walk_check import verified_pattern
 
     settings = EvaluationSettings(split=DEFAULT_SPLIT)
@@ -281,7 +281,7 @@ def test_verified_pattern_keeps_verdict_segments_start_and_stop_through_the_stor
     assert summary.physics_checked and summary.physics_passed and summary.physics_reason == ""
     assert summary.segments["start"]["energy_J"] == verified.metrics.segments["start"]["energy_J"]
     # pattern_io list shows the verdict and the start's and stop's own figures.
-    from heeltoe_optimizer.pattern_io import main
+    from heeltoe_patterns.pattern_io import main
 
     with PatternStore(tmp_path / "store.sqlite", MODEL.fingerprint) as store:
         store.put(refused)  # same key: replaces the verified one

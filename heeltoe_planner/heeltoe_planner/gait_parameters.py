@@ -20,10 +20,9 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
 from enum import Enum
-
-import numpy as np
 
 from heeltoe_planner.errors import GaitParameterError
 from heeltoe_planner.robot_model import RobotModel, load_robot_model
@@ -156,18 +155,14 @@ OPTIMISATION_PARAMETERS: tuple[str, ...] = (
 """The 8 optimisation variables of Table 5, in its order (SI units)."""
 
 
-def to_vector(params: GaitParameters) -> np.ndarray:
-    """The OPTIMISATION_PARAMETERS of ``params`` as a float64 vector (m, rad)."""
-    return np.array([getattr(params, name) for name in OPTIMISATION_PARAMETERS], dtype=float)
-
-
-def from_vector(vector: np.ndarray, base: GaitParameters | None = None) -> GaitParameters:
-    """``base`` (default GaitParameters()) with the OPTIMISATION_PARAMETERS set from ``vector``."""
-    values = np.asarray(vector, dtype=float)
-    if values.shape != (len(OPTIMISATION_PARAMETERS),):
-        raise ValueError(f"expected a vector of {len(OPTIMISATION_PARAMETERS)} values, got shape {values.shape}")
-    base = GaitParameters() if base is None else base
-    return dataclasses.replace(base, **{name: float(v) for name, v in zip(OPTIMISATION_PARAMETERS, values)})
+def gait_parameters_of(parameters: Mapping[str, float]) -> GaitParameters:
+    """The GaitParameters of a stored pattern's ``parameters`` (names -> SI values); fields left
+    out keep their defaults.  GaitParameterError names an unknown field."""
+    names = {field.name for field in dataclasses.fields(GaitParameters)}
+    for name in parameters:
+        if name not in names:
+            raise GaitParameterError(name, "is not a GaitParameters field")
+    return GaitParameters(**{name: float(value) for name, value in parameters.items()})
 
 
 class GaitVariant(Enum):
