@@ -172,7 +172,7 @@ def test_main_job_keeps_each_stored_optimums_verdict_start_and_stop(tmp_path):
     failing (the paper-setting 1 km/h min-energy optimum) pattern."""
     from heeltoe_optimizer.evaluation import EvaluationSettings, evaluate_gait
     from heeltoe_optimizer.genetic import GAConfig
-    from heeltoe_bringup.main_job import RunSettings, verify_stored_patterns
+    from heeltoe_bringup.main_job import RunSettings, physics_table, verify_stored_patterns
     from heeltoe_optimizer.optimum_pattern import walking_pattern
     from heeltoe_patterns.pattern_store import PatternStore
 
@@ -185,12 +185,150 @@ def test_main_job_keeps_each_stored_optimums_verdict_start_and_stop(tmp_path):
             evaluation = EvaluationSettings(objective=objective, split=DEFAULT_SPLIT)
             store.put(walking_pattern(params, evaluate_gait(params, MODEL, evaluation), MODEL, evaluation,
                                       GAConfig(), seed=0))
-    verify_stored_patterns(settings)
+    rows = verify_stored_patterns(settings)
     with PatternStore(settings.store_path, MODEL.fingerprint) as store:
         good, bad = store.get("max_stability", TABLE3.speed), store.get("min_energy", paper.speed)
+    # One summary row per stored pattern, with the verdict's figures and the segments' own metrics.
+    by_objective = {row["objective"]: row for row in rows}
+    assert len(rows) == 2 and by_objective["max_stability"]["passed"] and not by_objective["min_energy"]["passed"]
+    for row, pattern in ((by_objective["max_stability"], good), (by_objective["min_energy"], bad)):
+        assert row["drift"] == pattern.metrics.physics["drift"] and row["segments"] == pattern.metrics.segments
+    table = physics_table(rows)
+    assert sum(line.startswith("| max_stability at 1.00 km/h") and "| passed |" in line for line in table) == 1
+    assert sum(line.startswith("| min_energy at 1.00 km/h") and "FAILED: cycles not realisable (zmp_margin" in line
+               for line in table) == 1
     assert good.metrics.physics_passed and good.metrics.physics["reason"] == ""
     assert not bad.metrics.physics_passed and "tipped" in bad.metrics.physics["reason"]
     assert bad.metrics.physics["problems"]["cycles"][0].startswith("zmp_margin")
     for pattern in (good, bad):
         assert {"start.q", "stop.q", "start.tau", "stop.phase"} <= set(pattern.arrays)
         assert np.all(pattern.arrays["start.qd"][0] == 0.0) and np.all(pattern.arrays["stop.qd"][-1] == 0.0)
+
+
+def test_one_more_cycle_adds_one_cycles_work_and_two_steps_to_the_cycles_segment_only():
+    """Segment metrics against the periodic cycle's own energy (Eq. 17 on plan_cycle, through
+    evaluate_gait): the start and stop of a walk do not depend on how many cycles lie between
+    them, and one more cycle adds exactly one cycle's work and 2 D_c of travel."""
+    from heeltoe_optimizer.evaluation import EvaluationSettings, evaluate_gait
+    from heeltoe_optimizer.walk_check import segment_metrics
+    from heeltoe_planner.walk import WalkParameters
+
+    figures = []
+    for cycles in (1, 2):
+        walk = plan_walk(TABLE3, MODEL, WalkParameters(cycles=cycles))
+        figures.append(segment_metrics(walk, compute_dynamics(walk, split=DEFAULT_SPLIT)))
+    one, two = figures
+    for segment in ("start", "stop"):
+        for name in ("duration_s", "travel_m", "energy_J", "stability_margin_mm"):
+            assert two[segment][name] == pytest.approx(one[segment][name], rel=1e-9, abs=1e-9), (segment, name)
+    cycle = evaluate_gait(TABLE3, MODEL, EvaluationSettings(split=DEFAULT_SPLIT))
+    distance = 2.0 * TABLE3.step_length
+    assert two["cycles"]["travel_m"] - one["cycles"]["travel_m"] == pytest.approx(distance, abs=1e-9)
+    # The walk samples the cycle on a grid shifted by a fraction of a sample: the rectangle
+    # rule's results differ by O(dt) at the support changes (0.17 % for Table 3), under 0.5 %.
+    added_work = two["cycles"]["energy_J"] - one["cycles"]["energy_J"]
+    assert added_work == pytest.approx(cycle.energy_per_metre * distance, rel=0.005)
+    assert one["cycles"]["energy_per_metre"] is not None and one["start"]["duration_s"] > 0.0
+
+
+def test_start_and_stop_metrics_hold_the_margin_and_the_walks_own_torques(table3_walk):
+    from heeltoe_optimizer.walk_check import segment_metrics
+
+    walk, dynamics = table3_walk
+    figures = segment_metrics(walk, dynamics)
+    dt = 1.0 / TABLE3.sample_rate
+    assert sum(f["duration_s"] for f in figures.values()) == pytest.approx(walk.time[-1] + dt, abs=1e-9)
+    for segment in (WalkSegment.START, WalkSegment.STOP):
+        part, name = walk.part(segment), segment.name.lower()
+        assert figures[name]["stability_margin_mm"] >= 1000.0 * DEFAULT_ZMP_MARGIN
+        assert figures[name]["stability_margin_mm"] == pytest.approx(
+            1000.0 * support_margin(dynamics.zmp_kinematic[part], dynamics.support_interval[part]).min())
+        assert list(figures[name]["peak_torque"]) == list(MODEL_JOINTS)
+        assert max(figures[name]["peak_torque"].values()) == pytest.approx(np.abs(dynamics.tau[part]).max())
+        # The hip moves forward in a weight shift, by less than a step.
+        assert 0.0 < figures[name]["travel_m"] < TABLE3.step_length
+
+
+MODEL_JOINTS = ("right_hip_pitch", "right_knee_pitch", "right_ankle_pitch",
+                "left_hip_pitch", "left_knee_pitch", "left_ankle_pitch")
+
+
+def test_verified_pattern_keeps_verdict_segments_start_and_stop_through_the_store(table3_check, tmp_path,
+                                                                                   capsys):
+    import dataclasses
+
+    from heeltoe_optimizer.evaluation import EvaluationSettings, evaluate_gait
+    from heeltoe_optimizer.genetic import GAConfig
+    from heeltoe_optimizer.optimum_pattern import walking_pattern
+    from heeltoe_patterns.pattern_store import PatternStore
+    from heeltoe_optimizer.walk_check import verified_pattern
+
+    settings = EvaluationSettings(split=DEFAULT_SPLIT)
+    pattern = walking_pattern(TABLE3, evaluate_gait(TABLE3, MODEL, settings), MODEL, settings, GAConfig(), seed=0)
+    verified = verified_pattern(pattern, MODEL, cycles=3)  # table3_check's walk: WalkParameters() has 3 cycles
+    assert verified.metrics.physics == table3_check.stored_verdict()
+    for name, array in table3_check.segment_arrays().items():
+        assert verified.arrays[name].tobytes() == array.tobytes(), name
+    # A walk that cannot be planned (no instant with both feet flat: T_dm2 < T_dm1) is stored as failed.
+    broken = dataclasses.replace(verified, parameters={**pattern.parameters, "toe_roll_start_ratio": 0.2})
+    refused = verified_pattern(broken, MODEL, cycles=3)
+    assert not refused.metrics.physics_passed and refused.metrics.segments is None
+    assert set(refused.arrays) == set(pattern.arrays)  # the earlier check's start and stop are gone
+    assert refused.metrics.physics_reason.startswith("no complete walk: ") and "toe_roll_start_ratio" in \
+        refused.metrics.physics_reason
+    with PatternStore(tmp_path / "store.sqlite", MODEL.fingerprint) as store:
+        stored = store.get_by_id(store.put(verified))
+        (summary,) = store.list()
+    assert stored.metrics.segments == verified.metrics.segments and stored.metrics.physics_passed
+    assert summary.physics_checked and summary.physics_passed and summary.physics_reason == ""
+    assert summary.segments["start"]["energy_J"] == verified.metrics.segments["start"]["energy_J"]
+    # pattern_io list shows the verdict and the start's and stop's own figures.
+    from heeltoe_patterns.pattern_io import main
+
+    with PatternStore(tmp_path / "store.sqlite", MODEL.fingerprint) as store:
+        store.put(refused)  # same key: replaces the verified one
+    assert main(["list", "--store", str(tmp_path / "store.sqlite")]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[0].split()[-1] == "physics" and lines[1].split()[-1] == "FAILED"
+    assert lines[2].strip().startswith("physics: no complete walk:")
+    with PatternStore(tmp_path / "store.sqlite", MODEL.fingerprint) as store:
+        store.put(verified)
+    assert main(["list", "--store", str(tmp_path / "store.sqlite")]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    start = verified.metrics.segments["start"]
+    assert lines[1].split()[-1] == "passed"
+    assert lines[2].strip() == (f"start: {start['duration_s']:.2f} s, travel {1000 * start['travel_m']:.0f} mm, "
+                                f"energy {start['energy_J']:.1f} J ({start['energy_per_metre']:.1f} J/m), ZMP margin "
+                                f"{start['stability_margin_mm']:.1f} mm, peak torque "
+                                f"{max(start['peak_torque'].values()):.1f} N m ("
+                                f"{max(start['peak_torque'], key=start['peak_torque'].get)})")
+    assert lines[3].strip().startswith("stop: ")
+
+
+def test_a_start_too_short_for_its_hip_travel_is_refused_naming_the_start():
+    """A weight shift of 0.2 s instead of the default 2 d / v (0.63 s for Table 3) needs a hip
+    acceleration no support can carry: the start's own check refuses it (the cycles and the
+    stop stay realisable), and the stored verdict names the start first."""
+    from heeltoe_optimizer.walk_check import check_walk
+    from heeltoe_planner.walk import WalkParameters
+
+    check = check_walk(TABLE3, MODEL, WalkParameters(start_duration=0.2))
+    assert check.problems[WalkSegment.CYCLES] == [] and check.problems[WalkSegment.STOP] == []
+    assert check.problems[WalkSegment.START][0].startswith("zmp_margin")
+    verdict = check.stored_verdict()
+    assert not verdict["passed"] and verdict["reason"].startswith("start not realisable (zmp_margin")
+
+
+REALISABLE_SWEEP = SWEEP.parent / "realisable" / "sweep.json"
+
+
+@pytest.mark.parametrize("objective, speed_kmh", [("max_stability", 0.75), ("min_energy", 1.0)])
+def test_realisable_optima_pass_at_the_default_gains(objective, speed_kmh):
+    """The lower side of ReplayGains' window: realisable optima of the realisable sweep whose
+    tracking errors grew over the cycles to a failed check at kp 400 (CoP-ZMP RMS 139 and 69 mm)."""
+    run = next(r for r in json.loads(REALISABLE_SWEEP.read_text())["runs"]
+               if r["objective"] == objective and r["speed_kmh"] == speed_kmh)
+    walk = plan_walk(GaitParameters(**run["parameters"]), MODEL)
+    check = check_planned_walk(walk, compute_dynamics(walk, split=DEFAULT_SPLIT))
+    assert check.realisable, check.problems
+    assert check.verdict.passed, check.verdict.reason
