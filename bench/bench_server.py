@@ -29,6 +29,11 @@ REPO = Path(__file__).resolve().parents[1]
 SERVER = REPO / "ros2_ws" / "install" / "heeltoe_patterns" / "lib" / "heeltoe_patterns" / "pattern_server_node"
 STORED_SPEEDS = (0.25, 0.35)
 """m/s of the benchmark store's min_energy patterns."""
+PASSED_CHECKS = tuple({"kind": kind, "passed": True, "headroom": 0.01, "unit": unit, "first_time": None,
+                       "detail": "benchmark"} for kind, unit in (("zmp_margin", "m"), ("contact_forces", "fraction"),
+                                                                 ("joint_position", "rad")))
+"""Stored as realisable and physics-checked (the figures are not the point) so that the
+served path, not a refusal, is measured."""
 CALL_TIMEOUT = 10.0
 """s: deadline of one get_pattern call."""
 
@@ -49,7 +54,8 @@ def build_store(path: Path, sample_rate: float) -> int:
             peaks = dict.fromkeys(JOINT_NAMES, 0.0)
             store.put(WalkingPattern(
                 model_fingerprint=model.fingerprint, objective="min_energy", speed=speed, parameters={},
-                metrics=PatternMetrics(0.0, 0.0, peaks, peaks, True),
+                metrics=PatternMetrics(0.0, 0.0, peaks, peaks, True, realisable=True, checks=PASSED_CHECKS,
+                                       physics={"passed": True, "reason": ""}),
                 arrays={"time": cycle.time, "q": cycle.q, "qd": cycle.qd, "qdd": cycle.qdd, "phase": cycle.phase},
                 joint_names=JOINT_NAMES,
                 provenance=Provenance("bench", 0, {}, "pseudoinverse")))
@@ -86,42 +92,62 @@ def measure(requests: int, speed: float) -> tuple[list[float], int]:
         rclpy.try_shutdown()
 
 
+def run_server(folder: Path, store: Path, controller_output: str, answer_cache: bool, requests: int,
+               speed: float) -> tuple[list[float], int]:
+    """Start the installed server on ``store``, measure, stop it; RuntimeError with its log on failure."""
+    log_path = folder / f"server_{controller_output}_{answer_cache}.log"
+    with open(log_path, "w") as log:
+        server = subprocess.Popen(
+            [str(SERVER), "--ros-args", "-p", f"store_path:={store}", "-p", f"controller_output:={controller_output}",
+             "-p", f"answer_cache:={str(answer_cache).lower()}"],
+            stdout=log, stderr=subprocess.STDOUT, env=dict(os.environ), start_new_session=True)
+    try:
+        return measure(requests, speed)
+    except RuntimeError as error:
+        raise RuntimeError(f"{error}; server log:\n{log_path.read_text()}") from None
+    finally:
+        server.send_signal(signal.SIGINT)
+        try:
+            server.wait(10)
+        except subprocess.TimeoutExpired:
+            server.kill()
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--requests", type=int, default=200, help="timed requests (after 5 warm-up ones)")
     parser.add_argument("--speed", type=float, default=STORED_SPEEDS[0], help="requested speed, m/s")
     parser.add_argument("--sample-rate", type=float, default=200.0, help="Hz of the stored cycles")
     parser.add_argument("--controller-output", choices=("none", "once"), default="none",
-                        help="also publish each served pattern to the controller topic")
+                        help="also publish each served pattern's complete walk to the controller topic")
     arguments = parser.parse_args(argv)
     domain = apply_to_this_process()
-    with tempfile.TemporaryDirectory(prefix="bench_server_") as folder:
-        store = Path(folder) / "patterns.sqlite3"
+    figures = {}
+    with tempfile.TemporaryDirectory(prefix="bench_server_") as name:
+        folder = Path(name)
+        store = folder / "patterns.sqlite3"
         samples = build_store(store, arguments.sample_rate)
-        os.environ["ROS_LOG_DIR"] = folder
-        with open(Path(folder) / "server.log", "w") as log:
-            server = subprocess.Popen(
-                [str(SERVER), "--ros-args", "-p", f"store_path:={store}",
-                 "-p", f"controller_output:={arguments.controller_output}"],
-                stdout=log, stderr=subprocess.STDOUT, env=dict(os.environ), start_new_session=True)
-        try:
-            latencies, failures = measure(arguments.requests, arguments.speed)
-        except RuntimeError as error:
-            print(f"bench_server: {error}; server log:\n{(Path(folder) / 'server.log').read_text()}", file=sys.stderr)
-            return 1
-        finally:
-            server.send_signal(signal.SIGINT)
+        os.environ["ROS_LOG_DIR"] = name
+        for answer_cache in (False, True):  # the old path first, as the reference of the same run
             try:
-                server.wait(10)
-            except subprocess.TimeoutExpired:
-                server.kill()
-    times = np.array(latencies)
+                figures[answer_cache] = run_server(folder, store, arguments.controller_output, answer_cache,
+                                                   arguments.requests, arguments.speed)
+            except RuntimeError as error:
+                print(f"bench_server: {error}", file=sys.stderr)
+                return 1
     print(f"get_pattern over DDS on loopback (domain {domain}), {samples}-sample cycle, "
-          f"speed {arguments.speed} m/s, controller output {arguments.controller_output}:")
-    print(f"  {len(times)} sequential requests, {failures} failed")
-    print(f"  throughput {len(times) / times.sum():.1f} requests/s")
-    print(f"  latency median {1e3 * np.median(times):.2f} ms, p99 {1e3 * np.percentile(times, 99):.2f} ms")
-    return 0 if failures == 0 else 1
+          f"speed {arguments.speed} m/s, controller output {arguments.controller_output}, "
+          f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores:")
+    summary = {}
+    for answer_cache, (latencies, failures) in figures.items():
+        times = np.array(latencies)
+        summary[answer_cache] = rate, median = len(times) / times.sum(), 1e3 * np.median(times)
+        print(f"  answer_cache {str(answer_cache).lower():5}: {len(times)} sequential requests, {failures} failed; "
+              f"{rate:.1f} requests/s (target >= 200), latency median {median:.2f} ms (target <= 5), "
+              f"p99 {1e3 * np.percentile(times, 99):.2f} ms")
+    print(f"  cached / uncached: throughput x{summary[True][0] / summary[False][0]:.2f}, "
+          f"median latency x{summary[True][1] / summary[False][1]:.2f}")
+    return 0 if all(failures == 0 for _, failures in figures.values()) else 1
 
 
 if __name__ == "__main__":

@@ -927,6 +927,13 @@ class PatternStore:
             if cursor.rowcount == 0:
                 raise PatternNotFoundError(self._not_found_message(objective, speed))
 
+    def content_version(self) -> tuple[int, int]:
+        """A value that changes whenever a write to the store was committed since it was last
+        read, by this connection or by any other (another process's included): what a cache
+        of loaded patterns is valid for."""
+        (data_version,) = self._conn.execute("PRAGMA data_version").fetchone()
+        return int(data_version), self._conn.total_changes
+
     def integrity_problems(self) -> list[str]:
         """``PRAGMA integrity_check`` plus every pattern whose checksum fails; empty if sound."""
         problems = [row[0] for row in self._conn.execute("PRAGMA integrity_check")]

@@ -75,6 +75,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 from rclpy.node import Node
@@ -249,7 +250,30 @@ class ReceptionTimedService(Service):
         return self.received.pop(id(request), 0)
 
 MESSAGE_CACHE_SIZE = 64
-"""Built pattern messages kept for reuse (each about 150 kB)."""
+"""Built pattern messages, answers and controller walks kept for reuse (each about 150 kB)."""
+
+SERVE, REFUSE, DROP = "serve", "refuse", "drop"
+"""What becomes of a waiting request (stale_request_decision)."""
+
+
+def stale_request_decision(waited: float, deadline: float, abandon_after: float, service: str,
+                           count_clients: Callable[[], int]) -> tuple[str, str]:
+    """``(SERVE, '')``, ``(REFUSE, reason)`` (answer at once with the reason) or ``(DROP, reason)``
+    (no answer: its client has gone or surely given up) for a request that waited ``waited`` s.
+
+    ``deadline``, ``abandon_after``: s, 0 meaning never.  ``count_clients()``: the clients of the
+    service in the ROS graph, asked only for a request past its deadline: a fresh request's
+    client may not be discovered by this node yet although its requests have arrived.
+    """
+    if waited > abandon_after > 0.0:
+        return DROP, (f"dropped unanswered: the request waited {waited:.2f} s, more than request_abandon_after "
+                      f"{abandon_after:g} s (its client has given up)")
+    if not waited > deadline > 0.0:
+        return SERVE, ""
+    if count_clients() == 0:
+        return DROP, f"dropped unanswered: no client of {service} is left"
+    return REFUSE, (f"dropped: the request waited {waited:.2f} s in the server's queue, more than "
+                    f"request_deadline {deadline:g} s (the server is overloaded)")
 
 
 PARAMETERS = (
@@ -265,6 +289,8 @@ PARAMETERS = (
     ParameterSpec("stream_rate", float, "Hz: chunks per second in 'stream' mode", above=0.0),
     ParameterSpec("stream_lead", float, "s from a request to its stream's first sample", minimum=0.0, maximum=10.0,
                   read_only=False),
+    ParameterSpec("answer_cache", bool, "reuse a repeated get_pattern request's answer while the store is "
+                  "unchanged (false: look up, verify and build every answer; for benchmarks)"),
     ParameterSpec("request_queue_depth", int, "requests each service queues (KEEP_LAST); beyond it DDS drops the "
                   "oldest", minimum=1, maximum=100_000),
     ParameterSpec("request_deadline", float, "s a request may wait in the queue before it is refused at once "
@@ -286,6 +312,7 @@ class ServerSettings:
     served_cycles: int
     stream_rate: float
     stream_lead: float
+    answer_cache: bool
     request_queue_depth: int
     request_deadline: float
     request_abandon_after: float
@@ -312,6 +339,11 @@ class PatternServerNode(Node):
         self.store: PatternStore | None = None
         self.store_problem = ""
         self.message_cache: dict[tuple[int, str], GaitPattern] = {}
+        self.answer_cache: dict[tuple, tuple[GetPattern.Response, StoredPattern]] = {}
+        """Successful get_pattern answers by request (and the settings they depend on); valid
+        while the store's content_version is ``answers_version``."""
+        self.answers_version: tuple[int, int] | None = None
+        self.controller_cache: dict[tuple[int, str, int], JointTrajectory | JointWalk] = {}
         if not self.store_path.is_file():
             raise PatternStoreError(f"{self.store_path}: no pattern store file")
         try:
@@ -350,20 +382,11 @@ class PatternServerNode(Node):
         limits = self.parameters.current
         received = service.received_ns(request)
         waited = (time.time_ns() - received) / 1e9 if received else 0.0
-        if waited > limits.request_abandon_after > 0.0:
-            reason = (f"dropped unanswered: the request waited {waited:.2f} s, more than request_abandon_after "
-                      f"{limits.request_abandon_after:g} s (its client has given up)")
-        elif waited > limits.request_deadline > 0.0:
-            # Only a request already past its deadline asks the graph: a fresh request's client
-            # may not be discovered by this node yet although its requests have arrived.
-            if self.count_clients(service.srv_name) == 0:
-                reason = f"dropped unanswered: no client of {service.srv_name} is left"
-            else:
-                reason = (f"dropped: the request waited {waited:.2f} s in the server's queue, more than "
-                          f"request_deadline {limits.request_deadline:g} s (the server is overloaded)")
-        else:
+        decision, reason = stale_request_decision(waited, limits.request_deadline, limits.request_abandon_after,
+                                                  service.srv_name, lambda: self.count_clients(service.srv_name))
+        if decision == SERVE:
             return ""
-        if reason.startswith("dropped unanswered"):
+        if decision == DROP:
             service.unanswered.add(id(response))
         self.dropped += 1
         if self.dropped == 1 or self.dropped % 100 == 0:
@@ -445,11 +468,38 @@ class PatternServerNode(Node):
             message = self.message_cache[key] = pattern_message(pattern)
         return message
 
+    def cached_answer(self, request: GetPattern.Request) -> tuple[tuple, tuple[GetPattern.Response, StoredPattern] | None]:
+        """The request's cache key and its cached answer if the store has not changed since
+        (any commit, by any process, empties the cache), else None."""
+        settings = self.parameters.current
+        key = (request.objective, request.speed, request.allow_unrealisable, request.allow_unverified,
+               request.selection, request.min_margin, request.max_energy, settings.exact_speed_tolerance)
+        if self.store is None or not settings.answer_cache:
+            return key, None
+        version = self.store.content_version()
+        if version != self.answers_version:
+            self.answer_cache.clear()
+            self.answers_version = version
+        return key, self.answer_cache.get(key)
+
+    def remember(self, cache: dict, key, value) -> None:
+        """Keep ``value`` under ``key``, forgetting the oldest entry beyond MESSAGE_CACHE_SIZE."""
+        if len(cache) >= MESSAGE_CACHE_SIZE:
+            cache.pop(next(iter(cache)))
+        cache[key] = value
+
     def handle_get_pattern(self, request: GetPattern.Request, response: GetPattern.Response) -> GetPattern.Response:
+        """Answer a get_pattern request; a repeated request is answered with the same response
+        object while the store is unchanged: rclpy converts it for each send, but the look-up,
+        the checksum verification and the message building are done once."""
         response.message = self.stale_request(self.get_pattern_service, request, response)
         if response.message:
             return response
         try:
+            key, cached = self.cached_answer(request)
+            if cached is not None:
+                self.hand_to_controller(cached[1])
+                return cached[0]
             if request.selection:
                 member = self.select_from_fronts(request)
                 served = ServedPattern(member, True, f"front {member.front_id} member {member.front_member}")
@@ -471,6 +521,8 @@ class PatternServerNode(Node):
             response.success, response.message = False, f"internal error: {error!r}"
             return response
         response.success, response.exact, response.message = True, served.exact, served.message
+        if self.parameters.current.answer_cache:
+            self.remember(self.answer_cache, key, (response, served.pattern))
         return response
 
     def handle_list_patterns(self, request: ListPatterns.Request,
@@ -521,10 +573,21 @@ class PatternServerNode(Node):
         if self.controller_output == "none":
             return
         settings = self.parameters.current
-        walk = served_walk(pattern, settings.served_cycles, self.model)
+        key = (pattern.id, pattern.checksum, settings.served_cycles)
         if self.controller_output == "once":
-            self.publish_checked(walk_trajectory(walk))
+            trajectory = self.controller_cache.get(key) if settings.answer_cache else None
+            if trajectory is None:
+                trajectory = walk_trajectory(served_walk(pattern, settings.served_cycles, self.model))
+                self.check_for_controller(trajectory)
+                if settings.answer_cache:
+                    self.remember(self.controller_cache, key, trajectory)
+            self.controller_publisher.publish(trajectory)
             return
+        walk = self.controller_cache.get(key) if settings.answer_cache else None
+        if walk is None:
+            walk = served_walk(pattern, settings.served_cycles, self.model)
+            if settings.answer_cache:
+                self.remember(self.controller_cache, key, walk)
         self.streamed = walk
         self.stream_chunk = 0
         self.stream_start_ns = self.get_clock().now().nanoseconds + round(settings.stream_lead * 1e9)
@@ -548,10 +611,15 @@ class PatternServerNode(Node):
 
     def publish_checked(self, trajectory: JointTrajectory) -> None:
         """Publish only what a controller accepts and what is safe to send."""
+        self.check_for_controller(trajectory)
+        self.controller_publisher.publish(trajectory)
+
+    @staticmethod
+    def check_for_controller(trajectory: JointTrajectory) -> None:
+        """ControllerTrajectoryError unless a controller accepts ``trajectory`` and it is safe to send."""
         reason = controller_rejection(trajectory) or sender_problems(trajectory)
         if reason:
             raise ControllerTrajectoryError(f"the served trajectory would be unsafe or rejected: {reason}")
-        self.controller_publisher.publish(trajectory)
 
     def destroy_node(self) -> None:
         if self.store is not None:
