@@ -327,8 +327,9 @@ class ServerSettings:
 
 
 class PatternServerNode(Node):
-    def __init__(self, node_name: str = "pattern_server_node") -> None:
-        super().__init__(node_name)
+    def __init__(self, node_name: str = "pattern_server_node", **node_options) -> None:
+        """``node_options``: rclpy Node keywords (``context``, ``parameter_overrides``: in-process tests)."""
+        super().__init__(node_name, **node_options)
         self.parameters = NodeSettings(self, "heeltoe_patterns", "pattern_server.yaml", PARAMETERS,
                                        ServerSettings.from_parameters)
         settings = self.parameters.current
