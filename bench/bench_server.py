@@ -6,7 +6,11 @@ Builds a temporary store with planned Table 3 cycles at two speeds, starts the
 installed ``pattern_server_node`` as a subprocess in a ROS domain of its own
 (loopback only, via heeltoe_ros.ros_environment), then sends ``--requests``
 sequential get_pattern calls (each with a deadline) and prints requests per second
-and the median and p99 round-trip latency (ms). ``--speed`` between the stored
+and the median and p99 round-trip latency (ms), with the server's answer cache off (the old
+path, every request looked up, verified and built) and on, in the same run.  Before that, in
+process: the handler's time per request both ways, and rclpy's serialisation and
+deserialisation of the response, which every send and every receipt pays (rclpy has no
+service call that sends an already serialised response).  ``--speed`` between the stored
 speeds measures the nearest-pattern path.
 """
 
@@ -92,6 +96,48 @@ def measure(requests: int, speed: float) -> tuple[list[float], int]:
         rclpy.try_shutdown()
 
 
+def per_call_ms(call, repeats: int) -> float:
+    """Mean ms of ``call()`` over ``repeats`` calls, after one warm-up call."""
+    call()
+    start = time.perf_counter()
+    for _ in range(repeats):
+        call()
+    return 1e3 * (time.perf_counter() - start) / repeats
+
+
+def in_process_breakdown(store: Path, speed: float, repeats: int = 100) -> dict[str, float]:
+    """ms per request of the server's handler (answer cache off and on) and of rclpy's conversion
+    of its response to and from the wire format, which each send and each receipt pays."""
+    import rclpy
+    from rclpy.parameter import Parameter
+    from rclpy.serialization import deserialize_message, serialize_message
+
+    from heeltoe_msgs.srv import GetPattern
+    from heeltoe_patterns.ros.pattern_server_node import PatternServerNode
+
+    figures = {}
+    request = GetPattern.Request(speed=speed, objective="min_energy")
+    for answer_cache in (False, True):
+        context = rclpy.Context()
+        rclpy.init(context=context)
+        node = PatternServerNode(context=context, parameter_overrides=[
+            Parameter("store_path", value=str(store)), Parameter("controller_output", value="none"),
+            Parameter("answer_cache", value=answer_cache)])
+        try:
+            figures[f"handler, answer_cache {str(answer_cache).lower()}"] = per_call_ms(
+                lambda: node.handle_get_pattern(request, GetPattern.Response()), repeats)
+            response = node.handle_get_pattern(request, GetPattern.Response())
+        finally:
+            node.destroy_node()
+            rclpy.shutdown(context=context)
+    wire = serialize_message(response)
+    figures[f"serialise the response ({len(wire) / 1e3:.0f} kB)"] = per_call_ms(
+        lambda: serialize_message(response), repeats // 5)
+    figures["deserialise it (the client's share)"] = per_call_ms(
+        lambda: deserialize_message(wire, GetPattern.Response), repeats // 5)
+    return figures
+
+
 def run_server(folder: Path, store: Path, controller_output: str, answer_cache: bool, requests: int,
                speed: float) -> tuple[list[float], int]:
     """Start the installed server on ``store``, measure, stop it; RuntimeError with its log on failure."""
@@ -128,6 +174,7 @@ def main(argv: list[str] | None = None) -> int:
         store = folder / "patterns.sqlite3"
         samples = build_store(store, arguments.sample_rate)
         os.environ["ROS_LOG_DIR"] = name
+        breakdown = in_process_breakdown(store, arguments.speed)
         for answer_cache in (False, True):  # the old path first, as the reference of the same run
             try:
                 figures[answer_cache] = run_server(folder, store, arguments.controller_output, answer_cache,
@@ -138,6 +185,9 @@ def main(argv: list[str] | None = None) -> int:
     print(f"get_pattern over DDS on loopback (domain {domain}), {samples}-sample cycle, "
           f"speed {arguments.speed} m/s, controller output {arguments.controller_output}, "
           f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores:")
+    print("  in-process, ms per request:")
+    for what, ms in breakdown.items():
+        print(f"    {what}: {ms:.3f} ms")
     summary = {}
     for answer_cache, (latencies, failures) in figures.items():
         times = np.array(latencies)
