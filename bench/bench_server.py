@@ -125,7 +125,7 @@ def in_process_breakdown(store: Path, speed: float, repeats: int = 100) -> dict[
             Parameter("answer_cache", value=answer_cache)])
         try:
             figures[f"handler, answer_cache {str(answer_cache).lower()}"] = per_call_ms(
-                lambda: node.handle_get_pattern(request, GetPattern.Response()), repeats)
+                lambda node=node: node.handle_get_pattern(request, GetPattern.Response()), repeats)
             response = node.handle_get_pattern(request, GetPattern.Response())
         finally:
             node.destroy_node()
