@@ -13,6 +13,7 @@ environment) for a before/after figure:
 from __future__ import annotations
 
 import argparse
+import itertools
 import tempfile
 import time
 from pathlib import Path
@@ -90,9 +91,9 @@ def main() -> int:
         print(f"{arguments.gaits} planned gaits, {expected} samples each topic, {elapsed:.1f} s")
         for topic in topics:
             received = stamps[topic]
-            increasing = all(b > a for a, b in zip(received, received[1:]))
-            gaps = [(a, b) for a, b in zip(received, received[1:]) if b - a > 1.5 * min(
-                (y - x for x, y in zip(received, received[1:]) if y > x), default=0)]
+            increasing = all(b > a for a, b in itertools.pairwise(received))
+            gaps = [(a, b) for a, b in itertools.pairwise(received) if b - a > 1.5 * min(
+                (y - x for x, y in itertools.pairwise(received) if y > x), default=0)]
             print(f"  {topic:20s} gaps (ns after the first stamp): "
                   f"{[(a - received[0], b - received[0]) for a, b in gaps][:6]}")
             print(f"  {topic:20s} received {len(received):5d} of {expected} "

@@ -13,11 +13,11 @@ import numpy as np
 
 from heeltoe_dynamics.contacts import SPLITS
 from heeltoe_dynamics.dynamics import compute_dynamics
-from heeltoe_testing.pinocchio_reference import PinocchioReference
 from heeltoe_dynamics.rigid_body import inverse_dynamics
 from heeltoe_planner.gait import plan_cycle
 from heeltoe_planner.gait_parameters import GaitParameters
 from heeltoe_planner.robot_model import load_robot_model
+from heeltoe_testing.pinocchio_reference import PinocchioReference
 
 
 def best_of(function: Callable[[], object], repeats: int) -> float:
@@ -44,7 +44,7 @@ def main(argv: list[str] | None = None) -> int:
     pinocchio_time = best_of(lambda: reference.rnea(q, qd, qdd), arguments.repeats)
     print(f"pinocchio.rnea Python loop, {arguments.samples} samples: {pinocchio_time * 1e3:.3f} ms")
     for method in ("lagrange", "kane"):
-        ours = best_of(lambda: inverse_dynamics(model, q, qd, qdd, method), arguments.repeats)
+        ours = best_of(lambda method=method: inverse_dynamics(model, q, qd, qdd, method), arguments.repeats)
         print(
             f"generated inverse dynamics ({method}), {arguments.samples} samples: {ours * 1e3:.3f} ms; "
             f"pinocchio / ours = {pinocchio_time / ours:.2f} (>= 1: ours no slower)"
@@ -54,8 +54,8 @@ def main(argv: list[str] | None = None) -> int:
     cycle = plan_cycle(params, model)
     print(f"one cycle: {cycle.time.size} samples at {params.sample_rate:g} Hz")
     for split in SPLITS:
-        dynamics = best_of(lambda: compute_dynamics(cycle, split=split), arguments.repeats)
-        total = best_of(lambda: compute_dynamics(plan_cycle(params, model), split=split), arguments.repeats)
+        dynamics = best_of(lambda split=split: compute_dynamics(cycle, split=split), arguments.repeats)
+        total = best_of(lambda split=split: compute_dynamics(plan_cycle(params, model), split=split), arguments.repeats)
         print(f"  {split:>13}: dynamics {dynamics * 1e3:.2f} ms, plan + dynamics {total * 1e3:.2f} ms")
     return 0
 

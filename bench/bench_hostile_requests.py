@@ -50,9 +50,9 @@ def main(argv: list[str] | None = None) -> int:
     from heeltoe_optimizer.ros.service_client import OptimizeGaitClient, ServiceClient
     from heeltoe_planner.gait import plan_cycle
     from heeltoe_planner.gait_parameters import GaitParameters
+    from heeltoe_planner.robot_model import load_robot_model
     from heeltoe_planner.ros.messages import cycle_to_sampled_message, parameters_to_message
     from heeltoe_ros.node_processes import NodeProcess, wait_for_services
-    from heeltoe_planner.robot_model import load_robot_model
 
     rclpy.init()
     node = rclpy.create_node("bench_hostile_client")

@@ -26,12 +26,11 @@ import time
 from collections.abc import Callable
 
 from heeltoe_dynamics.dynamics import compute_dynamics
-from heeltoe_planner.gait import plan_cycle
-from heeltoe_planner.gait_parameters import GaitParameters
-
 from heeltoe_optimizer.evaluation import EvaluationSettings, GaitFitness, cached_model, evaluate_gait
 from heeltoe_optimizer.evaluators import PoolEvaluator, SerialEvaluator
 from heeltoe_optimizer.search_space import TABLE5_BOUNDS, decode, repair_hip_order
+from heeltoe_planner.gait import plan_cycle
+from heeltoe_planner.gait_parameters import GaitParameters
 
 TABLE3_GENOME = (0.4, 0.15, 0.1, 0.87, 0.9, math.radians(10), math.radians(10), 0.0)
 

@@ -14,15 +14,15 @@ import os
 for variable in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ[variable] = "1"
 
-import argparse  # noqa: E402
-import statistics  # noqa: E402
-import time  # noqa: E402
+import argparse
+import statistics
+import time
 
-from heeltoe_dynamics.dynamics import compute_dynamics  # noqa: E402
-from heeltoe_optimizer.walk_check import DEFAULT_SPLIT, check_planned_walk  # noqa: E402
-from heeltoe_planner.gait_parameters import GaitParameters  # noqa: E402
-from heeltoe_planner.robot_model import load_robot_model  # noqa: E402
-from heeltoe_planner.walk import WalkParameters, plan_walk  # noqa: E402
+from heeltoe_dynamics.dynamics import compute_dynamics
+from heeltoe_optimizer.walk_check import DEFAULT_SPLIT, check_planned_walk
+from heeltoe_planner.gait_parameters import GaitParameters
+from heeltoe_planner.robot_model import load_robot_model
+from heeltoe_planner.walk import WalkParameters, plan_walk
 
 SPEEDS_KMH = (0.5, 1.0)
 

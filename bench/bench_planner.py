@@ -13,18 +13,18 @@ import os
 for variable in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ[variable] = "1"
 
-import argparse  # noqa: E402
-import dataclasses  # noqa: E402
-import statistics  # noqa: E402
-import time  # noqa: E402
-from collections.abc import Callable  # noqa: E402
+import argparse
+import dataclasses
+import statistics
+import time
+from collections.abc import Callable
 
-import numpy as np  # noqa: E402
-from scipy.interpolate import CubicSpline  # noqa: E402
+import numpy as np
+from scipy.interpolate import CubicSpline
 
-from heeltoe_planner.gait import GaitTrajectory, plan_cycle  # noqa: E402
-from heeltoe_planner.gait_parameters import GaitParameters  # noqa: E402
-from heeltoe_planner.robot_model import RobotModel, load_robot_model  # noqa: E402
+from heeltoe_planner.gait import GaitTrajectory, plan_cycle
+from heeltoe_planner.gait_parameters import GaitParameters
+from heeltoe_planner.robot_model import RobotModel, load_robot_model
 
 SPEEDS_KMH = (0.5, 1.0, 1.5, 2.0)
 SAMPLE_RATES_HZ = (200.0, 1000.0)

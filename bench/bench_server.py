@@ -59,6 +59,7 @@ def build_store(path: Path, sample_rate: float) -> int:
 def measure(requests: int, speed: float) -> tuple[list[float], int]:
     """Latencies (s) of ``requests`` sequential calls, and how many failed."""
     import rclpy
+
     from heeltoe_msgs.srv import GetPattern
 
     rclpy.init()

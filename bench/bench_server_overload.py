@@ -37,7 +37,7 @@ import numpy as np
 from heeltoe_ros.ros_environment import apply_to_this_process
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from bench_server import SERVER, STORED_SPEEDS, build_store  # noqa: E402
+from bench_server import SERVER, STORED_SPEEDS, build_store
 
 CLIENTS = 4
 CONFIGURATIONS = {
@@ -120,7 +120,7 @@ def recovery_time(limit: float) -> float:
 
 
 def run(configuration: str, store: Path, folder: Path, arguments) -> dict:
-    log = open(folder / f"server-{configuration}.log", "w")
+    log = open(folder / f"server-{configuration}.log", "w")  # noqa: SIM115 - the server process writes to it after this returns
     server = subprocess.Popen([str(SERVER), "--ros-args", "-p", f"store_path:={store}",
                                "-p", "controller_output:=once", *CONFIGURATIONS[configuration]],
                               stdout=log, stderr=subprocess.STDOUT, env=dict(os.environ), start_new_session=True)

@@ -40,12 +40,12 @@ def main() -> int:
 
     from heeltoe_optimizer.evaluation import EvaluationSettings, GaitFitness
     from heeltoe_optimizer.evaluators import SerialEvaluator
-    from heeltoe_optimizer.search_space import TABLE5_BOUNDS, decode
     from heeltoe_optimizer.ros.service_loop import ServiceLoopEvaluator
-    from heeltoe_ros.node_processes import NodeProcess, wait_for_services
+    from heeltoe_optimizer.search_space import TABLE5_BOUNDS, decode
     from heeltoe_planner.errors import GaitPlanningError
     from heeltoe_planner.gait import plan_cycle
     from heeltoe_planner.robot_model import load_robot_model
+    from heeltoe_ros.node_processes import NodeProcess, wait_for_services
 
     speed = args.speed_kmh / 3.6
     settings = EvaluationSettings()

@@ -12,9 +12,8 @@ import xml.etree.ElementTree as ET
 
 import numpy as np
 
-from heeltoe_planner.robot_model import JOINT_NAMES, RobotModel
-
 from heeltoe_dynamics.parameters import GRAVITY
+from heeltoe_planner.robot_model import JOINT_NAMES, RobotModel
 
 BASE_JOINTS: tuple[str, ...] = ("base_x", "base_z", "base_pitch")
 

@@ -8,8 +8,8 @@ import math
 from heeltoe_optimizer.evaluation import EvaluationSettings, evaluate_gait
 from heeltoe_optimizer.genetic import GAConfig
 from heeltoe_optimizer.optimum_pattern import walking_pattern
-from heeltoe_patterns.pattern_store import WalkingPattern
 from heeltoe_optimizer.search_space import TABLE3_GENOME, decode
+from heeltoe_patterns.pattern_store import WalkingPattern
 from heeltoe_planner.gait_parameters import GaitParameters
 from heeltoe_planner.robot_model import RobotModel
 

@@ -1,10 +1,12 @@
 #!/usr/bin/env bash
 # The test command: set up (idempotent), then run every package's tests and the
 # integration tests with real DDS on loopback in a domain of this run's own.
-# Extra arguments go to pytest (e.g. scripts/test.sh -k planner).
+# Static checks first (scripts/check.sh: ruff, mypy). Extra arguments go to pytest
+# (e.g. scripts/test.sh -k planner).
 set -euo pipefail
 # shellcheck disable=SC1091
 source "$(dirname "${BASH_SOURCE[0]}")/prepare.sh"
+bash scripts/check.sh  # ruff and mypy: a finding fails the run before any test starts
 set +e
 python -m pytest "$@"
 status=$?

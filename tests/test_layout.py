@@ -172,7 +172,7 @@ def test_no_cycle_between_modules():
     nodes = {edge.importer for edge in graph} | {edge.imported for edge in graph}
     found = {frozenset(component) for component in cycles(nodes, {(e.importer, e.imported) for e in graph})}
     assert found - KNOWN_MODULE_CYCLES == set(), "import cycles between modules"
-    assert KNOWN_MODULE_CYCLES <= found, "a known cycle is gone: remove it from KNOWN_MODULE_CYCLES"
+    assert found >= KNOWN_MODULE_CYCLES, "a known cycle is gone: remove it from KNOWN_MODULE_CYCLES"
 
 
 def test_module_level_imports_of_other_packages_are_declared_in_package_xml():

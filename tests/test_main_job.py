@@ -14,23 +14,23 @@ from pathlib import Path
 import pytest
 import rclpy
 from action_msgs.msg import GoalStatus
-from rclpy.executors import MultiThreadedExecutor
 from mcap.reader import make_reader
+from rclpy.executors import MultiThreadedExecutor
 from rosbags.highlevel import AnyReader
 
 from heeltoe_msgs.action import OptimizeGait
 from heeltoe_msgs.srv import GetPattern
-from heeltoe_recording.bag_metadata import listed_files, read_metadata
-from heeltoe_recording.bag_recorder import unfinished_files
 from heeltoe_optimizer.evaluation import EvaluationSettings, evaluate_gait
 from heeltoe_optimizer.genetic import GAConfig
 from heeltoe_optimizer.optimisation import RunOptions, optimise_gait
 from heeltoe_optimizer.optimum_pattern import walking_pattern
-from heeltoe_ros.qos import request_queue_qos
 from heeltoe_patterns.pattern_store import FRONT_OBJECTIVE, PatternStore
 from heeltoe_planner.gait_parameters import GaitParameters
-from heeltoe_planner.ros.messages import parameters_from_message
 from heeltoe_planner.robot_model import load_robot_model
+from heeltoe_planner.ros.messages import parameters_from_message
+from heeltoe_recording.bag_metadata import listed_files, read_metadata
+from heeltoe_recording.bag_recorder import unfinished_files
+from heeltoe_ros.qos import request_queue_qos
 
 
 def main_job(output: Path, *arguments: str) -> subprocess.Popen:

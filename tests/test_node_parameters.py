@@ -16,16 +16,16 @@ from rcl_interfaces.msg import Parameter as ParameterMsg
 from rcl_interfaces.msg import ParameterType, ParameterValue
 from rcl_interfaces.srv import GetParameters, SetParameters
 
+from heeltoe_bringup.node_table import SUITE
 from heeltoe_dynamics.dynamics import compute_dynamics
 from heeltoe_msgs.srv import ComputeDynamics, PlanGait
-from heeltoe_bringup.node_table import SUITE
 from heeltoe_patterns.pattern_store import PatternStore
 from heeltoe_planner.gait import plan_cycle
 from heeltoe_planner.gait_parameters import GaitParameters
+from heeltoe_planner.robot_model import load_robot_model
 from heeltoe_planner.ros.messages import cycle_to_sampled_message, parameters_to_message
 from heeltoe_ros.node_parameters import yaml_defaults
 from heeltoe_ros.node_processes import NodeProcess
-from heeltoe_planner.robot_model import load_robot_model
 
 
 def required_parameters(executable: str, tmp_path, instance: str) -> dict[str, object]:
@@ -83,7 +83,7 @@ def test_a_node_runs_renamed_and_twice_in_one_domain(node, start_node, ros_node,
                                     arguments=["--ros-args", "-r", f"__node:={name}"],
                                     parameters=required_parameters(node.executable, tmp_path, name)))
     for name in names:
-        assert spin_until(lambda: name in ros_node.get_node_names(), 10), ros_node.get_node_names()
+        assert spin_until(lambda name=name: name in ros_node.get_node_names(), 10), ros_node.get_node_names()
         # The renamed node found its defaults: a few of its parameters read back as the YAML has them.
         for parameter in sorted(defaults)[:4]:
             if parameter in required_parameters(node.executable, tmp_path, name):

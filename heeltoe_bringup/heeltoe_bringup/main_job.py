@@ -43,8 +43,8 @@ from typing import TYPE_CHECKING
 
 import yaml
 
-from heeltoe_dynamics.contacts import SPLITS
 from heeltoe_bringup.node_table import NODES, SUITE, wired_parameters
+from heeltoe_dynamics.contacts import SPLITS
 from heeltoe_patterns.pattern_store import OBJECTIVES
 from heeltoe_ros.ros_environment import apply_to_this_process
 
@@ -357,8 +357,8 @@ def serve_to_controller(client_node, settings: RunSettings) -> dict:
     from trajectory_msgs.msg import JointTrajectory
 
     from heeltoe_msgs.srv import GetPattern
-    from heeltoe_patterns.controller_trajectory import controller_rejection, sender_problems
     from heeltoe_optimizer.ros.service_client import ServiceClient
+    from heeltoe_patterns.controller_trajectory import controller_rejection, sender_problems
 
     received: list[JointTrajectory] = []
     arrived = threading.Event()
@@ -420,8 +420,8 @@ def physics_check_of(pattern) -> dict:
     """The served pattern's complete walk checked in MuJoCo: verdict figures and a summary line."""
     from heeltoe_optimizer.walk_check import check_walk
     from heeltoe_planner.errors import GaitPlanningError
-    from heeltoe_planner.ros.messages import parameters_from_message
     from heeltoe_planner.robot_model import load_robot_model
+    from heeltoe_planner.ros.messages import parameters_from_message
     from heeltoe_planner.walk import WalkParameters
 
     try:
@@ -437,10 +437,10 @@ def verify_stored_patterns(settings: RunSettings) -> None:
     and the stop with it (the server serves only patterns that passed)."""
     import dataclasses
 
-    from heeltoe_patterns.pattern_store import PatternStore
     from heeltoe_optimizer.walk_check import check_walk
-    from heeltoe_planner.gait_parameters import gait_parameters_of
+    from heeltoe_patterns.pattern_store import PatternStore
     from heeltoe_planner.errors import GaitPlanningError
+    from heeltoe_planner.gait_parameters import gait_parameters_of
     from heeltoe_planner.robot_model import load_robot_model
     from heeltoe_planner.walk import WalkParameters
 
@@ -543,8 +543,8 @@ def front_report(settings: RunSettings, fronts: Sequence[dict], front_request: d
     """The stored fronts as a figure (paper-setting optima of ``settings.paper_sweep`` marked) and a
     table, and the front request's answer: (summary.md lines, figures)."""
     from heeltoe_optimizer.reproduction.pareto_study import paper_optima, stored_front_records
-    from heeltoe_patterns.pattern_store import PatternStore
     from heeltoe_optimizer.reproduction.study_figures import fronts_figure
+    from heeltoe_patterns.pattern_store import PatternStore
     from heeltoe_planner.robot_model import load_robot_model
 
     with PatternStore(settings.store_path, load_robot_model().fingerprint, create=False) as store:
@@ -593,8 +593,8 @@ def write_report(settings: RunSettings, summaries: list[dict], served: dict, fro
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from heeltoe_recording.bag_analysis import load_run, write_run_figures
     from heeltoe_planner.robot_model import load_robot_model
+    from heeltoe_recording.bag_analysis import load_run, write_run_figures
 
     report = settings.report_dir
     figures = write_run_figures(load_run(settings.bag_dir), load_robot_model(), report / "figures")

@@ -9,13 +9,13 @@ with ``speeds_kmh:="0.5 1 1.5"`` it also sends the optimisation goals of those s
 """
 
 from ament_index_python.packages import get_package_share_directory
-from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument
 from launch.conditions import IfCondition, LaunchConfigurationNotEquals
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
 from heeltoe_bringup.node_table import GOAL_CLIENT, SUITE, SUITE_SETTINGS
+from launch import LaunchDescription
 
 
 def generate_launch_description() -> LaunchDescription:

@@ -29,10 +29,9 @@ import os
 import sys
 import tempfile
 from collections.abc import Sequence
+from importlib.metadata import version
 from pathlib import Path
 from types import ModuleType
-
-from importlib.metadata import version
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
@@ -54,7 +53,7 @@ def cache_dir() -> Path:
     return Path(os.environ.get(CACHE_ENV_VAR) or Path.home() / ".cache" / "heeltoe")
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def cache_key(module_name: str) -> str:
     """Hash of the derivation code, the generator, sympy's version and the module's name (method)."""
     digest = hashlib.sha256(module_name.encode())

@@ -315,7 +315,7 @@ def _least_torque(
     return tau, force, ~np.isfinite(best_cost)
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _active_sets(rows: int, largest: int) -> tuple[np.ndarray, np.ndarray]:
     """Every set of at most ``largest`` of ``rows`` constraints, smallest first: (J, largest)
     row indices (the first sizes[j] of row j used) and (J,) sizes."""

@@ -12,14 +12,14 @@ import matplotlib
 import numpy as np
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
+import matplotlib.pyplot as plt
 
-from heeltoe_planner.gait import plan_cycle  # noqa: E402
-from heeltoe_planner.gait_parameters import GaitParameters  # noqa: E402
-from heeltoe_planner.robot_model import JOINT_NAMES, SIDES, load_robot_model  # noqa: E402
+from heeltoe_planner.gait import plan_cycle
+from heeltoe_planner.gait_parameters import GaitParameters
+from heeltoe_planner.robot_model import JOINT_NAMES, SIDES, load_robot_model
 
-from .contacts import DEFAULT_FRICTION_COEFFICIENT, SPLITS  # noqa: E402
-from .dynamics import DynamicsResult, compute_dynamics  # noqa: E402
+from .contacts import DEFAULT_FRICTION_COEFFICIENT, SPLITS
+from .dynamics import DynamicsResult, compute_dynamics
 
 
 def torque_figure(result: DynamicsResult) -> plt.Figure:

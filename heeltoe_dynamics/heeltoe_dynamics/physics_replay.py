@@ -227,7 +227,7 @@ def replay(
     planned_q, planned_qd = np.asarray(walk.q, dtype=float), np.asarray(walk.qd, dtype=float)
     tau = np.asarray(tau, dtype=float)
     dt = float(time[1] - time[0])
-    substeps = max(int(round(dt / timestep)), 1)
+    substeps = max(round(dt / timestep), 1)
     data.qpos[index.qpos] = planned_q[0]
     data.qvel[index.qvel] = planned_qd[0]
     mujoco.mj_forward(physics, data)

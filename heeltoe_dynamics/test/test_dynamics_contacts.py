@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-
 import numpy as np
 import pytest
 from scipy.optimize import minimize
@@ -65,7 +64,7 @@ def test_zmps_and_net_force_agree_at_random_states(split) -> None:
     assert not np.any(np.char.find(result.reason, "underactuated") >= 0)
     np.testing.assert_allclose(result.zmp_reaction, result.zmp_kinematic, rtol=0, atol=1e-6)
     links = rigid_body.link_kinematics(MODEL, q, qd, qdd)
-    masses = np.array([MODEL.trunk.mass] + [l.mass for leg in MODEL.legs for l in (leg.thigh, leg.shank, leg.foot)])
+    masses = np.array([MODEL.trunk.mass] + [link.mass for leg in MODEL.legs for link in (leg.thigh, leg.shank, leg.foot)])
     expected = np.einsum("l,nlc->nc", masses, links.com_acceleration) + [0.0, total_mass() * GRAVITY]
     np.testing.assert_allclose(result.wrench[:, :, :2].sum(axis=1), expected, rtol=0, atol=1e-8)
 
@@ -85,7 +84,7 @@ def test_net_ground_force_equals_finite_difference_com_acceleration() -> None:
     qdd = -amplitude * frequency**2 * np.sin(frequency * t[:, None] + offset)
     phase = np.tile(np.array([FLAT, TOE], dtype=np.int8), (t.size, 1))
     result = compute_dynamics_from_arrays(t, q, qd, qdd, phase, MODEL)
-    masses = np.array([MODEL.trunk.mass] + [l.mass for leg in MODEL.legs for l in (leg.thigh, leg.shank, leg.foot)])
+    masses = np.array([MODEL.trunk.mass] + [link.mass for leg in MODEL.legs for link in (leg.thigh, leg.shank, leg.foot)])
 
     def com(times):
         links = rigid_body.link_kinematics(MODEL, q_at(times), qd, qdd)
@@ -126,7 +125,7 @@ def test_static_single_support_matches_hand_computation() -> None:
         ])
         np.testing.assert_allclose(result.tau[0], expected, rtol=0, atol=1e-9)
         weight = MODEL.total_mass * g
-        centre_of_mass_x = (above_right_hip + g * sum(l.mass * l.com[0] for l in (right.thigh, right.shank, right.foot))) / weight
+        centre_of_mass_x = (above_right_hip + g * sum(link.mass * link.com[0] for link in (right.thigh, right.shank, right.foot))) / weight
         fx, fz, my = result.wrench[0, 0]
         assert fx == pytest.approx(0.0, abs=1e-9) and fz == pytest.approx(weight, rel=1e-12)
         assert -my / fz == pytest.approx(centre_of_mass_x, abs=1e-12)  # CoP = x_sole - My / Fz
@@ -196,8 +195,8 @@ def _scipy_least_torque(q, qd, qdd, pair, mu) -> float:
             lambda f, s=start: mu * f[s + 1] + f[s],
         ]
         if phase == FLAT:
-            constraints += [lambda f, s=start, l=leg: l.toe_length * f[s + 1] + f[s + 2],
-                            lambda f, s=start, l=leg: l.heel_length * f[s + 1] - f[s + 2]]
+            constraints += [lambda f, s=start, side=leg: side.toe_length * f[s + 1] + f[s + 2],
+                            lambda f, s=start, side=leg: side.heel_length * f[s + 1] - f[s + 2]]
     jacobian = np.array([row for rows in columns for row in rows])
     weight = MODEL.total_mass * GRAVITY  # unknowns scaled to body weights for SLSQP
     equality = {"type": "eq", "fun": lambda u: jacobian[:, 6:].T @ u - generalized[6:] / weight}

@@ -15,12 +15,12 @@ from std_msgs.msg import String
 from visualization_msgs.msg import MarkerArray
 
 from heeltoe_dynamics.dynamics import compute_dynamics
-from heeltoe_ros.qos import ROBOT_DESCRIPTION_QOS
 from heeltoe_msgs.srv import ComputeDynamics, PlanGait
 from heeltoe_planner.gait import plan_cycle
 from heeltoe_planner.gait_parameters import GaitParameters
-from heeltoe_planner.ros.messages import cycle_to_sampled_message, parameters_to_message
 from heeltoe_planner.robot_model import JOINT_NAMES, default_urdf_path, load_robot_model
+from heeltoe_planner.ros.messages import cycle_to_sampled_message, parameters_to_message
+from heeltoe_ros.qos import ROBOT_DESCRIPTION_QOS
 
 TOPICS = {"/joint_states": JointState, "/right_foot_wrench": WrenchStamped, "/left_foot_wrench": WrenchStamped,
           "/zmp": PointStamped, "/zmp_kinematic": PointStamped}
@@ -176,7 +176,7 @@ def start_subscriber_process(mode, tmp_path):
     import subprocess
     import sys
 
-    log = open(tmp_path / f"subscriber_{mode}.log", "w")
+    log = open(tmp_path / f"subscriber_{mode}.log", "w")  # noqa: SIM115 - the subprocess outlives this function
     process = subprocess.Popen([sys.executable, "-c", STALLED_SUBSCRIBER, mode], stdout=log, stderr=subprocess.STDOUT)
     return process
 

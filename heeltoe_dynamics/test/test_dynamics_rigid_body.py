@@ -2,14 +2,13 @@
 
 from __future__ import annotations
 
-
 import numpy as np
 import pytest
 
 from heeltoe_dynamics import codegen, rigid_body
 from heeltoe_dynamics.parameters import LINK_NAMES, parameter_vector
-from heeltoe_testing.pinocchio_reference import PinocchioReference
 from heeltoe_planner.robot_model import load_robot_model
+from heeltoe_testing.pinocchio_reference import PinocchioReference
 
 MODEL = load_robot_model()
 

@@ -30,12 +30,6 @@ from typing import Literal
 import numpy as np
 
 from heeltoe_dynamics.dynamics import DynamicsResult, compute_dynamics
-from heeltoe_planner.errors import GaitPlanningError
-from heeltoe_planner.foot_trajectory import FootInterpolation
-from heeltoe_planner.gait import plan_cycle
-from heeltoe_planner.gait_parameters import GaitParameters
-from heeltoe_planner.robot_model import JOINT_NAMES, RobotModel, load_robot_model
-
 from heeltoe_optimizer.objectives import (
     EnergyMeasure,
     energy_per_metre,
@@ -43,7 +37,6 @@ from heeltoe_optimizer.objectives import (
     peak_abs,
     stability_margin_mm,
 )
-from heeltoe_patterns.pattern_store import OBJECTIVES
 from heeltoe_optimizer.penalties import PAPER_PENALTY_KINDS, Violation, penalty, planning_violation
 from heeltoe_optimizer.realisability import (
     RealisabilityLimits,
@@ -52,6 +45,12 @@ from heeltoe_optimizer.realisability import (
     constrained_fitness,
 )
 from heeltoe_optimizer.search_space import decode
+from heeltoe_patterns.pattern_store import OBJECTIVES
+from heeltoe_planner.errors import GaitPlanningError
+from heeltoe_planner.foot_trajectory import FootInterpolation
+from heeltoe_planner.gait import plan_cycle
+from heeltoe_planner.gait_parameters import GaitParameters
+from heeltoe_planner.robot_model import JOINT_NAMES, RobotModel, load_robot_model
 
 Objective = Literal["min_energy", "max_stability"]
 Constraints = Literal["realisable", "paper"]

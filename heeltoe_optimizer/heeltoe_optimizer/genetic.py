@@ -33,12 +33,12 @@ from __future__ import annotations
 
 import contextlib
 import hashlib
-import math
 import json
+import math
 import os
 import random
-import tempfile
 import sys
+import tempfile
 import time
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import asdict, dataclass

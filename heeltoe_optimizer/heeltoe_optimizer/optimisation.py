@@ -13,8 +13,6 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
-from heeltoe_planner.gait_parameters import GaitParameters
-
 from heeltoe_optimizer.evaluation import (
     EvaluationSettings,
     GaitFitness,
@@ -26,6 +24,7 @@ from heeltoe_optimizer.evaluators import BatchEvaluator, open_evaluator
 from heeltoe_optimizer.genetic import GAConfig, GAResult, GenerationRecord, GenerationReport, run_ga
 from heeltoe_optimizer.realisability import REALISABLE_FITNESS_BOUND
 from heeltoe_optimizer.search_space import REFERENCE_GENOMES, TABLE5_BOUNDS, decode, repair_hip_order
+from heeltoe_planner.gait_parameters import GaitParameters
 
 
 @dataclass(frozen=True)

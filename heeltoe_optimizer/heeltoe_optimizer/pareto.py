@@ -52,9 +52,6 @@ from deap import algorithms, base, creator, tools
 from deap.tools.emo import assignCrowdingDist
 from tqdm import tqdm
 
-from heeltoe_planner.gait_parameters import GaitParameters
-from heeltoe_planner.robot_model import RobotModel
-
 from heeltoe_optimizer.evaluation import (
     EvaluationSettings,
     GaitMetrics,
@@ -76,6 +73,8 @@ from heeltoe_optimizer.optimisation import RunOptions
 from heeltoe_optimizer.penalties import penalty
 from heeltoe_optimizer.realisability import constrained_fitness
 from heeltoe_optimizer.search_space import REFERENCE_GENOMES, TABLE5_BOUNDS, decode, repair_hip_order
+from heeltoe_planner.gait_parameters import GaitParameters
+from heeltoe_planner.robot_model import RobotModel
 
 PARETO_ALGORITHM = "nsga2"
 PARETO_CHECKPOINT_VERSION = 1

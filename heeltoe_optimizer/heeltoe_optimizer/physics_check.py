@@ -34,11 +34,10 @@ from typing import Any
 import numpy as np
 import yaml
 
-from heeltoe_patterns.pattern_store import PatternStore, PatternStoreError
 from heeltoe_optimizer.walk_check import WalkCheck, check_walk
-from heeltoe_planner.gait_parameters import gait_parameters_of
+from heeltoe_patterns.pattern_store import PatternStore, PatternStoreError
 from heeltoe_planner.errors import GaitPlanningError
-from heeltoe_planner.gait_parameters import GaitParameters
+from heeltoe_planner.gait_parameters import GaitParameters, gait_parameters_of
 from heeltoe_planner.kinematics import forward_kinematics
 from heeltoe_planner.robot_model import RobotModel, RobotModelError, load_robot_model
 from heeltoe_planner.walk import WalkParameters
@@ -98,7 +97,7 @@ def save_gif(check: WalkCheck, path: Path, model: RobotModel) -> None:
     from matplotlib.animation import FuncAnimation, PillowWriter
 
     replay, walk = check.replay, check.walk
-    stride = max(int(round(1.0 / (GIF_FRAME_RATE * (walk.time[1] - walk.time[0])))), 1)
+    stride = max(round(1.0 / (GIF_FRAME_RATE * (walk.time[1] - walk.time[0]))), 1)
     frames = np.arange(0, replay.time.shape[0], stride)
     figure, axes = pyplot.subplots(1, 2, figsize=(10, 4), sharey=True)
     lines = []

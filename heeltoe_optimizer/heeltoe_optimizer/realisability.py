@@ -35,9 +35,6 @@ from typing import Any
 
 import numpy as np
 
-from heeltoe_planner.kinematics import forward_kinematics
-from heeltoe_planner.robot_model import JOINT_NAMES, SIDES, RobotModel
-
 from heeltoe_optimizer.objectives import joint_power, support_margin
 from heeltoe_optimizer.penalties import (
     DEFAULT_GROUND_TOLERANCE,
@@ -47,6 +44,8 @@ from heeltoe_optimizer.penalties import (
     Violation,
     ViolationKind,
 )
+from heeltoe_planner.kinematics import forward_kinematics
+from heeltoe_planner.robot_model import JOINT_NAMES, SIDES, RobotModel
 
 DEFAULT_ZMP_MARGIN = 0.010
 """Smallest distance (m) the ZMP must keep inside the support interval (see module docstring)."""

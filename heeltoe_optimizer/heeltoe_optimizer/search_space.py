@@ -31,10 +31,9 @@ import dataclasses
 import math
 from collections.abc import Sequence
 
+from heeltoe_optimizer.genetic import Bounds
 from heeltoe_planner.gait_parameters import OPTIMISATION_PARAMETERS, GaitParameters, without_zero_rolls
 from heeltoe_planner.robot_model import RobotModel
-
-from heeltoe_optimizer.genetic import Bounds
 
 TABLE5_BOUNDS = Bounds(
     names=(

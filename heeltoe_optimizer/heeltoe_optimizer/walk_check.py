@@ -19,11 +19,10 @@ import numpy as np
 
 from heeltoe_dynamics.dynamics import DynamicsResult, compute_dynamics
 from heeltoe_dynamics.physics_replay import PhysicsCheckLimits, PhysicsReplay, PhysicsVerdict, ReplayGains, replay
+from heeltoe_optimizer.realisability import RealisabilityLimits, check_motion
 from heeltoe_planner.gait_parameters import GaitParameters
 from heeltoe_planner.robot_model import RobotModel
 from heeltoe_planner.walk import CompleteWalk, WalkParameters, WalkSegment, plan_walk
-
-from heeltoe_optimizer.realisability import RealisabilityLimits, check_motion
 
 DEFAULT_SPLIT = "constrained"
 """The physically consistent double-support split: its torques are the feedforward a robot can use."""

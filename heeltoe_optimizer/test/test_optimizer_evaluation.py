@@ -9,9 +9,6 @@ import pickle
 import numpy as np
 import pytest
 
-from heeltoe_planner.gait_parameters import GaitParameters
-from heeltoe_planner.robot_model import load_robot_model
-
 from heeltoe_optimizer.evaluation import (
     EvaluationSettings,
     GaitFitness,
@@ -24,6 +21,8 @@ from heeltoe_optimizer.optimisation import RunOptions, optimise_gait
 from heeltoe_optimizer.penalties import PENALTY_OFFSET, PLANNING_OFFSET
 from heeltoe_optimizer.realisability import INFEASIBLE_OFFSET, RealisabilityLimits
 from heeltoe_optimizer.search_space import TABLE5_BOUNDS, repair_hip_order
+from heeltoe_planner.gait_parameters import GaitParameters
+from heeltoe_planner.robot_model import load_robot_model
 
 MODEL = load_robot_model()
 SPEED = 1.0 / 3.6  # m/s

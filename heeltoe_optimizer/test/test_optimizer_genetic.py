@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import json
 import math
@@ -306,10 +307,8 @@ def test_sigkilled_run_resumes_to_the_uninterrupted_result(tmp_path):
     try:
         while generation < 8 and time.monotonic() < deadline and process.poll() is None:
             time.sleep(0.01)
-            try:
+            with contextlib.suppress(CheckpointError, TypeError):
                 generation = read_checkpoint(checkpoint)["generation"]
-            except (CheckpointError, TypeError):
-                pass
         process.send_signal(signal.SIGKILL)
     finally:
         process.wait()

@@ -14,8 +14,8 @@ from heeltoe_msgs.action import OptimizeGait
 from heeltoe_msgs.srv import EvaluateGaits
 from heeltoe_patterns.pattern_store import PatternStore
 from heeltoe_planner.gait_parameters import GaitParameters
-from heeltoe_planner.ros.messages import parameters_to_message
 from heeltoe_planner.robot_model import load_robot_model
+from heeltoe_planner.ros.messages import parameters_to_message
 
 MEMORY_LIMIT = 3 * 2**30
 """bytes of address space for the optimiser where a goal once grew it by 140 MB/s."""

@@ -13,16 +13,16 @@ from heeltoe_msgs.action import OptimizeGait
 from heeltoe_msgs.srv import EvaluateGaits
 from heeltoe_optimizer.evaluation import EvaluationSettings, evaluate_gait
 from heeltoe_optimizer.pareto import ReferencePoint, hypervolume_2d
-from heeltoe_patterns.pattern_store import PatternStore
-from heeltoe_ros.qos import ACTION_FEEDBACK_QOS
 from heeltoe_optimizer.ros.service_client import ServiceCallError
+from heeltoe_patterns.pattern_store import PatternStore
 from heeltoe_planner.gait import plan_cycle
 from heeltoe_planner.gait_parameters import GaitParameters, variant
-from heeltoe_planner.ros.messages import parameters_from_message, parameters_to_message
 from heeltoe_planner.robot_model import load_robot_model
+from heeltoe_planner.ros.messages import parameters_from_message, parameters_to_message
+from heeltoe_ros.qos import ACTION_FEEDBACK_QOS
 
 sys.path.insert(0, str(Path(__file__).parent))  # test modules do not import each other under importlib mode
-from heeltoe_testing.realisability_cases import CASES, EXPECTED_TEXT, case_parameters  # noqa: E402
+from heeltoe_testing.realisability_cases import CASES, EXPECTED_TEXT, case_parameters
 
 PLANNER = ("heeltoe_planner", "planner_node", ["/plan_gaits"])
 DYNAMICS = ("heeltoe_dynamics", "dynamics_node", ["/compute_dynamics"])
@@ -161,7 +161,7 @@ def test_cancel_stops_after_a_generation(suite, optimisation_goals, spin_until):
     suite("in_process")
     goal = OptimizeGait.Goal(speed=1 / 3.6, objective="max_stability", population_size=8, max_generations=40,
                              crossover_probability=-1.0, mutation_probability=-1.0, seed=3)
-    result, feedback = run_goal(optimisation_goals, spin_until, goal, cancel_after_feedback=True)
+    result, _feedback = run_goal(optimisation_goals, spin_until, goal, cancel_after_feedback=True)
     assert result.status == GoalStatus.STATUS_CANCELED
     assert "cancelled" in result.result.message
     assert 1 <= result.result.generations < 40

@@ -6,8 +6,8 @@ import json
 
 import pytest
 
-from heeltoe_optimizer.reproduction import pareto_study, report, studies
 from heeltoe_optimizer.pareto import ReferencePoint, hypervolume_2d
+from heeltoe_optimizer.reproduction import pareto_study, report, studies
 from heeltoe_optimizer.reproduction.pareto_study import end_point_comparison, seed_spread
 
 

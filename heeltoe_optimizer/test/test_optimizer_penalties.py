@@ -6,13 +6,7 @@ from __future__ import annotations
 import dataclasses
 import math
 
-import numpy as np
 import pytest
-
-from heeltoe_planner.errors import GaitParameterError, InverseKinematicsError
-from heeltoe_planner.gait import minimum_foot_height, plan_cycle
-from heeltoe_planner.gait_parameters import GaitParameters
-from heeltoe_planner.robot_model import load_robot_model
 
 from heeltoe_optimizer.genetic import Bounds
 from heeltoe_optimizer.penalties import (
@@ -25,6 +19,10 @@ from heeltoe_optimizer.penalties import (
     reported_planning_violation,
 )
 from heeltoe_optimizer.search_space import TABLE5_BOUNDS, decode, repair_hip_order
+from heeltoe_planner.errors import GaitParameterError, InverseKinematicsError
+from heeltoe_planner.gait import plan_cycle
+from heeltoe_planner.gait_parameters import GaitParameters
+from heeltoe_planner.robot_model import load_robot_model
 
 MODEL = load_robot_model()
 SPEED = 1.0 / 3.6  # 1 km/h, m/s

@@ -5,7 +5,6 @@ computation, the CoM's vertical acceleration and scipy's linprog."""
 from __future__ import annotations
 
 import dataclasses
-import math
 import sys
 import xml.etree.ElementTree as ET
 from pathlib import Path
@@ -15,12 +14,6 @@ import pytest
 from scipy.optimize import linprog
 
 from heeltoe_dynamics.dynamics import compute_dynamics
-from heeltoe_planner.gait import minimum_foot_height, plan_cycle
-from heeltoe_planner.gait_parameters import GaitParameters
-from heeltoe_planner.kinematics import forward_kinematics
-from heeltoe_planner.phases import FootPhase
-from heeltoe_planner.robot_model import JOINT_NAMES, default_urdf_path, load_robot_model
-
 from heeltoe_optimizer.evaluation import EvaluationSettings, evaluate_gait, evaluate_genome
 from heeltoe_optimizer.penalties import ViolationKind
 from heeltoe_optimizer.realisability import (
@@ -32,11 +25,16 @@ from heeltoe_optimizer.realisability import (
     constrained_fitness,
     total_violation,
 )
-from heeltoe_patterns.pattern_store import InvalidPatternError, PatternNotFoundError, PatternStore
 from heeltoe_optimizer.search_space import TABLE3_GENOME, decode
+from heeltoe_patterns.pattern_store import InvalidPatternError, PatternNotFoundError, PatternStore
+from heeltoe_planner.gait import minimum_foot_height, plan_cycle
+from heeltoe_planner.gait_parameters import GaitParameters
+from heeltoe_planner.kinematics import forward_kinematics
+from heeltoe_planner.phases import FootPhase
+from heeltoe_planner.robot_model import JOINT_NAMES, default_urdf_path, load_robot_model
 
 sys.path.insert(0, str(Path(__file__).parent))  # test modules do not import each other under importlib mode
-from heeltoe_testing.realisability_cases import (  # noqa: E402
+from heeltoe_testing.realisability_cases import (
     ANKLE_BEYOND_LIMIT,
     CASES,
     DEG,
@@ -82,7 +80,7 @@ def test_urdf_limits_match_a_second_parser():
 
 
 def test_table3_gait_at_1kmh_passes_every_check(table3):
-    params, cycle, dynamics = table3
+    params, cycle, _dynamics = table3
     metrics = evaluate_gait(params, MODEL, EvaluationSettings())
     assert metrics.realisable and metrics.feasible and metrics.violations == ()
     report = metrics.realisability
@@ -225,7 +223,7 @@ def test_contact_feasibility_agrees_with_linprog(paper_optimum, table3):
 def test_checks_on_a_segment_of_arbitrary_length_and_time(table3):
     """The API takes any sampled segment (e.g. a walk's start): here samples 100-199 of Table 3's
     cycle with their own times; the first failure time is the segment's own time."""
-    params, cycle, dynamics = table3
+    _params, cycle, dynamics = table3
     part = slice(100, 200)
     time = cycle.time[part] + 7.0
     tight = RealisabilityLimits(power_limit=20.0)
@@ -276,7 +274,7 @@ def test_library_and_store_refuse_each_built_gait_with_its_reason(tmp_path):
             assert pattern.metrics.realisable == (kind == "")
             if kind:
                 assert kind in pattern.metrics.checks_failed
-                failed = [c for c in pattern.metrics.checks if c["kind"] == kind][0]
+                failed = next(c for c in pattern.metrics.checks if c["kind"] == kind)
                 assert EXPECTED_TEXT[name] in failed["detail"] and failed["first_time"] is not None
                 forged = dataclasses.replace(pattern, metrics=dataclasses.replace(pattern.metrics, realisable=True))
                 with pytest.raises(InvalidPatternError, match="only if it passed every realisability check"):
@@ -288,7 +286,7 @@ def test_library_and_store_refuse_each_built_gait_with_its_reason(tmp_path):
             else:
                 assert store.get("min_energy", pattern.speed, realisable_only=True).metrics.realisable
         listed = {round(s.speed, 3): s for s in store.list()}
-        for index, (genome, speed, kind) in enumerate(CASES.values()):
+        for index, (_genome, _speed, kind) in enumerate(CASES.values()):
             summary = listed[round(0.1 * (index + 1), 3)]
             assert (kind in summary.checks_failed) if kind else summary.checks_failed == ()
             assert not set(summary.checks_passed) & set(summary.checks_failed)

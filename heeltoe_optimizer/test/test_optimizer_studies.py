@@ -12,12 +12,11 @@ import numpy as np
 import pytest
 
 from heeltoe_dynamics.dynamics import compute_dynamics
+from heeltoe_optimizer.evaluation import EvaluationSettings, evaluate_gait, evaluate_with_dynamics
+from heeltoe_optimizer.reproduction import report, studies
 from heeltoe_planner.gait import plan_cycle
 from heeltoe_planner.gait_parameters import GaitParameters
 from heeltoe_planner.robot_model import load_robot_model
-
-from heeltoe_optimizer.reproduction import report, studies
-from heeltoe_optimizer.evaluation import EvaluationSettings, evaluate_gait, evaluate_with_dynamics
 
 MODEL = load_robot_model()
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"

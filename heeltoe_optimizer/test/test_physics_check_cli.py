@@ -9,8 +9,8 @@ from pathlib import Path
 
 import pytest
 
-from heeltoe_patterns.pattern_store import PatternStore
 from heeltoe_optimizer.physics_check import FAILED_EXIT, main
+from heeltoe_patterns.pattern_store import PatternStore
 from heeltoe_planner.gait_parameters import GaitParameters
 from heeltoe_planner.robot_model import load_robot_model
 

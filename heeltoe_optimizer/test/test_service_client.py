@@ -68,7 +68,7 @@ def test_a_missing_service_fails_with_a_reason_after_the_retries(executor_with):
     node = add("lonely_client")
     thread.start()
     client = ServiceClient(node, PlanGait, "nobody_serves_this")
-    with pytest.raises(ServiceCallError, match="nobody_serves_this did not answer within 0.5 s after 2 attempts"):
+    with pytest.raises(ServiceCallError, match=r"nobody_serves_this did not answer within 0\.5 s after 2 attempts"):
         client.call(real_request(0.3), timeout=0.5, retries=1)
     client.destroy()
 

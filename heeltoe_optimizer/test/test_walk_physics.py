@@ -18,12 +18,12 @@ import pytest
 from heeltoe_dynamics.dynamics import compute_dynamics
 from heeltoe_dynamics.parameters import GRAVITY
 from heeltoe_dynamics.physics_replay import PhysicsCheckLimits, mjcf_from_model
-from heeltoe_planner.gait_parameters import GaitParameters
-from heeltoe_planner.robot_model import load_robot_model, parse_robot_model
-from heeltoe_planner.walk import WalkSegment, plan_walk
 from heeltoe_optimizer.objectives import support_margin
 from heeltoe_optimizer.realisability import DEFAULT_ZMP_MARGIN
 from heeltoe_optimizer.walk_check import DEFAULT_SPLIT, check_planned_walk
+from heeltoe_planner.gait_parameters import GaitParameters
+from heeltoe_planner.robot_model import load_robot_model, parse_robot_model
+from heeltoe_planner.walk import WalkSegment, plan_walk
 
 MODEL = load_robot_model()
 TABLE3 = GaitParameters.table3(MODEL)
@@ -142,11 +142,12 @@ def test_paper_setting_min_energy_optimum_fails_with_its_zmp_reason():
 
 
 def test_the_verdict_start_and_stop_round_trip_through_the_store_bit_exact(table3_check, tmp_path):
+    import dataclasses
+
     from heeltoe_optimizer.evaluation import EvaluationSettings, evaluate_gait
     from heeltoe_optimizer.genetic import GAConfig
     from heeltoe_optimizer.optimum_pattern import walking_pattern
     from heeltoe_patterns.pattern_store import PatternStore
-    import dataclasses
 
     settings = EvaluationSettings(split=DEFAULT_SPLIT)
     pattern = walking_pattern(TABLE3, evaluate_gait(TABLE3, MODEL, settings), MODEL, settings, GAConfig(), seed=0)
@@ -168,9 +169,9 @@ def test_the_verdict_start_and_stop_round_trip_through_the_store_bit_exact(table
 def test_main_job_keeps_each_stored_optimums_verdict_start_and_stop(tmp_path):
     """The main job's verification step on a store holding a passing (Table 3, 1 km/h) and a
     failing (the paper-setting 1 km/h min-energy optimum) pattern."""
+    from heeltoe_bringup.main_job import RunSettings, verify_stored_patterns
     from heeltoe_optimizer.evaluation import EvaluationSettings, evaluate_gait
     from heeltoe_optimizer.genetic import GAConfig
-    from heeltoe_bringup.main_job import RunSettings, verify_stored_patterns
     from heeltoe_optimizer.optimum_pattern import walking_pattern
     from heeltoe_patterns.pattern_store import PatternStore
 

@@ -29,8 +29,8 @@ import numpy as np
 from builtin_interfaces.msg import Time
 from trajectory_msgs.msg import JointTrajectory
 
-from heeltoe_planner.ros.messages import joint_trajectory, seconds_from_duration
 from heeltoe_planner.robot_model import JOINT_NAMES
+from heeltoe_planner.ros.messages import joint_trajectory, seconds_from_duration
 
 VELOCITY_EPSILON = 1e-6
 """|velocity| (rad/s) above which the JTC counts a final point as moving."""

@@ -35,12 +35,12 @@ from __future__ import annotations
 
 import argparse
 import csv
-import json
 import dataclasses
+import json
 import math
 import sys
-from pathlib import Path
 from dataclasses import asdict
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -53,9 +53,16 @@ from heeltoe_patterns.pattern_store import (
     StoredPattern,
     WalkingPattern,
 )
-from heeltoe_planner.gait_parameters import gait_parameters_of
 from heeltoe_planner.errors import GaitPlanningError
-from heeltoe_planner.robot_model import BASE_COORDINATES, JOINT_NAMES, SIDES, RobotModel, RobotModelError, load_robot_model
+from heeltoe_planner.gait_parameters import gait_parameters_of
+from heeltoe_planner.robot_model import (
+    BASE_COORDINATES,
+    JOINT_NAMES,
+    SIDES,
+    RobotModel,
+    RobotModelError,
+    load_robot_model,
+)
 from heeltoe_planner.walk import WalkParameters, plan_walk
 
 CSV_ARRAYS = ("time", "q", "qd", "qdd", "tau")
@@ -226,7 +233,7 @@ def listing_text(listing: dict[str, Any]) -> str:
     for p in listing["patterns"]:
         front = f"{p['front_id']}#{p['front_member']}" if p["front_id"] is not None else "-"
         lines.append(f"{p['id']:>5}  {p['objective']:<13} {p['speed']:>9.4f} {3.6 * p['speed']:>5.2f} "
-                     f"{p['energy_per_metre']:>10.2f} {p['stability_margin_mm']:>9.1f} {str(p['feasible']):<8} {front}")
+                     f"{p['energy_per_metre']:>10.2f} {p['stability_margin_mm']:>9.1f} {p['feasible']!s:<8} {front}")
     for f in listing["fronts"]:
         lines.append(f"front {f['id']}: {f['speed']:.4f} m/s, seed {f['seed']}, {f['member_count']} members, "
                      f"hypervolume {f['hypervolume']:.6g} J/m x mm against ({f['reference']['energy_per_metre']:g} J/m, "

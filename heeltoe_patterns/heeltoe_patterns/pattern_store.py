@@ -49,12 +49,12 @@ import math
 import os
 import sqlite3
 import urllib.parse
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from datetime import datetime, timezone
 from pathlib import Path
 from types import TracebackType
-from collections.abc import Sequence
-from typing import Any, Mapping
+from typing import Any
 
 import numpy as np
 

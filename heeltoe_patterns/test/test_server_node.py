@@ -23,16 +23,16 @@ from heeltoe_patterns.controller_trajectory import (
     stream_chunk,
     walk_trajectory,
 )
-from heeltoe_ros.qos import CONTROLLER_QOS, request_queue_qos
 from heeltoe_patterns.pattern_store import PatternMetrics, PatternStore, Provenance, WalkingPattern
 from heeltoe_planner.gait import plan_cycle
 from heeltoe_planner.gait_parameters import GaitParameters
-from heeltoe_planner.ros.messages import duration_from_seconds, motion_from_message, seconds_from_duration
 from heeltoe_planner.robot_model import JOINT_NAMES, load_robot_model
+from heeltoe_planner.ros.messages import duration_from_seconds, motion_from_message, seconds_from_duration
 from heeltoe_planner.walk import WalkParameters, plan_walk
+from heeltoe_ros.qos import CONTROLLER_QOS, request_queue_qos
 
 sys.path.insert(0, str(Path(__file__).parent))  # test modules do not import each other under importlib mode
-from heeltoe_testing.realisability_cases import CASES, EXPECTED_TEXT, case_pattern  # noqa: E402
+from heeltoe_testing.realisability_cases import CASES, EXPECTED_TEXT, case_pattern
 
 MODEL = load_robot_model()
 SERVICES = ["/get_pattern", "/list_patterns"]

@@ -10,10 +10,10 @@ from pathlib import Path
 
 import pytest
 
-from heeltoe_patterns import pattern_store
 from heeltoe_optimizer.reproduction.pareto_study import stored_front_records
-from heeltoe_patterns.pattern_io import main, read_exported
 from heeltoe_optimizer.reproduction.study_figures import fronts_figure
+from heeltoe_patterns import pattern_store
+from heeltoe_patterns.pattern_io import main, read_exported
 from heeltoe_patterns.pattern_store import (
     FRONT_OBJECTIVE,
     InvalidPatternError,
@@ -23,6 +23,7 @@ from heeltoe_patterns.pattern_store import (
 
 sys.path.insert(0, str(Path(__file__).parent))  # test modules do not import each other under importlib mode
 from test_store_migration import write_v1_store
+
 from heeltoe_testing.store_support import MODEL_FINGERPRINT, assert_same_pattern, make_pattern
 
 SPEED = 1.0 / 3.6

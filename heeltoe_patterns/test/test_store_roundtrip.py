@@ -21,6 +21,7 @@ from heeltoe_patterns.pattern_store import (
     PatternStoreError,
     UnknownObjectiveError,
 )
+
 sys.path.insert(0, str(Path(__file__).parent))  # test modules do not import each other under importlib mode
 from heeltoe_testing.store_support import MODEL_FINGERPRINT, OTHER_FINGERPRINT, assert_same_pattern, make_pattern
 

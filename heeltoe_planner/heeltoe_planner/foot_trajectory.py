@@ -14,6 +14,7 @@ default is the planner's original choice), every option C2 through the same knot
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Sequence
 from dataclasses import dataclass
 from enum import Enum
@@ -84,10 +85,7 @@ def _pitch_curve(knots: list[float], values: list[float], kind: PitchInterpolati
     """q_f (rad) through ``values`` at ``knots`` (s), at rest (rate, acceleration 0) at both ends."""
     if kind is PitchInterpolation.CLAMPED:
         return clamped_spline(knots, values, (0.0, 0.0), (0.0, 0.0))
-    if kind is PitchInterpolation.REST_QUINTIC:
-        rates = np.zeros(len(knots))
-    else:
-        rates = shape_preserving_rates(knots, values)
+    rates = np.zeros(len(knots)) if kind is PitchInterpolation.REST_QUINTIC else shape_preserving_rates(knots, values)
     return quintic_hermite(knots, np.array(values), rates, np.zeros(len(knots)))
 
 
@@ -200,7 +198,7 @@ class FootTrajectory:
         """Write the unshifted state (3, 3, N) at non-decreasing ``local`` (s) into ``out``,
         each phase evaluated only on its own samples."""
         bounds = [0, *np.searchsorted(local, self.phase_starts[1:]).tolist(), local.shape[0]]
-        for index, (low, high) in enumerate(zip(bounds, bounds[1:])):
+        for index, (low, high) in enumerate(itertools.pairwise(bounds)):
             if low == high:
                 continue
             part = out[..., low:high]

@@ -120,7 +120,7 @@ class GaitParameters:
     @property
     def sample_count(self) -> int:
         """N = round(2*T_c*sample_rate) samples per planned cycle."""
-        return int(round(self.cycle_period * self.sample_rate))
+        return round(self.cycle_period * self.sample_rate)
 
     @classmethod
     def table3(

@@ -88,7 +88,8 @@ def point_velocities(q: np.ndarray, qd: np.ndarray, model: RobotModel) -> tuple[
         rates = _link_pitches(qd, side)
         hip_offset, knee_offset, ankle_offset, *foot_offsets = _leg_offsets(leg)
 
-        def moving(index: int, offset: Point2) -> np.ndarray:
+        def moving(index: int, offset: Point2, pitches: tuple[np.ndarray, ...] = pitches,
+                   rates: tuple[np.ndarray, ...] = rates) -> np.ndarray:
             return rates[index][:, None] * np.column_stack(rotate_derivative(pitches[index], offset))
 
         hip = base_velocity + moving(0, hip_offset)

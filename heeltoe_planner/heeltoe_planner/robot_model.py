@@ -295,8 +295,9 @@ def _joint_limits(element: ET.Element) -> JointLimits:
     if lower is None or upper is None or not lower < upper:
         raise RobotModelError(f"joint '{name}' needs <limit lower=... upper=...> with lower < upper (rad)")
     for attribute in ("velocity", "effort"):
-        if values[attribute] is not None and not values[attribute] > 0.0:
-            raise RobotModelError(f"joint '{name}': <limit {attribute}> must be positive, is {values[attribute]}")
+        bound = values[attribute]
+        if bound is not None and not bound > 0.0:
+            raise RobotModelError(f"joint '{name}': <limit {attribute}> must be positive, is {bound}")
     return JointLimits(name, lower, upper, values["velocity"], values["effort"])
 
 
@@ -314,10 +315,11 @@ def _floats(element: ET.Element | None, attribute: str, default: str) -> tuple[f
     try:
         return tuple(float(value) for value in text.split())
     except ValueError as error:
-        raise RobotModelError(f"<{element.tag} {attribute}='{text}'> is not a list of numbers") from error
+        tag = "default" if element is None else element.tag  # only a file's own text can fail
+        raise RobotModelError(f"<{tag} {attribute}='{text}'> is not a list of numbers") from error
 
 
-def _origin(element: ET.Element | None, where: str) -> Point2:
+def _origin(element: ET.Element | None, where: str | None) -> Point2:
     """(x, z) of a URDF <origin>; rotations are not part of the planar model."""
     if _floats(element, "rpy", "0 0 0") != (0.0, 0.0, 0.0):
         raise RobotModelError(f"{where}: rotated origins are not supported (rpy must be 0 0 0)")

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import bisect
 import functools
+import itertools
 from collections.abc import Callable, Sequence
 
 import numpy as np
@@ -105,7 +106,7 @@ def in_sorted_runs(
     descents = np.flatnonzero(times[1:] < times[:-1])
     if descents.shape[0] < _MAX_RUNS:
         bounds = [0, *(descents + 1).tolist(), times.shape[0]]
-        for low, high in zip(bounds, bounds[1:]):
+        for low, high in itertools.pairwise(bounds):
             evaluate_sorted(times[low:high], out[..., low:high])
         return
     order = np.argsort(times, kind="stable")
@@ -211,10 +212,7 @@ def clamped_spline(
     values = np.asarray(values, dtype=float).reshape(len(knots), -1)
     dims = values.shape[1]
     segments = len(knots) - 1
-    if segments == 1:
-        degrees = [5]
-    else:
-        degrees = [4] + [3] * (segments - 2) + [4]
+    degrees = [5] if segments == 1 else [4] + [3] * (segments - 2) + [4]
     start = np.asarray(start, dtype=float).reshape(2, dims)
     end = np.asarray(end, dtype=float).reshape(2, dims)
     return _solve(knots, values, degrees, False, start, end)
@@ -223,7 +221,7 @@ def clamped_spline(
 def concatenate(pieces: Sequence[PiecewisePolynomial]) -> PiecewisePolynomial:
     """Join piecewise polynomials whose break ranges meet end to start into one."""
     breaks = [pieces[0].breaks]
-    for previous, piece in zip(pieces, pieces[1:]):
+    for previous, piece in itertools.pairwise(pieces):
         if piece.breaks[0] != previous.breaks[-1]:
             raise ValueError("concatenated pieces must meet end to start")
         breaks.append(piece.breaks[1:])

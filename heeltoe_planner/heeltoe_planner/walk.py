@@ -45,8 +45,6 @@ from heeltoe_planner.phases import FootPhase
 from heeltoe_planner.robot_model import RobotModel
 from heeltoe_planner.splines import PiecewisePolynomial
 
-
-
 STANDING_KNEE_BEND = math.radians(5.0)
 """Least knee bend (rad) of the default standing pose: the paper's 5 deg off the straight-leg
 singularity, which the optimiser's knee penalty also demands."""
@@ -159,7 +157,7 @@ class WalkTrajectory:
         """Walk time (s) at which the start joins the cycle."""
         self.stop_start = start_duration + (self.exit - self.entry)
         """Walk time (s) at which the stop leaves the cycle."""
-        self.sample_count = max(int(round((self.stop_start + stop_duration) / dt)), 1) + 1
+        self.sample_count = max(round((self.stop_start + stop_duration) / dt), 1) + 1
         self.end = (self.sample_count - 1) * dt
         """Walk time (s) of the final rest, on the sample grid."""
         if self.end <= self.stop_start:

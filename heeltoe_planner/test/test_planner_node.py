@@ -10,6 +10,7 @@ from heeltoe_msgs.msg import GaitPattern
 from heeltoe_msgs.srv import PlanGait, PlanGaits
 from heeltoe_planner.gait import plan_cycle
 from heeltoe_planner.gait_parameters import GaitParameters
+from heeltoe_planner.robot_model import JOINT_NAMES, load_robot_model
 from heeltoe_planner.ros.messages import (
     motion_from_message,
     motion_from_sampled_message,
@@ -18,7 +19,6 @@ from heeltoe_planner.ros.messages import (
 )
 from heeltoe_ros.node_parameters import yaml_defaults
 from heeltoe_ros.qos import LATEST_PLAN_QOS
-from heeltoe_planner.robot_model import JOINT_NAMES, load_robot_model
 
 SERVICES = ["/plan_gait", "/plan_gaits"]
 

@@ -2,7 +2,6 @@
 
 import numpy as np
 import pytest
-
 from scipy.interpolate import PPoly
 
 from heeltoe_planner.splines import clamped_spline, concatenate, constant, periodic_cubic_spline

@@ -72,7 +72,7 @@ def test_feet_stand_flat_and_still_during_start_and_stop(case):
 
 
 def test_cycles_are_the_periodic_gait_shifted_in_time(case):
-    params, walk_parameters, trajectory, walk = case
+    params, walk_parameters, _trajectory, walk = case
     part = walk.part(WalkSegment.CYCLES)
     cycle_times = walk.time[part] - walk.junctions[0] + params.toe_roll_start_time
     expected = GaitTrajectory(params, MODEL).evaluate(cycle_times)

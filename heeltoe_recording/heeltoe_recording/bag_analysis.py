@@ -37,13 +37,18 @@ from heeltoe_dynamics.figures import (
     zmp_figure_from_arrays,
 )
 from heeltoe_dynamics.rigid_body import contact_kinematics
-from heeltoe_recording.bag_reader import RecordedMessage, read_recording, recording_typestore
-from heeltoe_recording.bag_metadata import BagMetadataError, listed_files
-from heeltoe_recording.bag_recorder import unfinished_files
 from heeltoe_planner.figures import sampled_cycle, write_figures
 from heeltoe_planner.gait_parameters import GaitParameters
-from heeltoe_planner.ros.messages import PatternMessageError, SampledMotion, motion_from_message, parameters_from_message
 from heeltoe_planner.robot_model import SIDES, RobotModel, RobotModelError, load_robot_model
+from heeltoe_planner.ros.messages import (
+    PatternMessageError,
+    SampledMotion,
+    motion_from_message,
+    parameters_from_message,
+)
+from heeltoe_recording.bag_metadata import BagMetadataError, listed_files
+from heeltoe_recording.bag_reader import RecordedMessage, read_recording, recording_typestore
+from heeltoe_recording.bag_recorder import unfinished_files
 
 PLAN_TOPIC = "/planned_gait"
 JOINT_STATES_TOPIC = "/joint_states"

@@ -31,6 +31,7 @@ stay as they were, and every later call raises :class:`RecordingStopped` with th
 
 from __future__ import annotations
 
+import contextlib
 import os
 import re
 import shutil
@@ -183,10 +184,8 @@ class McapFileWriter:
 
     def abort(self) -> None:
         """Close without finishing (after a failed write); what reached the file stays for salvage."""
-        try:
+        with contextlib.suppress(OSError):
             self._stream.close()
-        except OSError:
-            pass
 
 
 class Sqlite3FileWriter:
@@ -225,10 +224,8 @@ class Sqlite3FileWriter:
         fsync_path(self.path)
 
     def abort(self) -> None:
-        try:
+        with contextlib.suppress(sqlite3.Error, AttributeError):
             self._writer.storage.conn.close()
-        except (sqlite3.Error, AttributeError):
-            pass
 
 
 def open_file_writer(folder: Path, storage: str,

@@ -173,10 +173,10 @@ def test_sigkill_at_random_moments_loses_at_most_the_unflushed_write(tmp_path: P
         for trial in range(batch, batch + 5):
             out = tmp_path / f"trial{trial}"
             runs.append((out, start_recorder(out, storage)))
-        for out, process in runs:
+        for _out, process in runs:
             wait_ready(process)
         time.sleep(0.05)
-        for out, process in runs:
+        for _out, process in runs:
             time.sleep(rng.uniform(0.0, 0.25))
             process.send_signal(signal.SIGKILL)
         for out, process in runs:
@@ -293,7 +293,7 @@ def test_full_disk_stops_recording_keeps_finished_files_and_salvage_keeps_the_cu
     recorder.add_topic(TOPIC, MSGTYPE)
     for n in range(3 * FILE_MESSAGES - 1):
         recorder.write(TOPIC, n, messages[n])
-    with pytest.raises(RecordingStopped, match="No space left on device.*2 finished file"):
+    with pytest.raises(RecordingStopped, match=r"No space left on device.*2 finished file"):
         recorder.write(TOPIC, 3 * FILE_MESSAGES - 1, messages[3 * FILE_MESSAGES - 1])  # finishes the third file
     with pytest.raises(RecordingStopped):
         recorder.write(TOPIC, 99, messages[99])

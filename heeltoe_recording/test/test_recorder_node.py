@@ -20,19 +20,17 @@ from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
-from heeltoe_ros.qos import SAMPLE_QOS
 from heeltoe_msgs.action import OptimizeGait
 from heeltoe_msgs.srv import PlanGait
-from heeltoe_recording import bag_analysis
-from heeltoe_recording.bag_reader import read_recording, recording_typestore
-from heeltoe_recording.bag_metadata import listed_files, read_metadata
-from heeltoe_recording.bag_recorder import unfinished_files
-from heeltoe_ros.qos import CONTROLLER_QOS
-from heeltoe_ros.qos import ACTION_FEEDBACK_QOS
 from heeltoe_planner.gait import plan_cycle
 from heeltoe_planner.gait_parameters import GaitParameters
-from heeltoe_planner.ros.messages import parameters_to_message
 from heeltoe_planner.robot_model import JOINT_NAMES, load_robot_model
+from heeltoe_planner.ros.messages import parameters_to_message
+from heeltoe_recording import bag_analysis
+from heeltoe_recording.bag_metadata import listed_files, read_metadata
+from heeltoe_recording.bag_reader import read_recording, recording_typestore
+from heeltoe_recording.bag_recorder import unfinished_files
+from heeltoe_ros.qos import ACTION_FEEDBACK_QOS, CONTROLLER_QOS, SAMPLE_QOS
 
 DYNAMICS_TOPICS = {"/joint_states": JointState, "/right_foot_wrench": WrenchStamped,
                    "/left_foot_wrench": WrenchStamped, "/zmp": PointStamped, "/zmp_kinematic": PointStamped}

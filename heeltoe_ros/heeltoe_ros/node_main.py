@@ -27,6 +27,7 @@ def run_node(name: str, create: Callable[[], Node], args: list[str] | None,
     ``threads`` > 1 spins a MultiThreadedExecutor (for nodes whose callbacks wait on
     other callbacks, such as an action that calls services).
     """
+    exit_with_reason: tuple[type[Exception], ...] = (ParameterError, *configuration_errors)
     rclpy.init(args=args)
     node = None
     try:
@@ -44,7 +45,7 @@ def run_node(name: str, create: Callable[[], Node], args: list[str] | None,
         # set's creation; that is a shutdown too, anything else is not.
         if rclpy.ok():
             raise
-    except (ParameterError, *configuration_errors) as error:
+    except exit_with_reason as error:
         print(f"{name}: {error}", flush=True)
         return 2
     finally:

@@ -80,10 +80,12 @@ class ParameterSpec:
         """'' if ``value`` is allowed, else a one-line reason naming the parameter."""
         if type(value) is not self.type:
             return f"{self.name} must be a {self.type.__name__}, is {value!r} ({type(value).__name__})"
-        if self.type is float and not math.isfinite(value):
-            return f"{self.name} must be a finite number, is {value}"
         if self.choices and value not in self.choices:
             return f"{self.name} must be one of {', '.join(self.choices)}, is '{value}'"
+        if not isinstance(value, (int, float)):  # strings: only the type and the choices apply
+            return ""
+        if self.type is float and not math.isfinite(value):
+            return f"{self.name} must be a finite number, is {value}"
         if self.minimum is not None and value < self.minimum:
             return f"{self.name} must be >= {self.minimum:g}, is {value}"
         if self.maximum is not None and value > self.maximum:

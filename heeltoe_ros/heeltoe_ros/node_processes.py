@@ -14,6 +14,7 @@ import resource
 import signal
 import subprocess
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -41,7 +42,7 @@ class NodeProcess:
     log_path: Path
 
     @classmethod
-    def start(cls, package: str, executable: str, log_path: Path, arguments: list[str] = (),
+    def start(cls, package: str, executable: str, log_path: Path, arguments: Sequence[str] = (),
               environment: dict[str, str] | None = None, memory_limit: int | None = None) -> NodeProcess:
         """Start the executable; ``memory_limit`` (bytes) caps its address space (RLIMIT_AS), so
         that a request exhausting memory fails fast in the node instead of eating the machine."""
@@ -49,7 +50,8 @@ class NodeProcess:
         log_path.parent.mkdir(parents=True, exist_ok=True)
 
         def limit_memory() -> None:
-            resource.setrlimit(resource.RLIMIT_AS, (memory_limit, memory_limit))
+            if memory_limit is not None:  # only installed as preexec_fn when a limit is given
+                resource.setrlimit(resource.RLIMIT_AS, (memory_limit, memory_limit))
 
         with open(log_path, "w") as log:
             process = subprocess.Popen(command, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,

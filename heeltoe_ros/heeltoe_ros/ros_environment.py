@@ -43,7 +43,7 @@ def claim_domain_id(seed: int | None = None) -> int:
     candidates = list(DOMAIN_ID_RANGE)
     random.Random(seed if seed is not None else os.getpid()).shuffle(candidates)
     for domain_id in candidates:
-        handle = open(_LOCK_DIR / f"{domain_id}.lock", "w")
+        handle = open(_LOCK_DIR / f"{domain_id}.lock", "w")  # noqa: SIM115 - held open for the process lifetime
         try:
             fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:

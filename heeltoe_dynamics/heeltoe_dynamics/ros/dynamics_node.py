@@ -48,6 +48,15 @@ from heeltoe_dynamics.ros.walk_markers import WalkGeometry, walk_markers
 from heeltoe_msgs.msg import DynamicsResult as DynamicsResultMsg
 from heeltoe_msgs.msg import GaitPattern, SampledCycle
 from heeltoe_msgs.srv import ComputeDynamics
+from heeltoe_planner.errors import quoted
+from heeltoe_planner.robot_model import (
+    JOINT_NAMES,
+    SIDES,
+    RobotModel,
+    RobotModelError,
+    default_urdf_path,
+    load_robot_model,
+)
 from heeltoe_planner.ros.messages import (
     COORDINATES,
     WORLD_FRAME,
@@ -57,19 +66,9 @@ from heeltoe_planner.ros.messages import (
     motion_from_message,
     motion_from_sampled_message,
 )
-from heeltoe_planner.errors import quoted
 from heeltoe_ros.node_main import run_node
 from heeltoe_ros.node_parameters import NodeSettings, ParameterSpec
 from heeltoe_ros.qos import LATEST_PLAN_QOS, ROBOT_DESCRIPTION_QOS, SAMPLE_QOS
-from heeltoe_planner.robot_model import (
-    JOINT_NAMES,
-    SIDES,
-    RobotModel,
-    RobotModelError,
-    default_urdf_path,
-    load_robot_model,
-)
-
 
 MAX_SAMPLES_PER_TICK = 4
 """A late playback tick catches up by at most this many samples per topic, well inside a

@@ -17,8 +17,8 @@ from std_msgs.msg import ColorRGBA
 from visualization_msgs.msg import Marker, MarkerArray
 
 from heeltoe_planner.kinematics import forward_kinematics
-from heeltoe_planner.ros.messages import WORLD_FRAME
 from heeltoe_planner.robot_model import RobotModel
+from heeltoe_planner.ros.messages import WORLD_FRAME
 
 NAMESPACE = "heeltoe_walk"
 LEG_COLOURS = (ColorRGBA(r=0.85, g=0.2, b=0.2, a=1.0), ColorRGBA(r=0.2, g=0.35, b=0.85, a=1.0))

@@ -31,8 +31,8 @@ from typing import Any, Literal
 import numpy as np
 
 from heeltoe_optimizer.evaluation import EvaluationSettings, cached_model, evaluate_gait
-from heeltoe_optimizer.reproduction.pareto_study import report_section as pareto_section
 from heeltoe_optimizer.penalties import ViolationKind
+from heeltoe_optimizer.reproduction.pareto_study import report_section as pareto_section
 from heeltoe_optimizer.reproduction.studies import FILES, parameters_from_record, read_json
 
 Verdict = Literal["agrees", "differs", "undecided"]

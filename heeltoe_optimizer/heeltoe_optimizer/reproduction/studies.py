@@ -49,12 +49,6 @@ from typing import Any
 import numpy as np
 
 from heeltoe_dynamics.contacts import SPLITS
-from heeltoe_planner.foot_trajectory import FootInterpolation, PitchInterpolation, SwingInterpolation
-from heeltoe_planner.gait_parameters import GaitParameters, without_zero_rolls
-from heeltoe_planner.phases import FootPhase
-from heeltoe_planner.robot_model import JOINT_NAMES
-
-from heeltoe_optimizer.reproduction import pareto_study, study_figures
 from heeltoe_optimizer.evaluation import (
     OBJECTIVES,
     EvaluationSettings,
@@ -69,6 +63,11 @@ from heeltoe_optimizer.objectives import ENERGY_MEASURES, support_margin
 from heeltoe_optimizer.optimisation import RunOptions, optimise_gait
 from heeltoe_optimizer.pareto import ParetoConfig
 from heeltoe_optimizer.realisability import RealisabilityLimits
+from heeltoe_optimizer.reproduction import pareto_study, study_figures
+from heeltoe_planner.foot_trajectory import FootInterpolation, PitchInterpolation, SwingInterpolation
+from heeltoe_planner.gait_parameters import GaitParameters, without_zero_rolls
+from heeltoe_planner.phases import FootPhase
+from heeltoe_planner.robot_model import JOINT_NAMES
 
 KMH = 1.0 / 3.6
 """One km/h in m/s."""
@@ -316,7 +315,7 @@ def run_surface(
 
 def angle_grid(low_deg: float, high_deg: float, step_deg: float) -> list[float]:
     """Angles from ``low_deg`` to ``high_deg`` inclusive every ``step_deg``, in rad."""
-    count = int(math.floor((high_deg - low_deg) / step_deg + 1e-9)) + 1
+    count = math.floor((high_deg - low_deg) / step_deg + 1e-9) + 1
     return [math.radians(low_deg + k * step_deg) for k in range(count)]
 
 

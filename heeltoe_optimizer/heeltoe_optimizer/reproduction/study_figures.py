@@ -218,7 +218,7 @@ def fronts_figure(fronts: list[dict[str, Any]], output: Path, paper_optima: list
             axis.plot(optimum["stability_margin_mm"], optimum["energy_per_metre"], marker, color=colour,
                       markerfacecolor="none", markersize=10, markeredgewidth=1.5)
     if paper_optima:
-        for objective, (_, marker, text) in OBJECTIVE_STYLE.items():
+        for _objective, (_, marker, text) in OBJECTIVE_STYLE.items():
             axis.plot([], [], marker, color="0.3", markerfacecolor="none", label=f"paper setting, {text} (GA)")
     if reference is not None:
         axis.axvline(reference["stability_margin_mm"], color="0.5", linewidth=0.8)

@@ -62,18 +62,18 @@ from heeltoe_optimizer.pareto import (
     ParetoReport,
     optimise_front,
 )
-from heeltoe_patterns.pattern_store import FRONT_OBJECTIVE, PatternStore, PatternStoreError
 from heeltoe_optimizer.realisability import RealisabilityLimits
-from heeltoe_optimizer.search_space import decode
 from heeltoe_optimizer.ros.service_client import ServiceCallError
 from heeltoe_optimizer.ros.service_loop import ServiceLoopConfig, ServiceLoopEvaluator
+from heeltoe_optimizer.search_space import decode
+from heeltoe_patterns.pattern_store import FRONT_OBJECTIVE, PatternStore, PatternStoreError
 from heeltoe_planner.errors import GaitPlanningError, quoted
 from heeltoe_planner.gait import plan_cycle
 from heeltoe_planner.gait_parameters import GaitParameters
+from heeltoe_planner.robot_model import JOINT_NAMES, RobotModelError, load_robot_model
 from heeltoe_planner.ros.messages import cycle_to_message, parameters_from_message, parameters_to_message
 from heeltoe_ros.node_main import run_node
 from heeltoe_ros.node_parameters import NodeSettings, ParameterError, ParameterSpec
-from heeltoe_planner.robot_model import JOINT_NAMES, RobotModelError, load_robot_model
 
 EVALUATION_MODES = ("service_loop", "in_process")
 

@@ -28,11 +28,11 @@ from heeltoe_optimizer.evaluation import (
     unplanned_metrics,
 )
 from heeltoe_optimizer.penalties import reported_planning_violation
-from heeltoe_optimizer.search_space import decode
 from heeltoe_optimizer.ros.service_client import ServiceCallError, ServiceClient
+from heeltoe_optimizer.search_space import decode
 from heeltoe_planner.gait_parameters import GaitParameters
-from heeltoe_planner.ros.messages import motion_from_sampled_message, parameters_to_message
 from heeltoe_planner.robot_model import RobotModel
+from heeltoe_planner.ros.messages import motion_from_sampled_message, parameters_to_message
 
 
 class ServiceLoopError(ServiceCallError):

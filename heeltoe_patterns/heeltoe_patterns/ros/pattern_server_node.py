@@ -104,15 +104,14 @@ from heeltoe_patterns.pattern_store import (
     PatternStoreError,
     StoredPattern,
 )
-from heeltoe_planner.gait_parameters import gait_parameters_of
 from heeltoe_planner.errors import GaitPlanningError, quoted
-from heeltoe_planner.gait_parameters import GaitParameters
+from heeltoe_planner.gait_parameters import GaitParameters, gait_parameters_of
+from heeltoe_planner.robot_model import JOINT_NAMES, RobotModel, RobotModelError, load_robot_model
 from heeltoe_planner.ros.messages import samples_to_message
+from heeltoe_planner.walk import WalkParameters, plan_walk
 from heeltoe_ros.node_main import run_node
 from heeltoe_ros.node_parameters import NodeSettings, ParameterSpec
 from heeltoe_ros.qos import CONTROLLER_QOS, request_queue_qos
-from heeltoe_planner.robot_model import JOINT_NAMES, RobotModel, RobotModelError, load_robot_model
-from heeltoe_planner.walk import WalkParameters, plan_walk
 
 CONTROLLER_OUTPUTS = ("none", "once", "stream")
 

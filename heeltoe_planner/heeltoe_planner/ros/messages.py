@@ -58,7 +58,7 @@ def parameters_from_message(message: GaitParametersMsg) -> GaitParameters:
 
 def duration_from_seconds(seconds: float) -> Duration:
     """A builtin_interfaces/Duration of ``seconds`` rounded to the nanosecond."""
-    sec, nanosec = divmod(int(round(seconds * _NANOSECONDS)), _NANOSECONDS)
+    sec, nanosec = divmod(round(seconds * _NANOSECONDS), _NANOSECONDS)
     return Duration(sec=sec, nanosec=nanosec)
 
 

@@ -19,11 +19,12 @@ from heeltoe_msgs.srv import PlanGait, PlanGaits
 from heeltoe_planner.errors import GaitParameterError, GaitPlanningError
 from heeltoe_planner.gait import GaitCycle, plan_cycle
 from heeltoe_planner.gait_parameters import GaitParameters, check_sample_budget, planned_samples, validate
+from heeltoe_planner.robot_model import RobotModelError, load_robot_model
 from heeltoe_planner.ros.messages import cycle_to_message, cycle_to_sampled_message, parameters_from_message
 from heeltoe_ros.node_main import run_node
 from heeltoe_ros.node_parameters import NodeSettings, ParameterError, ParameterSpec
 from heeltoe_ros.qos import LATEST_PLAN_QOS
-from heeltoe_planner.robot_model import RobotModelError, load_robot_model
+
 
 @dataclasses.dataclass(frozen=True)
 class PlanOutcome:

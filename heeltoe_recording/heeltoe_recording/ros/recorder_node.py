@@ -34,7 +34,6 @@ Parameters and their defaults: config/recorder.yaml.
 from __future__ import annotations
 
 import json
-
 import re
 from dataclasses import dataclass
 from datetime import datetime, timezone
