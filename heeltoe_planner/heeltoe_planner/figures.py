@@ -41,13 +41,20 @@ class CycleSamples(Protocol):
     ``knee (N, 2, 2)`` world x, z (m), ``ankle (N, 2, 3)`` world x, z (m) and foot pitch
     (rad), ``phase (N, 2)`` FootPhase, the gait's ``params`` and the robot ``model``."""
 
-    time: np.ndarray
-    q: np.ndarray
-    knee: np.ndarray
-    ankle: np.ndarray
-    phase: np.ndarray
-    params: GaitParameters
-    model: RobotModel
+    @property
+    def time(self) -> np.ndarray: ...
+    @property
+    def q(self) -> np.ndarray: ...
+    @property
+    def knee(self) -> np.ndarray: ...
+    @property
+    def ankle(self) -> np.ndarray: ...
+    @property
+    def phase(self) -> np.ndarray: ...
+    @property
+    def params(self) -> GaitParameters: ...
+    @property
+    def model(self) -> RobotModel: ...
 
 
 @dataclasses.dataclass(frozen=True)

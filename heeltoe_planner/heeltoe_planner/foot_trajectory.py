@@ -96,7 +96,7 @@ def _swing_curve(
     """Swing ankle (x, z) over ``knots`` = [T_d, T_d + T_sm, T_c] (s), joining the rolling
     states ``lift_off`` and ``strike`` (x, z, x', z', x'', z'') to C2."""
     if kind is SwingInterpolation.CLAMPED:
-        return clamped_spline(knots, [lift_off[:2], mid, strike[:2]], lift_off[2:], strike[2:])
+        return clamped_spline(knots, np.array([lift_off[:2], mid, strike[:2]], dtype=float), lift_off[2:], strike[2:])
     mean_speed = (float(strike[0]) - float(lift_off[0])) / (knots[2] - knots[0])
     values = np.array([lift_off[:2], mid, strike[:2]], dtype=float)
     rates = np.array([lift_off[2:4], (mean_speed, 0.0), strike[2:4]], dtype=float)
@@ -174,7 +174,8 @@ class FootTrajectory:
         """Swing ankle (x, z) over [T_d, T_c] (m), matching the rolling motion to C2 at both ends."""
         self._pivots = [(self.toe_contact, leg.toe)] * 2 + [None] + [(self.heel_contact, leg.heel)] * 2
         """Per phase of ``phase_starts``: the (ground point, foot-frame offset) it pivots on, None in swing."""
-        self._flat_states = [self._flat_state(*self._pivots[0]), None, None, None, self._flat_state(*self._pivots[-1])]
+        self._flat_states = [self._flat_state(self.toe_contact, leg.toe), None, None, None,
+                             self._flat_state(self.heel_contact, leg.heel)]
         """Per phase: the constant (3, 3, 1) state of a flat foot, None while it moves."""
 
     @staticmethod

@@ -29,7 +29,7 @@ def rotate_derivative(pitch: np.ndarray, point: Point2) -> tuple[np.ndarray, np.
 
 
 def rotate_with_derivative(
-    pitch: np.ndarray, point: Sequence[np.ndarray | float]
+    pitch: np.ndarray | float, point: Sequence[np.ndarray | float]
 ) -> tuple[tuple[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]:
     """``rotate`` and ``rotate_derivative`` together, sharing one cos and sin."""
     cosine, sine = np.cos(pitch), np.sin(pitch)
@@ -90,7 +90,8 @@ def point_velocities(q: np.ndarray, qd: np.ndarray, model: RobotModel) -> tuple[
 
         def moving(index: int, offset: Point2, pitches: tuple[np.ndarray, ...] = pitches,
                    rates: tuple[np.ndarray, ...] = rates) -> np.ndarray:
-            return rates[index][:, None] * np.column_stack(rotate_derivative(pitches[index], offset))
+            velocity: np.ndarray = rates[index][:, None] * np.column_stack(rotate_derivative(pitches[index], offset))
+            return velocity
 
         hip = base_velocity + moving(0, hip_offset)
         knee = hip + moving(1, knee_offset)

@@ -16,6 +16,7 @@ import itertools
 from collections.abc import Callable, Sequence
 
 import numpy as np
+from numpy.typing import ArrayLike
 from scipy.linalg.lapack import dgesv
 
 _MAX_DEGREE = 5
@@ -183,23 +184,23 @@ def _solve(
     return PiecewisePolynomial(knots, coefficients, degrees)
 
 
-def periodic_cubic_spline(knots: Sequence[float], values: Sequence[float]) -> PiecewisePolynomial:
+def periodic_cubic_spline(knots: ArrayLike, values: ArrayLike) -> PiecewisePolynomial:
     """C2 periodic cubic spline through (knots[i], values[i]); values[-1] must equal values[0].
 
     The period is knots[-1] - knots[0]; evaluate it at times reduced into that range.
     """
-    knots = np.asarray(knots, dtype=float)
-    values = np.asarray(values, dtype=float)
-    if values[-1] != values[0]:
+    knot_times = np.asarray(knots, dtype=float)
+    knot_values = np.asarray(values, dtype=float)
+    if knot_values[-1] != knot_values[0]:
         raise ValueError("a periodic spline must end at its start value")
-    return _solve(knots, values[:, None], [3] * (len(knots) - 1), True, None, None)
+    return _solve(knot_times, knot_values[:, None], [3] * (len(knot_times) - 1), True, None, None)
 
 
 def clamped_spline(
-    knots: Sequence[float],
-    values: Sequence[float] | np.ndarray,
-    start: tuple[float, float] | np.ndarray,
-    end: tuple[float, float] | np.ndarray,
+    knots: ArrayLike,
+    values: ArrayLike,
+    start: ArrayLike,
+    end: ArrayLike,
 ) -> PiecewisePolynomial:
     """C2 spline through (knots[i], values[i]) with (velocity, acceleration) given at both ends.
 
@@ -208,14 +209,14 @@ def clamped_spline(
     cubic; the first and last are quartic, which supplies the two extra degrees of freedom
     the end accelerations need (quintic if only one interval).
     """
-    knots = np.asarray(knots, dtype=float)
-    values = np.asarray(values, dtype=float).reshape(len(knots), -1)
-    dims = values.shape[1]
-    segments = len(knots) - 1
+    knot_times = np.asarray(knots, dtype=float)
+    knot_values = np.asarray(values, dtype=float).reshape(len(knot_times), -1)
+    dims = knot_values.shape[1]
+    segments = len(knot_times) - 1
     degrees = [5] if segments == 1 else [4] + [3] * (segments - 2) + [4]
-    start = np.asarray(start, dtype=float).reshape(2, dims)
-    end = np.asarray(end, dtype=float).reshape(2, dims)
-    return _solve(knots, values, degrees, False, start, end)
+    start_state = np.asarray(start, dtype=float).reshape(2, dims)
+    end_state = np.asarray(end, dtype=float).reshape(2, dims)
+    return _solve(knot_times, knot_values, degrees, False, start_state, end_state)
 
 
 def concatenate(pieces: Sequence[PiecewisePolynomial]) -> PiecewisePolynomial:
@@ -240,7 +241,7 @@ def constant(start: float, stop: float, value: float) -> PiecewisePolynomial:
 
 
 def quintic_hermite(
-    knots: Sequence[float], values: np.ndarray, rates: np.ndarray, accelerations: np.ndarray
+    knots: ArrayLike, values: ArrayLike, rates: ArrayLike, accelerations: ArrayLike
 ) -> PiecewisePolynomial:
     """The piecewise quintic taking, at every knot, the given value, rate and acceleration.
 
@@ -248,11 +249,11 @@ def quintic_hermite(
     each interval's quintic is fixed by the six end conditions, so the curve is C2 by
     construction, whatever the knot rates and accelerations are.
     """
-    knots = np.asarray(knots, dtype=float)
-    lengths = np.diff(knots)
+    knot_times = np.asarray(knots, dtype=float)
+    lengths = np.diff(knot_times)
     if np.any(lengths <= 0.0):
-        raise ValueError(f"spline knots must increase strictly, got {knots}")
-    states = [np.asarray(array, dtype=float).reshape(len(knots), -1) for array in (values, rates, accelerations)]
+        raise ValueError(f"spline knots must increase strictly, got {knot_times}")
+    states = [np.asarray(array, dtype=float).reshape(len(knot_times), -1) for array in (values, rates, accelerations)]
     dims = states[0].shape[1]
     coefficients = np.zeros((len(lengths), dims, _MAX_DEGREE + 1))
     start_rows = np.zeros((3, _MAX_DEGREE + 1))
@@ -261,10 +262,10 @@ def quintic_hermite(
         matrix = np.vstack((start_rows, np.array(_end_rows(_MAX_DEGREE, length))))
         rhs = np.vstack([state[segment] for state in states] + [state[segment + 1] for state in states])
         coefficients[segment] = np.linalg.solve(matrix, rhs).T
-    return PiecewisePolynomial(knots, coefficients, [_MAX_DEGREE] * len(lengths))
+    return PiecewisePolynomial(knot_times, coefficients, [_MAX_DEGREE] * len(lengths))
 
 
-def shape_preserving_rates(knots: Sequence[float], values: Sequence[float]) -> np.ndarray:
+def shape_preserving_rates(knots: ArrayLike, values: ArrayLike) -> np.ndarray:
     """Knot rates (n+1,) of a monotone (Fritsch-Butland, as PCHIP) Hermite interpolant, zero at both ends.
 
     An interior knot where the neighbouring chords change sign (a local extremum) or one
@@ -272,12 +273,11 @@ def shape_preserving_rates(knots: Sequence[float], values: Sequence[float]) -> n
     rates with which PCHIP's cubic stays monotone where its knots are).  The zero end rates
     join a curve at rest before and after.
     """
-    knots = np.asarray(knots, dtype=float)
-    values = np.asarray(values, dtype=float)
-    lengths = np.diff(knots)
-    slopes = np.diff(values) / lengths
-    rates = np.zeros(len(knots))
-    for k in range(1, len(knots) - 1):
+    knot_times = np.asarray(knots, dtype=float)
+    lengths = np.diff(knot_times)
+    slopes = np.diff(np.asarray(values, dtype=float)) / lengths
+    rates = np.zeros(len(knot_times))
+    for k in range(1, len(knot_times) - 1):
         before, after = slopes[k - 1], slopes[k]
         if before * after <= 0.0:
             continue

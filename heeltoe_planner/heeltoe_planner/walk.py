@@ -234,7 +234,7 @@ def _reachable_height(model: RobotModel, hip_x: float, ankles: np.ndarray) -> fl
         reach = math.sqrt(leg.thigh_length**2 + leg.shank_length**2
                           + 2.0 * leg.thigh_length * leg.shank_length * math.cos(STANDING_KNEE_BEND))
         dx = ankles[0, side] - (hip_x + leg.hip[0])
-        heights.append(ankles[1, side] - leg.hip[1] + math.sqrt(max(reach * reach - dx * dx, 0.0)))
+        heights.append(float(ankles[1, side] - leg.hip[1] + math.sqrt(max(reach * reach - dx * dx, 0.0))))
     return min(heights)
 
 

@@ -42,7 +42,8 @@ def float64_field(values: np.ndarray) -> array.array:
     would convert it element by element (0.5 ms for a 200 Hz cycle's positions).
     """
     field = array.array("d")
-    field.frombytes(memoryview(np.ascontiguousarray(values, dtype=np.float64)).cast("B"))
+    # ndarray has the buffer protocol; numpy declares __buffer__ only for Python >= 3.12
+    field.frombytes(memoryview(np.ascontiguousarray(values, dtype=np.float64)).cast("B"))  # type: ignore[arg-type]
     return field
 
 
