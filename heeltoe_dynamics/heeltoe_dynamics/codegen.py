@@ -112,6 +112,8 @@ def load_generated(module_name: str) -> ModuleType:
         _write_atomically(path, source)
         _write_atomically(_content_hash_path(path), hashlib.sha256(source).hexdigest().encode())
     spec = importlib.util.spec_from_file_location(path.stem, path)
+    if spec is None:
+        raise ImportError(f"cannot make a module of the generated code {path}")
     module = importlib.util.module_from_spec(spec)
     sys.modules[path.stem] = module  # numba's kernel cache re-imports the module by name
     exec(compile(source, str(path), "exec"), module.__dict__)  # the verified bytes, not a re-read file
@@ -257,8 +259,8 @@ def _function(name: str, inputs: dict[str, Sequence[sp.Symbol]], symbols, output
         for flat_index in range(len(entries)):
             expression = reduced[position + flat_index]
             if expression != 0:
-                index = ", ".join(str(i) for i in _unravel(flat_index, array.shape))
-                lines.append(f"        {output_name}[i, {index}] = {printer.doprint(expression)}")
+                subscript = ", ".join(str(i) for i in _unravel(flat_index, array.shape))
+                lines.append(f"        {output_name}[i, {subscript}] = {printer.doprint(expression)}")
         position += len(entries)
     lines += ["", "", f"def {name}({arguments}, p):"]
     lines.append(f'    """Generated: {output_names} over N samples."""')

@@ -307,7 +307,8 @@ def _least_torque(
     best_z = unconstrained.copy()
     best_cost = np.full(count, np.inf)
     active_sets, sizes = _active_sets(inequalities.shape[0], free)
-    _active_set_search(*(np.ascontiguousarray(array) for array in (
+    # numba's stubs type a jitted kernel's __call__ without its arguments
+    _active_set_search(*(np.ascontiguousarray(array) for array in (  # type: ignore[call-arg]
         unconstrained, inverse_hessian, constraint, bound, offset, gain, tolerance)), active_sets, sizes,
         best_z, best_cost)
     force = particular + np.einsum("nij,nj->ni", null_space, best_z)

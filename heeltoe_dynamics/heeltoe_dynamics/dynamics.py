@@ -25,12 +25,18 @@ _SOLE, _HEEL, _TOE = (CONTACT_POINTS.index(name) for name in ("sole", "heel", "t
 class SampledMotion(Protocol):
     """What the dynamics reads from a planned cycle (heeltoe_planner.gait.GaitCycle)."""
 
-    time: np.ndarray
-    q: np.ndarray
-    qd: np.ndarray
-    qdd: np.ndarray
-    phase: np.ndarray
-    model: RobotModel
+    @property
+    def time(self) -> np.ndarray: ...
+    @property
+    def q(self) -> np.ndarray: ...
+    @property
+    def qd(self) -> np.ndarray: ...
+    @property
+    def qdd(self) -> np.ndarray: ...
+    @property
+    def phase(self) -> np.ndarray: ...
+    @property
+    def model(self) -> RobotModel: ...
 
 
 @dataclass(frozen=True)

@@ -30,6 +30,7 @@ import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from builtin_interfaces.msg import Time
@@ -38,6 +39,7 @@ from rclpy._rclpy_pybind11 import RCLError
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.node import Node
 from rclpy.publisher import Publisher
+from rclpy.timer import Timer
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 from visualization_msgs.msg import MarkerArray
@@ -112,7 +114,7 @@ class DynamicsSettings:
     playback_rate: float
 
     @classmethod
-    def from_parameters(cls, values: Mapping[str, object]) -> DynamicsSettings:
+    def from_parameters(cls, values: Mapping[str, Any]) -> DynamicsSettings:  # values checked against the declared parameter types
         return cls(**values)
 
 
@@ -197,7 +199,7 @@ class DynamicsNode(Node):
         # service is answered by another executor thread while a plan plays.
         self.playback_group = MutuallyExclusiveCallbackGroup()
         self.playback: Playback | None = None
-        self.playback_timer = None
+        self.playback_timer: Timer | None = None
         self.last_stamp_ns = 0
         self.create_subscription(GaitPattern, settings.plan_topic, self.handle_planned_gait, LATEST_PLAN_QOS,
                                  callback_group=self.playback_group)
@@ -230,7 +232,7 @@ class DynamicsNode(Node):
         settings = self.parameters.current
         motion, result, reason = self.dynamics_of(pattern, settings.double_support_split,
                                                   settings.friction_coefficient, settings)
-        if result is None:
+        if result is None or motion is None:
             self.get_logger().error(f"planned gait rejected: {reason}")
             return
         self.start_playback(motion, result, settings.playback_rate)
@@ -265,7 +267,8 @@ class DynamicsNode(Node):
             playback.next_sample += 1
         if playback.next_sample >= count:
             self.playback = None
-            self.playback_timer.cancel()
+            if self.playback_timer is not None:
+                self.playback_timer.cancel()
 
     def publish_sample(self, playback: Playback, k: int) -> None:
         """One JointState, two WrenchStamped, two PointStamped and a MarkerArray, stamped alike."""
