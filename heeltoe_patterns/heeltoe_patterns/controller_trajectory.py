@@ -26,11 +26,11 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from builtin_interfaces.msg import Time
 from trajectory_msgs.msg import JointTrajectory
 
 from heeltoe_planner.robot_model import JOINT_NAMES
-from heeltoe_planner.ros.messages import joint_trajectory, seconds_from_duration
+from heeltoe_planner.ros.messages import joint_trajectory
+from heeltoe_ros.ros_time import seconds_from_duration, time_from_nanoseconds
 
 VELOCITY_EPSILON = 1e-6
 """|velocity| (rad/s) above which the JTC counts a final point as moving."""
@@ -107,10 +107,6 @@ def stream_chunk(walk: JointWalk, chunk: int, period: float, stream_start_ns: in
     return trajectory
 
 
-def time_from_nanoseconds(nanoseconds: int) -> Time:
-    """builtin_interfaces/Time of an integer ns count."""
-    sec, nanosec = divmod(int(nanoseconds), 1_000_000_000)
-    return Time(sec=sec, nanosec=nanosec)
 
 
 def controller_rejection(trajectory: JointTrajectory, controller_joints: tuple[str, ...] = JOINT_NAMES, *,

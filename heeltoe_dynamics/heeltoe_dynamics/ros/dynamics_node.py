@@ -33,7 +33,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from builtin_interfaces.msg import Time
 from geometry_msgs.msg import PointStamped, WrenchStamped
 from rclpy._rclpy_pybind11 import RCLError
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
@@ -71,6 +70,7 @@ from heeltoe_planner.ros.messages import (
 from heeltoe_ros.node_main import run_node
 from heeltoe_ros.node_parameters import NodeSettings, ParameterSpec
 from heeltoe_ros.qos import LATEST_PLAN_QOS, ROBOT_DESCRIPTION_QOS, SAMPLE_QOS
+from heeltoe_ros.ros_time import time_from_nanoseconds
 
 MAX_SAMPLES_PER_TICK = 4
 """A late playback tick catches up by at most this many samples per topic, well inside a
@@ -152,12 +152,6 @@ def check_rates(motion: SampledMotion, tolerance: float) -> str:
             return (f"{name} of {names[worst]} disagree with the change of their integral by "
                     f"{100 * error[worst]:.0f}% of a step at their peak rate (tolerance {100 * tolerance:.0f}%)")
     return ""
-
-
-def stamp(nanoseconds: int) -> Time:
-    """A time message of integer ns (a float of seconds since 1970 would resolve only 0.2 us)."""
-    sec, nanosec = divmod(int(nanoseconds), 1_000_000_000)
-    return Time(sec=sec, nanosec=nanosec)
 
 
 def result_to_message(result: DynamicsResult) -> DynamicsResultMsg:
@@ -273,7 +267,7 @@ class DynamicsNode(Node):
     def publish_sample(self, playback: Playback, k: int) -> None:
         """One JointState, two WrenchStamped, two PointStamped and a MarkerArray, stamped alike."""
         motion, result = playback.motion, playback.result
-        time_stamp = stamp(playback.stamps_ns[k])
+        time_stamp = time_from_nanoseconds(playback.stamps_ns[k])
         state = JointState(name=list(JOINT_NAMES), position=motion.q[k, :6].tolist(),
                            velocity=motion.qd[k, :6].tolist(), effort=result.tau[k].tolist())
         state.header.stamp = time_stamp

@@ -13,7 +13,6 @@ import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
-from builtin_interfaces.msg import Duration
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from heeltoe_msgs.msg import GaitParameters as GaitParametersMsg
@@ -22,11 +21,11 @@ from heeltoe_planner.gait import GaitCycle
 from heeltoe_planner.gait_parameters import GaitParameters
 from heeltoe_planner.phases import FootPhase
 from heeltoe_planner.robot_model import BASE_COORDINATES, JOINT_NAMES
+from heeltoe_ros.ros_time import duration_from_seconds, seconds_from_duration
 
 WORLD_FRAME = "world"
 """frame_id of the base trajectory: the fixed ground frame, REP 103."""
 
-_NANOSECONDS = 1_000_000_000
 COORDINATES: tuple[str, ...] = JOINT_NAMES + BASE_COORDINATES
 """The nine columns of q, qd, qdd (Eq. 8's order)."""
 
@@ -55,16 +54,6 @@ def parameters_to_message(params: GaitParameters) -> GaitParametersMsg:
 def parameters_from_message(message: GaitParametersMsg) -> GaitParameters:
     """The message's fields as GaitParameters (not validated: the planner validates)."""
     return GaitParameters(**{f.name: float(getattr(message, f.name)) for f in dataclasses.fields(GaitParameters)})
-
-
-def duration_from_seconds(seconds: float) -> Duration:
-    """A builtin_interfaces/Duration of ``seconds`` rounded to the nanosecond."""
-    sec, nanosec = divmod(round(seconds * _NANOSECONDS), _NANOSECONDS)
-    return Duration(sec=sec, nanosec=nanosec)
-
-
-def seconds_from_duration(duration: Duration) -> float:
-    return duration.sec + duration.nanosec / _NANOSECONDS
 
 
 def joint_trajectory(names: tuple[str, ...], time: np.ndarray, positions: np.ndarray,
