@@ -46,8 +46,8 @@ def warm_up_generated_dynamics() -> float:
     are generated and compiled here too, so that no test's time includes a derivation or a
     compilation.  On a warm cache this only loads them (about 2 s).  Returns the seconds it took."""
     from heeltoe_dynamics import rigid_body
-    from heeltoe_dynamics.parameters import METHODS
     from heeltoe_dynamics.dynamics import compute_dynamics
+    from heeltoe_dynamics.parameters import METHODS
     from heeltoe_planner.gait import plan_cycle
     from heeltoe_planner.gait_parameters import GaitParameters
     from heeltoe_planner.robot_model import load_robot_model

@@ -29,10 +29,9 @@ import os
 import sys
 import tempfile
 from collections.abc import Sequence
+from importlib.metadata import version
 from pathlib import Path
 from types import ModuleType
-
-from importlib.metadata import version
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
@@ -52,7 +51,7 @@ def cache_dir() -> Path:
     return Path(os.environ.get(CACHE_ENV_VAR) or Path.home() / ".cache" / "heeltoe")
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def cache_key(module_name: str) -> str:
     """Hash of the derivation code, the generator, sympy's version and the module's name (method)."""
     digest = hashlib.sha256(module_name.encode())
@@ -111,6 +110,8 @@ def load_generated(module_name: str) -> ModuleType:
         _write_atomically(path, source)
         _write_atomically(_content_hash_path(path), hashlib.sha256(source).hexdigest().encode())
     spec = importlib.util.spec_from_file_location(path.stem, path)
+    if spec is None:
+        raise ImportError(f"cannot make a module of the generated code {path}")
     module = importlib.util.module_from_spec(spec)
     sys.modules[path.stem] = module  # numba's kernel cache re-imports the module by name
     exec(compile(source, str(path), "exec"), module.__dict__)  # the verified bytes, not a re-read file
@@ -256,8 +257,8 @@ def _function(name: str, inputs: dict[str, Sequence[sp.Symbol]], symbols, output
         for flat_index in range(len(entries)):
             expression = reduced[position + flat_index]
             if expression != 0:
-                index = ", ".join(str(i) for i in _unravel(flat_index, array.shape))
-                lines.append(f"        {output_name}[i, {index}] = {printer.doprint(expression)}")
+                subscript = ", ".join(str(i) for i in _unravel(flat_index, array.shape))
+                lines.append(f"        {output_name}[i, {subscript}] = {printer.doprint(expression)}")
         position += len(entries)
     lines += ["", "", f"def {name}({arguments}, p):"]
     lines.append(f'    """Generated: {output_names} over N samples."""')

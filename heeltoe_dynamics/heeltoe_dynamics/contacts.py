@@ -279,7 +279,7 @@ def _least_torque_kernel(
     slots = np.empty(6, dtype=np.int64)
     base = np.empty((3, 6))
     gram, y = np.empty((3, 3)), np.empty(3)
-    particular, offset, solution = np.empty(6), np.empty(6), np.empty(6)
+    particular, offset = np.empty(6), np.empty(6)
     gain, hessian, inverse_hessian = np.empty((6, 3)), np.empty((3, 3)), np.empty((3, 3))
     unit, column, linear, unconstrained, best_z = np.empty(3), np.empty(3), np.empty(3), np.empty(3), np.empty(3)
     inequality = np.empty((2 * table.shape[2], 6))

@@ -19,7 +19,6 @@ from heeltoe_dynamics.small_linear_algebra import minimum_norm_solution, orthogo
 from heeltoe_planner.gait import plan_cycle
 from heeltoe_planner.gait_parameters import GaitParameters
 from heeltoe_planner.phases import FootPhase
-
 from heeltoe_planner.robot_model import load_robot_model
 
 MODEL = load_robot_model()

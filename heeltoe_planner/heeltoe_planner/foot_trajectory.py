@@ -14,6 +14,7 @@ default is the planner's original choice), every option C2 through the same knot
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Sequence
 from dataclasses import dataclass
 from enum import Enum
@@ -84,10 +85,7 @@ def _pitch_curve(knots: list[float], values: list[float], kind: PitchInterpolati
     """q_f (rad) through ``values`` at ``knots`` (s), at rest (rate, acceleration 0) at both ends."""
     if kind is PitchInterpolation.CLAMPED:
         return clamped_spline(knots, values, (0.0, 0.0), (0.0, 0.0))
-    if kind is PitchInterpolation.REST_QUINTIC:
-        rates = np.zeros(len(knots))
-    else:
-        rates = shape_preserving_rates(knots, values)
+    rates = np.zeros(len(knots)) if kind is PitchInterpolation.REST_QUINTIC else shape_preserving_rates(knots, values)
     return quintic_hermite(knots, np.array(values), rates, np.zeros(len(knots)))
 
 
@@ -98,7 +96,7 @@ def _swing_curve(
     """Swing ankle (x, z) over ``knots`` = [T_d, T_d + T_sm, T_c] (s), joining the rolling
     states ``lift_off`` and ``strike`` (x, z, x', z', x'', z'') to C2."""
     if kind is SwingInterpolation.CLAMPED:
-        return clamped_spline(knots, [lift_off[:2], mid, strike[:2]], lift_off[2:], strike[2:])
+        return clamped_spline(knots, np.array([lift_off[:2], mid, strike[:2]], dtype=float), lift_off[2:], strike[2:])
     mean_speed = (float(strike[0]) - float(lift_off[0])) / (knots[2] - knots[0])
     values = np.array([lift_off[:2], mid, strike[:2]], dtype=float)
     rates = np.array([lift_off[2:4], (mean_speed, 0.0), strike[2:4]], dtype=float)
@@ -176,7 +174,8 @@ class FootTrajectory:
         """Swing ankle (x, z) over [T_d, T_c] (m), matching the rolling motion to C2 at both ends."""
         self._pivots = [(self.toe_contact, leg.toe)] * 2 + [None] + [(self.heel_contact, leg.heel)] * 2
         """Per phase of ``phase_starts``: the (ground point, foot-frame offset) it pivots on, None in swing."""
-        self._flat_states = [self._flat_state(*self._pivots[0]), None, None, None, self._flat_state(*self._pivots[-1])]
+        self._flat_states = [self._flat_state(self.toe_contact, leg.toe), None, None, None,
+                             self._flat_state(self.heel_contact, leg.heel)]
         """Per phase: the constant (3, 3, 1) state of a flat foot, None while it moves."""
 
     @staticmethod
@@ -200,7 +199,7 @@ class FootTrajectory:
         """Write the unshifted state (3, 3, N) at non-decreasing ``local`` (s) into ``out``,
         each phase evaluated only on its own samples."""
         bounds = [0, *np.searchsorted(local, self.phase_starts[1:]).tolist(), local.shape[0]]
-        for index, (low, high) in enumerate(zip(bounds, bounds[1:])):
+        for index, (low, high) in enumerate(itertools.pairwise(bounds)):
             if low == high:
                 continue
             part = out[..., low:high]

@@ -29,7 +29,7 @@ def rotate_derivative(pitch: np.ndarray, point: Point2) -> tuple[np.ndarray, np.
 
 
 def rotate_with_derivative(
-    pitch: np.ndarray, point: Sequence[np.ndarray | float]
+    pitch: np.ndarray | float, point: Sequence[np.ndarray | float]
 ) -> tuple[tuple[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]:
     """``rotate`` and ``rotate_derivative`` together, sharing one cos and sin."""
     cosine, sine = np.cos(pitch), np.sin(pitch)
@@ -88,8 +88,10 @@ def point_velocities(q: np.ndarray, qd: np.ndarray, model: RobotModel) -> tuple[
         rates = _link_pitches(qd, side)
         hip_offset, knee_offset, ankle_offset, *foot_offsets = _leg_offsets(leg)
 
-        def moving(index: int, offset: Point2) -> np.ndarray:
-            return rates[index][:, None] * np.column_stack(rotate_derivative(pitches[index], offset))
+        def moving(index: int, offset: Point2, pitches: tuple[np.ndarray, ...] = pitches,
+                   rates: tuple[np.ndarray, ...] = rates) -> np.ndarray:
+            velocity: np.ndarray = rates[index][:, None] * np.column_stack(rotate_derivative(pitches[index], offset))
+            return velocity
 
         hip = base_velocity + moving(0, hip_offset)
         knee = hip + moving(1, knee_offset)

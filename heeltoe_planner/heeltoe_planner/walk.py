@@ -52,8 +52,6 @@ from heeltoe_planner.phases import FootPhase
 from heeltoe_planner.robot_model import RobotModel
 from heeltoe_planner.splines import PiecewisePolynomial
 
-
-
 STANDING_KNEE_BEND = math.radians(5.0)
 """Least knee bend (rad) of the default standing pose: the paper's 5 deg off the straight-leg
 singularity, which the optimiser's knee penalty also demands."""
@@ -166,7 +164,7 @@ class WalkTrajectory:
         """Walk time (s) at which the start joins the cycle."""
         self.stop_start = start_duration + (self.exit - self.entry)
         """Walk time (s) at which the stop leaves the cycle."""
-        self.sample_count = max(int(round((self.stop_start + stop_duration) / dt)), 1) + 1
+        self.sample_count = max(round((self.stop_start + stop_duration) / dt), 1) + 1
         self.end = (self.sample_count - 1) * dt
         """Walk time (s) of the final rest, on the sample grid."""
         if self.end <= self.stop_start:
@@ -243,7 +241,7 @@ def _reachable_height(model: RobotModel, hip_x: float, ankles: np.ndarray) -> fl
         reach = math.sqrt(leg.thigh_length**2 + leg.shank_length**2
                           + 2.0 * leg.thigh_length * leg.shank_length * math.cos(STANDING_KNEE_BEND))
         dx = ankles[0, side] - (hip_x + leg.hip[0])
-        heights.append(ankles[1, side] - leg.hip[1] + math.sqrt(max(reach * reach - dx * dx, 0.0)))
+        heights.append(float(ankles[1, side] - leg.hip[1] + math.sqrt(max(reach * reach - dx * dx, 0.0))))
     return min(heights)
 
 

@@ -30,14 +30,15 @@ import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
-from builtin_interfaces.msg import Time
 from geometry_msgs.msg import PointStamped, WrenchStamped
 from rclpy._rclpy_pybind11 import RCLError
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.node import Node
 from rclpy.publisher import Publisher
+from rclpy.timer import Timer
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 from visualization_msgs.msg import MarkerArray
@@ -48,6 +49,15 @@ from heeltoe_dynamics.ros.walk_markers import WalkGeometry, walk_markers
 from heeltoe_msgs.msg import DynamicsResult as DynamicsResultMsg
 from heeltoe_msgs.msg import GaitPattern, SampledCycle
 from heeltoe_msgs.srv import ComputeDynamics
+from heeltoe_planner.errors import quoted
+from heeltoe_planner.robot_model import (
+    JOINT_NAMES,
+    SIDES,
+    RobotModel,
+    RobotModelError,
+    default_urdf_path,
+    load_robot_model,
+)
 from heeltoe_planner.ros.messages import (
     COORDINATES,
     WORLD_FRAME,
@@ -57,19 +67,10 @@ from heeltoe_planner.ros.messages import (
     motion_from_message,
     motion_from_sampled_message,
 )
-from heeltoe_planner.errors import quoted
 from heeltoe_ros.node_main import run_node
 from heeltoe_ros.node_parameters import NodeSettings, ParameterSpec
 from heeltoe_ros.qos import LATEST_PLAN_QOS, ROBOT_DESCRIPTION_QOS, SAMPLE_QOS
-from heeltoe_planner.robot_model import (
-    JOINT_NAMES,
-    SIDES,
-    RobotModel,
-    RobotModelError,
-    default_urdf_path,
-    load_robot_model,
-)
-
+from heeltoe_ros.ros_time import time_from_nanoseconds
 
 MAX_SAMPLES_PER_TICK = 4
 """A late playback tick catches up by at most this many samples per topic, well inside a
@@ -113,7 +114,7 @@ class DynamicsSettings:
     playback_rate: float
 
     @classmethod
-    def from_parameters(cls, values: Mapping[str, object]) -> DynamicsSettings:
+    def from_parameters(cls, values: Mapping[str, Any]) -> DynamicsSettings:  # values checked against the declared parameter types
         return cls(**values)
 
 
@@ -151,12 +152,6 @@ def check_rates(motion: SampledMotion, tolerance: float) -> str:
             return (f"{name} of {names[worst]} disagree with the change of their integral by "
                     f"{100 * error[worst]:.0f}% of a step at their peak rate (tolerance {100 * tolerance:.0f}%)")
     return ""
-
-
-def stamp(nanoseconds: int) -> Time:
-    """A time message of integer ns (a float of seconds since 1970 would resolve only 0.2 us)."""
-    sec, nanosec = divmod(int(nanoseconds), 1_000_000_000)
-    return Time(sec=sec, nanosec=nanosec)
 
 
 def result_to_message(result: DynamicsResult) -> DynamicsResultMsg:
@@ -198,7 +193,7 @@ class DynamicsNode(Node):
         # service is answered by another executor thread while a plan plays.
         self.playback_group = MutuallyExclusiveCallbackGroup()
         self.playback: Playback | None = None
-        self.playback_timer = None
+        self.playback_timer: Timer | None = None
         self.last_stamp_ns = 0
         self.create_subscription(GaitPattern, settings.plan_topic, self.handle_planned_gait, LATEST_PLAN_QOS,
                                  callback_group=self.playback_group)
@@ -231,7 +226,7 @@ class DynamicsNode(Node):
         settings = self.parameters.current
         motion, result, reason = self.dynamics_of(pattern, settings.double_support_split,
                                                   settings.friction_coefficient, settings)
-        if result is None:
+        if result is None or motion is None:
             self.get_logger().error(f"planned gait rejected: {reason}")
             return
         self.start_playback(motion, result, settings.playback_rate)
@@ -266,12 +261,13 @@ class DynamicsNode(Node):
             playback.next_sample += 1
         if playback.next_sample >= count:
             self.playback = None
-            self.playback_timer.cancel()
+            if self.playback_timer is not None:
+                self.playback_timer.cancel()
 
     def publish_sample(self, playback: Playback, k: int) -> None:
         """One JointState, two WrenchStamped, two PointStamped and a MarkerArray, stamped alike."""
         motion, result = playback.motion, playback.result
-        time_stamp = stamp(playback.stamps_ns[k])
+        time_stamp = time_from_nanoseconds(playback.stamps_ns[k])
         state = JointState(name=list(JOINT_NAMES), position=motion.q[k, :6].tolist(),
                            velocity=motion.qd[k, :6].tolist(), effort=result.tau[k].tolist())
         state.header.stamp = time_stamp
