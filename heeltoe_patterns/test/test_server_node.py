@@ -247,6 +247,7 @@ def test_stream_chunks_continue_on_one_time_grid(start_node, ros_node, call_serv
     walk = plan_walk(GaitParameters(speed=0.3, sample_rate=100.0), MODEL, WalkParameters(cycles=2))
     dt = walk.time[1]
     chunks = received[:12]
+    periods: list[float] = []
     origin = chunks[0].header.stamp.sec + chunks[0].header.stamp.nanosec * 1e-9
     for index, chunk in enumerate(chunks):
         assert controller_rejection(chunk) == "" and sender_problems(chunk) == "", index
@@ -256,9 +257,14 @@ def test_stream_chunks_continue_on_one_time_grid(start_node, ros_node, call_serv
         np.testing.assert_allclose(absolute, grid * dt, atol=1e-6)  # all chunks on one sample grid
         assert np.all(np.diff(grid) == 1)
         np.testing.assert_array_equal(np.array([p.positions for p in chunk.points]), walk.q[grid, :6])
-        assert absolute[0] == pytest.approx(index / rate, abs=dt)  # chunk k starts k periods in
+        # Chunk k starts k periods in.  A reader that falls 10 chunks behind (KEEP_LAST 10, as a
+        # controller's) may miss one under load, harmlessly: every chunk runs to the walk's end.
+        # So each received chunk starts on a period boundary, later than the chunk before.
+        periods.append(absolute[0] * rate)
+        assert periods[-1] == pytest.approx(round(periods[-1]), abs=dt * rate), index
         assert grid[-1] == walk.time.size - 1  # every chunk runs to the walk's end, standing
         assert not any(chunk.points[-1].velocities)
+    assert round(periods[0]) == 0 and np.all(np.diff(np.round(periods)) >= 1), periods
 
 
 def good_trajectory() -> JointTrajectory:
