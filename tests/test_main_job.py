@@ -275,6 +275,20 @@ def test_controller_at_100_requests_per_second_gets_every_answer(start_node, ser
     # The client keeps as many responses as it has requests out, as a bursting client must.
     client = node.create_client(GetPattern, "/get_pattern", qos_profile=request_queue_qos(BURST_REQUESTS))
     assert client.wait_for_service(timeout_sec=10)
+    # wait_for_service proves the client sees the server, not that the server's response writer
+    # has matched this client's reader: rmw_fastrtps drops a response sent before that (CI lost
+    # the burst's first 5-88 answers so).  One answered request proves the match, as a
+    # controller's first request would; only then does the burst start.
+    for _ in range(10):
+        handshake = client.call_async(GetPattern.Request(speed=0.2, objective="none"))
+        deadline = time.monotonic() + 2
+        while not handshake.done() and time.monotonic() < deadline:
+            time.sleep(0.01)
+        if handshake.done():
+            break
+        client.remove_pending_request(handshake)
+    else:
+        pytest.fail("the server answered no handshake request")
     requests = []
     start = time.monotonic()
     for k in range(BURST_REQUESTS):  # 100 per second; every tenth is bad
