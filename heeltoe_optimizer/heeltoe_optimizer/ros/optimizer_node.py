@@ -39,9 +39,10 @@ import math
 import sqlite3
 import threading
 import time
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
+from typing import TypeVar
 
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
@@ -160,6 +161,10 @@ PARAMETERS = (
     ParameterSpec("feedback_subscriber_wait", float, "s, longest such wait", minimum=0.0, maximum=600.0,
                   read_only=False),
 )
+
+
+_Found = TypeVar("_Found")
+"""What a goal's search returns (an optimum or a front)."""
 
 
 @dataclass(frozen=True)
@@ -401,6 +406,26 @@ class OptimizerNode(Node):
             self.running_goals.add(identity)
             return ""
 
+    def run_search(self, search: Callable[[], _Found], what: str, goal_handle, result: OptimizeGait.Result,
+                   checkpoint: Path, loop) -> _Found | None:
+        """``search()`` under the goal's failure handling, or None with the goal aborted and the
+        reason in ``result.message``: a service-loop failure keeps the checkpoint for a resume,
+        any other error (e.g. an unreadable checkpoint) is reported, never an empty result.
+        The service loop (if any) is closed either way."""
+        try:
+            return search()
+        except ServiceCallError as error:  # the service loop's, or one of its calls'
+            goal_handle.abort()
+            result.message = f"{error}; the checkpoint {checkpoint} is kept: send the same goal to resume"
+        except Exception as error:
+            self.get_logger().error(f"{what} failed: {error!r}")
+            goal_handle.abort()
+            result.message = f"{what} failed: {error}"
+        finally:
+            if loop is not None:
+                loop.close()
+        return None
+
     def run_goal(self, goal_handle, goal: OptimizeGait.Goal, settings: EvaluationSettings, config: GAConfig,
                  checkpoint: Path, result: OptimizeGait.Result) -> OptimizeGait.Result:
         """Run an admitted goal to its end; every outcome is a result with a message."""
@@ -430,20 +455,10 @@ class OptimizerNode(Node):
                              checkpoint_path=checkpoint, on_generation=feedback,
                              should_cancel=lambda: goal_handle.is_cancel_requested, progress=False,
                              seed_reference_gaits=self.settings.seed_reference_gaits)
-        try:
-            optimum = optimise_gait(goal.speed, settings, config, goal.seed, options)
-        except ServiceCallError as error:  # the service loop's, or one of its calls'
-            goal_handle.abort()
-            result.message = f"{error}; the checkpoint {checkpoint} is kept: send the same goal to resume"
+        optimum = self.run_search(lambda: optimise_gait(goal.speed, settings, config, goal.seed, options),
+                                  "optimisation", goal_handle, result, checkpoint, loop)
+        if optimum is None:
             return result
-        except Exception as error:  # e.g. an unreadable checkpoint: report it, never an empty result
-            self.get_logger().error(f"optimisation failed: {error!r}")
-            goal_handle.abort()
-            result.message = f"optimisation failed: {error}"
-            return result
-        finally:
-            if loop is not None:
-                loop.close()
         if not feedback_sent and optimum.result.history:  # resumed from a finished checkpoint: no generation ran
             feedback(GenerationReport(optimum.result.history[-1], optimum.result.best_individual, 0.0))
         result.generations = optimum.result.generations
@@ -511,20 +526,10 @@ class OptimizerNode(Node):
                              processes=self.settings.in_process_workers or None, checkpoint_path=checkpoint,
                              on_generation=feedback,  # type: ignore[arg-type]  # a ParetoReport callback
                              should_cancel=lambda: goal_handle.is_cancel_requested, progress=False)
-        try:
-            front = optimise_front(goal.speed, settings, config, goal.seed, options)
-        except ServiceCallError as error:
-            goal_handle.abort()
-            result.message = f"{error}; the checkpoint {checkpoint} is kept: send the same goal to resume"
+        front = self.run_search(lambda: optimise_front(goal.speed, settings, config, goal.seed, options),
+                                "front search", goal_handle, result, checkpoint, loop)
+        if front is None:
             return result
-        except Exception as error:  # e.g. an unreadable checkpoint: report it, never an empty result
-            self.get_logger().error(f"front search failed: {error!r}")
-            goal_handle.abort()
-            result.message = f"front search failed: {error}"
-            return result
-        finally:
-            if loop is not None:
-                loop.close()
         result.generations = front.result.generations
         result.front = [self.pattern_of(p, m, FRONT_OBJECTIVE) for p, m in zip(front.parameters, front.metrics)]
         if result.front:
