@@ -14,19 +14,20 @@ workspace="$repo/ros2_ws"
 say() { printf '[setup] %s\n' "$*"; }
 fingerprint() { cat "$@" | sha256sum | cut -d' ' -f1; }
 
-# --- 1. Python: the ROS 2 Jazzy wheels exist for CPython 3.10-3.13 --------------------
+# --- 1. Python: the ROS 2 Jazzy wheels exist for CPython 3.10-3.13, the pinned numpy,
+# scipy and mujoco (requirements/) for 3.11 on, and heeltoe uses enum.StrEnum (3.11) ------
 pick_python() {
-  for candidate in "${HEELTOE_PYTHON:-}" python3.11 python3.12 python3.10 python3.13 python3; do
+  for candidate in "${HEELTOE_PYTHON:-}" python3.11 python3.12 python3.13 python3; do
     [ -n "$candidate" ] || continue
     command -v "$candidate" >/dev/null 2>&1 || continue
-    if "$candidate" -c 'import sys; raise SystemExit(not ((3, 10) <= sys.version_info[:2] <= (3, 13)))' 2>/dev/null; then
+    if "$candidate" -c 'import sys; raise SystemExit(not ((3, 11) <= sys.version_info[:2] <= (3, 13)))' 2>/dev/null; then
       echo "$candidate"; return 0
     fi
   done
   return 1
 }
 if [ ! -x "$venv/bin/python" ]; then
-  python="$(pick_python)" || { echo "setup: needs CPython 3.10 to 3.13 (set HEELTOE_PYTHON)" >&2; exit 2; }
+  python="$(pick_python)" || { echo "setup: needs CPython 3.11 to 3.13 (set HEELTOE_PYTHON)" >&2; exit 2; }
   say "creating virtual environment with $($python --version)"
   "$python" -m venv "$venv"
 fi

@@ -51,7 +51,7 @@ import sqlite3
 import urllib.parse
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from pathlib import Path
 from types import TracebackType
 from typing import Any
@@ -198,7 +198,7 @@ class PatternMetrics:
 
 def utc_now_iso() -> str:
     """The current UTC time as ISO 8601 with offset, e.g. ``2026-05-01T12:00:00.123456+00:00``."""
-    return datetime.now(timezone.utc).isoformat()
+    return datetime.now(UTC).isoformat()
 
 
 @dataclass(frozen=True)

@@ -36,7 +36,7 @@ from __future__ import annotations
 import json
 import re
 from dataclasses import dataclass
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
@@ -178,7 +178,7 @@ def bag_qos(profile: QoSProfile) -> Qos:
 
 
 def default_output_dir() -> Path:
-    return Path("output/bags") / datetime.now(timezone.utc).strftime("recording_%Y%m%dT%H%M%SZ")
+    return Path("output/bags") / datetime.now(UTC).strftime("recording_%Y%m%dT%H%M%SZ")
 
 
 PARAMETERS = (
