@@ -37,6 +37,8 @@ from typing import TYPE_CHECKING
 if TYPE_CHECKING:
     import sympy as sp
 
+    from .derivation import EquationsOfMotion, Kinematics, PlainSymbols
+
 CACHE_ENV_VAR = "HEELTOE_CACHE_DIR"
 _SOURCES = ("derivation.py", "codegen.py", "parameters.py")
 _loaded: dict[tuple[str, str | None], ModuleType] = {}
@@ -156,7 +158,7 @@ def _generate_source(module_name: str) -> str:
     return "\n".join(header + functions) + "\n"
 
 
-def _dynamics_functions(equations, symbols) -> list[str]:
+def _dynamics_functions(equations: EquationsOfMotion, symbols: PlainSymbols) -> list[str]:
     import sympy as sp
 
     q, qd, qdd = symbols.q, symbols.qd, symbols.qdd
@@ -169,7 +171,7 @@ def _dynamics_functions(equations, symbols) -> list[str]:
     ]
 
 
-def _kinematics_functions(kinematics, symbols) -> list[str]:
+def _kinematics_functions(kinematics: Kinematics, symbols: PlainSymbols) -> list[str]:
     import sympy as sp
 
     from heeltoe_planner.robot_model import SIDES
@@ -225,7 +227,8 @@ def _kinematics_functions(kinematics, symbols) -> list[str]:
     ]
 
 
-def _function(name: str, inputs: dict[str, Sequence[sp.Symbol]], symbols, outputs: list[tuple[str, sp.Array]]) -> str:
+def _function(name: str, inputs: dict[str, Sequence[sp.Symbol]], symbols: PlainSymbols,
+              outputs: list[tuple[str, sp.Array]]) -> str:
     """Source of ``name(<inputs>, p)``: each input (N, 9), p the parameter vector; returns the
     named outputs (sympy arrays of any shape) as (N, *shape) float arrays.
 

@@ -76,7 +76,7 @@ class ContactSolution:
 def _inequality_table(model: RobotModel, friction: float) -> np.ndarray:
     """(2, 4, 5, 3) per side and FootPhase, unit rows G with G (Fx, Fz, My) <= 0 for a
     physical contact force; rows a phase does not have are zero."""
-    table = np.zeros((2, 4, _INEQUALITIES_PER_SIDE, 3))
+    table: np.ndarray = np.zeros((2, 4, _INEQUALITIES_PER_SIDE, 3))
     for side, leg in enumerate(model.legs):
         for phase in (FootPhase.FLAT, FootPhase.HEEL, FootPhase.TOE):
             table[side, phase, :3] = [[0.0, -1.0, 0.0], [1.0, -friction, 0.0], [-1.0, -friction, 0.0]]

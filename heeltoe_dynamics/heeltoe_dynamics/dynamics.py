@@ -123,7 +123,8 @@ def kinematic_zmp(model: RobotModel, q: np.ndarray, qd: np.ndarray, qdd: np.ndar
     x, z = links.com[..., 0], links.com[..., 1]
     vertical = mass * (links.com_acceleration[..., 1] + GRAVITY)
     moment = np.sum(x * vertical - z * mass * links.com_acceleration[..., 0] - inertia * links.pitch_acceleration, axis=1)
-    return moment / np.sum(vertical, axis=1)
+    zmp: np.ndarray = moment / np.sum(vertical, axis=1)
+    return zmp
 
 
 def reaction_zmp(wrench: np.ndarray, kinematics: ContactKinematics) -> np.ndarray:

@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import asdict, dataclass, field
-from typing import Protocol
+from typing import Any, Protocol
 
 import mujoco
 import numpy as np
@@ -113,7 +113,7 @@ class PhysicsVerdict:
     simulated_time: float
     gains: ReplayGains = field(default_factory=ReplayGains)
 
-    def as_dict(self) -> dict:
+    def as_dict(self) -> dict[str, Any]:
         """JSON-ready figures (degrees are not used: rad, m, s)."""
         return asdict(self)
 
@@ -291,7 +291,8 @@ def _interpolate(fine: np.ndarray, samples: np.ndarray) -> np.ndarray:
     low = np.minimum(np.floor(fine).astype(int), samples.shape[0] - 1)
     high = np.minimum(low + 1, samples.shape[0] - 1)
     blend = (fine - low)[:, None]
-    return (1.0 - blend) * samples[low] + blend * samples[high]
+    interpolated: np.ndarray = (1.0 - blend) * samples[low] + blend * samples[high]
+    return interpolated
 
 
 def _force_plate(base_force: np.ndarray, base_origin: np.ndarray, rate: float, substeps: int,

@@ -8,7 +8,7 @@ accepted and returns arrays with a leading axis of 1) and evaluates the generate
 from __future__ import annotations
 
 from dataclasses import dataclass
-from types import ModuleType
+from typing import Protocol, cast
 
 import numpy as np
 
@@ -18,10 +18,21 @@ from .codegen import load_generated
 from .parameters import METHODS, parameter_vector
 
 
-def _dynamics(method: str) -> ModuleType:
+class _GeneratedDynamics(Protocol):
+    """What ``codegen`` generates for one derivation method: (N, 9) coordinates and the
+    parameter vector in, (N, 9, 9) or (N, 9) float arrays out."""
+
+    def mass_matrix(self, q: np.ndarray, p: np.ndarray) -> np.ndarray: ...
+    def bias_forces(self, q: np.ndarray, qd: np.ndarray, p: np.ndarray) -> np.ndarray: ...
+    def gravity_forces(self, q: np.ndarray, p: np.ndarray) -> np.ndarray: ...
+    def inverse_dynamics(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray, p: np.ndarray) -> np.ndarray: ...
+
+
+def _dynamics(method: str) -> _GeneratedDynamics:
     if method not in METHODS:
         raise ValueError(f"method must be one of {METHODS}, got {method!r}")
-    return load_generated(f"dynamics_{method}")
+    # A module made at run time: mypy cannot see its functions, the Protocol names them.
+    return cast(_GeneratedDynamics, load_generated(f"dynamics_{method}"))
 
 
 def _samples(array: np.ndarray) -> np.ndarray:
@@ -50,7 +61,8 @@ def gravity_forces(model: RobotModel, q: np.ndarray, method: str = "lagrange") -
 
 def coriolis_forces(model: RobotModel, q: np.ndarray, qd: np.ndarray, method: str = "lagrange") -> np.ndarray:
     """C(q, qd): (N, 9) Coriolis and centrifugal terms (N, N m)."""
-    return bias_forces(model, q, qd, method) - gravity_forces(model, q, method)
+    coriolis: np.ndarray = bias_forces(model, q, qd, method) - gravity_forces(model, q, method)
+    return coriolis
 
 
 def inverse_dynamics(

@@ -84,7 +84,8 @@ def minimum_norm_solution(matrix: np.ndarray, rhs: np.ndarray) -> np.ndarray:
     solution = np.zeros(columns)
     if columns >= rows and minimum_norm_rows_solution(matrix, rhs, np.empty((rows, rows)), np.empty(rows), solution):
         return solution
-    return np.linalg.pinv(matrix) @ rhs
+    pseudoinverse_solution: np.ndarray = np.linalg.pinv(matrix) @ rhs
+    return pseudoinverse_solution
 
 
 @numba.njit(cache=True)
