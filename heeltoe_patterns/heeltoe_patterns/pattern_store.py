@@ -42,6 +42,7 @@ metrics claim otherwise is refused.  Look-ups take ``realisable_only`` to see on
 
 from __future__ import annotations
 
+import builtins
 import hashlib
 import io
 import json
@@ -194,6 +195,13 @@ class PatternMetrics:
             )
         except (KeyError, TypeError, ValueError, AttributeError) as exc:
             raise InvalidPatternError(f"bad metrics: {exc!r}") from None
+
+
+def _inserted_id(cursor: sqlite3.Cursor) -> int:
+    """The row id of the row the INSERT just run on ``cursor`` made."""
+    if cursor.lastrowid is None:
+        raise PatternStoreError("the store reported no id for the row just inserted")
+    return cursor.lastrowid
 
 
 def utc_now_iso() -> str:
@@ -596,17 +604,20 @@ class PatternStore:
             raise NotAStoreError(f"{self.path}: not a heeltoe pattern store (not an SQLite file)")
 
     def _connect(self, any_thread: bool) -> sqlite3.Connection:
-        options = {"isolation_level": None, "timeout": BUSY_TIMEOUT_MS / 1000, "check_same_thread": not any_thread}
+        def connect(database: str | Path, uri: bool = False) -> sqlite3.Connection:
+            return sqlite3.connect(database, timeout=BUSY_TIMEOUT_MS / 1000, isolation_level=None,
+                                   check_same_thread=not any_thread, uri=uri)
+
         if not self.read_only:
-            return sqlite3.connect(self.path, **options)
+            return connect(self.path)
         uri = f"file:{urllib.parse.quote(str(self.path.resolve()))}?mode=ro"
-        conn = sqlite3.connect(uri, uri=True, **options)
+        conn = connect(uri, uri=True)
         try:
             conn.execute("SELECT count(*) FROM sqlite_master").fetchone()
             return conn
         except sqlite3.OperationalError:  # a WAL store on a read-only filesystem: no WAL index can be made
             conn.close()
-            return sqlite3.connect(uri + "&immutable=1", uri=True, **options)
+            return connect(uri + "&immutable=1", uri=True)
 
     def _configure(self) -> None:
         self._conn.execute(f"PRAGMA busy_timeout = {BUSY_TIMEOUT_MS}")
@@ -747,14 +758,15 @@ class PatternStore:
                 " settings_json) VALUES (?, ?, ?, ?, ?, ?, ?)",
                 (self.model_fingerprint, speeds.pop(), int(seed), utc_now_iso(), hypervolume, reference_json,
                  settings_json))
-            front_id = int(cursor.lastrowid)
-            for index, member in enumerate(prepared):
-                self._insert(*member, front=(front_id, index))
+            front_id = _inserted_id(cursor)
+            for index, prepared_member in enumerate(prepared):
+                self._insert(*prepared_member, front=(front_id, index))
         return front_id
 
     def _prepared(self, pattern: WalkingPattern, objective: str
-                  ) -> tuple[float, str, dict[str, str], dict[str, np.ndarray], str, str]:
-        """``(speed, objective, documents, arrays, created_utc, checksum)`` of a pattern to insert, or InvalidPatternError."""
+                  ) -> tuple[float, str, dict[str, str], dict[str, np.ndarray], str, str, bool]:
+        """``(speed, objective, documents, arrays, created_utc, checksum, realisable)`` of a pattern to insert,
+        or InvalidPatternError."""
         if pattern.model_fingerprint != self.model_fingerprint:
             raise ForeignStoreError(
                 f"pattern made for model {pattern.model_fingerprint}, store serves {self.model_fingerprint}"
@@ -793,7 +805,7 @@ class PatternStore:
             (self.model_fingerprint, objective, speed, created_utc, documents["parameters"], documents["metrics"],
              documents["joint_names"], documents["provenance"], checksum, int(realisable), front_id, member),
         )
-        pattern_id = int(cursor.lastrowid)
+        pattern_id = _inserted_id(cursor)
         _insert_arrays(self._conn, pattern_id, arrays)
         return pattern_id
 
@@ -816,7 +828,7 @@ class PatternStore:
         members = [s for s in self.list(FRONT_OBJECTIVE) if s.front_id == int(front_id)]
         if not members:
             raise PatternNotFoundError(f"no front with id {front_id}")
-        return sorted(members, key=lambda s: s.front_member)
+        return sorted(members, key=lambda s: -1 if s.front_member is None else s.front_member)
 
     def select_front_member(self, speed: float, selection: str, *, min_margin_mm: float = -math.inf,
                             max_energy: float = math.inf, front_id: int | None = None,
@@ -968,7 +980,7 @@ class PatternStore:
         (data_version,) = self._conn.execute("PRAGMA data_version").fetchone()
         return int(data_version), self._conn.total_changes
 
-    def integrity_problems(self) -> list[str]:
+    def integrity_problems(self) -> builtins.list[str]:  # ``list`` in this class is the method above
         """``PRAGMA integrity_check`` plus every pattern whose checksum fails; empty if sound."""
         problems = [row[0] for row in self._conn.execute("PRAGMA integrity_check")]
         problems = [] if problems == ["ok"] else problems

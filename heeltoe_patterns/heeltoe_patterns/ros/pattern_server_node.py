@@ -597,6 +597,7 @@ class PatternServerNode(Node):
         self.stream_chunk = 0
         self.stream_start_ns = self.get_clock().now().nanoseconds + round(settings.stream_lead * 1e9)
         self.publish_stream_chunk()
+        assert self.stream_timer is not None, "made in __init__ when controller_output is stream"
         self.stream_timer.reset()
 
     def publish_stream_chunk(self) -> None:
