@@ -25,6 +25,7 @@ import sys
 from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from rosbags.rosbag2 import ReaderError
@@ -115,7 +116,7 @@ def load_run(recording_dir: Path) -> RecordedRun:
     decode = {topic: [typestore.deserialize_cdr(r.data, r.msgtype) for r in records]
               for topic, records in by_topic.items() if topic != PLAN_TOPIC}
     plan_record = by_topic[PLAN_TOPIC][-1]
-    plan = typestore.deserialize_cdr(plan_record.data, plan_record.msgtype)
+    plan: Any = typestore.deserialize_cdr(plan_record.data, plan_record.msgtype)  # shaped like heeltoe_msgs/GaitPattern
     try:
         motion = motion_from_message(plan)
     except PatternMessageError as error:

@@ -27,6 +27,7 @@ import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Final
 
 import yaml
 from mcap.exceptions import McapError
@@ -34,7 +35,7 @@ from mcap.reader import make_reader
 from rosbags.interfaces import Qos
 from rosbags.rosbag2.metadata import dump_qos_v9, parse_qos
 
-METADATA_VERSION = 9
+METADATA_VERSION: Final = 9
 """rosbag2 metadata version written: 9 is what Jazzy's rosbag2 writes (QoS as a YAML list)."""
 
 ROS_DISTRO = "jazzy"

@@ -50,6 +50,7 @@ from mcap.writer import CompressionType
 from mcap.writer import Writer as McapWriter
 from rosbags.interfaces import Qos
 from rosbags.rosbag2 import StoragePlugin, Writer
+from rosbags.rosbag2.storage_sqlite3 import Sqlite3Writer
 from rosbags.typesys import Stores, get_types_from_idl, get_types_from_msg, get_typestore
 from rosbags.typesys.store import Typestore
 
@@ -206,8 +207,15 @@ class Sqlite3FileWriter:
     def write(self, channel: int, timestamp_ns: int, data: bytes) -> None:
         self._writer.write(self._connections[channel], timestamp_ns, data)
 
+    def _connection(self) -> sqlite3.Connection:
+        """The open storage's database connection (AttributeError once the writer is closed)."""
+        storage = self._writer.storage
+        if not isinstance(storage, Sqlite3Writer):
+            raise AttributeError(f"{self.path}: the sqlite3 storage is not open")
+        return storage.conn
+
     def flush(self) -> None:
-        self._writer.storage.conn.commit()
+        self._connection().commit()
 
     def close(self) -> None:
         """Close; the stored bag metadata names the distribution as rosbag2 does (rosbags writes its own name)."""
@@ -225,7 +233,7 @@ class Sqlite3FileWriter:
 
     def abort(self) -> None:
         with contextlib.suppress(sqlite3.Error, AttributeError):
-            self._writer.storage.conn.close()
+            self._connection().close()
 
 
 def open_file_writer(folder: Path, storage: str,
