@@ -129,13 +129,18 @@ class PhysicsVerdict:
 
 
 class ReplayedWalk(Protocol):
-    """What the replay reads from a complete walk (heeltoe_planner.walk.CompleteWalk)."""
+    """What the replay reads from a complete walk (heeltoe_planner.walk.CompleteWalk); read-only."""
 
-    time: np.ndarray
-    q: np.ndarray
-    qd: np.ndarray
-    phase: np.ndarray
-    model: RobotModel
+    @property
+    def time(self) -> np.ndarray: ...
+    @property
+    def q(self) -> np.ndarray: ...
+    @property
+    def qd(self) -> np.ndarray: ...
+    @property
+    def phase(self) -> np.ndarray: ...
+    @property
+    def model(self) -> RobotModel: ...
 
 
 @dataclass(frozen=True, eq=False)

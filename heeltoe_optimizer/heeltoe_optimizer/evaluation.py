@@ -162,7 +162,7 @@ def score_motion(
     zmp: np.ndarray,
     support_interval: np.ndarray,
     contact_feasible: np.ndarray | None,
-    contact_reasons: Sequence[str],
+    contact_reasons: Sequence[str] | np.ndarray,
     settings: EvaluationSettings,
 ) -> GaitMetrics:
     """Objectives and realisability of a planned cycle and its dynamics, from plain arrays.
@@ -177,10 +177,10 @@ def score_motion(
     joint_rates = np.asarray(qd, dtype=float)[:, _JOINTS]
     power = joint_power(tau, joint_rates)
     period, distance = params.cycle_period, 2.0 * params.step_length
-    energies = [
+    positive, absolute, signed = (
         energy_per_metre(tau, joint_rates, period, distance, measure)
         for measure in ("positive", "absolute", "signed")
-    ]
+    )
     time = np.arange(joint_rates.shape[0]) * (period / joint_rates.shape[0])
     report = check_motion(model, time, q, qd, tau, zmp, support_interval, contact_feasible, contact_reasons,
                           settings.limits)
@@ -188,7 +188,9 @@ def score_motion(
     if settings.constraints == "paper":
         violations = tuple(v for v in violations if v.kind in PAPER_PENALTY_KINDS)
     return GaitMetrics(
-        *energies,
+        energy_per_metre=positive,
+        energy_per_metre_absolute=absolute,
+        net_work_per_metre=signed,
         stability_margin_mm=stability_margin_mm(zmp, support_interval),
         peak_torque=peak_abs(tau),
         peak_power=peak_abs(power),

@@ -133,7 +133,8 @@ class DaskEvaluator:
         self.fitness = fitness
         self.chunks_per_worker = chunks_per_worker
         self._owns_client = isinstance(scheduler, str)
-        self.client = Client(scheduler) if self._owns_client else scheduler
+        # distributed ships py.typed, but Client.__init__ has no annotations:
+        self.client = Client(scheduler) if self._owns_client else scheduler  # type: ignore[no-untyped-call]
         self._fitness_future = self.client.scatter(fitness, broadcast=True, hash=False)
 
     def __call__(self, vectors: list[list[float]]) -> list[Fitness]:

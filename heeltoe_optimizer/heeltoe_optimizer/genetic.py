@@ -302,7 +302,7 @@ def _checkpoint_payload(state: _RunState, fingerprint: str) -> dict[str, Any]:
     }
 
 
-def _random_state(value: Any) -> tuple:
+def _random_state(value: Any) -> tuple[int, tuple[int, ...], float | None]:
     """``random.getstate()`` from its JSON form [version, [625 ints], gauss_next], checked."""
     version, internal, gauss_next = value
     state = (int(version), tuple(int(word) for word in internal),
@@ -358,8 +358,10 @@ def _evaluate(evaluator: BatchEvaluator, individuals: list[Any]) -> float:
     elapsed = time.perf_counter() - start
     if len(values) != len(pending):
         raise ValueError(f"evaluator returned {len(values)} values for {len(pending)} vectors")
-    for ind, value in zip(pending, values):
-        value = float(value)
+    for ind, fitness in zip(pending, values):
+        if isinstance(fitness, tuple):
+            raise TypeError(f"evaluator returned {len(fitness)} objectives for {list(ind)}; this GA minimises one")
+        value = float(fitness)
         if math.isnan(value):
             raise ValueError(f"evaluator returned NaN for {list(ind)}")
         ind.fitness.values = (value,)

@@ -33,7 +33,8 @@ ENERGY_MEASURES: tuple[EnergyMeasure, ...] = ("positive", "absolute", "signed")
 
 def joint_power(tau: np.ndarray, joint_velocity: np.ndarray) -> np.ndarray:
     """Mechanical power of each joint, ``tau * qd`` (W) for torques (N m) and rates (rad/s)."""
-    return np.asarray(tau, dtype=float) * np.asarray(joint_velocity, dtype=float)
+    power: np.ndarray = np.asarray(tau, dtype=float) * np.asarray(joint_velocity, dtype=float)
+    return power
 
 
 def cycle_work(power: np.ndarray, period: float, measure: EnergyMeasure = "positive") -> float:
@@ -83,7 +84,8 @@ def support_margin(zmp: np.ndarray, support_interval: np.ndarray) -> np.ndarray:
     interval = np.asarray(support_interval, dtype=float)
     lower = np.minimum(interval[:, 0], interval[:, 1])
     upper = np.maximum(interval[:, 0], interval[:, 1])
-    return np.minimum(zmp - lower, upper - zmp)
+    margin: np.ndarray = np.minimum(zmp - lower, upper - zmp)
+    return margin
 
 
 def stability_margin_mm(zmp: np.ndarray, support_interval: np.ndarray) -> float:
@@ -93,4 +95,5 @@ def stability_margin_mm(zmp: np.ndarray, support_interval: np.ndarray) -> float:
 
 def peak_abs(values: np.ndarray) -> np.ndarray:
     """Largest magnitude of each column (same unit as ``values``), shape (columns,)."""
-    return np.abs(np.asarray(values, dtype=float)).max(axis=0)
+    peaks: np.ndarray = np.abs(np.asarray(values, dtype=float)).max(axis=0)
+    return peaks

@@ -80,7 +80,7 @@ def optimise_gait(
     """Run the GA over ``TABLE5_BOUNDS`` at ``speed`` (m/s) and evaluate the best gait found."""
     fitness = GaitFitness(speed, settings)
     if options.evaluator is not None:
-        opened: contextlib.AbstractContextManager = contextlib.nullcontext(options.evaluator)
+        opened: contextlib.AbstractContextManager[BatchEvaluator] = contextlib.nullcontext(options.evaluator)
     else:
         opened = open_evaluator(fitness, options.processes, options.scheduler_address)
     with opened as evaluator:

@@ -59,7 +59,7 @@ from heeltoe_optimizer.evaluation import (
     evaluate_gait,
     evaluate_genome,
 )
-from heeltoe_optimizer.evaluators import BatchEvaluator, open_evaluator
+from heeltoe_optimizer.evaluators import BatchEvaluator, Fitness, open_evaluator
 from heeltoe_optimizer.genetic import (
     CHECKPOINT_FORMAT,
     Bounds,
@@ -233,7 +233,7 @@ class ParetoResult:
     resumed_from: int | None = None
 
 
-class ConstrainedFitness(base.Fitness):
+class ConstrainedFitness(base.Fitness):  # type: ignore[misc]  # deap has no type information: base.Fitness is Any
     """(energy J/m, margin mm) with weights (-1, +1) and Deb's constraint-domination."""
 
     weights = (-1.0, 1.0)
@@ -244,8 +244,8 @@ class ConstrainedFitness(base.Fitness):
 
     def dominates(self, other: base.Fitness, obj: slice = slice(None)) -> bool:
         if self.violation != other.violation:
-            return self.violation < other.violation
-        return super().dominates(other, obj)
+            return bool(self.violation < other.violation)
+        return bool(super().dominates(other, obj))
 
     def __hash__(self) -> int:
         return hash((self.wvalues, self.violation))
@@ -254,7 +254,7 @@ class ConstrainedFitness(base.Fitness):
         return isinstance(other, ConstrainedFitness) and (self.wvalues, self.violation) == (
             other.wvalues, other.violation)
 
-    def __deepcopy__(self, memo: dict) -> ConstrainedFitness:
+    def __deepcopy__(self, memo: dict[int, Any]) -> ConstrainedFitness:
         copy = self.__class__()
         copy.wvalues, copy.violation = self.wvalues, self.violation
         return copy
@@ -263,10 +263,14 @@ class ConstrainedFitness(base.Fitness):
 def _individual_class() -> type:
     if not hasattr(creator, _INDIVIDUAL_CLASS):
         creator.create(_INDIVIDUAL_CLASS, list, fitness=ConstrainedFitness)
-    return getattr(creator, _INDIVIDUAL_CLASS)
+    individual_class: type = getattr(creator, _INDIVIDUAL_CLASS)
+    return individual_class
 
 
-def _set_point(individual: Any, point: Sequence[float]) -> None:
+def _set_point(individual: Any, point: Fitness) -> None:
+    if not isinstance(point, Sequence):
+        raise ValueError(f"evaluator returned {point!r}, not an (energy, margin, violation) point, "
+                         f"for {list(individual)}")
     energy, margin, violation = (float(v) for v in point)
     if any(math.isnan(v) for v in (energy, margin, violation)) or violation < 0.0:
         raise ValueError(f"evaluator returned {tuple(point)} for {list(individual)}")
@@ -333,12 +337,12 @@ class _ParetoState:
     stop_reason: StopReason | None = None
 
 
-def _plain_random_state(state: tuple) -> list:
+def _plain_random_state(state: tuple[int, tuple[int, ...], float | None]) -> list[Any]:
     version, internal, gauss_next = state
     return [int(version), [int(v) for v in internal], gauss_next]
 
 
-def _random_state_from_plain(plain: Sequence) -> tuple:
+def _random_state_from_plain(plain: Sequence[Any]) -> tuple[int, tuple[int, ...], float | None]:
     version, internal, gauss_next = plain
     return int(version), tuple(int(v) for v in internal), gauss_next
 
@@ -552,7 +556,7 @@ def optimise_front(
     """
     fitness = ParetoFitness(speed, settings)
     if options.evaluator is not None:
-        opened: contextlib.AbstractContextManager = contextlib.nullcontext(options.evaluator)
+        opened: contextlib.AbstractContextManager[BatchEvaluator] = contextlib.nullcontext(options.evaluator)
     else:
         opened = open_evaluator(fitness, options.processes, options.scheduler_address)
     with opened as evaluator:

@@ -44,7 +44,7 @@ from heeltoe_planner.walk import WalkParameters
 
 FAILED_EXIT = 3
 """Exit status of a pattern that fails the check (1 is bad input, 2 argparse's usage error)."""
-GIF_FRAME_RATE = 20.0
+GIF_FRAME_RATE = 20
 """Frames per second of the GIF (Hz), in real time."""
 
 
@@ -84,7 +84,12 @@ def read_parameter_file(path: Path) -> tuple[GaitParameters, dict[str, Any]]:
 def stored_parameters(store: PatternStore, objective: str | None, speed: float | None,
                       pattern_id: int | None) -> GaitParameters:
     """The gait parameters of a stored pattern, by key or by id."""
-    pattern = store.get_by_id(pattern_id) if pattern_id is not None else store.get(objective, speed)
+    if pattern_id is not None:
+        pattern = store.get_by_id(pattern_id)
+    elif objective is None or speed is None:
+        raise PhysicsCheckInputError("a stored pattern is named by its id or by both objective and speed")
+    else:
+        pattern = store.get(objective, speed)
     return gait_parameters_of(pattern.parameters)
 
 
@@ -114,7 +119,7 @@ def save_gif(check: WalkCheck, path: Path, model: RobotModel) -> None:
     axes[0].set_ylabel("z [m]")
     caption = figure.suptitle("")
 
-    def draw(frame: int) -> list:
+    def draw(frame: int) -> list[Any]:
         artists = [caption]
         for q, legs, trunk in lines:
             pose = q[frame:frame + 1]

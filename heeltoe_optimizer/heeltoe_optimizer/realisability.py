@@ -29,7 +29,7 @@ ZMP does not know: a stabiliser's tracking error and the assumed centres of mass
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -180,7 +180,7 @@ def check_motion(
     zmp: np.ndarray,
     support_interval: np.ndarray,
     contact_feasible: np.ndarray | None,
-    contact_reasons: Sequence[str] = (),
+    contact_reasons: Sequence[str] | np.ndarray = (),
     limits: RealisabilityLimits = RealisabilityLimits(),
 ) -> RealisabilityReport:
     """Run every realisability check on a sampled motion.
@@ -209,8 +209,7 @@ def check_motion(
         if given.size:
             slack = bound[given] - np.abs(values[:, given])
             checks.append(_bound_check(kind, time, slack, unit, [JOINT_NAMES[j] for j in given],
-                                       lambda j, s, v=values, b=bound, g=given, u=unit:
-                                       f"|{v[s, g[j]]:.3f}| {u} > {b[g[j]]:g} {u}"))
+                                       _magnitude_text(values, bound, given, unit)))
     knees = joints[:, _KNEE_COLUMNS]
     checks.append(_bound_check(ViolationKind.KNEE_SINGULARITY, time, knees - limits.knee_min_angle, "rad",
                                [JOINT_NAMES[c] for c in _KNEE_COLUMNS],
@@ -226,13 +225,13 @@ def check_motion(
 
 
 def _bound_check(kind: ViolationKind, time: np.ndarray, slack: np.ndarray, unit: str, names: Sequence[str],
-                 describe) -> CheckResult:
+                 describe: Callable[[int, int], str]) -> CheckResult:
     """A check whose per-sample, per-column ``slack`` (N, k) must stay >= 0.
 
     The detail names the worst column and sample (``describe(column, sample)``) and when
     it first fails; a passing check says where it comes closest.
     """
-    sample, column = np.unravel_index(np.argmin(slack), slack.shape)
+    sample, column = (int(index) for index in np.unravel_index(np.argmin(slack), slack.shape))
     headroom = float(slack[sample, column])
     failing = np.flatnonzero(np.any(slack < 0.0, axis=1))
     if failing.size == 0:
@@ -242,6 +241,12 @@ def _bound_check(kind: ViolationKind, time: np.ndarray, slack: np.ndarray, unit:
     return CheckResult(kind, False, headroom, unit, first,
                        f"{names[column]} {describe(column, sample)} (worst at t={time[sample]:.3f} s); first fails "
                        f"at t={first:.3f} s, at {failing.size} of {slack.shape[0]} samples")
+
+
+def _magnitude_text(values: np.ndarray, bound: np.ndarray, given: np.ndarray, unit: str
+                    ) -> Callable[[int, int], str]:
+    """``describe`` of a bound on |values[:, given]|: column j of the check is joint ``given[j]``."""
+    return lambda j, s: f"|{values[s, given[j]]:.3f}| {unit} > {bound[given[j]]:g} {unit}"
 
 
 def _position_text(value: float, lower: float, upper: float) -> str:
@@ -258,7 +263,7 @@ def _zmp_check(time: np.ndarray, zmp: np.ndarray, support_interval: np.ndarray, 
     return result
 
 
-def _contact_check(time: np.ndarray, feasible: np.ndarray, reasons: Sequence[str]) -> CheckResult:
+def _contact_check(time: np.ndarray, feasible: np.ndarray, reasons: Sequence[str] | np.ndarray) -> CheckResult:
     feasible = np.asarray(feasible, dtype=bool)
     failing = np.flatnonzero(~feasible)
     if failing.size == 0:

@@ -26,6 +26,7 @@ from heeltoe_dynamics.dynamics import DynamicsResult, compute_dynamics
 from heeltoe_dynamics.physics_replay import PhysicsCheckLimits, PhysicsReplay, PhysicsVerdict, ReplayGains, replay
 from heeltoe_optimizer.objectives import joint_power, support_margin
 from heeltoe_optimizer.realisability import RealisabilityLimits, check_motion
+from heeltoe_patterns.pattern_store import WalkingPattern
 from heeltoe_planner.errors import GaitPlanningError
 from heeltoe_planner.gait_parameters import GaitParameters, gait_parameters_of
 from heeltoe_planner.robot_model import JOINT_NAMES, RobotModel
@@ -103,7 +104,7 @@ class WalkCheck:
         """Realisable in every segment and passed the physics replay."""
         return self.realisable and self.verdict.passed
 
-    def stored_verdict(self) -> dict:
+    def stored_verdict(self) -> dict[str, Any]:
         """The JSON-ready record a store keeps (PatternMetrics.physics): passed, realisable,
         each segment's problems and the physics verdict's figures (SI), in JSON's own types.
         Its ``reason`` names each unrealisable segment with the kinds of check it failed, then
@@ -114,7 +115,8 @@ class WalkCheck:
                   "problems": {segment.name.lower(): list(problems) for segment, problems in self.problems.items()},
                   **self.verdict.as_dict(),
                   "reason": "; ".join([*unrealisable, *([self.verdict.reason] if self.verdict.reason else [])])}
-        return json.loads(json.dumps(record))
+        json_types: dict[str, Any] = json.loads(json.dumps(record))
+        return json_types
 
     def segment_arrays(self) -> dict[str, np.ndarray]:
         """The start and stop as named arrays to keep beside the cycle ("start.q", "stop.tau", ...):
@@ -173,7 +175,7 @@ def check_planned_walk(walk: CompleteWalk, dynamics: DynamicsResult, *, feedforw
     return WalkCheck(walk, dynamics, problems, replay(walk, tau, dynamics.zmp_kinematic, gains, limits))
 
 
-Pattern = TypeVar("Pattern")
+Pattern = TypeVar("Pattern", bound=WalkingPattern)
 
 
 def verified_pattern(pattern: Pattern, model: RobotModel, cycles: int) -> Pattern:
