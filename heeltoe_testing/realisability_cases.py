@@ -9,7 +9,7 @@ from heeltoe_optimizer.evaluation import EvaluationSettings, evaluate_gait
 from heeltoe_optimizer.genetic import GAConfig
 from heeltoe_optimizer.optimum_pattern import walking_pattern
 from heeltoe_optimizer.search_space import TABLE3_GENOME, decode
-from heeltoe_patterns.pattern_store import WalkingPattern
+from heeltoe_patterns.pattern_store import Objective, WalkingPattern
 from heeltoe_planner.gait_parameters import GaitParameters
 from heeltoe_planner.robot_model import RobotModel
 
@@ -42,6 +42,6 @@ def case_parameters(name: str, model: RobotModel) -> GaitParameters:
 
 def case_pattern(name: str, model: RobotModel, objective: str) -> WalkingPattern:
     """The case's gait as the optimiser stores it (realisable settings, constrained split)."""
-    settings = EvaluationSettings(objective=objective)
+    settings = EvaluationSettings(objective=Objective(objective))
     params = case_parameters(name, model)
     return walking_pattern(params, evaluate_gait(params, model, settings), model, settings, GAConfig(), 1)

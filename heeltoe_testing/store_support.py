@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from heeltoe_patterns.pattern_store import PatternMetrics, Provenance, WalkingPattern
+from heeltoe_patterns.pattern_store import Objective, PatternMetrics, Provenance, WalkingPattern
 from heeltoe_planner.robot_model import JOINT_NAMES, load_robot_model
 
 MODEL_FINGERPRINT = load_robot_model().fingerprint
@@ -18,7 +18,7 @@ NAN_WITH_PAYLOAD = np.frombuffer(np.uint64(0x7FF8_0000_DEAD_BEEF).tobytes(), dty
 
 def make_pattern(
     seed: int,
-    objective: str = "min_energy",
+    objective: str = Objective.MIN_ENERGY,
     speed: float = 0.5,
     fingerprint: str = MODEL_FINGERPRINT,
 ) -> WalkingPattern:

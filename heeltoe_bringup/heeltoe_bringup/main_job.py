@@ -48,7 +48,7 @@ import yaml
 
 from heeltoe_bringup.node_table import NODES, SUITE, wired_parameters
 from heeltoe_dynamics.contacts import SPLITS
-from heeltoe_patterns.pattern_store import OBJECTIVES
+from heeltoe_patterns.pattern_store import OBJECTIVES, Objective
 from heeltoe_ros.ros_environment import apply_to_this_process
 
 if TYPE_CHECKING:  # rclpy is imported only once the run's ROS environment is set
@@ -389,12 +389,12 @@ def serve_to_controller(client_node, settings: RunSettings) -> dict:
             time.sleep(0.1)  # the one-shot trajectory is volatile: wait until the server's publisher is known
         time.sleep(0.2)
         allow_unrealisable = settings.constraints == "paper"
-        response = client.call(GetPattern.Request(speed=settings.served_speed, objective="min_energy",
+        response = client.call(GetPattern.Request(speed=settings.served_speed, objective=Objective.MIN_ENERGY,
                                                   allow_unrealisable=allow_unrealisable), SERVICE_WAIT)
         verified = response.success
         if not response.success and "physics check" in response.message:
             say(f"controller client: {response.message}; asking again with allow_unverified, for the report")
-            response = client.call(GetPattern.Request(speed=settings.served_speed, objective="min_energy",
+            response = client.call(GetPattern.Request(speed=settings.served_speed, objective=Objective.MIN_ENERGY,
                                                       allow_unrealisable=allow_unrealisable, allow_unverified=True),
                                    SERVICE_WAIT)
         if not response.success:

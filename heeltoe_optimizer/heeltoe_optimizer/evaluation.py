@@ -45,14 +45,14 @@ from heeltoe_optimizer.realisability import (
     constrained_fitness,
 )
 from heeltoe_optimizer.search_space import decode
-from heeltoe_patterns.pattern_store import OBJECTIVES
+from heeltoe_patterns.pattern_store import Objective
 from heeltoe_planner.errors import GaitPlanningError
 from heeltoe_planner.foot_trajectory import FootInterpolation
 from heeltoe_planner.gait import plan_cycle
 from heeltoe_planner.gait_parameters import GaitParameters
 from heeltoe_planner.robot_model import JOINT_NAMES, RobotModel, load_robot_model
+from heeltoe_ros.choices import parse_choice
 
-Objective = Literal["min_energy", "max_stability"]
 Constraints = Literal["realisable", "paper"]
 CONSTRAINT_SETTINGS: tuple[Constraints, ...] = ("realisable", "paper")
 _JOINTS = slice(0, len(JOINT_NAMES))
@@ -62,7 +62,7 @@ _JOINTS = slice(0, len(JOINT_NAMES))
 class EvaluationSettings:
     """Everything besides the genome and speed that decides a gait's score."""
 
-    objective: Objective = "min_energy"
+    objective: Objective = Objective.MIN_ENERGY
     energy_measure: EnergyMeasure = "positive"
     """Energy measure the min_energy objective uses (see ``objectives``)."""
     split: str = "constrained"
@@ -83,8 +83,8 @@ class EvaluationSettings:
     """The feet's curves between the paper's knots (default: the planner's original)."""
 
     def __post_init__(self) -> None:
-        if self.objective not in OBJECTIVES:
-            raise ValueError(f"objective must be one of {OBJECTIVES}, got {self.objective!r}")
+        # Plain strings (a goal's, a parameter's) become members, so equal settings have one repr.
+        object.__setattr__(self, "objective", parse_choice(Objective, self.objective, "objective"))
         if self.constraints not in CONSTRAINT_SETTINGS:
             raise ValueError(f"constraints must be one of {CONSTRAINT_SETTINGS}, got {self.constraints!r}")
 
@@ -139,7 +139,7 @@ class GaitMetrics:
 
     def fitness(self, objective: Objective, energy_measure: EnergyMeasure = "positive") -> float:
         """What the GA minimises: the objective (J/m, or -margin in mm) plus the penalties."""
-        value = self.energy(energy_measure) if objective == "min_energy" else -self.stability_margin_mm
+        value = self.energy(energy_measure) if objective == Objective.MIN_ENERGY else -self.stability_margin_mm
         value = value if math.isfinite(value) else 0.0
         if self.constraints == "paper":
             return value + penalty(self.violations)

@@ -53,14 +53,25 @@ import urllib.parse
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
+from enum import StrEnum
 from pathlib import Path
 from types import TracebackType
 from typing import Any
 
 import numpy as np
 
-OBJECTIVES: tuple[str, ...] = ("min_energy", "max_stability")
-"""The objectives a pattern can be optimised for."""
+
+class Objective(StrEnum):
+    """What a pattern is optimised for; the values are the strings of messages, the store and JSON."""
+
+    MIN_ENERGY = "min_energy"
+    """Least actuator energy per metre (Eq. 17)."""
+    MAX_STABILITY = "max_stability"
+    """Largest ZMP stability margin (Eq. 18)."""
+
+
+OBJECTIVES: tuple[Objective, ...] = tuple(Objective)
+"""The objectives a pattern can be optimised for, in their order of definition."""
 
 FRONT_OBJECTIVE = "pareto"
 """The objective of a pattern stored as a member of a Pareto front (:meth:`PatternStore.put_front`)."""
@@ -319,13 +330,13 @@ class FrontSummary:
     created_utc: str
 
 
-def validate_objective(objective: str) -> str:
-    """Return ``objective`` if it is one of :data:`OBJECTIVES`, else raise UnknownObjectiveError."""
+def validate_objective(objective: str) -> Objective:
+    """``objective`` as an :class:`Objective`, else UnknownObjectiveError."""
     if objective not in OBJECTIVES:
         raise UnknownObjectiveError(
             f"unknown objective {objective!r}; expected one of {', '.join(OBJECTIVES)}"
         )
-    return objective
+    return Objective(objective)
 
 
 def _validate_speed(speed: float) -> float:
@@ -392,7 +403,7 @@ _PATTERN_DDL_V2 = (
 CREATE TABLE patterns (
     id INTEGER PRIMARY KEY AUTOINCREMENT,
     model_fingerprint TEXT NOT NULL,
-    objective TEXT NOT NULL CHECK (objective IN ({", ".join(repr(o) for o in OBJECTIVES)})),
+    objective TEXT NOT NULL CHECK (objective IN ({", ".join(repr(o.value) for o in OBJECTIVES)})),
     speed REAL NOT NULL,
     created_utc TEXT NOT NULL,
     parameters_json TEXT NOT NULL,
@@ -437,7 +448,7 @@ def _pattern_ddl_v4(table: str = "patterns", arrays: str = "pattern_arrays") -> 
 CREATE TABLE {table} (
     id INTEGER PRIMARY KEY AUTOINCREMENT,
     model_fingerprint TEXT NOT NULL,
-    objective TEXT NOT NULL CHECK (objective IN ({", ".join(repr(o) for o in STORED_OBJECTIVES)})),
+    objective TEXT NOT NULL CHECK (objective IN ({", ".join(repr(str(o)) for o in STORED_OBJECTIVES)})),
     speed REAL NOT NULL,
     created_utc TEXT NOT NULL,
     parameters_json TEXT NOT NULL,

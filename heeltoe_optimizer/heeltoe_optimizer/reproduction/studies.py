@@ -50,10 +50,8 @@ import numpy as np
 
 from heeltoe_dynamics.contacts import SPLITS
 from heeltoe_optimizer.evaluation import (
-    OBJECTIVES,
     EvaluationSettings,
     GaitMetrics,
-    Objective,
     cached_model,
     evaluate_gait,
     evaluate_with_dynamics,
@@ -64,6 +62,7 @@ from heeltoe_optimizer.optimisation import RunOptions, optimise_gait
 from heeltoe_optimizer.pareto import ParetoConfig
 from heeltoe_optimizer.realisability import RealisabilityLimits
 from heeltoe_optimizer.reproduction import pareto_study, study_figures
+from heeltoe_patterns.pattern_store import OBJECTIVES, Objective
 from heeltoe_planner.foot_trajectory import FootInterpolation, PitchInterpolation, SwingInterpolation
 from heeltoe_planner.gait_parameters import GaitParameters, without_zero_rolls
 from heeltoe_planner.phases import FootPhase
@@ -463,7 +462,7 @@ def _surface(arguments: argparse.Namespace, argv: Sequence[str]) -> dict[str, An
                                             swing_mid_x_ratio=settings.base.swing_mid_x_ratio))]
     sweep_path = output / FILES["sweep"]
     if sweep_path.exists():
-        run = optimum_at(read_json(sweep_path), "min_energy", SURFACE_SPEED_KMH)
+        run = optimum_at(read_json(sweep_path), Objective.MIN_ENERGY, SURFACE_SPEED_KMH)
         if run is not None:
             bases.append(("min_energy_optimum", parameters_from_record(run["parameters"])))
     start = time.perf_counter()

@@ -53,7 +53,7 @@ from heeltoe_msgs.action import OptimizeGait
 from heeltoe_msgs.msg import GaitMetrics as GaitMetricsMsg
 from heeltoe_msgs.msg import GaitPattern
 from heeltoe_msgs.srv import EvaluateGaits
-from heeltoe_optimizer.evaluation import CONSTRAINT_SETTINGS, OBJECTIVES, EvaluationSettings, GaitMetrics, evaluate_gait
+from heeltoe_optimizer.evaluation import CONSTRAINT_SETTINGS, EvaluationSettings, GaitMetrics, evaluate_gait
 from heeltoe_optimizer.genetic import GAConfig, GenerationReport
 from heeltoe_optimizer.objectives import ENERGY_MEASURES
 from heeltoe_optimizer.optimisation import GaitOptimum, RunOptions, optimise_gait, problem_key
@@ -70,7 +70,7 @@ from heeltoe_optimizer.ros.service_client import ServiceCallError
 from heeltoe_optimizer.ros.service_loop import ServiceLoopConfig, ServiceLoopEvaluator
 from heeltoe_optimizer.search_space import decode
 from heeltoe_optimizer.walk_check import verified_pattern
-from heeltoe_patterns.pattern_store import FRONT_OBJECTIVE, PatternStore, PatternStoreError
+from heeltoe_patterns.pattern_store import FRONT_OBJECTIVE, OBJECTIVES, Objective, PatternStore, PatternStoreError
 from heeltoe_planner.errors import GaitPlanningError, quoted
 from heeltoe_planner.gait import plan_cycle
 from heeltoe_planner.gait_parameters import GaitParameters
@@ -326,7 +326,7 @@ class OptimizerNode(Node):
         if not low <= goal.speed <= high:
             return f"speed {goal.speed:.6g} m/s lies outside the optimised range [{low:g}, {high:g}] m/s"
         if goal.objective not in (*OBJECTIVES, FRONT_OBJECTIVE):
-            return f"objective must be one of {(*OBJECTIVES, FRONT_OBJECTIVE)}, is {quoted(goal.objective)}"
+            return f"objective must be one of {', '.join((*OBJECTIVES, FRONT_OBJECTIVE))}, is {quoted(goal.objective)}"
         population = goal.population_size or self.settings.population_size
         generations = goal.max_generations or self.settings.max_generations
         for name, value, limit in (
@@ -371,7 +371,7 @@ class OptimizerNode(Node):
             result.message = problem
             return result
         if goal.objective == FRONT_OBJECTIVE:  # NSGA-II; the evaluation's objective is unused
-            settings = self.evaluation_settings("min_energy", goal.double_support_split)
+            settings = self.evaluation_settings(Objective.MIN_ENERGY, goal.double_support_split)
             return self.run_admitted(goal_handle, goal, settings, self.pareto_config(goal), result,
                                      self.run_front_search)
         settings = self.evaluation_settings(goal.objective, goal.double_support_split)
@@ -671,7 +671,7 @@ class OptimizerNode(Node):
         if len(request.parameters) > limit:
             response.message = f"parameters: {len(request.parameters)} gaits, more than max_gaits_per_evaluation {limit}"
             return response
-        settings = self.evaluation_settings("min_energy", split)
+        settings = self.evaluation_settings(Objective.MIN_ENERGY, split)
         try:
             outcomes = self.evaluate([parameters_from_message(p) for p in request.parameters], settings)
         except ServiceCallError as error:  # the service loop's, or one of its calls'

@@ -86,8 +86,9 @@ def handshake_request(service_type: type):
 def handshake_goal():
     """An OptimizeGait goal the optimiser aborts at once (speed -1): the action's handshake."""
     from heeltoe_msgs.action import OptimizeGait
+    from heeltoe_patterns.pattern_store import Objective
 
-    return OptimizeGait.Goal(speed=-1.0, objective="min_energy")
+    return OptimizeGait.Goal(speed=-1.0, objective=Objective.MIN_ENERGY)
 
 
 class ServiceClient:

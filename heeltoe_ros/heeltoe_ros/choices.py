@@ -1,0 +1,28 @@
+"""Named string choices (the suite's ``enum.StrEnum`` types) read from plain strings.
+
+Pure Python, no ROS: the numerical packages import it.  Each choice is an ``enum.StrEnum``
+defined once, in the package lowest in the data flow that needs it; its members ARE the
+strings ROS parameters, messages, the pattern store and JSON files carry, so they compare
+equal to, format as and serialise as those strings.
+"""
+
+from __future__ import annotations
+
+import contextlib
+from enum import StrEnum
+from typing import TypeVar
+
+Choice = TypeVar("Choice", bound=StrEnum)
+
+
+def choice_list(kind: type[StrEnum]) -> str:
+    """The allowed values of ``kind`` for a message: ``'a', 'b'``."""
+    return ", ".join(repr(member.value) for member in kind)
+
+
+def parse_choice(kind: type[Choice], value: object, name: str) -> Choice:
+    """``value`` as a member of ``kind``; ValueError naming ``name`` and the allowed values if it is none."""
+    if isinstance(value, str):
+        with contextlib.suppress(ValueError):
+            return kind(value)
+    raise ValueError(f"{name} must be one of {choice_list(kind)}, got {value!r}")
