@@ -47,7 +47,7 @@ from typing import TYPE_CHECKING
 import yaml
 
 from heeltoe_bringup.node_table import NODES, SUITE, wired_parameters
-from heeltoe_dynamics.contacts import SPLITS
+from heeltoe_dynamics.contacts import SPLITS, Split
 from heeltoe_patterns.pattern_store import OBJECTIVES, Objective
 from heeltoe_ros.ros_environment import apply_to_this_process
 
@@ -64,11 +64,11 @@ class RunSettings:
 
     output: Path
     speeds: tuple[float, ...]
-    objectives: tuple[str, ...] = OBJECTIVES
+    objectives: tuple[Objective, ...] = OBJECTIVES
     population_size: int = 16
     max_generations: int = 6
     seed: int = 1
-    double_support_split: str = "constrained"
+    double_support_split: Split = Split.CONSTRAINED
     constraints: str = "realisable"
     """"realisable" or "paper" (--paper-setting), see heeltoe_optimizer.evaluation."""
     single_process: bool = False
@@ -104,7 +104,7 @@ def parse_arguments(argv: list[str] | None) -> RunSettings:
     parser.add_argument("--population", type=int, help="GA population (default 16; --paper: 100)")
     parser.add_argument("--generations", type=int, help="GA generation cap (default 6; --paper: 60)")
     parser.add_argument("--seed", type=int, default=1)
-    parser.add_argument("--split", choices=SPLITS,
+    parser.add_argument("--split", type=Split, choices=SPLITS,
                         help="double-support split of the dynamics (default constrained; --paper-setting: "
                              "pseudoinverse, not physically consistent)")
     parser.add_argument("--paper", action="store_true",
@@ -133,7 +133,7 @@ def parse_arguments(argv: list[str] | None) -> RunSettings:
     return RunSettings(
         output=args.output, speeds=speeds, population_size=population,
         max_generations=args.generations or (60 if args.paper else 6), seed=args.seed,
-        double_support_split=args.split or ("pseudoinverse" if args.paper_setting else "constrained"),
+        double_support_split=args.split or (Split.PSEUDOINVERSE if args.paper_setting else Split.CONSTRAINED),
         constraints="paper" if args.paper_setting else "realisable", single_process=args.single_process,
         served_speed=min(speeds, key=lambda v: abs(v - 1.0 / 3.6)), front_population=args.front_population,
         front_generations=args.front_generations, paper_sweep=args.paper_sweep)
@@ -147,7 +147,7 @@ def node_parameters(settings: RunSettings) -> dict:
     """The run's parameter overrides, one section per node (a ROS --params-file): the suite's
     wiring (node_table) of this run's paths and split, and the job's own choices."""
     wired = wired_parameters({"store_path": str(settings.store_path), "bag_dir": str(settings.bag_dir),
-                              "split": settings.double_support_split, "results_file": str(settings.results_file),
+                              "split": str(settings.double_support_split), "results_file": str(settings.results_file),
                               "checkpoint_dir": str(settings.output / "checkpoints")})
     own = {
         "planner_node": {"publish_default_plan": False},

@@ -12,6 +12,8 @@ from __future__ import annotations
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 
+from heeltoe_dynamics.contacts import SPLITS, Split
+
 
 @dataclass(frozen=True)
 class SuiteSetting:
@@ -26,8 +28,8 @@ SUITE_SETTINGS: tuple[SuiteSetting, ...] = (
     SuiteSetting("store_path", "output/patterns.sqlite3", "SQLite pattern store the optimiser fills and the "
                  "pattern server serves"),
     SuiteSetting("bag_dir", "output/bags/launch", "folder of the recorder's rosbag2 recording"),
-    SuiteSetting("split", "pseudoinverse", "double-support force split of the dynamics and the optimiser "
-                 "(pseudoinverse or constrained)"),
+    SuiteSetting("split", Split.PSEUDOINVERSE.value, "double-support force split of the dynamics and the optimiser "
+                 f"({' or '.join(SPLITS)})"),
     SuiteSetting("results_file", "output/optimisation_results.jsonl", "JSON-lines file of every optimisation result"),
     SuiteSetting("checkpoint_dir", "output/checkpoints", "folder of the optimisation checkpoints"),
     SuiteSetting("serve", "true", "start the pattern server (it exits at once while the store file does not exist)"),

@@ -17,8 +17,8 @@ import sys
 import threading
 from pathlib import Path
 
-from heeltoe_dynamics.contacts import SPLITS
-from heeltoe_patterns.pattern_store import OBJECTIVES
+from heeltoe_dynamics.contacts import SPLITS, Split
+from heeltoe_patterns.pattern_store import OBJECTIVES, Objective
 
 
 def speeds_in_kmh(texts: list[str]) -> tuple[float, ...]:
@@ -41,11 +41,11 @@ def main(argv: list[str] | None = None) -> int:
     arguments = remove_ros_args(sys.argv if argv is None else ["heeltoe_optimise", *argv])[1:]
     parser = argparse.ArgumentParser(prog="heeltoe_optimise", description=__doc__.splitlines()[0])
     parser.add_argument("--speeds-kmh", nargs="+", required=True, help="walking speeds, km/h")
-    parser.add_argument("--objectives", nargs="+", choices=OBJECTIVES, default=list(OBJECTIVES))
+    parser.add_argument("--objectives", nargs="+", type=Objective, choices=OBJECTIVES, default=list(OBJECTIVES))
     parser.add_argument("--population", type=int, default=16)
     parser.add_argument("--generations", type=int, default=6)
     parser.add_argument("--seed", type=int, default=1)
-    parser.add_argument("--split", choices=SPLITS, default="pseudoinverse")
+    parser.add_argument("--split", type=Split, choices=SPLITS, default=Split.PSEUDOINVERSE)
     options = parser.parse_args(arguments)
     try:
         speeds = speeds_in_kmh(options.speeds_kmh)

@@ -22,12 +22,14 @@ from __future__ import annotations
 
 import functools
 from dataclasses import dataclass
+from enum import StrEnum
 
 import numba
 import numpy as np
 
 from heeltoe_planner.phases import FootPhase
 from heeltoe_planner.robot_model import SIDES, RobotModel
+from heeltoe_ros.choices import parse_choice
 
 from .parameters import CONTACT_POINTS
 from .rigid_body import ContactKinematics
@@ -40,8 +42,19 @@ from .small_linear_algebra import (
     solve_small,
 )
 
-SPLITS: tuple[str, ...] = ("pseudoinverse", "constrained")
-"""Ways to split the ground reaction between the feet in double support."""
+
+class Split(StrEnum):
+    """How the ground reaction is split between the feet in double support (the strings of
+    the ``double_support_split`` parameters and message fields)."""
+
+    PSEUDOINVERSE = "pseudoinverse"
+    """Eq. 14's minimum-norm solution, the paper's: NOT physically consistent (forces may pull)."""
+    CONSTRAINED = "constrained"
+    """Least joint torque with Fz >= 0, Coulomb friction and the CoP under each flat foot."""
+
+
+SPLITS: tuple[Split, ...] = tuple(Split)
+"""Every split, in its order of definition."""
 
 DEFAULT_FRICTION_COEFFICIENT = 0.6
 
@@ -113,7 +126,7 @@ def solve_contacts(
     phase: np.ndarray,
     generalized_forces: np.ndarray,
     kinematics: ContactKinematics,
-    split: str = "pseudoinverse",
+    split: Split = Split.PSEUDOINVERSE,
     friction_coefficient: float = DEFAULT_FRICTION_COEFFICIENT,
 ) -> ContactSolution:
     """Joint torques and ground wrenches from Q = M qdd + C + G (N, 9) and the phases (N, 2).
@@ -123,8 +136,7 @@ def solve_contacts(
     flagged; with split="constrained", a sample with no physical split keeps the
     least-torque split of the equalities alone and is flagged.
     """
-    if split not in SPLITS:
-        raise ValueError(f"split must be one of {SPLITS}, got {split!r}")
+    split = parse_choice(Split, split, "split")
     if friction_coefficient <= 0.0:
         raise ValueError(f"friction coefficient must be positive, got {friction_coefficient}")
     phase = np.asarray(phase, dtype=np.intp)
@@ -132,7 +144,7 @@ def solve_contacts(
         raise ValueError(f"foot phases must be FootPhase values 0-{len(FootPhase) - 1}, got {np.unique(phase)}")
     count = phase.shape[0]
     table = _inequality_table(model, float(friction_coefficient))
-    if split == "pseudoinverse":
+    if split == Split.PSEUDOINVERSE:
         jacobian = _contact_jacobian(phase, kinematics)
         tau, force = _minimum_norm(jacobian, generalized_forces, _SLOTS_USED[phase].reshape(count, 6))
         unsplittable = np.zeros(count, dtype=bool)

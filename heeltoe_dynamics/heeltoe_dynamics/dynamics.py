@@ -14,8 +14,9 @@ import numpy as np
 
 from heeltoe_planner.phases import FootPhase
 from heeltoe_planner.robot_model import RobotModel
+from heeltoe_ros.choices import parse_choice
 
-from .contacts import DEFAULT_FRICTION_COEFFICIENT, solve_contacts
+from .contacts import DEFAULT_FRICTION_COEFFICIENT, Split, solve_contacts
 from .parameters import CONTACT_POINTS, GRAVITY, LINK_NAMES
 from .rigid_body import ContactKinematics, contact_kinematics, inverse_dynamics, link_kinematics
 
@@ -61,14 +62,14 @@ class DynamicsResult:
     phase: np.ndarray
     feasible: np.ndarray
     reason: np.ndarray
-    split: str
+    split: Split
     friction_coefficient: float
     method: str
 
 
 def compute_dynamics(
     cycle: SampledMotion,
-    split: str = "pseudoinverse",
+    split: Split = Split.PSEUDOINVERSE,
     friction_coefficient: float = DEFAULT_FRICTION_COEFFICIENT,
     method: str = "lagrange",
 ) -> DynamicsResult:
@@ -85,11 +86,12 @@ def compute_dynamics_from_arrays(
     qdd: np.ndarray,
     phase: np.ndarray,
     model: RobotModel,
-    split: str = "pseudoinverse",
+    split: Split = Split.PSEUDOINVERSE,
     friction_coefficient: float = DEFAULT_FRICTION_COEFFICIENT,
     method: str = "lagrange",
 ) -> DynamicsResult:
     """``compute_dynamics`` on plain arrays: time (N,) s, q/qd/qdd (N, 9), phase (N, 2)."""
+    split = parse_choice(Split, split, "split")
     q, qd, qdd = (np.asarray(array, dtype=float) for array in (q, qd, qdd))
     phase = np.asarray(phase, dtype=np.int8)
     if phase.shape != (q.shape[0], 2) or qd.shape != q.shape or qdd.shape != q.shape:

@@ -18,7 +18,7 @@ from heeltoe_planner.gait import plan_cycle
 from heeltoe_planner.gait_parameters import GaitParameters
 from heeltoe_planner.robot_model import JOINT_NAMES, SIDES, load_robot_model
 
-from .contacts import DEFAULT_FRICTION_COEFFICIENT, SPLITS
+from .contacts import DEFAULT_FRICTION_COEFFICIENT, SPLITS, Split
 from .dynamics import DynamicsResult, compute_dynamics
 
 
@@ -99,7 +99,7 @@ def main(argv: list[str] | None = None) -> int:
     """Plan a Table 3 cycle at the given speed and write fig7/fig8/fig9 PNGs."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--speed-kmh", type=float, default=1.0, help="walking speed (km/h)")
-    parser.add_argument("--split", choices=SPLITS, default="constrained",
+    parser.add_argument("--split", choices=SPLITS, default=Split.CONSTRAINED,
                         help="double-support split (pseudoinverse: Eq. 14, not physically consistent)")
     parser.add_argument("--friction", type=float, default=DEFAULT_FRICTION_COEFFICIENT, help="friction coefficient")
     parser.add_argument("--output-dir", type=Path, default=Path("output/figures"), help="where the PNGs go")

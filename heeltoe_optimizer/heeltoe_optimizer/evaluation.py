@@ -29,6 +29,7 @@ from typing import Literal
 
 import numpy as np
 
+from heeltoe_dynamics.contacts import Split
 from heeltoe_dynamics.dynamics import DynamicsResult, compute_dynamics
 from heeltoe_optimizer.objectives import (
     EnergyMeasure,
@@ -65,9 +66,9 @@ class EvaluationSettings:
     objective: Objective = Objective.MIN_ENERGY
     energy_measure: EnergyMeasure = "positive"
     """Energy measure the min_energy objective uses (see ``objectives``)."""
-    split: str = "constrained"
-    """Double-support wrench split of the dynamics: "constrained" (physical forces, least
-    torque) or "pseudoinverse" (Eq. 14, the paper's; NOT physically consistent: its forces
+    split: Split = Split.CONSTRAINED
+    """Double-support wrench split of the dynamics: CONSTRAINED (physical forces, least
+    torque) or PSEUDOINVERSE (Eq. 14, the paper's; NOT physically consistent: its forces
     may pull or put a flat foot's CoP outside the foot)."""
     friction_coefficient: float = 0.6
     """Coulomb friction bound of the constrained split and of the contact-force check."""
@@ -85,6 +86,7 @@ class EvaluationSettings:
     def __post_init__(self) -> None:
         # Plain strings (a goal's, a parameter's) become members, so equal settings have one repr.
         object.__setattr__(self, "objective", parse_choice(Objective, self.objective, "objective"))
+        object.__setattr__(self, "split", parse_choice(Split, self.split, "split"))
         if self.constraints not in CONSTRAINT_SETTINGS:
             raise ValueError(f"constraints must be one of {CONSTRAINT_SETTINGS}, got {self.constraints!r}")
 
@@ -110,7 +112,7 @@ class GaitMetrics:
     """max |tau * qd| per joint, W, shape (6,)."""
     violations: tuple[Violation, ...]
     """The broken constraints of the setting's ``constraints`` (what the fitness counts)."""
-    double_support_split: str
+    double_support_split: Split
     realisability: RealisabilityReport | None
     """Every realisability check (None for a gait the planner refused)."""
     constraints: Constraints = "realisable"
@@ -225,9 +227,9 @@ def evaluate_with_dynamics(params: GaitParameters, model: RobotModel, settings: 
     except GaitPlanningError as error:
         return unplanned_metrics(planning_violation(error), settings), None
     dynamics = compute_dynamics(cycle, split=settings.split, friction_coefficient=settings.friction_coefficient)
-    physical: DynamicsResult | None = dynamics if settings.split == "constrained" else None
+    physical: DynamicsResult | None = dynamics if settings.split == Split.CONSTRAINED else None
     if physical is None and check_contacts:
-        physical = compute_dynamics(cycle, split="constrained", friction_coefficient=settings.friction_coefficient)
+        physical = compute_dynamics(cycle, split=Split.CONSTRAINED, friction_coefficient=settings.friction_coefficient)
     metrics = score_motion(params, model, cycle.q, cycle.qd, dynamics.tau, dynamics.zmp_kinematic,
                            dynamics.support_interval, None if physical is None else physical.feasible,
                            () if physical is None else physical.reason, settings)

@@ -22,6 +22,7 @@ from typing import Any, TypeVar
 
 import numpy as np
 
+from heeltoe_dynamics.contacts import Split
 from heeltoe_dynamics.dynamics import DynamicsResult, compute_dynamics
 from heeltoe_dynamics.physics_replay import PhysicsCheckLimits, PhysicsReplay, PhysicsVerdict, ReplayGains, replay
 from heeltoe_optimizer.objectives import joint_power, support_margin
@@ -32,7 +33,7 @@ from heeltoe_planner.gait_parameters import GaitParameters, gait_parameters_of
 from heeltoe_planner.robot_model import JOINT_NAMES, RobotModel
 from heeltoe_planner.walk import CompleteWalk, WalkParameters, WalkSegment, plan_walk
 
-DEFAULT_SPLIT = "constrained"
+DEFAULT_SPLIT = Split.CONSTRAINED
 """The physically consistent double-support split: its torques are the feedforward a robot can use."""
 MIN_TRAVEL_FOR_ENERGY_PER_METRE = 0.05
 """Hip travel (m) below which a segment's energy per metre is not given (None): a weight
@@ -152,7 +153,7 @@ def check_walk(
     model: RobotModel,
     walk_parameters: WalkParameters | None = None,
     *,
-    split: str = DEFAULT_SPLIT,
+    split: Split = DEFAULT_SPLIT,
     feedforward: bool = True,
     gains: ReplayGains | None = None,
     limits: PhysicsCheckLimits | None = None,

@@ -142,13 +142,14 @@ def export_walk(pattern: StoredPattern, cycles: int, csv_path: Path, json_path: 
     The torques need heeltoe_dynamics (sympy, numba), imported here only: the rest of the
     pattern package, and the pattern server, run without it.  PatternIOError if it is not installed."""
     try:
+        from heeltoe_dynamics.contacts import Split
         from heeltoe_dynamics.dynamics import compute_dynamics
     except ImportError as error:
         raise PatternIOError(f"export --walk needs heeltoe_dynamics for the torques ({error})") from error
 
     walk_parameters = WalkParameters(cycles=cycles)
     walk = plan_walk(gait_parameters_of(pattern.parameters), model, walk_parameters)
-    dynamics = compute_dynamics(walk, split=pattern.provenance.double_support_split)
+    dynamics = compute_dynamics(walk, split=Split(pattern.provenance.double_support_split))
     matrix = _csv_matrix({"time": walk.time, "q": walk.q, "qd": walk.qd, "qdd": walk.qdd, "tau": dynamics.tau})
     matrix = np.column_stack([matrix, walk.phase, walk.segment])
     with csv_path.open("w", newline="") as handle:

@@ -43,7 +43,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 from visualization_msgs.msg import MarkerArray
 
-from heeltoe_dynamics.contacts import SPLITS
+from heeltoe_dynamics.contacts import SPLITS, Split
 from heeltoe_dynamics.dynamics import DynamicsResult, compute_dynamics_from_arrays
 from heeltoe_dynamics.ros.walk_markers import WalkGeometry, walk_markers
 from heeltoe_msgs.msg import DynamicsResult as DynamicsResultMsg
@@ -67,6 +67,7 @@ from heeltoe_planner.ros.messages import (
     motion_from_message,
     motion_from_sampled_message,
 )
+from heeltoe_ros.choices import choice_list
 from heeltoe_ros.node_main import run_node
 from heeltoe_ros.node_parameters import NodeSettings, ParameterSpec
 from heeltoe_ros.qos import LATEST_PLAN_QOS, ROBOT_DESCRIPTION_QOS, SAMPLE_QOS
@@ -105,7 +106,7 @@ class DynamicsSettings:
 
     urdf_path: str
     plan_topic: str
-    double_support_split: str
+    double_support_split: Split
     friction_coefficient: float
     rate_consistency_tolerance: float
     minimum_samples: int
@@ -115,7 +116,7 @@ class DynamicsSettings:
 
     @classmethod
     def from_parameters(cls, values: Mapping[str, Any]) -> DynamicsSettings:  # values checked against the declared parameter types
-        return cls(**values)
+        return cls(**{**values, "double_support_split": Split(values["double_support_split"])})
 
 
 @dataclass
@@ -199,7 +200,7 @@ class DynamicsNode(Node):
                                  callback_group=self.playback_group)
         self.create_service(ComputeDynamics, "compute_dynamics", self.handle_compute_dynamics)
 
-    def dynamics_of(self, message: GaitPattern | SampledCycle, split: str, friction_coefficient: float,
+    def dynamics_of(self, message: GaitPattern | SampledCycle, split: Split, friction_coefficient: float,
                     settings: DynamicsSettings) -> tuple[SampledMotion | None, DynamicsResult | None, str]:
         """Check a pattern or cycle and compute its dynamics; (motion, result, '') or (.., None, reason)."""
         if message.robot_model_fingerprint and message.robot_model_fingerprint != self.model.fingerprint:
@@ -319,7 +320,7 @@ class DynamicsNode(Node):
         friction = request.friction_coefficient or settings.friction_coefficient
         if split not in SPLITS:
             response.success = False
-            response.message = f"double_support_split must be one of {SPLITS}, is {quoted(split)}"
+            response.message = f"double_support_split must be one of {choice_list(Split)}, is {quoted(split)}"
             return response
         response.message = self.batch_error(request)
         if response.message:

@@ -30,6 +30,7 @@ from typing import Any, Literal
 
 import numpy as np
 
+from heeltoe_dynamics.contacts import Split
 from heeltoe_optimizer.evaluation import EvaluationSettings, cached_model, evaluate_gait
 from heeltoe_optimizer.penalties import ViolationKind
 from heeltoe_optimizer.reproduction.pareto_study import report_section as pareto_section
@@ -500,7 +501,7 @@ def _split_section(payload: dict[str, Any]) -> list[str]:
         "|---|---|---|---|---|",
     ]
     for g in payload["gaits"]:
-        pinv, cons = g["metrics"]["pseudoinverse"], g["metrics"]["constrained"]
+        pinv, cons = g["metrics"][Split.PSEUDOINVERSE], g["metrics"][Split.CONSTRAINED]
         change = g["relative_change"]["positive"]
         lines.append(f"| {g['label']} | {_fmt(pinv['energy_per_metre'])} | {_fmt(cons['energy_per_metre'])} | "
                      f"{'n/a' if change is None else f'{change:+.1%}'} | {', '.join(cons['violations']) or 'none'} |")
@@ -511,7 +512,7 @@ def setting_text(settings: dict[str, Any]) -> str:
     """Which setting produced a study (results written before settings recorded constraints
     were made with the paper's penalties)."""
     if settings.get("constraints", "paper") == "paper":
-        split = settings["split"] + (" (Eq. 14, not physically consistent)" if settings["split"] == "pseudoinverse"
+        split = settings["split"] + (" (Eq. 14, not physically consistent)" if settings["split"] == Split.PSEUDOINVERSE
                                      else "")
         return f"**the paper's setting**: split {split}, only the paper's printed penalties"
     return (f"**the realisable setting**: split {settings['split']}, every realisability check a constraint "

@@ -48,7 +48,7 @@ from typing import Any
 
 import numpy as np
 
-from heeltoe_dynamics.contacts import SPLITS
+from heeltoe_dynamics.contacts import SPLITS, Split
 from heeltoe_optimizer.evaluation import (
     EvaluationSettings,
     GaitMetrics,
@@ -385,7 +385,7 @@ def run_split(gaits: Sequence[tuple[str, GaitParameters]], settings: EvaluationS
         by_split = {split: evaluate_gait(params, model, dataclasses.replace(settings, split=split)) for split in SPLITS}
         change = {}
         for measure in ENERGY_MEASURES[:2]:
-            reference, other = by_split["pseudoinverse"].energy(measure), by_split["constrained"].energy(measure)
+            reference, other = by_split[Split.PSEUDOINVERSE].energy(measure), by_split[Split.CONSTRAINED].energy(measure)
             change[measure] = _number((other - reference) / reference) if reference else None
         rows.append({"label": label, "speed_kmh": params.speed / KMH, "parameters": parameters_record(params),
                      "metrics": {split: metrics_record(m) for split, m in by_split.items()},
@@ -400,7 +400,7 @@ def _settings(arguments: argparse.Namespace) -> EvaluationSettings:
     """The realisable setting, or with --paper-setting the paper's literal reading
     (pseudoinverse split, only the three printed penalties); --split overrides the split."""
     return EvaluationSettings(
-        split=arguments.split or ("pseudoinverse" if arguments.paper_setting else "constrained"),
+        split=arguments.split or (Split.PSEUDOINVERSE if arguments.paper_setting else Split.CONSTRAINED),
         constraints="paper" if arguments.paper_setting else "realisable",
         energy_measure=arguments.energy_measure,
         limits=RealisabilityLimits(power_limit=arguments.power_limit),
@@ -568,7 +568,7 @@ def _ablation(arguments: argparse.Namespace, argv: Sequence[str]) -> dict[str, A
     from the paper setting: the split, x_am, the link centres of mass, the interpolation of
     foot pitch and swing between the knots.  Each variant's record names its ``choice``."""
     output: Path = arguments.output
-    baseline = dataclasses.replace(_settings(arguments), split="pseudoinverse", constraints="paper")
+    baseline = dataclasses.replace(_settings(arguments), split=Split.PSEUDOINVERSE, constraints="paper")
     model = cached_model(baseline.urdf_path)
     urdf = output / "ablation_anthropometric_com.urdf"
     urdf.write_text(anthropometric_urdf(model.urdf_text, model.right.thigh_length, model.right.shank_length))
@@ -576,7 +576,7 @@ def _ablation(arguments: argparse.Namespace, argv: Sequence[str]) -> dict[str, A
     grid = angle_grid(arguments.low_deg, arguments.high_deg, step)
     variants = [
         ("paper setting", "baseline", baseline),
-        ("constrained split", "split", dataclasses.replace(baseline, split="constrained")),
+        ("constrained split", "split", dataclasses.replace(baseline, split=Split.CONSTRAINED)),
         *[(f"x_am = {ratio:g} D_c", "x_am",
            dataclasses.replace(baseline, base=dataclasses.replace(baseline.base, swing_mid_x_ratio=ratio)))
           for ratio in (0.3, 0.7)],
@@ -631,7 +631,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--paper-setting", action="store_true",
                         help="the paper's literal reading: pseudoinverse split (not physically consistent), only the "
                              "three printed penalties; default: realisable gaits, constrained split")
-    parser.add_argument("--split", choices=SPLITS, help="double-support split (overrides the setting's)")
+    parser.add_argument("--split", type=Split, choices=SPLITS, help="double-support split (overrides the setting's)")
     parser.add_argument("--energy-measure", choices=ENERGY_MEASURES[:2], default="positive")
     parser.add_argument("--power-limit", type=float, default=RealisabilityLimits().power_limit, help="W per joint")
     parser.add_argument("--swing-mid-x-ratio", type=float, default=PRINTED_SWING_MID_X_RATIO, help="x_am / D_c")

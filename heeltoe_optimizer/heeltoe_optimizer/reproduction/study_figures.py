@@ -17,6 +17,8 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.patches import Rectangle
 
+from heeltoe_dynamics.contacts import Split
+
 DPI = 100
 OBJECTIVE_STYLE = {"min_energy": ("tab:blue", "o", "min energy"), "max_stability": ("tab:red", "s", "max stability")}
 
@@ -178,7 +180,7 @@ def split_figure(payload: dict[str, Any], output: Path) -> Path:
     axis = axes[0, 0]
     positions = np.arange(len(gaits))
     width = 0.4
-    for offset, split, colour in ((-width / 2, "pseudoinverse", "tab:purple"), (width / 2, "constrained", "tab:green")):
+    for offset, split, colour in ((-width / 2, Split.PSEUDOINVERSE, "tab:purple"), (width / 2, Split.CONSTRAINED, "tab:green")):
         values = [g["metrics"][split]["energy_per_metre"] for g in gaits]
         axis.bar(positions + offset, [math.nan if v is None else v for v in values], width, color=colour, label=split)
     axis.set_xticks(positions, [g["label"] for g in gaits], rotation=70, ha="right", fontsize="x-small")

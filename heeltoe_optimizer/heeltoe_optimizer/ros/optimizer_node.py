@@ -42,13 +42,13 @@ import time
 from collections.abc import Callable, Mapping
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
-from typing import TypeVar
+from typing import Any, TypeVar
 
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.node import Node
 
-from heeltoe_dynamics.contacts import SPLITS
+from heeltoe_dynamics.contacts import SPLITS, Split
 from heeltoe_msgs.action import OptimizeGait
 from heeltoe_msgs.msg import GaitMetrics as GaitMetricsMsg
 from heeltoe_msgs.msg import GaitPattern
@@ -190,7 +190,7 @@ class OptimizerSettings:
     mutation_probability: float
     max_generations: int
     patience: int
-    double_support_split: str
+    double_support_split: Split
     friction_coefficient: float
     constraints: str
     zmp_margin: float
@@ -209,8 +209,8 @@ class OptimizerSettings:
     feedback_subscriber_wait: float
 
     @classmethod
-    def from_parameters(cls, values: Mapping[str, object]) -> OptimizerSettings:
-        settings = cls(**values)
+    def from_parameters(cls, values: Mapping[str, Any]) -> OptimizerSettings:  # values checked against the declared parameter types
+        settings = cls(**{**values, "double_support_split": Split(values["double_support_split"])})
         try:
             GAConfig(population_size=settings.population_size, max_generations=settings.max_generations,
                      patience=settings.patience)
@@ -304,11 +304,12 @@ class OptimizerNode(Node):
                 return
             time.sleep(0.02)
 
-    def evaluation_settings(self, objective: str, split: str) -> EvaluationSettings:
+    def evaluation_settings(self, objective: Objective, split: str) -> EvaluationSettings:
+        """The node's evaluation settings for ``objective``, under ``split`` ('' the node's default)."""
         return EvaluationSettings(
             objective=objective,
             energy_measure=self.settings.energy_measure,
-            split=split or self.settings.double_support_split,
+            split=Split(split) if split else self.settings.double_support_split,
             friction_coefficient=self.settings.friction_coefficient,
             constraints=self.settings.constraints,
             limits=RealisabilityLimits(zmp_margin=self.settings.zmp_margin,
@@ -345,7 +346,7 @@ class OptimizerNode(Node):
             if value >= 0.0 and not value <= 1.0:
                 return f"{name} must lie in [0, 1], is {value}"
         if goal.double_support_split not in ("", *SPLITS):
-            return f"double_support_split must be pseudoinverse or constrained, is {quoted(goal.double_support_split)}"
+            return f"double_support_split must be {' or '.join(SPLITS)}, is {quoted(goal.double_support_split)}"
         return ""
 
     def ga_config(self, goal: OptimizeGait.Goal) -> GAConfig:
@@ -665,7 +666,7 @@ class OptimizerNode(Node):
                               response: EvaluateGaits.Response) -> EvaluateGaits.Response:
         split = request.double_support_split
         if split not in ("", *SPLITS):
-            response.message = f"double_support_split must be pseudoinverse or constrained, is {quoted(split)}"
+            response.message = f"double_support_split must be {' or '.join(SPLITS)}, is {quoted(split)}"
             return response
         limit = self.settings.max_gaits_per_evaluation
         if len(request.parameters) > limit:

@@ -17,6 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 from rclpy.node import Node
 
+from heeltoe_dynamics.contacts import Split
 from heeltoe_msgs.msg import DynamicsResult as DynamicsResultMsg
 from heeltoe_msgs.msg import SampledCycle
 from heeltoe_msgs.srv import ComputeDynamics, PlanGaits
@@ -61,7 +62,7 @@ def metrics_from_messages(params: GaitParameters, model: RobotModel, cycle: Samp
     says whether physical contact forces exist; None takes ``result``'s when its split is
     the constrained one, and leaves the contact check out otherwise.
     """
-    if physical is None and result.double_support_split == "constrained":
+    if physical is None and result.double_support_split == Split.CONSTRAINED:
         physical = result
     motion = motion_from_sampled_message(cycle)
     count = motion.time.shape[0]
@@ -102,8 +103,8 @@ class ServiceLoopEvaluator:
                                               friction_coefficient=self.settings.friction_coefficient)
             dynamics = self.compute(request)
             physical = [None] * len(planned)
-            if self.settings.split != "constrained" and needs_physical_contact_check(self.settings):
-                request.double_support_split = "constrained"
+            if self.settings.split != Split.CONSTRAINED and needs_physical_contact_check(self.settings):
+                request.double_support_split = Split.CONSTRAINED
                 physical = self.compute(request).results
             for index, computed, message, result, constrained in zip(planned, dynamics.computed, dynamics.messages,
                                                                       dynamics.results, physical):
