@@ -13,6 +13,7 @@ import numpy as np
 
 from heeltoe_dynamics.contacts import SPLITS
 from heeltoe_dynamics.dynamics import compute_dynamics
+from heeltoe_dynamics.parameters import METHODS
 from heeltoe_dynamics.rigid_body import inverse_dynamics
 from heeltoe_planner.gait import plan_cycle
 from heeltoe_planner.gait_parameters import GaitParameters
@@ -43,7 +44,7 @@ def main(argv: list[str] | None = None) -> int:
     reference = PinocchioReference(model)
     pinocchio_time = best_of(lambda: reference.rnea(q, qd, qdd), arguments.repeats)
     print(f"pinocchio.rnea Python loop, {arguments.samples} samples: {pinocchio_time * 1e3:.3f} ms")
-    for method in ("lagrange", "kane"):
+    for method in METHODS:
         ours = best_of(lambda method=method: inverse_dynamics(model, q, qd, qdd, method), arguments.repeats)
         print(
             f"generated inverse dynamics ({method}), {arguments.samples} samples: {ours * 1e3:.3f} ms; "

@@ -138,13 +138,14 @@ def _write_atomically(path: Path, data: bytes) -> None:
 
 def _generate_source(module_name: str) -> str:
     from . import derivation
+    from .parameters import Method
 
     symbols = derivation.plain_symbols()
     if module_name == "kinematics":
         functions = _kinematics_functions(derivation.derive_kinematics(symbols), symbols)
     elif module_name.startswith("dynamics_"):
         method = module_name.removeprefix("dynamics_")
-        functions = _dynamics_functions(derivation.derive_equations(method, symbols), symbols)
+        functions = _dynamics_functions(derivation.derive_equations(Method(method), symbols), symbols)
     else:
         raise ValueError(f"unknown generated module {module_name!r}")
     header = [

@@ -16,8 +16,9 @@ import sympy as sp
 from sympy.physics import mechanics as me
 
 from heeltoe_planner.robot_model import SIDES
+from heeltoe_ros.choices import parse_choice
 
-from .parameters import CONTACT_POINTS, JOINT_ORIGINS, LINK_NAMES, METHODS, parameter_names
+from .parameters import CONTACT_POINTS, JOINT_ORIGINS, LINK_NAMES, Method, parameter_names
 
 N_COORDINATES = 9
 
@@ -121,13 +122,12 @@ def _to_plain(expression: sp.Matrix, mechanical: MechanicalModel, symbols: Plain
     return me.msubs(expression, replacements)
 
 
-def derive_equations(method: str, symbols: PlainSymbols | None = None) -> EquationsOfMotion:
-    """Equations of motion by ``method`` ("lagrange" or "kane"), gravity as an applied load."""
-    if method not in METHODS:
-        raise ValueError(f"method must be one of {METHODS}, got {method!r}")
+def derive_equations(method: Method, symbols: PlainSymbols | None = None) -> EquationsOfMotion:
+    """Equations of motion by ``method``, gravity as an applied load."""
+    method = parse_choice(Method, method, "method")
     symbols = symbols or plain_symbols()
     mechanical = build_mechanical_model(symbols)
-    if method == "lagrange":
+    if method == Method.LAGRANGE:
         lagrangian = me.Lagrangian(mechanical.world, *mechanical.bodies)
         equations = me.LagrangesMethod(lagrangian, mechanical.q, forcelist=mechanical.loads, frame=mechanical.world)
         equations.form_lagranges_equations()

@@ -17,7 +17,7 @@ from heeltoe_planner.robot_model import RobotModel
 from heeltoe_ros.choices import parse_choice
 
 from .contacts import DEFAULT_FRICTION_COEFFICIENT, Split, solve_contacts
-from .parameters import CONTACT_POINTS, GRAVITY, LINK_NAMES
+from .parameters import CONTACT_POINTS, GRAVITY, LINK_NAMES, Method
 from .rigid_body import ContactKinematics, contact_kinematics, inverse_dynamics, link_kinematics
 
 _SOLE, _HEEL, _TOE = (CONTACT_POINTS.index(name) for name in ("sole", "heel", "toe"))
@@ -64,14 +64,14 @@ class DynamicsResult:
     reason: np.ndarray
     split: Split
     friction_coefficient: float
-    method: str
+    method: Method
 
 
 def compute_dynamics(
     cycle: SampledMotion,
     split: Split = Split.PSEUDOINVERSE,
     friction_coefficient: float = DEFAULT_FRICTION_COEFFICIENT,
-    method: str = "lagrange",
+    method: Method = Method.LAGRANGE,
 ) -> DynamicsResult:
     """Torques, ground reactions and ZMPs of a planned cycle (see ``DynamicsResult``)."""
     return compute_dynamics_from_arrays(
@@ -88,10 +88,10 @@ def compute_dynamics_from_arrays(
     model: RobotModel,
     split: Split = Split.PSEUDOINVERSE,
     friction_coefficient: float = DEFAULT_FRICTION_COEFFICIENT,
-    method: str = "lagrange",
+    method: Method = Method.LAGRANGE,
 ) -> DynamicsResult:
     """``compute_dynamics`` on plain arrays: time (N,) s, q/qd/qdd (N, 9), phase (N, 2)."""
-    split = parse_choice(Split, split, "split")
+    split, method = parse_choice(Split, split, "split"), parse_choice(Method, method, "method")
     q, qd, qdd = (np.asarray(array, dtype=float) for array in (q, qd, qdd))
     phase = np.asarray(phase, dtype=np.int8)
     if phase.shape != (q.shape[0], 2) or qd.shape != q.shape or qdd.shape != q.shape:

@@ -7,12 +7,24 @@ generated code never depends on a particular robot.
 
 from __future__ import annotations
 
+from enum import StrEnum
+
 import numpy as np
 
 from heeltoe_planner.robot_model import SIDES, RobotModel
 
-METHODS: tuple[str, ...] = ("lagrange", "kane")
-"""Ways to derive the equations of motion (``derivation``): LagrangesMethod or KanesMethod."""
+
+class Method(StrEnum):
+    """How the equations of motion are derived (``derivation``); both give the same dynamics."""
+
+    LAGRANGE = "lagrange"
+    """sympy.physics.mechanics' LagrangesMethod."""
+    KANE = "kane"
+    """sympy.physics.mechanics' KanesMethod."""
+
+
+METHODS: tuple[Method, ...] = tuple(Method)
+"""Every derivation method, in its order of definition."""
 
 GRAVITY = 9.81
 """Gravitational acceleration (m/s^2), along -z."""

@@ -13,9 +13,10 @@ from typing import Protocol, cast
 import numpy as np
 
 from heeltoe_planner.robot_model import RobotModel
+from heeltoe_ros.choices import parse_choice
 
 from .codegen import load_generated
-from .parameters import METHODS, parameter_vector
+from .parameters import Method, parameter_vector
 
 
 class _GeneratedDynamics(Protocol):
@@ -28,9 +29,8 @@ class _GeneratedDynamics(Protocol):
     def inverse_dynamics(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray, p: np.ndarray) -> np.ndarray: ...
 
 
-def _dynamics(method: str) -> _GeneratedDynamics:
-    if method not in METHODS:
-        raise ValueError(f"method must be one of {METHODS}, got {method!r}")
+def _dynamics(method: Method) -> _GeneratedDynamics:
+    method = parse_choice(Method, method, "method")
     # A module made at run time: mypy cannot see its functions, the Protocol names them.
     return cast(_GeneratedDynamics, load_generated(f"dynamics_{method}"))
 
@@ -44,29 +44,29 @@ def _samples(array: np.ndarray) -> np.ndarray:
     return array
 
 
-def mass_matrix(model: RobotModel, q: np.ndarray, method: str = "lagrange") -> np.ndarray:
+def mass_matrix(model: RobotModel, q: np.ndarray, method: Method = Method.LAGRANGE) -> np.ndarray:
     """M(q): (N, 9, 9) generalised inertia (kg, kg m, kg m^2)."""
     return _dynamics(method).mass_matrix(_samples(q), parameter_vector(model))
 
 
-def bias_forces(model: RobotModel, q: np.ndarray, qd: np.ndarray, method: str = "lagrange") -> np.ndarray:
+def bias_forces(model: RobotModel, q: np.ndarray, qd: np.ndarray, method: Method = Method.LAGRANGE) -> np.ndarray:
     """C(q, qd) + G(q): (N, 9) Coriolis, centrifugal and gravity terms (N, N m)."""
     return _dynamics(method).bias_forces(_samples(q), _samples(qd), parameter_vector(model))
 
 
-def gravity_forces(model: RobotModel, q: np.ndarray, method: str = "lagrange") -> np.ndarray:
+def gravity_forces(model: RobotModel, q: np.ndarray, method: Method = Method.LAGRANGE) -> np.ndarray:
     """G(q): (N, 9) generalised gravity forces (N, N m)."""
     return _dynamics(method).gravity_forces(_samples(q), parameter_vector(model))
 
 
-def coriolis_forces(model: RobotModel, q: np.ndarray, qd: np.ndarray, method: str = "lagrange") -> np.ndarray:
+def coriolis_forces(model: RobotModel, q: np.ndarray, qd: np.ndarray, method: Method = Method.LAGRANGE) -> np.ndarray:
     """C(q, qd): (N, 9) Coriolis and centrifugal terms (N, N m)."""
     coriolis: np.ndarray = bias_forces(model, q, qd, method) - gravity_forces(model, q, method)
     return coriolis
 
 
 def inverse_dynamics(
-    model: RobotModel, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray, method: str = "lagrange"
+    model: RobotModel, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray, method: Method = Method.LAGRANGE
 ) -> np.ndarray:
     """M(q) qdd + C(q, qd) + G(q): (N, 9) generalised forces Q of Eq. 9 (N, N m)."""
     return _dynamics(method).inverse_dynamics(_samples(q), _samples(qd), _samples(qdd), parameter_vector(model))
