@@ -30,8 +30,16 @@ import statistics
 import time
 from collections.abc import Callable
 
+from heeltoe_dynamics.contacts import Split
 from heeltoe_dynamics.dynamics import compute_dynamics
-from heeltoe_optimizer.evaluation import EvaluationSettings, GaitFitness, cached_model, evaluate_gait, score_motion
+from heeltoe_optimizer.evaluation import (
+    Constraints,
+    EvaluationSettings,
+    GaitFitness,
+    cached_model,
+    evaluate_gait,
+    score_motion,
+)
 from heeltoe_optimizer.evaluators import DaskEvaluator, PoolEvaluator, SerialEvaluator
 from heeltoe_optimizer.search_space import TABLE5_BOUNDS, decode, repair_hip_order
 from heeltoe_planner.errors import GaitPlanningError
@@ -163,7 +171,7 @@ def main() -> None:
     print(f"  full evaluation / Pinocchio RNEA loop (inverse dynamics alone) = {full / pinocchio:.2f}  "
           f"(target <= 1.00; median {full:.3f} ms, target <= 1.0 ms)")
     default = EvaluationSettings(base=base)
-    previous = EvaluationSettings(split="pseudoinverse", constraints="paper", base=base)
+    previous = EvaluationSettings(split=Split.PSEUDOINVERSE, constraints=Constraints.PAPER, base=base)
     compared = _interleaved_ms({
         "default": lambda: evaluate_gait(params, model, default),
         "previous": lambda: evaluate_gait(params, model, previous, check_contacts=False),

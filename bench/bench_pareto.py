@@ -23,7 +23,8 @@ import argparse
 import time
 from collections.abc import Callable, Sequence
 
-from heeltoe_optimizer.evaluation import EvaluationSettings, GaitFitness
+from heeltoe_dynamics.contacts import Split
+from heeltoe_optimizer.evaluation import Constraints, EvaluationSettings, GaitFitness
 from heeltoe_optimizer.evaluators import SerialEvaluator
 from heeltoe_optimizer.genetic import GAConfig, run_ga
 from heeltoe_optimizer.pareto import ParetoConfig, ParetoFitness, run_nsga2
@@ -63,7 +64,7 @@ def main() -> None:
                         help="the paper's setting (pseudoinverse split, printed penalties): ~50x cheaper evaluations, "
                              "so the selection's share shows most")
     args = parser.parse_args()
-    settings = (EvaluationSettings(split="pseudoinverse", constraints="paper") if args.paper_setting
+    settings = (EvaluationSettings(split=Split.PSEUDOINVERSE, constraints=Constraints.PAPER) if args.paper_setting
                 else EvaluationSettings())
     never_converge = args.generations + 1
 

@@ -48,6 +48,7 @@ import yaml
 
 from heeltoe_bringup.node_table import NODES, SUITE, wired_parameters
 from heeltoe_dynamics.contacts import SPLITS, Split
+from heeltoe_optimizer.evaluation import Constraints
 from heeltoe_patterns.pattern_store import OBJECTIVES, Objective
 from heeltoe_ros.ros_environment import apply_to_this_process
 
@@ -69,8 +70,8 @@ class RunSettings:
     max_generations: int = 6
     seed: int = 1
     double_support_split: Split = Split.CONSTRAINED
-    constraints: str = "realisable"
-    """"realisable" or "paper" (--paper-setting), see heeltoe_optimizer.evaluation."""
+    constraints: Constraints = Constraints.REALISABLE
+    """REALISABLE, or PAPER (--paper-setting): see heeltoe_optimizer.evaluation."""
     single_process: bool = False
     served_speed: float = field(default=1.0 / 3.6)
     front_population: int = 24
@@ -134,7 +135,7 @@ def parse_arguments(argv: list[str] | None) -> RunSettings:
         output=args.output, speeds=speeds, population_size=population,
         max_generations=args.generations or (60 if args.paper else 6), seed=args.seed,
         double_support_split=args.split or (Split.PSEUDOINVERSE if args.paper_setting else Split.CONSTRAINED),
-        constraints="paper" if args.paper_setting else "realisable", single_process=args.single_process,
+        constraints=Constraints.PAPER if args.paper_setting else Constraints.REALISABLE, single_process=args.single_process,
         served_speed=min(speeds, key=lambda v: abs(v - 1.0 / 3.6)), front_population=args.front_population,
         front_generations=args.front_generations, paper_sweep=args.paper_sweep)
 
@@ -151,7 +152,7 @@ def node_parameters(settings: RunSettings) -> dict:
                               "checkpoint_dir": str(settings.output / "checkpoints")})
     own = {
         "planner_node": {"publish_default_plan": False},
-        "optimizer_node": {"evaluation": "service_loop", "in_process_workers": 1, "constraints": settings.constraints,
+        "optimizer_node": {"evaluation": "service_loop", "in_process_workers": 1, "constraints": str(settings.constraints),
                            "feedback_subscribers": 2,  # the recorder and this job's action client
                            "physics_check": "optima", "physics_check_cycles": SERVED_CYCLES},
         "pattern_server_node": {"controller_output": "once", "served_cycles": SERVED_CYCLES},
@@ -319,7 +320,7 @@ def request_from_front(client_node, settings: RunSettings) -> dict:
         def ask(allow_unverified: bool):
             return client.call(GetPattern.Request(speed=settings.served_speed, selection="least_energy",
                                                   min_margin=FRONT_REQUEST_MARGIN,
-                                                  allow_unrealisable=settings.constraints == "paper",
+                                                  allow_unrealisable=settings.constraints == Constraints.PAPER,
                                                   allow_unverified=allow_unverified), SERVICE_WAIT)
 
         response = ask(False)
@@ -388,7 +389,7 @@ def serve_to_controller(client_node, settings: RunSettings) -> dict:
         while not client_node.count_publishers(subscription.topic_name) and time.monotonic() < deadline:
             time.sleep(0.1)  # the one-shot trajectory is volatile: wait until the server's publisher is known
         time.sleep(0.2)
-        allow_unrealisable = settings.constraints == "paper"
+        allow_unrealisable = settings.constraints == Constraints.PAPER
         response = client.call(GetPattern.Request(speed=settings.served_speed, objective=Objective.MIN_ENERGY,
                                                   allow_unrealisable=allow_unrealisable), SERVICE_WAIT)
         verified = response.success
@@ -678,7 +679,7 @@ def write_report(settings: RunSettings, summaries: list[dict], served: dict, fro
     plt.close(figure)
 
     setting = ("the PAPER'S SETTING (pseudoinverse split, not physically consistent; only the three printed "
-               "penalties): its optima need not be realisable" if settings.constraints == "paper" else
+               "penalties): its optima need not be realisable" if settings.constraints == Constraints.PAPER else
                "the realisable setting (every realisability check a constraint, feasibility-first ranking)")
     lines = ["# heeltoe run summary", "",
              f"Population {settings.population_size}, at most {settings.max_generations} generations, seed "

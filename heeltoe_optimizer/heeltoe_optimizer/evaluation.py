@@ -1,11 +1,11 @@
 """Score one gait: plan it, compute its dynamics, measure the objectives, check it.
 
-Two constraint settings (``EvaluationSettings.constraints``):
+Two constraint settings (``EvaluationSettings.constraints``, a ``Constraints``):
 
-- ``"realisable"`` (the default, for patterns meant for a robot): every check of
+- ``REALISABLE`` (the default, for patterns meant for a robot): every check of
   ``heeltoe_optimizer.realisability`` is a constraint, and the fitness is
   feasibility-first (``realisability.constrained_fitness``);
-- ``"paper"``: the paper's literal reading, only the three printed penalties (knee
+- ``PAPER``: the paper's literal reading, only the three printed penalties (knee
   singularity, foot below ground, power limit) added to the objective
   (``penalties.penalty``).  Use it with the pseudoinverse split to reproduce the paper;
   its optima are still checked for realisability, and reported as they are.
@@ -25,7 +25,7 @@ import functools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Literal
+from enum import StrEnum
 
 import numpy as np
 
@@ -54,8 +54,18 @@ from heeltoe_planner.gait_parameters import GaitParameters
 from heeltoe_planner.robot_model import JOINT_NAMES, RobotModel, load_robot_model
 from heeltoe_ros.choices import parse_choice
 
-Constraints = Literal["realisable", "paper"]
-CONSTRAINT_SETTINGS: tuple[Constraints, ...] = ("realisable", "paper")
+
+class Constraints(StrEnum):
+    """Which constraints a gait's fitness counts (the ``constraints`` parameter's strings); see the module docstring."""
+
+    REALISABLE = "realisable"
+    """Every realisability check, feasibility-first ranking."""
+    PAPER = "paper"
+    """Only the paper's three printed penalties, added to the objective."""
+
+
+CONSTRAINT_SETTINGS: tuple[Constraints, ...] = tuple(Constraints)
+"""Every constraint setting, in its order of definition."""
 _JOINTS = slice(0, len(JOINT_NAMES))
 
 
@@ -64,7 +74,7 @@ class EvaluationSettings:
     """Everything besides the genome and speed that decides a gait's score."""
 
     objective: Objective = Objective.MIN_ENERGY
-    energy_measure: EnergyMeasure = "positive"
+    energy_measure: EnergyMeasure = EnergyMeasure.POSITIVE
     """Energy measure the min_energy objective uses (see ``objectives``)."""
     split: Split = Split.CONSTRAINED
     """Double-support wrench split of the dynamics: CONSTRAINED (physical forces, least
@@ -72,8 +82,8 @@ class EvaluationSettings:
     may pull or put a flat foot's CoP outside the foot)."""
     friction_coefficient: float = 0.6
     """Coulomb friction bound of the constrained split and of the contact-force check."""
-    constraints: Constraints = "realisable"
-    """"realisable" (every realisability check, feasibility-first) or "paper" (the three
+    constraints: Constraints = Constraints.REALISABLE
+    """REALISABLE (every realisability check, feasibility-first) or PAPER (the three
     printed penalties); see the module docstring."""
     limits: RealisabilityLimits = field(default_factory=RealisabilityLimits)
     base: GaitParameters = field(default_factory=GaitParameters)
@@ -87,8 +97,8 @@ class EvaluationSettings:
         # Plain strings (a goal's, a parameter's) become members, so equal settings have one repr.
         object.__setattr__(self, "objective", parse_choice(Objective, self.objective, "objective"))
         object.__setattr__(self, "split", parse_choice(Split, self.split, "split"))
-        if self.constraints not in CONSTRAINT_SETTINGS:
-            raise ValueError(f"constraints must be one of {CONSTRAINT_SETTINGS}, got {self.constraints!r}")
+        object.__setattr__(self, "energy_measure", parse_choice(EnergyMeasure, self.energy_measure, "energy_measure"))
+        object.__setattr__(self, "constraints", parse_choice(Constraints, self.constraints, "constraints"))
 
 
 @dataclass(frozen=True, eq=False)
@@ -115,7 +125,7 @@ class GaitMetrics:
     double_support_split: Split
     realisability: RealisabilityReport | None
     """Every realisability check (None for a gait the planner refused)."""
-    constraints: Constraints = "realisable"
+    constraints: Constraints = Constraints.REALISABLE
 
     @property
     def feasible(self) -> bool:
@@ -134,16 +144,16 @@ class GaitMetrics:
     def energy(self, measure: EnergyMeasure) -> float:
         """Energy per metre by measure name (J/m)."""
         return {
-            "positive": self.energy_per_metre,
-            "absolute": self.energy_per_metre_absolute,
-            "signed": self.net_work_per_metre,
+            EnergyMeasure.POSITIVE: self.energy_per_metre,
+            EnergyMeasure.ABSOLUTE: self.energy_per_metre_absolute,
+            EnergyMeasure.SIGNED: self.net_work_per_metre,
         }[measure]
 
-    def fitness(self, objective: Objective, energy_measure: EnergyMeasure = "positive") -> float:
+    def fitness(self, objective: Objective, energy_measure: EnergyMeasure = EnergyMeasure.POSITIVE) -> float:
         """What the GA minimises: the objective (J/m, or -margin in mm) plus the penalties."""
         value = self.energy(energy_measure) if objective == Objective.MIN_ENERGY else -self.stability_margin_mm
         value = value if math.isfinite(value) else 0.0
-        if self.constraints == "paper":
+        if self.constraints == Constraints.PAPER:
             return value + penalty(self.violations)
         return constrained_fitness(value, self.violations)
 
@@ -181,13 +191,13 @@ def score_motion(
     period, distance = params.cycle_period, 2.0 * params.step_length
     positive, absolute, signed = (
         energy_per_metre(tau, joint_rates, period, distance, measure)
-        for measure in ("positive", "absolute", "signed")
+        for measure in (EnergyMeasure.POSITIVE, EnergyMeasure.ABSOLUTE, EnergyMeasure.SIGNED)
     )
     time = np.arange(joint_rates.shape[0]) * (period / joint_rates.shape[0])
     report = check_motion(model, time, q, qd, tau, zmp, support_interval, contact_feasible, contact_reasons,
                           settings.limits)
     violations = report.violations
-    if settings.constraints == "paper":
+    if settings.constraints == Constraints.PAPER:
         violations = tuple(v for v in violations if v.kind in PAPER_PENALTY_KINDS)
     return GaitMetrics(
         energy_per_metre=positive,
@@ -206,7 +216,7 @@ def score_motion(
 def needs_physical_contact_check(settings: EvaluationSettings) -> bool:
     """Whether scoring needs the constrained split's contact verdict besides the split's own
     dynamics: the fitness of "realisable" constraints does, "paper" constraints do not."""
-    return settings.constraints == "realisable"
+    return settings.constraints == Constraints.REALISABLE
 
 
 def evaluate_gait(params: GaitParameters, model: RobotModel, settings: EvaluationSettings,

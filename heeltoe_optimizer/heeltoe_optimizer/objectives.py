@@ -7,13 +7,7 @@ rectangle rule is the trapezoid rule.
 
 Energy per metre (Eq. 17): one cycle ``2*T_c`` carries the robot ``2*D_c``
 forward, so the work over the cycle is divided by ``2*D_c`` (the paper prints
-``2/D_c``).  Three measures of the joint work are offered:
-
-- ``"positive"`` (the default): the sum over joints of the positive part of the
-  joint power ``tau * qd``, i.e. what the actuators spend when braking
-  recovers nothing;
-- ``"absolute"``: ``|tau * qd|``, braking costs as much as driving;
-- ``"signed"``: the net work, zero over a periodic gait (a check, not an objective).
+``2/D_c``).  Three measures of the joint work are offered (``EnergyMeasure``).
 
 Stability margin (Eq. 18): in the plane the support polygon is the interval
 ``[x_min, x_max]``; the margin at a sample is the signed distance from the ZMP
@@ -23,12 +17,27 @@ cycle, reported in millimetres (the GA maximises it, i.e. minimises ``-margin``)
 
 from __future__ import annotations
 
-from typing import Literal
+from enum import StrEnum
 
 import numpy as np
 
-EnergyMeasure = Literal["positive", "absolute", "signed"]
-ENERGY_MEASURES: tuple[EnergyMeasure, ...] = ("positive", "absolute", "signed")
+from heeltoe_ros.choices import parse_choice
+
+
+class EnergyMeasure(StrEnum):
+    """How the joint work of a cycle is counted (the ``energy_measure`` parameter's strings)."""
+
+    POSITIVE = "positive"
+    """The default: the sum over joints of the positive part of the joint power ``tau * qd``,
+    i.e. what the actuators spend when braking recovers nothing."""
+    ABSOLUTE = "absolute"
+    """``|tau * qd|``: braking costs as much as driving."""
+    SIGNED = "signed"
+    """The net work, zero over a periodic gait (a check, not an objective)."""
+
+
+ENERGY_MEASURES: tuple[EnergyMeasure, ...] = tuple(EnergyMeasure)
+"""Every measure, in its order of definition."""
 
 
 def joint_power(tau: np.ndarray, joint_velocity: np.ndarray) -> np.ndarray:
@@ -37,7 +46,7 @@ def joint_power(tau: np.ndarray, joint_velocity: np.ndarray) -> np.ndarray:
     return power
 
 
-def cycle_work(power: np.ndarray, period: float, measure: EnergyMeasure = "positive") -> float:
+def cycle_work(power: np.ndarray, period: float, measure: EnergyMeasure = EnergyMeasure.POSITIVE) -> float:
     """Joint work over one periodic cycle (J) from power samples (N, joints) in W.
 
     ``period`` is the cycle duration ``2*T_c`` (s); ``measure`` is one of
@@ -46,14 +55,13 @@ def cycle_work(power: np.ndarray, period: float, measure: EnergyMeasure = "posit
     power = np.asarray(power, dtype=float)
     if period <= 0.0:
         raise ValueError(f"period must be positive, got {period} s")
-    if measure == "positive":
+    measure = parse_choice(EnergyMeasure, measure, "energy measure")
+    if measure == EnergyMeasure.POSITIVE:
         integrand = np.maximum(power, 0.0)
-    elif measure == "absolute":
+    elif measure == EnergyMeasure.ABSOLUTE:
         integrand = np.abs(power)
-    elif measure == "signed":
-        integrand = power
     else:
-        raise ValueError(f"unknown energy measure {measure!r}; expected one of {ENERGY_MEASURES}")
+        integrand = power
     dt = period / power.shape[0]
     return float(integrand.sum() * dt)
 
@@ -63,7 +71,7 @@ def energy_per_metre(
     joint_velocity: np.ndarray,
     period: float,
     distance: float,
-    measure: EnergyMeasure = "positive",
+    measure: EnergyMeasure = EnergyMeasure.POSITIVE,
 ) -> float:
     """Eq. 17: joint work over one cycle divided by the distance it covers (J/m).
 

@@ -14,6 +14,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from heeltoe_optimizer.evaluation import (
+    Constraints,
     EvaluationSettings,
     GaitFitness,
     GaitMetrics,
@@ -65,7 +66,7 @@ def problem_key(speed: float, settings: EvaluationSettings) -> str:
 
 def first_realisable_generation(history: tuple[GenerationRecord, ...], settings: EvaluationSettings) -> int | None:
     """The first generation whose best-so-far fitness is that of a realisable gait."""
-    if settings.constraints != "realisable":
+    if settings.constraints != Constraints.REALISABLE:
         return None
     return next((record.generation for record in history if record.best_fitness < REALISABLE_FITNESS_BOUND), None)
 
@@ -92,7 +93,7 @@ def optimise_gait(
             checkpoint_path=options.checkpoint_path,
             problem_key=problem_key(speed, settings),
             repair=repair_hip_order,
-            initial=REFERENCE_GENOMES if options.seed_reference_gaits and settings.constraints == "realisable" else (),
+            initial=REFERENCE_GENOMES if options.seed_reference_gaits and settings.constraints == Constraints.REALISABLE else (),
             on_generation=options.on_generation,
             should_cancel=options.should_cancel,
             progress=options.progress,

@@ -53,6 +53,7 @@ from deap.tools.emo import assignCrowdingDist
 from tqdm import tqdm
 
 from heeltoe_optimizer.evaluation import (
+    Constraints,
     EvaluationSettings,
     GaitMetrics,
     cached_model,
@@ -69,6 +70,7 @@ from heeltoe_optimizer.genetic import (
     read_checkpoint,
     write_checkpoint,
 )
+from heeltoe_optimizer.objectives import EnergyMeasure
 from heeltoe_optimizer.optimisation import RunOptions
 from heeltoe_optimizer.penalties import penalty
 from heeltoe_optimizer.realisability import constrained_fitness
@@ -96,18 +98,18 @@ def constraint_violation(metrics: GaitMetrics) -> float:
     """
     if not metrics.violations:
         return 0.0
-    if metrics.constraints == "paper":
+    if metrics.constraints == Constraints.PAPER:
         return penalty(metrics.violations)
     return constrained_fitness(0.0, metrics.violations)
 
 
-def objective_point(metrics: GaitMetrics, energy_measure: str = "positive") -> ObjectivePoint:
+def objective_point(metrics: GaitMetrics, energy_measure: EnergyMeasure = EnergyMeasure.POSITIVE) -> ObjectivePoint:
     """The Pareto search's view of a gait; a non-finite objective (unplanned gait) becomes 0.
 
     Such a gait always carries a planning violation, so the stand-in value only orders it
     among gaits with the same violation.
     """
-    energy = metrics.energy(energy_measure)  # type: ignore[arg-type]
+    energy = metrics.energy(energy_measure)
     margin = metrics.stability_margin_mm
     return (energy if math.isfinite(energy) else 0.0, margin if math.isfinite(margin) else 0.0,
             constraint_violation(metrics))
@@ -562,7 +564,7 @@ def optimise_front(
     with opened as evaluator:
         result = run_nsga2(evaluator, TABLE5_BOUNDS, config, seed, checkpoint_path=options.checkpoint_path,
                            problem_key=pareto_problem_key(speed, settings), repair=repair_hip_order,
-                           initial=REFERENCE_GENOMES if options.seed_reference_gaits and settings.constraints == "realisable"
+                           initial=REFERENCE_GENOMES if options.seed_reference_gaits and settings.constraints == Constraints.REALISABLE
                            else (),
                            on_generation=options.on_generation,  # type: ignore[arg-type]
                            should_cancel=options.should_cancel, progress=options.progress)

@@ -31,7 +31,8 @@ from typing import Any, Literal
 import numpy as np
 
 from heeltoe_dynamics.contacts import Split
-from heeltoe_optimizer.evaluation import EvaluationSettings, cached_model, evaluate_gait
+from heeltoe_optimizer.evaluation import Constraints, EvaluationSettings, cached_model, evaluate_gait
+from heeltoe_optimizer.objectives import EnergyMeasure
 from heeltoe_optimizer.penalties import ViolationKind
 from heeltoe_optimizer.reproduction.pareto_study import report_section as pareto_section
 from heeltoe_optimizer.reproduction.studies import FILES, parameters_from_record, read_json
@@ -318,7 +319,8 @@ def claim_stability_lost_below_10(surface: dict[str, Any]) -> Claim:
 
 
 def claim_split_changes_energy(split: dict[str, Any]) -> Claim:
-    changes = [g["relative_change"]["positive"] for g in split["gaits"] if g["relative_change"]["positive"] is not None]
+    changes = [g["relative_change"][EnergyMeasure.POSITIVE] for g in split["gaits"]
+               if g["relative_change"][EnergyMeasure.POSITIVE] is not None]
     paper = "(reading notes) The double-support split changes the energy by tens of percent"
     criterion = f"median |relative change| of positive energy, pseudoinverse -> constrained, >= {TENS_OF_PERCENT:.0%}"
     if not changes:
@@ -502,7 +504,7 @@ def _split_section(payload: dict[str, Any]) -> list[str]:
     ]
     for g in payload["gaits"]:
         pinv, cons = g["metrics"][Split.PSEUDOINVERSE], g["metrics"][Split.CONSTRAINED]
-        change = g["relative_change"]["positive"]
+        change = g["relative_change"][EnergyMeasure.POSITIVE]
         lines.append(f"| {g['label']} | {_fmt(pinv['energy_per_metre'])} | {_fmt(cons['energy_per_metre'])} | "
                      f"{'n/a' if change is None else f'{change:+.1%}'} | {', '.join(cons['violations']) or 'none'} |")
     return lines + ["", "![Energy under both splits](split_energy.png)", ""]
@@ -511,7 +513,7 @@ def _split_section(payload: dict[str, Any]) -> list[str]:
 def setting_text(settings: dict[str, Any]) -> str:
     """Which setting produced a study (results written before settings recorded constraints
     were made with the paper's penalties)."""
-    if settings.get("constraints", "paper") == "paper":
+    if settings.get("constraints", Constraints.PAPER) == Constraints.PAPER:
         split = settings["split"] + (" (Eq. 14, not physically consistent)" if settings["split"] == Split.PSEUDOINVERSE
                                      else "")
         return f"**the paper's setting**: split {split}, only the paper's printed penalties"
@@ -524,7 +526,7 @@ def _reproducible_command(payload: dict[str, Any]) -> str:
     the realisable setting, so paper-setting results need --paper-setting)."""
     command = payload["command"]
     settings = payload.get("settings") or next((s["settings"] for s in payload.get("surfaces", [])), {})
-    if settings.get("constraints", "paper") == "paper" and "--paper-setting" not in command \
+    if settings.get("constraints", Constraints.PAPER) == Constraints.PAPER and "--paper-setting" not in command \
             and payload.get("study") != "ablation":  # the ablation starts from the paper setting itself
         command += " --paper-setting"
     return command

@@ -50,6 +50,7 @@ import numpy as np
 
 from heeltoe_dynamics.contacts import SPLITS, Split
 from heeltoe_optimizer.evaluation import (
+    Constraints,
     EvaluationSettings,
     GaitMetrics,
     cached_model,
@@ -57,7 +58,7 @@ from heeltoe_optimizer.evaluation import (
     evaluate_with_dynamics,
 )
 from heeltoe_optimizer.genetic import GAConfig
-from heeltoe_optimizer.objectives import ENERGY_MEASURES, support_margin
+from heeltoe_optimizer.objectives import ENERGY_MEASURES, EnergyMeasure, support_margin
 from heeltoe_optimizer.optimisation import RunOptions, optimise_gait
 from heeltoe_optimizer.pareto import ParetoConfig
 from heeltoe_optimizer.realisability import RealisabilityLimits
@@ -401,7 +402,7 @@ def _settings(arguments: argparse.Namespace) -> EvaluationSettings:
     (pseudoinverse split, only the three printed penalties); --split overrides the split."""
     return EvaluationSettings(
         split=arguments.split or (Split.PSEUDOINVERSE if arguments.paper_setting else Split.CONSTRAINED),
-        constraints="paper" if arguments.paper_setting else "realisable",
+        constraints=Constraints.PAPER if arguments.paper_setting else Constraints.REALISABLE,
         energy_measure=arguments.energy_measure,
         limits=RealisabilityLimits(power_limit=arguments.power_limit),
         base=GaitParameters(swing_mid_x_ratio=arguments.swing_mid_x_ratio),
@@ -568,7 +569,7 @@ def _ablation(arguments: argparse.Namespace, argv: Sequence[str]) -> dict[str, A
     from the paper setting: the split, x_am, the link centres of mass, the interpolation of
     foot pitch and swing between the knots.  Each variant's record names its ``choice``."""
     output: Path = arguments.output
-    baseline = dataclasses.replace(_settings(arguments), split=Split.PSEUDOINVERSE, constraints="paper")
+    baseline = dataclasses.replace(_settings(arguments), split=Split.PSEUDOINVERSE, constraints=Constraints.PAPER)
     model = cached_model(baseline.urdf_path)
     urdf = output / "ablation_anthropometric_com.urdf"
     urdf.write_text(anthropometric_urdf(model.urdf_text, model.right.thigh_length, model.right.shank_length))
@@ -632,7 +633,8 @@ def build_parser() -> argparse.ArgumentParser:
                         help="the paper's literal reading: pseudoinverse split (not physically consistent), only the "
                              "three printed penalties; default: realisable gaits, constrained split")
     parser.add_argument("--split", type=Split, choices=SPLITS, help="double-support split (overrides the setting's)")
-    parser.add_argument("--energy-measure", choices=ENERGY_MEASURES[:2], default="positive")
+    parser.add_argument("--energy-measure", type=EnergyMeasure, choices=ENERGY_MEASURES[:2],
+                        default=EnergyMeasure.POSITIVE)
     parser.add_argument("--power-limit", type=float, default=RealisabilityLimits().power_limit, help="W per joint")
     parser.add_argument("--swing-mid-x-ratio", type=float, default=PRINTED_SWING_MID_X_RATIO, help="x_am / D_c")
     parser.add_argument("--low-deg", type=float, default=0.0, help="surface grid start (deg)")

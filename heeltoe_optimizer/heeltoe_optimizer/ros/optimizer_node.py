@@ -53,9 +53,15 @@ from heeltoe_msgs.action import OptimizeGait
 from heeltoe_msgs.msg import GaitMetrics as GaitMetricsMsg
 from heeltoe_msgs.msg import GaitPattern
 from heeltoe_msgs.srv import EvaluateGaits
-from heeltoe_optimizer.evaluation import CONSTRAINT_SETTINGS, EvaluationSettings, GaitMetrics, evaluate_gait
+from heeltoe_optimizer.evaluation import (
+    CONSTRAINT_SETTINGS,
+    Constraints,
+    EvaluationSettings,
+    GaitMetrics,
+    evaluate_gait,
+)
 from heeltoe_optimizer.genetic import GAConfig, GenerationReport
-from heeltoe_optimizer.objectives import ENERGY_MEASURES
+from heeltoe_optimizer.objectives import ENERGY_MEASURES, EnergyMeasure
 from heeltoe_optimizer.optimisation import GaitOptimum, RunOptions, optimise_gait, problem_key
 from heeltoe_optimizer.optimum_pattern import walking_pattern
 from heeltoe_optimizer.pareto import (
@@ -192,10 +198,10 @@ class OptimizerSettings:
     patience: int
     double_support_split: Split
     friction_coefficient: float
-    constraints: str
+    constraints: Constraints
     zmp_margin: float
     seed_reference_gaits: bool
-    energy_measure: str
+    energy_measure: EnergyMeasure
     knee_min_angle: float
     power_limit: float
     sample_rate: float
@@ -210,7 +216,9 @@ class OptimizerSettings:
 
     @classmethod
     def from_parameters(cls, values: Mapping[str, Any]) -> OptimizerSettings:  # values checked against the declared parameter types
-        settings = cls(**{**values, "double_support_split": Split(values["double_support_split"])})
+        settings = cls(**{**values, "double_support_split": Split(values["double_support_split"]),
+                          "energy_measure": EnergyMeasure(values["energy_measure"]),
+                          "constraints": Constraints(values["constraints"])})
         try:
             GAConfig(population_size=settings.population_size, max_generations=settings.max_generations,
                      patience=settings.patience)
