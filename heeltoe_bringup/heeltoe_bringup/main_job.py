@@ -49,6 +49,7 @@ import yaml
 from heeltoe_bringup.node_table import NODES, SUITE, wired_parameters
 from heeltoe_dynamics.contacts import SPLITS, Split
 from heeltoe_optimizer.evaluation import Constraints
+from heeltoe_optimizer.evaluators import EvaluationMode
 from heeltoe_patterns.pattern_store import OBJECTIVES, Objective
 from heeltoe_ros.ros_environment import apply_to_this_process
 
@@ -152,7 +153,7 @@ def node_parameters(settings: RunSettings) -> dict:
                               "checkpoint_dir": str(settings.output / "checkpoints")})
     own = {
         "planner_node": {"publish_default_plan": False},
-        "optimizer_node": {"evaluation": "service_loop", "in_process_workers": 1, "constraints": str(settings.constraints),
+        "optimizer_node": {"evaluation": EvaluationMode.SERVICE_LOOP.value, "in_process_workers": 1, "constraints": str(settings.constraints),
                            "feedback_subscribers": 2,  # the recorder and this job's action client
                            "physics_check": "optima", "physics_check_cycles": SERVED_CYCLES},
         "pattern_server_node": {"controller_output": "once", "served_cycles": SERVED_CYCLES},

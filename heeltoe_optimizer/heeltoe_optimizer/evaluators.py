@@ -16,8 +16,19 @@ import multiprocessing
 import os
 import pickle
 from collections.abc import Callable, Sequence
+from enum import StrEnum
 from types import TracebackType
 from typing import Any
+
+
+class EvaluationMode(StrEnum):
+    """Where the optimiser node evaluates a generation (its ``evaluation`` parameter's strings)."""
+
+    SERVICE_LOOP = "service_loop"
+    """Through the planner's and the dynamics node's batch services."""
+    IN_PROCESS = "in_process"
+    """In the optimiser's own process, or a pool of them (``open_evaluator``)."""
+
 
 Fitness = float | tuple[float, ...]
 """One vector's value: a fitness, or a tuple of objective values."""

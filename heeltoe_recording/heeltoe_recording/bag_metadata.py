@@ -26,6 +26,7 @@ import sys
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from enum import StrEnum
 from pathlib import Path
 from typing import Final
 
@@ -40,8 +41,16 @@ METADATA_VERSION: Final = 9
 
 ROS_DISTRO = "jazzy"
 
-STORAGE_SUFFIXES: dict[str, str] = {"mcap": ".mcap", "sqlite3": ".db3"}
-"""Storage identifier -> storage file suffix; ``mcap`` is Jazzy's default."""
+class Storage(StrEnum):
+    """A rosbag2 storage (the recorder's ``storage`` parameter, metadata.yaml's ``storage_identifier``)."""
+
+    MCAP = "mcap"
+    """Jazzy's default."""
+    SQLITE3 = "sqlite3"
+
+
+STORAGE_SUFFIXES: dict[Storage, str] = {Storage.MCAP: ".mcap", Storage.SQLITE3: ".db3"}
+"""Storage -> storage file suffix."""
 
 METADATA_FILE = "metadata.yaml"
 
@@ -87,7 +96,7 @@ class FileSummary:
         return sum(self.message_counts.values())
 
 
-def storage_of(path: Path) -> str:
+def storage_of(path: Path) -> Storage:
     """The storage identifier of a storage file, from its suffix."""
     for storage, suffix in STORAGE_SUFFIXES.items():
         if path.name.endswith(suffix):
@@ -139,10 +148,10 @@ def _sqlite3_summary(path: Path) -> FileSummary:
 def file_summary(path: str | Path) -> FileSummary:
     """What a finished storage file holds, read from the file; BagMetadataError if it is not finished."""
     path = Path(path)
-    return _mcap_summary(path) if storage_of(path) == "mcap" else _sqlite3_summary(path)
+    return _mcap_summary(path) if storage_of(path) == Storage.MCAP else _sqlite3_summary(path)
 
 
-def bag_metadata(storage: str, files: Sequence[FileSummary], custom_data: dict[str, str] | None = None) -> dict:
+def bag_metadata(storage: Storage, files: Sequence[FileSummary], custom_data: dict[str, str] | None = None) -> dict:
     """The ``metadata.yaml`` content of a bag made of ``files`` (in order), as rosbag2 writes it."""
     topics: dict[str, TopicInfo] = {}
     counts: dict[str, int] = {}
@@ -155,7 +164,7 @@ def bag_metadata(storage: str, files: Sequence[FileSummary], custom_data: dict[s
     end = max((f.starting_time_ns + f.duration_ns for f in filled), default=0)
     return {"rosbag2_bagfile_information": {
         "version": METADATA_VERSION,
-        "storage_identifier": storage,
+        "storage_identifier": str(storage),  # a plain str: yaml.safe_dump writes no str subclass
         "duration": {"nanoseconds": end - start},
         "starting_time": {"nanoseconds_since_epoch": start},
         "message_count": sum(f.message_count for f in files),
@@ -181,7 +190,7 @@ def fsync_path(path: Path) -> None:
         os.close(fd)
 
 
-def write_metadata(bag_dir: Path, storage: str, files: Sequence[FileSummary],
+def write_metadata(bag_dir: Path, storage: Storage, files: Sequence[FileSummary],
                    custom_data: dict[str, str] | None = None) -> None:
     """Replace ``<bag_dir>/metadata.yaml`` atomically (temporary file, fsync, rename, fsync of the folder).
 

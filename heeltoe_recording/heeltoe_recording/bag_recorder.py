@@ -59,6 +59,7 @@ from heeltoe_recording.bag_metadata import (
     ROS_DISTRO,
     STORAGE_SUFFIXES,
     FileSummary,
+    Storage,
     TopicInfo,
     file_summary,
     fsync_path,
@@ -85,7 +86,7 @@ class RecordingStopped(RecorderError):
     """Writing failed (e.g. the disk is full): the recording stopped; finished files are kept."""
 
 
-def split_file_name(bag_dir: Path, index: int, storage: str) -> str:
+def split_file_name(bag_dir: Path, index: int, storage: Storage) -> str:
     """``<bag>_<index>.<suffix>``: rosbag2's name of a bag's split storage file."""
     return f"{bag_dir.name}_{index}{STORAGE_SUFFIXES[storage]}"
 
@@ -236,10 +237,10 @@ class Sqlite3FileWriter:
             self._connection().close()
 
 
-def open_file_writer(folder: Path, storage: str,
+def open_file_writer(folder: Path, storage: Storage,
                      open_stream: Callable[[Path], BinaryIO] = _default_open) -> McapFileWriter | Sqlite3FileWriter:
     """A writer of the storage file ``<folder>/<folder name>.<suffix>``; ``folder`` must not exist."""
-    if storage == "mcap":
+    if storage == Storage.MCAP:
         folder.mkdir(parents=True)
         return McapFileWriter(folder / f"{folder.name}.mcap", open_stream)
     folder.parent.mkdir(parents=True, exist_ok=True)
@@ -285,7 +286,7 @@ class SplitBagRecorder:
         self,
         bag_dir: str | Path,
         *,
-        storage: str = "mcap",
+        storage: Storage = Storage.MCAP,
         split_seconds: float = 10.0,
         split_bytes: int = 64 * 2**20,
         split_messages: int | None = None,
@@ -300,7 +301,7 @@ class SplitBagRecorder:
         if flush_seconds < 0:
             raise RecorderError("flush_seconds must be >= 0")
         self.bag_dir = Path(bag_dir)
-        self.storage = storage
+        self.storage = Storage(storage)
         self.split_ns = int(split_seconds * 1e9)
         self.split_bytes = split_bytes
         self.split_messages = split_messages

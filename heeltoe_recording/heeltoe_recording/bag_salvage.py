@@ -47,6 +47,7 @@ from rosbags.typesys import Stores, get_typestore
 from heeltoe_recording.bag_metadata import (
     STORAGE_SUFFIXES,
     BagMetadataError,
+    Storage,
     TopicInfo,
     file_summary,
     listed_files,
@@ -83,7 +84,7 @@ class _Topic:
 
 @dataclass
 class _Recovered:
-    storage: str
+    storage: Storage
     topics: dict[int, _Topic] = field(default_factory=dict)
     messages: list[tuple[int, int, bytes]] = field(default_factory=list)  # (topic key, ns, data)
     stopped_by: str = ""
@@ -116,7 +117,7 @@ class SalvageReport:
         return f"{self.source}: salvaged {self.messages} messages {where}; {self.stopped_by}{kept}"
 
 
-def _storage_file(folder: Path) -> tuple[str, Path] | None:
+def _storage_file(folder: Path) -> tuple[Storage, Path] | None:
     """The unfinished file in ``folder``, None if the recorder died before creating it."""
     for storage, suffix in STORAGE_SUFFIXES.items():
         candidate = folder / f"{folder.name}{suffix}"
@@ -182,7 +183,7 @@ def _take(found: _Recovered, schemas: dict[int, Schema], records: list) -> None:
 
 def _read_mcap(path: Path) -> _Recovered:
     """Every complete message, up to the first incomplete record (and inside it, if it is a chunk)."""
-    found = _Recovered("mcap")
+    found = _Recovered(Storage.MCAP)
     schemas: dict[int, Schema] = {}
     size = path.stat().st_size
     with path.open("rb") as stream:
@@ -214,7 +215,7 @@ def _read_mcap(path: Path) -> _Recovered:
 
 def _read_sqlite(path: Path) -> _Recovered:
     """The committed rows, read from a copy (SQLite rolls a hot journal back on the copy)."""
-    found = _Recovered("sqlite3")
+    found = _Recovered(Storage.SQLITE3)
     with tempfile.TemporaryDirectory(prefix="heeltoe-salvage-") as scratch:
         copy = Path(scratch) / path.name
         for suffix in ("", "-journal", "-wal", "-shm"):
@@ -297,8 +298,8 @@ def salvage_file(folder: str | Path) -> SalvageReport:
     index = int(source.name.rsplit("_", 1)[-1])
     located = _storage_file(source)
     if located is None:
-        found = _Recovered("mcap", stopped_by="no storage file", read_whole=True)
-    elif located[0] == "mcap":
+        found = _Recovered(Storage.MCAP, stopped_by="no storage file", read_whole=True)
+    elif located[0] == Storage.MCAP:
         found = _read_mcap(located[1])
     else:
         found = _read_sqlite(located[1])

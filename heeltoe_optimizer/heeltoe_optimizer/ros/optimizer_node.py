@@ -60,6 +60,7 @@ from heeltoe_optimizer.evaluation import (
     GaitMetrics,
     evaluate_gait,
 )
+from heeltoe_optimizer.evaluators import EvaluationMode
 from heeltoe_optimizer.genetic import GAConfig, GenerationReport
 from heeltoe_optimizer.objectives import ENERGY_MEASURES, EnergyMeasure
 from heeltoe_optimizer.optimisation import GaitOptimum, RunOptions, optimise_gait, problem_key
@@ -85,8 +86,6 @@ from heeltoe_planner.ros.messages import cycle_to_message, parameters_from_messa
 from heeltoe_ros.node_main import run_node
 from heeltoe_ros.node_parameters import NodeSettings, ParameterError, ParameterSpec
 
-EVALUATION_MODES = ("service_loop", "in_process")
-
 MAX_CONCURRENT_GOALS_LIMIT = 3
 """Highest ``max_concurrent_goals``: each running goal blocks one executor thread."""
 
@@ -105,7 +104,7 @@ members costs a minute: "optima" leaves the members unverified for a quicker run
 PARAMETERS = (
     ParameterSpec("urdf_path", str, "robot URDF file; empty: the SURENA III planar URDF shipped with heeltoe_planner"),
     ParameterSpec("evaluation", str, "how a generation is evaluated: through the planner and dynamics services "
-                  "or in this process", choices=EVALUATION_MODES, read_only=False),
+                  "or in this process", choices=tuple(EvaluationMode), read_only=False),
     ParameterSpec("planner_service", str, "heeltoe_msgs/PlanGaits service of the service loop"),
     ParameterSpec("dynamics_service", str, "heeltoe_msgs/ComputeDynamics service of the service loop"),
     ParameterSpec("service_timeout", float, "s, deadline of one batch call", above=0.0, read_only=False),
@@ -178,7 +177,7 @@ class OptimizerSettings:
     """What the optimiser node reads, built from its declared parameters (SI units)."""
 
     urdf_path: str
-    evaluation: str
+    evaluation: EvaluationMode
     planner_service: str
     dynamics_service: str
     service_timeout: float
@@ -218,7 +217,8 @@ class OptimizerSettings:
     def from_parameters(cls, values: Mapping[str, Any]) -> OptimizerSettings:  # values checked against the declared parameter types
         settings = cls(**{**values, "double_support_split": Split(values["double_support_split"]),
                           "energy_measure": EnergyMeasure(values["energy_measure"]),
-                          "constraints": Constraints(values["constraints"])})
+                          "constraints": Constraints(values["constraints"]),
+                          "evaluation": EvaluationMode(values["evaluation"])})
         try:
             GAConfig(population_size=settings.population_size, max_generations=settings.max_generations,
                      patience=settings.patience)
@@ -446,7 +446,7 @@ class OptimizerNode(Node):
             result.message = f"checkpoint folder {checkpoint.parent} cannot be made: {error}"
             return result
         loop = None
-        if self.settings.evaluation == "service_loop":
+        if self.settings.evaluation == EvaluationMode.SERVICE_LOOP:
             loop = ServiceLoopEvaluator(self, self.model, goal.speed, settings, self.settings.loop_config)
 
         feedback_sent = False
@@ -518,7 +518,7 @@ class OptimizerNode(Node):
             result.message = f"checkpoint folder {checkpoint.parent} cannot be made: {error}"
             return result
         loop = None
-        if self.settings.evaluation == "service_loop":
+        if self.settings.evaluation == EvaluationMode.SERVICE_LOOP:
             loop = ServiceLoopEvaluator(self, self.model, goal.speed, settings, self.settings.loop_config)
 
         def feedback(report: ParetoReport) -> None:
@@ -639,7 +639,7 @@ class OptimizerNode(Node):
 
     def evaluate(self, gaits: list[GaitParameters], settings: EvaluationSettings) -> list[GaitMetrics]:
         """Metrics of each gait, by the configured evaluation mode."""
-        if self.settings.evaluation == "in_process":
+        if self.settings.evaluation == EvaluationMode.IN_PROCESS:
             return [evaluate_gait(gait, self.model, settings) for gait in gaits]
         loop = ServiceLoopEvaluator(self, self.model, gaits[0].speed if gaits else 0.0, settings, self.settings.loop_config)
         try:

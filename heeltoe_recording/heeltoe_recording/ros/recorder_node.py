@@ -55,7 +55,7 @@ from visualization_msgs.msg import MarkerArray
 
 from heeltoe_msgs.action import OptimizeGait
 from heeltoe_msgs.msg import GaitPattern
-from heeltoe_recording.bag_metadata import STORAGE_SUFFIXES
+from heeltoe_recording.bag_metadata import Storage
 from heeltoe_recording.bag_recorder import RecorderError, RecordingStopped, SplitBagRecorder, jazzy_typestore
 from heeltoe_ros.node_main import run_node
 from heeltoe_ros.node_parameters import NodeSettings, ParameterSpec
@@ -183,7 +183,7 @@ def default_output_dir() -> Path:
 
 PARAMETERS = (
     ParameterSpec("output_dir", str, "the recording folder; empty: output/bags/recording_<UTC time>"),
-    ParameterSpec("storage", str, "rosbag2 storage of the recording", choices=tuple(STORAGE_SUFFIXES)),
+    ParameterSpec("storage", str, "rosbag2 storage of the recording", choices=tuple(Storage)),
     ParameterSpec("segment_seconds", float, "s of messages per bag file before the next file starts", above=0.0),
     ParameterSpec("segment_megabytes", float, "MiB of payload per bag file at most", above=0.0),
     ParameterSpec("flush_seconds", float, "s between pushes of the open file's data to disk", above=0.0),
@@ -198,7 +198,7 @@ class RecorderSettings:
     """What the recorder node reads, built from its declared parameters; ``topics``: stream -> topic."""
 
     output_dir: str
-    storage: str
+    storage: Storage
     segment_seconds: float
     segment_megabytes: float
     flush_seconds: float
@@ -208,7 +208,8 @@ class RecorderSettings:
     @classmethod
     def from_parameters(cls, values) -> RecorderSettings:
         plain = {name: value for name, value in values.items() if not name.startswith("topics.")}
-        return cls(**plain, topics={name: values[f"topics.{name}"] for name in STREAMS})
+        return cls(**{**plain, "storage": Storage(plain["storage"])},
+                   topics={name: values[f"topics.{name}"] for name in STREAMS})
 
 
 class RecorderNode(Node):
