@@ -42,7 +42,7 @@ from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import yaml
 
@@ -151,9 +151,10 @@ def node_parameters(settings: RunSettings) -> dict:
     wired = wired_parameters({"store_path": str(settings.store_path), "bag_dir": str(settings.bag_dir),
                               "split": str(settings.double_support_split), "results_file": str(settings.results_file),
                               "checkpoint_dir": str(settings.output / "checkpoints")})
-    own = {
+    own: dict[str, dict[str, Any]] = {
         "planner_node": {"publish_default_plan": False},
-        "optimizer_node": {"evaluation": EvaluationMode.SERVICE_LOOP.value, "in_process_workers": 1, "constraints": str(settings.constraints),
+        "optimizer_node": {"evaluation": EvaluationMode.SERVICE_LOOP.value, "in_process_workers": 1,
+                           "constraints": str(settings.constraints),
                            "feedback_subscribers": 2,  # the recorder and this job's action client
                            "physics_check": "optima", "physics_check_cycles": SERVED_CYCLES},
         "pattern_server_node": {"controller_output": "once", "served_cycles": SERVED_CYCLES},
@@ -197,7 +198,7 @@ class InProcessSuite:
 
     def __init__(self, executor) -> None:
         self.executor = executor
-        self.nodes: dict[str, object] = {}
+        self.nodes: dict[str, Any] = {}  # rclpy Nodes (rclpy has no type information)
 
     def start(self, package: str, executable: str, services: list[str]) -> None:
         import importlib
@@ -351,11 +352,13 @@ def physical_check(parameters_message, objective: str) -> dict:
     from heeltoe_planner.ros.messages import parameters_from_message
 
     metrics = evaluate_gait(parameters_from_message(parameters_message), cached_model(None),
-                            EvaluationSettings(objective=objective))
+                            EvaluationSettings(objective=Objective(objective)))
     if metrics.realisability is None:
         return {"realisable": False, "reasons": metrics.reasons}
     contact = metrics.realisability.check(ViolationKind.CONTACT_FORCES)
     position = metrics.realisability.check(ViolationKind.JOINT_POSITION)
+    if contact is None or position is None:  # evaluate_gait runs both on every planned gait
+        raise RuntimeError(f"the realisability report lacks the contact or joint-position check: {metrics.reasons}")
     return {"realisable": metrics.realisable, "energy_per_metre": metrics.energy_per_metre,
             "stability_margin_mm": metrics.stability_margin_mm,
             "contact": "all samples" if contact.passed else
@@ -458,7 +461,7 @@ def verify_stored_patterns(settings: RunSettings) -> list[dict]:
     from heeltoe_planner.robot_model import load_robot_model
 
     model = load_robot_model()
-    rows = []
+    rows: list[dict[str, Any]] = []
     with PatternStore(settings.store_path, model.fingerprint) as store:
         for summary in (s for objective in OBJECTIVES for s in store.list(objective)):
             if not summary.physics_checked:

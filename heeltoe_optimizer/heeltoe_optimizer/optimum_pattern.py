@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from dataclasses import asdict
 from importlib.metadata import PackageNotFoundError, version
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -19,6 +20,9 @@ from heeltoe_patterns.pattern_store import PatternMetrics, Provenance, WalkingPa
 from heeltoe_planner.gait import plan_cycle
 from heeltoe_planner.gait_parameters import GaitParameters
 from heeltoe_planner.robot_model import JOINT_NAMES, RobotModel
+
+if TYPE_CHECKING:  # pareto stores its fronts through this module
+    from heeltoe_optimizer.pareto import ParetoConfig
 
 
 def package_version() -> str:
@@ -44,7 +48,7 @@ def pattern_metrics(metrics: GaitMetrics) -> PatternMetrics:
 
 
 def walking_pattern(params: GaitParameters, metrics: GaitMetrics, model: RobotModel,
-                    settings: EvaluationSettings, config: GAConfig, seed: int) -> WalkingPattern:
+                    settings: EvaluationSettings, config: GAConfig | ParetoConfig, seed: int) -> WalkingPattern:
     """The storable pattern of an optimum: its samples, metrics and provenance.
 
     Raises GaitPlanningError if ``params`` cannot be planned (an infeasible optimum

@@ -34,7 +34,7 @@ from heeltoe_optimizer.evaluation import EvaluationSettings
 from heeltoe_optimizer.genetic import GAConfig
 from heeltoe_optimizer.optimisation import RunOptions, optimise_gait
 from heeltoe_optimizer.pareto import GaitFront, ParetoConfig, optimise_front
-from heeltoe_patterns.pattern_store import PatternStore
+from heeltoe_patterns.pattern_store import OBJECTIVES, Objective, PatternStore
 
 KMH = 1.0 / 3.6
 
@@ -121,8 +121,8 @@ def run_pareto_study(
             log(f"front {speed_kmh:g} km/h seed {seed}: {record['front_size']} members, hypervolume "
                 f"{record['hypervolume']:.6g}, {record['evaluations_per_second']:.1f} evaluations/s")
             if single_objective and record["members"]:
-                optima = {}
-                for objective in ("min_energy", "max_stability"):
+                optima: dict[Objective, dict[str, Any]] = {}
+                for objective in OBJECTIVES:
                     start = time.perf_counter()
                     optimum = optimise_gait(speed_kmh * KMH, dataclasses.replace(settings, objective=objective),
                                             ga_config, seed, RunOptions(processes=processes, progress=progress))
@@ -135,7 +135,7 @@ def run_pareto_study(
                         "evaluations": optimum.result.evaluations, "generations": optimum.result.generations,
                         "wall_time_s": wall_time, "evaluations_per_second": optimum.result.evaluations / wall_time}
                     outcome["single_objective"].append(optima[objective])
-                comparison = end_point_comparison(record, optima["min_energy"], optima["max_stability"])
+                comparison = end_point_comparison(record, optima[Objective.MIN_ENERGY], optima[Objective.MAX_STABILITY])
                 outcome["end_points"].append(comparison)
                 log(f"    ends: energy gap {comparison['energy_gap']:+.2f} J/m, margin gap "
                     f"{comparison['margin_gap']:+.1f} mm")

@@ -525,7 +525,7 @@ def _reproducible_command(payload: dict[str, Any]) -> str:
     """The command that made a payload, as it must be typed today (studies now default to
     the realisable setting, so paper-setting results need --paper-setting)."""
     command = payload["command"]
-    settings = payload.get("settings") or next((s["settings"] for s in payload.get("surfaces", [])), {})
+    settings: dict[str, Any] = payload.get("settings") or next((s["settings"] for s in payload.get("surfaces", [])), {})
     if settings.get("constraints", Constraints.PAPER) == Constraints.PAPER and "--paper-setting" not in command \
             and payload.get("study") != "ablation":  # the ablation starts from the paper setting itself
         command += " --paper-setting"

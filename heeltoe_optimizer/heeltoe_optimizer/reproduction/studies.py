@@ -42,7 +42,7 @@ import os
 import shlex
 import sys
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -97,7 +97,7 @@ def _number(value: float) -> float | None:
     return value if math.isfinite(value) else None
 
 
-def _numbers(values: Sequence[float]) -> list[float | None]:
+def _numbers(values: Iterable[float]) -> list[float | None]:
     return [_number(v) for v in values]
 
 
@@ -289,7 +289,7 @@ def run_surface(
     def argmin(mask: np.ndarray) -> dict[str, float] | None:
         if not mask.any():
             return None
-        i, j = np.unravel_index(np.argmin(np.where(mask, energy, np.inf)), shape)
+        i, j = (int(index) for index in np.unravel_index(np.argmin(np.where(mask, energy, np.inf)), shape))
         return {"q_ff": float(q_ff_values[j]), "q_fb": float(q_fb_values[i]), "energy_per_metre": float(energy[i, j]),
                 "stability_margin_mm": float(margin[i, j])}
 
@@ -532,6 +532,7 @@ def _pareto(arguments: argparse.Namespace, argv: Sequence[str]) -> dict[str, Any
                                        not arguments.no_progress, not arguments.no_single_objective, save, _log))
     study_figures.fronts_figure(payload["fronts"], output, optima, payload["reference"])
     study_figures.hypervolume_figure(payload["fronts"], output)
+    return payload
 
 
 ANTHROPOMETRIC_COM_FRACTION = 0.433

@@ -9,6 +9,7 @@ everything else in the payloads' SI units (margin in mm).  Agg canvas only, ~100
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -193,7 +194,7 @@ def split_figure(payload: dict[str, Any], output: Path) -> Path:
     return path
 
 
-def fronts_figure(fronts: list[dict[str, Any]], output: Path, paper_optima: list[dict[str, Any]] = (),
+def fronts_figure(fronts: list[dict[str, Any]], output: Path, paper_optima: Sequence[dict[str, Any]] = (),
                   reference: dict[str, float] | None = None, name: str = "pareto_fronts.png") -> Path:
     """Energy (J/m) against margin (mm) of every front, one colour per speed (one line style per
     seed); the paper-setting optima (``pareto_study.paper_optima``) of the same speeds marked.
