@@ -129,6 +129,21 @@ def kinematic_zmp(model: RobotModel, q: np.ndarray, qd: np.ndarray, qdd: np.ndar
     return zmp
 
 
+def wrench_in_sole_frame(wrench: np.ndarray, foot_pitch: np.ndarray | float) -> np.ndarray:
+    """Ground wrenches (..., 3) (Fx, Fz in N, My in N m about the sole point) in world axes ->
+    the same wrenches in the ``{side}_sole`` frame, which is turned by the foot pitch (rad,
+    broadcast against ``wrench[..., 0]``) about +y; My, along the shared y axis, is unchanged."""
+    wrench = np.asarray(wrench, dtype=float)
+    cosine, sine = np.cos(foot_pitch), np.sin(foot_pitch)
+    fx, fz = wrench[..., 0], wrench[..., 1]
+    return np.stack([fx * cosine - fz * sine, fx * sine + fz * cosine, wrench[..., 2]], axis=-1)
+
+
+def wrench_in_world_frame(wrench: np.ndarray, foot_pitch: np.ndarray | float) -> np.ndarray:
+    """The inverse of ``wrench_in_sole_frame``: sole-frame wrenches (..., 3) back to world axes."""
+    return wrench_in_sole_frame(wrench, -np.asarray(foot_pitch, dtype=float))
+
+
 def reaction_zmp(wrench: np.ndarray, kinematics: ContactKinematics) -> np.ndarray:
     """ZMP (world x, m, on z = 0) of the ground wrenches (N, 2, 3) about the sole points.
 

@@ -30,7 +30,7 @@ from typing import Any
 import numpy as np
 from rosbags.rosbag2 import ReaderError
 
-from heeltoe_dynamics.dynamics import support_interval
+from heeltoe_dynamics.dynamics import support_interval, wrench_in_world_frame
 from heeltoe_dynamics.figures import (
     reaction_figure_from_arrays,
     save_figures,
@@ -126,13 +126,8 @@ def load_run(recording_dir: Path) -> RecordedRun:
     wrench = np.zeros((motion.time.shape[0], 2, 3))
     for side, topic in enumerate(WRENCH_TOPICS):
         messages = _samples_of_cycle(decode[topic], topic, motion.time)
-        fx = np.array([m.wrench.force.x for m in messages])
-        fz = np.array([m.wrench.force.z for m in messages])
-        pitch = foot_pitch[:, side]
-        # Sole frame (rotated by the foot pitch about +y) back to world axes.
-        wrench[:, side, 0] = fx * np.cos(pitch) + fz * np.sin(pitch)
-        wrench[:, side, 1] = -fx * np.sin(pitch) + fz * np.cos(pitch)
-        wrench[:, side, 2] = [m.wrench.torque.y for m in messages]
+        in_sole_frame = np.array([(m.wrench.force.x, m.wrench.force.z, m.wrench.torque.y) for m in messages])
+        wrench[:, side] = wrench_in_world_frame(in_sole_frame, foot_pitch[:, side])
     zmp = {topic: np.array([m.point.x for m in _samples_of_cycle(decode[topic], topic, motion.time)])
            for topic in (ZMP_TOPIC, KINEMATIC_ZMP_TOPIC)}
     return RecordedRun(motion=motion, params=parameters_from_message(plan.parameters),

@@ -44,7 +44,7 @@ from std_msgs.msg import String
 from visualization_msgs.msg import MarkerArray
 
 from heeltoe_dynamics.contacts import SPLITS, Split
-from heeltoe_dynamics.dynamics import DynamicsResult, compute_dynamics_from_arrays
+from heeltoe_dynamics.dynamics import DynamicsResult, compute_dynamics_from_arrays, wrench_in_sole_frame
 from heeltoe_dynamics.ros.walk_markers import WalkGeometry, walk_markers
 from heeltoe_msgs.msg import DynamicsResult as DynamicsResultMsg
 from heeltoe_msgs.msg import GaitPattern, SampledCycle
@@ -274,14 +274,10 @@ class DynamicsNode(Node):
         state.header.stamp = time_stamp
         self.publish(self.joint_state_publisher, state)
         for index, (side, publisher) in enumerate(zip(SIDES, self.wrench_publishers)):
-            fx, fz, my = result.wrench[k, index]
-            pitch = playback.foot_pitch[k, index]
+            fx, fz, my = wrench_in_sole_frame(result.wrench[k, index], playback.foot_pitch[k, index])
             wrench = WrenchStamped()
             wrench.header.stamp, wrench.header.frame_id = time_stamp, f"{side}_sole"
-            # World-aligned (Fx, Fz) turned into the sole frame, rotated by the foot pitch about +y.
-            wrench.wrench.force.x = fx * math.cos(pitch) - fz * math.sin(pitch)
-            wrench.wrench.force.z = fx * math.sin(pitch) + fz * math.cos(pitch)
-            wrench.wrench.torque.y = float(my)
+            wrench.wrench.force.x, wrench.wrench.force.z, wrench.wrench.torque.y = float(fx), float(fz), float(my)
             self.publish(publisher, wrench)
         for publisher, x in ((self.zmp_publisher, result.zmp_reaction[k]),
                              (self.kinematic_zmp_publisher, result.zmp_kinematic[k])):
