@@ -35,10 +35,8 @@ import contextlib
 import hashlib
 import json
 import math
-import os
 import random
 import sys
-import tempfile
 import time
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import asdict, dataclass
@@ -49,6 +47,7 @@ from deap import algorithms, base, creator, tools
 from tqdm import tqdm
 
 from heeltoe_optimizer.evaluators import BatchEvaluator
+from heeltoe_ros.atomic_file import write_atomically
 
 CHECKPOINT_FORMAT = "heeltoe-ga-checkpoint"
 CHECKPOINT_VERSION = 2
@@ -225,33 +224,11 @@ def _checksum(payload: dict[str, Any]) -> str:
 
 
 def write_checkpoint(path: Path, payload: dict[str, Any]) -> None:
-    """Write ``payload`` (JSON data) with its checksum to ``path`` atomically, keeping the
-    former file as ``<path>.prev``.
-
-    The data goes to a temporary file of its own in the same directory (so two writers
-    of one path never share one), is fsynced, the old checkpoint is renamed to ``.prev``
-    and the new one renamed into place; the directory is fsynced so the renames survive
-    a crash.
-    """
+    """Write ``payload`` (JSON data) with its checksum to ``path`` atomically (heeltoe_ros.atomic_file's
+    guarantee), keeping the former file as ``<path>.prev``; readable by this user only."""
     path = Path(path)
     text = json.dumps({"sha256": _checksum(payload), "checkpoint": payload}, sort_keys=True)
-    handle, temporary = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(handle, "w") as stream:
-            stream.write(text)
-            stream.flush()
-            os.fsync(stream.fileno())
-        with contextlib.suppress(FileNotFoundError):  # the first write, or another writer moved it meanwhile
-            os.replace(path, _previous_path(path))
-        os.replace(temporary, path)
-    except BaseException:
-        Path(temporary).unlink(missing_ok=True)
-        raise
-    directory = os.open(path.parent, os.O_RDONLY)
-    try:
-        os.fsync(directory)
-    finally:
-        os.close(directory)
+    write_atomically(path, text, mode=0o600, keep_previous=_previous_path(path))
 
 
 def read_checkpoint(path: Path) -> dict[str, Any] | None:

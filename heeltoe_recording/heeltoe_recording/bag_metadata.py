@@ -19,7 +19,6 @@ machines without the ros2 command line tools.
 from __future__ import annotations
 
 import argparse
-import os
 import re
 import sqlite3
 import sys
@@ -35,6 +34,8 @@ from mcap.exceptions import McapError
 from mcap.reader import make_reader
 from rosbags.interfaces import Qos
 from rosbags.rosbag2.metadata import dump_qos_v9, parse_qos
+
+from heeltoe_ros.atomic_file import write_atomically
 
 METADATA_VERSION: Final = 9
 """rosbag2 metadata version written: 9 is what Jazzy's rosbag2 writes (QoS as a YAML list)."""
@@ -181,34 +182,15 @@ def bag_metadata(storage: Storage, files: Sequence[FileSummary], custom_data: di
     }}
 
 
-def fsync_path(path: Path) -> None:
-    """fsync a file or a folder."""
-    fd = os.open(path, os.O_RDONLY)
-    try:
-        os.fsync(fd)
-    finally:
-        os.close(fd)
-
-
 def write_metadata(bag_dir: Path, storage: Storage, files: Sequence[FileSummary],
                    custom_data: dict[str, str] | None = None) -> None:
-    """Replace ``<bag_dir>/metadata.yaml`` atomically (temporary file, fsync, rename, fsync of the folder).
+    """Replace ``<bag_dir>/metadata.yaml`` atomically (heeltoe_ros.atomic_file's guarantee: temporary
+    file, fsync, rename, fsync of the folder).
 
     On an error (a full disk) the previous metadata stays as it was and the temporary file is removed.
     """
     text = yaml.safe_dump(bag_metadata(storage, files, custom_data), default_flow_style=False, sort_keys=False)
-    final = bag_dir / METADATA_FILE
-    temporary = bag_dir / f".{METADATA_FILE}.tmp"
-    try:
-        with temporary.open("w", encoding="utf-8") as stream:
-            stream.write(text)
-            stream.flush()
-            os.fsync(stream.fileno())
-        os.replace(temporary, final)
-    except BaseException:
-        temporary.unlink(missing_ok=True)
-        raise
-    fsync_path(bag_dir)
+    write_atomically(bag_dir / METADATA_FILE, text)
 
 
 def read_metadata(bag_dir: Path) -> dict | None:

@@ -62,7 +62,6 @@ from heeltoe_recording.bag_metadata import (
     Storage,
     TopicInfo,
     file_summary,
-    fsync_path,
     listed_files,
     qos_yaml,
     read_metadata,
@@ -70,6 +69,7 @@ from heeltoe_recording.bag_metadata import (
     storage_files,
     write_metadata,
 )
+from heeltoe_ros.atomic_file import fsync_path
 
 PARTIAL_DIR = ".partial"
 MCAP_CHUNK_BYTES = 768 * 1024

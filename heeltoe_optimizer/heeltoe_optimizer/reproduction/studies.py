@@ -68,6 +68,7 @@ from heeltoe_planner.foot_trajectory import FootInterpolation, PitchInterpolatio
 from heeltoe_planner.gait_parameters import GaitParameters, without_zero_rolls
 from heeltoe_planner.phases import FootPhase
 from heeltoe_planner.robot_model import JOINT_NAMES
+from heeltoe_ros.atomic_file import write_atomically
 
 KMH = 1.0 / 3.6
 """One km/h in m/s."""
@@ -149,10 +150,8 @@ def settings_record(settings: EvaluationSettings) -> dict[str, Any]:
 
 
 def write_json(path: Path, payload: dict[str, Any]) -> None:
-    """Write ``payload`` as strict JSON (no NaN) atomically to ``path``."""
-    temporary = path.with_name(f"{path.name}.tmp.{os.getpid()}")
-    temporary.write_text(json.dumps(payload, indent=1, allow_nan=False) + "\n")
-    os.replace(temporary, path)
+    """Write ``payload`` as strict JSON (no NaN) atomically (heeltoe_ros.atomic_file) to ``path``."""
+    write_atomically(path, json.dumps(payload, indent=1, allow_nan=False) + "\n")
 
 
 def read_json(path: Path) -> dict[str, Any]:
