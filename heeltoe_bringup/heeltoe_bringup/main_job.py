@@ -21,8 +21,8 @@ Defaults are small enough for a few minutes on 2 cores and optimise REALISABLE g
 (constrained double-support split, every realisability check a constraint, see
 heeltoe_optimizer.realisability); only realisable patterns are served.  Two switches:
 
-- ``--paper`` selects the paper's GA SIZE (population 100, crossover 0.8, mutation 0.2,
-  60 generations, 0.5-2 km/h);
+- ``--paper`` selects the paper's GA SIZE (population 100, crossover 0.8, mutation 0.2; the
+  GA's default cap of 100 generations, the paper gives none; 0.5-2 km/h);
 - ``--paper-setting`` selects the paper's MODELLING, its literal reading: the
   pseudoinverse split (Eq. 14, not physically consistent) and only the three printed
   penalties.  Its optima are still checked, labelled in every output, and the sample
@@ -50,6 +50,7 @@ from heeltoe_bringup.node_table import NODES, SUITE, wired_parameters
 from heeltoe_dynamics.contacts import SPLITS, Split
 from heeltoe_optimizer.evaluation import Constraints
 from heeltoe_optimizer.evaluators import EvaluationMode
+from heeltoe_optimizer.genetic import DEFAULT_MAX_GENERATIONS, PAPER_POPULATION_SIZE
 from heeltoe_patterns.pattern_store import OBJECTIVES, Objective
 from heeltoe_ros.ros_environment import apply_to_this_process
 
@@ -103,14 +104,17 @@ def parse_arguments(argv: list[str] | None) -> RunSettings:
     parser = argparse.ArgumentParser(prog="scripts/run.sh", description=__doc__.splitlines()[0])
     parser.add_argument("--output", type=Path, default=Path("output/run"), help="folder for every output")
     parser.add_argument("--speeds-kmh", type=float, nargs="+", help="walking speeds (km/h); default 0.5 1 1.5")
-    parser.add_argument("--population", type=int, help="GA population (default 16; --paper: 100)")
-    parser.add_argument("--generations", type=int, help="GA generation cap (default 6; --paper: 60)")
+    parser.add_argument("--population", type=int, help=f"GA population (default {RunSettings.population_size}; "
+                                                        f"--paper: {PAPER_POPULATION_SIZE})")
+    parser.add_argument("--generations", type=int, help=f"GA generation cap (default {RunSettings.max_generations}; "
+                                                         f"--paper: {DEFAULT_MAX_GENERATIONS})")
     parser.add_argument("--seed", type=int, default=1)
     parser.add_argument("--split", type=Split, choices=SPLITS,
                         help="double-support split of the dynamics (default constrained; --paper-setting: "
                              "pseudoinverse, not physically consistent)")
     parser.add_argument("--paper", action="store_true",
-                        help="the paper's GA size: population 100, 60 generations, 0.5 to 2 km/h in 0.25 steps")
+                        help=f"the paper's GA size: population {PAPER_POPULATION_SIZE}, up to {DEFAULT_MAX_GENERATIONS} "
+                             "generations, 0.5 to 2 km/h in 0.25 steps")
     parser.add_argument("--paper-setting", action="store_true",
                         help="the paper's literal modelling: pseudoinverse split, only the three printed penalties "
                              "(optima may be unrealisable; labelled)")
@@ -125,7 +129,7 @@ def parse_arguments(argv: list[str] | None) -> RunSettings:
     speeds_kmh = args.speeds_kmh or ([0.5 + 0.25 * k for k in range(7)] if args.paper else [0.5, 1.0, 1.5])
     if any(not (math.isfinite(v) and v > 0.0) for v in speeds_kmh):
         parser.error(f"speeds must be positive km/h, got {speeds_kmh}")
-    population = args.population or (100 if args.paper else 16)
+    population = args.population or (PAPER_POPULATION_SIZE if args.paper else RunSettings.population_size)
     if population < 2 or population % 2:
         parser.error(f"--population must be an even number >= 2, got {population}")
     if args.front_population < 0 or args.front_population % 4 or args.front_generations < 1:
@@ -134,7 +138,8 @@ def parse_arguments(argv: list[str] | None) -> RunSettings:
     speeds = tuple(v / 3.6 for v in speeds_kmh)
     return RunSettings(
         output=args.output, speeds=speeds, population_size=population,
-        max_generations=args.generations or (60 if args.paper else 6), seed=args.seed,
+        max_generations=args.generations or (DEFAULT_MAX_GENERATIONS if args.paper else RunSettings.max_generations),
+        seed=args.seed,
         double_support_split=args.split or (Split.PSEUDOINVERSE if args.paper_setting else Split.CONSTRAINED),
         constraints=Constraints.PAPER if args.paper_setting else Constraints.REALISABLE, single_process=args.single_process,
         served_speed=min(speeds, key=lambda v: abs(v - 1.0 / 3.6)), front_population=args.front_population,

@@ -15,10 +15,10 @@
     max_goal_generations: 1000          # a larger goal max_generations is refused
     max_goal_evaluations: 100000        # population_size * max_generations above this is refused (about a day of evaluation)
     max_gaits_per_evaluation: 1000      # evaluate_gaits entries in one request; more is refused
-    population_size: 100                # Eq. 19
+    population_size: 100                # Eq. 19; = heeltoe_optimizer.genetic.PAPER_POPULATION_SIZE (a test keeps them equal)
     crossover_probability: 0.8          # Eq. 19
     mutation_probability: 0.2           # Eq. 19
-    max_generations: 60
+    max_generations: 100                # = heeltoe_optimizer.genetic.DEFAULT_MAX_GENERATIONS (the paper gives none)
     patience: 15                        # generations without improvement before stopping
     double_support_split: constrained   # "constrained" (physical contact forces, least torque) or "pseudoinverse" (Eq. 14, the paper's; not physically consistent)
     friction_coefficient: 0.6           # Coulomb mu of the constrained split and of the contact-force check

@@ -83,14 +83,21 @@ class Bounds:
         return len(self.names)
 
 
+PAPER_POPULATION_SIZE = 100
+"""Eq. 19's GA population: the default of every GA and NSGA-II run (and the optimiser node's YAML)."""
+DEFAULT_MAX_GENERATIONS = 100
+"""Generation cap of a run by default (the optimiser node's YAML too).  The paper gives none; runs
+usually stop earlier, converged (``GAConfig.patience``); the reproduction sweep ran with this cap."""
+
+
 @dataclass(frozen=True)
 class GAConfig:
     """GA settings; the defaults follow Eq. 19 where the paper gives a value."""
 
-    population_size: int = 100
+    population_size: int = PAPER_POPULATION_SIZE
     crossover_probability: float = 0.8
     mutation_probability: float = 0.2
-    max_generations: int = 100
+    max_generations: int = DEFAULT_MAX_GENERATIONS
     patience: int = 15
     """Generations without improvement beyond ``tolerance`` before stopping."""
     tolerance: float = 1e-6

@@ -63,6 +63,8 @@ from heeltoe_optimizer.evaluation import (
 from heeltoe_optimizer.evaluators import BatchEvaluator, Fitness, open_evaluator
 from heeltoe_optimizer.genetic import (
     CHECKPOINT_FORMAT,
+    DEFAULT_MAX_GENERATIONS,
+    PAPER_POPULATION_SIZE,
     Bounds,
     CheckpointError,
     StopReason,
@@ -165,10 +167,10 @@ class ReferencePoint:
 class ParetoConfig:
     """NSGA-II settings; variation as the single-objective GA's (Eq. 19 where it gives one)."""
 
-    population_size: int = 100
+    population_size: int = PAPER_POPULATION_SIZE
     crossover_probability: float = 0.8
     mutation_probability: float = 0.2
-    max_generations: int = 100
+    max_generations: int = DEFAULT_MAX_GENERATIONS
     patience: int = 15
     """Generations without hypervolume growth beyond ``tolerance`` before stopping."""
     tolerance: float = 1e-6

@@ -19,9 +19,9 @@ surface around the 1 km/h min-energy optimum, the split of every optimum).
 
 The sweep runs the DEAP GA of ``genetic`` over Table 5's genome (``search_space``) once per
 (speed, objective), all with the same seed, evaluated on a ``PoolEvaluator`` over every
-core by default.  GA defaults: Eq. 19's population 100, crossover 0.8, mutation 0.2; the
-paper gives no generation count, so a run stops when its best fitness has not improved by
-more than 1e-6 for 15 generations ("converged") or at 100 generations ("max_generations").
+core by default.  GA defaults (``genetic.GAConfig``): Eq. 19's population 100, crossover 0.8,
+mutation 0.2; the paper gives no generation count, so a run stops when its best fitness has not
+improved by more than 1e-6 for 15 generations ("converged") or at 100 generations ("max_generations").
 Each (speed, objective) result is written to the JSON as soon as it is known, and a run
 given ``--checkpoint-dir`` resumes after a kill.
 
@@ -75,8 +75,8 @@ KMH = 1.0 / 3.6
 DEFAULT_SPEEDS_KMH: tuple[float, ...] = (0.5, 0.75, 1.0, 1.25, 1.5, 1.75, 2.0)
 SURFACE_SPEED_KMH = 1.0
 """Speed of the paper's Fig. 12-13 surfaces."""
-DEFAULT_GA = GAConfig(population_size=100, crossover_probability=0.8, mutation_probability=0.2,
-                      max_generations=100, patience=15, tolerance=1e-6)
+DEFAULT_GA = GAConfig()
+"""genetic's defaults: Eq. 19's population, crossover and mutation, its generation cap and convergence."""
 QUICK_GA = GAConfig(population_size=8, max_generations=2, patience=2, elite_count=2, hall_of_fame_size=4)
 QUICK_SPEEDS_KMH: tuple[float, ...] = (0.75, 1.5)
 QUICK_PARETO = ParetoConfig(population_size=8, max_generations=2, patience=2)
