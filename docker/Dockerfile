@@ -12,9 +12,11 @@ RUN apt-get update && apt-get install -y --no-install-recommends \
     && rm -rf /var/lib/apt/lists/*
 
 WORKDIR /opt/heeltoe
-# Debian's Python is externally managed; these are heeltoe's pip-only dependencies.
-RUN pip3 install --no-cache-dir --break-system-packages \
-        deap==1.4.4 rosbags==0.11.9 tqdm==4.70.1 mcap==1.6.0 mujoco==4.0.0 dask==2026.8.0 distributed==2026.8.0
+# Debian's Python is externally managed; the pip-only dependencies and their pins come from
+# requirements/not-in-apt.txt, the one place they are pinned. numpy, scipy, sympy, numba and
+# matplotlib are Ubuntu's (apt above): the ROS message extensions are built against its numpy.
+COPY requirements/not-in-apt.txt requirements/not-in-apt.txt
+RUN pip3 install --no-cache-dir --break-system-packages -r requirements/not-in-apt.txt
 
 COPY heeltoe_msgs src/heeltoe_msgs
 COPY heeltoe_ros src/heeltoe_ros

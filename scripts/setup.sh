@@ -32,7 +32,7 @@ if [ ! -x "$venv/bin/python" ]; then
 fi
 
 # --- 2. Pinned packages -----------------------------------------------------------------
-requirements=("$repo/requirements/ros-jazzy.txt" "$repo/requirements/python.txt" "$repo/requirements/constraints.txt")
+requirements=("$repo/requirements/ros-jazzy.txt" "$repo/requirements/python.txt" "$repo/requirements/not-in-apt.txt" "$repo/requirements/constraints.txt")
 wanted="$(fingerprint "${requirements[@]}")"
 stamp="$venv/.heeltoe-requirements"
 if [ "$(cat "$stamp" 2>/dev/null)" != "$wanted" ]; then
