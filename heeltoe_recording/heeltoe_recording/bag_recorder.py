@@ -35,14 +35,13 @@ import contextlib
 import os
 import re
 import shutil
-import signal
 import sqlite3
 import threading
 import time
 from collections.abc import Callable, Iterable, Sequence
 from importlib.metadata import version
 from pathlib import Path
-from types import FrameType, TracebackType
+from types import TracebackType
 from typing import Any, BinaryIO
 
 import yaml
@@ -306,7 +305,8 @@ class SplitBagRecorder:
         self._closed = False
         self._lock = threading.Lock()
         self._close_requested = False
-        self._on_requested_close: Callable[[], None] | None = None
+        self.after_requested_close: Callable[[], None] | None = None
+        """Called once a close that :meth:`request_close` asked for has happened (outside the lock)."""
         self.bag_dir.mkdir(parents=True, exist_ok=True)
         existing = read_metadata(self.bag_dir)
         if existing is not None and existing.get("storage_identifier") != storage:
@@ -384,12 +384,6 @@ class SplitBagRecorder:
             self._file.writer.flush()
             self._last_flush = time.monotonic()
 
-    def write_message(self, topic: str, timestamp_ns: int, message: object) -> None:
-        """Serialize ``message`` (a rosbags typestore object) with rosbags and record it."""
-        if topic not in self._topics:
-            raise RecorderError(f"topic {topic} was not added")
-        self.write(topic, timestamp_ns, self.typestore.serialize_cdr(message, self._topics[topic][0].msgtype))
-
     def close(self) -> None:
         """Finish the open file and stop (idempotent; after a stop, only marks the recorder closed)."""
         with self._lock:
@@ -418,8 +412,8 @@ class SplitBagRecorder:
             self._close_locked()
         finally:
             self._lock.release()
-        if self._on_requested_close is not None:
-            self._on_requested_close()
+        if self.after_requested_close is not None:
+            self.after_requested_close()
 
     def _check_open(self) -> None:
         if self.stopped_reason is not None:
@@ -477,40 +471,3 @@ class SplitBagRecorder:
         self.files.append(file_summary(final))
         write_metadata(self.bag_dir, self.storage, self.files)
         return final
-
-
-def install_close_on_signals(
-    recorder: SplitBagRecorder, signals: Sequence[int] = (signal.SIGINT, signal.SIGTERM)
-) -> None:
-    """On any of ``signals``, close ``recorder`` (after a write in progress), then act as before.
-
-    "As before" is the handler that was installed: a callable one is called (SIGINT's
-    default raises KeyboardInterrupt), ``SIG_DFL`` terminates the process by the
-    signal, ``SIG_IGN`` does nothing. Call from the main thread.
-    """
-    previous = {signum: signal.getsignal(signum) for signum in signals}
-    received: list[int] = []
-
-    def chain(signum: int, frame: FrameType | None) -> None:
-        handler = previous[signum]
-        if callable(handler):
-            handler(signum, frame)
-        elif handler == signal.SIG_DFL:
-            signal.signal(signum, signal.SIG_DFL)
-            os.kill(os.getpid(), signum)
-
-    def on_signal(signum: int, frame: FrameType | None) -> None:
-        if recorder.closed:
-            chain(signum, frame)
-            return
-        received.append(signum)
-        recorder.request_close()
-
-    def after_close() -> None:
-        # Deliver the signal again: the handler above now finds the recorder closed and chains.
-        if received:
-            os.kill(os.getpid(), received.pop())
-
-    recorder._on_requested_close = after_close
-    for signum in signals:
-        signal.signal(signum, on_signal)

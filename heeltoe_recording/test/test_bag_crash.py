@@ -33,12 +33,12 @@ from heeltoe_recording.bag_metadata import file_summary, listed_files, read_meta
 from heeltoe_recording.bag_recorder import (
     RecordingStopped,
     SplitBagRecorder,
-    install_close_on_signals,
     jazzy_typestore,
     unfinished_files,
 )
 from heeltoe_recording.bag_salvage import SALVAGED_DIR, UNRECOVERED_DIR, salvage_bag
 from heeltoe_recording.bag_salvage import main as salvage_main
+from heeltoe_testing.recorder_support import install_close_on_signals
 
 TOPIC = "/joint_states"
 MSGTYPE = "sensor_msgs/msg/JointState"
@@ -56,6 +56,11 @@ def numbered_state(typestore, number: int, growing: bool = False):
                       velocity=np.full(number + 1 if growing else 1, 0.5), effort=np.array([]))
 
 
+def record_state(recorder: SplitBagRecorder, timestamp_ns: int, state) -> None:
+    """Serialize a JointState of the recorder's typestore and record it on TOPIC."""
+    recorder.write(TOPIC, timestamp_ns, recorder.typestore.serialize_cdr(state, MSGTYPE))
+
+
 def run_recorder(out: str, storage: str, growing: bool) -> None:
     typestore = jazzy_typestore()
     recorder = SplitBagRecorder(
@@ -68,7 +73,7 @@ def run_recorder(out: str, storage: str, growing: bool) -> None:
     try:
         while True:
             try:
-                recorder.write_message(TOPIC, 1_000_000_000 + number * 1_000_000, numbered_state(typestore, number, growing))
+                record_state(recorder, 1_000_000_000 + number * 1_000_000, numbered_state(typestore, number, growing))
             except RecordingStopped as stop:
                 print(f"stopped {stop}", flush=True)
                 while True:
@@ -319,7 +324,7 @@ def test_salvage_refuses_to_write_on_a_full_disk_and_changes_nothing(tmp_path: P
     recorder = SplitBagRecorder(out, split_messages=1000, flush_seconds=0.0, typestore=typestore)
     recorder.add_topic(TOPIC, MSGTYPE)
     for n in range(20):
-        recorder.write_message(TOPIC, n, numbered_state(typestore, n))
+        record_state(recorder, n, numbered_state(typestore, n))
     (partial,) = unfinished_files(out)  # as a kill leaves it
     content = (partial / f"{partial.name}.mcap").read_bytes()
 
@@ -365,7 +370,7 @@ def closed_mcap_file(out: Path, count: int, flush_seconds: float = 0.0) -> Path:
                           typestore=typestore) as recorder:
         recorder.add_topic(TOPIC, MSGTYPE)
         for number in range(count):
-            recorder.write_message(TOPIC, 1_000_000_000 + number, numbered_state(typestore, number))
+            record_state(recorder, 1_000_000_000 + number, numbered_state(typestore, number))
     (path,) = listed_files(out)
     return path
 
