@@ -27,7 +27,14 @@ from heeltoe_patterns.pattern_store import PatternMetrics, PatternStore, Provena
 from heeltoe_planner.gait import plan_cycle
 from heeltoe_planner.gait_parameters import GaitParameters
 from heeltoe_planner.robot_model import JOINT_NAMES, load_robot_model
-from heeltoe_planner.ros.messages import duration_from_seconds, motion_from_message, seconds_from_duration
+from heeltoe_planner.ros.messages import (
+    COORDINATES,
+    duration_from_seconds,
+    motion_from_message,
+    motion_from_sampled_message,
+    seconds_from_duration,
+    unpacked_pattern,
+)
 from heeltoe_planner.walk import WalkParameters, plan_walk
 from heeltoe_ros.qos import CONTROLLER_QOS, request_queue_qos
 
@@ -88,11 +95,12 @@ def server(shared_node, store_path):
                       parameters={"store_path": str(store_path)})
 
 
-def get(call_service, speed: float, objective: str = "min_energy", allow_unverified: bool = True
-        ) -> GetPattern.Response:
+def get(call_service, speed: float, objective: str = "min_energy", allow_unverified: bool = True,
+        packed: bool = False) -> GetPattern.Response:
     """The test store's patterns were never physics-checked; most tests ask for them anyway."""
     return call_service(GetPattern, "/get_pattern", GetPattern.Request(speed=speed, objective=objective,
-                                                                       allow_unverified=allow_unverified))
+                                                                       allow_unverified=allow_unverified,
+                                                                       packed=packed))
 
 
 def test_only_physics_checked_patterns_are_served_unless_asked_otherwise(server, call_service):
@@ -119,6 +127,32 @@ def test_exact_request_serves_the_stored_pattern(server, call_service, store_pat
     assert response.pattern.parameters.speed == 0.3
     assert response.pattern.parameters.step_length == pytest.approx(GaitParameters().step_length)
     assert response.pattern.metrics.stability_margin == pytest.approx(0.020)
+
+
+@pytest.mark.parametrize("speed, served", [(0.3, 0.3), (0.23, 0.2)])
+def test_packed_and_trajectory_answers_hold_the_same_samples(server, call_service, store_path, speed, served):
+    # Asked in both forms, one after the other (the server's answer cache must keep them apart),
+    # the packed arrays are the stored ones bit for bit, and the trajectory form is exactly
+    # what the packed one converts to: the same positions, rates, phases, times to the ns.
+    trajectories, packed = get(call_service, speed), get(call_service, speed, packed=True)
+    assert trajectories.success and packed.success, (trajectories.message, packed.message)
+    assert (packed.exact, packed.message) == (trajectories.exact, trajectories.message)
+    assert not packed.pattern.joint_trajectory.points and not packed.pattern.base_trajectory.points
+    assert not len(packed.pattern.right_foot_phase) and not len(packed.pattern.left_foot_phase)
+    assert not len(trajectories.samples.time) and not len(trajectories.samples.positions)
+    with PatternStore(store_path, MODEL.fingerprint, create=False) as store:
+        stored = store.get("min_energy", served)
+    assert list(packed.samples.coordinate_names) == list(COORDINATES)
+    assert packed.samples.robot_model_fingerprint == MODEL.fingerprint
+    motion, from_trajectories = motion_from_sampled_message(packed.samples), motion_from_message(trajectories.pattern)
+    for name in ("time", "q", "qd", "qdd", "phase"):
+        assert getattr(motion, name).dtype == stored.arrays[name].dtype
+        assert getattr(motion, name).tobytes() == stored.arrays[name].tobytes(), name
+    for name in ("q", "qd", "qdd", "phase"):
+        assert getattr(from_trajectories, name).tobytes() == getattr(motion, name).tobytes(), name
+    assert [duration_from_seconds(t) for t in motion.time] == [
+        point.time_from_start for point in trajectories.pattern.joint_trajectory.points]
+    assert unpacked_pattern(packed.pattern, packed.samples) == trajectories.pattern
 
 
 @pytest.mark.parametrize("speed, served", [(0.27, 0.3), (0.23, 0.2), (0.25, 0.2), (0.3 + 5e-7, 0.3)])
@@ -148,6 +182,18 @@ def test_every_bad_request_is_refused_and_the_node_keeps_serving(server, call_se
         assert not response.success and reason in response.message, (speed, objective, response.message)
         assert get(call_service, 0.2).success
     assert server.process.poll() is None
+
+
+def test_a_malformed_packed_request_is_refused_with_the_reason(server, call_service):
+    for speed, objective, reason in ERRORS:
+        response = get(call_service, speed, objective, packed=True)
+        assert not response.success and reason in response.message, (speed, objective, response.message)
+        assert not len(response.samples.time)
+    for selection, reason in (("fastest", "unknown selection 'fastest'"), ("least_energy", "holds no Pareto fronts")):
+        response = call_service(GetPattern, "/get_pattern", GetPattern.Request(speed=0.3, selection=selection,
+                                                                               packed=True))
+        assert not response.success and reason in response.message, response.message
+    assert get(call_service, 0.2, packed=True).success and server.process.poll() is None
 
 
 def test_list_patterns_all_one_objective_and_unknown(server, call_service):

@@ -2,7 +2,10 @@
 
 Services:
 
-- ``get_pattern`` (heeltoe_msgs/GetPattern): the pattern of an objective at a speed (m/s).
+- ``get_pattern`` (heeltoe_msgs/GetPattern): the pattern of an objective at a speed (m/s),
+  its samples in the pattern's two JointTrajectory or, with ``packed``, as the compact
+  arrays of the response's ``samples`` (heeltoe_planner.ros.messages.unpacked_pattern turns
+  one into the other; Python clients read the packed form about a hundred times faster).
   Only realisable patterns (every realisability check passed, see
   heeltoe_optimizer.realisability) are served unless the request sets
   ``allow_unrealisable``; a refusal names the nearest unrealisable pattern's failed checks.
@@ -33,7 +36,8 @@ Handing a pattern to a controller (``controller_output``): ``none``; ``once``
 (default): each successful ``get_pattern`` also publishes the pattern's complete walk
 (heeltoe_planner.walk: from standing, ``served_cycles`` cycles, back to standing,
 planned from the stored parameters) as trajectory_msgs/JointTrajectory on
-``controller_topic``, from rest to rest; ``stream``: from ``stream_lead`` s after the
+``controller_topic``, from rest to rest, serialised once per pattern and then published as
+those bytes; ``stream``: from ``stream_lead`` s after the
 request, publishes at ``stream_rate`` Hz chunks of the same walk, each from its time
 to the walk's end on one time grid (see ``heeltoe_patterns.controller_trajectory``),
 until the walk ends, the next request replaces it or the node stops. Positions,
@@ -81,11 +85,12 @@ from collections.abc import Callable
 from pathlib import Path
 
 from rclpy.node import Node
+from rclpy.serialization import serialize_message
 from rclpy.service import Service
 from trajectory_msgs.msg import JointTrajectory
 
 from heeltoe_msgs.msg import FrontSummary as FrontSummaryMsg
-from heeltoe_msgs.msg import GaitMetrics, GaitPattern
+from heeltoe_msgs.msg import GaitMetrics, GaitPattern, SampledCycle
 from heeltoe_msgs.msg import GaitParameters as GaitParametersMsg
 from heeltoe_msgs.msg import PatternSummary as PatternSummaryMsg
 from heeltoe_msgs.srv import GetPattern, ListPatterns
@@ -110,7 +115,7 @@ from heeltoe_patterns.pattern_store import (
 from heeltoe_planner.errors import GaitPlanningError, quoted
 from heeltoe_planner.gait_parameters import GaitParameters, gait_parameters_of
 from heeltoe_planner.robot_model import JOINT_NAMES, RobotModel, RobotModelError, load_robot_model
-from heeltoe_planner.ros.messages import samples_to_message
+from heeltoe_planner.ros.messages import samples_to_message, samples_to_sampled_message
 from heeltoe_planner.walk import WalkParameters, plan_walk
 from heeltoe_ros.node_main import run_node
 from heeltoe_ros.node_parameters import NodeSettings, ParameterSpec
@@ -190,16 +195,25 @@ def unverified_message(pattern: StoredPattern) -> str:
             f"physics check of its complete walk ({why}); set allow_unverified to serve it anyway")
 
 
-def pattern_message(pattern: StoredPattern) -> GaitPattern:
-    """A stored pattern as heeltoe_msgs/GaitPattern; ServeError if it lacks its samples."""
+def pattern_message(pattern: StoredPattern, packed: bool = False) -> tuple[GaitPattern, SampledCycle]:
+    """A stored pattern as heeltoe_msgs/GaitPattern and, ``packed``, its samples as a SampledCycle
+    (the GaitPattern's trajectories and foot phases then empty; else the SampledCycle is);
+    ServeError if it lacks its samples."""
     missing = [name for name in SAMPLE_ARRAYS if name not in pattern.arrays]
     if missing:
         raise ServeError(f"stored pattern {pattern.id} lacks arrays {', '.join(missing)}")
-    arrays = pattern.arrays
-    message = samples_to_message(arrays["time"], arrays["q"], arrays["qd"], arrays["qdd"], arrays["phase"],
-                                 pattern.model_fingerprint, gait_parameters_message(pattern), pattern.objective)
+    times, q, qd, qdd, phase = (pattern.arrays[name] for name in SAMPLE_ARRAYS)
+    parameters = gait_parameters_message(pattern)
+    if packed:
+        message = GaitPattern(parameters=parameters, robot_model_fingerprint=pattern.model_fingerprint,
+                              objective=pattern.objective)
+        packed_samples = samples_to_sampled_message(times, q, qd, qdd, phase, pattern.model_fingerprint)
+    else:
+        message = samples_to_message(times, q, qd, qdd, phase, pattern.model_fingerprint, parameters,
+                                     pattern.objective)
+        packed_samples = SampledCycle()
     message.metrics = metrics_message(pattern)
-    return message
+    return message, packed_samples
 
 
 
@@ -251,7 +265,7 @@ class ReceptionTimedService(Service):
         return self.received.pop(id(request), 0)
 
 MESSAGE_CACHE_SIZE = 64
-"""Built pattern messages, answers and controller walks kept for reuse (each about 150 kB)."""
+"""Built pattern messages, answers and controller walks kept for reuse (each about 150-500 kB)."""
 
 SERVE, REFUSE, DROP = "serve", "refuse", "drop"
 """What becomes of a waiting request (stale_request_decision)."""
@@ -340,12 +354,13 @@ class PatternServerNode(Node):
         self.dropped = 0
         self.store: PatternStore | None = None
         self.store_problem = ""
-        self.message_cache: dict[tuple[int, str], GaitPattern] = {}
+        self.message_cache: dict[tuple[int, str, bool], tuple[GaitPattern, SampledCycle]] = {}
         self.answer_cache: dict[tuple, tuple[GetPattern.Response, StoredPattern]] = {}
         """Successful get_pattern answers by request (and the settings they depend on); valid
         while the store's content_version is ``answers_version``."""
         self.answers_version: tuple[int, int] | None = None
-        self.controller_cache: dict[tuple[int, str, int], JointTrajectory | JointWalk] = {}
+        self.controller_cache: dict[tuple[int, str, int], bytes | JointWalk] = {}
+        """``once``: the complete walk's JointTrajectory, serialised; ``stream``: the walk."""
         if not self.store_path.is_file():
             raise PatternStoreError(f"{self.store_path}: no pattern store file")
         try:
@@ -457,26 +472,27 @@ class PatternServerNode(Node):
                                          realisable_only=not request.allow_unrealisable,
                                          verified_only=not request.allow_unverified)
 
-    def message_of(self, pattern: StoredPattern) -> GaitPattern:
-        """The pattern's message, built once per stored content (id and checksum) and reused.
+    def message_of(self, pattern: StoredPattern, packed: bool) -> tuple[GaitPattern, SampledCycle]:
+        """The pattern's messages (``pattern_message``), built once per stored content (id and
+        checksum) and form, and reused.
 
         Building the ~1000 trajectory points costs more than serving them; a stored
         pattern never changes (a replacement gets a new id), so its message is cached.
         """
-        key = (pattern.id, pattern.checksum)
-        message = self.message_cache.get(key)
-        if message is None:
-            if len(self.message_cache) >= MESSAGE_CACHE_SIZE:
-                self.message_cache.pop(next(iter(self.message_cache)))
-            message = self.message_cache[key] = pattern_message(pattern)
-        return message
+        key = (pattern.id, pattern.checksum, packed)
+        messages = self.message_cache.get(key)
+        if messages is None:
+            messages = pattern_message(pattern, packed)
+            self.remember(self.message_cache, key, messages)
+        return messages
 
     def cached_answer(self, request: GetPattern.Request) -> tuple[tuple, tuple[GetPattern.Response, StoredPattern] | None]:
         """The request's cache key and its cached answer if the store has not changed since
         (any commit, by any process, empties the cache), else None."""
         settings = self.parameters.current
         key = (request.objective, request.speed, request.allow_unrealisable, request.allow_unverified,
-               request.selection, request.min_margin, request.max_energy, settings.exact_speed_tolerance)
+               request.selection, request.min_margin, request.max_energy, request.packed,
+               settings.exact_speed_tolerance)
         if self.store is None or not settings.answer_cache:
             return key, None
         version = self.store.content_version()
@@ -511,7 +527,7 @@ class PatternServerNode(Node):
                 served = self.find(request.objective, request.speed, request.allow_unrealisable)
             if not (request.allow_unverified or served.pattern.metrics.physics_passed):
                 raise ServeError(unverified_message(served.pattern))
-            response.pattern = self.message_of(served.pattern)
+            response.pattern, response.samples = self.message_of(served.pattern, request.packed)
             self.hand_to_controller(served.pattern)
         except (ServeError, ControllerTrajectoryError) as error:
             response.success, response.message = False, str(error)
@@ -580,16 +596,19 @@ class PatternServerNode(Node):
         settings = self.parameters.current
         key = (pattern.id, pattern.checksum, settings.served_cycles)
         if self.controller_output == "once":
-            trajectory = self.controller_cache.get(key) if settings.answer_cache else None
-            if trajectory is None:
+            # rclpy converts a JointTrajectory point by point on each publish (tens of ms for a
+            # complete walk); its serialised bytes are published as they are.
+            serialised = self.controller_cache.get(key) if settings.answer_cache else None
+            if not isinstance(serialised, bytes):
                 trajectory = walk_trajectory(served_walk(pattern, settings.served_cycles, self.model))
                 self.check_for_controller(trajectory)
+                serialised = serialize_message(trajectory)
                 if settings.answer_cache:
-                    self.remember(self.controller_cache, key, trajectory)
-            self.controller_publisher.publish(trajectory)
+                    self.remember(self.controller_cache, key, serialised)
+            self.controller_publisher.publish(serialised)
             return
         walk = self.controller_cache.get(key) if settings.answer_cache else None
-        if walk is None:
+        if not isinstance(walk, JointWalk):
             walk = served_walk(pattern, settings.served_cycles, self.model)
             if settings.answer_cache:
                 self.remember(self.controller_cache, key, walk)

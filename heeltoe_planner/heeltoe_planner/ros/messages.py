@@ -1,9 +1,13 @@
 """Conversions between heeltoe's arrays and its ROS messages (used by every node).
 
 The numerical core never imports this module; nodes use it to turn messages into
-arrays and back.  A pattern's samples travel as two trajectory_msgs/JointTrajectory:
-the six joints (URDF names) and the floating base (hip_x, hip_z in m, world frame;
-trunk_pitch in rad), with the same time_from_start.
+arrays and back.  A pattern's samples travel either as two trajectory_msgs/JointTrajectory
+(GaitPattern: the six joints, URDF names, and the floating base, hip_x, hip_z in m, world
+frame, trunk_pitch in rad, with the same time_from_start) or packed as one SampledCycle of
+row-major float64 arrays, whose conversion by rclpy is a copy of bytes where the
+trajectories' costs milliseconds of per-point objects.  ``unpacked_pattern`` turns the
+packed form into the trajectory form; ``motion_from_message`` and
+``motion_from_sampled_message`` read either into arrays.
 """
 
 from __future__ import annotations
@@ -127,14 +131,31 @@ def motion_from_message(pattern: GaitPattern, minimum_samples: int = 3) -> Sampl
     return SampledMotion(time=time, q=q, qd=qd, qdd=qdd, phase=_phases(pattern, time.shape[0]))
 
 
+def samples_to_sampled_message(time: np.ndarray, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray,
+                               phase: np.ndarray, model_fingerprint: str) -> SampledCycle:
+    """Sampled motion (as for ``samples_to_message``) as the compact SampledCycle, columns in COORDINATES order."""
+    return SampledCycle(
+        coordinate_names=list(COORDINATES), time=float64_field(time), positions=float64_field(q),
+        velocities=float64_field(qd), accelerations=float64_field(qdd),
+        right_foot_phase=np.asarray(phase[:, 0]).astype(np.uint8).tobytes(),
+        left_foot_phase=np.asarray(phase[:, 1]).astype(np.uint8).tobytes(),
+        robot_model_fingerprint=model_fingerprint)
+
+
 def cycle_to_sampled_message(cycle: GaitCycle) -> SampledCycle:
     """A planned cycle as the compact SampledCycle of the batch services."""
-    return SampledCycle(
-        coordinate_names=list(COORDINATES), time=float64_field(cycle.time), positions=float64_field(cycle.q),
-        velocities=float64_field(cycle.qd), accelerations=float64_field(cycle.qdd),
-        right_foot_phase=cycle.phase[:, 0].astype(np.uint8).tobytes(),
-        left_foot_phase=cycle.phase[:, 1].astype(np.uint8).tobytes(),
-        robot_model_fingerprint=cycle.model.fingerprint)
+    return samples_to_sampled_message(cycle.time, cycle.q, cycle.qd, cycle.qdd, cycle.phase, cycle.model.fingerprint)
+
+
+def unpacked_pattern(pattern: GaitPattern, samples: SampledCycle) -> GaitPattern:
+    """A packed get_pattern answer (``pattern`` without its samples, ``samples`` holding them) as the
+    GaitPattern the same request without ``packed`` is answered with: the samples in its two
+    trajectories and foot phases.  PatternMessageError if ``samples`` is malformed."""
+    motion = motion_from_sampled_message(samples)
+    unpacked = samples_to_message(motion.time, motion.q, motion.qd, motion.qdd, motion.phase,
+                                  pattern.robot_model_fingerprint, pattern.parameters, pattern.objective)
+    unpacked.metrics = pattern.metrics
+    return unpacked
 
 
 def motion_from_sampled_message(cycle: SampledCycle, minimum_samples: int = 3) -> SampledMotion:
