@@ -5,7 +5,9 @@ Services:
 - ``get_pattern`` (heeltoe_msgs/GetPattern): the pattern of an objective at a speed (m/s),
   its samples in the pattern's two JointTrajectory or, with ``packed``, as the compact
   arrays of the response's ``samples`` (heeltoe_planner.ros.messages.unpacked_pattern turns
-  one into the other; Python clients read the packed form about a hundred times faster).
+  one into the other).  rclpy converts the packed form by copying bytes, the trajectories
+  point object by point object: for a 640-sample cycle, under a millisecond against tens of
+  milliseconds on each side (bench/bench_server.py).
   Only realisable patterns (every realisability check passed, see
   heeltoe_optimizer.realisability) are served unless the request sets
   ``allow_unrealisable``; a refusal names the nearest unrealisable pattern's failed checks.
