@@ -170,7 +170,7 @@ def in_process_breakdown(store: Path, speed: float, repeats: int = 100) -> dict[
     from rclpy.serialization import deserialize_message, serialize_message
 
     from heeltoe_msgs.srv import GetPattern
-    from heeltoe_patterns.controller_trajectory import walk_trajectory
+    from heeltoe_patterns.controller_trajectory import serialised_trajectory, walk_trajectory
     from heeltoe_patterns.ros.pattern_server_node import PatternServerNode, served_walk
     from heeltoe_planner.ros.messages import motion_from_message, motion_from_sampled_message
 
@@ -211,7 +211,7 @@ def in_process_breakdown(store: Path, speed: float, repeats: int = 100) -> dict[
             lambda received=received, packed=packed: read[packed](received), repeats // 5)
     figures[f"serialise the complete walk's JointTrajectory ({len(walk_message.points)} points, "
             f"{served_cycles} cycles) for the controller topic, once per pattern"] = per_call_ms(
-        lambda: serialize_message(walk_message), repeats // 10)
+        lambda: serialised_trajectory(walk_message), repeats // 10)
     return figures
 
 

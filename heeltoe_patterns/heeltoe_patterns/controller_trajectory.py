@@ -17,7 +17,8 @@ replaces the rest of the one before it.  The stream ends with the walk.
 
 :func:`controller_rejection` mirrors the JTC's own validation (Jazzy), and
 :func:`sender_problems` what the JTC does not check but a sender must (NaN, Inf,
-duplicate joint names).
+duplicate joint names).  :func:`serialised_trajectory` is a trajectory's wire form for
+publishing it again and again without rclpy converting it point by point each time.
 """
 
 from __future__ import annotations
@@ -26,6 +27,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from rclpy.serialization import serialize_message
 from trajectory_msgs.msg import JointTrajectory
 
 from heeltoe_planner.robot_model import JOINT_NAMES
@@ -107,6 +109,49 @@ def stream_chunk(walk: JointWalk, chunk: int, period: float, stream_start_ns: in
     return trajectory
 
 
+CDR_ENCAPSULATION = 4
+"""Bytes of the CDR encapsulation header that starts a serialised ROS 2 message."""
+
+
+def cdr_length(trajectory: JointTrajectory) -> int:
+    """Bytes of ``trajectory`` in plain little-endian CDR (XCDR1) as rmw_fastrtps encodes it:
+    each primitive aligned to its size from the end of the encapsulation header, a string
+    or sequence preceded by its uint32 length, the elements of an empty sequence not aligned."""
+
+    def aligned(offset: int, size: int) -> int:
+        return offset + -offset % size
+
+    def after_string(offset: int, text: str) -> int:
+        return aligned(offset, 4) + 4 + len(text.encode()) + 1
+
+    offset = after_string(8, trajectory.header.frame_id)  # after header.stamp (int32 sec, uint32 nanosec)
+    offset = aligned(offset, 4) + 4
+    for name in trajectory.joint_names:
+        offset = after_string(offset, name)
+    offset = aligned(offset, 4) + 4
+    for point in trajectory.points:
+        for values in (point.positions, point.velocities, point.accelerations, point.effort):
+            offset = aligned(offset, 4) + 4
+            if len(values):
+                offset = aligned(offset, 8) + 8 * len(values)
+        offset = aligned(offset, 4) + 8  # time_from_start: int32 sec, uint32 nanosec
+    return CDR_ENCAPSULATION + offset
+
+
+def serialised_trajectory(trajectory: JointTrajectory) -> bytes:
+    """``trajectory`` serialised exactly as a publisher sends it, for ``Publisher.publish`` to send as is.
+
+    rclpy's ``serialize_message`` returns as many bytes as rmw_fastrtps estimated, which for a
+    JointTrajectory is more than the encoding (by 11956 bytes, 8 per point, for a 1495-point
+    walk), the rest being uninitialised memory; published so, a strict reader such as rosbags
+    refuses the message.  So the bytes are cut to the encoding's length.
+    """
+    serialised = serialize_message(trajectory)
+    length = cdr_length(trajectory)
+    if length > len(serialised):
+        raise ControllerTrajectoryError(f"the trajectory's CDR encoding is {len(serialised)} bytes, fewer than the "
+                                        f"{length} its fields need")
+    return serialised[:length]
 
 
 def controller_rejection(trajectory: JointTrajectory, controller_joints: tuple[str, ...] = JOINT_NAMES, *,

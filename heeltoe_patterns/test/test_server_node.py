@@ -12,6 +12,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from rclpy.serialization import deserialize_message
+from rosbags.typesys import Stores, get_typestore
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from heeltoe_msgs.srv import GetPattern, ListPatterns
@@ -20,6 +22,7 @@ from heeltoe_patterns.controller_trajectory import (
     JointWalk,
     controller_rejection,
     sender_problems,
+    serialised_trajectory,
     stream_chunk,
     walk_trajectory,
 )
@@ -252,18 +255,25 @@ def test_missing_or_unreadable_store_exits_2_with_one_line(tmp_path, content):
 def test_served_trajectory_is_what_the_controller_accepts(server, ros_node, call_service, spin_until, store_path):
     received: list[JointTrajectory] = []
     subscription = ros_node.create_subscription(JointTrajectory, CONTROLLER_TOPIC, received.append, CONTROLLER_QOS)
+    wire: list[bytes] = []  # what a recorder stores: the bytes as they arrived
+    raw_subscription = ros_node.create_subscription(JointTrajectory, CONTROLLER_TOPIC, wire.append, CONTROLLER_QOS,
+                                                    raw=True)
     # Each get publishes the trajectory once, volatile.  This reader matches the server's
     # writer at once (its participant already knows it); the writer learns of the reader
     # one discovery message later, so a first publish can miss it: ask again until it arrives.
     assert spin_until(lambda: subscription.get_publisher_count() > 0, 10)
     for _ in range(5):
         assert get(call_service, 0.2).success
-        if spin_until(lambda: received, 2):
+        if spin_until(lambda: received and wire, 2):
             break
-    assert received, "no trajectory reached the controller topic"
+    assert received and wire, "no trajectory reached the controller topic"
     ros_node.destroy_subscription(subscription)
+    ros_node.destroy_subscription(raw_subscription)
     trajectory = received[0]
     assert controller_rejection(trajectory) == "" and sender_problems(trajectory) == ""
+    # Published as bytes serialised once: a strict reader (rosbags, as bag_analysis uses) reads them.
+    recorded = get_typestore(Stores.ROS2_JAZZY).deserialize_cdr(wire[0], "trajectory_msgs/msg/JointTrajectory")
+    assert len(recorded.points) == len(trajectory.points)
     # The complete walk of the stored parameters (speed from the key), served_cycles (2) cycles.
     walk = plan_walk(GaitParameters(speed=0.2, sample_rate=100.0), MODEL, WalkParameters(cycles=2))
     assert len(trajectory.points) == walk.time.size
@@ -375,6 +385,38 @@ JTC_RULES = [
     (_effort, "no effort command interface"),
     (_moving_end, "non-zero velocity"),
 ]
+
+
+def _odd_names(t):
+    t.header.frame_id = "base"
+    t.joint_names = ["a", "bc", "def", "ghij", "klmno", "pqrstu"]
+
+
+def _partial_with_effort(t):
+    t.joint_names = t.joint_names[:5]
+    for point in t.points:
+        point.positions, point.velocities, point.effort = point.positions[:5], [], [1.0] * 5
+        point.accelerations = point.accelerations[:5]
+
+
+@pytest.mark.parametrize("vary", [lambda t: None, _odd_names, _partial_with_effort, _no_points],
+                         ids=["walk", "odd-names", "partial-with-effort", "no-points"])
+def test_a_serialised_trajectory_is_exactly_its_encoding(vary):
+    # The bytes the server publishes: what rclpy reads back as the same message, not one byte
+    # more (one fewer cannot be read), and what rosbags, an independent CDR reader, reads too.
+    trajectory = good_trajectory()
+    vary(trajectory)
+    wire = serialised_trajectory(trajectory)
+    assert deserialize_message(wire, JointTrajectory) == trajectory
+    with pytest.raises(Exception, match="deserialize"):
+        deserialize_message(wire[:-1], JointTrajectory)
+    read = get_typestore(Stores.ROS2_JAZZY).deserialize_cdr(wire, "trajectory_msgs/msg/JointTrajectory")
+    assert (read.header.frame_id, list(read.joint_names)) == (trajectory.header.frame_id, trajectory.joint_names)
+    for ours, theirs in zip(trajectory.points, read.points, strict=True):
+        for field in ("positions", "velocities", "accelerations", "effort"):
+            assert np.asarray(getattr(ours, field)).tobytes() == getattr(theirs, field).tobytes()
+        assert (theirs.time_from_start.sec, theirs.time_from_start.nanosec) == (
+            ours.time_from_start.sec, ours.time_from_start.nanosec)
 
 
 @pytest.mark.parametrize("break_rule, reason", JTC_RULES, ids=[f.__name__[1:] for f, _ in JTC_RULES])

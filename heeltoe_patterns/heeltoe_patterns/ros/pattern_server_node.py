@@ -87,7 +87,6 @@ from collections.abc import Callable
 from pathlib import Path
 
 from rclpy.node import Node
-from rclpy.serialization import serialize_message
 from rclpy.service import Service
 from trajectory_msgs.msg import JointTrajectory
 
@@ -101,6 +100,7 @@ from heeltoe_patterns.controller_trajectory import (
     JointWalk,
     controller_rejection,
     sender_problems,
+    serialised_trajectory,
     stream_chunk,
     walk_trajectory,
 )
@@ -197,7 +197,7 @@ def unverified_message(pattern: StoredPattern) -> str:
             f"physics check of its complete walk ({why}); set allow_unverified to serve it anyway")
 
 
-def pattern_message(pattern: StoredPattern, packed: bool = False) -> tuple[GaitPattern, SampledCycle]:
+def pattern_message(pattern: StoredPattern, packed: bool) -> tuple[GaitPattern, SampledCycle]:
     """A stored pattern as heeltoe_msgs/GaitPattern and, ``packed``, its samples as a SampledCycle
     (the GaitPattern's trajectories and foot phases then empty; else the SampledCycle is);
     ServeError if it lacks its samples."""
@@ -604,7 +604,7 @@ class PatternServerNode(Node):
             if not isinstance(serialised, bytes):
                 trajectory = walk_trajectory(served_walk(pattern, settings.served_cycles, self.model))
                 self.check_for_controller(trajectory)
-                serialised = serialize_message(trajectory)
+                serialised = serialised_trajectory(trajectory)
                 if settings.answer_cache:
                     self.remember(self.controller_cache, key, serialised)
             self.controller_publisher.publish(serialised)

@@ -4,10 +4,9 @@ The numerical core never imports this module; nodes use it to turn messages into
 arrays and back.  A pattern's samples travel either as two trajectory_msgs/JointTrajectory
 (GaitPattern: the six joints, URDF names, and the floating base, hip_x, hip_z in m, world
 frame, trunk_pitch in rad, with the same time_from_start) or packed as one SampledCycle of
-row-major float64 arrays, whose conversion by rclpy is a copy of bytes where the
-trajectories' costs milliseconds of per-point objects.  ``unpacked_pattern`` turns the
-packed form into the trajectory form; ``motion_from_message`` and
-``motion_from_sampled_message`` read either into arrays.
+row-major float64 arrays, which rclpy converts by copying bytes where a trajectory costs it
+one Python object per point.  ``unpacked_pattern`` turns the packed form into the trajectory
+form; ``motion_from_message`` and ``motion_from_sampled_message`` read either into arrays.
 """
 
 from __future__ import annotations
