@@ -13,6 +13,13 @@ planned angles and rates (``ReplayGains``).  The gains are low: without the feed
 PD alone lets the robot fall (see ``ReplayGains``), so a pattern
 passes only if its own dynamics are right and its ZMP stays in the support.
 
+The PD lives in MuJoCo's actuators (general actuators, force = ctrl - kp q - kd qd, so
+the open-loop control ctrl = tau_ff + kp q_ref + kd qd_ref gives exactly the PD law), and
+the whole walk is one ``mujoco.rollout`` call: the simulation runs in C, without a Python
+step loop.  The force plate is a MuJoCo contact sensor reducing all the robot's contacts
+with the floor to their net wrench.  The replay runs to the end of the walk; what happens
+after the first fallen sample is not judged.
+
 Recorded against the plan: fell or not (and when), forward drift of the hip at the end,
 trunk pitch, each foot's pitch while it should stand flat (tipping), and the centre of
 pressure of the measured ground forces, low-pass filtered as a force plate's signal is,
@@ -26,6 +33,7 @@ from dataclasses import asdict, dataclass, field
 from typing import Protocol
 
 import mujoco
+import mujoco.rollout
 import numpy as np
 from scipy.signal import butter, sosfiltfilt
 
@@ -47,6 +55,10 @@ FORCE_PLATE_CUTOFF = 20.0
 """Low-pass cutoff of the measured ground forces (Hz), 2nd-order Butterworth, zero phase:
 the usual force-plate filtering of gait analysis (10-20 Hz) at its upper end, so the CoP
 keeps the step-to-step dynamics and loses the contact solver's chatter."""
+FORCE_PLATE_SENSOR = "force_plate"
+"""Name of the MuJoCo contact sensor that reads the net wrench of the floor on the robot:
+force (N), torque (N m) about the force-weighted centroid of the contacts, that centroid
+(m), all in the world frame."""
 LOADED_FRACTION = 0.2
 """CoP compared with the ZMP only where the filtered vertical force exceeds this share of
 the robot's weight (a CoP of an almost unloaded robot is noise)."""
@@ -162,8 +174,15 @@ def _inertial_xml(link: LinkInertial) -> str:
 
 
 def mjcf_from_model(model: RobotModel, timestep: float = DEFAULT_TIMESTEP,
-                    friction_coefficient: float = DEFAULT_FRICTION_COEFFICIENT) -> str:
-    """The planar MuJoCo model (MJCF text) of ``model`` (see the module docstring)."""
+                    friction_coefficient: float = DEFAULT_FRICTION_COEFFICIENT,
+                    gains: ReplayGains | None = None) -> str:
+    """The planar MuJoCo model (MJCF text) of ``model`` (see the module docstring).
+
+    Each joint's actuator applies ctrl - kp q - kd qd (N m; ``gains``, default ReplayGains()),
+    the force plate sensor ``FORCE_PLATE_SENSOR`` reads the net ground wrench on the robot.
+    """
+    gains = ReplayGains() if gains is None else gains
+
     def hinge(name: str) -> str:
         return f'<joint name="{name}" type="hinge" axis="0 1 0"/>'
 
@@ -183,7 +202,13 @@ def mjcf_from_model(model: RobotModel, timestep: float = DEFAULT_TIMESTEP,
             f'<body name="{side}_foot" pos="{leg.ankle[0]!r} 0 {leg.ankle[1]!r}">{hinge(f"{side}_ankle_pitch")}'
             f"{_inertial_xml(leg.foot)}{spheres}</body></body></body>"
         )
-    motors = "".join(f'<motor name="{name}" joint="{name}" gear="1"/>' for name in JOINT_NAMES)
+    actuators = "".join(
+        f'<general name="{name}" joint="{name}" gear="1" gainprm="1" biastype="affine" '
+        f'biasprm="0 {-gains.kp!r} {-gains.kd!r}"/>'
+        for name in JOINT_NAMES
+    )
+    force_plate = (f'<contact name="{FORCE_PLATE_SENSOR}" geom1="floor" subtree2="trunk" '
+                   'data="force torque pos" reduce="netforce"/>')
     return (
         f'<mujoco model="{model.name}_planar">'
         '<compiler angle="radian" inertiafromgeom="false"/>'
@@ -196,19 +221,29 @@ def mjcf_from_model(model: RobotModel, timestep: float = DEFAULT_TIMESTEP,
         '<joint name="hip_z" type="slide" axis="0 0 1"/>'
         '<joint name="trunk_pitch" type="hinge" axis="0 1 0"/>'
         f"{_inertial_xml(model.trunk)}{''.join(legs)}</body>"
-        f"</worldbody><actuator>{motors}</actuator></mujoco>"
+        f"</worldbody><actuator>{actuators}</actuator><sensor>{force_plate}</sensor></mujoco>"
     )
 
 
 class _Coordinates:
-    """Index maps between Eq. 8's q (joints, then hip_x, hip_z, trunk_pitch) and MuJoCo's qpos/qvel."""
+    """Index maps between Eq. 8's q (joints, then hip_x, hip_z, trunk_pitch) and MuJoCo's
+    qpos/qvel, and into a rollout's state vector (mjSTATE_FULLPHYSICS: time, qpos, qvel, ...)."""
 
     def __init__(self, physics: mujoco.MjModel) -> None:
         names = (*JOINT_NAMES, "hip_x", "hip_z", "trunk_pitch")
         joints = [mujoco.mj_name2id(physics, mujoco.mjtObj.mjOBJ_JOINT, name) for name in names]
         self.qpos = np.array([physics.jnt_qposadr[j] for j in joints])
         self.qvel = np.array([physics.jnt_dofadr[j] for j in joints])
-        self.actuated = self.qvel[: len(JOINT_NAMES)]
+        before_qpos = mujoco.mj_stateSize(physics, mujoco.mjtState.mjSTATE_TIME)
+        before_qvel = mujoco.mj_stateSize(physics, mujoco.mjtState.mjSTATE_TIME | mujoco.mjtState.mjSTATE_QPOS)
+        self.state_qpos = before_qpos + self.qpos
+        self.state_qvel = before_qvel + self.qvel
+        sensor = mujoco.mj_name2id(physics, mujoco.mjtObj.mjOBJ_SENSOR, FORCE_PLATE_SENSOR)
+        self.force_plate = slice(physics.sensor_adr[sensor], physics.sensor_adr[sensor] + physics.sensor_dim[sensor])
+
+
+STATE = mujoco.mjtState.mjSTATE_FULLPHYSICS
+"""What a rollout's state vector holds (the state MuJoCo needs to continue a simulation)."""
 
 
 def replay(
@@ -222,68 +257,64 @@ def replay(
 ) -> PhysicsReplay:
     """Replay ``walk`` (uniform ``time``, ``q, qd (N, 9)``, ``phase``) in MuJoCo with
     feedforward ``tau (N, 6)`` (N m; zeros to test PD alone) and judge it against
-    ``planned_zmp (N,)`` (world x, m).  The replay stops early once the robot has fallen."""
+    ``planned_zmp (N,)`` (world x, m).
+
+    The walk is simulated to its end in one ``mujoco.rollout`` call; the replay and its
+    verdict end at the first sample at which the robot has fallen (``PhysicsCheckLimits``).
+    A state MuJoCo finds unstable is a fall: MuJoCo then resets the simulation to the zero
+    pose (hip on the floor), and the rollout holds that state to the end.
+    """
     gains = ReplayGains() if gains is None else gains
     limits = PhysicsCheckLimits() if limits is None else limits
-    physics = mujoco.MjModel.from_xml_string(mjcf_from_model(walk.model, timestep, friction_coefficient))
+    physics = mujoco.MjModel.from_xml_string(mjcf_from_model(walk.model, timestep, friction_coefficient, gains))
     data = mujoco.MjData(physics)
     index = _Coordinates(physics)
     time = np.asarray(walk.time, dtype=float)
     planned_q, planned_qd = np.asarray(walk.q, dtype=float), np.asarray(walk.qd, dtype=float)
-    tau = np.asarray(tau, dtype=float)
+    planned_zmp = np.asarray(planned_zmp, dtype=float)
     dt = float(time[1] - time[0])
     substeps = max(round(dt / timestep), 1)
-    data.qpos[index.qpos] = planned_q[0]
-    data.qvel[index.qvel] = planned_qd[0]
-    mujoco.mj_forward(physics, data)
-
     count = time.shape[0]
     steps = (count - 1) * substeps + 1
     joints = len(JOINT_NAMES)
-    # References at every step, linearly interpolated between the pattern's samples.
+    # References at every step, linearly interpolated between the pattern's samples, as the
+    # actuators' open-loop control: ctrl - kp q - kd qd = tau_ff + kp (q_ref - q) + kd (qd_ref - qd).
     fine = np.arange(steps) / substeps
     q_ref, qd_ref, feedforward = (
-        _interpolate(fine, array) for array in (planned_q[:, :joints], planned_qd[:, :joints], tau)
+        _interpolate(fine, array) for array in (planned_q[:, :joints], planned_qd[:, :joints], np.asarray(tau, float))
     )
-    base_force = np.zeros((steps, 3))
-    base_origin = np.zeros((steps, 2))
-    simulated_q = np.full((count, 9), np.nan)
-    simulated_qd = np.full((count, 9), np.nan)
-    joint_qpos, joint_qvel = index.qpos[:joints], index.actuated
-    base_qpos, base_qvel = index.qpos[joints:joints + 2], index.qvel[joints:]
-    fall_time = None
-    last_step = steps - 1
-    for step in range(steps):
-        sample, within = divmod(step, substeps)
-        if within == 0:
-            simulated_q[sample] = data.qpos[index.qpos]
-            simulated_qd[sample] = data.qvel[index.qvel]
-            if _fallen(simulated_q[sample], planned_q[sample], limits):
-                fall_time = float(time[sample])
-                last_step = step
-                break
-        base_force[step] = data.qfrc_constraint[base_qvel]
-        base_origin[step] = data.qpos[base_qpos]
-        if step == steps - 1:
-            break
-        data.ctrl[:] = (feedforward[step] + gains.kp * (q_ref[step] - data.qpos[joint_qpos])
-                        + gains.kd * (qd_ref[step] - data.qvel[joint_qvel]))
-        mujoco.mj_step(physics, data)
+    control = feedforward + gains.kp * q_ref + gains.kd * qd_ref
+    data.qpos[index.qpos] = planned_q[0]
+    data.qvel[index.qvel] = planned_qd[0]
+    initial = np.empty(mujoco.mj_stateSize(physics, STATE))
+    mujoco.mj_getState(physics, data, initial, STATE)
+    # Step k applies control[k] to state k and ends in state k + 1; its sensors read the
+    # ground wrench the floor applied during it.
+    states, sensors = mujoco.rollout.rollout(physics, data, initial, control[None, :-1])
+    states, sensors = np.vstack([initial, states[0]]), sensors[0]
 
-    recorded_steps = slice(0, last_step + 1)
-    cop, vertical = _force_plate(base_force[recorded_steps], base_origin[recorded_steps], 1.0 / timestep, substeps,
-                                 walk.model.total_mass * GRAVITY)
-    recorded = slice(0, cop.shape[0])
+    at_samples = states[::substeps]
+    simulated_q, simulated_qd = at_samples[:, index.state_qpos], at_samples[:, index.state_qvel]
+    fallen = _fallen(simulated_q, planned_q, limits)
+    fall_sample = int(np.argmax(fallen)) if fallen.any() else None
+    fall_time = None if fall_sample is None else float(time[fall_sample])
+    recorded = slice(0, count if fall_sample is None else fall_sample + 1)
+    readings = max((recorded.stop - 1) * substeps, 1)
+    cop, vertical = _force_plate(sensors[:readings, index.force_plate], 1.0 / timestep,
+                                 substeps, walk.model.total_mass * GRAVITY)
     verdict = _judge(
         time[recorded], simulated_q[recorded], planned_q[recorded], np.asarray(walk.phase)[recorded], cop,
-        np.asarray(planned_zmp, dtype=float)[recorded], fall_time, limits, gains,
+        planned_zmp[recorded], fall_time, limits, gains,
     )
     return PhysicsReplay(time[recorded], simulated_q[recorded], simulated_qd[recorded], cop, vertical,
-                         np.asarray(planned_zmp, dtype=float)[recorded], verdict)
+                         planned_zmp[recorded], verdict)
 
 
-def _fallen(q: np.ndarray, planned: np.ndarray, limits: PhysicsCheckLimits) -> bool:
-    return bool(q[7] < planned[7] - limits.fall_height or abs(q[8]) > limits.fall_pitch or not np.all(np.isfinite(q)))
+def _fallen(q: np.ndarray, planned: np.ndarray, limits: PhysicsCheckLimits) -> np.ndarray:
+    """Per sample of ``q, planned (N, 9)``: has the robot fallen (hip too low, trunk pitched over, or not finite)?"""
+    with np.errstate(invalid="ignore"):
+        return (q[:, 7] < planned[:, 7] - limits.fall_height) | (np.abs(q[:, 8]) > limits.fall_pitch) \
+            | ~np.all(np.isfinite(q), axis=1)
 
 
 def _interpolate(fine: np.ndarray, samples: np.ndarray) -> np.ndarray:
@@ -294,24 +325,33 @@ def _interpolate(fine: np.ndarray, samples: np.ndarray) -> np.ndarray:
     return (1.0 - blend) * samples[low] + blend * samples[high]
 
 
-def _force_plate(base_force: np.ndarray, base_origin: np.ndarray, rate: float, substeps: int,
-                 weight: float) -> tuple[np.ndarray, np.ndarray]:
+def _force_plate(wrench: np.ndarray, rate: float, substeps: int, weight: float) -> tuple[np.ndarray, np.ndarray]:
     """Filtered CoP x (m; NaN where the load is under LOADED_FRACTION of ``weight``) and
     vertical force (N) at every ``substeps``-th step (the pattern's samples).
 
-    What a force plate under both feet measures is the total ground wrench.  The contact
-    forces' share of the base coordinates' generalised force, ``base_force (M, 3)`` (Fx, Fz
-    along the slides; M_y about the hinge at the base origin ``base_origin (M, 2)``), is
-    that wrench: for contact points on z = 0, sum(x Fz) = o_x Fz - o_z Fx - M_y.
+    What a force plate under both feet measures is the total ground wrench on the robot.
+    ``wrench (M, 9)`` is the force plate sensor's reading of each step (force F, torque T
+    about the point p, and p, world frame), taken at the step's end as the reading of that
+    instant: M steps give M + 1 instants, the first without a reading (its CoP is NaN; the
+    filter holds the first reading there).  The wrench's moment about the world y axis is
+    p_z F_x - p_x F_z + T_y, and the CoP on the floor z = 0 is the x whose own moment -x F_z
+    equals it.
+
+    The zero-phase filter starts and ends in its steady state for the first and last
+    reading (no padding): the first reading is the floor's first contact with the standing
+    robot, before its compliance has taken the weight, and scipy's default odd-extension
+    padding would mirror that into a CoP swing of tens of mm over the first 10 ms.
     """
-    fx, fz, my = base_force.T
-    moment = base_origin[:, 0] * fz - base_origin[:, 1] * fx - my
-    if fz.shape[0] > 12:
-        sos = butter(2, FORCE_PLATE_CUTOFF, fs=rate, output="sos")
-        fz, moment = sosfiltfilt(sos, fz), sosfiltfilt(sos, moment)
+    wrench = np.vstack([wrench[:1], wrench])
+    force, torque, point = wrench[:, 0:3], wrench[:, 3:6], wrench[:, 6:9]
+    fz = force[:, 2]
+    moment = point[:, 0] * fz - point[:, 2] * force[:, 0] - torque[:, 1]
+    sos = butter(2, FORCE_PLATE_CUTOFF, fs=rate, output="sos")
+    fz, moment = sosfiltfilt(sos, fz, padtype=None), sosfiltfilt(sos, moment, padtype=None)
     fz, moment = fz[::substeps], moment[::substeps]
     with np.errstate(invalid="ignore", divide="ignore"):
         cop = np.where(fz > LOADED_FRACTION * weight, moment / fz, np.nan)
+    cop[0] = np.nan
     return cop, fz
 
 
