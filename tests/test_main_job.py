@@ -148,9 +148,12 @@ def test_the_default_run_stores_a_front_per_speed_and_answers_a_front_request(tm
             assert all(m.realisable and m.feasible for m in members), front
             points = [(m.energy_per_metre, m.stability_margin_mm) for m in members]
             assert len(non_dominated(points)) == len(points) >= 8, (front, points)
-        # The front request's answer is the least-energy realisable member with >= 20 mm at 1 km/h.
+        # Every member was physics-checked before it was stored (the main job's physics_check: all).
+        assert all(m.physics_checked for m in store.list(FRONT_OBJECTIVE))
+        # The front request's answer is the least-energy realisable member with >= 20 mm at 1 km/h
+        # among those whose complete walk passed the physics check.
         candidates = [m for m in store.list(FRONT_OBJECTIVE) if m.speed == 1.0 / 3.6 and m.realisable and m.feasible
-                      and m.stability_margin_mm >= 20.0]
+                      and m.stability_margin_mm >= 20.0 and m.physics_passed]
         least = min(candidates, key=lambda m: m.energy_per_metre)
         chosen = store.get_by_id(least.id)
     answer = json.loads((tmp_path / "report" / "summary.json").read_text())["front_request"]
@@ -162,7 +165,8 @@ def test_the_default_run_stores_a_front_per_speed_and_answers_a_front_request(tm
     assert (metrics.energy_per_metre, metrics.stability_margin_mm) == pytest.approx(
         (least.energy_per_metre, least.stability_margin_mm), rel=1e-9)
     summary = (tmp_path / "report" / "summary.md").read_text()
-    assert "not physics-checked" in summary and "![Pareto fronts](pareto_fronts.png)" in summary
+    assert "mm; passed the physics check." in summary and "![Pareto fronts](pareto_fronts.png)" in summary
+    assert "allow_unverified" not in summary
     assert (tmp_path / "report" / "pareto_fronts.png").stat().st_size > 0
     assert sum(line.startswith(f"| {v} | ") for v in ("0.50", "1.00", "1.50") for line in summary.splitlines()) == 3
 

@@ -10,11 +10,10 @@ best gait once more so its torques, wrenches and ZMP are recorded, stops the
 recorder (the bag is closed), and writes a report folder.  At each speed it also
 computes a Pareto front (energy against realisability margin, NSGA-II, goal objective
 "pareto"), stores it, and the sample controller asks the front for "least energy with a
-margin of at least 20 mm".  The optimiser checks each optimum's complete walk in MuJoCo
-before storing it (``physics_check: optima``); front members are stored unverified, to
-keep the run short (about 3 s each, 50-60 members), so the server refuses the front
-request with its reason and the controller asks again with ``allow_unverified``, labelled
-so.  The summary gives every stored pattern's verdict.  ``--single-process``
+margin of at least 20 mm".  The optimiser checks the complete walk of every pattern it
+stores, optima and front members, in MuJoCo first (``physics_check: all``), so the front
+request is answered from members that passed.  The summary gives every stored pattern's
+verdict.  ``--single-process``
 composes the same nodes in one executor instead.  Ctrl-C stops everything cleanly.
 
 Defaults are small enough for a few minutes on 2 cores and optimise REALISABLE gaits
@@ -153,7 +152,7 @@ def node_parameters(settings: RunSettings) -> dict:
         "planner_node": {"publish_default_plan": False},
         "optimizer_node": {"evaluation": "service_loop", "in_process_workers": 1, "constraints": settings.constraints,
                            "feedback_subscribers": 2,  # the recorder and this job's action client
-                           "physics_check": "optima", "physics_check_cycles": SERVED_CYCLES},
+                           "physics_check": "all", "physics_check_cycles": SERVED_CYCLES},
         "pattern_server_node": {"controller_output": "once", "served_cycles": SERVED_CYCLES},
     }
     return {name: {"ros__parameters": {**wired[name], **own.get(name, {})}} for name in NODES}
@@ -307,8 +306,8 @@ FRONT_REQUEST_MARGIN = 0.020
 
 def request_from_front(client_node, settings: RunSettings) -> dict:
     """The sample controller asks the stored fronts for the least energy with a margin of at
-    least FRONT_REQUEST_MARGIN at the served speed, among physics-checked members; refused
-    for want of one, it asks again with allow_unverified, for the report (labelled so)."""
+    least FRONT_REQUEST_MARGIN at the served speed (the server selects among members whose
+    complete walk passed the physics check)."""
     from heeltoe_msgs.srv import GetPattern
     from heeltoe_optimizer.ros.service_client import ServiceClient
 
@@ -316,29 +315,20 @@ def request_from_front(client_node, settings: RunSettings) -> dict:
     asked = (f"least energy with margin >= {1000 * FRONT_REQUEST_MARGIN:.0f} mm at "
              f"{3.6 * settings.served_speed:.2f} km/h")
     try:
-        def ask(allow_unverified: bool):
-            return client.call(GetPattern.Request(speed=settings.served_speed, selection="least_energy",
+        response = client.call(GetPattern.Request(speed=settings.served_speed, selection="least_energy",
                                                   min_margin=FRONT_REQUEST_MARGIN,
-                                                  allow_unrealisable=settings.constraints == "paper",
-                                                  allow_unverified=allow_unverified), SERVICE_WAIT)
-
-        response = ask(False)
-        verified, refusal = response.success, response.message
-        if not response.success and "physics-checked" in response.message:
-            say(f"controller client: front request ({asked}) refused: {response.message[:300]}; asking again "
-                "with allow_unverified, for the report")
-            response = ask(True)
+                                                  allow_unrealisable=settings.constraints == "paper"), SERVICE_WAIT)
     finally:
         client.destroy()
     if not response.success:
         say(f"controller client: front request ({asked}) refused: {response.message}")
-        return {"asked": asked, "success": False, "message": response.message, "verified": False}
+        return {"asked": asked, "success": False, "message": response.message}
     metrics = response.pattern.metrics
     say(f"controller client: front request ({asked}): {response.message}, {metrics.energy_per_metre:.2f} J/m, "
-        f"margin {1000 * metrics.stability_margin:.1f} mm" + ("" if verified else " (not physics-checked)"))
+        f"margin {1000 * metrics.stability_margin:.1f} mm")
     return {"asked": asked, "success": True, "message": response.message, "front_id": response.front_id,
             "energy_per_metre": metrics.energy_per_metre, "stability_margin_mm": 1000 * metrics.stability_margin,
-            "realisable": metrics.realisable, "verified": verified, "refusal": "" if verified else refusal}
+            "realisable": metrics.realisable}
 
 
 def physical_check(parameters_message, objective: str) -> dict:
@@ -508,10 +498,7 @@ def physics_table(verdicts: Sequence[dict]) -> list[str]:
     members = [r for r in verdicts if r["front_id"] is not None]
     if members:
         lines += ["", f"Front members: {sum(r['checked'] for r in members)} of {len(members)} physics-checked, "
-                  f"{sum(r['passed'] for r in members)} passed"
-                  + ("" if all(r["checked"] for r in members) else
-                     " (the run's optimiser stores members unverified, `physics_check: optima`: the server's front "
-                     "selection skips them unless asked with allow_unverified)") + "."]
+                  f"{sum(r['passed'] for r in members)} passed (the server's front selection skips the others)."]
         lines += [f"- front {r['front_id']} member {r['front_member']} ({3.6 * r['speed']:.2f} km/h): FAILED: "
                   f"{r['reason']}" for r in members if r["checked"] and not r["passed"]]
     return lines + [""]
@@ -616,7 +603,7 @@ def front_report(settings: RunSettings, fronts: Sequence[dict], front_request: d
     lines = ["## Pareto fronts: energy against realisability margin (NSGA-II)", "",
              f"Population {settings.front_population}, at most {settings.front_generations} generations, seed "
              f"{settings.seed}, same evaluation path and constraints as the single-objective runs; every member "
-             "stored (physics-checked only with the optimiser's `physics_check: all`). Hypervolume against the "
+             "stored after the physics check of its complete walk. Hypervolume against the "
              "reference point "
              + (f"({reference['energy_per_metre']:g} J/m, {reference['stability_margin_mm']:g} mm)." if reference
                 else "stored with each front.")
@@ -636,10 +623,7 @@ def front_report(settings: RunSettings, fronts: Sequence[dict], front_request: d
     if front_request is not None:
         lines += ["", f"Front request of the sample controller ({front_request['asked']}): " + (
             f"{front_request['message']}, {front_request['energy_per_metre']:.2f} J/m, margin "
-            f"{front_request['stability_margin_mm']:.1f} mm"
-            + ("; passed the physics check." if front_request["verified"] else
-               f"; not physics-checked (refused without allow_unverified: {front_request['refusal'][:200]}...; "
-               "asked again with allow_unverified).")
+            f"{front_request['stability_margin_mm']:.1f} mm; passed the physics check."
             if front_request["success"] else f"refused: {front_request['message']}.")]
     figures = []
     if records:

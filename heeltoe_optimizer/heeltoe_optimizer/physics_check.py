@@ -3,6 +3,8 @@
 The pattern's complete walk (start from standing, N cycles, stop to standing) is planned
 from its gait parameters, its dynamics computed with the physical split, each segment
 checked for realisability and the walk replayed in MuJoCo (heeltoe_optimizer.walk_check).
+It prints each segment's realisability, each segment's own figures (duration, hip travel,
+energy, ZMP margin, peak torque: walk_check.segment_metrics) and the physics verdict.
 
 Usage::
 
@@ -14,7 +16,7 @@ A parameter file maps GaitParameters field names to SI values (m, rad, ratios; f
 left out keep their defaults, which are Table 3's); an optional ``walk`` mapping sets
 WalkParameters fields.  Options: ``--cycles N`` (default 3), ``--urdf U``,
 ``--no-feedforward`` (PD alone, a negative control), ``--json out.json`` (the verdict's
-figures), ``--gif out.gif`` (a stick figure of the simulated walk beside the planned one).
+figures and the segments' figures), ``--gif out.gif`` (a stick figure of the simulated walk beside the planned one).
 
 Exit status 0 when the walk is realisable and passes the replay, 3 when it does not (the
 verdict says why), 1 with a one-line reason on stderr for bad input.
@@ -35,6 +37,7 @@ import numpy as np
 import yaml
 
 from heeltoe_optimizer.walk_check import WalkCheck, check_walk
+from heeltoe_patterns.pattern_io import segment_text
 from heeltoe_patterns.pattern_store import PatternStore, PatternStoreError
 from heeltoe_planner.errors import GaitPlanningError
 from heeltoe_planner.gait_parameters import GaitParameters, gait_parameters_of
@@ -169,9 +172,11 @@ def main(argv: list[str] | None = None) -> int:
             walk_fields["cycles"] = args.cycles
         walk = _dataclass_from(WalkParameters, walk_fields, "walk")
         check = check_walk(params, model, walk, feedforward=not args.no_feedforward)
+        segments = check.segment_metrics()
         print(check.summary())
+        print("\n".join(f"{name} figures: {segment_text(figures)}" for name, figures in segments.items()))
         if args.json is not None:
-            document = {**check.stored_verdict(), "parameters": dataclasses.asdict(params),
+            document = {**check.stored_verdict(), "segments": segments, "parameters": dataclasses.asdict(params),
                         "walk": dataclasses.asdict(walk)}
             args.json.write_text(json.dumps(document, indent=2) + "\n")
         if args.gif is not None:

@@ -10,6 +10,7 @@ from pathlib import Path
 import pytest
 
 from heeltoe_optimizer.physics_check import FAILED_EXIT, main
+from heeltoe_patterns.pattern_io import segment_text
 from heeltoe_patterns.pattern_store import PatternStore
 from heeltoe_planner.gait_parameters import GaitParameters
 from heeltoe_planner.robot_model import load_robot_model
@@ -31,6 +32,18 @@ def test_parameter_file_check_passes_table3_and_writes_its_figures(tmp_path: Pat
     assert document["passed"] is True and document["walk"]["cycles"] == 1
     assert document["parameters"] == dataclasses.asdict(GaitParameters.table3(MODEL))
     assert abs(document["drift"]) < 0.1 and document["fell"] is False
+    # Each segment's figures, printed and written: the three durations make up the walk (one
+    # sample period more than its last sample's time), the cycle's 2 steps carry the hip the
+    # furthest, and each weight shift less than a step.
+    segments = document["segments"]
+    assert list(segments) == ["start", "cycles", "stop"]
+    for name, figures_of_segment in segments.items():
+        assert f"{name} figures: {segment_text(figures_of_segment)}" in out.splitlines()
+    sample_period = 1.0 / GaitParameters.table3(MODEL).sample_rate
+    assert sum(f["duration_s"] for f in segments.values()) == pytest.approx(document["simulated_time"] + sample_period)
+    step = GaitParameters.table3(MODEL).step_length
+    assert 0.0 < segments["start"]["travel_m"] < step and 0.0 < segments["stop"]["travel_m"] < step
+    assert segments["cycles"]["travel_m"] > step
 
 
 @pytest.mark.slow  # simulates the fall and renders it as a GIF
