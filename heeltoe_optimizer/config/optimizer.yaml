@@ -32,7 +32,7 @@
     in_process_workers: 0               # processes for in_process evaluation (0: all cores, 1: serial)
     results_file: output/optimisation_results.jsonl
     pattern_store: ""                   # SQLite pattern store to put each optimum into; empty: none
-    physics_check: all                  # MuJoCo check of each stored pattern's complete walk first: "all" (optima and front members), "optima" (front members stored unverified: ~3 s a member), "none"; unchecked patterns are served only with allow_unverified
+    physics_check: all                  # MuJoCo check of each stored pattern's complete walk first: "all" (optima and front members), "optima" (front members stored unverified; the check costs ~0.5-1 s a member at 1 km/h), "none"; unchecked patterns are served only with allow_unverified
     physics_check_cycles: 2             # gait cycles of the checked complete walk: the pattern server's served_cycles (its default 2)
     checkpoint_dir: output/checkpoints
     feedback_subscribers: 0             # before a goal's first generation, wait until this node has discovered this many feedback subscribers (e.g. a recorder); 0: do not wait

@@ -91,9 +91,10 @@ EXECUTOR_THREADS = MAX_CONCURRENT_GOALS_LIMIT + 3
 PHYSICS_CHECKS = ("all", "optima", "none")
 """Values of ``physics_check``.  A pattern is stored as good only once its complete walk passed
 the MuJoCo replay (heeltoe_optimizer.walk_check); one not checked is stored unverified and the
-pattern server refuses it unless asked with allow_unverified.  The check costs 2-5 s per pattern
-(about 3 s at 1 km/h, bench/bench_physics_check.py), little beside a GA run, but a front of 20
-members costs a minute: "optima" leaves the members unverified for a quicker run."""
+pattern server refuses it unless asked with allow_unverified.  The check of a 3-cycle walk costs
+0.5-1.2 s at 1 km/h and about 2 s at 0.5 km/h on a busy 2-core machine (bench/bench_physics_check.py;
+0.75 s a member over the main job's 56 front members), so a front of 20 members costs 10-40 s;
+"optima" leaves the members unverified for a quicker run."""
 
 
 PARAMETERS = (
