@@ -12,6 +12,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from rclpy.serialization import deserialize_message
+from rosbags.typesys import Stores, get_typestore
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from heeltoe_msgs.srv import GetPattern, ListPatterns
@@ -20,6 +22,7 @@ from heeltoe_patterns.controller_trajectory import (
     JointWalk,
     controller_rejection,
     sender_problems,
+    serialised_trajectory,
     stream_chunk,
     walk_trajectory,
 )
@@ -27,7 +30,14 @@ from heeltoe_patterns.pattern_store import PatternMetrics, PatternStore, Provena
 from heeltoe_planner.gait import plan_cycle
 from heeltoe_planner.gait_parameters import GaitParameters
 from heeltoe_planner.robot_model import JOINT_NAMES, load_robot_model
-from heeltoe_planner.ros.messages import duration_from_seconds, motion_from_message, seconds_from_duration
+from heeltoe_planner.ros.messages import (
+    COORDINATES,
+    duration_from_seconds,
+    motion_from_message,
+    motion_from_sampled_message,
+    seconds_from_duration,
+    unpacked_pattern,
+)
 from heeltoe_planner.walk import WalkParameters, plan_walk
 from heeltoe_ros.qos import CONTROLLER_QOS, request_queue_qos
 
@@ -88,11 +98,12 @@ def server(shared_node, store_path):
                       parameters={"store_path": str(store_path)})
 
 
-def get(call_service, speed: float, objective: str = "min_energy", allow_unverified: bool = True
-        ) -> GetPattern.Response:
+def get(call_service, speed: float, objective: str = "min_energy", allow_unverified: bool = True,
+        packed: bool = False) -> GetPattern.Response:
     """The test store's patterns were never physics-checked; most tests ask for them anyway."""
     return call_service(GetPattern, "/get_pattern", GetPattern.Request(speed=speed, objective=objective,
-                                                                       allow_unverified=allow_unverified))
+                                                                       allow_unverified=allow_unverified,
+                                                                       packed=packed))
 
 
 def test_only_physics_checked_patterns_are_served_unless_asked_otherwise(server, call_service):
@@ -119,6 +130,32 @@ def test_exact_request_serves_the_stored_pattern(server, call_service, store_pat
     assert response.pattern.parameters.speed == 0.3
     assert response.pattern.parameters.step_length == pytest.approx(GaitParameters().step_length)
     assert response.pattern.metrics.stability_margin == pytest.approx(0.020)
+
+
+@pytest.mark.parametrize("speed, served", [(0.3, 0.3), (0.23, 0.2)])
+def test_packed_and_trajectory_answers_hold_the_same_samples(server, call_service, store_path, speed, served):
+    # Asked in both forms, one after the other (the server's answer cache must keep them apart),
+    # the packed arrays are the stored ones bit for bit, and the trajectory form is exactly
+    # what the packed one converts to: the same positions, rates, phases, times to the ns.
+    trajectories, packed = get(call_service, speed), get(call_service, speed, packed=True)
+    assert trajectories.success and packed.success, (trajectories.message, packed.message)
+    assert (packed.exact, packed.message) == (trajectories.exact, trajectories.message)
+    assert not packed.pattern.joint_trajectory.points and not packed.pattern.base_trajectory.points
+    assert not len(packed.pattern.right_foot_phase) and not len(packed.pattern.left_foot_phase)
+    assert not len(trajectories.samples.time) and not len(trajectories.samples.positions)
+    with PatternStore(store_path, MODEL.fingerprint, create=False) as store:
+        stored = store.get("min_energy", served)
+    assert list(packed.samples.coordinate_names) == list(COORDINATES)
+    assert packed.samples.robot_model_fingerprint == MODEL.fingerprint
+    motion, from_trajectories = motion_from_sampled_message(packed.samples), motion_from_message(trajectories.pattern)
+    for name in ("time", "q", "qd", "qdd", "phase"):
+        assert getattr(motion, name).dtype == stored.arrays[name].dtype
+        assert getattr(motion, name).tobytes() == stored.arrays[name].tobytes(), name
+    for name in ("q", "qd", "qdd", "phase"):
+        assert getattr(from_trajectories, name).tobytes() == getattr(motion, name).tobytes(), name
+    assert [duration_from_seconds(t) for t in motion.time] == [
+        point.time_from_start for point in trajectories.pattern.joint_trajectory.points]
+    assert unpacked_pattern(packed.pattern, packed.samples) == trajectories.pattern
 
 
 @pytest.mark.parametrize("speed, served", [(0.27, 0.3), (0.23, 0.2), (0.25, 0.2), (0.3 + 5e-7, 0.3)])
@@ -148,6 +185,18 @@ def test_every_bad_request_is_refused_and_the_node_keeps_serving(server, call_se
         assert not response.success and reason in response.message, (speed, objective, response.message)
         assert get(call_service, 0.2).success
     assert server.process.poll() is None
+
+
+def test_a_malformed_packed_request_is_refused_with_the_reason(server, call_service):
+    for speed, objective, reason in ERRORS:
+        response = get(call_service, speed, objective, packed=True)
+        assert not response.success and reason in response.message, (speed, objective, response.message)
+        assert not len(response.samples.time)
+    for selection, reason in (("fastest", "unknown selection 'fastest'"), ("least_energy", "holds no Pareto fronts")):
+        response = call_service(GetPattern, "/get_pattern", GetPattern.Request(speed=0.3, selection=selection,
+                                                                               packed=True))
+        assert not response.success and reason in response.message, response.message
+    assert get(call_service, 0.2, packed=True).success and server.process.poll() is None
 
 
 def test_list_patterns_all_one_objective_and_unknown(server, call_service):
@@ -206,18 +255,25 @@ def test_missing_or_unreadable_store_exits_2_with_one_line(tmp_path, content):
 def test_served_trajectory_is_what_the_controller_accepts(server, ros_node, call_service, spin_until, store_path):
     received: list[JointTrajectory] = []
     subscription = ros_node.create_subscription(JointTrajectory, CONTROLLER_TOPIC, received.append, CONTROLLER_QOS)
+    wire: list[bytes] = []  # what a recorder stores: the bytes as they arrived
+    raw_subscription = ros_node.create_subscription(JointTrajectory, CONTROLLER_TOPIC, wire.append, CONTROLLER_QOS,
+                                                    raw=True)
     # Each get publishes the trajectory once, volatile.  This reader matches the server's
     # writer at once (its participant already knows it); the writer learns of the reader
     # one discovery message later, so a first publish can miss it: ask again until it arrives.
     assert spin_until(lambda: subscription.get_publisher_count() > 0, 10)
     for _ in range(5):
         assert get(call_service, 0.2).success
-        if spin_until(lambda: received, 2):
+        if spin_until(lambda: received and wire, 2):
             break
-    assert received, "no trajectory reached the controller topic"
+    assert received and wire, "no trajectory reached the controller topic"
     ros_node.destroy_subscription(subscription)
+    ros_node.destroy_subscription(raw_subscription)
     trajectory = received[0]
     assert controller_rejection(trajectory) == "" and sender_problems(trajectory) == ""
+    # Published as bytes serialised once: a strict reader (rosbags, as bag_analysis uses) reads them.
+    recorded = get_typestore(Stores.ROS2_JAZZY).deserialize_cdr(wire[0], "trajectory_msgs/msg/JointTrajectory")
+    assert len(recorded.points) == len(trajectory.points)
     # The complete walk of the stored parameters (speed from the key), served_cycles (2) cycles.
     walk = plan_walk(GaitParameters(speed=0.2, sample_rate=100.0), MODEL, WalkParameters(cycles=2))
     assert len(trajectory.points) == walk.time.size
@@ -329,6 +385,38 @@ JTC_RULES = [
     (_effort, "no effort command interface"),
     (_moving_end, "non-zero velocity"),
 ]
+
+
+def _odd_names(t):
+    t.header.frame_id = "base"
+    t.joint_names = ["a", "bc", "def", "ghij", "klmno", "pqrstu"]
+
+
+def _partial_with_effort(t):
+    t.joint_names = t.joint_names[:5]
+    for point in t.points:
+        point.positions, point.velocities, point.effort = point.positions[:5], [], [1.0] * 5
+        point.accelerations = point.accelerations[:5]
+
+
+@pytest.mark.parametrize("vary", [lambda t: None, _odd_names, _partial_with_effort, _no_points],
+                         ids=["walk", "odd-names", "partial-with-effort", "no-points"])
+def test_a_serialised_trajectory_is_exactly_its_encoding(vary):
+    # The bytes the server publishes: what rclpy reads back as the same message, not one byte
+    # more (one fewer cannot be read), and what rosbags, an independent CDR reader, reads too.
+    trajectory = good_trajectory()
+    vary(trajectory)
+    wire = serialised_trajectory(trajectory)
+    assert deserialize_message(wire, JointTrajectory) == trajectory
+    with pytest.raises(Exception, match="deserialize"):
+        deserialize_message(wire[:-1], JointTrajectory)
+    read = get_typestore(Stores.ROS2_JAZZY).deserialize_cdr(wire, "trajectory_msgs/msg/JointTrajectory")
+    assert (read.header.frame_id, list(read.joint_names)) == (trajectory.header.frame_id, trajectory.joint_names)
+    for ours, theirs in zip(trajectory.points, read.points, strict=True):
+        for field in ("positions", "velocities", "accelerations", "effort"):
+            assert np.asarray(getattr(ours, field)).tobytes() == getattr(theirs, field).tobytes()
+        assert (theirs.time_from_start.sec, theirs.time_from_start.nanosec) == (
+            ours.time_from_start.sec, ours.time_from_start.nanosec)
 
 
 @pytest.mark.parametrize("break_rule, reason", JTC_RULES, ids=[f.__name__[1:] for f, _ in JTC_RULES])

@@ -36,6 +36,7 @@ from heeltoe_optimizer.objectives import EnergyMeasure
 from heeltoe_optimizer.penalties import ViolationKind
 from heeltoe_optimizer.reproduction.pareto_study import report_section as pareto_section
 from heeltoe_optimizer.reproduction.studies import FILES, parameters_from_record, read_json
+from heeltoe_patterns.pattern_store import OBJECTIVES, Objective
 
 Verdict = Literal["agrees", "differs", "undecided"]
 
@@ -80,7 +81,7 @@ def paired_optima(sweep: dict[str, Any]) -> list[tuple[float, dict[str, Any], di
     for run in sweep["runs"]:
         if run["metrics"]["feasible"]:
             by_speed.setdefault(run["speed_kmh"], {})[run["objective"]] = run
-    return [(speed, runs["min_energy"], runs["max_stability"]) for speed, runs in sorted(by_speed.items())
+    return [(speed, runs[Objective.MIN_ENERGY], runs[Objective.MAX_STABILITY]) for speed, runs in sorted(by_speed.items())
             if len(runs) == 2]
 
 
@@ -161,7 +162,7 @@ def claim_optima_converge(sweep: dict[str, Any]) -> Claim:
 
 
 def claim_step_length_grows(sweep: dict[str, Any]) -> Claim:
-    runs = sorted((r for r in sweep["runs"] if r["objective"] == "min_energy" and r["metrics"]["feasible"]),
+    runs = sorted((r for r in sweep["runs"] if r["objective"] == Objective.MIN_ENERGY and r["metrics"]["feasible"]),
                   key=lambda r: r["speed_kmh"])
     paper = "The min-energy step length grows with speed"
     criterion = "fitted slope of D_c(min energy) vs speed > 0"
@@ -371,7 +372,7 @@ def _claims_table(claims: Sequence[Claim]) -> list[str]:
 def unstable_optima(sweep: dict[str, Any]) -> str:
     """A sentence counting the optima whose ZMP leaves the support interval (margin < 0), per objective."""
     parts = []
-    for objective in ("min_energy", "max_stability"):
+    for objective in OBJECTIVES:
         runs = [r for r in sweep["runs"] if r["objective"] == objective]
         negative = sum(1 for r in runs if (r["metrics"]["stability_margin_mm"] or 0.0) < 0.0)
         parts.append(f"{negative} of {len(runs)} {objective} optima")
@@ -411,7 +412,7 @@ def _sweep_section(sweep: dict[str, Any]) -> list[str]:
 def _objective_value(run: dict[str, Any]) -> float:
     """What the run's GA optimised: energy (J/m) for min_energy, the margin (mm) for max_stability."""
     metrics = run["metrics"]
-    return metrics["energy_per_metre"] if run["objective"] == "min_energy" else metrics["stability_margin_mm"]
+    return metrics["energy_per_metre"] if run["objective"] == Objective.MIN_ENERGY else metrics["stability_margin_mm"]
 
 
 def _seed_section(sweeps: Sequence[dict[str, Any]]) -> list[str]:
@@ -585,10 +586,10 @@ def _side_by_side_section(paper: list[dict[str, Any]], realisable: list[dict[str
              "| speed (km/h) | paper setting (J/m, pseudoinverse) | paper setting (J/m, physical) | paper optimum "
              "realisable | realisable optimum (J/m) | realisable | cost vs own split | cost vs physical | generations "
              "to first realisable |", "|---|---|---|---|---|---|---|---|---|"]
-    by_speed = {row["speed_kmh"]: row for row in realisable if row["objective"] == "min_energy"}
+    by_speed = {row["speed_kmh"]: row for row in realisable if row["objective"] == Objective.MIN_ENERGY}
     for row in paper:
         other = by_speed.get(row["speed_kmh"])
-        if row["objective"] != "min_energy" or other is None:
+        if row["objective"] != Objective.MIN_ENERGY or other is None:
             continue
         own, physical, found = row["energy_own_split"], row["energy_physical"], other["energy_physical"]
         first = other["first_realisable_generation"]

@@ -19,9 +19,11 @@ from matplotlib.figure import Figure
 from matplotlib.patches import Rectangle
 
 from heeltoe_dynamics.contacts import Split
+from heeltoe_patterns.pattern_store import Objective
 
 DPI = 100
-OBJECTIVE_STYLE = {"min_energy": ("tab:blue", "o", "min energy"), "max_stability": ("tab:red", "s", "max stability")}
+OBJECTIVE_STYLE = {Objective.MIN_ENERGY: ("tab:blue", "o", "min energy"),
+                   Objective.MAX_STABILITY: ("tab:red", "s", "max stability")}
 
 
 def _figure(rows: int, columns: int, size: tuple[float, float]) -> tuple[Figure, np.ndarray]:
