@@ -32,3 +32,20 @@ def test_a_bad_value_is_refused_with_the_allowed_values(value):
         parse_choice(Objective, value, "objective")
     assert str(raised.value) == f"objective must be one of 'min_energy', 'max_stability', got {value!r}"
     assert choice_list(Objective) == "'min_energy', 'max_stability'"
+
+
+def test_settings_holding_members_repr_as_with_plain_strings():
+    """A GA checkpoint's identity is the repr of its settings (optimisation.problem_key): members
+    and the plain strings a goal carries give the one repr the strings gave before the enums."""
+    from heeltoe_dynamics.contacts import Split
+    from heeltoe_optimizer.evaluation import Constraints, EvaluationSettings
+    from heeltoe_optimizer.objectives import EnergyMeasure
+
+    members = EvaluationSettings(objective=Objective.MAX_STABILITY, split=Split.PSEUDOINVERSE,
+                                 constraints=Constraints.PAPER, energy_measure=EnergyMeasure.ABSOLUTE)
+    strings = EvaluationSettings(objective="max_stability", split="pseudoinverse", constraints="paper",
+                                 energy_measure="absolute")
+    assert repr(members) == repr(strings)
+    assert repr(members).startswith("EvaluationSettings(objective='max_stability', energy_measure='absolute', "
+                                    "split='pseudoinverse', friction_coefficient=0.6, constraints='paper', ")
+    assert strings.split is Split.PSEUDOINVERSE and strings.objective is Objective.MAX_STABILITY

@@ -22,14 +22,13 @@ from __future__ import annotations
 
 import functools
 from dataclasses import dataclass
-from enum import StrEnum
 
 import numba
 import numpy as np
 
 from heeltoe_planner.phases import FootPhase
 from heeltoe_planner.robot_model import SIDES, RobotModel
-from heeltoe_ros.choices import parse_choice
+from heeltoe_ros.choices import Choice, parse_choice
 
 from .parameters import CONTACT_POINTS
 from .rigid_body import ContactKinematics
@@ -43,7 +42,7 @@ from .small_linear_algebra import (
 )
 
 
-class Split(StrEnum):
+class Split(Choice):
     """How the ground reaction is split between the feet in double support (the strings of
     the ``double_support_split`` parameters and message fields)."""
 

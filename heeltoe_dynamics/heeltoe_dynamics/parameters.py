@@ -7,14 +7,13 @@ generated code never depends on a particular robot.
 
 from __future__ import annotations
 
-from enum import StrEnum
-
 import numpy as np
 
 from heeltoe_planner.robot_model import SIDES, RobotModel
+from heeltoe_ros.choices import Choice
 
 
-class Method(StrEnum):
+class Method(Choice):
     """How the equations of motion are derived (``derivation``); both give the same dynamics."""
 
     LAGRANGE = "lagrange"

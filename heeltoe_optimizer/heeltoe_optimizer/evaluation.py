@@ -25,7 +25,6 @@ import functools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from enum import StrEnum
 
 import numpy as np
 
@@ -52,10 +51,10 @@ from heeltoe_planner.foot_trajectory import FootInterpolation
 from heeltoe_planner.gait import plan_cycle
 from heeltoe_planner.gait_parameters import GaitParameters
 from heeltoe_planner.robot_model import JOINT_NAMES, RobotModel, load_robot_model
-from heeltoe_ros.choices import parse_choice
+from heeltoe_ros.choices import Choice, parse_choice
 
 
-class Constraints(StrEnum):
+class Constraints(Choice):
     """Which constraints a gait's fitness counts (the ``constraints`` parameter's strings); see the module docstring."""
 
     REALISABLE = "realisable"

@@ -16,12 +16,13 @@ import multiprocessing
 import os
 import pickle
 from collections.abc import Callable, Sequence
-from enum import StrEnum
 from types import TracebackType
 from typing import Any
 
+from heeltoe_ros.choices import Choice
 
-class EvaluationMode(StrEnum):
+
+class EvaluationMode(Choice):
     """Where the optimiser node evaluates a generation (its ``evaluation`` parameter's strings)."""
 
     SERVICE_LOOP = "service_loop"

@@ -17,14 +17,12 @@ cycle, reported in millimetres (the GA maximises it, i.e. minimises ``-margin``)
 
 from __future__ import annotations
 
-from enum import StrEnum
-
 import numpy as np
 
-from heeltoe_ros.choices import parse_choice
+from heeltoe_ros.choices import Choice, parse_choice
 
 
-class EnergyMeasure(StrEnum):
+class EnergyMeasure(Choice):
     """How the joint work of a cycle is counted (the ``energy_measure`` parameter's strings)."""
 
     POSITIVE = "positive"

@@ -53,15 +53,16 @@ import urllib.parse
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
-from enum import StrEnum
 from pathlib import Path
 from types import TracebackType
 from typing import Any
 
 import numpy as np
 
+from heeltoe_ros.choices import Choice
 
-class Objective(StrEnum):
+
+class Objective(Choice):
     """What a pattern is optimised for; the values are the strings of messages, the store and JSON."""
 
     MIN_ENERGY = "min_energy"

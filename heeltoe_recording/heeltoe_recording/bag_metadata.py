@@ -25,7 +25,6 @@ import sys
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from enum import StrEnum
 from pathlib import Path
 from typing import Final
 
@@ -36,13 +35,14 @@ from rosbags.interfaces import Qos
 from rosbags.rosbag2.metadata import dump_qos_v9, parse_qos
 
 from heeltoe_ros.atomic_file import write_atomically
+from heeltoe_ros.choices import Choice
 
 METADATA_VERSION: Final = 9
 """rosbag2 metadata version written: 9 is what Jazzy's rosbag2 writes (QoS as a YAML list)."""
 
 ROS_DISTRO = "jazzy"
 
-class Storage(StrEnum):
+class Storage(Choice):
     """A rosbag2 storage (the recorder's ``storage`` parameter, metadata.yaml's ``storage_identifier``)."""
 
     MCAP = "mcap"

@@ -1,7 +1,7 @@
 """Named string choices (the suite's ``enum.StrEnum`` types) read from plain strings.
 
-Pure Python, no ROS: the numerical packages import it.  Each choice is an ``enum.StrEnum``
-defined once, in the package lowest in the data flow that needs it; its members ARE the
+Pure Python, no ROS: the numerical packages import it.  Each choice is a :class:`Choice`
+(an ``enum.StrEnum``) defined once, in the package lowest in the data flow that needs it; its members ARE the
 strings ROS parameters, messages, the pattern store and JSON files carry, so they compare
 equal to, format as and serialise as those strings.
 """
@@ -12,7 +12,17 @@ import contextlib
 from enum import StrEnum
 from typing import TypeVar
 
-Choice = TypeVar("Choice", bound=StrEnum)
+
+class Choice(StrEnum):
+    """The base of the suite's named choices: a ``StrEnum`` whose repr is its value's, so the
+    repr of settings holding one (a GA checkpoint's identity, ``optimisation.problem_key``) and
+    messages naming one read exactly as they did when the choices were plain strings."""
+
+    def __repr__(self) -> str:
+        return repr(self.value)
+
+
+Member = TypeVar("Member", bound=StrEnum)
 
 
 def choice_list(kind: type[StrEnum]) -> str:
@@ -20,7 +30,7 @@ def choice_list(kind: type[StrEnum]) -> str:
     return ", ".join(repr(member.value) for member in kind)
 
 
-def parse_choice(kind: type[Choice], value: object, name: str) -> Choice:
+def parse_choice(kind: type[Member], value: object, name: str) -> Member:
     """``value`` as a member of ``kind``; ValueError naming ``name`` and the allowed values if it is none."""
     if isinstance(value, str):
         with contextlib.suppress(ValueError):
