@@ -20,8 +20,8 @@ Defaults are small enough for a few minutes on 2 cores and optimise REALISABLE g
 (constrained double-support split, every realisability check a constraint, see
 heeltoe_optimizer.realisability); only realisable patterns are served.  Two switches:
 
-- ``--paper`` selects the paper's GA SIZE (population 100, crossover 0.8, mutation 0.2,
-  60 generations, 0.5-2 km/h);
+- ``--paper`` selects the paper's GA SIZE (population 100, crossover 0.8, mutation 0.2; the
+  GA's default cap of 100 generations, the paper gives none; 0.5-2 km/h);
 - ``--paper-setting`` selects the paper's MODELLING, its literal reading: the
   pseudoinverse split (Eq. 14, not physically consistent) and only the three printed
   penalties.  Its optima are still checked, labelled in every output, and the sample
@@ -41,13 +41,16 @@ from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import yaml
 
 from heeltoe_bringup.node_table import NODES, SUITE, wired_parameters
-from heeltoe_dynamics.contacts import SPLITS
-from heeltoe_patterns.pattern_store import OBJECTIVES
+from heeltoe_dynamics.contacts import SPLITS, Split
+from heeltoe_optimizer.evaluation import Constraints
+from heeltoe_optimizer.evaluators import EvaluationMode
+from heeltoe_optimizer.genetic import DEFAULT_MAX_GENERATIONS, PAPER_POPULATION_SIZE
+from heeltoe_patterns.pattern_store import OBJECTIVES, Objective
 from heeltoe_ros.ros_environment import apply_to_this_process
 
 if TYPE_CHECKING:  # rclpy is imported only once the run's ROS environment is set
@@ -63,13 +66,13 @@ class RunSettings:
 
     output: Path
     speeds: tuple[float, ...]
-    objectives: tuple[str, ...] = OBJECTIVES
+    objectives: tuple[Objective, ...] = OBJECTIVES
     population_size: int = 16
     max_generations: int = 6
     seed: int = 1
-    double_support_split: str = "constrained"
-    constraints: str = "realisable"
-    """"realisable" or "paper" (--paper-setting), see heeltoe_optimizer.evaluation."""
+    double_support_split: Split = Split.CONSTRAINED
+    constraints: Constraints = Constraints.REALISABLE
+    """REALISABLE, or PAPER (--paper-setting): see heeltoe_optimizer.evaluation."""
     single_process: bool = False
     served_speed: float = field(default=1.0 / 3.6)
     front_population: int = 24
@@ -100,14 +103,17 @@ def parse_arguments(argv: list[str] | None) -> RunSettings:
     parser = argparse.ArgumentParser(prog="scripts/run.sh", description=__doc__.splitlines()[0])
     parser.add_argument("--output", type=Path, default=Path("output/run"), help="folder for every output")
     parser.add_argument("--speeds-kmh", type=float, nargs="+", help="walking speeds (km/h); default 0.5 1 1.5")
-    parser.add_argument("--population", type=int, help="GA population (default 16; --paper: 100)")
-    parser.add_argument("--generations", type=int, help="GA generation cap (default 6; --paper: 60)")
+    parser.add_argument("--population", type=int, help=f"GA population (default {RunSettings.population_size}; "
+                                                        f"--paper: {PAPER_POPULATION_SIZE})")
+    parser.add_argument("--generations", type=int, help=f"GA generation cap (default {RunSettings.max_generations}; "
+                                                         f"--paper: {DEFAULT_MAX_GENERATIONS})")
     parser.add_argument("--seed", type=int, default=1)
-    parser.add_argument("--split", choices=SPLITS,
+    parser.add_argument("--split", type=Split, choices=SPLITS,
                         help="double-support split of the dynamics (default constrained; --paper-setting: "
                              "pseudoinverse, not physically consistent)")
     parser.add_argument("--paper", action="store_true",
-                        help="the paper's GA size: population 100, 60 generations, 0.5 to 2 km/h in 0.25 steps")
+                        help=f"the paper's GA size: population {PAPER_POPULATION_SIZE}, up to {DEFAULT_MAX_GENERATIONS} "
+                             "generations, 0.5 to 2 km/h in 0.25 steps")
     parser.add_argument("--paper-setting", action="store_true",
                         help="the paper's literal modelling: pseudoinverse split, only the three printed penalties "
                              "(optima may be unrealisable; labelled)")
@@ -122,7 +128,7 @@ def parse_arguments(argv: list[str] | None) -> RunSettings:
     speeds_kmh = args.speeds_kmh or ([0.5 + 0.25 * k for k in range(7)] if args.paper else [0.5, 1.0, 1.5])
     if any(not (math.isfinite(v) and v > 0.0) for v in speeds_kmh):
         parser.error(f"speeds must be positive km/h, got {speeds_kmh}")
-    population = args.population or (100 if args.paper else 16)
+    population = args.population or (PAPER_POPULATION_SIZE if args.paper else RunSettings.population_size)
     if population < 2 or population % 2:
         parser.error(f"--population must be an even number >= 2, got {population}")
     if args.front_population < 0 or args.front_population % 4 or args.front_generations < 1:
@@ -131,9 +137,10 @@ def parse_arguments(argv: list[str] | None) -> RunSettings:
     speeds = tuple(v / 3.6 for v in speeds_kmh)
     return RunSettings(
         output=args.output, speeds=speeds, population_size=population,
-        max_generations=args.generations or (60 if args.paper else 6), seed=args.seed,
-        double_support_split=args.split or ("pseudoinverse" if args.paper_setting else "constrained"),
-        constraints="paper" if args.paper_setting else "realisable", single_process=args.single_process,
+        max_generations=args.generations or (DEFAULT_MAX_GENERATIONS if args.paper else RunSettings.max_generations),
+        seed=args.seed,
+        double_support_split=args.split or (Split.PSEUDOINVERSE if args.paper_setting else Split.CONSTRAINED),
+        constraints=Constraints.PAPER if args.paper_setting else Constraints.REALISABLE, single_process=args.single_process,
         served_speed=min(speeds, key=lambda v: abs(v - 1.0 / 3.6)), front_population=args.front_population,
         front_generations=args.front_generations, paper_sweep=args.paper_sweep)
 
@@ -146,11 +153,12 @@ def node_parameters(settings: RunSettings) -> dict:
     """The run's parameter overrides, one section per node (a ROS --params-file): the suite's
     wiring (node_table) of this run's paths and split, and the job's own choices."""
     wired = wired_parameters({"store_path": str(settings.store_path), "bag_dir": str(settings.bag_dir),
-                              "split": settings.double_support_split, "results_file": str(settings.results_file),
+                              "split": str(settings.double_support_split), "results_file": str(settings.results_file),
                               "checkpoint_dir": str(settings.output / "checkpoints")})
-    own = {
+    own: dict[str, dict[str, Any]] = {
         "planner_node": {"publish_default_plan": False},
-        "optimizer_node": {"evaluation": "service_loop", "in_process_workers": 1, "constraints": settings.constraints,
+        "optimizer_node": {"evaluation": EvaluationMode.SERVICE_LOOP.value, "in_process_workers": 1,
+                           "constraints": str(settings.constraints),
                            "feedback_subscribers": 2,  # the recorder and this job's action client
                            "physics_check": "all", "physics_check_cycles": SERVED_CYCLES},
         "pattern_server_node": {"controller_output": "once", "served_cycles": SERVED_CYCLES},
@@ -194,7 +202,7 @@ class InProcessSuite:
 
     def __init__(self, executor) -> None:
         self.executor = executor
-        self.nodes: dict[str, object] = {}
+        self.nodes: dict[str, Any] = {}  # rclpy Nodes (rclpy has no type information)
 
     def start(self, package: str, executable: str, services: list[str]) -> None:
         import importlib
@@ -317,7 +325,8 @@ def request_from_front(client_node, settings: RunSettings) -> dict:
     try:
         response = client.call(GetPattern.Request(speed=settings.served_speed, selection="least_energy",
                                                   min_margin=FRONT_REQUEST_MARGIN,
-                                                  allow_unrealisable=settings.constraints == "paper"), SERVICE_WAIT)
+                                                  allow_unrealisable=settings.constraints == Constraints.PAPER),
+                              SERVICE_WAIT)
     finally:
         client.destroy()
     if not response.success:
@@ -339,11 +348,13 @@ def physical_check(parameters_message, objective: str) -> dict:
     from heeltoe_planner.ros.messages import parameters_from_message
 
     metrics = evaluate_gait(parameters_from_message(parameters_message), cached_model(None),
-                            EvaluationSettings(objective=objective))
+                            EvaluationSettings(objective=Objective(objective)))
     if metrics.realisability is None:
         return {"realisable": False, "reasons": metrics.reasons}
     contact = metrics.realisability.check(ViolationKind.CONTACT_FORCES)
     position = metrics.realisability.check(ViolationKind.JOINT_POSITION)
+    if contact is None or position is None:  # evaluate_gait runs both on every planned gait
+        raise RuntimeError(f"the realisability report lacks the contact or joint-position check: {metrics.reasons}")
     return {"realisable": metrics.realisable, "energy_per_metre": metrics.energy_per_metre,
             "stability_margin_mm": metrics.stability_margin_mm,
             "contact": "all samples" if contact.passed else
@@ -378,13 +389,13 @@ def serve_to_controller(client_node, settings: RunSettings) -> dict:
         while not client_node.count_publishers(subscription.topic_name) and time.monotonic() < deadline:
             time.sleep(0.1)  # the one-shot trajectory is volatile: wait until the server's publisher is known
         time.sleep(0.2)
-        allow_unrealisable = settings.constraints == "paper"
-        response = client.call(GetPattern.Request(speed=settings.served_speed, objective="min_energy",
+        allow_unrealisable = settings.constraints == Constraints.PAPER
+        response = client.call(GetPattern.Request(speed=settings.served_speed, objective=Objective.MIN_ENERGY,
                                                   allow_unrealisable=allow_unrealisable), SERVICE_WAIT)
         verified = response.success
         if not response.success and "physics check" in response.message:
             say(f"controller client: {response.message}; asking again with allow_unverified, for the report")
-            response = client.call(GetPattern.Request(speed=settings.served_speed, objective="min_energy",
+            response = client.call(GetPattern.Request(speed=settings.served_speed, objective=Objective.MIN_ENERGY,
                                                       allow_unrealisable=allow_unrealisable, allow_unverified=True),
                                    SERVICE_WAIT)
         if not response.success:
@@ -446,7 +457,7 @@ def verify_stored_patterns(settings: RunSettings) -> list[dict]:
     from heeltoe_planner.robot_model import load_robot_model
 
     model = load_robot_model()
-    rows = []
+    rows: list[dict[str, Any]] = []
     with PatternStore(settings.store_path, model.fingerprint) as store:
         for summary in (s for objective in OBJECTIVES for s in store.list(objective)):
             if not summary.physics_checked:
@@ -662,7 +673,7 @@ def write_report(settings: RunSettings, summaries: list[dict], served: dict, fro
     plt.close(figure)
 
     setting = ("the PAPER'S SETTING (pseudoinverse split, not physically consistent; only the three printed "
-               "penalties): its optima need not be realisable" if settings.constraints == "paper" else
+               "penalties): its optima need not be realisable" if settings.constraints == Constraints.PAPER else
                "the realisable setting (every realisability check a constraint, feasibility-first ranking)")
     lines = ["# heeltoe run summary", "",
              f"Population {settings.population_size}, at most {settings.max_generations} generations, seed "

@@ -27,15 +27,18 @@ import hashlib
 import importlib.util
 import os
 import sys
-import tempfile
 from collections.abc import Sequence
 from importlib.metadata import version
 from pathlib import Path
 from types import ModuleType
 from typing import TYPE_CHECKING
 
+from heeltoe_ros.atomic_file import write_atomically
+
 if TYPE_CHECKING:
     import sympy as sp
+
+    from .derivation import EquationsOfMotion, Kinematics, PlainSymbols
 
 CACHE_ENV_VAR = "HEELTOE_CACHE_DIR"
 _SOURCES = ("derivation.py", "codegen.py", "parameters.py")
@@ -121,28 +124,19 @@ def load_generated(module_name: str) -> ModuleType:
 
 def _write_atomically(path: Path, data: bytes) -> None:
     path.parent.mkdir(mode=0o700, parents=True, exist_ok=True)
-    handle, temporary = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=".tmp")
-    try:
-        with os.fdopen(handle, "wb") as stream:
-            stream.write(data)
-            stream.flush()
-            os.fsync(stream.fileno())
-        os.chmod(temporary, 0o644)
-        os.replace(temporary, path)
-    except BaseException:
-        Path(temporary).unlink(missing_ok=True)
-        raise
+    write_atomically(path, data, mode=0o644)  # private by its folder, readable like an installed module
 
 
 def _generate_source(module_name: str) -> str:
     from . import derivation
+    from .parameters import Method
 
     symbols = derivation.plain_symbols()
     if module_name == "kinematics":
         functions = _kinematics_functions(derivation.derive_kinematics(symbols), symbols)
     elif module_name.startswith("dynamics_"):
         method = module_name.removeprefix("dynamics_")
-        functions = _dynamics_functions(derivation.derive_equations(method, symbols), symbols)
+        functions = _dynamics_functions(derivation.derive_equations(Method(method), symbols), symbols)
     else:
         raise ValueError(f"unknown generated module {module_name!r}")
     header = [
@@ -156,7 +150,7 @@ def _generate_source(module_name: str) -> str:
     return "\n".join(header + functions) + "\n"
 
 
-def _dynamics_functions(equations, symbols) -> list[str]:
+def _dynamics_functions(equations: EquationsOfMotion, symbols: PlainSymbols) -> list[str]:
     import sympy as sp
 
     q, qd, qdd = symbols.q, symbols.qd, symbols.qdd
@@ -169,7 +163,7 @@ def _dynamics_functions(equations, symbols) -> list[str]:
     ]
 
 
-def _kinematics_functions(kinematics, symbols) -> list[str]:
+def _kinematics_functions(kinematics: Kinematics, symbols: PlainSymbols) -> list[str]:
     import sympy as sp
 
     from heeltoe_planner.robot_model import SIDES
@@ -225,7 +219,8 @@ def _kinematics_functions(kinematics, symbols) -> list[str]:
     ]
 
 
-def _function(name: str, inputs: dict[str, Sequence[sp.Symbol]], symbols, outputs: list[tuple[str, sp.Array]]) -> str:
+def _function(name: str, inputs: dict[str, Sequence[sp.Symbol]], symbols: PlainSymbols,
+              outputs: list[tuple[str, sp.Array]]) -> str:
     """Source of ``name(<inputs>, p)``: each input (N, 9), p the parameter vector; returns the
     named outputs (sympy arrays of any shape) as (N, *shape) float arrays.
 

@@ -14,9 +14,10 @@ import numpy as np
 
 from heeltoe_planner.phases import FootPhase
 from heeltoe_planner.robot_model import RobotModel
+from heeltoe_ros.choices import parse_choice
 
-from .contacts import DEFAULT_FRICTION_COEFFICIENT, solve_contacts
-from .parameters import CONTACT_POINTS, GRAVITY, LINK_NAMES
+from .contacts import DEFAULT_FRICTION_COEFFICIENT, Split, solve_contacts
+from .parameters import CONTACT_POINTS, GRAVITY, LINK_NAMES, Method
 from .rigid_body import ContactKinematics, contact_kinematics, inverse_dynamics, link_kinematics
 
 _SOLE, _HEEL, _TOE = (CONTACT_POINTS.index(name) for name in ("sole", "heel", "toe"))
@@ -61,16 +62,16 @@ class DynamicsResult:
     phase: np.ndarray
     feasible: np.ndarray
     reason: np.ndarray
-    split: str
+    split: Split
     friction_coefficient: float
-    method: str
+    method: Method
 
 
 def compute_dynamics(
     cycle: SampledMotion,
-    split: str = "pseudoinverse",
+    split: Split = Split.PSEUDOINVERSE,
     friction_coefficient: float = DEFAULT_FRICTION_COEFFICIENT,
-    method: str = "lagrange",
+    method: Method = Method.LAGRANGE,
 ) -> DynamicsResult:
     """Torques, ground reactions and ZMPs of a planned cycle (see ``DynamicsResult``)."""
     return compute_dynamics_from_arrays(
@@ -85,11 +86,12 @@ def compute_dynamics_from_arrays(
     qdd: np.ndarray,
     phase: np.ndarray,
     model: RobotModel,
-    split: str = "pseudoinverse",
+    split: Split = Split.PSEUDOINVERSE,
     friction_coefficient: float = DEFAULT_FRICTION_COEFFICIENT,
-    method: str = "lagrange",
+    method: Method = Method.LAGRANGE,
 ) -> DynamicsResult:
     """``compute_dynamics`` on plain arrays: time (N,) s, q/qd/qdd (N, 9), phase (N, 2)."""
+    split, method = parse_choice(Split, split, "split"), parse_choice(Method, method, "method")
     q, qd, qdd = (np.asarray(array, dtype=float) for array in (q, qd, qdd))
     phase = np.asarray(phase, dtype=np.int8)
     if phase.shape != (q.shape[0], 2) or qd.shape != q.shape or qdd.shape != q.shape:
@@ -123,7 +125,23 @@ def kinematic_zmp(model: RobotModel, q: np.ndarray, qd: np.ndarray, qdd: np.ndar
     x, z = links.com[..., 0], links.com[..., 1]
     vertical = mass * (links.com_acceleration[..., 1] + GRAVITY)
     moment = np.sum(x * vertical - z * mass * links.com_acceleration[..., 0] - inertia * links.pitch_acceleration, axis=1)
-    return moment / np.sum(vertical, axis=1)
+    zmp: np.ndarray = moment / np.sum(vertical, axis=1)
+    return zmp
+
+
+def wrench_in_sole_frame(wrench: np.ndarray, foot_pitch: np.ndarray | float) -> np.ndarray:
+    """Ground wrenches (..., 3) (Fx, Fz in N, My in N m about the sole point) in world axes ->
+    the same wrenches in the ``{side}_sole`` frame, which is turned by the foot pitch (rad,
+    broadcast against ``wrench[..., 0]``) about +y; My, along the shared y axis, is unchanged."""
+    wrench = np.asarray(wrench, dtype=float)
+    cosine, sine = np.cos(foot_pitch), np.sin(foot_pitch)
+    fx, fz = wrench[..., 0], wrench[..., 1]
+    return np.stack([fx * cosine - fz * sine, fx * sine + fz * cosine, wrench[..., 2]], axis=-1)
+
+
+def wrench_in_world_frame(wrench: np.ndarray, foot_pitch: np.ndarray | float) -> np.ndarray:
+    """The inverse of ``wrench_in_sole_frame``: sole-frame wrenches (..., 3) back to world axes."""
+    return wrench_in_sole_frame(wrench, -np.asarray(foot_pitch, dtype=float))
 
 
 def reaction_zmp(wrench: np.ndarray, kinematics: ContactKinematics) -> np.ndarray:

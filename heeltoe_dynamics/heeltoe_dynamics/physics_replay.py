@@ -30,7 +30,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import asdict, dataclass, field
-from typing import Protocol
+from typing import Any, Protocol
 
 import mujoco
 import mujoco.rollout
@@ -125,7 +125,7 @@ class PhysicsVerdict:
     simulated_time: float
     gains: ReplayGains = field(default_factory=ReplayGains)
 
-    def as_dict(self) -> dict:
+    def as_dict(self) -> dict[str, Any]:
         """JSON-ready figures (degrees are not used: rad, m, s)."""
         return asdict(self)
 
@@ -141,13 +141,18 @@ class PhysicsVerdict:
 
 
 class ReplayedWalk(Protocol):
-    """What the replay reads from a complete walk (heeltoe_planner.walk.CompleteWalk)."""
+    """What the replay reads from a complete walk (heeltoe_planner.walk.CompleteWalk); read-only."""
 
-    time: np.ndarray
-    q: np.ndarray
-    qd: np.ndarray
-    phase: np.ndarray
-    model: RobotModel
+    @property
+    def time(self) -> np.ndarray: ...
+    @property
+    def q(self) -> np.ndarray: ...
+    @property
+    def qd(self) -> np.ndarray: ...
+    @property
+    def phase(self) -> np.ndarray: ...
+    @property
+    def model(self) -> RobotModel: ...
 
 
 @dataclass(frozen=True, eq=False)
@@ -313,8 +318,9 @@ def replay(
 def _fallen(q: np.ndarray, planned: np.ndarray, limits: PhysicsCheckLimits) -> np.ndarray:
     """Per sample of ``q, planned (N, 9)``: has the robot fallen (hip too low, trunk pitched over, or not finite)?"""
     with np.errstate(invalid="ignore"):
-        return (q[:, 7] < planned[:, 7] - limits.fall_height) | (np.abs(q[:, 8]) > limits.fall_pitch) \
+        fallen: np.ndarray = (q[:, 7] < planned[:, 7] - limits.fall_height) | (np.abs(q[:, 8]) > limits.fall_pitch) \
             | ~np.all(np.isfinite(q), axis=1)
+    return fallen
 
 
 def _interpolate(fine: np.ndarray, samples: np.ndarray) -> np.ndarray:
@@ -322,7 +328,8 @@ def _interpolate(fine: np.ndarray, samples: np.ndarray) -> np.ndarray:
     low = np.minimum(np.floor(fine).astype(int), samples.shape[0] - 1)
     high = np.minimum(low + 1, samples.shape[0] - 1)
     blend = (fine - low)[:, None]
-    return (1.0 - blend) * samples[low] + blend * samples[high]
+    interpolated: np.ndarray = (1.0 - blend) * samples[low] + blend * samples[high]
+    return interpolated
 
 
 def _force_plate(wrench: np.ndarray, rate: float, substeps: int, weight: float) -> tuple[np.ndarray, np.ndarray]:

@@ -1,11 +1,11 @@
 """Score one gait: plan it, compute its dynamics, measure the objectives, check it.
 
-Two constraint settings (``EvaluationSettings.constraints``):
+Two constraint settings (``EvaluationSettings.constraints``, a ``Constraints``):
 
-- ``"realisable"`` (the default, for patterns meant for a robot): every check of
+- ``REALISABLE`` (the default, for patterns meant for a robot): every check of
   ``heeltoe_optimizer.realisability`` is a constraint, and the fitness is
   feasibility-first (``realisability.constrained_fitness``);
-- ``"paper"``: the paper's literal reading, only the three printed penalties (knee
+- ``PAPER``: the paper's literal reading, only the three printed penalties (knee
   singularity, foot below ground, power limit) added to the objective
   (``penalties.penalty``).  Use it with the pseudoinverse split to reproduce the paper;
   its optima are still checked for realisability, and reported as they are.
@@ -25,10 +25,10 @@ import functools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Literal
 
 import numpy as np
 
+from heeltoe_dynamics.contacts import Split
 from heeltoe_dynamics.dynamics import DynamicsResult, compute_dynamics
 from heeltoe_optimizer.objectives import (
     EnergyMeasure,
@@ -45,16 +45,26 @@ from heeltoe_optimizer.realisability import (
     constrained_fitness,
 )
 from heeltoe_optimizer.search_space import decode
-from heeltoe_patterns.pattern_store import OBJECTIVES
+from heeltoe_patterns.pattern_store import Objective
 from heeltoe_planner.errors import GaitPlanningError
 from heeltoe_planner.foot_trajectory import FootInterpolation
 from heeltoe_planner.gait import plan_cycle
 from heeltoe_planner.gait_parameters import GaitParameters
 from heeltoe_planner.robot_model import JOINT_NAMES, RobotModel, load_robot_model
+from heeltoe_ros.choices import Choice, parse_choice
 
-Objective = Literal["min_energy", "max_stability"]
-Constraints = Literal["realisable", "paper"]
-CONSTRAINT_SETTINGS: tuple[Constraints, ...] = ("realisable", "paper")
+
+class Constraints(Choice):
+    """Which constraints a gait's fitness counts (the ``constraints`` parameter's strings); see the module docstring."""
+
+    REALISABLE = "realisable"
+    """Every realisability check, feasibility-first ranking."""
+    PAPER = "paper"
+    """Only the paper's three printed penalties, added to the objective."""
+
+
+CONSTRAINT_SETTINGS: tuple[Constraints, ...] = tuple(Constraints)
+"""Every constraint setting, in its order of definition."""
 _JOINTS = slice(0, len(JOINT_NAMES))
 
 
@@ -62,17 +72,17 @@ _JOINTS = slice(0, len(JOINT_NAMES))
 class EvaluationSettings:
     """Everything besides the genome and speed that decides a gait's score."""
 
-    objective: Objective = "min_energy"
-    energy_measure: EnergyMeasure = "positive"
+    objective: Objective = Objective.MIN_ENERGY
+    energy_measure: EnergyMeasure = EnergyMeasure.POSITIVE
     """Energy measure the min_energy objective uses (see ``objectives``)."""
-    split: str = "constrained"
-    """Double-support wrench split of the dynamics: "constrained" (physical forces, least
-    torque) or "pseudoinverse" (Eq. 14, the paper's; NOT physically consistent: its forces
+    split: Split = Split.CONSTRAINED
+    """Double-support wrench split of the dynamics: CONSTRAINED (physical forces, least
+    torque) or PSEUDOINVERSE (Eq. 14, the paper's; NOT physically consistent: its forces
     may pull or put a flat foot's CoP outside the foot)."""
     friction_coefficient: float = 0.6
     """Coulomb friction bound of the constrained split and of the contact-force check."""
-    constraints: Constraints = "realisable"
-    """"realisable" (every realisability check, feasibility-first) or "paper" (the three
+    constraints: Constraints = Constraints.REALISABLE
+    """REALISABLE (every realisability check, feasibility-first) or PAPER (the three
     printed penalties); see the module docstring."""
     limits: RealisabilityLimits = field(default_factory=RealisabilityLimits)
     base: GaitParameters = field(default_factory=GaitParameters)
@@ -83,10 +93,11 @@ class EvaluationSettings:
     """The feet's curves between the paper's knots (default: the planner's original)."""
 
     def __post_init__(self) -> None:
-        if self.objective not in OBJECTIVES:
-            raise ValueError(f"objective must be one of {OBJECTIVES}, got {self.objective!r}")
-        if self.constraints not in CONSTRAINT_SETTINGS:
-            raise ValueError(f"constraints must be one of {CONSTRAINT_SETTINGS}, got {self.constraints!r}")
+        # Plain strings (a goal's, a parameter's) become members, so equal settings have one repr.
+        object.__setattr__(self, "objective", parse_choice(Objective, self.objective, "objective"))
+        object.__setattr__(self, "split", parse_choice(Split, self.split, "split"))
+        object.__setattr__(self, "energy_measure", parse_choice(EnergyMeasure, self.energy_measure, "energy_measure"))
+        object.__setattr__(self, "constraints", parse_choice(Constraints, self.constraints, "constraints"))
 
 
 @dataclass(frozen=True, eq=False)
@@ -110,10 +121,10 @@ class GaitMetrics:
     """max |tau * qd| per joint, W, shape (6,)."""
     violations: tuple[Violation, ...]
     """The broken constraints of the setting's ``constraints`` (what the fitness counts)."""
-    double_support_split: str
+    double_support_split: Split
     realisability: RealisabilityReport | None
     """Every realisability check (None for a gait the planner refused)."""
-    constraints: Constraints = "realisable"
+    constraints: Constraints = Constraints.REALISABLE
 
     @property
     def feasible(self) -> bool:
@@ -132,16 +143,16 @@ class GaitMetrics:
     def energy(self, measure: EnergyMeasure) -> float:
         """Energy per metre by measure name (J/m)."""
         return {
-            "positive": self.energy_per_metre,
-            "absolute": self.energy_per_metre_absolute,
-            "signed": self.net_work_per_metre,
+            EnergyMeasure.POSITIVE: self.energy_per_metre,
+            EnergyMeasure.ABSOLUTE: self.energy_per_metre_absolute,
+            EnergyMeasure.SIGNED: self.net_work_per_metre,
         }[measure]
 
-    def fitness(self, objective: Objective, energy_measure: EnergyMeasure = "positive") -> float:
+    def fitness(self, objective: Objective, energy_measure: EnergyMeasure = EnergyMeasure.POSITIVE) -> float:
         """What the GA minimises: the objective (J/m, or -margin in mm) plus the penalties."""
-        value = self.energy(energy_measure) if objective == "min_energy" else -self.stability_margin_mm
+        value = self.energy(energy_measure) if objective == Objective.MIN_ENERGY else -self.stability_margin_mm
         value = value if math.isfinite(value) else 0.0
-        if self.constraints == "paper":
+        if self.constraints == Constraints.PAPER:
             return value + penalty(self.violations)
         return constrained_fitness(value, self.violations)
 
@@ -162,7 +173,7 @@ def score_motion(
     zmp: np.ndarray,
     support_interval: np.ndarray,
     contact_feasible: np.ndarray | None,
-    contact_reasons: Sequence[str],
+    contact_reasons: Sequence[str] | np.ndarray,
     settings: EvaluationSettings,
 ) -> GaitMetrics:
     """Objectives and realisability of a planned cycle and its dynamics, from plain arrays.
@@ -177,18 +188,20 @@ def score_motion(
     joint_rates = np.asarray(qd, dtype=float)[:, _JOINTS]
     power = joint_power(tau, joint_rates)
     period, distance = params.cycle_period, 2.0 * params.step_length
-    energies = [
+    positive, absolute, signed = (
         energy_per_metre(tau, joint_rates, period, distance, measure)
-        for measure in ("positive", "absolute", "signed")
-    ]
+        for measure in (EnergyMeasure.POSITIVE, EnergyMeasure.ABSOLUTE, EnergyMeasure.SIGNED)
+    )
     time = np.arange(joint_rates.shape[0]) * (period / joint_rates.shape[0])
     report = check_motion(model, time, q, qd, tau, zmp, support_interval, contact_feasible, contact_reasons,
                           settings.limits)
     violations = report.violations
-    if settings.constraints == "paper":
+    if settings.constraints == Constraints.PAPER:
         violations = tuple(v for v in violations if v.kind in PAPER_PENALTY_KINDS)
     return GaitMetrics(
-        *energies,
+        energy_per_metre=positive,
+        energy_per_metre_absolute=absolute,
+        net_work_per_metre=signed,
         stability_margin_mm=stability_margin_mm(zmp, support_interval),
         peak_torque=peak_abs(tau),
         peak_power=peak_abs(power),
@@ -202,7 +215,7 @@ def score_motion(
 def needs_physical_contact_check(settings: EvaluationSettings) -> bool:
     """Whether scoring needs the constrained split's contact verdict besides the split's own
     dynamics: the fitness of "realisable" constraints does, "paper" constraints do not."""
-    return settings.constraints == "realisable"
+    return settings.constraints == Constraints.REALISABLE
 
 
 def evaluate_gait(params: GaitParameters, model: RobotModel, settings: EvaluationSettings,
@@ -223,9 +236,9 @@ def evaluate_with_dynamics(params: GaitParameters, model: RobotModel, settings: 
     except GaitPlanningError as error:
         return unplanned_metrics(planning_violation(error), settings), None
     dynamics = compute_dynamics(cycle, split=settings.split, friction_coefficient=settings.friction_coefficient)
-    physical: DynamicsResult | None = dynamics if settings.split == "constrained" else None
+    physical: DynamicsResult | None = dynamics if settings.split == Split.CONSTRAINED else None
     if physical is None and check_contacts:
-        physical = compute_dynamics(cycle, split="constrained", friction_coefficient=settings.friction_coefficient)
+        physical = compute_dynamics(cycle, split=Split.CONSTRAINED, friction_coefficient=settings.friction_coefficient)
     metrics = score_motion(params, model, cycle.q, cycle.qd, dynamics.tau, dynamics.zmp_kinematic,
                            dynamics.support_interval, None if physical is None else physical.feasible,
                            () if physical is None else physical.reason, settings)

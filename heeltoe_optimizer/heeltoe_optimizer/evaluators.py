@@ -19,6 +19,18 @@ from collections.abc import Callable, Sequence
 from types import TracebackType
 from typing import Any
 
+from heeltoe_ros.choices import Choice
+
+
+class EvaluationMode(Choice):
+    """Where the optimiser node evaluates a generation (its ``evaluation`` parameter's strings)."""
+
+    SERVICE_LOOP = "service_loop"
+    """Through the planner's and the dynamics node's batch services."""
+    IN_PROCESS = "in_process"
+    """In the optimiser's own process, or a pool of them (``open_evaluator``)."""
+
+
 Fitness = float | tuple[float, ...]
 """One vector's value: a fitness, or a tuple of objective values."""
 FitnessFunction = Callable[[Sequence[float]], Fitness]
@@ -133,7 +145,8 @@ class DaskEvaluator:
         self.fitness = fitness
         self.chunks_per_worker = chunks_per_worker
         self._owns_client = isinstance(scheduler, str)
-        self.client = Client(scheduler) if self._owns_client else scheduler
+        # distributed ships py.typed, but Client.__init__ has no annotations:
+        self.client = Client(scheduler) if self._owns_client else scheduler  # type: ignore[no-untyped-call]
         self._fitness_future = self.client.scatter(fitness, broadcast=True, hash=False)
 
     def __call__(self, vectors: list[list[float]]) -> list[Fitness]:

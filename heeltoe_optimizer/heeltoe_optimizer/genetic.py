@@ -35,10 +35,8 @@ import contextlib
 import hashlib
 import json
 import math
-import os
 import random
 import sys
-import tempfile
 import time
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import asdict, dataclass
@@ -49,6 +47,7 @@ from deap import algorithms, base, creator, tools
 from tqdm import tqdm
 
 from heeltoe_optimizer.evaluators import BatchEvaluator
+from heeltoe_ros.atomic_file import write_atomically
 
 CHECKPOINT_FORMAT = "heeltoe-ga-checkpoint"
 CHECKPOINT_VERSION = 2
@@ -84,14 +83,21 @@ class Bounds:
         return len(self.names)
 
 
+PAPER_POPULATION_SIZE = 100
+"""Eq. 19's GA population: the default of every GA and NSGA-II run (and the optimiser node's YAML)."""
+DEFAULT_MAX_GENERATIONS = 100
+"""Generation cap of a run by default (the optimiser node's YAML too).  The paper gives none; runs
+usually stop earlier, converged (``GAConfig.patience``); the reproduction sweep ran with this cap."""
+
+
 @dataclass(frozen=True)
 class GAConfig:
     """GA settings; the defaults follow Eq. 19 where the paper gives a value."""
 
-    population_size: int = 100
+    population_size: int = PAPER_POPULATION_SIZE
     crossover_probability: float = 0.8
     mutation_probability: float = 0.2
-    max_generations: int = 100
+    max_generations: int = DEFAULT_MAX_GENERATIONS
     patience: int = 15
     """Generations without improvement beyond ``tolerance`` before stopping."""
     tolerance: float = 1e-6
@@ -225,33 +231,11 @@ def _checksum(payload: dict[str, Any]) -> str:
 
 
 def write_checkpoint(path: Path, payload: dict[str, Any]) -> None:
-    """Write ``payload`` (JSON data) with its checksum to ``path`` atomically, keeping the
-    former file as ``<path>.prev``.
-
-    The data goes to a temporary file of its own in the same directory (so two writers
-    of one path never share one), is fsynced, the old checkpoint is renamed to ``.prev``
-    and the new one renamed into place; the directory is fsynced so the renames survive
-    a crash.
-    """
+    """Write ``payload`` (JSON data) with its checksum to ``path`` atomically (heeltoe_ros.atomic_file's
+    guarantee), keeping the former file as ``<path>.prev``; readable by this user only."""
     path = Path(path)
     text = json.dumps({"sha256": _checksum(payload), "checkpoint": payload}, sort_keys=True)
-    handle, temporary = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(handle, "w") as stream:
-            stream.write(text)
-            stream.flush()
-            os.fsync(stream.fileno())
-        with contextlib.suppress(FileNotFoundError):  # the first write, or another writer moved it meanwhile
-            os.replace(path, _previous_path(path))
-        os.replace(temporary, path)
-    except BaseException:
-        Path(temporary).unlink(missing_ok=True)
-        raise
-    directory = os.open(path.parent, os.O_RDONLY)
-    try:
-        os.fsync(directory)
-    finally:
-        os.close(directory)
+    write_atomically(path, text, mode=0o600, keep_previous=_previous_path(path))
 
 
 def read_checkpoint(path: Path) -> dict[str, Any] | None:
@@ -302,7 +286,7 @@ def _checkpoint_payload(state: _RunState, fingerprint: str) -> dict[str, Any]:
     }
 
 
-def _random_state(value: Any) -> tuple:
+def _random_state(value: Any) -> tuple[int, tuple[int, ...], float | None]:
     """``random.getstate()`` from its JSON form [version, [625 ints], gauss_next], checked."""
     version, internal, gauss_next = value
     state = (int(version), tuple(int(word) for word in internal),
@@ -358,8 +342,10 @@ def _evaluate(evaluator: BatchEvaluator, individuals: list[Any]) -> float:
     elapsed = time.perf_counter() - start
     if len(values) != len(pending):
         raise ValueError(f"evaluator returned {len(values)} values for {len(pending)} vectors")
-    for ind, value in zip(pending, values):
-        value = float(value)
+    for ind, fitness in zip(pending, values):
+        if isinstance(fitness, tuple):
+            raise TypeError(f"evaluator returned {len(fitness)} objectives for {list(ind)}; this GA minimises one")
+        value = float(fitness)
         if math.isnan(value):
             raise ValueError(f"evaluator returned NaN for {list(ind)}")
         ind.fitness.values = (value,)

@@ -53,15 +53,18 @@ from deap.tools.emo import assignCrowdingDist
 from tqdm import tqdm
 
 from heeltoe_optimizer.evaluation import (
+    Constraints,
     EvaluationSettings,
     GaitMetrics,
     cached_model,
     evaluate_gait,
     evaluate_genome,
 )
-from heeltoe_optimizer.evaluators import BatchEvaluator, open_evaluator
+from heeltoe_optimizer.evaluators import BatchEvaluator, Fitness, open_evaluator
 from heeltoe_optimizer.genetic import (
     CHECKPOINT_FORMAT,
+    DEFAULT_MAX_GENERATIONS,
+    PAPER_POPULATION_SIZE,
     Bounds,
     CheckpointError,
     StopReason,
@@ -69,6 +72,7 @@ from heeltoe_optimizer.genetic import (
     read_checkpoint,
     write_checkpoint,
 )
+from heeltoe_optimizer.objectives import EnergyMeasure
 from heeltoe_optimizer.optimisation import RunOptions
 from heeltoe_optimizer.penalties import penalty
 from heeltoe_optimizer.realisability import constrained_fitness
@@ -96,18 +100,18 @@ def constraint_violation(metrics: GaitMetrics) -> float:
     """
     if not metrics.violations:
         return 0.0
-    if metrics.constraints == "paper":
+    if metrics.constraints == Constraints.PAPER:
         return penalty(metrics.violations)
     return constrained_fitness(0.0, metrics.violations)
 
 
-def objective_point(metrics: GaitMetrics, energy_measure: str = "positive") -> ObjectivePoint:
+def objective_point(metrics: GaitMetrics, energy_measure: EnergyMeasure = EnergyMeasure.POSITIVE) -> ObjectivePoint:
     """The Pareto search's view of a gait; a non-finite objective (unplanned gait) becomes 0.
 
     Such a gait always carries a planning violation, so the stand-in value only orders it
     among gaits with the same violation.
     """
-    energy = metrics.energy(energy_measure)  # type: ignore[arg-type]
+    energy = metrics.energy(energy_measure)
     margin = metrics.stability_margin_mm
     return (energy if math.isfinite(energy) else 0.0, margin if math.isfinite(margin) else 0.0,
             constraint_violation(metrics))
@@ -163,10 +167,10 @@ class ReferencePoint:
 class ParetoConfig:
     """NSGA-II settings; variation as the single-objective GA's (Eq. 19 where it gives one)."""
 
-    population_size: int = 100
+    population_size: int = PAPER_POPULATION_SIZE
     crossover_probability: float = 0.8
     mutation_probability: float = 0.2
-    max_generations: int = 100
+    max_generations: int = DEFAULT_MAX_GENERATIONS
     patience: int = 15
     """Generations without hypervolume growth beyond ``tolerance`` before stopping."""
     tolerance: float = 1e-6
@@ -233,7 +237,7 @@ class ParetoResult:
     resumed_from: int | None = None
 
 
-class ConstrainedFitness(base.Fitness):
+class ConstrainedFitness(base.Fitness):  # type: ignore[misc]  # deap has no type information: base.Fitness is Any
     """(energy J/m, margin mm) with weights (-1, +1) and Deb's constraint-domination."""
 
     weights = (-1.0, 1.0)
@@ -244,8 +248,8 @@ class ConstrainedFitness(base.Fitness):
 
     def dominates(self, other: base.Fitness, obj: slice = slice(None)) -> bool:
         if self.violation != other.violation:
-            return self.violation < other.violation
-        return super().dominates(other, obj)
+            return bool(self.violation < other.violation)
+        return bool(super().dominates(other, obj))
 
     def __hash__(self) -> int:
         return hash((self.wvalues, self.violation))
@@ -254,7 +258,7 @@ class ConstrainedFitness(base.Fitness):
         return isinstance(other, ConstrainedFitness) and (self.wvalues, self.violation) == (
             other.wvalues, other.violation)
 
-    def __deepcopy__(self, memo: dict) -> ConstrainedFitness:
+    def __deepcopy__(self, memo: dict[int, Any]) -> ConstrainedFitness:
         copy = self.__class__()
         copy.wvalues, copy.violation = self.wvalues, self.violation
         return copy
@@ -263,10 +267,14 @@ class ConstrainedFitness(base.Fitness):
 def _individual_class() -> type:
     if not hasattr(creator, _INDIVIDUAL_CLASS):
         creator.create(_INDIVIDUAL_CLASS, list, fitness=ConstrainedFitness)
-    return getattr(creator, _INDIVIDUAL_CLASS)
+    individual_class: type = getattr(creator, _INDIVIDUAL_CLASS)
+    return individual_class
 
 
-def _set_point(individual: Any, point: Sequence[float]) -> None:
+def _set_point(individual: Any, point: Fitness) -> None:
+    if not isinstance(point, Sequence):
+        raise ValueError(f"evaluator returned {point!r}, not an (energy, margin, violation) point, "
+                         f"for {list(individual)}")
     energy, margin, violation = (float(v) for v in point)
     if any(math.isnan(v) for v in (energy, margin, violation)) or violation < 0.0:
         raise ValueError(f"evaluator returned {tuple(point)} for {list(individual)}")
@@ -333,12 +341,12 @@ class _ParetoState:
     stop_reason: StopReason | None = None
 
 
-def _plain_random_state(state: tuple) -> list:
+def _plain_random_state(state: tuple[int, tuple[int, ...], float | None]) -> list[Any]:
     version, internal, gauss_next = state
     return [int(version), [int(v) for v in internal], gauss_next]
 
 
-def _random_state_from_plain(plain: Sequence) -> tuple:
+def _random_state_from_plain(plain: Sequence[Any]) -> tuple[int, tuple[int, ...], float | None]:
     version, internal, gauss_next = plain
     return int(version), tuple(int(v) for v in internal), gauss_next
 
@@ -552,13 +560,13 @@ def optimise_front(
     """
     fitness = ParetoFitness(speed, settings)
     if options.evaluator is not None:
-        opened: contextlib.AbstractContextManager = contextlib.nullcontext(options.evaluator)
+        opened: contextlib.AbstractContextManager[BatchEvaluator] = contextlib.nullcontext(options.evaluator)
     else:
         opened = open_evaluator(fitness, options.processes, options.scheduler_address)
     with opened as evaluator:
         result = run_nsga2(evaluator, TABLE5_BOUNDS, config, seed, checkpoint_path=options.checkpoint_path,
                            problem_key=pareto_problem_key(speed, settings), repair=repair_hip_order,
-                           initial=REFERENCE_GENOMES if options.seed_reference_gaits and settings.constraints == "realisable"
+                           initial=REFERENCE_GENOMES if options.seed_reference_gaits and settings.constraints == Constraints.REALISABLE
                            else (),
                            on_generation=options.on_generation,  # type: ignore[arg-type]
                            should_cancel=options.should_cancel, progress=options.progress)

@@ -22,16 +22,18 @@ from typing import Any, TypeVar
 
 import numpy as np
 
+from heeltoe_dynamics.contacts import Split
 from heeltoe_dynamics.dynamics import DynamicsResult, compute_dynamics
 from heeltoe_dynamics.physics_replay import PhysicsCheckLimits, PhysicsReplay, PhysicsVerdict, ReplayGains, replay
 from heeltoe_optimizer.objectives import joint_power, support_margin
 from heeltoe_optimizer.realisability import RealisabilityLimits, check_motion
+from heeltoe_patterns.pattern_store import WalkingPattern
 from heeltoe_planner.errors import GaitPlanningError
 from heeltoe_planner.gait_parameters import GaitParameters, gait_parameters_of
 from heeltoe_planner.robot_model import JOINT_NAMES, RobotModel
 from heeltoe_planner.walk import CompleteWalk, WalkParameters, WalkSegment, plan_walk
 
-DEFAULT_SPLIT = "constrained"
+DEFAULT_SPLIT = Split.CONSTRAINED
 """The physically consistent double-support split: its torques are the feedforward a robot can use."""
 MIN_TRAVEL_FOR_ENERGY_PER_METRE = 0.05
 """Hip travel (m) below which a segment's energy per metre is not given (None): a weight
@@ -103,7 +105,7 @@ class WalkCheck:
         """Realisable in every segment and passed the physics replay."""
         return self.realisable and self.verdict.passed
 
-    def stored_verdict(self) -> dict:
+    def stored_verdict(self) -> dict[str, Any]:
         """The JSON-ready record a store keeps (PatternMetrics.physics): passed, realisable,
         each segment's problems and the physics verdict's figures (SI), in JSON's own types.
         Its ``reason`` names each unrealisable segment with the kinds of check it failed, then
@@ -114,7 +116,8 @@ class WalkCheck:
                   "problems": {segment.name.lower(): list(problems) for segment, problems in self.problems.items()},
                   **self.verdict.as_dict(),
                   "reason": "; ".join([*unrealisable, *([self.verdict.reason] if self.verdict.reason else [])])}
-        return json.loads(json.dumps(record))
+        json_types: dict[str, Any] = json.loads(json.dumps(record))
+        return json_types
 
     def segment_arrays(self) -> dict[str, np.ndarray]:
         """The start and stop as named arrays to keep beside the cycle ("start.q", "stop.tau", ...):
@@ -150,7 +153,7 @@ def check_walk(
     model: RobotModel,
     walk_parameters: WalkParameters | None = None,
     *,
-    split: str = DEFAULT_SPLIT,
+    split: Split = DEFAULT_SPLIT,
     feedforward: bool = True,
     gains: ReplayGains | None = None,
     limits: PhysicsCheckLimits | None = None,
@@ -173,7 +176,7 @@ def check_planned_walk(walk: CompleteWalk, dynamics: DynamicsResult, *, feedforw
     return WalkCheck(walk, dynamics, problems, replay(walk, tau, dynamics.zmp_kinematic, gains, limits))
 
 
-Pattern = TypeVar("Pattern")
+Pattern = TypeVar("Pattern", bound=WalkingPattern)
 
 
 def verified_pattern(pattern: Pattern, model: RobotModel, cycles: int) -> Pattern:

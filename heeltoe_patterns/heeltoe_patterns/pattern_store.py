@@ -42,6 +42,7 @@ metrics claim otherwise is refused.  Look-ups take ``realisable_only`` to see on
 
 from __future__ import annotations
 
+import builtins
 import hashlib
 import io
 import json
@@ -51,15 +52,27 @@ import sqlite3
 import urllib.parse
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from pathlib import Path
 from types import TracebackType
 from typing import Any
 
 import numpy as np
 
-OBJECTIVES: tuple[str, ...] = ("min_energy", "max_stability")
-"""The objectives a pattern can be optimised for."""
+from heeltoe_ros.choices import Choice
+
+
+class Objective(Choice):
+    """What a pattern is optimised for; the values are the strings of messages, the store and JSON."""
+
+    MIN_ENERGY = "min_energy"
+    """Least actuator energy per metre (Eq. 17)."""
+    MAX_STABILITY = "max_stability"
+    """Largest ZMP stability margin (Eq. 18)."""
+
+
+OBJECTIVES: tuple[Objective, ...] = tuple(Objective)
+"""The objectives a pattern can be optimised for, in their order of definition."""
 
 FRONT_OBJECTIVE = "pareto"
 """The objective of a pattern stored as a member of a Pareto front (:meth:`PatternStore.put_front`)."""
@@ -196,9 +209,16 @@ class PatternMetrics:
             raise InvalidPatternError(f"bad metrics: {exc!r}") from None
 
 
+def _inserted_id(cursor: sqlite3.Cursor) -> int:
+    """The row id of the row the INSERT just run on ``cursor`` made."""
+    if cursor.lastrowid is None:
+        raise PatternStoreError("the store reported no id for the row just inserted")
+    return cursor.lastrowid
+
+
 def utc_now_iso() -> str:
     """The current UTC time as ISO 8601 with offset, e.g. ``2026-05-01T12:00:00.123456+00:00``."""
-    return datetime.now(timezone.utc).isoformat()
+    return datetime.now(UTC).isoformat()
 
 
 @dataclass(frozen=True)
@@ -311,13 +331,13 @@ class FrontSummary:
     created_utc: str
 
 
-def validate_objective(objective: str) -> str:
-    """Return ``objective`` if it is one of :data:`OBJECTIVES`, else raise UnknownObjectiveError."""
+def validate_objective(objective: str) -> Objective:
+    """``objective`` as an :class:`Objective`, else UnknownObjectiveError."""
     if objective not in OBJECTIVES:
         raise UnknownObjectiveError(
             f"unknown objective {objective!r}; expected one of {', '.join(OBJECTIVES)}"
         )
-    return objective
+    return Objective(objective)
 
 
 def _validate_speed(speed: float) -> float:
@@ -384,7 +404,7 @@ _PATTERN_DDL_V2 = (
 CREATE TABLE patterns (
     id INTEGER PRIMARY KEY AUTOINCREMENT,
     model_fingerprint TEXT NOT NULL,
-    objective TEXT NOT NULL CHECK (objective IN ({", ".join(repr(o) for o in OBJECTIVES)})),
+    objective TEXT NOT NULL CHECK (objective IN ({", ".join(repr(o.value) for o in OBJECTIVES)})),
     speed REAL NOT NULL,
     created_utc TEXT NOT NULL,
     parameters_json TEXT NOT NULL,
@@ -429,7 +449,7 @@ def _pattern_ddl_v4(table: str = "patterns", arrays: str = "pattern_arrays") -> 
 CREATE TABLE {table} (
     id INTEGER PRIMARY KEY AUTOINCREMENT,
     model_fingerprint TEXT NOT NULL,
-    objective TEXT NOT NULL CHECK (objective IN ({", ".join(repr(o) for o in STORED_OBJECTIVES)})),
+    objective TEXT NOT NULL CHECK (objective IN ({", ".join(repr(str(o)) for o in STORED_OBJECTIVES)})),
     speed REAL NOT NULL,
     created_utc TEXT NOT NULL,
     parameters_json TEXT NOT NULL,
@@ -596,17 +616,20 @@ class PatternStore:
             raise NotAStoreError(f"{self.path}: not a heeltoe pattern store (not an SQLite file)")
 
     def _connect(self, any_thread: bool) -> sqlite3.Connection:
-        options = {"isolation_level": None, "timeout": BUSY_TIMEOUT_MS / 1000, "check_same_thread": not any_thread}
+        def connect(database: str | Path, uri: bool = False) -> sqlite3.Connection:
+            return sqlite3.connect(database, timeout=BUSY_TIMEOUT_MS / 1000, isolation_level=None,
+                                   check_same_thread=not any_thread, uri=uri)
+
         if not self.read_only:
-            return sqlite3.connect(self.path, **options)
+            return connect(self.path)
         uri = f"file:{urllib.parse.quote(str(self.path.resolve()))}?mode=ro"
-        conn = sqlite3.connect(uri, uri=True, **options)
+        conn = connect(uri, uri=True)
         try:
             conn.execute("SELECT count(*) FROM sqlite_master").fetchone()
             return conn
         except sqlite3.OperationalError:  # a WAL store on a read-only filesystem: no WAL index can be made
             conn.close()
-            return sqlite3.connect(uri + "&immutable=1", uri=True, **options)
+            return connect(uri + "&immutable=1", uri=True)
 
     def _configure(self) -> None:
         self._conn.execute(f"PRAGMA busy_timeout = {BUSY_TIMEOUT_MS}")
@@ -747,14 +770,15 @@ class PatternStore:
                 " settings_json) VALUES (?, ?, ?, ?, ?, ?, ?)",
                 (self.model_fingerprint, speeds.pop(), int(seed), utc_now_iso(), hypervolume, reference_json,
                  settings_json))
-            front_id = int(cursor.lastrowid)
-            for index, member in enumerate(prepared):
-                self._insert(*member, front=(front_id, index))
+            front_id = _inserted_id(cursor)
+            for index, prepared_member in enumerate(prepared):
+                self._insert(*prepared_member, front=(front_id, index))
         return front_id
 
     def _prepared(self, pattern: WalkingPattern, objective: str
-                  ) -> tuple[float, str, dict[str, str], dict[str, np.ndarray], str, str]:
-        """``(speed, objective, documents, arrays, created_utc, checksum)`` of a pattern to insert, or InvalidPatternError."""
+                  ) -> tuple[float, str, dict[str, str], dict[str, np.ndarray], str, str, bool]:
+        """``(speed, objective, documents, arrays, created_utc, checksum, realisable)`` of a pattern to insert,
+        or InvalidPatternError."""
         if pattern.model_fingerprint != self.model_fingerprint:
             raise ForeignStoreError(
                 f"pattern made for model {pattern.model_fingerprint}, store serves {self.model_fingerprint}"
@@ -793,7 +817,7 @@ class PatternStore:
             (self.model_fingerprint, objective, speed, created_utc, documents["parameters"], documents["metrics"],
              documents["joint_names"], documents["provenance"], checksum, int(realisable), front_id, member),
         )
-        pattern_id = int(cursor.lastrowid)
+        pattern_id = _inserted_id(cursor)
         _insert_arrays(self._conn, pattern_id, arrays)
         return pattern_id
 
@@ -816,7 +840,7 @@ class PatternStore:
         members = [s for s in self.list(FRONT_OBJECTIVE) if s.front_id == int(front_id)]
         if not members:
             raise PatternNotFoundError(f"no front with id {front_id}")
-        return sorted(members, key=lambda s: s.front_member)
+        return sorted(members, key=lambda s: -1 if s.front_member is None else s.front_member)
 
     def select_front_member(self, speed: float, selection: str, *, min_margin_mm: float = -math.inf,
                             max_energy: float = math.inf, front_id: int | None = None,
@@ -968,7 +992,7 @@ class PatternStore:
         (data_version,) = self._conn.execute("PRAGMA data_version").fetchone()
         return int(data_version), self._conn.total_changes
 
-    def integrity_problems(self) -> list[str]:
+    def integrity_problems(self) -> builtins.list[str]:  # ``list`` in this class is the method above
         """``PRAGMA integrity_check`` plus every pattern whose checksum fails; empty if sound."""
         problems = [row[0] for row in self._conn.execute("PRAGMA integrity_check")]
         problems = [] if problems == ["ok"] else problems

@@ -25,11 +25,12 @@ import sys
 from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from rosbags.rosbag2 import ReaderError
 
-from heeltoe_dynamics.dynamics import support_interval
+from heeltoe_dynamics.dynamics import support_interval, wrench_in_world_frame
 from heeltoe_dynamics.figures import (
     reaction_figure_from_arrays,
     save_figures,
@@ -115,7 +116,7 @@ def load_run(recording_dir: Path) -> RecordedRun:
     decode = {topic: [typestore.deserialize_cdr(r.data, r.msgtype) for r in records]
               for topic, records in by_topic.items() if topic != PLAN_TOPIC}
     plan_record = by_topic[PLAN_TOPIC][-1]
-    plan = typestore.deserialize_cdr(plan_record.data, plan_record.msgtype)
+    plan: Any = typestore.deserialize_cdr(plan_record.data, plan_record.msgtype)  # shaped like heeltoe_msgs/GaitPattern
     try:
         motion = motion_from_message(plan)
     except PatternMessageError as error:
@@ -125,13 +126,8 @@ def load_run(recording_dir: Path) -> RecordedRun:
     wrench = np.zeros((motion.time.shape[0], 2, 3))
     for side, topic in enumerate(WRENCH_TOPICS):
         messages = _samples_of_cycle(decode[topic], topic, motion.time)
-        fx = np.array([m.wrench.force.x for m in messages])
-        fz = np.array([m.wrench.force.z for m in messages])
-        pitch = foot_pitch[:, side]
-        # Sole frame (rotated by the foot pitch about +y) back to world axes.
-        wrench[:, side, 0] = fx * np.cos(pitch) + fz * np.sin(pitch)
-        wrench[:, side, 1] = -fx * np.sin(pitch) + fz * np.cos(pitch)
-        wrench[:, side, 2] = [m.wrench.torque.y for m in messages]
+        in_sole_frame = np.array([(m.wrench.force.x, m.wrench.force.z, m.wrench.torque.y) for m in messages])
+        wrench[:, side] = wrench_in_world_frame(in_sole_frame, foot_pitch[:, side])
     zmp = {topic: np.array([m.point.x for m in _samples_of_cycle(decode[topic], topic, motion.time)])
            for topic in (ZMP_TOPIC, KINEMATIC_ZMP_TOPIC)}
     return RecordedRun(motion=motion, params=parameters_from_message(plan.parameters),

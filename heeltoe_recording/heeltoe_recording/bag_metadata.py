@@ -19,7 +19,6 @@ machines without the ros2 command line tools.
 from __future__ import annotations
 
 import argparse
-import os
 import re
 import sqlite3
 import sys
@@ -27,6 +26,7 @@ import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Final
 
 import yaml
 from mcap.exceptions import McapError
@@ -34,13 +34,24 @@ from mcap.reader import make_reader
 from rosbags.interfaces import Qos
 from rosbags.rosbag2.metadata import dump_qos_v9, parse_qos
 
-METADATA_VERSION = 9
+from heeltoe_ros.atomic_file import write_atomically
+from heeltoe_ros.choices import Choice
+
+METADATA_VERSION: Final = 9
 """rosbag2 metadata version written: 9 is what Jazzy's rosbag2 writes (QoS as a YAML list)."""
 
 ROS_DISTRO = "jazzy"
 
-STORAGE_SUFFIXES: dict[str, str] = {"mcap": ".mcap", "sqlite3": ".db3"}
-"""Storage identifier -> storage file suffix; ``mcap`` is Jazzy's default."""
+class Storage(Choice):
+    """A rosbag2 storage (the recorder's ``storage`` parameter, metadata.yaml's ``storage_identifier``)."""
+
+    MCAP = "mcap"
+    """Jazzy's default."""
+    SQLITE3 = "sqlite3"
+
+
+STORAGE_SUFFIXES: dict[Storage, str] = {Storage.MCAP: ".mcap", Storage.SQLITE3: ".db3"}
+"""Storage -> storage file suffix."""
 
 METADATA_FILE = "metadata.yaml"
 
@@ -86,7 +97,7 @@ class FileSummary:
         return sum(self.message_counts.values())
 
 
-def storage_of(path: Path) -> str:
+def storage_of(path: Path) -> Storage:
     """The storage identifier of a storage file, from its suffix."""
     for storage, suffix in STORAGE_SUFFIXES.items():
         if path.name.endswith(suffix):
@@ -138,10 +149,10 @@ def _sqlite3_summary(path: Path) -> FileSummary:
 def file_summary(path: str | Path) -> FileSummary:
     """What a finished storage file holds, read from the file; BagMetadataError if it is not finished."""
     path = Path(path)
-    return _mcap_summary(path) if storage_of(path) == "mcap" else _sqlite3_summary(path)
+    return _mcap_summary(path) if storage_of(path) == Storage.MCAP else _sqlite3_summary(path)
 
 
-def bag_metadata(storage: str, files: Sequence[FileSummary], custom_data: dict[str, str] | None = None) -> dict:
+def bag_metadata(storage: Storage, files: Sequence[FileSummary], custom_data: dict[str, str] | None = None) -> dict:
     """The ``metadata.yaml`` content of a bag made of ``files`` (in order), as rosbag2 writes it."""
     topics: dict[str, TopicInfo] = {}
     counts: dict[str, int] = {}
@@ -154,7 +165,7 @@ def bag_metadata(storage: str, files: Sequence[FileSummary], custom_data: dict[s
     end = max((f.starting_time_ns + f.duration_ns for f in filled), default=0)
     return {"rosbag2_bagfile_information": {
         "version": METADATA_VERSION,
-        "storage_identifier": storage,
+        "storage_identifier": str(storage),  # a plain str: yaml.safe_dump writes no str subclass
         "duration": {"nanoseconds": end - start},
         "starting_time": {"nanoseconds_since_epoch": start},
         "message_count": sum(f.message_count for f in files),
@@ -171,34 +182,15 @@ def bag_metadata(storage: str, files: Sequence[FileSummary], custom_data: dict[s
     }}
 
 
-def fsync_path(path: Path) -> None:
-    """fsync a file or a folder."""
-    fd = os.open(path, os.O_RDONLY)
-    try:
-        os.fsync(fd)
-    finally:
-        os.close(fd)
-
-
-def write_metadata(bag_dir: Path, storage: str, files: Sequence[FileSummary],
+def write_metadata(bag_dir: Path, storage: Storage, files: Sequence[FileSummary],
                    custom_data: dict[str, str] | None = None) -> None:
-    """Replace ``<bag_dir>/metadata.yaml`` atomically (temporary file, fsync, rename, fsync of the folder).
+    """Replace ``<bag_dir>/metadata.yaml`` atomically (heeltoe_ros.atomic_file's guarantee: temporary
+    file, fsync, rename, fsync of the folder).
 
     On an error (a full disk) the previous metadata stays as it was and the temporary file is removed.
     """
     text = yaml.safe_dump(bag_metadata(storage, files, custom_data), default_flow_style=False, sort_keys=False)
-    final = bag_dir / METADATA_FILE
-    temporary = bag_dir / f".{METADATA_FILE}.tmp"
-    try:
-        with temporary.open("w", encoding="utf-8") as stream:
-            stream.write(text)
-            stream.flush()
-            os.fsync(stream.fileno())
-        os.replace(temporary, final)
-    except BaseException:
-        temporary.unlink(missing_ok=True)
-        raise
-    fsync_path(bag_dir)
+    write_atomically(bag_dir / METADATA_FILE, text)
 
 
 def read_metadata(bag_dir: Path) -> dict | None:

@@ -49,6 +49,7 @@ from mcap.writer import CompressionType
 from mcap.writer import Writer as McapWriter
 from rosbags.interfaces import Qos
 from rosbags.rosbag2 import StoragePlugin, Writer
+from rosbags.rosbag2.storage_sqlite3 import Sqlite3Writer
 from rosbags.typesys import Stores, get_types_from_idl, get_types_from_msg, get_typestore
 from rosbags.typesys.store import Typestore
 
@@ -57,9 +58,9 @@ from heeltoe_recording.bag_metadata import (
     ROS_DISTRO,
     STORAGE_SUFFIXES,
     FileSummary,
+    Storage,
     TopicInfo,
     file_summary,
-    fsync_path,
     listed_files,
     qos_yaml,
     read_metadata,
@@ -67,6 +68,7 @@ from heeltoe_recording.bag_metadata import (
     storage_files,
     write_metadata,
 )
+from heeltoe_ros.atomic_file import fsync_path
 
 PARTIAL_DIR = ".partial"
 MCAP_CHUNK_BYTES = 768 * 1024
@@ -83,7 +85,7 @@ class RecordingStopped(RecorderError):
     """Writing failed (e.g. the disk is full): the recording stopped; finished files are kept."""
 
 
-def split_file_name(bag_dir: Path, index: int, storage: str) -> str:
+def split_file_name(bag_dir: Path, index: int, storage: Storage) -> str:
     """``<bag>_<index>.<suffix>``: rosbag2's name of a bag's split storage file."""
     return f"{bag_dir.name}_{index}{STORAGE_SUFFIXES[storage]}"
 
@@ -205,8 +207,15 @@ class Sqlite3FileWriter:
     def write(self, channel: int, timestamp_ns: int, data: bytes) -> None:
         self._writer.write(self._connections[channel], timestamp_ns, data)
 
+    def _connection(self) -> sqlite3.Connection:
+        """The open storage's database connection (AttributeError once the writer is closed)."""
+        storage = self._writer.storage
+        if not isinstance(storage, Sqlite3Writer):
+            raise AttributeError(f"{self.path}: the sqlite3 storage is not open")
+        return storage.conn
+
     def flush(self) -> None:
-        self._writer.storage.conn.commit()
+        self._connection().commit()
 
     def close(self) -> None:
         """Close; the stored bag metadata names the distribution as rosbag2 does (rosbags writes its own name)."""
@@ -224,13 +233,13 @@ class Sqlite3FileWriter:
 
     def abort(self) -> None:
         with contextlib.suppress(sqlite3.Error, AttributeError):
-            self._writer.storage.conn.close()
+            self._connection().close()
 
 
-def open_file_writer(folder: Path, storage: str,
+def open_file_writer(folder: Path, storage: Storage,
                      open_stream: Callable[[Path], BinaryIO] = _default_open) -> McapFileWriter | Sqlite3FileWriter:
     """A writer of the storage file ``<folder>/<folder name>.<suffix>``; ``folder`` must not exist."""
-    if storage == "mcap":
+    if storage == Storage.MCAP:
         folder.mkdir(parents=True)
         return McapFileWriter(folder / f"{folder.name}.mcap", open_stream)
     folder.parent.mkdir(parents=True, exist_ok=True)
@@ -276,7 +285,7 @@ class SplitBagRecorder:
         self,
         bag_dir: str | Path,
         *,
-        storage: str = "mcap",
+        storage: Storage = Storage.MCAP,
         split_seconds: float = 10.0,
         split_bytes: int = 64 * 2**20,
         split_messages: int | None = None,
@@ -291,7 +300,7 @@ class SplitBagRecorder:
         if flush_seconds < 0:
             raise RecorderError("flush_seconds must be >= 0")
         self.bag_dir = Path(bag_dir)
-        self.storage = storage
+        self.storage = Storage(storage)
         self.split_ns = int(split_seconds * 1e9)
         self.split_bytes = split_bytes
         self.split_messages = split_messages

@@ -30,10 +30,13 @@ from typing import Any, Literal
 
 import numpy as np
 
-from heeltoe_optimizer.evaluation import EvaluationSettings, cached_model, evaluate_gait
+from heeltoe_dynamics.contacts import Split
+from heeltoe_optimizer.evaluation import Constraints, EvaluationSettings, cached_model, evaluate_gait
+from heeltoe_optimizer.objectives import EnergyMeasure
 from heeltoe_optimizer.penalties import ViolationKind
 from heeltoe_optimizer.reproduction.pareto_study import report_section as pareto_section
 from heeltoe_optimizer.reproduction.studies import FILES, parameters_from_record, read_json
+from heeltoe_patterns.pattern_store import OBJECTIVES, Objective
 
 Verdict = Literal["agrees", "differs", "undecided"]
 
@@ -78,7 +81,7 @@ def paired_optima(sweep: dict[str, Any]) -> list[tuple[float, dict[str, Any], di
     for run in sweep["runs"]:
         if run["metrics"]["feasible"]:
             by_speed.setdefault(run["speed_kmh"], {})[run["objective"]] = run
-    return [(speed, runs["min_energy"], runs["max_stability"]) for speed, runs in sorted(by_speed.items())
+    return [(speed, runs[Objective.MIN_ENERGY], runs[Objective.MAX_STABILITY]) for speed, runs in sorted(by_speed.items())
             if len(runs) == 2]
 
 
@@ -159,7 +162,7 @@ def claim_optima_converge(sweep: dict[str, Any]) -> Claim:
 
 
 def claim_step_length_grows(sweep: dict[str, Any]) -> Claim:
-    runs = sorted((r for r in sweep["runs"] if r["objective"] == "min_energy" and r["metrics"]["feasible"]),
+    runs = sorted((r for r in sweep["runs"] if r["objective"] == Objective.MIN_ENERGY and r["metrics"]["feasible"]),
                   key=lambda r: r["speed_kmh"])
     paper = "The min-energy step length grows with speed"
     criterion = "fitted slope of D_c(min energy) vs speed > 0"
@@ -317,7 +320,8 @@ def claim_stability_lost_below_10(surface: dict[str, Any]) -> Claim:
 
 
 def claim_split_changes_energy(split: dict[str, Any]) -> Claim:
-    changes = [g["relative_change"]["positive"] for g in split["gaits"] if g["relative_change"]["positive"] is not None]
+    changes = [g["relative_change"][EnergyMeasure.POSITIVE] for g in split["gaits"]
+               if g["relative_change"][EnergyMeasure.POSITIVE] is not None]
     paper = "(reading notes) The double-support split changes the energy by tens of percent"
     criterion = f"median |relative change| of positive energy, pseudoinverse -> constrained, >= {TENS_OF_PERCENT:.0%}"
     if not changes:
@@ -368,7 +372,7 @@ def _claims_table(claims: Sequence[Claim]) -> list[str]:
 def unstable_optima(sweep: dict[str, Any]) -> str:
     """A sentence counting the optima whose ZMP leaves the support interval (margin < 0), per objective."""
     parts = []
-    for objective in ("min_energy", "max_stability"):
+    for objective in OBJECTIVES:
         runs = [r for r in sweep["runs"] if r["objective"] == objective]
         negative = sum(1 for r in runs if (r["metrics"]["stability_margin_mm"] or 0.0) < 0.0)
         parts.append(f"{negative} of {len(runs)} {objective} optima")
@@ -408,7 +412,7 @@ def _sweep_section(sweep: dict[str, Any]) -> list[str]:
 def _objective_value(run: dict[str, Any]) -> float:
     """What the run's GA optimised: energy (J/m) for min_energy, the margin (mm) for max_stability."""
     metrics = run["metrics"]
-    return metrics["energy_per_metre"] if run["objective"] == "min_energy" else metrics["stability_margin_mm"]
+    return metrics["energy_per_metre"] if run["objective"] == Objective.MIN_ENERGY else metrics["stability_margin_mm"]
 
 
 def _seed_section(sweeps: Sequence[dict[str, Any]]) -> list[str]:
@@ -500,8 +504,8 @@ def _split_section(payload: dict[str, Any]) -> list[str]:
         "|---|---|---|---|---|",
     ]
     for g in payload["gaits"]:
-        pinv, cons = g["metrics"]["pseudoinverse"], g["metrics"]["constrained"]
-        change = g["relative_change"]["positive"]
+        pinv, cons = g["metrics"][Split.PSEUDOINVERSE], g["metrics"][Split.CONSTRAINED]
+        change = g["relative_change"][EnergyMeasure.POSITIVE]
         lines.append(f"| {g['label']} | {_fmt(pinv['energy_per_metre'])} | {_fmt(cons['energy_per_metre'])} | "
                      f"{'n/a' if change is None else f'{change:+.1%}'} | {', '.join(cons['violations']) or 'none'} |")
     return lines + ["", "![Energy under both splits](split_energy.png)", ""]
@@ -510,8 +514,8 @@ def _split_section(payload: dict[str, Any]) -> list[str]:
 def setting_text(settings: dict[str, Any]) -> str:
     """Which setting produced a study (results written before settings recorded constraints
     were made with the paper's penalties)."""
-    if settings.get("constraints", "paper") == "paper":
-        split = settings["split"] + (" (Eq. 14, not physically consistent)" if settings["split"] == "pseudoinverse"
+    if settings.get("constraints", Constraints.PAPER) == Constraints.PAPER:
+        split = settings["split"] + (" (Eq. 14, not physically consistent)" if settings["split"] == Split.PSEUDOINVERSE
                                      else "")
         return f"**the paper's setting**: split {split}, only the paper's printed penalties"
     return (f"**the realisable setting**: split {settings['split']}, every realisability check a constraint "
@@ -522,8 +526,8 @@ def _reproducible_command(payload: dict[str, Any]) -> str:
     """The command that made a payload, as it must be typed today (studies now default to
     the realisable setting, so paper-setting results need --paper-setting)."""
     command = payload["command"]
-    settings = payload.get("settings") or next((s["settings"] for s in payload.get("surfaces", [])), {})
-    if settings.get("constraints", "paper") == "paper" and "--paper-setting" not in command \
+    settings: dict[str, Any] = payload.get("settings") or next((s["settings"] for s in payload.get("surfaces", [])), {})
+    if settings.get("constraints", Constraints.PAPER) == Constraints.PAPER and "--paper-setting" not in command \
             and payload.get("study") != "ablation":  # the ablation starts from the paper setting itself
         command += " --paper-setting"
     return command
@@ -582,10 +586,10 @@ def _side_by_side_section(paper: list[dict[str, Any]], realisable: list[dict[str
              "| speed (km/h) | paper setting (J/m, pseudoinverse) | paper setting (J/m, physical) | paper optimum "
              "realisable | realisable optimum (J/m) | realisable | cost vs own split | cost vs physical | generations "
              "to first realisable |", "|---|---|---|---|---|---|---|---|---|"]
-    by_speed = {row["speed_kmh"]: row for row in realisable if row["objective"] == "min_energy"}
+    by_speed = {row["speed_kmh"]: row for row in realisable if row["objective"] == Objective.MIN_ENERGY}
     for row in paper:
         other = by_speed.get(row["speed_kmh"])
-        if row["objective"] != "min_energy" or other is None:
+        if row["objective"] != Objective.MIN_ENERGY or other is None:
             continue
         own, physical, found = row["energy_own_split"], row["energy_physical"], other["energy_physical"]
         first = other["first_realisable_generation"]

@@ -19,9 +19,9 @@ surface around the 1 km/h min-energy optimum, the split of every optimum).
 
 The sweep runs the DEAP GA of ``genetic`` over Table 5's genome (``search_space``) once per
 (speed, objective), all with the same seed, evaluated on a ``PoolEvaluator`` over every
-core by default.  GA defaults: Eq. 19's population 100, crossover 0.8, mutation 0.2; the
-paper gives no generation count, so a run stops when its best fitness has not improved by
-more than 1e-6 for 15 generations ("converged") or at 100 generations ("max_generations").
+core by default.  GA defaults (``genetic.GAConfig``): Eq. 19's population 100, crossover 0.8,
+mutation 0.2; the paper gives no generation count, so a run stops when its best fitness has not
+improved by more than 1e-6 for 15 generations ("converged") or at 100 generations ("max_generations").
 Each (speed, objective) result is written to the JSON as soon as it is known, and a run
 given ``--checkpoint-dir`` resumes after a kill.
 
@@ -42,40 +42,41 @@ import os
 import shlex
 import sys
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from heeltoe_dynamics.contacts import SPLITS
+from heeltoe_dynamics.contacts import SPLITS, Split
 from heeltoe_optimizer.evaluation import (
-    OBJECTIVES,
+    Constraints,
     EvaluationSettings,
     GaitMetrics,
-    Objective,
     cached_model,
     evaluate_gait,
     evaluate_with_dynamics,
 )
 from heeltoe_optimizer.genetic import GAConfig
-from heeltoe_optimizer.objectives import ENERGY_MEASURES, support_margin
+from heeltoe_optimizer.objectives import ENERGY_MEASURES, EnergyMeasure, support_margin
 from heeltoe_optimizer.optimisation import RunOptions, optimise_gait
 from heeltoe_optimizer.pareto import ParetoConfig
 from heeltoe_optimizer.realisability import RealisabilityLimits
 from heeltoe_optimizer.reproduction import pareto_study, study_figures
+from heeltoe_patterns.pattern_store import OBJECTIVES, Objective
 from heeltoe_planner.foot_trajectory import FootInterpolation, PitchInterpolation, SwingInterpolation
 from heeltoe_planner.gait_parameters import GaitParameters, without_zero_rolls
 from heeltoe_planner.phases import FootPhase
 from heeltoe_planner.robot_model import JOINT_NAMES
+from heeltoe_ros.atomic_file import write_atomically
 
 KMH = 1.0 / 3.6
 """One km/h in m/s."""
 DEFAULT_SPEEDS_KMH: tuple[float, ...] = (0.5, 0.75, 1.0, 1.25, 1.5, 1.75, 2.0)
 SURFACE_SPEED_KMH = 1.0
 """Speed of the paper's Fig. 12-13 surfaces."""
-DEFAULT_GA = GAConfig(population_size=100, crossover_probability=0.8, mutation_probability=0.2,
-                      max_generations=100, patience=15, tolerance=1e-6)
+DEFAULT_GA = GAConfig()
+"""genetic's defaults: Eq. 19's population, crossover and mutation, its generation cap and convergence."""
 QUICK_GA = GAConfig(population_size=8, max_generations=2, patience=2, elite_count=2, hall_of_fame_size=4)
 QUICK_SPEEDS_KMH: tuple[float, ...] = (0.75, 1.5)
 QUICK_PARETO = ParetoConfig(population_size=8, max_generations=2, patience=2)
@@ -97,7 +98,7 @@ def _number(value: float) -> float | None:
     return value if math.isfinite(value) else None
 
 
-def _numbers(values: Sequence[float]) -> list[float | None]:
+def _numbers(values: Iterable[float]) -> list[float | None]:
     return [_number(v) for v in values]
 
 
@@ -149,10 +150,8 @@ def settings_record(settings: EvaluationSettings) -> dict[str, Any]:
 
 
 def write_json(path: Path, payload: dict[str, Any]) -> None:
-    """Write ``payload`` as strict JSON (no NaN) atomically to ``path``."""
-    temporary = path.with_name(f"{path.name}.tmp.{os.getpid()}")
-    temporary.write_text(json.dumps(payload, indent=1, allow_nan=False) + "\n")
-    os.replace(temporary, path)
+    """Write ``payload`` as strict JSON (no NaN) atomically (heeltoe_ros.atomic_file) to ``path``."""
+    write_atomically(path, json.dumps(payload, indent=1, allow_nan=False) + "\n")
 
 
 def read_json(path: Path) -> dict[str, Any]:
@@ -289,7 +288,7 @@ def run_surface(
     def argmin(mask: np.ndarray) -> dict[str, float] | None:
         if not mask.any():
             return None
-        i, j = np.unravel_index(np.argmin(np.where(mask, energy, np.inf)), shape)
+        i, j = (int(index) for index in np.unravel_index(np.argmin(np.where(mask, energy, np.inf)), shape))
         return {"q_ff": float(q_ff_values[j]), "q_fb": float(q_fb_values[i]), "energy_per_metre": float(energy[i, j]),
                 "stability_margin_mm": float(margin[i, j])}
 
@@ -386,7 +385,7 @@ def run_split(gaits: Sequence[tuple[str, GaitParameters]], settings: EvaluationS
         by_split = {split: evaluate_gait(params, model, dataclasses.replace(settings, split=split)) for split in SPLITS}
         change = {}
         for measure in ENERGY_MEASURES[:2]:
-            reference, other = by_split["pseudoinverse"].energy(measure), by_split["constrained"].energy(measure)
+            reference, other = by_split[Split.PSEUDOINVERSE].energy(measure), by_split[Split.CONSTRAINED].energy(measure)
             change[measure] = _number((other - reference) / reference) if reference else None
         rows.append({"label": label, "speed_kmh": params.speed / KMH, "parameters": parameters_record(params),
                      "metrics": {split: metrics_record(m) for split, m in by_split.items()},
@@ -401,8 +400,8 @@ def _settings(arguments: argparse.Namespace) -> EvaluationSettings:
     """The realisable setting, or with --paper-setting the paper's literal reading
     (pseudoinverse split, only the three printed penalties); --split overrides the split."""
     return EvaluationSettings(
-        split=arguments.split or ("pseudoinverse" if arguments.paper_setting else "constrained"),
-        constraints="paper" if arguments.paper_setting else "realisable",
+        split=arguments.split or (Split.PSEUDOINVERSE if arguments.paper_setting else Split.CONSTRAINED),
+        constraints=Constraints.PAPER if arguments.paper_setting else Constraints.REALISABLE,
         energy_measure=arguments.energy_measure,
         limits=RealisabilityLimits(power_limit=arguments.power_limit),
         base=GaitParameters(swing_mid_x_ratio=arguments.swing_mid_x_ratio),
@@ -463,7 +462,7 @@ def _surface(arguments: argparse.Namespace, argv: Sequence[str]) -> dict[str, An
                                             swing_mid_x_ratio=settings.base.swing_mid_x_ratio))]
     sweep_path = output / FILES["sweep"]
     if sweep_path.exists():
-        run = optimum_at(read_json(sweep_path), "min_energy", SURFACE_SPEED_KMH)
+        run = optimum_at(read_json(sweep_path), Objective.MIN_ENERGY, SURFACE_SPEED_KMH)
         if run is not None:
             bases.append(("min_energy_optimum", parameters_from_record(run["parameters"])))
     start = time.perf_counter()
@@ -532,6 +531,7 @@ def _pareto(arguments: argparse.Namespace, argv: Sequence[str]) -> dict[str, Any
                                        not arguments.no_progress, not arguments.no_single_objective, save, _log))
     study_figures.fronts_figure(payload["fronts"], output, optima, payload["reference"])
     study_figures.hypervolume_figure(payload["fronts"], output)
+    return payload
 
 
 ANTHROPOMETRIC_COM_FRACTION = 0.433
@@ -569,7 +569,7 @@ def _ablation(arguments: argparse.Namespace, argv: Sequence[str]) -> dict[str, A
     from the paper setting: the split, x_am, the link centres of mass, the interpolation of
     foot pitch and swing between the knots.  Each variant's record names its ``choice``."""
     output: Path = arguments.output
-    baseline = dataclasses.replace(_settings(arguments), split="pseudoinverse", constraints="paper")
+    baseline = dataclasses.replace(_settings(arguments), split=Split.PSEUDOINVERSE, constraints=Constraints.PAPER)
     model = cached_model(baseline.urdf_path)
     urdf = output / "ablation_anthropometric_com.urdf"
     urdf.write_text(anthropometric_urdf(model.urdf_text, model.right.thigh_length, model.right.shank_length))
@@ -577,7 +577,7 @@ def _ablation(arguments: argparse.Namespace, argv: Sequence[str]) -> dict[str, A
     grid = angle_grid(arguments.low_deg, arguments.high_deg, step)
     variants = [
         ("paper setting", "baseline", baseline),
-        ("constrained split", "split", dataclasses.replace(baseline, split="constrained")),
+        ("constrained split", "split", dataclasses.replace(baseline, split=Split.CONSTRAINED)),
         *[(f"x_am = {ratio:g} D_c", "x_am",
            dataclasses.replace(baseline, base=dataclasses.replace(baseline.base, swing_mid_x_ratio=ratio)))
           for ratio in (0.3, 0.7)],
@@ -632,8 +632,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--paper-setting", action="store_true",
                         help="the paper's literal reading: pseudoinverse split (not physically consistent), only the "
                              "three printed penalties; default: realisable gaits, constrained split")
-    parser.add_argument("--split", choices=SPLITS, help="double-support split (overrides the setting's)")
-    parser.add_argument("--energy-measure", choices=ENERGY_MEASURES[:2], default="positive")
+    parser.add_argument("--split", type=Split, choices=SPLITS, help="double-support split (overrides the setting's)")
+    parser.add_argument("--energy-measure", type=EnergyMeasure, choices=ENERGY_MEASURES[:2],
+                        default=EnergyMeasure.POSITIVE)
     parser.add_argument("--power-limit", type=float, default=RealisabilityLimits().power_limit, help="W per joint")
     parser.add_argument("--swing-mid-x-ratio", type=float, default=PRINTED_SWING_MID_X_RATIO, help="x_am / D_c")
     parser.add_argument("--low-deg", type=float, default=0.0, help="surface grid start (deg)")

@@ -9,6 +9,7 @@ everything else in the payloads' SI units (margin in mm).  Agg canvas only, ~100
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -17,8 +18,12 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.patches import Rectangle
 
+from heeltoe_dynamics.contacts import Split
+from heeltoe_patterns.pattern_store import Objective
+
 DPI = 100
-OBJECTIVE_STYLE = {"min_energy": ("tab:blue", "o", "min energy"), "max_stability": ("tab:red", "s", "max stability")}
+OBJECTIVE_STYLE = {Objective.MIN_ENERGY: ("tab:blue", "o", "min energy"),
+                   Objective.MAX_STABILITY: ("tab:red", "s", "max stability")}
 
 
 def _figure(rows: int, columns: int, size: tuple[float, float]) -> tuple[Figure, np.ndarray]:
@@ -178,7 +183,7 @@ def split_figure(payload: dict[str, Any], output: Path) -> Path:
     axis = axes[0, 0]
     positions = np.arange(len(gaits))
     width = 0.4
-    for offset, split, colour in ((-width / 2, "pseudoinverse", "tab:purple"), (width / 2, "constrained", "tab:green")):
+    for offset, split, colour in ((-width / 2, Split.PSEUDOINVERSE, "tab:purple"), (width / 2, Split.CONSTRAINED, "tab:green")):
         values = [g["metrics"][split]["energy_per_metre"] for g in gaits]
         axis.bar(positions + offset, [math.nan if v is None else v for v in values], width, color=colour, label=split)
     axis.set_xticks(positions, [g["label"] for g in gaits], rotation=70, ha="right", fontsize="x-small")
@@ -191,7 +196,7 @@ def split_figure(payload: dict[str, Any], output: Path) -> Path:
     return path
 
 
-def fronts_figure(fronts: list[dict[str, Any]], output: Path, paper_optima: list[dict[str, Any]] = (),
+def fronts_figure(fronts: list[dict[str, Any]], output: Path, paper_optima: Sequence[dict[str, Any]] = (),
                   reference: dict[str, float] | None = None, name: str = "pareto_fronts.png") -> Path:
     """Energy (J/m) against margin (mm) of every front, one colour per speed (one line style per
     seed); the paper-setting optima (``pareto_study.paper_optima``) of the same speeds marked.

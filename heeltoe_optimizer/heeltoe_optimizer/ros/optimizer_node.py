@@ -42,20 +42,27 @@ import time
 from collections.abc import Callable, Mapping
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
-from typing import TypeVar
+from typing import Any, TypeVar
 
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.node import Node
 
-from heeltoe_dynamics.contacts import SPLITS
+from heeltoe_dynamics.contacts import SPLITS, Split
 from heeltoe_msgs.action import OptimizeGait
 from heeltoe_msgs.msg import GaitMetrics as GaitMetricsMsg
 from heeltoe_msgs.msg import GaitPattern
 from heeltoe_msgs.srv import EvaluateGaits
-from heeltoe_optimizer.evaluation import CONSTRAINT_SETTINGS, OBJECTIVES, EvaluationSettings, GaitMetrics, evaluate_gait
+from heeltoe_optimizer.evaluation import (
+    CONSTRAINT_SETTINGS,
+    Constraints,
+    EvaluationSettings,
+    GaitMetrics,
+    evaluate_gait,
+)
+from heeltoe_optimizer.evaluators import EvaluationMode
 from heeltoe_optimizer.genetic import GAConfig, GenerationReport
-from heeltoe_optimizer.objectives import ENERGY_MEASURES
+from heeltoe_optimizer.objectives import ENERGY_MEASURES, EnergyMeasure
 from heeltoe_optimizer.optimisation import GaitOptimum, RunOptions, optimise_gait, problem_key
 from heeltoe_optimizer.optimum_pattern import walking_pattern
 from heeltoe_optimizer.pareto import (
@@ -70,7 +77,7 @@ from heeltoe_optimizer.ros.service_client import ServiceCallError
 from heeltoe_optimizer.ros.service_loop import ServiceLoopConfig, ServiceLoopEvaluator
 from heeltoe_optimizer.search_space import decode
 from heeltoe_optimizer.walk_check import verified_pattern
-from heeltoe_patterns.pattern_store import FRONT_OBJECTIVE, PatternStore, PatternStoreError
+from heeltoe_patterns.pattern_store import FRONT_OBJECTIVE, OBJECTIVES, Objective, PatternStore, PatternStoreError
 from heeltoe_planner.errors import GaitPlanningError, quoted
 from heeltoe_planner.gait import plan_cycle
 from heeltoe_planner.gait_parameters import GaitParameters
@@ -78,8 +85,6 @@ from heeltoe_planner.robot_model import JOINT_NAMES, RobotModelError, load_robot
 from heeltoe_planner.ros.messages import cycle_to_message, parameters_from_message, parameters_to_message
 from heeltoe_ros.node_main import run_node
 from heeltoe_ros.node_parameters import NodeSettings, ParameterError, ParameterSpec
-
-EVALUATION_MODES = ("service_loop", "in_process")
 
 MAX_CONCURRENT_GOALS_LIMIT = 3
 """Highest ``max_concurrent_goals``: each running goal blocks one executor thread."""
@@ -100,7 +105,7 @@ pattern server refuses it unless asked with allow_unverified.  The check of a 3-
 PARAMETERS = (
     ParameterSpec("urdf_path", str, "robot URDF file; empty: the SURENA III planar URDF shipped with heeltoe_planner"),
     ParameterSpec("evaluation", str, "how a generation is evaluated: through the planner and dynamics services "
-                  "or in this process", choices=EVALUATION_MODES, read_only=False),
+                  "or in this process", choices=tuple(EvaluationMode), read_only=False),
     ParameterSpec("planner_service", str, "heeltoe_msgs/PlanGaits service of the service loop"),
     ParameterSpec("dynamics_service", str, "heeltoe_msgs/ComputeDynamics service of the service loop"),
     ParameterSpec("service_timeout", float, "s, deadline of one batch call", above=0.0, read_only=False),
@@ -173,7 +178,7 @@ class OptimizerSettings:
     """What the optimiser node reads, built from its declared parameters (SI units)."""
 
     urdf_path: str
-    evaluation: str
+    evaluation: EvaluationMode
     planner_service: str
     dynamics_service: str
     service_timeout: float
@@ -191,12 +196,12 @@ class OptimizerSettings:
     mutation_probability: float
     max_generations: int
     patience: int
-    double_support_split: str
+    double_support_split: Split
     friction_coefficient: float
-    constraints: str
+    constraints: Constraints
     zmp_margin: float
     seed_reference_gaits: bool
-    energy_measure: str
+    energy_measure: EnergyMeasure
     knee_min_angle: float
     power_limit: float
     sample_rate: float
@@ -210,8 +215,11 @@ class OptimizerSettings:
     feedback_subscriber_wait: float
 
     @classmethod
-    def from_parameters(cls, values: Mapping[str, object]) -> OptimizerSettings:
-        settings = cls(**values)
+    def from_parameters(cls, values: Mapping[str, Any]) -> OptimizerSettings:  # values checked against the declared parameter types
+        settings = cls(**{**values, "double_support_split": Split(values["double_support_split"]),
+                          "energy_measure": EnergyMeasure(values["energy_measure"]),
+                          "constraints": Constraints(values["constraints"]),
+                          "evaluation": EvaluationMode(values["evaluation"])})
         try:
             GAConfig(population_size=settings.population_size, max_generations=settings.max_generations,
                      patience=settings.patience)
@@ -305,11 +313,12 @@ class OptimizerNode(Node):
                 return
             time.sleep(0.02)
 
-    def evaluation_settings(self, objective: str, split: str) -> EvaluationSettings:
+    def evaluation_settings(self, objective: Objective, split: str) -> EvaluationSettings:
+        """The node's evaluation settings for ``objective``, under ``split`` ('' the node's default)."""
         return EvaluationSettings(
             objective=objective,
             energy_measure=self.settings.energy_measure,
-            split=split or self.settings.double_support_split,
+            split=Split(split) if split else self.settings.double_support_split,
             friction_coefficient=self.settings.friction_coefficient,
             constraints=self.settings.constraints,
             limits=RealisabilityLimits(zmp_margin=self.settings.zmp_margin,
@@ -327,7 +336,7 @@ class OptimizerNode(Node):
         if not low <= goal.speed <= high:
             return f"speed {goal.speed:.6g} m/s lies outside the optimised range [{low:g}, {high:g}] m/s"
         if goal.objective not in (*OBJECTIVES, FRONT_OBJECTIVE):
-            return f"objective must be one of {(*OBJECTIVES, FRONT_OBJECTIVE)}, is {quoted(goal.objective)}"
+            return f"objective must be one of {', '.join((*OBJECTIVES, FRONT_OBJECTIVE))}, is {quoted(goal.objective)}"
         population = goal.population_size or self.settings.population_size
         generations = goal.max_generations or self.settings.max_generations
         for name, value, limit in (
@@ -346,7 +355,7 @@ class OptimizerNode(Node):
             if value >= 0.0 and not value <= 1.0:
                 return f"{name} must lie in [0, 1], is {value}"
         if goal.double_support_split not in ("", *SPLITS):
-            return f"double_support_split must be pseudoinverse or constrained, is {quoted(goal.double_support_split)}"
+            return f"double_support_split must be {' or '.join(SPLITS)}, is {quoted(goal.double_support_split)}"
         return ""
 
     def ga_config(self, goal: OptimizeGait.Goal) -> GAConfig:
@@ -372,7 +381,7 @@ class OptimizerNode(Node):
             result.message = problem
             return result
         if goal.objective == FRONT_OBJECTIVE:  # NSGA-II; the evaluation's objective is unused
-            settings = self.evaluation_settings("min_energy", goal.double_support_split)
+            settings = self.evaluation_settings(Objective.MIN_ENERGY, goal.double_support_split)
             return self.run_admitted(goal_handle, goal, settings, self.pareto_config(goal), result,
                                      self.run_front_search)
         settings = self.evaluation_settings(goal.objective, goal.double_support_split)
@@ -438,7 +447,7 @@ class OptimizerNode(Node):
             result.message = f"checkpoint folder {checkpoint.parent} cannot be made: {error}"
             return result
         loop = None
-        if self.settings.evaluation == "service_loop":
+        if self.settings.evaluation == EvaluationMode.SERVICE_LOOP:
             loop = ServiceLoopEvaluator(self, self.model, goal.speed, settings, self.settings.loop_config)
 
         feedback_sent = False
@@ -510,7 +519,7 @@ class OptimizerNode(Node):
             result.message = f"checkpoint folder {checkpoint.parent} cannot be made: {error}"
             return result
         loop = None
-        if self.settings.evaluation == "service_loop":
+        if self.settings.evaluation == EvaluationMode.SERVICE_LOOP:
             loop = ServiceLoopEvaluator(self, self.model, goal.speed, settings, self.settings.loop_config)
 
         def feedback(report: ParetoReport) -> None:
@@ -631,7 +640,7 @@ class OptimizerNode(Node):
 
     def evaluate(self, gaits: list[GaitParameters], settings: EvaluationSettings) -> list[GaitMetrics]:
         """Metrics of each gait, by the configured evaluation mode."""
-        if self.settings.evaluation == "in_process":
+        if self.settings.evaluation == EvaluationMode.IN_PROCESS:
             return [evaluate_gait(gait, self.model, settings) for gait in gaits]
         loop = ServiceLoopEvaluator(self, self.model, gaits[0].speed if gaits else 0.0, settings, self.settings.loop_config)
         try:
@@ -666,13 +675,13 @@ class OptimizerNode(Node):
                               response: EvaluateGaits.Response) -> EvaluateGaits.Response:
         split = request.double_support_split
         if split not in ("", *SPLITS):
-            response.message = f"double_support_split must be pseudoinverse or constrained, is {quoted(split)}"
+            response.message = f"double_support_split must be {' or '.join(SPLITS)}, is {quoted(split)}"
             return response
         limit = self.settings.max_gaits_per_evaluation
         if len(request.parameters) > limit:
             response.message = f"parameters: {len(request.parameters)} gaits, more than max_gaits_per_evaluation {limit}"
             return response
-        settings = self.evaluation_settings("min_energy", split)
+        settings = self.evaluation_settings(Objective.MIN_ENERGY, split)
         try:
             outcomes = self.evaluate([parameters_from_message(p) for p in request.parameters], settings)
         except ServiceCallError as error:  # the service loop's, or one of its calls'
