@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from heeltoe_dynamics import codegen, rigid_body
-from heeltoe_dynamics.parameters import LINK_NAMES, METHODS, parameter_vector
+from heeltoe_dynamics.parameters import LINK_NAMES, METHODS, parameter_names
 from heeltoe_planner.robot_model import load_robot_model
 from heeltoe_testing.pinocchio_reference import PinocchioReference
 
@@ -36,28 +36,46 @@ def test_lagrange_and_kane_agree_at_random_states() -> None:
         assert relative_error(lagrange, kane) < 1e-10, name
 
 
-@pytest.mark.slow  # derives both methods' equations with sympy (1-2 min)
-def test_symbolic_equations_have_the_structure_of_a_free_planar_body() -> None:
-    import sympy as sp
+def random_robots(count: int, seed: int) -> np.ndarray:
+    """Parameter vectors (``parameter_names`` order) of made-up robots: every mass and inertia in
+    0.1-10, g in 1-20, every CoM offset, joint origin and foot point anywhere in +-0.5 m."""
+    rng = np.random.default_rng(seed)
+    names = parameter_names()
+    robots = rng.uniform(-0.5, 0.5, (count, len(names)))
+    for index, name in enumerate(names):
+        if name.startswith(("m_", "I_")):
+            robots[:, index] = rng.uniform(0.1, 10.0, count)
+        elif name == "g":
+            robots[:, index] = rng.uniform(1.0, 20.0, count)
+    return robots
 
-    from heeltoe_dynamics.derivation import derive_equations, plain_symbols
 
-    symbols = plain_symbols()
-    p = symbols.parameters
-    total_mass = sum(p[f"m_{link}"] for link in LINK_NAMES)
+def test_equations_have_the_structure_of_a_free_planar_body() -> None:
+    """Checked on each derivation's generated code (the symbolic equations as codegen prints them,
+    regenerated whenever the derivation changes) at random states of made-up robots, so for any
+    robot, not only the shipped one: M symmetric, its hip-translation block the total mass times
+    the identity, gravity zero along x and total mass times g along z, nothing depending on the
+    hip position (shifted by up to 50 m, bit for bit the same), gravity the bias at rest."""
+    names = parameter_names()
+    masses = [names.index(f"m_{link}") for link in LINK_NAMES]
+    q, qd, _ = random_states(20, seed=7)
+    moved = q.copy()
+    moved[:, 6:8] += np.random.default_rng(8).uniform(-50.0, 50.0, (len(q), 2))
     for method in METHODS:
-        equations = derive_equations(method, symbols)
-        mass_matrix = equations.mass_matrix
-        assert sp.expand(mass_matrix - mass_matrix.T) == sp.zeros(9, 9), method
-        assert sp.expand(mass_matrix[6, 6] - total_mass) == 0
-        assert sp.expand(mass_matrix[7, 7] - total_mass) == 0
-        assert sp.expand(mass_matrix[6, 7]) == 0
-        assert sp.expand(equations.gravity[6]) == 0
-        assert sp.expand(equations.gravity[7] - total_mass * p["g"]) == 0
-        # Translation invariance: nothing depends on the hip position.
-        coordinates = set(symbols.q[6:8])
-        assert not (mass_matrix.free_symbols | equations.bias.free_symbols) & coordinates
-        assert not equations.gravity.free_symbols & set(symbols.qd)
+        code = codegen.load_generated(f"dynamics_{method}")
+        for p in random_robots(5, seed=9):
+            total_mass, g = p[masses].sum(), p[names.index("g")]
+            mass_matrix, bias, gravity = code.mass_matrix(q, p), code.bias_forces(q, qd, p), code.gravity_forces(q, p)
+            rounding = 1e-13 * np.abs(mass_matrix).max()
+            np.testing.assert_allclose(mass_matrix, mass_matrix.transpose(0, 2, 1), rtol=0.0, atol=rounding)
+            np.testing.assert_allclose(mass_matrix[:, 6:8, 6:8], np.broadcast_to(total_mass * np.eye(2), (len(q), 2, 2)),
+                                       rtol=0.0, atol=rounding)
+            np.testing.assert_allclose(gravity[:, 6:8], np.broadcast_to([0.0, total_mass * g], (len(q), 2)),
+                                       rtol=0.0, atol=1e-13 * total_mass * g)
+            np.testing.assert_array_equal(code.mass_matrix(moved, p), mass_matrix)
+            np.testing.assert_array_equal(code.bias_forces(moved, qd, p), bias)
+            np.testing.assert_allclose(code.bias_forces(q, np.zeros_like(qd), p), gravity,
+                                       rtol=0.0, atol=1e-13 * np.abs(gravity).max())
 
 
 def test_bias_is_quadratic_in_rates_and_mass_matrix_positive_definite() -> None:
@@ -124,18 +142,20 @@ def test_link_kinematics_match_finite_differences() -> None:
     np.testing.assert_allclose(np.einsum("t,t...->...", stencil, pitch), links.pitch_acceleration, atol=1e-7)
 
 
-@pytest.mark.slow  # generates and compiles the kinematics module afresh
+@pytest.mark.slow  # generates the kinematics module afresh (sympy)
 def test_generated_code_is_cached_per_derivation_version(tmp_path, monkeypatch) -> None:
+    """A fresh generation into an empty cache writes the module under its derivation key, with no
+    temporary file left, byte for byte the session's module (which every other test runs)."""
+    session_module = codegen.load_generated("kinematics")
+    session_path = codegen.generated_module_path("kinematics")
     monkeypatch.setenv(codegen.CACHE_ENV_VAR, str(tmp_path))
     path = codegen.generated_module_path("kinematics")
-    assert path.parent == tmp_path
+    assert path.parent == tmp_path and path.name == session_path.name
     assert codegen.cache_key("dynamics_lagrange") != codegen.cache_key("dynamics_kane")
     module = codegen.load_generated("kinematics")
+    assert module is not session_module and module.__file__ == str(path)
     assert path.exists() and not list(tmp_path.glob("*.tmp"))
-    q, qd, _ = random_states(3)
-    np.testing.assert_array_equal(
-        module.contact_kinematics(q, qd, parameter_vector(MODEL))[0], rigid_body.contact_kinematics(MODEL, q, qd).position
-    )
+    assert path.read_bytes() == session_path.read_bytes()
 
 
 def test_a_changed_cached_module_is_regenerated_not_imported(tmp_path, monkeypatch) -> None:
