@@ -94,7 +94,8 @@ def save_gif(check: WalkCheck, path: Path, model: RobotModel) -> None:
 
     matplotlib.use("Agg")
     from matplotlib import pyplot
-    from matplotlib.animation import FuncAnimation, PillowWriter
+
+    from heeltoe_planner.figures import write_gif
 
     replay, walk = check.replay, check.walk
     stride = max(round(1.0 / (GIF_FRAME_RATE * (walk.time[1] - walk.time[0]))), 1)
@@ -131,8 +132,8 @@ def save_gif(check: WalkCheck, path: Path, model: RobotModel) -> None:
         caption.set_text(f"t = {walk.time[frame]:.2f} s   {check.verdict.summary().split(':')[0]}")
         return artists
 
-    animation = FuncAnimation(figure, draw, frames=frames, blit=False)
-    animation.save(str(path), writer=PillowWriter(fps=GIF_FRAME_RATE))
+    moving = [caption, *(artist for _, legs, trunk in lines for artist in (*legs, trunk))]
+    write_gif(figure, draw, moving, frames, path, GIF_FRAME_RATE)
     pyplot.close(figure)
 
 

@@ -11,11 +11,12 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import sys
+from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
 from typing import Protocol
 
 import numpy as np
-from matplotlib.animation import FuncAnimation, PillowWriter
+from matplotlib.artist import Artist
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
@@ -152,7 +153,7 @@ def animate_walk(cycle: CycleSamples, path: Path) -> None:
         axis.plot([], [], color=colour, linewidth=4, label=phase.name.lower())
     axis.legend(loc="upper left", fontsize="small", ncol=4)
 
-    def draw(sample: int) -> list:
+    def draw(sample: int) -> None:
         hip_x, hip_z = cycle.q[sample, 6], cycle.q[sample, 7]
         trunk_line.set_data([hip_x, hip_x], [hip_z, hip_z + model.trunk_length])
         for side_index, leg_points in enumerate(points):
@@ -164,10 +165,44 @@ def animate_walk(cycle: CycleSamples, path: Path) -> None:
             )
             soles[side_index].set_color(PHASE_COLOURS[FootPhase(int(cycle.phase[sample, side_index]))])
         title.set_text(f"t = {cycle.time[sample]:.2f} s  ({_describe(cycle.params)})")
-        return [trunk_line, *legs, *soles, title]
 
-    animation = FuncAnimation(figure, draw, frames=frames, blit=False)
-    animation.save(str(path), writer=PillowWriter(fps=ANIMATION_FPS))
+    # The legend is drawn over the stick figure, as in a full redraw.
+    write_gif(figure, draw, [trunk_line, *legs, *soles, title, axis.get_legend()], frames, path, ANIMATION_FPS)
+
+
+def write_gif(figure: Figure, update: Callable[[int], object], moving: Sequence[Artist], frames: Iterable[int],
+              path: Path, fps: float) -> None:
+    """Write ``figure`` as a looping GIF of ``frames`` at ``fps`` frames per second (Agg canvas).
+
+    ``update(frame)`` changes the ``moving`` artists for one frame.  The figure is laid out
+    once (with the first frame in place) and its still part rendered once; each frame then
+    draws only the moving artists over it, in zorder, as matplotlib's blitting does (an artist
+    drawn over a moving one must be listed as moving too).  FuncAnimation with PillowWriter
+    gives the same frames but renders and lays out the whole figure twice per frame.
+    """
+    from PIL import Image
+
+    frames = list(frames)
+    canvas = figure.canvas
+    if not isinstance(canvas, FigureCanvasAgg):
+        raise TypeError(f"write_gif renders on matplotlib's Agg canvas, not on {type(canvas).__name__}")
+    update(frames[0])
+    canvas.draw()
+    figure.set_layout_engine("none")  # keep the first frame's layout
+    moving = sorted(moving, key=lambda artist: artist.get_zorder())
+    for artist in moving:
+        artist.set_animated(True)
+    canvas.draw()
+    still = canvas.copy_from_bbox(figure.bbox)
+    images = []
+    for frame in frames:
+        update(frame)
+        canvas.restore_region(still)
+        for artist in moving:
+            figure.draw_artist(artist)
+        images.append(Image.frombuffer("RGBA", canvas.get_width_height(), canvas.buffer_rgba(), "raw", "RGBA", 0, 1)
+                      .copy())
+    images[0].save(path, save_all=True, append_images=images[1:], duration=int(1000 / fps), loop=0)
 
 
 def _describe(params: GaitParameters) -> str:
