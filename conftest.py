@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import os
 import time
+from collections import Counter
 from collections.abc import Callable, Iterator
 from pathlib import Path
 
@@ -103,6 +104,11 @@ def ros_node():
         rclpy.try_shutdown()
 
 
+GRAPH_LEAVE_TIMEOUT = 15.0
+"""s for a stopped node's services to leave the graph: at once after a clean stop, within the
+5 s DDS lease (heeltoe_ros/fastdds_profile.xml) after a kill."""
+
+
 class NodeStarter:
     """Starts installed node executables for tests, waiting for their services, and stops them."""
 
@@ -111,6 +117,8 @@ class NodeStarter:
         self.log_dir = log_dir
         self.before_start = before_start
         self.started: list[NodeProcess] = []
+        self.offered: Counter[str] = Counter()
+        """Services waited for at each start, counted once per started node."""
 
     def start(self, package: str, executable: str, services: list[str] = (),
               parameters: dict[str, object] | None = None, arguments: list[str] = (),
@@ -124,6 +132,7 @@ class NodeStarter:
         node_process = NodeProcess.start(package, executable, self.log_dir / f"{executable}-{len(self.started)}.log",
                                          arguments, memory_limit=memory_limit)
         self.started.append(node_process)
+        self.offered.update(set(services))
         missing = wait_for_services(self.ros_node, list(services), timeout)
         if missing or not node_process.running:
             node_process.stop()
@@ -132,8 +141,23 @@ class NodeStarter:
         return node_process
 
     def stop_all(self) -> None:
+        """Stop every node started here, then wait until their services have left the graph, so
+        that the next test's wait for a service is not answered by a node that is gone (services
+        of the same name that other nodes offer are left to them)."""
+        servers = {name: self.ros_node.count_services(name) for name in self.offered}
         while self.started:
             self.started.pop().stop()
+        expected = {name: max(servers[name] - count, 0) for name, count in self.offered.items()}
+        self.offered.clear()
+
+        def lingering() -> list[str]:
+            return [name for name, most in expected.items() if self.ros_node.count_services(name) > most]
+
+        deadline = time.monotonic() + GRAPH_LEAVE_TIMEOUT
+        while lingering() and time.monotonic() < deadline:
+            time.sleep(0.05)
+        if lingering():
+            pytest.fail(f"stopped nodes' services {lingering()} still in the graph after {GRAPH_LEAVE_TIMEOUT} s")
 
 
 @pytest.fixture
@@ -274,6 +298,8 @@ def executor_with(ros_node):
     thread = threading.Thread(target=executor.spin, daemon=True)
     yield add, thread
     executor.shutdown()
+    if thread.is_alive():
+        thread.join(10.0)  # no spinning thread inside rcl while its nodes are destroyed
     for node in nodes:
         node.destroy_node()
 

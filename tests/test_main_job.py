@@ -304,6 +304,7 @@ def test_controller_at_100_requests_per_second_gets_every_answer(start_node, ser
     print(f"{sum(f.done() for _, f in requests)} of {BURST_REQUESTS} answered {time.monotonic() - start:.1f} s "
           "after the burst began")
     executor.shutdown()
+    spinner.join(10.0)
     node.destroy_node()
     answered = [f.result() for _, f in requests if f.done()]
     assert len(answered) == BURST_REQUESTS, f"{BURST_REQUESTS - len(answered)} requests went unanswered"

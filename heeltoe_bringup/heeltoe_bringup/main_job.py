@@ -726,23 +726,13 @@ def write_report(settings: RunSettings, summaries: list[dict], served: dict, fro
 @contextmanager
 def ros_client(settings: RunSettings) -> Iterator[tuple[object, object]]:
     """rclpy started with the run's parameters file; a client node spun by a background executor."""
-    import rclpy
-    from rclpy.executors import MultiThreadedExecutor
+    from heeltoe_ros.node_main import background_node
 
     parameters_file = settings.output / "parameters.yaml"
     parameters_file.write_text(yaml.safe_dump(node_parameters(settings)))
-    rclpy.init(args=["--ros-args", "--params-file", str(parameters_file)])
-    executor = MultiThreadedExecutor(num_threads=6)
-    client_node = rclpy.create_node("heeltoe_main_job")
-    executor.add_node(client_node)
-    spinner = threading.Thread(target=executor.spin, daemon=True)
-    spinner.start()
-    try:
+    with background_node("heeltoe_main_job", ["--ros-args", "--params-file", str(parameters_file)],
+                         threads=6) as (client_node, executor):
         yield client_node, executor
-    finally:
-        executor.shutdown(timeout_sec=5)
-        client_node.destroy_node()
-        rclpy.try_shutdown()
 
 
 def run(settings: RunSettings) -> int:

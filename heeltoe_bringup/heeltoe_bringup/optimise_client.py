@@ -14,7 +14,6 @@ from __future__ import annotations
 import argparse
 import re
 import sys
-import threading
 from pathlib import Path
 
 from heeltoe_dynamics.contacts import SPLITS
@@ -31,12 +30,11 @@ def speeds_in_kmh(texts: list[str]) -> tuple[float, ...]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    import rclpy
-    from rclpy.executors import MultiThreadedExecutor
     from rclpy.utilities import remove_ros_args
 
     from heeltoe_bringup.main_job import RunSettings, optimise
     from heeltoe_optimizer.ros.service_client import ServiceCallError
+    from heeltoe_ros.node_main import background_node
 
     arguments = remove_ros_args(sys.argv if argv is None else ["heeltoe_optimise", *argv])[1:]
     parser = argparse.ArgumentParser(prog="heeltoe_optimise", description=__doc__.splitlines()[0])
@@ -55,23 +53,14 @@ def main(argv: list[str] | None = None) -> int:
                            objectives=tuple(options.objectives), population_size=options.population,
                            max_generations=options.generations, seed=options.seed,
                            double_support_split=options.split)
-    rclpy.init(args=sys.argv if argv is None else None)
-    executor = MultiThreadedExecutor(num_threads=2)
-    node = rclpy.create_node("heeltoe_optimise_client")
-    executor.add_node(node)
-    spinner = threading.Thread(target=executor.spin, daemon=True)
-    spinner.start()
     try:
-        summaries = optimise(node, settings)
+        with background_node("heeltoe_optimise_client", sys.argv if argv is None else None) as (node, _):
+            summaries = optimise(node, settings)
     except (ServiceCallError, RuntimeError, TimeoutError) as error:
         print(f"heeltoe_optimise: {error}", flush=True)
         return 1
     except KeyboardInterrupt:
         return 130
-    finally:
-        executor.shutdown(timeout_sec=5)
-        node.destroy_node()
-        rclpy.try_shutdown()
     return 0 if all(summary["success"] for summary in summaries) else 1
 
 

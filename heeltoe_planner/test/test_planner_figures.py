@@ -1,5 +1,6 @@
 """The GIF writer against matplotlib's own full render of each frame."""
 
+from itertools import pairwise
 from pathlib import Path
 
 import numpy as np
@@ -53,4 +54,4 @@ def test_each_gif_frame_is_the_full_render_of_that_frame(tmp_path: Path) -> None
         differing = np.abs(image - expected).max(axis=2) > 40
         assert differing.sum() <= 10, (frame, differing.sum())
     # Each frame differs from the others where the line moved (not one frame repeated).
-    assert all(np.abs(a - b).max() > 100 for a, b in zip(images, images[1:]))
+    assert all(np.abs(a - b).max() > 100 for a, b in pairwise(images))

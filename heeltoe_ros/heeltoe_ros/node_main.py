@@ -1,4 +1,5 @@
-"""The body of every heeltoe node executable's ``main``: init, spin, stop cleanly.
+"""The body of every heeltoe node executable's ``main``: init, spin, stop cleanly; and
+``background_node``, the same for a client that spins its node in a thread of its own.
 
 Jazzy's ``rclpy.init()`` is no context manager, so: init, build the node, spin until
 Ctrl-C (SIGINT) or SIGTERM (``ExternalShutdownException``), then close the node (its
@@ -10,7 +11,9 @@ reason instead of a traceback.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+import threading
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 
 import rclpy
 from rclpy._rclpy_pybind11 import RCLError
@@ -56,3 +59,31 @@ def run_node(name: str, create: Callable[[], Node], args: list[str] | None,
             node.destroy_node()
         rclpy.try_shutdown()
     return 0
+
+
+SPINNER_STOP_TIMEOUT = 10.0
+"""s to wait for a background executor's spin thread to leave its loop."""
+
+
+@contextmanager
+def background_node(name: str, args: list[str] | None = None,
+                    threads: int = 2) -> Iterator[tuple[Node, MultiThreadedExecutor]]:
+    """rclpy initialised with ``args`` and a node ``name`` spun by a MultiThreadedExecutor of
+    ``threads`` in a background thread, for a client that blocks in its own thread (the main
+    job, the goal client).  Stopped so that no thread is inside rcl when the node and the
+    context go: the executor is shut down (which wakes its wait), its spin thread joined, the
+    node destroyed, rclpy shut down.  Destroying the node or the context under a spinning
+    thread can abort the process (SIGABRT) at exit."""
+    rclpy.init(args=args)
+    executor = MultiThreadedExecutor(num_threads=threads)
+    node = rclpy.create_node(name)
+    executor.add_node(node)
+    spinner = threading.Thread(target=executor.spin, name=f"{name} executor", daemon=True)
+    spinner.start()
+    try:
+        yield node, executor
+    finally:
+        executor.shutdown(timeout_sec=5)
+        spinner.join(SPINNER_STOP_TIMEOUT)
+        node.destroy_node()
+        rclpy.try_shutdown()
