@@ -19,6 +19,7 @@ from mcap.reader import make_reader
 from rclpy.executors import MultiThreadedExecutor
 from rosbags.highlevel import AnyReader
 
+from heeltoe_bringup.main_job import RunSettings
 from heeltoe_msgs.action import OptimizeGait
 from heeltoe_msgs.srv import GetPattern
 from heeltoe_optimizer.evaluation import EvaluationSettings, evaluate_gait
@@ -84,17 +85,13 @@ def read_bag(bag_dir: Path) -> dict[str, int]:
     return counts
 
 
-@pytest.mark.e2e
-@pytest.mark.ros
-@pytest.mark.slow
-@pytest.mark.parametrize("mode", [[], ["--single-process"]], ids=["processes", "single-process"])
-def test_the_whole_loop_optimises_stores_serves_and_records(tmp_path, mode):
-    job = main_job(tmp_path, "--speeds-kmh", "1.0", "--population", "6", "--generations", "2",
-                   "--front-population", "8", "--front-generations", "1", *mode)
-    output, _ = job.communicate(timeout=600)
-    assert job.returncode == 0, output
+def check_the_whole_loop(output_dir: Path, output: str, speeds_kmh: tuple[float, ...],
+                         generations: int) -> dict[str, int]:
+    """What a finished run (speeds including 1 km/h, ``generations`` per single-objective goal,
+    fronts on) must have left: both objectives optimised, stored, checked, served, recorded and
+    reported, and no process of the suite still running.  Returns the bag's message counts."""
     assert "accepted by the joint_trajectory_controller rules" in output
-    with PatternStore(tmp_path / "patterns.sqlite3", load_robot_model().fingerprint) as store:
+    with PatternStore(output_dir / "patterns.sqlite3", load_robot_model().fingerprint) as store:
         assert store.integrity_problems() == []
         assert {s.objective for s in store.list()} - {"pareto"} == {"min_energy", "max_stability"}
         stored = store.get("min_energy", 1.0 / 3.6)
@@ -115,14 +112,34 @@ def test_the_whole_loop_optimises_stores_serves_and_records(tmp_path, mode):
     assert physics["passed"] and not physics["fell"], physics["reason"]
     assert physics["simulated_time"] == pytest.approx(arrays["stop.time"][-1])
     assert "physics check, min_energy at 1.00 km/h: passed" in output and "from standing to standing" in output
-    row = next(line for line in (tmp_path / "report" / "summary.md").read_text().splitlines()
-               if line.startswith("| min_energy at 1.00 km/h"))
+    summary = (output_dir / "report" / "summary.md").read_text()
+    row = next(line for line in summary.splitlines() if line.startswith("| min_energy at 1.00 km/h"))
     assert f"| passed | {1000 * physics['drift']:+.1f} | {1000 * physics['cop_zmp_rms']:.1f} |" in row
-    counts = read_bag(tmp_path / "bag")
+    counts = read_bag(output_dir / "bag")
     assert counts["/joint_states"] >= params.sample_count
-    assert counts["/optimize_gait/_action/feedback"] == 2 * 3 + 2  # generations 0..2 per objective, 0..1 front
-    assert (tmp_path / "report" / "summary.md").read_text().count("| min_energy |") == 1
-    assert suite_processes(str(tmp_path / "parameters.yaml")) == []
+    # One feedback per generation, 0 to the last, of every goal: the single-objective ones run to
+    # their cap (their patience is longer), a front may stop early.
+    reported = json.loads((output_dir / "report" / "summary.json").read_text())
+    assert [run["generations"] for run in reported["runs"]] == [generations] * 2 * len(speeds_kmh)
+    assert len(reported["fronts"]) == len(speeds_kmh)
+    assert counts["/optimize_gait/_action/feedback"] == sum(goal["generations"] + 1
+                                                            for goal in reported["runs"] + reported["fronts"])
+    assert summary.count("| min_energy |") == len(speeds_kmh)  # one table row per speed
+    assert suite_processes(str(output_dir / "parameters.yaml")) == []
+    return counts
+
+
+@pytest.mark.e2e
+@pytest.mark.ros
+@pytest.mark.slow
+def test_the_whole_loop_composed_in_one_process_optimises_stores_serves_and_records(tmp_path):
+    # The same run as separate processes is the default run's (below).
+    job = main_job(tmp_path, "--speeds-kmh", "1.0", "--population", "6", "--generations", "2",
+                   "--front-population", "8", "--front-generations", "1", "--single-process")
+    output, _ = job.communicate(timeout=600)
+    assert job.returncode == 0, output
+    counts = check_the_whole_loop(tmp_path, output, (1.0,), generations=2)
+    assert counts["/optimize_gait/_action/feedback"] == 2 * 3 + 2  # generations 0..2 per objective, 0..1 of the front
 
 
 def non_dominated(points: list[tuple[float, float]]) -> list[tuple[float, float]]:
@@ -139,6 +156,7 @@ def test_the_default_run_stores_a_front_per_speed_and_answers_a_front_request(tm
     job = main_job(tmp_path)  # the main job's defaults: 0.5, 1 and 1.5 km/h, fronts on
     output, _ = job.communicate(timeout=900)
     assert job.returncode == 0, output
+    check_the_whole_loop(tmp_path, output, (0.5, 1.0, 1.5), generations=RunSettings.max_generations)
     model = load_robot_model()
     with PatternStore(tmp_path / "patterns.sqlite3", model.fingerprint) as store:
         fronts = store.fronts()
