@@ -69,7 +69,6 @@ from heeltoe_optimizer.realisability import RealisabilityLimits
 from heeltoe_optimizer.ros.service_client import ServiceCallError
 from heeltoe_optimizer.ros.service_loop import ServiceLoopConfig, ServiceLoopEvaluator
 from heeltoe_optimizer.search_space import decode
-from heeltoe_optimizer.walk_check import verified_pattern
 from heeltoe_patterns.pattern_store import FRONT_OBJECTIVE, PatternStore, PatternStoreError
 from heeltoe_planner.errors import GaitPlanningError, quoted
 from heeltoe_planner.gait import plan_cycle
@@ -568,6 +567,8 @@ class OptimizerNode(Node):
             members = [replace(walking_pattern(p, m, self.model, settings, config, goal.seed), objective=FRONT_OBJECTIVE)
                        for p, m in zip(front.parameters, front.metrics)]
             if self.settings.physics_check == "all":
+                from heeltoe_optimizer.walk_check import verified_pattern  # MuJoCo: imported once first needed
+
                 members = [verified_pattern(member, self.model, self.settings.physics_check_cycles)
                            for member in members]
             Path(self.store_path).parent.mkdir(parents=True, exist_ok=True)
@@ -610,6 +611,8 @@ class OptimizerNode(Node):
         try:
             pattern = walking_pattern(optimum.parameters, optimum.metrics, self.model, settings, config, goal.seed)
             if self.settings.physics_check != "none":
+                from heeltoe_optimizer.walk_check import verified_pattern  # MuJoCo: imported once first needed
+
                 pattern = verified_pattern(pattern, self.model, self.settings.physics_check_cycles)
             Path(self.store_path).parent.mkdir(parents=True, exist_ok=True)
             with PatternStore(self.store_path, self.model.fingerprint) as store:
