@@ -25,8 +25,6 @@ import argparse
 import dataclasses
 import math
 import os
-import signal
-import subprocess
 import sys
 import tempfile
 import threading
@@ -35,10 +33,9 @@ from pathlib import Path
 
 import numpy as np
 
+from heeltoe_ros.node_processes import NodeProcess
 from heeltoe_ros.ros_environment import apply_to_this_process
 
-REPO = Path(__file__).resolve().parents[1]
-SERVER = REPO / "ros2_ws" / "install" / "heeltoe_patterns" / "lib" / "heeltoe_patterns" / "pattern_server_node"
 STORED_SPEEDS = (0.25, 0.35)
 """m/s of the benchmark store's min_energy patterns."""
 PASSED_CHECKS = tuple({"kind": kind, "passed": True, "headroom": 0.01, "unit": unit, "first_time": None,
@@ -218,23 +215,16 @@ def in_process_breakdown(store: Path, speed: float, repeats: int = 100) -> dict[
 def run_server(folder: Path, store: Path, controller_output: str, answer_cache: bool, requests: int,
                speed: float, wait: str) -> dict[bool, FormFigures]:
     """Start the installed server on ``store``, measure, stop it; RuntimeError with its log on failure."""
-    log_path = folder / f"server_{controller_output}_{answer_cache}.log"
-    with open(log_path, "w") as log:
-        server = subprocess.Popen(
-            [str(SERVER), "--ros-args", "-p", f"store_path:={store}", "-p", f"controller_output:={controller_output}",
-             "-p", f"answer_cache:={str(answer_cache).lower()}"],
-            stdout=log, stderr=subprocess.STDOUT, env=dict(os.environ), start_new_session=True)
+    server = NodeProcess.start(
+        "heeltoe_patterns", "pattern_server_node", folder / f"server_{controller_output}_{answer_cache}.log",
+        ["--ros-args", "-p", f"store_path:={store}", "-p", f"controller_output:={controller_output}",
+         "-p", f"answer_cache:={str(answer_cache).lower()}"])
     try:
-        return measure(requests, speed, server.pid, wait)
+        return measure(requests, speed, server.process.pid, wait)
     except RuntimeError as error:
-        raise RuntimeError(f"{error}; server log:\n{log_path.read_text()}") from None
+        raise RuntimeError(f"{error}; server log:\n{server.log()}") from None
     finally:
-        server.send_signal(signal.SIGINT)
-        try:
-            server.wait(10)
-        except subprocess.TimeoutExpired:
-            server.kill()
-
+        server.stop()
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])

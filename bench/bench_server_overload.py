@@ -25,8 +25,6 @@ import collections
 import multiprocessing
 import os
 import re
-import signal
-import subprocess
 import sys
 import tempfile
 import time
@@ -34,10 +32,11 @@ from pathlib import Path
 
 import numpy as np
 
+from heeltoe_ros.node_processes import NodeProcess
 from heeltoe_ros.ros_environment import apply_to_this_process
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from bench_server import SERVER, STORED_SPEEDS, build_store
+from bench_server import STORED_SPEEDS, build_store
 
 CLIENTS = 4
 CONFIGURATIONS = {
@@ -120,10 +119,9 @@ def recovery_time(limit: float) -> float:
 
 
 def run(configuration: str, store: Path, folder: Path, arguments) -> dict:
-    log = open(folder / f"server-{configuration}.log", "w")  # noqa: SIM115 - the server process writes to it after this returns
-    server = subprocess.Popen([str(SERVER), "--ros-args", "-p", f"store_path:={store}",
-                               "-p", "controller_output:=once", *CONFIGURATIONS[configuration]],
-                              stdout=log, stderr=subprocess.STDOUT, env=dict(os.environ), start_new_session=True)
+    server = NodeProcess.start("heeltoe_patterns", "pattern_server_node", folder / f"server-{configuration}.log",
+                               ["--ros-args", "-p", f"store_path:={store}", "-p", "controller_output:=once",
+                                *CONFIGURATIONS[configuration]])
     try:
         time.sleep(2.0)
         results = multiprocessing.Queue()
@@ -138,12 +136,7 @@ def run(configuration: str, store: Path, folder: Path, arguments) -> dict:
             worker.join(30)
         recovery = recovery_time(arguments.recovery_limit)
     finally:
-        server.send_signal(signal.SIGINT)
-        try:
-            server.wait(10)
-        except subprocess.TimeoutExpired:
-            server.kill()
-        log.close()
+        server.stop()
     latencies = np.array([value for report in reports for value in report[0]])
     return {"offered": sum(r[3] for r in reports), "served": latencies.size,
             "refused": collections.Counter(reason for r in reports for reason in r[1]),

@@ -19,7 +19,8 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from heeltoe_dynamics.physics_replay import DEFAULT_TIMESTEP, ReplayedWalk, ReplayGains, mjcf_from_model
+from heeltoe_dynamics.dynamics import SampledStates
+from heeltoe_dynamics.physics_replay import DEFAULT_TIMESTEP, ReplayGains, mjcf_from_model
 from heeltoe_planner.robot_model import JOINT_NAMES
 
 
@@ -36,7 +37,7 @@ class SteppedReplay:
     substeps: int
 
 
-def stepped_replay(walk: ReplayedWalk, tau: np.ndarray, gains: ReplayGains | None = None,
+def stepped_replay(walk: SampledStates, tau: np.ndarray, gains: ReplayGains | None = None,
                    timestep: float = DEFAULT_TIMESTEP) -> SteppedReplay:
     """Simulate ``walk`` with feedforward ``tau (N, 6)`` step by step to its end (no fall check)."""
     gains = ReplayGains() if gains is None else gains

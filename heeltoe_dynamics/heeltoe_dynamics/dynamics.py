@@ -23,8 +23,10 @@ from .rigid_body import ContactKinematics, contact_kinematics, inverse_dynamics,
 _SOLE, _HEEL, _TOE = (CONTACT_POINTS.index(name) for name in ("sole", "heel", "toe"))
 
 
-class SampledMotion(Protocol):
-    """What the dynamics reads from a planned cycle (heeltoe_planner.gait.GaitCycle)."""
+class SampledStates(Protocol):
+    """Samples of a planned motion, read-only: ``time (N,)`` s, ``q, qd (N, 9)`` (Eq. 8's
+    coordinates: joints, hip_x, hip_z, trunk_pitch; rad, m and per s), ``phase (N, 2)``
+    FootPhase per side, and the robot they were planned for."""
 
     @property
     def time(self) -> np.ndarray: ...
@@ -33,11 +35,17 @@ class SampledMotion(Protocol):
     @property
     def qd(self) -> np.ndarray: ...
     @property
-    def qdd(self) -> np.ndarray: ...
-    @property
     def phase(self) -> np.ndarray: ...
     @property
     def model(self) -> RobotModel: ...
+
+
+class SampledMotion(SampledStates, Protocol):
+    """What the dynamics reads from a planned cycle (heeltoe_planner.gait.GaitCycle): the
+    states and ``qdd (N, 9)`` per s^2."""
+
+    @property
+    def qdd(self) -> np.ndarray: ...
 
 
 @dataclass(frozen=True)

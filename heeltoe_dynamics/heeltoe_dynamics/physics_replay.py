@@ -30,7 +30,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import asdict, dataclass, field
-from typing import Any, Protocol
+from typing import Any
 
 import mujoco
 import mujoco.rollout
@@ -41,6 +41,7 @@ from heeltoe_planner.phases import FootPhase
 from heeltoe_planner.robot_model import JOINT_NAMES, SIDES, LinkInertial, RobotModel
 
 from .contacts import DEFAULT_FRICTION_COEFFICIENT
+from .dynamics import SampledStates
 from .parameters import GRAVITY
 
 DEFAULT_TIMESTEP = 5e-4
@@ -140,21 +141,6 @@ class PhysicsVerdict:
         )
 
 
-class ReplayedWalk(Protocol):
-    """What the replay reads from a complete walk (heeltoe_planner.walk.CompleteWalk); read-only."""
-
-    @property
-    def time(self) -> np.ndarray: ...
-    @property
-    def q(self) -> np.ndarray: ...
-    @property
-    def qd(self) -> np.ndarray: ...
-    @property
-    def phase(self) -> np.ndarray: ...
-    @property
-    def model(self) -> RobotModel: ...
-
-
 @dataclass(frozen=True, eq=False)
 class PhysicsReplay:
     """The simulated walk at the plan's sample times: ``q, qd (N, 9)`` Eq. 8 order,
@@ -252,7 +238,7 @@ STATE = mujoco.mjtState.mjSTATE_FULLPHYSICS
 
 
 def replay(
-    walk: ReplayedWalk,
+    walk: SampledStates,
     tau: np.ndarray,
     planned_zmp: np.ndarray,
     gains: ReplayGains | None = None,
