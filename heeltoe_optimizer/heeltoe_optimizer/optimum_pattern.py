@@ -34,16 +34,21 @@ def package_version() -> str:
 
 
 def pattern_metrics(metrics: GaitMetrics) -> PatternMetrics:
-    """The store's metrics record of a scored gait (J/m, mm, N m and W per joint)."""
+    """The record of a scored gait past the optimiser (J/m, mm, N m and W per joint): what the
+    store keeps and ``heeltoe_patterns.ros.metrics_message`` sends; the one conversion of
+    GaitMetrics to it."""
     return PatternMetrics(
-        energy_per_metre=metrics.energy_per_metre,
-        stability_margin_mm=metrics.stability_margin_mm,
+        energy_per_metre=float(metrics.energy_per_metre),
+        stability_margin_mm=float(metrics.stability_margin_mm),
         peak_torque=dict(zip(JOINT_NAMES, map(float, metrics.peak_torque))),
         peak_power=dict(zip(JOINT_NAMES, map(float, metrics.peak_power))),
         feasible=metrics.feasible,
         reasons=tuple(metrics.reasons),
         realisable=metrics.realisable,
         checks=() if metrics.realisability is None else tuple(metrics.realisability.to_dicts()),
+        energy_per_metre_absolute=float(metrics.energy_per_metre_absolute),
+        net_work_per_metre=float(metrics.net_work_per_metre),
+        constraints=str(metrics.constraints),
     )
 
 

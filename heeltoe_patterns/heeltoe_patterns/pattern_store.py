@@ -139,7 +139,14 @@ class PatternMetrics:
     verdict's figures, SI), None if never checked; ``segments`` the start's, the cycles'
     and the stop's own figures in that walk (walk_check.segment_metrics: duration s,
     travel m, energy J, energy per metre J/m, ZMP margin mm, peak torque N m per joint),
-    None if never checked.
+    None if never checked.  ``energy_per_metre_absolute`` and ``net_work_per_metre`` (J/m) and
+    ``constraints`` (what ``feasible`` counts: "realisable" or "paper") are None for a pattern
+    stored before they were recorded.
+
+    It is the record of a scored gait past the optimiser: the store keeps it, and
+    ``heeltoe_patterns.ros.metrics_message`` is its one conversion to heeltoe_msgs/GaitMetrics
+    (the optimiser converts its own ``GaitMetrics`` to it once, ``optimum_pattern.pattern_metrics``).
+    A gait the planner refused has NaN energies and margin (``planned`` False), and is never stored.
     """
 
     energy_per_metre: float
@@ -152,6 +159,30 @@ class PatternMetrics:
     checks: tuple[Mapping[str, Any], ...] = ()
     physics: Mapping[str, Any] | None = None
     segments: Mapping[str, Mapping[str, Any]] | None = None
+    energy_per_metre_absolute: float | None = None
+    net_work_per_metre: float | None = None
+    constraints: str | None = None
+
+    @property
+    def planned(self) -> bool:
+        """Whether the planner accepted the gait (a refused one has NaN scores)."""
+        return not (math.isnan(self.energy_per_metre) and math.isnan(self.stability_margin_mm))
+
+    @property
+    def realisability_reasons(self) -> tuple[str, ...]:
+        """Why the gait is not realisable, one line each: every failed check ("kind: detail");
+        for a refused gait, why the planner refused it; for checks that all passed but are not
+        all the checks, that; for a pattern with no checks, that it was never checked."""
+        if self.realisable:
+            return ()
+        failed = tuple(f"{check['kind']}: {check['detail']}" for check in self.checks if not check["passed"])
+        if failed:
+            return failed
+        if not self.planned:
+            return tuple(self.reasons)
+        if self.checks:
+            return (f"not every realisability check ran (only {', '.join(self.checks_passed)})",)
+        return ("never checked for realisability (stored before the checks existed): evaluate and store it again",)
 
     @property
     def checks_passed(self) -> tuple[str, ...]:
@@ -187,6 +218,10 @@ class PatternMetrics:
             "checks": [dict(check) for check in self.checks],
             **({} if self.physics is None else {"physics": json.loads(json.dumps(dict(self.physics)))}),
             **({} if self.segments is None else {"segments": json.loads(json.dumps(dict(self.segments)))}),
+            **{name: float(value) for name, value in (("energy_per_metre_absolute", self.energy_per_metre_absolute),
+                                                      ("net_work_per_metre", self.net_work_per_metre))
+               if value is not None},
+            **({} if self.constraints is None else {"constraints": str(self.constraints)}),
         }
 
     @classmethod
@@ -204,9 +239,17 @@ class PatternMetrics:
                 checks=tuple(dict(check) for check in data.get("checks", ())),
                 physics=None if data.get("physics") is None else dict(data["physics"]),
                 segments=None if data.get("segments") is None else {str(k): dict(v) for k, v in data["segments"].items()},
+                energy_per_metre_absolute=_optional_float(data.get("energy_per_metre_absolute")),
+                net_work_per_metre=_optional_float(data.get("net_work_per_metre")),
+                constraints=None if data.get("constraints") is None else str(data["constraints"]),
             )
         except (KeyError, TypeError, ValueError, AttributeError) as exc:
             raise InvalidPatternError(f"bad metrics: {exc!r}") from None
+
+
+def _optional_float(value: Any) -> float | None:
+    """``value`` as a float, None kept."""
+    return None if value is None else float(value)
 
 
 def _inserted_id(cursor: sqlite3.Cursor) -> int:

@@ -64,7 +64,7 @@ from heeltoe_optimizer.evaluators import EvaluationMode
 from heeltoe_optimizer.genetic import GAConfig, GenerationReport
 from heeltoe_optimizer.objectives import ENERGY_MEASURES, EnergyMeasure
 from heeltoe_optimizer.optimisation import GaitOptimum, RunOptions, optimise_gait, problem_key
-from heeltoe_optimizer.optimum_pattern import walking_pattern
+from heeltoe_optimizer.optimum_pattern import pattern_metrics, walking_pattern
 from heeltoe_optimizer.pareto import (
     GaitFront,
     MetricsLoopPoints,
@@ -77,10 +77,11 @@ from heeltoe_optimizer.ros.service_client import ServiceCallError
 from heeltoe_optimizer.ros.service_loop import ServiceLoopConfig, ServiceLoopEvaluator
 from heeltoe_optimizer.search_space import decode
 from heeltoe_patterns.pattern_store import FRONT_OBJECTIVE, OBJECTIVES, Objective, PatternStore, PatternStoreError
+from heeltoe_patterns.ros.metrics_message import metrics_message
 from heeltoe_planner.errors import GaitPlanningError, quoted
 from heeltoe_planner.gait import plan_cycle
 from heeltoe_planner.gait_parameters import GaitParameters
-from heeltoe_planner.robot_model import JOINT_NAMES, RobotModelError, load_robot_model
+from heeltoe_planner.robot_model import RobotModelError, load_robot_model
 from heeltoe_planner.ros.messages import cycle_to_message, parameters_from_message, parameters_to_message
 from heeltoe_ros.node_main import run_node
 from heeltoe_ros.node_parameters import NodeSettings, ParameterError, ParameterSpec
@@ -246,25 +247,8 @@ def physics_note(metrics) -> str:
 
 
 def metrics_to_message(metrics: GaitMetrics) -> GaitMetricsMsg:
-    """GaitMetrics as its message (margin converted from mm to m; NaN where unplanned)."""
-    checks = () if metrics.realisability is None else metrics.realisability.checks
-    return GaitMetricsMsg(
-        energy_per_metre=metrics.energy_per_metre,
-        energy_per_metre_absolute=metrics.energy_per_metre_absolute,
-        net_work_per_metre=metrics.net_work_per_metre,
-        stability_margin=metrics.stability_margin_mm / 1000.0,
-        feasible=metrics.feasible,
-        infeasibility_reasons=metrics.reasons,
-        joint_names=list(JOINT_NAMES),
-        peak_torque=[float(v) for v in metrics.peak_torque],
-        peak_power=[float(v) for v in metrics.peak_power],
-        double_support_split=metrics.double_support_split,
-        constraints=metrics.constraints,
-        realisable=metrics.realisable,
-        checks_passed=[str(check.kind) for check in checks if check.passed],
-        realisability_reasons=([v.reason for v in metrics.violations] if metrics.realisability is None else
-                               [f"{check.kind}: {check.detail}" for check in checks if not check.passed]),
-    )
+    """GaitMetrics as its message, through the pattern record the store and server use."""
+    return metrics_message(pattern_metrics(metrics), metrics.double_support_split)
 
 
 class OptimizerNode(Node):

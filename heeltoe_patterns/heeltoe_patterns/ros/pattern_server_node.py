@@ -91,8 +91,8 @@ from rclpy.service import Service
 from trajectory_msgs.msg import JointTrajectory
 
 from heeltoe_msgs.msg import FrontSummary as FrontSummaryMsg
-from heeltoe_msgs.msg import GaitMetrics, GaitPattern, SampledCycle
 from heeltoe_msgs.msg import GaitParameters as GaitParametersMsg
+from heeltoe_msgs.msg import GaitPattern, SampledCycle
 from heeltoe_msgs.msg import PatternSummary as PatternSummaryMsg
 from heeltoe_msgs.srv import GetPattern, ListPatterns
 from heeltoe_patterns.controller_trajectory import (
@@ -114,9 +114,10 @@ from heeltoe_patterns.pattern_store import (
     PatternStoreError,
     StoredPattern,
 )
+from heeltoe_patterns.ros.metrics_message import metrics_message
 from heeltoe_planner.errors import GaitPlanningError, quoted
 from heeltoe_planner.gait_parameters import GaitParameters, gait_parameters_of
-from heeltoe_planner.robot_model import JOINT_NAMES, RobotModel, RobotModelError, load_robot_model
+from heeltoe_planner.robot_model import RobotModel, RobotModelError, load_robot_model
 from heeltoe_planner.ros.messages import samples_to_message, samples_to_sampled_message
 from heeltoe_planner.walk import WalkParameters, plan_walk
 from heeltoe_ros.node_main import run_node
@@ -150,33 +151,6 @@ def gait_parameters_message(pattern: StoredPattern) -> GaitParametersMsg:
             setattr(message, field.name, float(pattern.parameters[field.name]))
     message.speed = float(pattern.speed)
     return message
-
-
-def metrics_message(pattern: StoredPattern) -> GaitMetrics:
-    """The stored metrics (margin mm -> m) with per-joint peaks in JOINT_NAMES order (0 if absent)."""
-    metrics = pattern.metrics
-    return GaitMetrics(
-        energy_per_metre=float(metrics.energy_per_metre),
-        stability_margin=float(metrics.stability_margin_mm) / 1000.0,
-        feasible=bool(metrics.feasible),
-        infeasibility_reasons=list(metrics.reasons),
-        joint_names=list(JOINT_NAMES),
-        peak_torque=[float(metrics.peak_torque.get(name, 0.0)) for name in JOINT_NAMES],
-        peak_power=[float(metrics.peak_power.get(name, 0.0)) for name in JOINT_NAMES],
-        double_support_split=pattern.provenance.double_support_split,
-        realisable=bool(metrics.realisable),
-        checks_passed=list(metrics.checks_passed),
-        realisability_reasons=unrealisable_reasons(pattern),
-    )
-
-
-def unrealisable_reasons(pattern: StoredPattern) -> list[str]:
-    """Why a stored pattern is not realisable: each failed check, or that it was never checked."""
-    if pattern.metrics.realisable:
-        return []
-    failed = [f"{check['kind']}: {check['detail']}" for check in pattern.metrics.checks if not check["passed"]]
-    return failed or ["never checked for realisability (stored before the checks existed): evaluate and store it "
-                      "again"]
 
 
 def served_walk(pattern: StoredPattern, cycles: int, model: RobotModel) -> JointWalk:
@@ -214,7 +188,7 @@ def pattern_message(pattern: StoredPattern, packed: bool) -> tuple[GaitPattern, 
         message = samples_to_message(times, q, qd, qdd, phase, pattern.model_fingerprint, parameters,
                                      pattern.objective)
         packed_samples = SampledCycle()
-    message.metrics = metrics_message(pattern)
+    message.metrics = metrics_message(pattern.metrics, pattern.provenance.double_support_split)
     return message, packed_samples
 
 
@@ -439,7 +413,7 @@ class PatternServerNode(Node):
         pattern = nearest
         note = "" if nearest.metrics.realisable else (
             f"the {objective} pattern at {nearest.speed:g} m/s is not realisable: "
-            + "; ".join(unrealisable_reasons(nearest)))
+            + "; ".join(nearest.metrics.realisability_reasons))
         if not allow_unrealisable and not nearest.metrics.realisable:
             try:
                 pattern = store.nearest(objective, speed, realisable_only=True)
