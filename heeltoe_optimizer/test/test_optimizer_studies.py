@@ -92,6 +92,12 @@ def test_report_renders_from_quick_results(quick_results, tmp_path):
     assert (tmp_path / "fig10_sweep_objectives.png").exists()
     assert sum(line.startswith("| 13 |") for line in text.splitlines()) == 3 and "12 / Eq. 20" in text
     assert "**the realisable setting**" in text and "## Realisability of the main sweep's optima" in text
+    # The studies' wall time: the sum of the times their files record, each named.
+    times = {name: json.loads((quick_results / file).read_text())["wall_time_s"]
+             for name, file in studies.FILES.items() if (quick_results / file).exists()}
+    assert set(times) == set(studies.ALL_STUDIES)
+    assert f"Wall time of the studies: {sum(times.values()):.0f} s (" in text
+    assert all(f"{name} {seconds:.0f} s" in text for name, seconds in times.items())
 
 
 @pytest.mark.slow  # quick_results runs all four studies

@@ -23,7 +23,7 @@ import argparse
 import math
 import shutil
 import sys
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal
@@ -680,6 +680,16 @@ def _ablation_section(payload: dict[str, Any]) -> list[str]:
     return lines + [""]
 
 
+def wall_time_line(payloads: Mapping[str, dict[str, Any] | None]) -> str:
+    """Each study's own wall time (s, the ``wall_time_s`` its file records) and their sum."""
+    timed = {name: float(payload["wall_time_s"]) for name, payload in payloads.items()
+             if payload is not None and "wall_time_s" in payload}
+    if not timed:
+        return "Wall time: no study file records one."
+    parts = ", ".join(f"{name} {seconds:.0f} s" for name, seconds in timed.items())
+    return f"Wall time of the studies: {sum(timed.values()):.0f} s ({parts})."
+
+
 def render(results: Path, output: Path, seed_sweeps: Sequence[Path] = (),
            realisable_sweep: Path | None = None) -> Path:
     """Write ``output/report.md`` from the results in ``results`` (copying PNGs across if needed).
@@ -713,6 +723,7 @@ def render(results: Path, output: Path, seed_sweeps: Sequence[Path] = (),
         f"differ, {sum(c.verdict == 'undecided' for c in claims)} undecided. Criteria are fixed in "
         "`heeltoe_optimizer/reproduction/report.py`.", "",
         *_claims_table(claims), "",
+        wall_time_line(payloads), "",
     ]
     if payloads["sweep"] is not None:
         lines[lines.index("## Claims") + 2:lines.index("## Claims") + 2] = [
@@ -757,7 +768,9 @@ def main(argv: list[str] | None = None) -> int:
     if arguments.realisable_sweep is not None and not (arguments.realisable_sweep / FILES["sweep"]).exists():
         print(f"report: no {FILES['sweep']} in {arguments.realisable_sweep}", file=sys.stderr)
         return 2
-    print(render(arguments.results, arguments.output, arguments.seed_sweeps, arguments.realisable_sweep))
+    path = render(arguments.results, arguments.output, arguments.seed_sweeps, arguments.realisable_sweep)
+    print(path)
+    print(next(line for line in path.read_text().splitlines() if line.startswith("Wall time")))
     return 0
 
 
