@@ -49,3 +49,23 @@ def test_settings_holding_members_repr_as_with_plain_strings():
     assert repr(members).startswith("EvaluationSettings(objective='max_stability', energy_measure='absolute', "
                                     "split='pseudoinverse', friction_coefficient=0.6, constraints='paper', ")
     assert strings.split is Split.PSEUDOINVERSE and strings.objective is Objective.MAX_STABILITY
+
+
+def test_the_later_choices_keep_the_strings_their_wires_carried():
+    """The physics-check policy, the server's controller output, the front selections and the GA's
+    stop reasons, once tuples and Literals of strings: the same strings, in the same order, and the
+    parameters declare exactly them as their choices."""
+    from heeltoe_optimizer.genetic import StopReason
+    from heeltoe_optimizer.optimum_pattern import PhysicsCheck
+    from heeltoe_optimizer.ros import optimizer_node
+    from heeltoe_patterns.pattern_store import FRONT_SELECTIONS, FrontSelection
+    from heeltoe_patterns.ros import pattern_server_node
+
+    assert list(PhysicsCheck) == ["all", "optima", "none"]
+    assert list(pattern_server_node.ControllerOutput) == ["none", "once", "stream"]
+    assert list(FRONT_SELECTIONS) == list(FrontSelection) == ["least_energy", "largest_margin"]
+    assert list(StopReason) == ["converged", "max_generations", "cancelled"]
+    declared = {spec.name: spec.choices for spec in (*optimizer_node.PARAMETERS, *pattern_server_node.PARAMETERS)}
+    assert declared["physics_check"] == tuple(PhysicsCheck)
+    assert declared["controller_output"] == tuple(pattern_server_node.ControllerOutput)
+    assert json.dumps({"stop_reason": StopReason.MAX_GENERATIONS}) == '{"stop_reason": "max_generations"}'

@@ -41,13 +41,14 @@ import time
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any
 
 from deap import algorithms, base, creator, tools
 from tqdm import tqdm
 
 from heeltoe_optimizer.evaluators import BatchEvaluator
 from heeltoe_ros.atomic_file import write_atomically
+from heeltoe_ros.choices import Choice
 
 CHECKPOINT_FORMAT = "heeltoe-ga-checkpoint"
 CHECKPOINT_VERSION = 2
@@ -55,7 +56,15 @@ CHECKPOINT_VERSION = 2
 _FITNESS_CLASS = "HeeltoeFitnessMin"
 _INDIVIDUAL_CLASS = "HeeltoeIndividual"
 
-StopReason = Literal["converged", "max_generations", "cancelled"]
+class StopReason(Choice):
+    """Why a GA or front search stopped (the strings of results, checkpoints and messages)."""
+
+    CONVERGED = "converged"
+    """The best fitness (the hypervolume for a front) did not improve for ``patience`` generations."""
+    MAX_GENERATIONS = "max_generations"
+    CANCELLED = "cancelled"
+
+
 Repair = Callable[[list[float]], None]
 
 
@@ -313,7 +322,7 @@ def _restore(payload: dict[str, Any], bounds: Bounds, config: GAConfig, individu
         population = _checked_individuals(payload["population"], bounds, "population")
         fame = _checked_individuals(payload["hall_of_fame"], bounds, "hall_of_fame")
         stop_reason = payload["stop_reason"]
-        if stop_reason not in (None, "converged", "max_generations", "cancelled"):
+        if stop_reason is not None and stop_reason not in tuple(StopReason):
             raise ValueError(f"unknown stop_reason {str(stop_reason)[:40]!r}")
         hall_of_fame = tools.HallOfFame(config.hall_of_fame_size)
         hall_of_fame.update([_individual(individual_class, g, f) for g, f in fame])
@@ -326,7 +335,7 @@ def _restore(payload: dict[str, Any], bounds: Bounds, config: GAConfig, individu
             random_state=_random_state(payload["random_state"]),
             stall=int(payload["stall"]),
             evaluations=int(payload["evaluations"]),
-            stop_reason=stop_reason,
+            stop_reason=None if stop_reason is None else StopReason(stop_reason),
         )
     except (KeyError, TypeError, ValueError, IndexError) as error:
         raise CheckpointError(f"checkpoint content is malformed: {error}") from None
@@ -459,11 +468,11 @@ def run_ga(
             _finish_generation(state, config.population_size, rate, fingerprint, path, on_generation)
         while True:
             if state.generation >= config.max_generations:
-                state.stop_reason = "max_generations"
+                state.stop_reason = StopReason.MAX_GENERATIONS
             elif state.stall >= config.patience:
-                state.stop_reason = "converged"
+                state.stop_reason = StopReason.CONVERGED
             elif should_cancel is not None and should_cancel():
-                state.stop_reason = "cancelled"
+                state.stop_reason = StopReason.CANCELLED
                 return _result(state, resumed_from)
             if state.stop_reason is not None:
                 if path is not None:

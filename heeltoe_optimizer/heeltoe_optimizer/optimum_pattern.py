@@ -20,9 +20,21 @@ from heeltoe_patterns.pattern_store import PatternMetrics, Provenance, WalkingPa
 from heeltoe_planner.gait import plan_cycle
 from heeltoe_planner.gait_parameters import GaitParameters
 from heeltoe_planner.robot_model import JOINT_NAMES, RobotModel
+from heeltoe_ros.choices import Choice
 
 if TYPE_CHECKING:  # pareto stores its fronts through this module
     from heeltoe_optimizer.pareto import ParetoConfig
+
+
+class PhysicsCheck(Choice):
+    """Which stored patterns get the MuJoCo check of their complete walk first (the optimiser's ``physics_check``;
+    heeltoe_optimizer.walk_check is the check)."""
+
+    ALL = "all"
+    """Every stored pattern: optima and front members."""
+    OPTIMA = "optima"
+    """Single-objective optima only; front members are stored unverified."""
+    NONE = "none"
 
 
 def package_version() -> str:

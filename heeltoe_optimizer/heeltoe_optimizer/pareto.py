@@ -385,7 +385,8 @@ def _restore(payload: dict[str, Any], individual_class: type) -> _ParetoState:
         generation=payload["generation"], population=population,
         logbook=[ParetoRecord(**record) for record in payload["logbook"]],
         random_state=_random_state_from_plain(payload["random_state"]), stall=payload["stall"],
-        evaluations=payload["evaluations"], stop_reason=payload["stop_reason"])
+        evaluations=payload["evaluations"],
+        stop_reason=None if payload["stop_reason"] is None else StopReason(payload["stop_reason"]))
 
 
 def _evaluate(evaluator: BatchEvaluator, individuals: Sequence[Any]) -> tuple[int, float]:
@@ -496,11 +497,11 @@ def run_nsga2(
             finish_generation(evaluations, rate)
         while True:
             if state.generation >= config.max_generations:
-                state.stop_reason = "max_generations"
+                state.stop_reason = StopReason.MAX_GENERATIONS
             elif state.stall >= config.patience:
-                state.stop_reason = "converged"
+                state.stop_reason = StopReason.CONVERGED
             elif should_cancel is not None and should_cancel():
-                state.stop_reason = "cancelled"
+                state.stop_reason = StopReason.CANCELLED
                 return _result(state, config.reference, resumed_from)
             if state.stop_reason is not None:
                 if path is not None:

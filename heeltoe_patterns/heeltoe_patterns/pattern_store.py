@@ -59,7 +59,7 @@ from typing import Any
 
 import numpy as np
 
-from heeltoe_ros.choices import Choice
+from heeltoe_ros.choices import Choice, choice_list
 
 
 class Objective(Choice):
@@ -79,9 +79,18 @@ FRONT_OBJECTIVE = "pareto"
 
 STORED_OBJECTIVES: tuple[str, ...] = (*OBJECTIVES, FRONT_OBJECTIVE)
 
-FRONT_SELECTIONS: tuple[str, ...] = ("least_energy", "largest_margin")
-"""How :meth:`PatternStore.select_front_member` picks: least energy with a margin of at least
-``min_margin_mm``, or largest margin with an energy of at most ``max_energy``."""
+class FrontSelection(Choice):
+    """How :meth:`PatternStore.select_front_member` picks a front member (the strings of
+    heeltoe_msgs/GetPattern's ``selection``)."""
+
+    LEAST_ENERGY = "least_energy"
+    """Least energy among members with a margin of at least ``min_margin_mm``."""
+    LARGEST_MARGIN = "largest_margin"
+    """Largest margin among members with an energy of at most ``max_energy``."""
+
+
+FRONT_SELECTIONS: tuple[FrontSelection, ...] = tuple(FrontSelection)
+"""Every front selection, in its order of definition."""
 
 SCHEMA_VERSION = 4
 """The layout this module writes (``PRAGMA user_version``)."""
@@ -897,7 +906,7 @@ class PatternStore:
         reason).  Ties go to the lower id.
         """
         if selection not in FRONT_SELECTIONS:
-            raise InvalidPatternError(f"selection must be one of {FRONT_SELECTIONS}, got {selection!r}")
+            raise InvalidPatternError(f"selection must be one of {choice_list(FrontSelection)}, got {selection!r}")
         candidates = [s for s in self.list(FRONT_OBJECTIVE)
                       if s.speed == float(speed) and s.feasible and (s.realisable or not realisable_only)
                       and (front_id is None or s.front_id == front_id)
@@ -916,7 +925,7 @@ class PatternStore:
                 raise PatternNotFoundError(f"no physics-checked {which} front member at {at} with margin >= "
                                            f"{min_margin_mm:g} mm and energy <= {max_energy:g} J/m; "
                                            f"{len(unverified)} qualify otherwise but have not passed ({reasons})")
-        if selection == "least_energy":
+        if selection == FrontSelection.LEAST_ENERGY:
             chosen = min(candidates, key=lambda s: (s.energy_per_metre, s.id))
         else:
             chosen = min(candidates, key=lambda s: (-s.stability_margin_mm, s.id))

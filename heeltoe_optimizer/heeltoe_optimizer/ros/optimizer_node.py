@@ -64,7 +64,7 @@ from heeltoe_optimizer.evaluators import EvaluationMode
 from heeltoe_optimizer.genetic import GAConfig, GenerationReport
 from heeltoe_optimizer.objectives import ENERGY_MEASURES, EnergyMeasure
 from heeltoe_optimizer.optimisation import GaitOptimum, RunOptions, optimise_gait, problem_key
-from heeltoe_optimizer.optimum_pattern import pattern_metrics, walking_pattern
+from heeltoe_optimizer.optimum_pattern import PhysicsCheck, pattern_metrics, walking_pattern
 from heeltoe_optimizer.pareto import (
     GaitFront,
     MetricsLoopPoints,
@@ -93,7 +93,7 @@ EXECUTOR_THREADS = MAX_CONCURRENT_GOALS_LIMIT + 3
 """Running goals, one ``evaluate_gaits`` request, the action's services and the clients' responses."""
 
 
-PHYSICS_CHECKS = ("all", "optima", "none")
+PHYSICS_CHECKS: tuple[PhysicsCheck, ...] = tuple(PhysicsCheck)
 """Values of ``physics_check``.  A pattern is stored as good only once its complete walk passed
 the MuJoCo replay (heeltoe_optimizer.walk_check); one not checked is stored unverified and the
 pattern server refuses it unless asked with allow_unverified.  The check of a 3-cycle walk costs
@@ -208,7 +208,7 @@ class OptimizerSettings:
     in_process_workers: int
     results_file: str
     pattern_store: str
-    physics_check: str
+    physics_check: PhysicsCheck
     physics_check_cycles: int
     checkpoint_dir: str
     feedback_subscribers: int
@@ -219,7 +219,8 @@ class OptimizerSettings:
         settings = cls(**{**values, "double_support_split": Split(values["double_support_split"]),
                           "energy_measure": EnergyMeasure(values["energy_measure"]),
                           "constraints": Constraints(values["constraints"]),
-                          "evaluation": EvaluationMode(values["evaluation"])})
+                          "evaluation": EvaluationMode(values["evaluation"]),
+                          "physics_check": PhysicsCheck(values["physics_check"])})
         try:
             GAConfig(population_size=settings.population_size, max_generations=settings.max_generations,
                      patience=settings.patience)
@@ -560,7 +561,7 @@ class OptimizerNode(Node):
         try:
             members = [replace(walking_pattern(p, m, self.model, settings, config, goal.seed), objective=FRONT_OBJECTIVE)
                        for p, m in zip(front.parameters, front.metrics)]
-            if self.settings.physics_check == "all":
+            if self.settings.physics_check == PhysicsCheck.ALL:
                 from heeltoe_optimizer.walk_check import verified_pattern  # MuJoCo: imported once first needed
 
                 members = [verified_pattern(member, self.model, self.settings.physics_check_cycles)
@@ -575,7 +576,7 @@ class OptimizerNode(Node):
             self.get_logger().error(f"front not stored: {error}")
             return False, f"front not stored: {error}"
         passed = sum(member.metrics.physics_passed for member in members)
-        checked = (f"{passed} of {len(members)} passed the physics check" if self.settings.physics_check == "all"
+        checked = (f"{passed} of {len(members)} passed the physics check" if self.settings.physics_check == PhysicsCheck.ALL
                    else "members not physics-checked (physics_check: " + self.settings.physics_check + ")")
         return True, f"stored as front {front_id} in {self.store_path} ({checked})"
 
@@ -604,7 +605,7 @@ class OptimizerNode(Node):
             return True, "no pattern store configured"
         try:
             pattern = walking_pattern(optimum.parameters, optimum.metrics, self.model, settings, config, goal.seed)
-            if self.settings.physics_check != "none":
+            if self.settings.physics_check != PhysicsCheck.NONE:
                 from heeltoe_optimizer.walk_check import verified_pattern  # MuJoCo: imported once first needed
 
                 pattern = verified_pattern(pattern, self.model, self.settings.physics_check_cycles)

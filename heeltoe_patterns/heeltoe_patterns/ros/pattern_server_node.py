@@ -120,11 +120,23 @@ from heeltoe_planner.gait_parameters import GaitParameters, gait_parameters_of
 from heeltoe_planner.robot_model import RobotModel, RobotModelError, load_robot_model
 from heeltoe_planner.ros.messages import samples_to_message, samples_to_sampled_message
 from heeltoe_planner.walk import WalkParameters, plan_walk
+from heeltoe_ros.choices import Choice
 from heeltoe_ros.node_main import run_node
 from heeltoe_ros.node_parameters import NodeSettings, ParameterSpec
 from heeltoe_ros.qos import CONTROLLER_QOS, request_queue_qos
 
-CONTROLLER_OUTPUTS = ("none", "once", "stream")
+
+class ControllerOutput(Choice):
+    """How a served pattern is handed to the controller (``controller_output``; see the module docstring)."""
+
+    NONE = "none"
+    ONCE = "once"
+    """Each served pattern's complete walk published as one JointTrajectory."""
+    STREAM = "stream"
+    """The walk published in chunks at ``stream_rate``."""
+
+
+CONTROLLER_OUTPUTS: tuple[ControllerOutput, ...] = tuple(ControllerOutput)
 
 SAMPLE_ARRAYS = ("time", "q", "qd", "qdd", "phase")
 """Arrays a stored pattern needs to be served."""
@@ -298,7 +310,7 @@ class ServerSettings:
     urdf_path: str
     store_path: str
     exact_speed_tolerance: float
-    controller_output: str
+    controller_output: ControllerOutput
     controller_topic: str
     served_cycles: int
     stream_rate: float
@@ -313,8 +325,8 @@ class ServerSettings:
         return 1.0 / self.stream_rate
 
     @classmethod
-    def from_parameters(cls, values) -> ServerSettings:
-        return cls(**values)
+    def from_parameters(cls, values) -> ServerSettings:  # values checked against the declared choices
+        return cls(**{**values, "controller_output": ControllerOutput(values["controller_output"])})
 
 
 class PatternServerNode(Node):
@@ -354,7 +366,7 @@ class PatternServerNode(Node):
         self.stream_start_ns = 0
         self.stream_chunk = 0
         self.stream_timer = None
-        if self.controller_output == "stream":
+        if self.controller_output == ControllerOutput.STREAM:
             self.stream_timer = self.create_timer(settings.stream_period, self.publish_stream_chunk)
         self.get_pattern_service = self.create_timed_service(GetPattern, "get_pattern", self.handle_get_pattern)
         self.list_patterns_service = self.create_timed_service(ListPatterns, "list_patterns",
@@ -567,11 +579,11 @@ class PatternServerNode(Node):
 
     def hand_to_controller(self, pattern: StoredPattern) -> None:
         """Publish (``once``) or start streaming (``stream``) the served pattern's joints."""
-        if self.controller_output == "none":
+        if self.controller_output == ControllerOutput.NONE:
             return
         settings = self.parameters.current
         key = (pattern.id, pattern.checksum, settings.served_cycles)
-        if self.controller_output == "once":
+        if self.controller_output == ControllerOutput.ONCE:
             # rclpy converts a JointTrajectory point by point on each publish (tens of ms for a
             # complete walk); its serialised bytes are published as they are.
             serialised = self.controller_cache.get(key) if settings.answer_cache else None
