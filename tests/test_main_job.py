@@ -19,7 +19,7 @@ from mcap.reader import make_reader
 from rclpy.executors import MultiThreadedExecutor
 from rosbags.highlevel import AnyReader
 
-from heeltoe_bringup.main_job import RunSettings
+from heeltoe_bringup.run_settings import RunSettings
 from heeltoe_msgs.action import OptimizeGait
 from heeltoe_msgs.srv import GetPattern
 from heeltoe_optimizer.evaluation import EvaluationSettings, evaluate_gait

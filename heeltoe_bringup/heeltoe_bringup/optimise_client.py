@@ -5,7 +5,7 @@
 
 What the launch file's ``speeds_kmh`` argument starts (speeds are goal fields, not node
 parameters); the goals and their progress lines are the main job's
-(``heeltoe_bringup.main_job.optimise``).  Exit status 0 when every goal succeeded, 1
+(``heeltoe_bringup.optimisation_goals.optimise``).  Exit status 0 when every goal succeeded, 1
 otherwise, 2 for bad arguments.
 """
 
@@ -32,7 +32,8 @@ def speeds_in_kmh(texts: list[str]) -> tuple[float, ...]:
 def main(argv: list[str] | None = None) -> int:
     from rclpy.utilities import remove_ros_args
 
-    from heeltoe_bringup.main_job import RunSettings, optimise
+    from heeltoe_bringup.optimisation_goals import optimise
+    from heeltoe_bringup.run_settings import RunSettings
     from heeltoe_optimizer.ros.service_client import ServiceCallError
     from heeltoe_ros.node_main import background_node
 

@@ -17,9 +17,10 @@ import pytest
 import yaml
 from ament_index_python.packages import get_package_share_directory
 
-from heeltoe_bringup.main_job import RunSettings, node_parameters
+from heeltoe_bringup.node_suite import node_parameters
 from heeltoe_bringup.node_table import GOAL_CLIENT, NODES, SUITE, SUITE_SETTINGS, wired_parameters
 from heeltoe_bringup.optimise_client import speeds_in_kmh
+from heeltoe_bringup.run_settings import RunSettings
 from heeltoe_ros.node_parameters import WILDCARD, flatten
 from heeltoe_ros.node_processes import installed_executable
 

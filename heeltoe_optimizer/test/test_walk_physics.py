@@ -171,7 +171,9 @@ def test_the_verdict_start_and_stop_round_trip_through_the_store_bit_exact(table
 def test_main_job_keeps_each_stored_optimums_verdict_start_and_stop(tmp_path):
     """The main job's verification step on a store holding a passing (Table 3, 1 km/h) and a
     failing (the paper-setting 1 km/h min-energy optimum) pattern."""
-    from heeltoe_bringup.main_job import RunSettings, physics_table, verify_stored_patterns
+    from heeltoe_bringup.pattern_checks import verify_stored_patterns
+    from heeltoe_bringup.run_report import physics_table
+    from heeltoe_bringup.run_settings import RunSettings
     from heeltoe_optimizer.evaluation import EvaluationSettings, evaluate_gait
     from heeltoe_optimizer.genetic import GAConfig
     from heeltoe_optimizer.optimum_pattern import walking_pattern
