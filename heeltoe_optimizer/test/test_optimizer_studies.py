@@ -13,7 +13,7 @@ import pytest
 
 from heeltoe_dynamics.dynamics import compute_dynamics
 from heeltoe_optimizer.evaluation import EvaluationSettings, evaluate_gait, evaluate_with_dynamics
-from heeltoe_optimizer.reproduction import report, studies
+from heeltoe_optimizer.reproduction import records, report, studies
 from heeltoe_planner.gait import plan_cycle
 from heeltoe_planner.gait_parameters import GaitParameters
 from heeltoe_planner.robot_model import load_robot_model
@@ -58,7 +58,7 @@ def test_quick_sweep_writes_one_complete_record_per_speed_and_objective(quick_re
         assert run["evaluations"] >= studies.QUICK_GA.population_size and run["wall_time_s"] > 0.0
         assert set(studies.parameters_record(GaitParameters())) == set(run["parameters"])
         # The recorded metrics are those of the recorded parameters.
-        metrics = evaluate_gait(studies.parameters_from_record(run["parameters"]), MODEL, EvaluationSettings())
+        metrics = evaluate_gait(records.parameters_from_record(run["parameters"]), MODEL, EvaluationSettings())
         assert run["metrics"]["energy_per_metre"] == pytest.approx(metrics.energy_per_metre, rel=1e-12)
         assert run["metrics"]["stability_margin_mm"] == pytest.approx(metrics.stability_margin_mm, rel=1e-12)
     _assert_pngs(quick_results, ["fig10_sweep_objectives.png", "fig11_sweep_parameters.png", "sweep_convergence.png"])
@@ -105,7 +105,7 @@ def test_report_sets_a_realisable_sweep_beside_the_main_one(quick_results, tmp_p
     sweep = studies.read_json(quick_results / "sweep.json")
     rows = report.realisability_rows(sweep)
     for run, row in zip(sweep["runs"], rows):  # each row is the optimum's own full check
-        direct = evaluate_gait(studies.parameters_from_record(run["parameters"]), MODEL,
+        direct = evaluate_gait(records.parameters_from_record(run["parameters"]), MODEL,
                                EvaluationSettings(objective=run["objective"]))
         assert row["realisable"] == direct.realisable == run["metrics"]["realisable"]
         assert row["energy_physical"] == direct.energy_per_metre
@@ -306,3 +306,22 @@ def test_the_interpolation_setting_reaches_the_planner():
     np.testing.assert_array_equal(planned.zmp_kinematic, direct.zmp_kinematic)
     _, original = evaluate_with_dynamics(params, MODEL, default)
     assert np.abs(original.zmp_kinematic - planned.zmp_kinematic).max() > 1e-3  # m: a different motion
+
+
+def test_sweep_runs_of_a_file_written_before_the_records_read_back_as_written():
+    """docs/reproduction/sweep.json predates the realisability fields: each run read as a SweepRun
+    writes back exactly the JSON object it came from (fields it lacks stay absent)."""
+    sweep = json.loads((Path(__file__).parents[2] / "docs" / "reproduction" / "sweep.json").read_text())
+    runs = records.sweep_runs(sweep)
+    assert len(runs) == len(sweep["runs"]) > 0 and runs[0].metrics.constraints is None
+    assert [run.to_json() for run in runs] == sweep["runs"]
+
+
+@pytest.mark.slow  # quick_results runs all four studies
+def test_the_quick_records_round_trip(quick_results):
+    sweep = _strict_json(quick_results / "sweep.json")
+    runs = records.sweep_runs(sweep)
+    assert [run.to_json() for run in runs] == sweep["runs"]
+    assert [records.SweepRun.from_json(run.to_json()) for run in runs] == runs
+    assert all(run.metrics.constraints == "realisable" and run.first_realisable_generation is not None
+               for run in runs)

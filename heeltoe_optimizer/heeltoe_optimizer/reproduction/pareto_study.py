@@ -34,9 +34,8 @@ from heeltoe_optimizer.evaluation import EvaluationSettings
 from heeltoe_optimizer.genetic import GAConfig
 from heeltoe_optimizer.optimisation import RunOptions, optimise_gait
 from heeltoe_optimizer.pareto import GaitFront, ParetoConfig, optimise_front
+from heeltoe_optimizer.reproduction.records import KMH, sweep_runs
 from heeltoe_patterns.pattern_store import OBJECTIVES, Objective, PatternStore
-
-KMH = 1.0 / 3.6
 
 
 def single_objective_config(config: ParetoConfig) -> GAConfig:
@@ -148,11 +147,10 @@ def run_pareto_study(
 
 def paper_optima(sweep: dict[str, Any]) -> list[dict[str, Any]]:
     """The paper-setting single-objective optima of a sweep payload (``studies sweep``) as plot points."""
-    return [{"speed_kmh": run["speed_kmh"], "objective": run["objective"],
-             "energy_per_metre": run["metrics"]["energy_per_metre"],
-             "stability_margin_mm": run["metrics"]["stability_margin_mm"]}
-            for run in sweep.get("runs", [])
-            if run["metrics"]["energy_per_metre"] is not None and math.isfinite(run["metrics"]["energy_per_metre"])]
+    return [{"speed_kmh": run.speed_kmh, "objective": run.objective, "energy_per_metre": run.metrics.energy_per_metre,
+             "stability_margin_mm": run.metrics.stability_margin_mm}
+            for run in sweep_runs(sweep)
+            if run.metrics.energy_per_metre is not None and math.isfinite(run.metrics.energy_per_metre)]
 
 
 def _number(value: float | None, digits: int = 1) -> str:

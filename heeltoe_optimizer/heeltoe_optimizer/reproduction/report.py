@@ -35,7 +35,8 @@ from heeltoe_optimizer.evaluation import Constraints, EvaluationSettings, cached
 from heeltoe_optimizer.objectives import EnergyMeasure
 from heeltoe_optimizer.penalties import ViolationKind
 from heeltoe_optimizer.reproduction.pareto_study import report_section as pareto_section
-from heeltoe_optimizer.reproduction.studies import FILES, parameters_from_record, read_json
+from heeltoe_optimizer.reproduction.records import parameters_from_record
+from heeltoe_optimizer.reproduction.studies import FILES, read_json
 from heeltoe_patterns.pattern_store import OBJECTIVES, Objective
 
 Verdict = Literal["agrees", "differs", "undecided"]

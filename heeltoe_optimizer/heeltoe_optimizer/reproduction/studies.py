@@ -42,7 +42,7 @@ import os
 import shlex
 import sys
 import time
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -52,7 +52,6 @@ from heeltoe_dynamics.contacts import SPLITS, Split
 from heeltoe_optimizer.evaluation import (
     Constraints,
     EvaluationSettings,
-    GaitMetrics,
     cached_model,
     evaluate_gait,
     evaluate_with_dynamics,
@@ -63,15 +62,23 @@ from heeltoe_optimizer.optimisation import RunOptions, optimise_gait
 from heeltoe_optimizer.pareto import ParetoConfig
 from heeltoe_optimizer.realisability import RealisabilityLimits
 from heeltoe_optimizer.reproduction import pareto_study, study_figures
+from heeltoe_optimizer.reproduction.records import (
+    KMH,
+    SplitRow,
+    StudyMetrics,
+    SweepRun,
+    SwingMidCase,
+    json_number,
+    json_numbers,
+    parameters_record,
+    sweep_runs,
+)
 from heeltoe_patterns.pattern_store import OBJECTIVES, Objective
 from heeltoe_planner.foot_trajectory import FootInterpolation, PitchInterpolation, SwingInterpolation
 from heeltoe_planner.gait_parameters import GaitParameters, without_zero_rolls
 from heeltoe_planner.phases import FootPhase
-from heeltoe_planner.robot_model import JOINT_NAMES
 from heeltoe_ros.atomic_file import write_atomically
 
-KMH = 1.0 / 3.6
-"""One km/h in m/s."""
 DEFAULT_SPEEDS_KMH: tuple[float, ...] = (0.5, 0.75, 1.0, 1.25, 1.5, 1.75, 2.0)
 SURFACE_SPEED_KMH = 1.0
 """Speed of the paper's Fig. 12-13 surfaces."""
@@ -90,45 +97,6 @@ FILES = {"sweep": "sweep.json", "surface": "surface.json", "swing-mid": "swing_m
 
 
 # --- records ------------------------------------------------------------------------------
-
-
-def _number(value: float) -> float | None:
-    """``value`` as a JSON number, or None if it is not finite."""
-    value = float(value)
-    return value if math.isfinite(value) else None
-
-
-def _numbers(values: Iterable[float]) -> list[float | None]:
-    return [_number(v) for v in values]
-
-
-def metrics_record(metrics: GaitMetrics) -> dict[str, Any]:
-    """A GaitMetrics as JSON: energies J/m, margin mm, peaks N m and W per joint."""
-    return {
-        "energy_per_metre": _number(metrics.energy_per_metre),
-        "energy_per_metre_absolute": _number(metrics.energy_per_metre_absolute),
-        "net_work_per_metre": _number(metrics.net_work_per_metre),
-        "stability_margin_mm": _number(metrics.stability_margin_mm),
-        "peak_torque": dict(zip(JOINT_NAMES, _numbers(metrics.peak_torque))),
-        "peak_power": dict(zip(JOINT_NAMES, _numbers(metrics.peak_power))),
-        "feasible": metrics.feasible,
-        "violations": [str(v.kind) for v in metrics.violations],
-        "reasons": metrics.reasons,
-        "double_support_split": metrics.double_support_split,
-        "constraints": metrics.constraints,
-        "realisable": metrics.realisable,
-        "checks": [] if metrics.realisability is None else metrics.realisability.to_dicts(),
-    }
-
-
-def parameters_record(params: GaitParameters) -> dict[str, float]:
-    """Every field of ``params`` (SI units, timing as ratios)."""
-    return dataclasses.asdict(params)
-
-
-def parameters_from_record(record: dict[str, float]) -> GaitParameters:
-    """Inverse of ``parameters_record``."""
-    return GaitParameters(**record)
 
 
 def settings_record(settings: EvaluationSettings) -> dict[str, Any]:
@@ -174,15 +142,15 @@ def run_velocity_sweep(
     processes: int | None = None,
     checkpoint_dir: Path | None = None,
     progress: bool = True,
-    on_run: Callable[[list[dict[str, Any]]], None] | None = None,
-) -> list[dict[str, Any]]:
+    on_run: Callable[[list[SweepRun]], None] | None = None,
+) -> list[SweepRun]:
     """One GA per (speed in km/h, objective); ``settings.objective`` is replaced per run.
 
     Returns one record per run: speed, best genome, decoded parameters, metrics, GA
     outcome (generations, stop reason, evaluations, best-so-far history), wall time (s)
     and split.  ``on_run`` receives the records so far after every run.
     """
-    runs: list[dict[str, Any]] = []
+    runs: list[SweepRun] = []
     total = len(speeds_kmh) * len(objectives)
     for speed_kmh in speeds_kmh:
         for objective in objectives:
@@ -202,25 +170,14 @@ def run_velocity_sweep(
             )
             wall_time = time.perf_counter() - start
             result = optimum.result
-            record = {
-                "speed_kmh": speed_kmh,
-                "speed": speed_kmh * KMH,
-                "objective": objective,
-                "seed": seed,
-                "best_genome": list(result.best_individual),
-                "best_fitness": result.best_fitness,
-                "parameters": parameters_record(optimum.parameters),
-                "metrics": metrics_record(optimum.metrics),
-                "generations": result.generations,
-                "stop_reason": result.stop_reason,
-                "evaluations": result.evaluations,
-                "resumed_from": result.resumed_from,
-                "best_fitness_history": [r.best_fitness for r in result.history],
-                "wall_time_s": wall_time,
-                "split": run_settings.split,
-                "first_realisable_generation": optimum.first_realisable_generation,
-            }
-            runs.append(record)
+            runs.append(SweepRun(
+                speed_kmh=speed_kmh, speed=speed_kmh * KMH, objective=objective, seed=seed,
+                best_genome=tuple(result.best_individual), best_fitness=result.best_fitness,
+                parameters=optimum.parameters, metrics=StudyMetrics.of(optimum.metrics),
+                generations=result.generations, stop_reason=result.stop_reason, evaluations=result.evaluations,
+                resumed_from=result.resumed_from, best_fitness_history=tuple(r.best_fitness for r in result.history),
+                wall_time_s=wall_time, split=run_settings.split,
+                first_realisable_generation=optimum.first_realisable_generation))
             m = optimum.metrics
             _log(
                 f"    {result.stop_reason} after {result.generations} generations, {result.evaluations} "
@@ -299,9 +256,9 @@ def run_surface(
         "base_parameters": parameters_record(base),
         "q_ff": [float(v) for v in q_ff_values],
         "q_fb": [float(v) for v in q_fb_values],
-        "energy_per_metre": [_numbers(row) for row in energy],
-        "energy_per_metre_absolute": [_numbers(row) for row in energy_absolute],
-        "stability_margin_mm": [_numbers(row) for row in margin],
+        "energy_per_metre": [json_numbers(row) for row in energy],
+        "energy_per_metre_absolute": [json_numbers(row) for row in energy_absolute],
+        "stability_margin_mm": [json_numbers(row) for row in margin],
         "feasible": feasible.tolist(),
         "violations": reasons,
         "infeasible_count": int((~feasible).sum()),
@@ -318,10 +275,10 @@ def angle_grid(low_deg: float, high_deg: float, step_deg: float) -> list[float]:
     return [math.radians(low_deg + k * step_deg) for k in range(count)]
 
 
-def optimum_at(sweep: dict[str, Any], objective: Objective, speed_kmh: float) -> dict[str, Any] | None:
+def optimum_at(sweep: dict[str, Any], objective: Objective, speed_kmh: float) -> SweepRun | None:
     """The sweep run of ``objective`` at ``speed_kmh``, or None."""
-    for run in sweep["runs"]:
-        if run["objective"] == objective and math.isclose(run["speed_kmh"], speed_kmh):
+    for run in sweep_runs(sweep):
+        if run.objective == objective and math.isclose(run.speed_kmh, speed_kmh):
             return run
     return None
 
@@ -345,28 +302,29 @@ def run_swing_mid(
     support (min, mean, max), and at the figure speed the ZMP and support interval arrays.
     """
     model = cached_model(settings.urdf_path)
-    cases = []
+    cases: list[SwingMidCase] = []
     traces = []
     for speed_kmh in speeds_kmh:
         for ratio in ratios:
             params = dataclasses.replace(GaitParameters.table3(model, speed_kmh * KMH), swing_mid_x_ratio=ratio)
             metrics, dynamics = evaluate_with_dynamics(params, model, settings)
-            case: dict[str, Any] = {"speed_kmh": speed_kmh, "swing_mid_x_ratio": ratio, "swing_mid_x": params.swing_mid_x,
-                                    "metrics": metrics_record(metrics)}
+            case = SwingMidCase(speed_kmh, ratio, params.swing_mid_x, StudyMetrics.of(metrics))
             if dynamics is not None:
                 single = single_support_mask(dynamics.phase)
                 offset = dynamics.zmp_kinematic - dynamics.support_interval.mean(axis=1)
-                case["single_support_margin_mm"] = float(
-                    1000.0 * support_margin(dynamics.zmp_kinematic[single], dynamics.support_interval[single]).min())
-                case["single_support_zmp_offset"] = {
-                    "min": float(offset[single].min()), "mean": float(offset[single].mean()),
-                    "max": float(offset[single].max())}
+                case = dataclasses.replace(
+                    case,
+                    single_support_margin_mm=float(1000.0 * support_margin(dynamics.zmp_kinematic[single],
+                                                                           dynamics.support_interval[single]).min()),
+                    single_support_zmp_offset={"min": float(offset[single].min()), "mean": float(offset[single].mean()),
+                                               "max": float(offset[single].max())})
                 if math.isclose(speed_kmh, SURFACE_SPEED_KMH):
                     traces.append({"swing_mid_x_ratio": ratio, "time": dynamics.time.tolist(),
                                    "zmp": dynamics.zmp_kinematic.tolist(),
                                    "support_interval": dynamics.support_interval.tolist()})
             cases.append(case)
-    return {"study": "swing_mid", "ratios": list(ratios), "speeds_kmh": list(speeds_kmh), "cases": cases,
+    return {"study": "swing_mid", "ratios": list(ratios), "speeds_kmh": list(speeds_kmh),
+            "cases": [case.to_json() for case in cases],
             "traces": traces, "settings": settings_record(settings)}
 
 
@@ -380,17 +338,17 @@ def run_split(gaits: Sequence[tuple[str, GaitParameters]], settings: EvaluationS
     from the pseudoinverse (Eq. 14) to the constrained split.
     """
     model = cached_model(settings.urdf_path)
-    rows = []
+    rows: list[SplitRow] = []
     for label, params in gaits:
         by_split = {split: evaluate_gait(params, model, dataclasses.replace(settings, split=split)) for split in SPLITS}
-        change = {}
+        change: dict[str, float | None] = {}
         for measure in ENERGY_MEASURES[:2]:
             reference, other = by_split[Split.PSEUDOINVERSE].energy(measure), by_split[Split.CONSTRAINED].energy(measure)
-            change[measure] = _number((other - reference) / reference) if reference else None
-        rows.append({"label": label, "speed_kmh": params.speed / KMH, "parameters": parameters_record(params),
-                     "metrics": {split: metrics_record(m) for split, m in by_split.items()},
-                     "relative_change": change})
-    return {"study": "split", "splits": list(SPLITS), "gaits": rows, "settings": settings_record(settings)}
+            change[measure] = json_number((other - reference) / reference) if reference else None
+        rows.append(SplitRow(label, params.speed / KMH, params,
+                             {split: StudyMetrics.of(m) for split, m in by_split.items()}, change))
+    return {"study": "split", "splits": list(SPLITS), "gaits": [row.to_json() for row in rows],
+            "settings": settings_record(settings)}
 
 
 # --- command line ----------------------------------------------------------------------------
@@ -440,8 +398,8 @@ def _sweep(arguments: argparse.Namespace, argv: Sequence[str]) -> dict[str, Any]
     }
     start = time.perf_counter()
 
-    def save(runs: list[dict[str, Any]]) -> None:
-        payload["runs"] = runs
+    def save(runs: list[SweepRun]) -> None:
+        payload["runs"] = [run.to_json() for run in runs]
         payload["wall_time_s"] = time.perf_counter() - start
         write_json(output / FILES["sweep"], payload)
 
@@ -464,7 +422,7 @@ def _surface(arguments: argparse.Namespace, argv: Sequence[str]) -> dict[str, An
     if sweep_path.exists():
         run = optimum_at(read_json(sweep_path), Objective.MIN_ENERGY, SURFACE_SPEED_KMH)
         if run is not None:
-            bases.append(("min_energy_optimum", parameters_from_record(run["parameters"])))
+            bases.append(("min_energy_optimum", run.parameters))
     start = time.perf_counter()
     surfaces = []
     for label, base in bases:
@@ -496,8 +454,8 @@ def _split(arguments: argparse.Namespace, argv: Sequence[str]) -> dict[str, Any]
              for v in _speeds(arguments)]
     sweep_path = output / FILES["sweep"]
     if sweep_path.exists():
-        for run in read_json(sweep_path)["runs"]:
-            gaits.append((f"{run['objective']} {run['speed_kmh']:g} km/h", parameters_from_record(run["parameters"])))
+        for run in sweep_runs(read_json(sweep_path)):
+            gaits.append((f"{run.objective} {run.speed_kmh:g} km/h", run.parameters))
     start = time.perf_counter()
     payload = _header(arguments, argv, "split") | run_split(gaits, settings) | {"wall_time_s": time.perf_counter() - start}
     write_json(output / FILES["split"], payload)
