@@ -11,6 +11,7 @@ from pathlib import Path
 from heeltoe_bringup.run_settings import SERVED_CYCLES, RunSettings
 from heeltoe_optimizer.evaluation import Constraints
 from heeltoe_patterns.pattern_store import OBJECTIVES
+from heeltoe_ros.atomic_file import write_atomically
 
 
 def physics_table(verdicts: Sequence[dict]) -> list[str]:
@@ -165,8 +166,8 @@ def write_report(settings: RunSettings, summaries: list[dict], served: dict, fro
     front_lines, front_figures = front_report(settings, fronts, front_request) if fronts else ([], [])
     lines += front_lines
     lines += [f"![{path.stem}](figures/{path.name})" for path in figures if path.suffix == ".png"]
-    (report / "summary.md").write_text("\n".join(lines) + "\n")
-    (report / "summary.json").write_text(json.dumps(
+    write_atomically(report / "summary.md", "\n".join(lines) + "\n")
+    write_atomically(report / "summary.json", json.dumps(
         {"runs": summaries, "served": {k: v for k, v in served.items() if k != "pattern"}, "fronts": list(fronts),
          "front_request": front_request, "physics": list(verdicts)}, indent=2))
     return [report / "summary.md", speed_figure, *front_figures, *figures]

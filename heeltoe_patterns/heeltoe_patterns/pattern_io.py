@@ -38,9 +38,11 @@ from __future__ import annotations
 import argparse
 import csv
 import dataclasses
+import io
 import json
 import math
 import sys
+from collections.abc import Iterable, Sequence
 from dataclasses import asdict
 from pathlib import Path
 from typing import Any
@@ -66,6 +68,7 @@ from heeltoe_planner.robot_model import (
     load_robot_model,
 )
 from heeltoe_planner.walk import WalkParameters, plan_walk
+from heeltoe_ros.atomic_file import write_atomically
 
 CSV_ARRAYS = ("time", "q", "qd", "qdd", "tau")
 """Arrays that go to the CSV; every other array goes to the JSON file."""
@@ -108,15 +111,21 @@ def _csv_matrix(arrays: dict[str, np.ndarray]) -> np.ndarray:
     return np.column_stack([time, arrays["q"], arrays["qd"], arrays["qdd"], arrays["tau"]])
 
 
+def csv_text(header: Sequence[str], rows: Iterable[Sequence[str]]) -> str:
+    """A CSV file's text (the csv module's dialect, CRLF line ends): ``header``, then ``rows``."""
+    text = io.StringIO()
+    writer = csv.writer(text)
+    writer.writerow(header)
+    writer.writerows(rows)
+    return text.getvalue()
+
+
 def write_exported(pattern: StoredPattern, csv_path: Path, json_path: Path) -> None:
     """Write a stored pattern (e.g. ``store.get_by_id(n)``) to ``csv_path`` and ``json_path``."""
     if tuple(pattern.joint_names) != JOINT_NAMES:
         raise PatternIOError(f"pattern joints {pattern.joint_names} are not {JOINT_NAMES}")
     matrix = _csv_matrix(dict(pattern.arrays))
-    with csv_path.open("w", newline="") as handle:
-        writer = csv.writer(handle)
-        writer.writerow(csv_columns())
-        writer.writerows([repr(float(x)) for x in row] for row in matrix)
+    write_atomically(csv_path, csv_text(csv_columns(), ([repr(float(x)) for x in row] for row in matrix)))
     extra = {
         name: {"dtype": array.dtype.str, "shape": list(array.shape), "values": array.ravel().tolist()}
         for name, array in sorted(pattern.arrays.items())
@@ -133,7 +142,7 @@ def write_exported(pattern: StoredPattern, csv_path: Path, json_path: Path) -> N
         "provenance": pattern.provenance.to_dict(),
         "arrays": extra,
     }
-    json_path.write_text(json.dumps(document, indent=2, allow_nan=True) + "\n")
+    write_atomically(json_path, json.dumps(document, indent=2, allow_nan=True) + "\n")
 
 
 def export_walk(pattern: StoredPattern, cycles: int, csv_path: Path, json_path: Path, model: RobotModel) -> None:
@@ -152,10 +161,8 @@ def export_walk(pattern: StoredPattern, cycles: int, csv_path: Path, json_path: 
     dynamics = compute_dynamics(walk, split=Split(pattern.provenance.double_support_split))
     matrix = _csv_matrix({"time": walk.time, "q": walk.q, "qd": walk.qd, "qdd": walk.qdd, "tau": dynamics.tau})
     matrix = np.column_stack([matrix, walk.phase, walk.segment])
-    with csv_path.open("w", newline="") as handle:
-        writer = csv.writer(handle)
-        writer.writerow(walk_csv_columns())
-        writer.writerows([repr(float(x)) for x in row[:-3]] + [str(int(x)) for x in row[-3:]] for row in matrix)
+    write_atomically(csv_path, csv_text(walk_csv_columns(), ([repr(float(x)) for x in row[:-3]]
+                                                            + [str(int(x)) for x in row[-3:]] for row in matrix)))
     arrays = {"zmp": dynamics.zmp_kinematic, "support_interval": dynamics.support_interval, "wrench": dynamics.wrench}
     document = {
         "format": JSON_FORMAT + "+walk",
@@ -169,7 +176,7 @@ def export_walk(pattern: StoredPattern, cycles: int, csv_path: Path, json_path: 
         "arrays": {name: {"dtype": array.dtype.str, "shape": list(array.shape), "values": array.ravel().tolist()}
                    for name, array in arrays.items()},
     }
-    json_path.write_text(json.dumps(document, indent=2, allow_nan=True) + "\n")
+    write_atomically(json_path, json.dumps(document, indent=2, allow_nan=True) + "\n")
 
 
 def _read_csv(csv_path: Path) -> dict[str, np.ndarray]:
