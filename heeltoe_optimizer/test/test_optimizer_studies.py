@@ -56,7 +56,7 @@ def test_quick_sweep_writes_one_complete_record_per_speed_and_objective(quick_re
         assert run["stop_reason"] in ("converged", "max_generations")
         assert run["generations"] == len(run["best_fitness_history"]) - 1 <= studies.QUICK_GA.max_generations
         assert run["evaluations"] >= studies.QUICK_GA.population_size and run["wall_time_s"] > 0.0
-        assert set(studies.parameters_record(GaitParameters())) == set(run["parameters"])
+        assert set(records.parameters_record(GaitParameters())) == set(run["parameters"])
         # The recorded metrics are those of the recorded parameters.
         metrics = evaluate_gait(records.parameters_from_record(run["parameters"]), MODEL, EvaluationSettings())
         assert run["metrics"]["energy_per_metre"] == pytest.approx(metrics.energy_per_metre, rel=1e-12)
@@ -127,14 +127,14 @@ def test_surface_grid_values_equal_direct_evaluations():
             params = dataclasses.replace(base, q_ff=ff, q_fb=fb, toe_roll_start_ratio=1.0 if fb == 0.0 else 0.7)
             direct = evaluate_gait(params, MODEL, settings)
             for key in ("energy_per_metre", "stability_margin_mm"):
-                value = surface[key][i][j]
+                value = getattr(surface, key)[i][j]
                 expected = getattr(direct, key)
                 assert (value is None and math.isnan(expected)) or value == pytest.approx(expected, rel=1e-12)
-            assert surface["feasible"][i][j] == direct.feasible
-            assert surface["violations"][i][j] == [str(v.kind) for v in direct.violations]
-    best = surface["argmin_energy_feasible"]
-    feasible_energies = [surface["energy_per_metre"][i][j] for i in range(3) for j in range(2) if surface["feasible"][i][j]]
-    assert best["energy_per_metre"] == min(feasible_energies)
+            assert surface.feasible[i][j] == direct.feasible
+            assert surface.violations[i][j] == tuple(str(v.kind) for v in direct.violations)
+    best = surface.argmin_energy_feasible
+    feasible_energies = [surface.energy_per_metre[i][j] for i in range(3) for j in range(2) if surface.feasible[i][j]]
+    assert best is not None and best.energy_per_metre == min(feasible_energies)
 
 
 def test_surface_parameters_remove_and_restore_rolling():

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -206,3 +206,61 @@ class SwingMidCase:
                 **({} if self.single_support_margin_mm is None else {
                     "single_support_margin_mm": self.single_support_margin_mm,
                     "single_support_zmp_offset": dict(self.single_support_zmp_offset or {})})}
+
+
+@dataclass(frozen=True)
+class SurfacePoint:
+    """A grid point of a surface (angles rad) with its energy (J/m, the settings' measure) and margin (mm)."""
+
+    q_ff: float
+    q_fb: float
+    energy_per_metre: float
+    stability_margin_mm: float
+
+    def to_json(self) -> dict[str, float]:
+        return dataclasses.asdict(self)
+
+
+@dataclass(frozen=True)
+class SurfaceResult:
+    """A gait's energy and margin over a q_ff x q_fb grid (rad), grids indexed ``[i_fb][i_ff]``,
+    None where the gait could not be planned; ``violations`` the broken constraints' kinds per
+    point; the energy's argmin over feasible and over planned points (None if there is none);
+    ``settings`` the ``studies.settings_record`` of the settings that scored it."""
+
+    label: str
+    speed: float
+    speed_kmh: float
+    base_parameters: GaitParameters
+    q_ff: tuple[float, ...]
+    q_fb: tuple[float, ...]
+    energy_per_metre: tuple[tuple[float | None, ...], ...]
+    energy_per_metre_absolute: tuple[tuple[float | None, ...], ...]
+    stability_margin_mm: tuple[tuple[float | None, ...], ...]
+    feasible: tuple[tuple[bool, ...], ...]
+    violations: tuple[tuple[tuple[str, ...], ...], ...]
+    infeasible_count: int
+    violation_counts: Mapping[str, int]
+    argmin_energy_feasible: SurfacePoint | None
+    argmin_energy_planned: SurfacePoint | None
+    settings: Mapping[str, Any]
+
+    def to_json(self) -> dict[str, Any]:
+        def grid(rows: Sequence[Sequence[Any]]) -> list[list[Any]]:
+            return [list(row) for row in rows]
+
+        return {
+            "label": self.label, "speed": self.speed, "speed_kmh": self.speed_kmh,
+            "base_parameters": parameters_record(self.base_parameters),
+            "q_ff": list(self.q_ff), "q_fb": list(self.q_fb),
+            "energy_per_metre": grid(self.energy_per_metre),
+            "energy_per_metre_absolute": grid(self.energy_per_metre_absolute),
+            "stability_margin_mm": grid(self.stability_margin_mm),
+            "feasible": grid(self.feasible),
+            "violations": [[list(kinds) for kinds in row] for row in self.violations],
+            "infeasible_count": self.infeasible_count,
+            "violation_counts": dict(self.violation_counts),
+            "argmin_energy_feasible": None if self.argmin_energy_feasible is None else self.argmin_energy_feasible.to_json(),
+            "argmin_energy_planned": None if self.argmin_energy_planned is None else self.argmin_energy_planned.to_json(),
+            "settings": dict(self.settings),
+        }

@@ -66,11 +66,12 @@ from heeltoe_optimizer.reproduction.records import (
     KMH,
     SplitRow,
     StudyMetrics,
+    SurfacePoint,
+    SurfaceResult,
     SweepRun,
     SwingMidCase,
     json_number,
     json_numbers,
-    parameters_record,
     sweep_runs,
 )
 from heeltoe_patterns.pattern_store import OBJECTIVES, Objective
@@ -218,7 +219,7 @@ def run_surface(
     q_fb_values: Sequence[float],
     settings: EvaluationSettings,
     label: str,
-) -> dict[str, Any]:
+) -> SurfaceResult:
     """Energy per metre and margin of ``base`` over a q_ff x q_fb grid (rad).
 
     Arrays are indexed ``[i_fb][i_ff]``; a point with any violation is infeasible (its
@@ -230,7 +231,7 @@ def run_surface(
     shape = (len(q_fb_values), len(q_ff_values))
     energy, energy_absolute, margin = np.full(shape, np.nan), np.full(shape, np.nan), np.full(shape, np.nan)
     feasible = np.zeros(shape, dtype=bool)
-    reasons: list[list[list[str]]] = [[[] for _ in q_ff_values] for _ in q_fb_values]
+    reasons: list[list[tuple[str, ...]]] = [[() for _ in q_ff_values] for _ in q_fb_values]
     counts: collections.Counter[str] = collections.Counter()
     for i, q_fb in enumerate(q_fb_values):
         for j, q_ff in enumerate(q_ff_values):
@@ -239,34 +240,27 @@ def run_surface(
             energy_absolute[i, j] = metrics.energy_per_metre_absolute
             margin[i, j] = metrics.stability_margin_mm
             feasible[i, j] = metrics.feasible
-            reasons[i][j] = [str(v.kind) for v in metrics.violations]
+            reasons[i][j] = tuple(str(v.kind) for v in metrics.violations)
             counts.update(reasons[i][j])
 
-    def argmin(mask: np.ndarray) -> dict[str, float] | None:
+    def argmin(mask: np.ndarray) -> SurfacePoint | None:
         if not mask.any():
             return None
         i, j = (int(index) for index in np.unravel_index(np.argmin(np.where(mask, energy, np.inf)), shape))
-        return {"q_ff": float(q_ff_values[j]), "q_fb": float(q_fb_values[i]), "energy_per_metre": float(energy[i, j]),
-                "stability_margin_mm": float(margin[i, j])}
+        return SurfacePoint(float(q_ff_values[j]), float(q_fb_values[i]), float(energy[i, j]), float(margin[i, j]))
 
-    return {
-        "label": label,
-        "speed": base.speed,
-        "speed_kmh": base.speed / KMH,
-        "base_parameters": parameters_record(base),
-        "q_ff": [float(v) for v in q_ff_values],
-        "q_fb": [float(v) for v in q_fb_values],
-        "energy_per_metre": [json_numbers(row) for row in energy],
-        "energy_per_metre_absolute": [json_numbers(row) for row in energy_absolute],
-        "stability_margin_mm": [json_numbers(row) for row in margin],
-        "feasible": feasible.tolist(),
-        "violations": reasons,
-        "infeasible_count": int((~feasible).sum()),
-        "violation_counts": dict(sorted(counts.items())),
-        "argmin_energy_feasible": argmin(feasible),
-        "argmin_energy_planned": argmin(np.isfinite(energy)),
-        "settings": settings_record(settings),
-    }
+    def grid(values: np.ndarray) -> tuple[tuple[float | None, ...], ...]:
+        return tuple(tuple(json_numbers(row)) for row in values)
+
+    return SurfaceResult(
+        label=label, speed=base.speed, speed_kmh=base.speed / KMH, base_parameters=base,
+        q_ff=tuple(float(v) for v in q_ff_values), q_fb=tuple(float(v) for v in q_fb_values),
+        energy_per_metre=grid(energy), energy_per_metre_absolute=grid(energy_absolute),
+        stability_margin_mm=grid(margin), feasible=tuple(tuple(bool(v) for v in row) for row in feasible),
+        violations=tuple(tuple(row) for row in reasons), infeasible_count=int((~feasible).sum()),
+        violation_counts=dict(sorted(counts.items())), argmin_energy_feasible=argmin(feasible),
+        argmin_energy_planned=argmin(np.isfinite(energy)), settings=settings_record(settings),
+    )
 
 
 def angle_grid(low_deg: float, high_deg: float, step_deg: float) -> list[float]:
@@ -427,7 +421,7 @@ def _surface(arguments: argparse.Namespace, argv: Sequence[str]) -> dict[str, An
     surfaces = []
     for label, base in bases:
         _log(f"surface around {label}: {len(grid)} x {len(grid)} points")
-        surfaces.append(run_surface(base, grid, grid, settings, label))
+        surfaces.append(run_surface(base, grid, grid, settings, label).to_json())
     payload = _header(arguments, argv, "surface") | {"surfaces": surfaces, "wall_time_s": time.perf_counter() - start}
     write_json(output / FILES["surface"], payload)
     study_figures.surface_figures(payload, output)
@@ -510,7 +504,8 @@ def run_ablation(base: GaitParameters, grid: Sequence[float], variants: Sequence
                  ) -> list[dict[str, Any]]:
     """The q_ff x q_fb surface around ``base`` under each (name, settings) variant, each one
     modelling choice away from the first (the baseline)."""
-    return [{"variant": name, "surface": run_surface(base, grid, grid, settings, name)} for name, settings in variants]
+    return [{"variant": name, "surface": run_surface(base, grid, grid, settings, name).to_json()}
+            for name, settings in variants]
 
 
 INTERPOLATION_VARIANTS: tuple[tuple[str, FootInterpolation], ...] = (
