@@ -20,9 +20,21 @@ from heeltoe_patterns.pattern_store import PatternMetrics, Provenance, WalkingPa
 from heeltoe_planner.gait import plan_cycle
 from heeltoe_planner.gait_parameters import GaitParameters
 from heeltoe_planner.robot_model import JOINT_NAMES, RobotModel
+from heeltoe_ros.choices import Choice
 
 if TYPE_CHECKING:  # pareto stores its fronts through this module
     from heeltoe_optimizer.pareto import ParetoConfig
+
+
+class PhysicsCheck(Choice):
+    """Which stored patterns get the MuJoCo check of their complete walk first (the optimiser's ``physics_check``;
+    heeltoe_optimizer.walk_check is the check)."""
+
+    ALL = "all"
+    """Every stored pattern: optima and front members."""
+    OPTIMA = "optima"
+    """Single-objective optima only; front members are stored unverified."""
+    NONE = "none"
 
 
 def package_version() -> str:
@@ -34,16 +46,21 @@ def package_version() -> str:
 
 
 def pattern_metrics(metrics: GaitMetrics) -> PatternMetrics:
-    """The store's metrics record of a scored gait (J/m, mm, N m and W per joint)."""
+    """The record of a scored gait past the optimiser (J/m, mm, N m and W per joint): what the
+    store keeps and ``heeltoe_patterns.ros.metrics_message`` sends; the one conversion of
+    GaitMetrics to it."""
     return PatternMetrics(
-        energy_per_metre=metrics.energy_per_metre,
-        stability_margin_mm=metrics.stability_margin_mm,
+        energy_per_metre=float(metrics.energy_per_metre),
+        stability_margin_mm=float(metrics.stability_margin_mm),
         peak_torque=dict(zip(JOINT_NAMES, map(float, metrics.peak_torque))),
         peak_power=dict(zip(JOINT_NAMES, map(float, metrics.peak_power))),
         feasible=metrics.feasible,
         reasons=tuple(metrics.reasons),
         realisable=metrics.realisable,
         checks=() if metrics.realisability is None else tuple(metrics.realisability.to_dicts()),
+        energy_per_metre_absolute=float(metrics.energy_per_metre_absolute),
+        net_work_per_metre=float(metrics.net_work_per_metre),
+        constraints=str(metrics.constraints),
     )
 
 

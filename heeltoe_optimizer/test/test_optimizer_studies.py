@@ -13,7 +13,7 @@ import pytest
 
 from heeltoe_dynamics.dynamics import compute_dynamics
 from heeltoe_optimizer.evaluation import EvaluationSettings, evaluate_gait, evaluate_with_dynamics
-from heeltoe_optimizer.reproduction import report, studies
+from heeltoe_optimizer.reproduction import records, report, studies
 from heeltoe_planner.gait import plan_cycle
 from heeltoe_planner.gait_parameters import GaitParameters
 from heeltoe_planner.robot_model import load_robot_model
@@ -56,9 +56,9 @@ def test_quick_sweep_writes_one_complete_record_per_speed_and_objective(quick_re
         assert run["stop_reason"] in ("converged", "max_generations")
         assert run["generations"] == len(run["best_fitness_history"]) - 1 <= studies.QUICK_GA.max_generations
         assert run["evaluations"] >= studies.QUICK_GA.population_size and run["wall_time_s"] > 0.0
-        assert set(studies.parameters_record(GaitParameters())) == set(run["parameters"])
+        assert set(records.parameters_record(GaitParameters())) == set(run["parameters"])
         # The recorded metrics are those of the recorded parameters.
-        metrics = evaluate_gait(studies.parameters_from_record(run["parameters"]), MODEL, EvaluationSettings())
+        metrics = evaluate_gait(records.parameters_from_record(run["parameters"]), MODEL, EvaluationSettings())
         assert run["metrics"]["energy_per_metre"] == pytest.approx(metrics.energy_per_metre, rel=1e-12)
         assert run["metrics"]["stability_margin_mm"] == pytest.approx(metrics.stability_margin_mm, rel=1e-12)
     _assert_pngs(quick_results, ["fig10_sweep_objectives.png", "fig11_sweep_parameters.png", "sweep_convergence.png"])
@@ -92,6 +92,12 @@ def test_report_renders_from_quick_results(quick_results, tmp_path):
     assert (tmp_path / "fig10_sweep_objectives.png").exists()
     assert sum(line.startswith("| 13 |") for line in text.splitlines()) == 3 and "12 / Eq. 20" in text
     assert "**the realisable setting**" in text and "## Realisability of the main sweep's optima" in text
+    # The studies' wall time: the sum of the times their files record, each named.
+    times = {name: json.loads((quick_results / file).read_text())["wall_time_s"]
+             for name, file in studies.FILES.items() if (quick_results / file).exists()}
+    assert set(times) == set(studies.ALL_STUDIES)
+    assert f"Wall time of the studies: {sum(times.values()):.0f} s (" in text
+    assert all(f"{name} {seconds:.0f} s" in text for name, seconds in times.items())
 
 
 @pytest.mark.slow  # quick_results runs all four studies
@@ -99,7 +105,7 @@ def test_report_sets_a_realisable_sweep_beside_the_main_one(quick_results, tmp_p
     sweep = studies.read_json(quick_results / "sweep.json")
     rows = report.realisability_rows(sweep)
     for run, row in zip(sweep["runs"], rows):  # each row is the optimum's own full check
-        direct = evaluate_gait(studies.parameters_from_record(run["parameters"]), MODEL,
+        direct = evaluate_gait(records.parameters_from_record(run["parameters"]), MODEL,
                                EvaluationSettings(objective=run["objective"]))
         assert row["realisable"] == direct.realisable == run["metrics"]["realisable"]
         assert row["energy_physical"] == direct.energy_per_metre
@@ -121,14 +127,14 @@ def test_surface_grid_values_equal_direct_evaluations():
             params = dataclasses.replace(base, q_ff=ff, q_fb=fb, toe_roll_start_ratio=1.0 if fb == 0.0 else 0.7)
             direct = evaluate_gait(params, MODEL, settings)
             for key in ("energy_per_metre", "stability_margin_mm"):
-                value = surface[key][i][j]
+                value = getattr(surface, key)[i][j]
                 expected = getattr(direct, key)
                 assert (value is None and math.isnan(expected)) or value == pytest.approx(expected, rel=1e-12)
-            assert surface["feasible"][i][j] == direct.feasible
-            assert surface["violations"][i][j] == [str(v.kind) for v in direct.violations]
-    best = surface["argmin_energy_feasible"]
-    feasible_energies = [surface["energy_per_metre"][i][j] for i in range(3) for j in range(2) if surface["feasible"][i][j]]
-    assert best["energy_per_metre"] == min(feasible_energies)
+            assert surface.feasible[i][j] == direct.feasible
+            assert surface.violations[i][j] == tuple(str(v.kind) for v in direct.violations)
+    best = surface.argmin_energy_feasible
+    feasible_energies = [surface.energy_per_metre[i][j] for i in range(3) for j in range(2) if surface.feasible[i][j]]
+    assert best is not None and best.energy_per_metre == min(feasible_energies)
 
 
 def test_surface_parameters_remove_and_restore_rolling():
@@ -300,3 +306,22 @@ def test_the_interpolation_setting_reaches_the_planner():
     np.testing.assert_array_equal(planned.zmp_kinematic, direct.zmp_kinematic)
     _, original = evaluate_with_dynamics(params, MODEL, default)
     assert np.abs(original.zmp_kinematic - planned.zmp_kinematic).max() > 1e-3  # m: a different motion
+
+
+def test_sweep_runs_of_a_file_written_before_the_records_read_back_as_written():
+    """docs/reproduction/sweep.json predates the realisability fields: each run read as a SweepRun
+    writes back exactly the JSON object it came from (fields it lacks stay absent)."""
+    sweep = json.loads((Path(__file__).parents[2] / "docs" / "reproduction" / "sweep.json").read_text())
+    runs = records.sweep_runs(sweep)
+    assert len(runs) == len(sweep["runs"]) > 0 and runs[0].metrics.constraints is None
+    assert [run.to_json() for run in runs] == sweep["runs"]
+
+
+@pytest.mark.slow  # quick_results runs all four studies
+def test_the_quick_records_round_trip(quick_results):
+    sweep = _strict_json(quick_results / "sweep.json")
+    runs = records.sweep_runs(sweep)
+    assert [run.to_json() for run in runs] == sweep["runs"]
+    assert [records.SweepRun.from_json(run.to_json()) for run in runs] == runs
+    assert all(run.metrics.constraints == "realisable" and run.first_realisable_generation is not None
+               for run in runs)

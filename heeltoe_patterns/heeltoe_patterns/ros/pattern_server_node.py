@@ -91,8 +91,8 @@ from rclpy.service import Service
 from trajectory_msgs.msg import JointTrajectory
 
 from heeltoe_msgs.msg import FrontSummary as FrontSummaryMsg
-from heeltoe_msgs.msg import GaitMetrics, GaitPattern, SampledCycle
 from heeltoe_msgs.msg import GaitParameters as GaitParametersMsg
+from heeltoe_msgs.msg import GaitPattern, SampledCycle
 from heeltoe_msgs.msg import PatternSummary as PatternSummaryMsg
 from heeltoe_msgs.srv import GetPattern, ListPatterns
 from heeltoe_patterns.controller_trajectory import (
@@ -114,16 +114,29 @@ from heeltoe_patterns.pattern_store import (
     PatternStoreError,
     StoredPattern,
 )
+from heeltoe_patterns.ros.metrics_message import metrics_message
 from heeltoe_planner.errors import GaitPlanningError, quoted
 from heeltoe_planner.gait_parameters import GaitParameters, gait_parameters_of
-from heeltoe_planner.robot_model import JOINT_NAMES, RobotModel, RobotModelError, load_robot_model
+from heeltoe_planner.robot_model import RobotModel, RobotModelError, load_robot_model
 from heeltoe_planner.ros.messages import samples_to_message, samples_to_sampled_message
 from heeltoe_planner.walk import WalkParameters, plan_walk
+from heeltoe_ros.choices import Choice
 from heeltoe_ros.node_main import run_node
 from heeltoe_ros.node_parameters import NodeSettings, ParameterSpec
 from heeltoe_ros.qos import CONTROLLER_QOS, request_queue_qos
 
-CONTROLLER_OUTPUTS = ("none", "once", "stream")
+
+class ControllerOutput(Choice):
+    """How a served pattern is handed to the controller (``controller_output``; see the module docstring)."""
+
+    NONE = "none"
+    ONCE = "once"
+    """Each served pattern's complete walk published as one JointTrajectory."""
+    STREAM = "stream"
+    """The walk published in chunks at ``stream_rate``."""
+
+
+CONTROLLER_OUTPUTS: tuple[ControllerOutput, ...] = tuple(ControllerOutput)
 
 SAMPLE_ARRAYS = ("time", "q", "qd", "qdd", "phase")
 """Arrays a stored pattern needs to be served."""
@@ -150,33 +163,6 @@ def gait_parameters_message(pattern: StoredPattern) -> GaitParametersMsg:
             setattr(message, field.name, float(pattern.parameters[field.name]))
     message.speed = float(pattern.speed)
     return message
-
-
-def metrics_message(pattern: StoredPattern) -> GaitMetrics:
-    """The stored metrics (margin mm -> m) with per-joint peaks in JOINT_NAMES order (0 if absent)."""
-    metrics = pattern.metrics
-    return GaitMetrics(
-        energy_per_metre=float(metrics.energy_per_metre),
-        stability_margin=float(metrics.stability_margin_mm) / 1000.0,
-        feasible=bool(metrics.feasible),
-        infeasibility_reasons=list(metrics.reasons),
-        joint_names=list(JOINT_NAMES),
-        peak_torque=[float(metrics.peak_torque.get(name, 0.0)) for name in JOINT_NAMES],
-        peak_power=[float(metrics.peak_power.get(name, 0.0)) for name in JOINT_NAMES],
-        double_support_split=pattern.provenance.double_support_split,
-        realisable=bool(metrics.realisable),
-        checks_passed=list(metrics.checks_passed),
-        realisability_reasons=unrealisable_reasons(pattern),
-    )
-
-
-def unrealisable_reasons(pattern: StoredPattern) -> list[str]:
-    """Why a stored pattern is not realisable: each failed check, or that it was never checked."""
-    if pattern.metrics.realisable:
-        return []
-    failed = [f"{check['kind']}: {check['detail']}" for check in pattern.metrics.checks if not check["passed"]]
-    return failed or ["never checked for realisability (stored before the checks existed): evaluate and store it "
-                      "again"]
 
 
 def served_walk(pattern: StoredPattern, cycles: int, model: RobotModel) -> JointWalk:
@@ -214,7 +200,7 @@ def pattern_message(pattern: StoredPattern, packed: bool) -> tuple[GaitPattern, 
         message = samples_to_message(times, q, qd, qdd, phase, pattern.model_fingerprint, parameters,
                                      pattern.objective)
         packed_samples = SampledCycle()
-    message.metrics = metrics_message(pattern)
+    message.metrics = metrics_message(pattern.metrics, pattern.provenance.double_support_split)
     return message, packed_samples
 
 
@@ -324,7 +310,7 @@ class ServerSettings:
     urdf_path: str
     store_path: str
     exact_speed_tolerance: float
-    controller_output: str
+    controller_output: ControllerOutput
     controller_topic: str
     served_cycles: int
     stream_rate: float
@@ -339,8 +325,8 @@ class ServerSettings:
         return 1.0 / self.stream_rate
 
     @classmethod
-    def from_parameters(cls, values) -> ServerSettings:
-        return cls(**values)
+    def from_parameters(cls, values) -> ServerSettings:  # values checked against the declared choices
+        return cls(**{**values, "controller_output": ControllerOutput(values["controller_output"])})
 
 
 class PatternServerNode(Node):
@@ -380,7 +366,7 @@ class PatternServerNode(Node):
         self.stream_start_ns = 0
         self.stream_chunk = 0
         self.stream_timer = None
-        if self.controller_output == "stream":
+        if self.controller_output == ControllerOutput.STREAM:
             self.stream_timer = self.create_timer(settings.stream_period, self.publish_stream_chunk)
         self.get_pattern_service = self.create_timed_service(GetPattern, "get_pattern", self.handle_get_pattern)
         self.list_patterns_service = self.create_timed_service(ListPatterns, "list_patterns",
@@ -439,7 +425,7 @@ class PatternServerNode(Node):
         pattern = nearest
         note = "" if nearest.metrics.realisable else (
             f"the {objective} pattern at {nearest.speed:g} m/s is not realisable: "
-            + "; ".join(unrealisable_reasons(nearest)))
+            + "; ".join(nearest.metrics.realisability_reasons))
         if not allow_unrealisable and not nearest.metrics.realisable:
             try:
                 pattern = store.nearest(objective, speed, realisable_only=True)
@@ -593,11 +579,11 @@ class PatternServerNode(Node):
 
     def hand_to_controller(self, pattern: StoredPattern) -> None:
         """Publish (``once``) or start streaming (``stream``) the served pattern's joints."""
-        if self.controller_output == "none":
+        if self.controller_output == ControllerOutput.NONE:
             return
         settings = self.parameters.current
         key = (pattern.id, pattern.checksum, settings.served_cycles)
-        if self.controller_output == "once":
+        if self.controller_output == ControllerOutput.ONCE:
             # rclpy converts a JointTrajectory point by point on each publish (tens of ms for a
             # complete walk); its serialised bytes are published as they are.
             serialised = self.controller_cache.get(key) if settings.answer_cache else None
