@@ -10,7 +10,7 @@ status=0
 
 if [ "$which" = all ] || [ "$which" = ruff ]; then
   start=$SECONDS
-  if output="$(ruff check --quiet . 2>&1)"; then
+  if output="$(ruff check --quiet --output-format concise . 2>&1)"; then
     echo "check: ruff clean ($((SECONDS - start)) s)"
   else
     echo "$output"
