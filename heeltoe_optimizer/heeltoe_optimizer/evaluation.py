@@ -44,7 +44,7 @@ from heeltoe_optimizer.realisability import (
     check_motion,
     constrained_fitness,
 )
-from heeltoe_optimizer.search_space import decode
+from heeltoe_optimizer.search_space import TABLE3_GENOME, decode
 from heeltoe_patterns.pattern_store import Objective
 from heeltoe_planner.errors import GaitPlanningError
 from heeltoe_planner.foot_trajectory import FootInterpolation
@@ -268,3 +268,7 @@ class GaitFitness:
     def __call__(self, genome: Sequence[float]) -> float:
         metrics = evaluate_genome(genome, self.speed, self.settings)
         return metrics.fitness(self.settings.objective, self.settings.energy_measure)
+
+    def warm_up(self) -> None:
+        """Load the robot model and the compiled kernels (a pool worker calls it once at start)."""
+        evaluate_genome(TABLE3_GENOME, self.speed, self.settings)

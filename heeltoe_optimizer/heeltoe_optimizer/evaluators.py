@@ -12,12 +12,15 @@ GA run for the same seed.
 
 from __future__ import annotations
 
+import contextlib
 import multiprocessing
 import os
 import pickle
 from collections.abc import Callable, Sequence
 from types import TracebackType
 from typing import Any
+
+import numpy as np
 
 from heeltoe_ros.choices import Choice
 
@@ -60,36 +63,83 @@ class SerialEvaluator:
         return None
 
 
-class PoolEvaluator:
-    """Evaluates the vectors on a ``multiprocessing`` pool (all cores by default).
+def _chunks(vectors: list[list[float]], count: int) -> list[np.ndarray]:
+    """``vectors`` as ``count`` interleaved (vectors[k::count]) float arrays (rows, genes): cheap
+    (unplannable) and costly genomes spread alike over the chunks, so the workers finish together."""
+    array = np.asarray(vectors, dtype=float).reshape(len(vectors), -1)
+    return [array[k::count] for k in range(min(count, len(vectors)))]
 
-    The pool starts with ``forkserver`` (``spawn`` where unavailable): forking a
-    process that runs threads (an executor, a Dask client) is unsafe.  The fitness is
-    pickled once here and loaded by each worker at start; a fitness a worker cannot
-    load (e.g. defined in a module the workers cannot import) raises
-    ``WorkerLoadError`` on the first batch instead of hanging the pool.  Use as a
-    context manager, or call ``close()``.
+
+def _interleaved(chunk_values: Sequence[np.ndarray], count: int) -> list[Fitness]:
+    """The per-vector fitness of ``_chunks``' chunks back in the order of the batch (``count`` vectors)."""
+    values: list[Fitness] = [0.0] * count
+    for k, chunk in enumerate(chunk_values):
+        values[k::len(chunk_values)] = [plain_fitness(v) for v in chunk.tolist()]
+    return values
+
+
+def _evaluate_rows(rows: np.ndarray, fitness: FitnessFunction) -> np.ndarray:
+    """The fitness of each row of ``rows`` as one float array: (rows,) or (rows, objectives)."""
+    return np.asarray([plain_fitness(fitness(row)) for row in rows.tolist()], dtype=float)
+
+
+def warm_up(fitness: FitnessFunction) -> None:
+    """Call ``fitness.warm_up()`` if it has one (e.g. ``GaitFitness``: load the robot model and
+    the compiled kernels once, so a worker's first batch does not pay for them)."""
+    method = getattr(fitness, "warm_up", None)
+    if callable(method):
+        method()
+
+
+class WorkerPool:
+    """Worker processes that evaluate batches for any number of fitness functions in turn.
+
+    One pool serves every run of a study (``evaluator(fitness)`` per run), so the workers
+    start, import the kernels and load the robot model once.  Processes start with
+    ``forkserver`` (``spawn`` where unavailable; forking a process that runs threads, an
+    executor or a Dask client, is unsafe) on the first batch.  A batch goes out as one task
+    per worker (interleaved chunks of the vectors as a float array) and comes back as one
+    float array per task.  A fitness is pickled once per evaluator and sent with each task
+    (a few hundred bytes: settings, never the robot model, which each worker loads itself);
+    a worker unpickles it once and calls its ``warm_up()`` if it has one.  A fitness a
+    worker cannot load (e.g. defined in a module the workers cannot import) raises
+    ``WorkerLoadError`` instead of hanging the pool.  Use as a context manager, or call
+    ``close()``.
     """
 
-    def __init__(self, fitness: FitnessFunction, processes: int | None = None) -> None:
-        self.fitness = fitness
+    def __init__(self, processes: int | None = None) -> None:
         self.processes = processes or os.cpu_count() or 1
-        methods = multiprocessing.get_all_start_methods()
-        context = multiprocessing.get_context("forkserver" if "forkserver" in methods else "spawn")
-        payload = pickle.dumps(fitness)
-        self._pool = context.Pool(self.processes, initializer=_load_worker_fitness, initargs=(payload,))
+        self._pool: Any = None
 
-    def __call__(self, vectors: list[list[float]]) -> list[Fitness]:
-        chunksize = max(1, len(vectors) // (4 * self.processes))
-        plain = [[float(x) for x in vector] for vector in vectors]
-        return [plain_fitness(v) for v in self._pool.map(_worker_fitness_of, plain, chunksize=chunksize)]
+    def evaluator(self, fitness: FitnessFunction) -> PoolEvaluator:
+        """A batch evaluator of ``fitness`` on these workers (closing it leaves them running)."""
+        return PoolEvaluator(fitness, pool=self)
+
+    def map_chunks(self, payload: bytes, chunks: list[np.ndarray]) -> list[np.ndarray]:
+        """Each chunk's fitness array, by the fitness pickled as ``payload``; one task per chunk."""
+        if self._pool is None:
+            methods = multiprocessing.get_all_start_methods()
+            context = multiprocessing.get_context("forkserver" if "forkserver" in methods else "spawn")
+            self._pool = context.Pool(self.processes, initializer=_start_worker, initargs=(payload,))
+        values: list[np.ndarray] = self._pool.starmap(_evaluate_in_worker, [(payload, chunk) for chunk in chunks],
+                                                      chunksize=1)
+        return values
 
     def close(self) -> None:
-        """Stop the worker processes."""
-        self._pool.close()
-        self._pool.join()
+        """Stop the worker processes once their tasks are done."""
+        if self._pool is not None:
+            self._pool.close()
+            self._pool.join()
+            self._pool = None
 
-    def __enter__(self) -> PoolEvaluator:
+    def terminate(self) -> None:
+        """Stop the worker processes now, dropping queued tasks (e.g. after Ctrl-C)."""
+        if self._pool is not None:
+            self._pool.terminate()
+            self._pool.join()
+            self._pool = None
+
+    def __enter__(self) -> WorkerPool:
         return self
 
     def __exit__(
@@ -100,32 +150,81 @@ class PoolEvaluator:
     ) -> None:
         if exc_type is None:
             self.close()
-        else:  # e.g. Ctrl-C: do not wait for the queued evaluations
-            self._pool.terminate()
-            self._pool.join()
+        else:  # do not wait for the queued evaluations
+            self.terminate()
+
+
+class PoolEvaluator:
+    """Evaluates the vectors on a ``WorkerPool`` (its own of ``processes``, all cores by default,
+    or a shared ``pool``, which closing this evaluator leaves running)."""
+
+    def __init__(self, fitness: FitnessFunction, processes: int | None = None, *,
+                 pool: WorkerPool | None = None) -> None:
+        self.fitness = fitness
+        self._owns_pool = pool is None
+        self.pool = WorkerPool(processes) if pool is None else pool
+        self.processes = self.pool.processes
+        self._payload = pickle.dumps(fitness)
+
+    def __call__(self, vectors: list[list[float]]) -> list[Fitness]:
+        if not vectors:
+            return []
+        return _interleaved(self.pool.map_chunks(self._payload, _chunks(vectors, self.processes)), len(vectors))
+
+    def close(self) -> None:
+        """Stop the worker processes if this evaluator started them."""
+        if self._owns_pool:
+            self.pool.close()
+
+    def __enter__(self) -> PoolEvaluator:
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        traceback: TracebackType | None,
+    ) -> None:
+        if self._owns_pool:
+            self.pool.__exit__(exc_type, exc, traceback)
 
 
 class WorkerLoadError(RuntimeError):
     """A pool worker could not load the fitness function."""
 
 
+_worker_payload = b""
 _worker_fitness: FitnessFunction | None = None
 _worker_load_failure = ""
 
 
 def _load_worker_fitness(payload: bytes) -> None:
-    """Pool initializer: unpickle the fitness, remembering why if that fails."""
-    global _worker_fitness, _worker_load_failure
+    """Unpickle and warm up the fitness of ``payload`` unless it is the one loaded; remember why
+    if that fails."""
+    global _worker_payload, _worker_fitness, _worker_load_failure
+    if payload == _worker_payload:
+        return
+    _worker_payload, _worker_fitness = payload, None
     try:
         _worker_fitness = pickle.loads(payload)
     except Exception as error:  # any import or unpickling failure: reported per task below
         _worker_load_failure = f"{type(error).__name__}: {error}"
+        return
+    warm_up(_worker_fitness)
 
 
-def _worker_fitness_of(vector: list[float]) -> Fitness:
+def _start_worker(payload: bytes) -> None:
+    """Pool initializer: one thread per numerical library, then load and warm the first fitness."""
+    for variable in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ.setdefault(variable, "1")
+    _load_worker_fitness(payload)
+
+
+def _evaluate_in_worker(payload: bytes, rows: np.ndarray) -> np.ndarray:
+    _load_worker_fitness(payload)
     if _worker_fitness is None:
         raise WorkerLoadError(f"a pool worker could not load the fitness function ({_worker_load_failure})")
-    return _worker_fitness(vector)
+    return _evaluate_rows(rows, _worker_fitness)
 
 
 class DaskEvaluator:
@@ -133,13 +232,13 @@ class DaskEvaluator:
 
     ``scheduler`` is a scheduler address (``"tcp://host:8786"``; the evaluator
     then owns the client and closes it) or an existing ``distributed.Client``.
-    The fitness is sent to every worker once (scattered, broadcast), and a batch goes
-    out as a few chunks per worker (``chunks_per_worker``), each task evaluating one
-    chunk: a task per vector would cost Dask's per-task overhead (about a millisecond)
-    per evaluation of about the same duration.
+    The fitness is sent to every worker once (scattered, broadcast) and warmed up there
+    (``warm_up``), and a batch goes out as ``chunks_per_worker`` interleaved chunks per
+    worker (float arrays; each task returns one float array): a task per vector would cost
+    Dask's per-task overhead (about a millisecond) per evaluation of about the same duration.
     """
 
-    def __init__(self, fitness: FitnessFunction, scheduler: Any, chunks_per_worker: int = 4) -> None:
+    def __init__(self, fitness: FitnessFunction, scheduler: Any, chunks_per_worker: int = 1) -> None:
         from distributed import Client
 
         self.fitness = fitness
@@ -148,14 +247,15 @@ class DaskEvaluator:
         # distributed ships py.typed, but Client.__init__ has no annotations:
         self.client = Client(scheduler) if self._owns_client else scheduler  # type: ignore[no-untyped-call]
         self._fitness_future = self.client.scatter(fitness, broadcast=True, hash=False)
+        self.client.run(warm_up, fitness)
 
     def __call__(self, vectors: list[list[float]]) -> list[Fitness]:
+        if not vectors:
+            return []
         workers = max(1, len(self.client.scheduler_info().get("workers", {})))
-        chunk = max(1, -(-len(vectors) // (self.chunks_per_worker * workers)))
-        chunks = [[[float(x) for x in vector] for vector in vectors[start : start + chunk]]
-                  for start in range(0, len(vectors), chunk)]
-        futures = self.client.map(_evaluate_chunk, chunks, fitness=self._fitness_future, pure=False)
-        return [plain_fitness(v) for values in self.client.gather(futures) for v in values]
+        chunks = _chunks(vectors, self.chunks_per_worker * workers)
+        futures = self.client.map(_evaluate_rows, chunks, fitness=self._fitness_future, pure=False)
+        return _interleaved(self.client.gather(futures), len(vectors))
 
     def close(self) -> None:
         """Close the client if this evaluator opened it."""
@@ -174,11 +274,6 @@ class DaskEvaluator:
         self.close()
 
 
-def _evaluate_chunk(vectors: list[list[float]], fitness: FitnessFunction) -> list[Fitness]:
-    """One Dask task: the fitness of each vector of a chunk, in order."""
-    return [fitness(vector) for vector in vectors]
-
-
 def open_evaluator(
     fitness: FitnessFunction, processes: int | None = None, scheduler_address: str | None = None
 ) -> SerialEvaluator | PoolEvaluator | DaskEvaluator:
@@ -190,3 +285,9 @@ def open_evaluator(
     if processes == 1:
         return SerialEvaluator(fitness)
     return PoolEvaluator(fitness, processes)
+
+
+def open_worker_pool(processes: int | None = None) -> contextlib.AbstractContextManager[WorkerPool | None]:
+    """A ``WorkerPool`` of ``processes`` (default all cores) for several runs to share, or None
+    (as a context) for ``processes == 1``: the runs then evaluate serially."""
+    return contextlib.nullcontext(None) if processes == 1 else WorkerPool(processes)

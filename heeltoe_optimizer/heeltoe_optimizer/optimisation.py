@@ -21,7 +21,7 @@ from heeltoe_optimizer.evaluation import (
     cached_model,
     evaluate_gait,
 )
-from heeltoe_optimizer.evaluators import BatchEvaluator, open_evaluator
+from heeltoe_optimizer.evaluators import BatchEvaluator, WorkerPool, open_evaluator
 from heeltoe_optimizer.genetic import GAConfig, GAResult, GenerationRecord, GenerationReport, run_ga
 from heeltoe_optimizer.realisability import REALISABLE_FITNESS_BOUND
 from heeltoe_optimizer.search_space import REFERENCE_GENOMES, TABLE5_BOUNDS, decode, repair_hip_order
@@ -46,8 +46,11 @@ class RunOptions:
 
     evaluator: BatchEvaluator | None = None
     """Batch evaluator to use (e.g. a ROS service loop); None opens one from the fields below."""
+    pool: WorkerPool | None = None
+    """Worker processes to evaluate on when no evaluator is given, shared by several runs
+    (e.g. a study's), so they start and warm up once."""
     processes: int | None = None
-    """Pool size when no evaluator is given (None: all cores; 1: serial)."""
+    """Pool size when neither an evaluator nor a pool is given (None: all cores; 1: serial)."""
     scheduler_address: str | None = None
     """Dask scheduler to evaluate on when no evaluator is given."""
     checkpoint_path: Path | str | None = None
@@ -82,6 +85,8 @@ def optimise_gait(
     fitness = GaitFitness(speed, settings)
     if options.evaluator is not None:
         opened: contextlib.AbstractContextManager[BatchEvaluator] = contextlib.nullcontext(options.evaluator)
+    elif options.pool is not None:
+        opened = options.pool.evaluator(fitness)
     else:
         opened = open_evaluator(fitness, options.processes, options.scheduler_address)
     with opened as evaluator:

@@ -76,7 +76,7 @@ from heeltoe_optimizer.objectives import EnergyMeasure
 from heeltoe_optimizer.optimisation import RunOptions
 from heeltoe_optimizer.penalties import penalty
 from heeltoe_optimizer.realisability import constrained_fitness
-from heeltoe_optimizer.search_space import REFERENCE_GENOMES, TABLE5_BOUNDS, decode, repair_hip_order
+from heeltoe_optimizer.search_space import REFERENCE_GENOMES, TABLE3_GENOME, TABLE5_BOUNDS, decode, repair_hip_order
 from heeltoe_planner.gait_parameters import GaitParameters
 from heeltoe_planner.robot_model import RobotModel
 
@@ -126,6 +126,10 @@ class ParetoFitness:
 
     def __call__(self, genome: Sequence[float]) -> ObjectivePoint:
         return objective_point(evaluate_genome(genome, self.speed, self.settings), self.settings.energy_measure)
+
+    def warm_up(self) -> None:
+        """Load the robot model and the compiled kernels (a pool worker calls it once at start)."""
+        evaluate_genome(TABLE3_GENOME, self.speed, self.settings)
 
 
 class MetricsEvaluator(Protocol):
@@ -561,6 +565,8 @@ def optimise_front(
     fitness = ParetoFitness(speed, settings)
     if options.evaluator is not None:
         opened: contextlib.AbstractContextManager[BatchEvaluator] = contextlib.nullcontext(options.evaluator)
+    elif options.pool is not None:
+        opened = options.pool.evaluator(fitness)
     else:
         opened = open_evaluator(fitness, options.processes, options.scheduler_address)
     with opened as evaluator:

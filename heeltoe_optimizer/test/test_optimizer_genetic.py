@@ -325,3 +325,23 @@ def test_sigkilled_run_resumes_to_the_uninterrupted_result(tmp_path):
     assert resumed["best"] == whole["best"]
     assert resumed["fitness"] == whole["fitness"]
     assert resumed["history"] == whole["history"]
+
+
+@pytest.mark.slow  # starts a process pool
+def test_one_worker_pool_serves_several_fitness_functions_warmed_up_in_one_task_per_worker():
+    from heeltoe_optimizer.evaluators import WorkerPool
+    from heeltoe_testing.pool_fitness import OffsetSum, SumAndProcess
+
+    vectors = [[float(i), 0.5 * i, -0.25] for i in range(11)]  # 11: chunks of unequal length
+    with WorkerPool(processes=2) as pool:
+        for offset in (1.0, -3.0):  # a second fitness on the same, already running, workers
+            with pool.evaluator(OffsetSum(offset)) as evaluator:
+                values = evaluator(vectors)
+            assert values == [OffsetSum(offset)(v) + 1000.0 for v in vectors]  # in order, each worker warmed up
+        points = pool.evaluator(SumAndProcess())(vectors)
+        assert pool.evaluator(SumAndProcess())([]) == []
+        # the pool outlives the evaluators closed above: the same two workers, one task each
+        assert [p[0] for p in points] == [math.fsum(v) for v in vectors]
+        workers = [p[1] for p in points]
+        assert os.getpid() not in workers and len(set(workers)) <= 2
+        assert all(workers[k] == workers[k % 2] for k in range(len(workers)))  # interleaved chunks

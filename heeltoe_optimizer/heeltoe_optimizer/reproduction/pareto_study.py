@@ -31,6 +31,7 @@ from typing import Any
 import numpy as np
 
 from heeltoe_optimizer.evaluation import EvaluationSettings
+from heeltoe_optimizer.evaluators import WorkerPool
 from heeltoe_optimizer.genetic import GAConfig
 from heeltoe_optimizer.optimisation import RunOptions, optimise_gait
 from heeltoe_optimizer.pareto import GaitFront, ParetoConfig, optimise_front
@@ -107,15 +108,17 @@ def run_pareto_study(
     speeds_kmh: Sequence[float], seeds: Sequence[int], settings: EvaluationSettings, config: ParetoConfig,
     processes: int | None = None, progress: bool = True, single_objective: bool = True,
     on_run: Callable[[dict[str, Any]], None] | None = None, log: Callable[[str], None] = print,
+    pool: WorkerPool | None = None,
 ) -> dict[str, Any]:
-    """Fronts (and, if ``single_objective``, both GA optima) for every speed (km/h) and seed."""
+    """Fronts (and, if ``single_objective``, both GA optima) for every speed (km/h) and seed,
+    every run on ``pool`` if given (else a pool of ``processes`` per run)."""
     outcome: dict[str, Any] = {"fronts": [], "single_objective": [], "end_points": []}
     ga_config = single_objective_config(config)
     for speed_kmh in speeds_kmh:
         for seed in seeds:
             start = time.perf_counter()
             front = optimise_front(speed_kmh * KMH, settings, config, seed,
-                                   RunOptions(processes=processes, progress=progress))
+                                   RunOptions(pool=pool, processes=processes, progress=progress))
             record = front_record(front, seed, time.perf_counter() - start)
             outcome["fronts"].append(record)
             log(f"front {speed_kmh:g} km/h seed {seed}: {record['front_size']} members, hypervolume "
@@ -125,7 +128,7 @@ def run_pareto_study(
                 for objective in OBJECTIVES:
                     start = time.perf_counter()
                     optimum = optimise_gait(speed_kmh * KMH, dataclasses.replace(settings, objective=objective),
-                                            ga_config, seed, RunOptions(processes=processes, progress=progress))
+                                            ga_config, seed, RunOptions(pool=pool, processes=processes, progress=progress))
                     wall_time = time.perf_counter() - start
                     optima[objective] = {
                         "speed_kmh": speed_kmh, "seed": seed, "objective": objective,

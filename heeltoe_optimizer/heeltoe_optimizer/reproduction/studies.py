@@ -57,6 +57,7 @@ from heeltoe_optimizer.evaluation import (
     evaluate_gait,
     evaluate_with_dynamics,
 )
+from heeltoe_optimizer.evaluators import WorkerPool, open_worker_pool
 from heeltoe_optimizer.genetic import GAConfig
 from heeltoe_optimizer.objectives import ENERGY_MEASURES, EnergyMeasure, support_margin
 from heeltoe_optimizer.optimisation import RunOptions, optimise_gait
@@ -175,8 +176,10 @@ def run_velocity_sweep(
     checkpoint_dir: Path | None = None,
     progress: bool = True,
     on_run: Callable[[list[dict[str, Any]]], None] | None = None,
+    pool: WorkerPool | None = None,
 ) -> list[dict[str, Any]]:
-    """One GA per (speed in km/h, objective); ``settings.objective`` is replaced per run.
+    """One GA per (speed in km/h, objective); ``settings.objective`` is replaced per run,
+    every run on ``pool`` if given (else a pool of ``processes`` per run).
 
     Returns one record per run: speed, best genome, decoded parameters, metrics, GA
     outcome (generations, stop reason, evaluations, best-so-far history), wall time (s)
@@ -198,7 +201,7 @@ def run_velocity_sweep(
                 run_settings,
                 config,
                 seed,
-                RunOptions(processes=processes, checkpoint_path=checkpoint, progress=progress),
+                RunOptions(pool=pool, processes=processes, checkpoint_path=checkpoint, progress=progress),
             )
             wall_time = time.perf_counter() - start
             result = optimum.result
@@ -446,7 +449,8 @@ def _sweep(arguments: argparse.Namespace, argv: Sequence[str]) -> dict[str, Any]
         write_json(output / FILES["sweep"], payload)
 
     save(run_velocity_sweep(payload["speeds_kmh"], arguments.objectives, settings, config, arguments.seed,
-                            arguments.processes, arguments.checkpoint_dir, not arguments.no_progress, save))
+                            arguments.processes, arguments.checkpoint_dir, not arguments.no_progress, save,
+                            arguments.pool))
     study_figures.sweep_figures(payload, output)
     return payload
 
@@ -528,7 +532,8 @@ def _pareto(arguments: argparse.Namespace, argv: Sequence[str]) -> dict[str, Any
         write_json(output / FILES["pareto"], payload)
 
     save(pareto_study.run_pareto_study(speeds, seeds, settings, config, arguments.processes,
-                                       not arguments.no_progress, not arguments.no_single_objective, save, _log))
+                                       not arguments.no_progress, not arguments.no_single_objective, save, _log,
+                                       arguments.pool))
     study_figures.fronts_figure(payload["fronts"], output, optima, payload["reference"])
     study_figures.hypervolume_figure(payload["fronts"], output)
     return payload
@@ -609,7 +614,8 @@ ALL_STUDIES = ("sweep", "surface", "swing-mid", "split", "ablation")
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="python -m heeltoe_optimizer.reproduction.studies", description=__doc__.split("\n")[0])
-    parser.add_argument("study", choices=[*STUDIES, "all"])
+    parser.add_argument("study", nargs="+", choices=[*STUDIES, "all"],
+                        help="one or more studies, run in turn in this process on one worker pool")
     parser.add_argument("--output", type=Path, default=Path("output/studies"), help="folder for PNGs and JSON")
     parser.add_argument("--quick", action="store_true",
                         help=f"test preset: speeds {QUICK_SPEEDS_KMH} km/h, population {QUICK_GA.population_size}, "
@@ -647,10 +653,16 @@ def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     arguments = build_parser().parse_args(argv)
     arguments.output.mkdir(parents=True, exist_ok=True)
-    for name in ALL_STUDIES if arguments.study == "all" else [arguments.study]:
-        start = time.perf_counter()
-        STUDIES[name](arguments, argv)
-        _log(f"{name}: {time.perf_counter() - start:.1f} s -> {arguments.output / FILES[name]}")
+    names = [name for study in arguments.study for name in (ALL_STUDIES if study == "all" else [study])]
+    started = time.perf_counter()
+    with open_worker_pool(arguments.processes) as pool:
+        arguments.pool = pool  # every GA run of every study evaluates on these workers
+        for name in names:
+            start = time.perf_counter()
+            STUDIES[name](arguments, argv)
+            _log(f"{name}: {time.perf_counter() - start:.1f} s -> {arguments.output / FILES[name]}")
+    if len(names) > 1:
+        _log(f"{' + '.join(names)}: {time.perf_counter() - started:.1f} s")
     return 0
 
 
