@@ -10,6 +10,9 @@ Prints, in one run, with the machine's load average beside each figure:
 - the CPU time the pool's workers got per second of wall time (cores obtained) and their CPU
   time per evaluation against serial's: a pool below 1.8x whose workers spend no more CPU per
   evaluation than serial is limited by the cores the machine leaves it, not by its own costs;
+- the pool's start-up: from creating it to its first batch answered (processes started,
+  modules imported, robot model loaded, kernels warmed up), which a study sharing one pool
+  over its runs pays once;
 - the share of a GA run's wall time spent in the parent (selection, variation, bookkeeping)
   rather than in evaluation, serial and pooled, and the speed-up Amdahl's law then allows.
 
@@ -130,6 +133,11 @@ def main() -> None:
     _throughput(fitness, {"plannable": genomes}, args.processes, not args.no_dask, args.rounds)
     _cpu_use(fitness, genomes, args.processes, args.rounds)
 
+    start = time.perf_counter()
+    with PoolEvaluator(fitness, processes=args.processes) as pool:
+        pool(genomes[: args.processes])
+        print(f"pool start-up: {time.perf_counter() - start:.1f} s from creating a pool of {args.processes} to its "
+              f"first batch answered, warmed up ({_load()})")
     config = GAConfig(max_generations=args.generations)
     generation = [list(g) for g in genomes[: config.population_size - config.elite_count]]
     no_op = math.fsum

@@ -16,6 +16,9 @@ Two configurations run in the same session: ``bounded`` (the shipped defaults:
 requests that waited longer than ``request_deadline`` are refused at once) and the
 ``reference`` of before (no deadline, an effectively unbounded queue), for the ratio.
 Bounded in count and time: at most ``rate * duration`` requests per configuration.
+Requests ask for the packed form (``GetPattern.Request.packed``, compact arrays, as
+bench_server.py measures it) unless ``--forms`` also or only names ``trajectories`` (the
+two JointTrajectory of before); each form runs both configurations.
 """
 
 from __future__ import annotations
@@ -36,7 +39,7 @@ from heeltoe_ros.node_processes import NodeProcess
 from heeltoe_ros.ros_environment import apply_to_this_process
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from bench_server import STORED_SPEEDS, build_store
+from bench_server import FORMS, STORED_SPEEDS, build_store
 
 CLIENTS = 4
 CONFIGURATIONS = {
@@ -46,7 +49,7 @@ CONFIGURATIONS = {
 }
 
 
-def client_process(index: int, rate: float, duration: float, grace: float, deep_responses: bool,
+def client_process(index: int, rate: float, duration: float, grace: float, deep_responses: bool, packed: bool,
                    results: multiprocessing.Queue) -> None:
     """Offer ``rate`` requests/s for ``duration`` s; report (served latencies, refusal messages, unanswered)."""
     import rclpy
@@ -77,7 +80,8 @@ def client_process(index: int, rate: float, duration: float, grace: float, deep_
         for k in range(count):
             while time.monotonic() < start + k / rate:
                 rclpy.spin_once(node, timeout_sec=max(0.0, start + k / rate - time.monotonic()))
-            future = client.call_async(GetPattern.Request(speed=STORED_SPEEDS[0], objective="min_energy"))
+            future = client.call_async(GetPattern.Request(speed=STORED_SPEEDS[0], objective="min_energy",
+                                                          packed=packed))
             future.add_done_callback(lambda _, k=k: answered.setdefault(k, time.monotonic()))
             sent.append((time.monotonic(), future))
         deadline = time.monotonic() + grace
@@ -94,7 +98,7 @@ def client_process(index: int, rate: float, duration: float, grace: float, deep_
         rclpy.try_shutdown()
 
 
-def recovery_time(limit: float) -> float:
+def recovery_time(limit: float, packed: bool) -> float:
     """s until a new client's get_pattern is served (inf beyond ``limit``)."""
     import rclpy
 
@@ -106,7 +110,8 @@ def recovery_time(limit: float) -> float:
     client = node.create_client(GetPattern, "/get_pattern")
     try:
         while time.monotonic() - start < limit:
-            future = client.call_async(GetPattern.Request(speed=STORED_SPEEDS[0], objective="min_energy"))
+            future = client.call_async(GetPattern.Request(speed=STORED_SPEEDS[0], objective="min_energy",
+                                                          packed=packed))
             rclpy.spin_until_future_complete(node, future, timeout_sec=1.0)
             if future.done() and future.result().success:
                 return time.monotonic() - start
@@ -118,7 +123,7 @@ def recovery_time(limit: float) -> float:
         rclpy.try_shutdown()
 
 
-def run(configuration: str, store: Path, folder: Path, arguments) -> dict:
+def run(configuration: str, packed: bool, store: Path, folder: Path, arguments) -> dict:
     server = NodeProcess.start("heeltoe_patterns", "pattern_server_node", folder / f"server-{configuration}.log",
                                ["--ros-args", "-p", f"store_path:={store}", "-p", "controller_output:=once",
                                 *CONFIGURATIONS[configuration]])
@@ -127,14 +132,14 @@ def run(configuration: str, store: Path, folder: Path, arguments) -> dict:
         results = multiprocessing.Queue()
         workers = [multiprocessing.Process(target=client_process,
                                            args=(index, arguments.rate / CLIENTS, arguments.duration, arguments.grace,
-                                                 arguments.deep_responses, results))
+                                                 arguments.deep_responses, packed, results))
                    for index in range(CLIENTS)]
         for worker in workers:
             worker.start()
         reports = [results.get(timeout=arguments.duration + arguments.grace + 120) for _ in workers]
         for worker in workers:
             worker.join(30)
-        recovery = recovery_time(arguments.recovery_limit)
+        recovery = recovery_time(arguments.recovery_limit, packed)
     finally:
         server.stop()
     latencies = np.array([value for report in reports for value in report[0]])
@@ -153,6 +158,8 @@ def main(argv: list[str] | None = None) -> int:
                         help="clients keep every response (KEEP_LAST as deep as their requests) instead of the "
                              "default service QoS (depth 10)")
     parser.add_argument("--configurations", nargs="+", default=list(CONFIGURATIONS), choices=list(CONFIGURATIONS))
+    parser.add_argument("--forms", nargs="+", default=[FORMS[True]], choices=list(FORMS.values()),
+                        help="response forms requested, each run in every configuration (default: packed)")
     arguments = parser.parse_args(argv)
     domain = apply_to_this_process()
     multiprocessing.set_start_method("spawn")
@@ -163,22 +170,29 @@ def main(argv: list[str] | None = None) -> int:
         print(f"get_pattern overload over DDS on loopback (domain {domain}): {CLIENTS} clients offering "
               f"{arguments.rate:g} requests/s for {arguments.duration:g} s, {samples}-sample cycles, controller "
               f"output once, client responses {'deep' if arguments.deep_responses else 'default QoS'}")
-        figures = {}
-        for configuration in arguments.configurations:
-            figures[configuration] = outcome = run(configuration, store, Path(folder), arguments)
-            times = outcome["latencies"]
-            print(f"  {configuration}: offered {outcome['offered']}, served {outcome['served']} "
-                  f"({outcome['served'] / arguments.duration:.0f}/s), unanswered {outcome['unanswered']}")
-            for reason, count in outcome["refused"].most_common():
-                print(f"    refused {count}: {reason}")
-            if times.size:
-                print(f"    served latency p50 {1e3 * np.median(times):.0f} ms, p99 {1e3 * np.percentile(times, 99):.0f} ms")
-            print(f"    recovery after the clients left: {outcome['recovery']:.1f} s")
-        if len(figures) == 2:
-            bounded, reference = figures["bounded"], figures["reference"]
-            print(f"  bounded / reference: served {bounded['served'] / max(reference['served'], 1):.2f}, "
-                  f"recovery {bounded['recovery'] / reference['recovery']:.3f}")
+        for form in arguments.forms:
+            report_form(form, store, Path(folder), arguments)
     return 0
+
+
+def report_form(form: str, store: Path, folder: Path, arguments) -> None:
+    """Run every configuration with requests for the response ``form`` and print its figures."""
+    packed = form == FORMS[True]
+    figures = {}
+    for configuration in arguments.configurations:
+        figures[configuration] = outcome = run(configuration, packed, store, folder, arguments)
+        times = outcome["latencies"]
+        print(f"  {configuration}, {form} form: offered {outcome['offered']}, served {outcome['served']} "
+              f"({outcome['served'] / arguments.duration:.0f}/s), unanswered {outcome['unanswered']}")
+        for reason, count in outcome["refused"].most_common():
+            print(f"    refused {count}: {reason}")
+        if times.size:
+            print(f"    served latency p50 {1e3 * np.median(times):.0f} ms, p99 {1e3 * np.percentile(times, 99):.0f} ms")
+        print(f"    recovery after the clients left: {outcome['recovery']:.1f} s")
+    if len(figures) == 2:
+        bounded, reference = figures["bounded"], figures["reference"]
+        print(f"  bounded / reference ({form} form): served {bounded['served'] / max(reference['served'], 1):.2f}, "
+              f"recovery {bounded['recovery'] / reference['recovery']:.3f}")
 
 
 if __name__ == "__main__":

@@ -267,14 +267,16 @@ def served_store(tmp_path):
 
 
 BURST_REQUESTS = 300
-"""3 s at 100 requests per second: more requests than the server answers meanwhile (it measured
-42 requests/s sequential, bench/bench_server.py) and more outstanding answers than a default
+"""3 s at 100 requests per second: more requests than the server answers meanwhile (for the
+JointTrajectory answer this test asks for, bench/bench_server.py measured 15.8 requests/s
+sequential, median 56 ms, most of it rclpy converting the trajectories; the packed answer
+260 requests/s, median 3.0 ms: README, load 3.6) and more outstanding answers than a default
 queue keeps (REQUEST_QUEUE_QOS: 200), and the first second of the burst, in which the server may
 not yet have discovered the client (CI once lost 88 requests there), is in it as in a longer one."""
 ANSWER_DEADLINE = 180.0
 """s after the burst for every answer (a cap for a failing run; a passing one waits only for
-the last answer).  At the benchmark's 42 requests/s the burst is answered about 7 s after it
-began; on 2 cores at load average 9 this test measured 43 s (7 requests/s), so this allows a
+the last answer).  At the benchmark's 15.8 requests/s the burst is answered about 19 s after
+it began; on 2 cores at load average 9 this test measured 43 s (7 requests/s), so this allows a
 server four times slower still."""
 
 

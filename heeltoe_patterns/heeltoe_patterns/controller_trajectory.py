@@ -18,12 +18,15 @@ replaces the rest of the one before it.  The stream ends with the walk.
 :func:`controller_rejection` mirrors the JTC's own validation (Jazzy), and
 :func:`sender_problems` what the JTC does not check but a sender must (NaN, Inf,
 duplicate joint names).  :func:`serialised_trajectory` is a trajectory's wire form for
-publishing it again and again without rclpy converting it point by point each time.
+publishing it again and again without rclpy converting it point by point each time;
+:class:`SerialisedStream` keeps a walk's stream chunks so, stamping each stream's own.
 """
 
 from __future__ import annotations
 
 import math
+import struct
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -111,6 +114,45 @@ def stream_chunk(walk: JointWalk, chunk: int, period: float, stream_start_ns: in
 
 CDR_ENCAPSULATION = 4
 """Bytes of the CDR encapsulation header that starts a serialised ROS 2 message."""
+CDR_LITTLE_ENDIAN = b"\x00\x01"
+"""The encapsulation header's representation identifier of plain little-endian CDR."""
+_STAMP = struct.Struct("<iI")
+"""header.stamp (int32 sec, uint32 nanosec), the first field after the encapsulation header."""
+
+
+def stamped(serialised: bytes, stamp_ns: int) -> bytes:
+    """A serialised message whose first field is a ``std_msgs/Header`` (a JointTrajectory), with
+    ``header.stamp`` set to ``stamp_ns`` (ROS time, ns) and every other byte as it was."""
+    if serialised[:2] != CDR_LITTLE_ENDIAN:
+        raise ControllerTrajectoryError(f"not little-endian CDR: encapsulation {serialised[:CDR_ENCAPSULATION]!r}")
+    sec, nanosec = divmod(int(stamp_ns), 1_000_000_000)
+    buffer = bytearray(serialised)
+    _STAMP.pack_into(buffer, CDR_ENCAPSULATION, sec, nanosec)
+    return bytes(buffer)
+
+
+class SerialisedStream:
+    """The chunks of streams of one walk at one period (s), each made, checked by ``check``
+    (raising ``ControllerTrajectoryError`` for a chunk not to send) and serialised once, on
+    its first use; later streams of the walk reuse the bytes, only their stamps differ."""
+
+    def __init__(self, walk: JointWalk, period: float, check: Callable[[JointTrajectory], None]) -> None:
+        self.walk, self.period, self.check = walk, period, check
+        self._chunks: dict[int, tuple[int, bytes]] = {}
+        """chunk -> (its first sample's time from the stream start in ns, its bytes stamped with that)."""
+
+    def chunk(self, chunk: int, stream_start_ns: int) -> bytes | None:
+        """``stream_chunk(walk, chunk, period, stream_start_ns)`` serialised, or None once the walk is over."""
+        known = self._chunks.get(chunk)
+        if known is None:
+            trajectory = stream_chunk(self.walk, chunk, self.period, 0)
+            if trajectory is None:
+                return None
+            self.check(trajectory)
+            offset_ns = trajectory.header.stamp.sec * 1_000_000_000 + trajectory.header.stamp.nanosec
+            known = self._chunks[chunk] = (offset_ns, serialised_trajectory(trajectory))
+        offset_ns, serialised = known
+        return stamped(serialised, stream_start_ns + offset_ns)
 
 
 def cdr_length(trajectory: JointTrajectory) -> int:

@@ -20,6 +20,7 @@ from heeltoe_msgs.srv import GetPattern, ListPatterns
 from heeltoe_patterns.controller_trajectory import (
     ControllerTrajectoryError,
     JointWalk,
+    SerialisedStream,
     controller_rejection,
     sender_problems,
     serialised_trajectory,
@@ -466,6 +467,30 @@ def test_stream_chunks_end_with_the_walk_and_refuse_a_bad_period():
         assert len(chunk.points) == walk.time.size - first
         np.testing.assert_array_equal(chunk.points[-1].positions, walk.q[-1, :6])
         assert not any(chunk.points[-1].velocities)
+
+
+def test_a_serialised_stream_sends_each_chunk_as_made_afresh_and_checks_it_once():
+    walk = plan_walk(GaitParameters(sample_rate=50.0), MODEL, WalkParameters(cycles=1))
+    joints = JointWalk.from_arrays(walk.time, walk.q, walk.qd, walk.qdd)
+    period = 0.5
+    checked: list[int] = []
+    stream = SerialisedStream(joints, period, lambda trajectory: checked.append(len(trajectory.points)))
+    count = math.floor(walk.time[-1] / period + 1e-9) + 1
+    for start_ns in (1_765_000_000_123_456_789, 42_900_000_000):  # the second stream reuses the bytes
+        for index in range(count):
+            fresh = stream_chunk(joints, index, period, start_ns)
+            assert fresh is not None
+            serialised = stream.chunk(index, start_ns)
+            assert serialised is not None and len(serialised) == len(serialised_trajectory(fresh))
+            assert deserialize_message(serialised, JointTrajectory) == fresh, (start_ns, index)  # padding aside
+        assert stream.chunk(count, start_ns) is None
+    assert checked == [walk.time.size - math.ceil(k * period / walk.time[1] - 1e-9) for k in range(count)]
+
+    def refuse(trajectory: JointTrajectory) -> None:
+        raise ControllerTrajectoryError("refused")
+
+    with pytest.raises(ControllerTrajectoryError, match="refused"):
+        SerialisedStream(joints, period, refuse).chunk(0, 0)
 
 
 def test_a_periodic_cycle_is_not_served_as_a_walk():

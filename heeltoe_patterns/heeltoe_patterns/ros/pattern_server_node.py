@@ -98,10 +98,10 @@ from heeltoe_msgs.srv import GetPattern, ListPatterns
 from heeltoe_patterns.controller_trajectory import (
     ControllerTrajectoryError,
     JointWalk,
+    SerialisedStream,
     controller_rejection,
     sender_problems,
     serialised_trajectory,
-    stream_chunk,
     walk_trajectory,
 )
 from heeltoe_patterns.pattern_store import (
@@ -361,8 +361,8 @@ class PatternServerNode(Node):
         """Successful get_pattern answers by request (and the settings they depend on); valid
         while the store's content_version is ``answers_version``."""
         self.answers_version: tuple[int, int] | None = None
-        self.controller_cache: dict[tuple[int, str, int], bytes | JointWalk] = {}
-        """``once``: the complete walk's JointTrajectory, serialised; ``stream``: the walk."""
+        self.controller_cache: dict[tuple, bytes | SerialisedStream] = {}
+        """``once``: the complete walk's JointTrajectory, serialised; ``stream``: the walk's chunks."""
         if not self.store_path.is_file():
             raise PatternStoreError(f"{self.store_path}: no pattern store file")
         try:
@@ -376,7 +376,7 @@ class PatternServerNode(Node):
             self.get_logger().error(self.store_problem)
         self.controller_publisher = self.create_publisher(
             JointTrajectory, settings.controller_topic, CONTROLLER_QOS)
-        self.streamed: JointWalk | None = None
+        self.streamed: SerialisedStream | None = None
         self.stream_start_ns = 0
         self.stream_chunk = 0
         self.stream_timer = None
@@ -609,12 +609,14 @@ class PatternServerNode(Node):
                     self.remember(self.controller_cache, key, serialised)
             self.controller_publisher.publish(serialised)
             return
-        walk = self.controller_cache.get(key) if settings.answer_cache else None
-        if not isinstance(walk, JointWalk):
-            walk = served_walk(pattern, settings.served_cycles, self.model)
+        key += (settings.stream_period,)
+        stream = self.controller_cache.get(key) if settings.answer_cache else None
+        if not isinstance(stream, SerialisedStream):  # each chunk serialised once per walk and period
+            stream = SerialisedStream(served_walk(pattern, settings.served_cycles, self.model),
+                                      settings.stream_period, self.check_for_controller)
             if settings.answer_cache:
-                self.remember(self.controller_cache, key, walk)
-        self.streamed = walk
+                self.remember(self.controller_cache, key, stream)
+        self.streamed = stream
         self.stream_chunk = 0
         self.stream_start_ns = self.get_clock().now().nanoseconds + round(settings.stream_lead * 1e9)
         self.publish_stream_chunk()
@@ -624,22 +626,16 @@ class PatternServerNode(Node):
     def publish_stream_chunk(self) -> None:
         if self.streamed is None:
             return
-        settings = self.parameters.current
-        chunk = stream_chunk(self.streamed, self.stream_chunk, settings.stream_period, self.stream_start_ns)
-        self.stream_chunk += 1
-        if chunk is None:  # the walk has ended standing
-            self.streamed = None
-            return
         try:
-            self.publish_checked(chunk)
+            chunk = self.streamed.chunk(self.stream_chunk, self.stream_start_ns)
+            self.stream_chunk += 1
+            if chunk is None:  # the walk has ended standing
+                self.streamed = None
+                return
+            self.controller_publisher.publish(chunk)
         except ControllerTrajectoryError as error:
             self.get_logger().error(f"stream stopped: {error}")
             self.streamed = None
-
-    def publish_checked(self, trajectory: JointTrajectory) -> None:
-        """Publish only what a controller accepts and what is safe to send."""
-        self.check_for_controller(trajectory)
-        self.controller_publisher.publish(trajectory)
 
     @staticmethod
     def check_for_controller(trajectory: JointTrajectory) -> None:
