@@ -609,13 +609,13 @@ class PatternServerNode(Node):
                     self.remember(self.controller_cache, key, serialised)
             self.controller_publisher.publish(serialised)
             return
-        key += (settings.stream_period,)
-        stream = self.controller_cache.get(key) if settings.answer_cache else None
+        stream_key = (*key, settings.stream_period)
+        stream = self.controller_cache.get(stream_key) if settings.answer_cache else None
         if not isinstance(stream, SerialisedStream):  # each chunk serialised once per walk and period
             stream = SerialisedStream(served_walk(pattern, settings.served_cycles, self.model),
                                       settings.stream_period, self.check_for_controller)
             if settings.answer_cache:
-                self.remember(self.controller_cache, key, stream)
+                self.remember(self.controller_cache, stream_key, stream)
         self.streamed = stream
         self.stream_chunk = 0
         self.stream_start_ns = self.get_clock().now().nanoseconds + round(settings.stream_lead * 1e9)
