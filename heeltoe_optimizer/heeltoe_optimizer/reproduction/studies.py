@@ -9,6 +9,7 @@ One command per study, each writing PNG figures and a JSON results file into ``-
     python -m heeltoe_optimizer.reproduction.studies ablation --output DIR  # Fig. 12-13 moving one modelling choice at a time
     python -m heeltoe_optimizer.reproduction.studies all     --output DIR   # the five above, in that order
     python -m heeltoe_optimizer.reproduction.studies pareto  --output DIR   # fronts per speed and seed (pareto_study)
+    python -m heeltoe_optimizer.reproduction.studies sweep surface pareto --output DIR  # several, in turn, one pool
 
 Every study runs the realisable setting (constrained split, every realisability check a
 constraint) unless ``--paper-setting`` asks for the paper's literal reading (pseudoinverse
@@ -18,8 +19,8 @@ split, only the three printed penalties); ``ablation`` always starts from the pa
 surface around the 1 km/h min-energy optimum, the split of every optimum).
 
 The sweep runs the DEAP GA of ``genetic`` over Table 5's genome (``search_space``) once per
-(speed, objective), all with the same seed, evaluated on a ``PoolEvaluator`` over every
-core by default.  GA defaults (``genetic.GAConfig``): Eq. 19's population 100, crossover 0.8,
+(speed, objective), all with the same seed, evaluated on a ``WorkerPool`` over every
+core by default, one pool for every run of the command (its workers start and warm up once).  GA defaults (``genetic.GAConfig``): Eq. 19's population 100, crossover 0.8,
 mutation 0.2; the paper gives no generation count, so a run stops when its best fitness has not
 improved by more than 1e-6 for 15 generations ("converged") or at 100 generations ("max_generations").
 Each (speed, objective) result is written to the JSON as soon as it is known, and a run
