@@ -20,8 +20,8 @@ surface around the 1 km/h min-energy optimum, the split of every optimum).
 
 The sweep runs the DEAP GA of ``genetic`` over Table 5's genome (``search_space``) once per
 (speed, objective), all with the same seed, evaluated on a ``WorkerPool`` over every
-core by default, one pool for every run of the command (its workers start and warm up once).  GA defaults (``genetic.GAConfig``): Eq. 19's population 100, crossover 0.8,
-mutation 0.2; the paper gives no generation count, so a run stops when its best fitness has not
+core by default, one pool for every run of the command (its workers start and warm up once).
+GA defaults (``genetic.GAConfig``): Eq. 19's population 100, crossover 0.8, mutation 0.2; the paper gives no generation count, so a run stops when its best fitness has not
 improved by more than 1e-6 for 15 generations ("converged") or at 100 generations ("max_generations").
 Each (speed, objective) result is written to the JSON as soon as it is known, and a run
 given ``--checkpoint-dir`` resumes after a kill.
