@@ -120,7 +120,7 @@ class WorkerPool:
         if self._pool is None:
             methods = multiprocessing.get_all_start_methods()
             context = multiprocessing.get_context("forkserver" if "forkserver" in methods else "spawn")
-            self._pool = context.Pool(self.processes, initializer=_start_worker, initargs=(payload,))
+            self._pool = context.Pool(self.processes, initializer=_load_worker_fitness, initargs=(payload,))
         values: list[np.ndarray] = self._pool.starmap(_evaluate_in_worker, [(payload, chunk) for chunk in chunks],
                                                       chunksize=1)
         return values
@@ -199,8 +199,8 @@ _worker_load_failure = ""
 
 
 def _load_worker_fitness(payload: bytes) -> None:
-    """Unpickle and warm up the fitness of ``payload`` unless it is the one loaded; remember why
-    if that fails."""
+    """Unpickle and warm up the fitness of ``payload`` unless it is the one loaded (also the pool's
+    initializer, with the first batch's fitness); remember why if that fails."""
     global _worker_payload, _worker_fitness, _worker_load_failure
     if payload == _worker_payload:
         return
@@ -211,13 +211,6 @@ def _load_worker_fitness(payload: bytes) -> None:
         _worker_load_failure = f"{type(error).__name__}: {error}"
         return
     warm_up(_worker_fitness)
-
-
-def _start_worker(payload: bytes) -> None:
-    """Pool initializer: one thread per numerical library, then load and warm the first fitness."""
-    for variable in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
-        os.environ.setdefault(variable, "1")
-    _load_worker_fitness(payload)
 
 
 def _evaluate_in_worker(payload: bytes, rows: np.ndarray) -> np.ndarray:
