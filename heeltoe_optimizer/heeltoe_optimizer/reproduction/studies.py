@@ -9,6 +9,7 @@ One command per study, each writing PNG figures and a JSON results file into ``-
     python -m heeltoe_optimizer.reproduction.studies ablation --output DIR  # Fig. 12-13 moving one modelling choice at a time
     python -m heeltoe_optimizer.reproduction.studies all     --output DIR   # the five above, in that order
     python -m heeltoe_optimizer.reproduction.studies pareto  --output DIR   # fronts per speed and seed (pareto_study)
+    python -m heeltoe_optimizer.reproduction.studies sweep surface pareto --output DIR  # several, in turn, one pool
 
 Every study runs the realisable setting (constrained split, every realisability check a
 constraint) unless ``--paper-setting`` asks for the paper's literal reading (pseudoinverse
@@ -18,9 +19,9 @@ split, only the three printed penalties); ``ablation`` always starts from the pa
 surface around the 1 km/h min-energy optimum, the split of every optimum).
 
 The sweep runs the DEAP GA of ``genetic`` over Table 5's genome (``search_space``) once per
-(speed, objective), all with the same seed, evaluated on a ``PoolEvaluator`` over every
-core by default.  GA defaults (``genetic.GAConfig``): Eq. 19's population 100, crossover 0.8,
-mutation 0.2; the paper gives no generation count, so a run stops when its best fitness has not
+(speed, objective), all with the same seed, evaluated on a ``WorkerPool`` over every
+core by default, one pool for every run of the command (its workers start and warm up once).
+GA defaults (``genetic.GAConfig``): Eq. 19's population 100, crossover 0.8, mutation 0.2; the paper gives no generation count, so a run stops when its best fitness has not
 improved by more than 1e-6 for 15 generations ("converged") or at 100 generations ("max_generations").
 Each (speed, objective) result is written to the JSON as soon as it is known, and a run
 given ``--checkpoint-dir`` resumes after a kill.
@@ -56,6 +57,7 @@ from heeltoe_optimizer.evaluation import (
     evaluate_gait,
     evaluate_with_dynamics,
 )
+from heeltoe_optimizer.evaluators import WorkerPool, open_worker_pool
 from heeltoe_optimizer.genetic import GAConfig
 from heeltoe_optimizer.objectives import ENERGY_MEASURES, EnergyMeasure, support_margin
 from heeltoe_optimizer.optimisation import RunOptions, optimise_gait
@@ -144,8 +146,10 @@ def run_velocity_sweep(
     checkpoint_dir: Path | None = None,
     progress: bool = True,
     on_run: Callable[[list[SweepRun]], None] | None = None,
+    pool: WorkerPool | None = None,
 ) -> list[SweepRun]:
-    """One GA per (speed in km/h, objective); ``settings.objective`` is replaced per run.
+    """One GA per (speed in km/h, objective); ``settings.objective`` is replaced per run,
+    every run on ``pool`` if given (else a pool of ``processes`` per run).
 
     Returns one record per run: speed, best genome, decoded parameters, metrics, GA
     outcome (generations, stop reason, evaluations, best-so-far history), wall time (s)
@@ -167,7 +171,7 @@ def run_velocity_sweep(
                 run_settings,
                 config,
                 seed,
-                RunOptions(processes=processes, checkpoint_path=checkpoint, progress=progress),
+                RunOptions(pool=pool, processes=processes, checkpoint_path=checkpoint, progress=progress),
             )
             wall_time = time.perf_counter() - start
             result = optimum.result
@@ -398,7 +402,8 @@ def _sweep(arguments: argparse.Namespace, argv: Sequence[str]) -> dict[str, Any]
         write_json(output / FILES["sweep"], payload)
 
     save(run_velocity_sweep(payload["speeds_kmh"], arguments.objectives, settings, config, arguments.seed,
-                            arguments.processes, arguments.checkpoint_dir, not arguments.no_progress, save))
+                            arguments.processes, arguments.checkpoint_dir, not arguments.no_progress, save,
+                            arguments.pool))
     study_figures.sweep_figures(payload, output)
     return payload
 
@@ -480,7 +485,8 @@ def _pareto(arguments: argparse.Namespace, argv: Sequence[str]) -> dict[str, Any
         write_json(output / FILES["pareto"], payload)
 
     save(pareto_study.run_pareto_study(speeds, seeds, settings, config, arguments.processes,
-                                       not arguments.no_progress, not arguments.no_single_objective, save, _log))
+                                       not arguments.no_progress, not arguments.no_single_objective, save, _log,
+                                       arguments.pool))
     study_figures.fronts_figure(payload["fronts"], output, optima, payload["reference"])
     study_figures.hypervolume_figure(payload["fronts"], output)
     return payload
@@ -562,7 +568,8 @@ ALL_STUDIES = ("sweep", "surface", "swing-mid", "split", "ablation")
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="python -m heeltoe_optimizer.reproduction.studies", description=__doc__.split("\n")[0])
-    parser.add_argument("study", choices=[*STUDIES, "all"])
+    parser.add_argument("study", nargs="+", choices=[*STUDIES, "all"],
+                        help="one or more studies, run in turn in this process on one worker pool")
     parser.add_argument("--output", type=Path, default=Path("output/studies"), help="folder for PNGs and JSON")
     parser.add_argument("--quick", action="store_true",
                         help=f"test preset: speeds {QUICK_SPEEDS_KMH} km/h, population {QUICK_GA.population_size}, "
@@ -600,10 +607,16 @@ def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     arguments = build_parser().parse_args(argv)
     arguments.output.mkdir(parents=True, exist_ok=True)
-    for name in ALL_STUDIES if arguments.study == "all" else [arguments.study]:
-        start = time.perf_counter()
-        STUDIES[name](arguments, argv)
-        _log(f"{name}: {time.perf_counter() - start:.1f} s -> {arguments.output / FILES[name]}")
+    names = [name for study in arguments.study for name in (ALL_STUDIES if study == "all" else [study])]
+    started = time.perf_counter()
+    with open_worker_pool(arguments.processes) as pool:
+        arguments.pool = pool  # every GA run of every study evaluates on these workers
+        for name in names:
+            start = time.perf_counter()
+            STUDIES[name](arguments, argv)
+            _log(f"{name}: {time.perf_counter() - start:.1f} s -> {arguments.output / FILES[name]}")
+    if len(names) > 1:
+        _log(f"{' + '.join(names)}: {time.perf_counter() - started:.1f} s")
     return 0
 
 
