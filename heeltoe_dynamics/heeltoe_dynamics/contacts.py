@@ -4,7 +4,7 @@ Table 4 in 2D: a flat sole transmits (Fx, Fz, My) through the 3x9 Jacobian of it
 point and foot pitch; a heel or toe edge transmits (Fx, Fz) through the 2x9 Jacobian of
 that point.  Every phase pair (and its mirror) is handled alike: each sample carries three
 force slots per foot, and the slots its phases do not use have zero Jacobian rows, so all
-samples are solved together (the constrained split groups them by phase pair).
+samples are solved together (the constrained split sample by sample in one compiled pass).
 
 The last three rows of Eq. 13 (hip x, hip z, trunk pitch) contain only the contact forces;
 the first six then give the torques.  Single support on a sole is square and solved
@@ -35,6 +35,7 @@ from .rigid_body import ContactKinematics
 from .small_linear_algebra import (
     active_set_search,
     active_set_table,
+    active_set_workspace,
     batched_minimum_norm_rows_solution,
     minimum_norm_rows_solution,
     orthogonal_complement,
@@ -143,69 +144,95 @@ def solve_contacts(
         raise ValueError(f"foot phases must be FootPhase values 0-{len(FootPhase) - 1}, got {np.unique(phase)}")
     count = phase.shape[0]
     table = _inequality_table(model, float(friction_coefficient))
-    if split == Split.PSEUDOINVERSE:
-        jacobian = _contact_jacobian(phase, kinematics)
-        tau, force = _minimum_norm(jacobian, generalized_forces, _SLOTS_USED[phase].reshape(count, 6))
-        unsplittable = np.zeros(count, dtype=bool)
-    else:
-        tau, force, unsplittable = _least_torque(phase, kinematics, generalized_forces, table)
+    phase = np.ascontiguousarray(phase, dtype=np.int64)
+    position, jacobian, pitch_jacobian = (np.ascontiguousarray(array, dtype=float) for array in (
+        kinematics.position, kinematics.jacobian, kinematics.pitch_jacobian))
+    forces = np.ascontiguousarray(generalized_forces, dtype=float)
     wrench = np.empty((count, 2, 3))
     problems = np.empty(count, dtype=np.int64)
-    _check_contacts_kernel(
-        np.ascontiguousarray(phase, dtype=np.int64), np.ascontiguousarray(kinematics.position),
-        np.ascontiguousarray(kinematics.jacobian), np.ascontiguousarray(kinematics.pitch_jacobian),
-        np.ascontiguousarray(generalized_forces, dtype=float), tau, np.ascontiguousarray(force), unsplittable, table,
-        _POINT, _SOLE, _SLOTS_USED, _RELATIVE_TOLERANCE, _UNREALISABLE_BIT, _UNSPLITTABLE_BIT, wrench, problems,
-    )
-    codes, sample_code = np.unique(problems, return_inverse=True)
-    reason = np.array([_describe(int(code)) for code in codes], dtype=str)[sample_code.reshape(-1)]
+    if split == Split.PSEUDOINVERSE:
+        tau, force = _minimum_norm(_contact_jacobian(phase, kinematics), forces, _SLOTS_USED[phase].reshape(count, 6))
+        _check_contacts_kernel(phase, position, jacobian, pitch_jacobian, forces, tau, np.ascontiguousarray(force),
+                               table, _POINT, _SOLE, _SLOTS_USED, _RELATIVE_TOLERANCE, _UNREALISABLE_BIT, wrench,
+                               problems)
+    else:
+        tau = np.empty((count, 6))
+        _least_torque_kernel(phase, position, jacobian, pitch_jacobian, forces, table, _POINT, _SOLE, _SLOTS_USED,
+                             _ACTIVE_SETS, _ACTIVE_SET_SIZES, _RELATIVE_TOLERANCE, _UNREALISABLE_BIT,
+                             _UNSPLITTABLE_BIT, tau, wrench, problems)
+    if not problems.any():  # the usual case: no reason to build
+        reason = np.full(count, "", dtype="<U1")
+    else:
+        codes, sample_code = np.unique(problems, return_inverse=True)
+        reason = np.array([_describe(int(code)) for code in codes], dtype=str)[sample_code.reshape(-1)]
     return ContactSolution(tau=tau, wrench=wrench, feasible=problems == 0, reason=reason)
+
+
+@numba.njit(cache=True)
+def _base_force_scale(forces: np.ndarray) -> float:
+    """max(|Q_base|, 1) of one sample's generalised forces (9,): what its tolerances are relative to."""
+    largest = 1.0
+    for i in range(6, 9):
+        largest = max(largest, abs(forces[i]))
+    return largest
 
 
 @numba.njit(cache=True)
 def _check_contacts_kernel(
     phase: np.ndarray, position: np.ndarray, jacobian: np.ndarray, pitch_jacobian: np.ndarray, forces: np.ndarray,
-    tau: np.ndarray, force: np.ndarray, unsplittable: np.ndarray, table: np.ndarray, point: np.ndarray, sole: int,
-    slots_used: np.ndarray, relative_tolerance: float, unrealisable_bit: int, unsplittable_bit: int,
-    wrench: np.ndarray, problems: np.ndarray,
+    tau: np.ndarray, force: np.ndarray, table: np.ndarray, point: np.ndarray, sole: int, slots_used: np.ndarray,
+    relative_tolerance: float, unrealisable_bit: int, wrench: np.ndarray, problems: np.ndarray,
 ) -> None:
-    """Per sample n: problems[n], the bit set of the broken contact conditions (bit 5 side +
-    row of ``table``, G F > tolerance), of a residual Q - S^T tau - J_c^T F above 1e3
-    tolerances (the contacts cannot produce the motion) and of ``unsplittable``; wrench[n]
-    (2, 3) the padded (N, 6) forces at their contact points as (Fx, Fz, My) about each sole
-    point (My gains the edge force's moment about it; zero for a sole)."""
-    rows_per_side = table.shape[2]
+    """``_check_sample`` of every sample n of the split tau (N, 6), padded forces (N, 6)."""
     residual = np.empty(9)
     for n in range(phase.shape[0]):
-        scale = max(np.max(np.abs(forces[n, 6:])), 1.0) * relative_tolerance
-        for i in range(9):
-            residual[i] = forces[n, i] - (tau[n, i] if i < 6 else 0.0)
-        bits = 0
-        for side in range(2):
-            foot = phase[n, side]
-            contact = point[foot]
-            fx, fz, my = force[n, 3 * side], force[n, 3 * side + 1], force[n, 3 * side + 2]
-            for component in range(3):
-                if not slots_used[foot, component]:
-                    continue
-                value = force[n, 3 * side + component]
-                for i in range(9):
-                    row = jacobian[n, side, contact, component, i] if component < 2 else pitch_jacobian[n, side, i]
-                    residual[i] -= row * value
-            for r in range(rows_per_side):
-                g = table[side, foot, r]
-                if g[0] * fx + g[1] * fz + g[2] * my > scale:
-                    bits |= 1 << (side * rows_per_side + r)
-            lever_x = position[n, side, contact, 0] - position[n, side, sole, 0]
-            lever_z = position[n, side, contact, 1] - position[n, side, sole, 1]
-            wrench[n, side, 0] = fx
-            wrench[n, side, 1] = fz
-            wrench[n, side, 2] = my + lever_z * fx - lever_x * fz
-        if np.max(np.abs(residual)) > scale * 1e3:
-            bits |= 1 << unrealisable_bit
-        if unsplittable[n]:
-            bits |= 1 << unsplittable_bit
-        problems[n] = bits
+        problems[n] = _check_sample(phase[n], position[n], jacobian[n], pitch_jacobian[n], forces[n], tau[n],
+                                    force[n], table, point, sole, slots_used, relative_tolerance, unrealisable_bit,
+                                    wrench[n], residual)
+
+
+@numba.njit(cache=True)
+def _check_sample(
+    phase: np.ndarray, position: np.ndarray, jacobian: np.ndarray, pitch_jacobian: np.ndarray, forces: np.ndarray,
+    tau: np.ndarray, force: np.ndarray, table: np.ndarray, point: np.ndarray, sole: int, slots_used: np.ndarray,
+    relative_tolerance: float, unrealisable_bit: int, wrench: np.ndarray, residual: np.ndarray,
+) -> int:
+    """One sample's bit set of broken contact conditions (bit 5 side + row of ``table``, G F >
+    tolerance) and of a residual Q - S^T tau - J_c^T F above 1e3 tolerances (the contacts
+    cannot produce the motion); fills its wrench (2, 3): the padded (6,) forces at their
+    contact points as (Fx, Fz, My) about each sole point (My gains the edge force's moment
+    about it; zero for a sole).  ``residual`` (9,) is scratch."""
+    rows_per_side = table.shape[2]
+    scale = _base_force_scale(forces) * relative_tolerance
+    for i in range(9):
+        residual[i] = forces[i] - (tau[i] if i < 6 else 0.0)
+    bits = 0
+    for side in range(2):
+        foot = phase[side]
+        contact = point[foot]
+        fx, fz, my = force[3 * side], force[3 * side + 1], force[3 * side + 2]
+        for component in range(3):
+            if not slots_used[foot, component]:
+                continue
+            value = force[3 * side + component]
+            for i in range(9):
+                row = jacobian[side, contact, component, i] if component < 2 else pitch_jacobian[side, i]
+                residual[i] -= row * value
+        for r in range(rows_per_side):
+            g = table[side, foot, r]
+            if g[0] * fx + g[1] * fz + g[2] * my > scale:
+                bits |= 1 << (side * rows_per_side + r)
+        lever_x = position[side, contact, 0] - position[side, sole, 0]
+        lever_z = position[side, contact, 1] - position[side, sole, 1]
+        wrench[side, 0] = fx
+        wrench[side, 1] = fz
+        wrench[side, 2] = my + lever_z * fx - lever_x * fz
+    largest = 0.0
+    for i in range(9):
+        largest = max(largest, abs(residual[i]))
+    if largest > scale * 1e3:
+        bits |= 1 << unrealisable_bit
+    return bits
 
 
 def _describe(problems: int) -> str:
@@ -253,50 +280,45 @@ _ACTIVE_SETS, _ACTIVE_SET_SIZES = active_set_table(2 * _INEQUALITIES_PER_SIDE, 3
 components, two soles) of the at most 10 inequality rows of a sample."""
 
 
-def _least_torque(
-    phase: np.ndarray, kinematics: ContactKinematics, forces: np.ndarray, table: np.ndarray
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """min sum(tau^2) over the forces meeting the base rows of Eq. 13 and G F <= 0, per sample
-    (``_least_torque_kernel``): tau (N, 6), padded forces (N, 6) and a mask of samples with
-    no feasible split (those keep the least-torque split of the equalities alone)."""
-    count = phase.shape[0]
-    tau, force = np.zeros((count, 6)), np.zeros((count, 6))
-    unsplittable = np.zeros(count, dtype=bool)
-    _least_torque_kernel(
-        np.ascontiguousarray(phase, dtype=np.int64), np.ascontiguousarray(kinematics.jacobian),
-        np.ascontiguousarray(kinematics.pitch_jacobian), np.ascontiguousarray(forces, dtype=float), table,
-        _POINT, _SLOTS_USED, _ACTIVE_SETS, _ACTIVE_SET_SIZES, _RELATIVE_TOLERANCE, tau, force, unsplittable,
-    )
-    return tau, force, unsplittable
-
-
 @numba.njit(cache=True)
 def _least_torque_kernel(
-    phase: np.ndarray, jacobian: np.ndarray, pitch_jacobian: np.ndarray, forces: np.ndarray, table: np.ndarray,
-    point: np.ndarray, slots_used: np.ndarray, active_sets: np.ndarray, sizes: np.ndarray, relative_tolerance: float,
-    tau: np.ndarray, force: np.ndarray, unsplittable: np.ndarray,
+    phase: np.ndarray, position: np.ndarray, jacobian: np.ndarray, pitch_jacobian: np.ndarray, forces: np.ndarray,
+    table: np.ndarray, point: np.ndarray, sole: int, slots_used: np.ndarray, active_sets: np.ndarray,
+    sizes: np.ndarray, relative_tolerance: float, unrealisable_bit: int, unsplittable_bit: int,
+    tau: np.ndarray, wrench: np.ndarray, problems: np.ndarray,
 ) -> None:
-    """Per sample n, on the force slots its phases use (nc of the 6, side-major):
+    """The constrained split of every sample n and its check, in one pass without allocating
+    per sample: min sum(tau^2) over the forces meeting the base rows of Eq. 13 and G F <= 0
+    into tau[n] (6,), and ``_check_sample``'s wrench[n] (2, 3) and problems[n], with the
+    unsplittable bit where no split meets G F <= 0 (tau then the least-torque split of the
+    equalities alone).
 
-    the base rows B F = Q_base (B the base columns of J_c^T, 3 x nc) have the minimum-norm
-    particular solution F_p, and every solution is F_p + N z with N (nc x nc-3) a basis of
-    B's null space; tau = offset - gain z with offset = Q_joints - J^T F_p and gain = J^T N.
-    The least sum(tau^2) with the unit inequality rows G F <= 0 (the nonzero rows of
-    ``table`` for both sides) is found by ``active_set_search`` over z; fewer than 4 used
-    slots leave no freedom (F = F_p).
+    On the force slots the phases use (nc of the 6, side-major): the base rows B F = Q_base
+    (B the base columns of J_c^T, 3 x nc) have the minimum-norm particular solution F_p, and
+    every solution is F_p + N z with N (nc x nc-3) a basis of B's null space; tau = offset -
+    gain z with offset = Q_joints - J^T F_p and gain = J^T N.  The least sum(tau^2) with the
+    unit inequality rows G F <= 0 (the nonzero rows of ``table`` for both sides) is found by
+    ``active_set_search`` over z, starting from the previous sample's optimal active set when
+    the phases are the same; fewer than 4 used slots leave no freedom (F = F_p).
     """
     count = phase.shape[0]
+    most = 2 * table.shape[2]  # inequality rows of two soles
     rows = np.empty((6, 9))  # the used rows of J_c, one per force slot
     slots = np.empty(6, dtype=np.int64)
     base = np.empty((3, 6))
     gram, y = np.empty((3, 3)), np.empty(3)
-    particular, offset = np.empty(6), np.empty(6)
+    particular, offset, force = np.empty(6), np.empty(6), np.empty(6)
+    columns, reflectors, null_space = np.empty((6, 3)), np.empty((3, 6)), np.empty((6, 3))
     gain, hessian, inverse_hessian = np.empty((6, 3)), np.empty((3, 3)), np.empty((3, 3))
     unit, column, linear, unconstrained, best_z = np.empty(3), np.empty(3), np.empty(3), np.empty(3), np.empty(3)
-    inequality = np.empty((2 * table.shape[2], 6))
-    constraint, bound = np.empty((2 * table.shape[2], 3)), np.empty(2 * table.shape[2])
+    lu, rhs = np.empty((3, 3)), np.empty(3)
+    inequality, constraint, bound = np.empty((most, 6)), np.empty((most, 3)), np.empty(most)
+    workspace = active_set_workspace(3)
+    residual = np.empty(9)
     optimum = -1  # the previous sample's optimal active set, tried first when the phases are the same
     for n in range(count):
+        force[:] = 0.0
+        unsplittable = False
         used = 0
         for side in range(2):
             for component in range(3):
@@ -309,89 +331,95 @@ def _least_torque_kernel(
                     used += 1
         if used == 0:
             tau[n] = forces[n, :6]
-            continue
-        for i in range(3):
-            for c in range(used):
-                base[i, c] = rows[c, 6 + i]
-        if used < 3 or not minimum_norm_rows_solution(base[:, :used], forces[n, 6:], gram, y, particular[:used]):
-            particular[:used] = np.linalg.pinv(base[:, :used]) @ forces[n, 6:]
-        for i in range(6):  # offset = Q_joints - J_joints^T F_p
-            total = forces[n, i]
-            for c in range(used):
-                total -= rows[c, i] * particular[c]
-            offset[i] = total
-        free = used - 3
-        if free <= 0:
-            tau[n] = offset
-            for c in range(used):
-                force[n, slots[c]] = particular[c]
-            continue
-        null_space = orthogonal_complement(base[:, :used].T.copy())  # (nc, free)
-        for i in range(6):
-            for a in range(free):
-                total = 0.0
+        else:
+            for i in range(3):
                 for c in range(used):
-                    total += rows[c, i] * null_space[c, a]
-                gain[i, a] = total
-        trace = 0.0
-        for a in range(free):
-            for b in range(free):
-                total = 0.0
+                    base[i, c] = rows[c, 6 + i]
+            if used < 3 or not minimum_norm_rows_solution(base[:, :used], forces[n, 6:], gram, y, particular[:used]):
+                particular[:used] = np.linalg.pinv(base[:, :used]) @ forces[n, 6:]  # rare: dependent rows
+            for i in range(6):  # offset = Q_joints - J_joints^T F_p
+                total = forces[n, i]
+                for c in range(used):
+                    total -= rows[c, i] * particular[c]
+                offset[i] = total
+            free = used - 3
+            if free <= 0:
+                tau[n] = offset
+                for c in range(used):
+                    force[slots[c]] = particular[c]
+            else:
+                for c in range(used):
+                    for i in range(3):
+                        columns[c, i] = base[i, c]
+                orthogonal_complement(columns[:used], reflectors[:, :used], null_space[:used, :free])
                 for i in range(6):
-                    total += gain[i, a] * gain[i, b]
-                hessian[a, b] = total
-            trace += hessian[a, a]
-        for a in range(free):
-            hessian[a, a] += 1e-12 * trace + 1e-12
-        for a in range(free):
-            unit[:free] = 0.0
-            unit[a] = 1.0
-            solve_small(hessian, unit, free, column)
-            inverse_hessian[:free, a] = column[:free]
-        for a in range(free):
-            total = 0.0
-            for i in range(6):
-                total += gain[i, a] * offset[i]
-            linear[a] = total
-        for a in range(free):
-            total = 0.0
-            for b in range(free):
-                total += inverse_hessian[a, b] * linear[b]
-            unconstrained[a] = total
-        count_rows = 0
-        for side in range(2):  # both sides' rows on the used slots, zero rows dropped
-            for r in range(table.shape[2]):
-                nonzero = False
+                    for a in range(free):
+                        total = 0.0
+                        for c in range(used):
+                            total += rows[c, i] * null_space[c, a]
+                        gain[i, a] = total
+                trace = 0.0
+                for a in range(free):
+                    for b in range(free):
+                        total = 0.0
+                        for i in range(6):
+                            total += gain[i, a] * gain[i, b]
+                        hessian[a, b] = total
+                    trace += hessian[a, a]
+                for a in range(free):
+                    hessian[a, a] += 1e-12 * trace + 1e-12
+                for a in range(free):
+                    unit[:free] = 0.0
+                    unit[a] = 1.0
+                    solve_small(hessian, unit, free, column, lu, rhs)
+                    inverse_hessian[:free, a] = column[:free]
+                for a in range(free):
+                    total = 0.0
+                    for i in range(6):
+                        total += gain[i, a] * offset[i]
+                    linear[a] = total
+                for a in range(free):
+                    total = 0.0
+                    for b in range(free):
+                        total += inverse_hessian[a, b] * linear[b]
+                    unconstrained[a] = total
+                count_rows = 0
+                for side in range(2):  # both sides' rows on the used slots, zero rows dropped
+                    for r in range(table.shape[2]):
+                        nonzero = False
+                        for c in range(used):
+                            value = table[side, phase[n, side], r, slots[c] % 3] if slots[c] // 3 == side else 0.0
+                            inequality[count_rows, c] = value
+                            nonzero = nonzero or value != 0.0
+                        if nonzero:
+                            count_rows += 1
+                for r in range(count_rows):  # G N z <= -G F_p
+                    for a in range(free):
+                        total = 0.0
+                        for c in range(used):
+                            total += inequality[r, c] * null_space[c, a]
+                        constraint[r, a] = total
+                    total = 0.0
+                    for c in range(used):
+                        total -= inequality[r, c] * particular[c]
+                    bound[r] = total
+                tolerance = _base_force_scale(forces[n]) * relative_tolerance
+                same_phases = n > 0 and phase[n, 0] == phase[n - 1, 0] and phase[n, 1] == phase[n - 1, 1]
+                cost, optimum = active_set_search(unconstrained[:free], inverse_hessian[:free, :free],
+                                                  constraint[:count_rows, :free], bound[:count_rows], offset,
+                                                  gain[:, :free], tolerance, active_sets, sizes, best_z[:free],
+                                                  optimum if same_phases else -1, workspace)
+                unsplittable = not np.isfinite(cost)
+                for i in range(6):
+                    total = offset[i]
+                    for a in range(free):
+                        total -= gain[i, a] * best_z[a]
+                    tau[n, i] = total
                 for c in range(used):
-                    value = table[side, phase[n, side], r, slots[c] % 3] if slots[c] // 3 == side else 0.0
-                    inequality[count_rows, c] = value
-                    nonzero = nonzero or value != 0.0
-                if nonzero:
-                    count_rows += 1
-        for r in range(count_rows):  # G N z <= -G F_p
-            for a in range(free):
-                total = 0.0
-                for c in range(used):
-                    total += inequality[r, c] * null_space[c, a]
-                constraint[r, a] = total
-            total = 0.0
-            for c in range(used):
-                total -= inequality[r, c] * particular[c]
-            bound[r] = total
-        tolerance = max(np.max(np.abs(forces[n, 6:])), 1.0) * relative_tolerance
-        same_phases = n > 0 and phase[n, 0] == phase[n - 1, 0] and phase[n, 1] == phase[n - 1, 1]
-        cost, optimum = active_set_search(unconstrained[:free], inverse_hessian[:free, :free],
-                                          constraint[:count_rows, :free], bound[:count_rows], offset, gain[:, :free],
-                                          tolerance, active_sets, sizes, best_z[:free],
-                                          optimum if same_phases else -1)
-        unsplittable[n] = not np.isfinite(cost)
-        for i in range(6):
-            total = offset[i]
-            for a in range(free):
-                total -= gain[i, a] * best_z[a]
-            tau[n, i] = total
-        for c in range(used):
-            total = particular[c]
-            for a in range(free):
-                total += null_space[c, a] * best_z[a]
-            force[n, slots[c]] = total
+                    total = particular[c]
+                    for a in range(free):
+                        total += null_space[c, a] * best_z[a]
+                    force[slots[c]] = total
+        bits = _check_sample(phase[n], position[n], jacobian[n], pitch_jacobian[n], forces[n], tau[n], force, table,
+                             point, sole, slots_used, relative_tolerance, unrealisable_bit, wrench[n], residual)
+        problems[n] = bits | (1 << unsplittable_bit) if unsplittable else bits

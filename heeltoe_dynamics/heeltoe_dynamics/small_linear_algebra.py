@@ -3,13 +3,16 @@ per-sample kernels, where a LAPACK call's overhead would exceed the arithmetic.
 
 Used by ``contacts``: the minimum-norm solution of the base rows of Eq. 13, a basis of
 their null space, and the exact active-set search of the constrained split's small
-convex QP.  Every function works on one sample's arrays and allocates little, so a
-kernel can call it once per sample.
+convex QP.  Every function works on one sample's arrays; those a kernel calls per sample
+(``minimum_norm_rows_solution``, ``orthogonal_complement``, ``active_set_search``,
+``solve_small``) allocate nothing, their scratch is made once by the caller: an
+allocation costs more than one of these tiny solves.
 """
 
 from __future__ import annotations
 
 import itertools
+from typing import NamedTuple
 
 import numba
 import numpy as np
@@ -89,20 +92,21 @@ def minimum_norm_solution(matrix: np.ndarray, rhs: np.ndarray) -> np.ndarray:
 
 
 @numba.njit(cache=True)
-def orthogonal_complement(columns: np.ndarray) -> np.ndarray:
-    """(n, n - k): an orthonormal basis of the complement of the span of the k columns of
-    ``columns`` (n, k), k <= n: the last n - k columns of Q in the complete Householder QR
-    ``columns = Q R`` (as LAPACK's geqrf/orgqr; a column already zero below the diagonal
-    is left unreflected)."""
-    n, k = columns.shape
-    work = columns.copy()
-    reflectors = np.zeros((k, n))
+def orthogonal_complement(work: np.ndarray, reflectors: np.ndarray, basis: np.ndarray) -> None:
+    """basis (n, n - k) = an orthonormal basis of the complement of the span of the k
+    columns of ``work`` (n, k), k <= n: the last n - k columns of Q in the complete
+    Householder QR ``work = Q R`` (as LAPACK's geqrf/orgqr; a column already zero below
+    the diagonal is left unreflected).  ``work`` is overwritten (with R) and
+    ``reflectors`` (k, n) is scratch, so a per-sample caller allocates nothing."""
+    n, k = work.shape
     for j in range(k):
         norm = 0.0
         for i in range(j, n):
             norm += work[i, j] * work[i, j]
         norm = np.sqrt(norm)
         if norm == 0.0:
+            for i in range(j, n):
+                reflectors[j, i] = 0.0  # no reflection: H_j = I below
             continue
         alpha = work[j, j]
         beta = -norm if alpha >= 0.0 else norm
@@ -121,9 +125,9 @@ def orthogonal_complement(columns: np.ndarray) -> np.ndarray:
                 dot += v[i] * work[i, c]
             for i in range(j, n):
                 work[i, c] -= 2.0 * v[i] * dot
-    basis = np.zeros((n, n - k))
-    for c in range(n - k):
-        basis[k + c, c] = 1.0
+    for i in range(n):
+        for c in range(n - k):
+            basis[i, c] = 1.0 if i == k + c else 0.0
     for j in range(k - 1, -1, -1):  # basis = H_0 H_1 ... H_{k-1} [e_k ... e_{n-1}]
         v = reflectors[j]
         for c in range(n - k):
@@ -132,7 +136,6 @@ def orthogonal_complement(columns: np.ndarray) -> np.ndarray:
                 dot += v[i] * basis[i, c]
             for i in range(j, n):
                 basis[i, c] -= 2.0 * v[i] * dot
-    return basis
 
 
 def active_set_table(rows: int, largest: int) -> tuple[np.ndarray, np.ndarray]:
@@ -147,16 +150,41 @@ def active_set_table(rows: int, largest: int) -> tuple[np.ndarray, np.ndarray]:
     return table, np.array([len(active) for active in sets], dtype=np.int64)
 
 
+class ActiveSetWorkspace(NamedTuple):
+    """Scratch of ``active_set_search`` for QPs of up to d free variables (``active_set_workspace``):
+    a candidate z (d,), the active rows times the inverse Hessian (d, d), their Schur
+    complement (d, d), the active rows' gaps and multipliers (d,), and ``solve_small``'s LU
+    (d, d) and right-hand side (d,)."""
+
+    z: np.ndarray
+    projected: np.ndarray
+    schur: np.ndarray
+    gap: np.ndarray
+    multiplier: np.ndarray
+    lu: np.ndarray
+    b: np.ndarray
+
+
+@numba.njit(cache=True)
+def active_set_workspace(largest: int) -> ActiveSetWorkspace:
+    """An ``ActiveSetWorkspace`` for QPs of up to ``largest`` free variables: made once per
+    kernel, not per sample."""
+    return ActiveSetWorkspace(np.empty(largest), np.empty((largest, largest)), np.empty((largest, largest)),
+                              np.empty(largest), np.empty(largest), np.empty((largest, largest)), np.empty(largest))
+
+
 @numba.njit(cache=True)
 def _active_set_candidate(
     active: np.ndarray, size: int, unconstrained: np.ndarray, inverse_hessian: np.ndarray, constraint: np.ndarray,
-    bound: np.ndarray, offset: np.ndarray, gain: np.ndarray, tolerance: float, z: np.ndarray,
-    projected: np.ndarray, schur: np.ndarray, gap: np.ndarray, multiplier: np.ndarray,
+    bound: np.ndarray, offset: np.ndarray, gain: np.ndarray, tolerance: float, workspace: ActiveSetWorkspace,
 ) -> tuple[float, bool]:
-    """The optimum z of |offset - gain z|^2 with the constraint rows ``active[:size]`` at their
-    bound: (its cost, whether its multipliers are all >= -tolerance), cost inf when the rows
-    are dependent or z breaks a row of ``constraint`` by more than ``tolerance``."""
+    """The optimum z (into ``workspace.z``) of |offset - gain z|^2 with the constraint rows
+    ``active[:size]`` at their bound: (its cost, whether its multipliers are all >=
+    -tolerance), cost inf when the rows are dependent or z breaks a row of ``constraint``
+    by more than ``tolerance``."""
     rows, free = constraint.shape
+    z, projected, schur = workspace.z[:free], workspace.projected, workspace.schur
+    gap, multiplier = workspace.gap, workspace.multiplier
     z[:] = unconstrained
     optimal = True
     if size > 0:
@@ -180,7 +208,7 @@ def _active_set_candidate(
         diagonal = 1.0
         for r in range(size):
             diagonal *= schur[r, r]
-        determinant = solve_small(schur, gap, size, multiplier)
+        determinant = solve_small(schur, gap, size, multiplier, workspace.lu, workspace.b)
         if not (diagonal > 0.0 and abs(determinant) > 1e-10 * abs(diagonal)):
             return np.inf, False  # the active rows are dependent: no candidate
         for a in range(free):
@@ -205,10 +233,19 @@ def _active_set_candidate(
 
 
 @numba.njit(cache=True)
+def _rows_within(active: np.ndarray, size: int, rows: int) -> bool:
+    """Whether the first ``size`` indices of ``active`` are all below ``rows``."""
+    largest = -1
+    for r in range(size):
+        largest = max(largest, active[r])
+    return largest < rows
+
+
+@numba.njit(cache=True)
 def active_set_search(
     unconstrained: np.ndarray, inverse_hessian: np.ndarray, constraint: np.ndarray, bound: np.ndarray,
     offset: np.ndarray, gain: np.ndarray, tolerance: float, active_sets: np.ndarray, sizes: np.ndarray,
-    best_z: np.ndarray, first: int,
+    best_z: np.ndarray, first: int, workspace: ActiveSetWorkspace,
 ) -> tuple[float, int]:
     """min |offset - gain z|^2 subject to constraint z <= bound, for one sample: z (d,), d <= 3.
 
@@ -221,19 +258,15 @@ def active_set_search(
     equality-constrained optimum that is feasible and cheaper than the best so far goes to
     ``best_z``, and the search stops at the first KKT point.  Returns the best cost (inf if
     no set is feasible; ``best_z`` then keeps ``unconstrained``) and the index of the KKT
-    set (-1 if none was found).
+    set (-1 if none was found).  ``workspace`` (``active_set_workspace(d)`` or larger) is scratch.
     """
     rows, free = constraint.shape
-    z = np.empty(free)
-    projected = np.empty((free, free))
-    schur = np.empty((free, free))
-    gap = np.empty(free)
-    multiplier = np.empty(free)
+    z = workspace.z[:free]
     best_z[:] = unconstrained
-    if 0 <= first < active_sets.shape[0] and sizes[first] <= free and np.all(active_sets[first, : sizes[first]] < rows):
+    if 0 <= first < active_sets.shape[0] and sizes[first] <= free and _rows_within(active_sets[first], sizes[first],
+                                                                                    rows):
         cost, optimal = _active_set_candidate(active_sets[first], sizes[first], unconstrained, inverse_hessian,
-                                              constraint, bound, offset, gain, tolerance, z, projected, schur, gap,
-                                              multiplier)
+                                              constraint, bound, offset, gain, tolerance, workspace)
         if optimal and np.isfinite(cost):
             best_z[:] = z
             return cost, first
@@ -242,14 +275,10 @@ def active_set_search(
         size = sizes[j]
         if size > free:
             break  # the table is ordered by size
-        outside = False
-        for r in range(size):
-            if active_sets[j, r] >= rows:
-                outside = True
-        if outside:
+        if not _rows_within(active_sets[j], size, rows):
             continue
         cost, optimal = _active_set_candidate(active_sets[j], size, unconstrained, inverse_hessian, constraint, bound,
-                                              offset, gain, tolerance, z, projected, schur, gap, multiplier)
+                                              offset, gain, tolerance, workspace)
         if cost < best_cost:
             best_cost = cost
             best_z[:] = z
@@ -259,11 +288,15 @@ def active_set_search(
 
 
 @numba.njit(cache=True)
-def solve_small(matrix: np.ndarray, rhs: np.ndarray, size: int, solution: np.ndarray) -> float:
+def solve_small(matrix: np.ndarray, rhs: np.ndarray, size: int, solution: np.ndarray, lu: np.ndarray,
+                b: np.ndarray) -> float:
     """solution[:size] = matrix[:size, :size]^-1 rhs[:size] by LU with partial pivoting (as
-    LAPACK's gesv); returns the determinant (0 and solution untouched if exactly singular)."""
-    lu = matrix[:size, :size].copy()
-    b = rhs[:size].copy()
+    LAPACK's gesv); returns the determinant (0 and solution untouched if exactly singular).
+    ``lu`` (>= size, >= size) and ``b`` (>= size) are scratch; matrix and rhs are kept."""
+    for r in range(size):
+        b[r] = rhs[r]
+        for c in range(size):
+            lu[r, c] = matrix[r, c]
     determinant = 1.0
     for c in range(size):
         pivot = c

@@ -121,11 +121,16 @@ def test_constrained_kernel_finds_the_brute_force_optimum(mu: float) -> None:
 
 
 def test_orthogonal_complement_matches_lapack_qr() -> None:
-    """An orthonormal basis of the same subspace as the trailing columns of LAPACK's complete QR."""
+    """An orthonormal basis of the same subspace as the trailing columns of LAPACK's complete QR,
+    also when a column is zero from the diagonal down (no reflection: the scratch row of
+    that reflector must not be read)."""
     rng = np.random.default_rng(3)
-    for rows in (4, 5, 6):
-        columns = rng.normal(size=(rows, 3))
-        basis = orthogonal_complement(columns)
+    unreflected = rng.normal(size=(5, 3))
+    unreflected[1:, 1] = 0.0
+    for columns in [rng.normal(size=(rows, 3)) for rows in (4, 5, 6)] + [unreflected]:
+        rows = columns.shape[0]
+        basis = np.full((rows, rows - 3), np.nan)  # scratch and output filled with garbage first
+        orthogonal_complement(columns.copy(), np.full((3, rows), np.nan), basis)
         reference = np.linalg.qr(columns, mode="complete")[0][:, 3:]
         np.testing.assert_allclose(basis.T @ basis, np.eye(rows - 3), atol=1e-13)
         np.testing.assert_allclose(columns.T @ basis, 0.0, atol=1e-13)

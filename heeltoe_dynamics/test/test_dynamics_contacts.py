@@ -372,7 +372,10 @@ def test_small_solve_matches_lapack_and_pivots():
         padded[:size, :size] = matrix
         rhs[:size] = rng.normal(size=size)
         solution = np.zeros(3)
-        determinant = _solve_small(padded, rhs, size, solution)
+        kept = padded.copy(), rhs.copy()
+        determinant = _solve_small(padded, rhs, size, solution, np.empty((3, 3)), np.empty(3))
+        np.testing.assert_array_equal(padded, kept[0])  # the scratch is separate: inputs kept
+        np.testing.assert_array_equal(rhs, kept[1])
         assert determinant == pytest.approx(np.linalg.det(matrix), rel=1e-12)
         np.testing.assert_allclose(solution[:size], np.linalg.solve(matrix, rhs[:size]), rtol=1e-10, atol=1e-12)
-    assert _solve_small(np.zeros((3, 3)), np.ones(3), 2, np.zeros(3)) == 0.0
+    assert _solve_small(np.zeros((3, 3)), np.ones(3), 2, np.zeros(3), np.empty((3, 3)), np.empty(3)) == 0.0
