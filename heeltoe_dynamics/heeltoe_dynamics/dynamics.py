@@ -7,9 +7,11 @@ e.g. a trajectory received by a ROS node.  World frame REP 103, SI units.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 from typing import Protocol
 
+import numba
 import numpy as np
 
 from heeltoe_planner.phases import FootPhase
@@ -21,6 +23,7 @@ from .parameters import CONTACT_POINTS, GRAVITY, LINK_NAMES, Method
 from .rigid_body import ContactKinematics, contact_kinematics, inverse_dynamics, link_kinematics
 
 _SOLE, _HEEL, _TOE = (CONTACT_POINTS.index(name) for name in ("sole", "heel", "toe"))
+_SWING, _FLAT, _HEEL_EDGE = int(FootPhase.SWING), int(FootPhase.FLAT), int(FootPhase.HEEL)
 
 
 class SampledStates(Protocol):
@@ -57,8 +60,9 @@ class DynamicsResult:
     axes (N, N m; an edge contact's My is its force's moment about the sole point; zeros in
     swing); zmp_kinematic (N,) Eq. 15 and zmp_reaction (N,) from the reactions at their
     actual contact points (world x, m); support_interval (N, 2) [min, max] world x of the
-    contact points or soles in contact (m); phase (N, 2) FootPhase; feasible (N,) and reason
-    (N,) ("" when feasible); the split, friction coefficient and derivation method used.
+    contact points or soles in contact (m); foot_point_height (N, 2, 3) per side the world z
+    (m) of its CONTACT_POINTS (sole, heel, toe); phase (N, 2) FootPhase; feasible (N,) and
+    reason (N,) ("" when feasible); the split, friction coefficient and derivation method used.
     """
 
     time: np.ndarray
@@ -67,6 +71,7 @@ class DynamicsResult:
     zmp_kinematic: np.ndarray
     zmp_reaction: np.ndarray
     support_interval: np.ndarray
+    foot_point_height: np.ndarray
     phase: np.ndarray
     feasible: np.ndarray
     reason: np.ndarray
@@ -114,6 +119,7 @@ def compute_dynamics_from_arrays(
         zmp_kinematic=kinematic_zmp(model, q, qd, qdd),
         zmp_reaction=reaction_zmp(contacts.wrench, kinematics),
         support_interval=support_interval(phase, kinematics),
+        foot_point_height=kinematics.position[..., 1],
         phase=phase,
         feasible=contacts.feasible,
         reason=contacts.reason,
@@ -126,15 +132,32 @@ def compute_dynamics_from_arrays(
 def kinematic_zmp(model: RobotModel, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:
     """Eq. 15: world x (m) on z = 0 where gravity and inertia of all links have no moment."""
     links = link_kinematics(model, q, qd, qdd)
-    inertials = [model.trunk] + [link for leg in model.legs for link in (leg.thigh, leg.shank, leg.foot)]
-    mass = np.array([link.mass for link in inertials])
-    inertia = np.array([link.inertia_yy for link in inertials])
-    assert len(inertials) == len(LINK_NAMES)
-    x, z = links.com[..., 0], links.com[..., 1]
-    vertical = mass * (links.com_acceleration[..., 1] + GRAVITY)
-    moment = np.sum(x * vertical - z * mass * links.com_acceleration[..., 0] - inertia * links.pitch_acceleration, axis=1)
-    zmp: np.ndarray = moment / np.sum(vertical, axis=1)
+    mass, inertia = _link_inertia(model)
+    zmp = np.empty(links.com.shape[0])
+    _kinematic_zmp_kernel(links.com, links.com_acceleration, links.pitch_acceleration, mass, inertia, GRAVITY, zmp)
     return zmp
+
+
+@functools.lru_cache(maxsize=16)
+def _link_inertia(model: RobotModel) -> tuple[np.ndarray, np.ndarray]:
+    """Mass (kg) and pitch inertia (kg m^2) of each link, in LINK_NAMES order."""
+    inertials = [model.trunk] + [link for leg in model.legs for link in (leg.thigh, leg.shank, leg.foot)]
+    assert len(inertials) == len(LINK_NAMES)
+    return np.array([link.mass for link in inertials]), np.array([link.inertia_yy for link in inertials])
+
+
+@numba.njit(cache=True)
+def _kinematic_zmp_kernel(com: np.ndarray, com_acceleration: np.ndarray, pitch_acceleration: np.ndarray,
+                          mass: np.ndarray, inertia: np.ndarray, gravity: float, zmp: np.ndarray) -> None:
+    """zmp[n] = sum(x m (a_z + g) - z m a_x - I alpha) / sum(m (a_z + g)) over the links of sample n."""
+    for n in range(com.shape[0]):
+        moment, vertical_total = 0.0, 0.0
+        for link in range(mass.shape[0]):
+            vertical = mass[link] * (com_acceleration[n, link, 1] + gravity)
+            moment += com[n, link, 0] * vertical - com[n, link, 1] * mass[link] * com_acceleration[n, link, 0] \
+                - inertia[link] * pitch_acceleration[n, link]
+            vertical_total += vertical
+        zmp[n] = moment / vertical_total
 
 
 def wrench_in_sole_frame(wrench: np.ndarray, foot_pitch: np.ndarray | float) -> np.ndarray:
@@ -157,24 +180,47 @@ def reaction_zmp(wrench: np.ndarray, kinematics: ContactKinematics) -> np.ndarra
 
     The moment about (x, 0) vanishes: sum(Fz x_s - My - z_s Fx) / sum(Fz).  With the sole on
     the ground (z_s = 0) this is Eq. 16; on a heel or toe edge z_s > 0 and the z_s Fx term
-    makes it exact (the printed form is not).
+    makes it exact (the printed form is not).  NaN where no force holds the robot up.
     """
-    sole = kinematics.position[:, :, _SOLE]
-    fx, fz, my = wrench[..., 0], wrench[..., 1], wrench[..., 2]
-    total = np.sum(fz, axis=1)
-    moment = np.sum(fz * sole[..., 0] - my - sole[..., 1] * fx, axis=1)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        return np.where(np.abs(total) > 0.0, moment / total, np.nan)
+    zmp = np.empty(wrench.shape[0])
+    _reaction_zmp_kernel(np.ascontiguousarray(wrench, dtype=float), np.ascontiguousarray(kinematics.position), _SOLE,
+                         zmp)
+    return zmp
+
+
+@numba.njit(cache=True)
+def _reaction_zmp_kernel(wrench: np.ndarray, position: np.ndarray, sole: int, zmp: np.ndarray) -> None:
+    for n in range(wrench.shape[0]):
+        moment, total = 0.0, 0.0
+        for side in range(2):
+            fx, fz, my = wrench[n, side, 0], wrench[n, side, 1], wrench[n, side, 2]
+            moment += fz * position[n, side, sole, 0] - my - position[n, side, sole, 1] * fx
+            total += fz
+        zmp[n] = moment / total if abs(total) > 0.0 else np.nan
 
 
 def support_interval(phase: np.ndarray, kinematics: ContactKinematics) -> np.ndarray:
     """(N, 2) [min, max] world x (m) of the soles or edges in contact; NaN with no contact."""
-    heel, toe = kinematics.position[:, :, _HEEL, 0], kinematics.position[:, :, _TOE, 0]  # (N, 2)
-    flat = phase == FootPhase.FLAT
-    edge = np.where(phase == FootPhase.HEEL, heel, toe)
-    low = np.where(flat, np.minimum(heel, toe), edge)
-    high = np.where(flat, np.maximum(heel, toe), edge)
-    swing = phase == FootPhase.SWING
-    interval = np.stack([np.min(np.where(swing, np.inf, low), axis=1), np.max(np.where(swing, -np.inf, high), axis=1)],
-                        axis=1)
-    return np.where(np.isfinite(interval), interval, np.nan)
+    interval = np.empty((phase.shape[0], 2))
+    _support_interval_kernel(np.ascontiguousarray(phase, dtype=np.int8), np.ascontiguousarray(kinematics.position),
+                             _HEEL, _TOE, interval)
+    return interval
+
+
+@numba.njit(cache=True)
+def _support_interval_kernel(phase: np.ndarray, position: np.ndarray, heel: int, toe: int,
+                             interval: np.ndarray) -> None:
+    for n in range(phase.shape[0]):
+        low, high = np.inf, -np.inf
+        for side in range(2):
+            foot = phase[n, side]
+            if foot == _SWING:
+                continue
+            heel_x, toe_x = position[n, side, heel, 0], position[n, side, toe, 0]
+            if foot == _FLAT:
+                low, high = min(low, heel_x, toe_x), max(high, heel_x, toe_x)
+            else:
+                edge = heel_x if foot == _HEEL_EDGE else toe_x
+                low, high = min(low, edge), max(high, edge)
+        interval[n, 0] = low if np.isfinite(low) else np.nan
+        interval[n, 1] = high if np.isfinite(high) else np.nan

@@ -175,6 +175,7 @@ def score_motion(
     contact_feasible: np.ndarray | None,
     contact_reasons: Sequence[str] | np.ndarray,
     settings: EvaluationSettings,
+    foot_point_height: np.ndarray | None = None,
 ) -> GaitMetrics:
     """Objectives and realisability of a planned cycle and its dynamics, from plain arrays.
 
@@ -182,8 +183,10 @@ def score_motion(
     ``zmp`` (N,) and ``support_interval`` (N, 2) world x in m; ``contact_feasible`` (N,)
     and ``contact_reasons``: whether a physical contact force distribution exists, i.e. the
     CONSTRAINED split's verdict whatever split gave ``tau`` (None: not checked, which the
-    "paper" constraints do not need).  In-process evaluation and the ROS service loop
-    both score through here, so they give the same fitness.
+    "paper" constraints do not need).  ``foot_point_height`` (N, 2, 3), the dynamics' foot
+    point heights at ``q`` (``DynamicsResult.foot_point_height``), saves the check's forward
+    kinematics.  In-process evaluation and the ROS service loop both score through here, so
+    they give the same fitness.
     """
     joint_rates = np.asarray(qd, dtype=float)[:, _JOINTS]
     power = joint_power(tau, joint_rates)
@@ -194,7 +197,7 @@ def score_motion(
     )
     time = np.arange(joint_rates.shape[0]) * (period / joint_rates.shape[0])
     report = check_motion(model, time, q, qd, tau, zmp, support_interval, contact_feasible, contact_reasons,
-                          settings.limits)
+                          settings.limits, foot_point_height)
     violations = report.violations
     if settings.constraints == Constraints.PAPER:
         violations = tuple(v for v in violations if v.kind in PAPER_PENALTY_KINDS)
@@ -241,7 +244,7 @@ def evaluate_with_dynamics(params: GaitParameters, model: RobotModel, settings: 
         physical = compute_dynamics(cycle, split=Split.CONSTRAINED, friction_coefficient=settings.friction_coefficient)
     metrics = score_motion(params, model, cycle.q, cycle.qd, dynamics.tau, dynamics.zmp_kinematic,
                            dynamics.support_interval, None if physical is None else physical.feasible,
-                           () if physical is None else physical.reason, settings)
+                           () if physical is None else physical.reason, settings, dynamics.foot_point_height)
     return metrics, dynamics
 
 

@@ -28,6 +28,7 @@ ZMP does not know: a stabiliser's tracking error and the assumed centres of mass
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
@@ -35,6 +36,7 @@ from typing import Any
 
 import numpy as np
 
+from heeltoe_dynamics.parameters import CONTACT_POINTS
 from heeltoe_optimizer.objectives import joint_power, support_margin
 from heeltoe_optimizer.penalties import (
     DEFAULT_GROUND_TOLERANCE,
@@ -67,6 +69,10 @@ the samples, one planning failure."""
 _NO_SUPPORT_DISTANCE = 1.0
 """A sample without any support (NaN interval) counts as a ZMP this far (m) outside."""
 _KNEE_COLUMNS = tuple(JOINT_NAMES.index(f"{side}_knee_pitch") for side in SIDES)
+_FOOT_POINTS = ("sole", "toe", "heel")
+_FOOT_POINT_NAMES = [f"{side} {name}" for side in SIDES for name in _FOOT_POINTS]
+_SOLE_TOE_HEEL = [CONTACT_POINTS.index(name) for name in _FOOT_POINTS]
+"""Where each of _FOOT_POINTS is in heeltoe_dynamics' CONTACT_POINTS order."""
 _JOINTS = len(JOINT_NAMES)
 
 
@@ -182,6 +188,7 @@ def check_motion(
     contact_feasible: np.ndarray | None,
     contact_reasons: Sequence[str] | np.ndarray = (),
     limits: RealisabilityLimits = RealisabilityLimits(),
+    foot_point_height: np.ndarray | None = None,
 ) -> RealisabilityReport:
     """Run every realisability check on a sampled motion.
 
@@ -191,6 +198,9 @@ def check_motion(
     force distribution exists (the constrained split's ``feasible``), with its
     ``contact_reasons`` (per sample or distinct; mu is the split's friction coefficient);
     None leaves the contact check out, and a report without it is never realisable.
+    ``foot_point_height`` (N, 2, 3), each side's sole, heel and toe height (m) at ``q`` as
+    heeltoe_dynamics computed it (``DynamicsResult.foot_point_height``), saves the forward
+    kinematics; None computes them from ``q``.
     """
     time = np.asarray(time, dtype=float)
     q, qd, tau = (np.asarray(array, dtype=float) for array in (q, qd, tau))
@@ -198,13 +208,11 @@ def check_motion(
     checks = [_zmp_check(time, zmp, support_interval, limits.zmp_margin)]
     if contact_feasible is not None:
         checks.append(_contact_check(time, contact_feasible, contact_reasons))
-    lower = np.array([limit.lower for limit in model.joint_limits])
-    upper = np.array([limit.upper for limit in model.joint_limits])
+    lower, upper, velocity, effort = _joint_limits(model)
     checks.append(_bound_check(ViolationKind.JOINT_POSITION, time, np.minimum(joints - lower, upper - joints), "rad",
                                JOINT_NAMES, lambda j, s: _position_text(joints[s, j], lower[j], upper[j])))
-    for kind, values, attribute, unit in ((ViolationKind.JOINT_VELOCITY, rates, "velocity", "rad/s"),
-                                          (ViolationKind.JOINT_EFFORT, tau, "effort", "N m")):
-        bound = np.array([getattr(limit, attribute) or math.nan for limit in model.joint_limits])
+    for kind, values, bound, unit in ((ViolationKind.JOINT_VELOCITY, rates, velocity, "rad/s"),
+                                      (ViolationKind.JOINT_EFFORT, tau, effort, "N m")):
         given = np.flatnonzero(np.isfinite(bound))
         if given.size:
             slack = bound[given] - np.abs(values[:, given])
@@ -215,7 +223,9 @@ def check_motion(
                                [JOINT_NAMES[c] for c in _KNEE_COLUMNS],
                                lambda j, s: f"at {math.degrees(knees[s, j]):.3f} deg < "
                                             f"{math.degrees(limits.knee_min_angle):.3f} deg"))
-    heights, names = _foot_point_heights(q, model)
+    heights, names = _foot_point_heights(q, model) if foot_point_height is None else (
+        np.asarray(foot_point_height, dtype=float)[:, :, _SOLE_TOE_HEEL].reshape(-1, 2 * len(_SOLE_TOE_HEEL)),
+        _FOOT_POINT_NAMES)
     checks.append(_bound_check(ViolationKind.FOOT_BELOW_GROUND, time, heights + limits.ground_tolerance, "m", names,
                                lambda j, s: f"{-1000.0 * heights[s, j]:.3f} mm below the ground"))
     power = np.abs(joint_power(tau, rates))
@@ -231,9 +241,10 @@ def _bound_check(kind: ViolationKind, time: np.ndarray, slack: np.ndarray, unit:
     The detail names the worst column and sample (``describe(column, sample)``) and when
     it first fails; a passing check says where it comes closest.
     """
-    sample, column = (int(index) for index in np.unravel_index(np.argmin(slack), slack.shape))
+    sample, column = divmod(int(np.argmin(slack)), slack.shape[1])  # the first minimum (or NaN)
     headroom = float(slack[sample, column])
-    failing = np.flatnonzero(np.any(slack < 0.0, axis=1))
+    # A smallest slack >= 0 leaves no sample failing: only otherwise are the failing ones found.
+    failing = np.flatnonzero(np.any(slack < 0.0, axis=1)) if not headroom >= 0.0 else np.empty(0, dtype=np.intp)
     if failing.size == 0:
         return CheckResult(kind, True, headroom, unit, None,
                            f"{names[column]}: {headroom:.4g} {unit} to spare (closest at t={time[sample]:.3f} s)")
@@ -241,6 +252,19 @@ def _bound_check(kind: ViolationKind, time: np.ndarray, slack: np.ndarray, unit:
     return CheckResult(kind, False, headroom, unit, first,
                        f"{names[column]} {describe(column, sample)} (worst at t={time[sample]:.3f} s); first fails "
                        f"at t={first:.3f} s, at {failing.size} of {slack.shape[0]} samples")
+
+
+@functools.lru_cache(maxsize=16)
+def _joint_limits(model: RobotModel) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The URDF's (6,) lower and upper position (rad), velocity (rad/s) and effort (N m) limits
+    in JOINT_NAMES order, NaN where a velocity or effort limit is not given."""
+    limits = model.joint_limits
+    arrays = (np.array([limit.lower for limit in limits]), np.array([limit.upper for limit in limits]),
+              np.array([limit.velocity or math.nan for limit in limits]),
+              np.array([limit.effort or math.nan for limit in limits]))
+    for array in arrays:
+        array.flags.writeable = False  # shared by every call through the cache
+    return arrays
 
 
 def _magnitude_text(values: np.ndarray, bound: np.ndarray, given: np.ndarray, unit: str
@@ -280,9 +304,5 @@ def _contact_check(time: np.ndarray, feasible: np.ndarray, reasons: Sequence[str
 
 def _foot_point_heights(q: np.ndarray, model: RobotModel) -> tuple[np.ndarray, list[str]]:
     """(N, 6) heights (m) of each side's sole, toe and heel points, and their names."""
-    columns, names = [], []
-    for side, points in zip(SIDES, forward_kinematics(q, model)):
-        for name in ("sole", "toe", "heel"):
-            columns.append(getattr(points, name)[:, 1])
-            names.append(f"{side} {name}")
-    return np.stack(columns, axis=1), names
+    columns = [getattr(points, name)[:, 1] for points in forward_kinematics(q, model) for name in _FOOT_POINTS]
+    return np.stack(columns, axis=1), _FOOT_POINT_NAMES

@@ -293,3 +293,30 @@ def test_library_and_store_refuse_each_built_gait_with_its_reason(tmp_path):
             assert not set(summary.checks_passed) & set(summary.checks_failed)
         assert len(listed[0.1].checks_passed) == 8 and listed[0.1].realisable
         assert store.nearest("min_energy", 0.4, realisable_only=True).speed == 0.1  # skips the other three
+
+
+def test_foot_heights_from_the_dynamics_equal_the_planners_forward_kinematics():
+    """The foot-below-ground check reads the dynamics' foot point heights when it has them:
+    they are the planner's forward kinematics of the same q (a second derivation) to rounding,
+    so a gait whose feet dig in (swing height 1 cm, foot pitch 15 deg) fails the check with
+    the same amount, first time and sample count either way, and so does a gait that passes."""
+    dug_params = decode((0.4, 0.15, 0.1, 0.87, 0.9, DEG(10), DEG(10), DEG(15)), KMH, MODEL,
+                        GaitParameters(swing_height=0.01))
+    for params in (decode(TABLE3_GENOME, KMH, MODEL), dug_params):
+        cycle = plan_cycle(params, MODEL)
+        dynamics = compute_dynamics(cycle, split="constrained", friction_coefficient=FRICTION)
+        right, left = forward_kinematics(cycle.q, MODEL)
+        for side, points in enumerate((right, left)):
+            for index, name in enumerate(("sole", "heel", "toe")):  # heeltoe_dynamics' CONTACT_POINTS order
+                np.testing.assert_allclose(dynamics.foot_point_height[:, side, index], getattr(points, name)[:, 1],
+                                           rtol=0, atol=1e-12)
+        arguments = (MODEL, cycle.time, cycle.q, cycle.qd, dynamics.tau, dynamics.zmp_kinematic,
+                     dynamics.support_interval, dynamics.feasible, dynamics.reason)
+        by_kinematics = check_motion(*arguments).check(ViolationKind.FOOT_BELOW_GROUND)
+        by_dynamics = check_motion(*arguments, foot_point_height=dynamics.foot_point_height).check(
+            ViolationKind.FOOT_BELOW_GROUND)
+        assert by_dynamics.passed == by_kinematics.passed
+        assert by_dynamics.headroom == pytest.approx(by_kinematics.headroom, rel=0, abs=1e-12)
+        assert by_dynamics.first_time == by_kinematics.first_time
+        assert by_dynamics.detail.partition("first fails")[2] == by_kinematics.detail.partition("first fails")[2]
+    assert not by_dynamics.passed  # the dug gait, last
