@@ -142,6 +142,7 @@ def main() -> None:
     parser.add_argument("--processes", type=int, default=None, help="pool size (default: all cores)")
     parser.add_argument("--rounds", type=int, default=5, help="interleaved throughput rounds")
     parser.add_argument("--no-dask", action="store_true", help="leave out the Dask LocalCluster")
+    parser.add_argument("--no-throughput", action="store_true", help="only the single-evaluation figures")
     args = parser.parse_args()
 
     base = dataclasses.replace(GaitParameters(), sample_rate=args.sample_rate)
@@ -157,17 +158,20 @@ def main() -> None:
         "plan": lambda: plan_cycle(params, model),
         "dynamics": lambda: compute_dynamics(cycle, split=args.split),
         "checks": lambda: score_motion(params, model, cycle.q, cycle.qd, dynamics.tau, dynamics.zmp_kinematic,
-                                       dynamics.support_interval, dynamics.feasible, dynamics.reason, settings),
+                                       dynamics.support_interval, dynamics.feasible, dynamics.reason, settings,
+                                       dynamics.foot_point_height),
         "full": lambda: evaluate_gait(params, model, settings),
         "pinocchio": lambda: reference.rnea(cycle.q, cycle.qd, cycle.qdd),
     }, args.repeats)
     print(f"Table 3 gait at 1 km/h, {params.sample_count} samples ({args.sample_rate:g} Hz), split {args.split}, "
-          f"min / median of {args.repeats} interleaved runs on one core:")
+          f"min / median of {args.repeats} interleaved runs on one core (load average {os.getloadavg()[0]:.2f}), "
+          f"and the median's ratio to the Pinocchio RNEA loop's:")
+    pinocchio = times["pinocchio"][1]
     for name, label in (("plan", "plan_cycle"), ("dynamics", "compute_dynamics"),
                         ("checks", "objectives + checks"), ("full", "full evaluation"),
                         ("pinocchio", "Pinocchio RNEA loop")):
-        print(f"  {label:<22}{times[name][0]:7.3f} / {times[name][1]:7.3f} ms")
-    full, pinocchio = times["full"][1], times["pinocchio"][1]
+        print(f"  {label:<22}{times[name][0]:7.3f} / {times[name][1]:7.3f} ms  x{times[name][1] / pinocchio:.2f}")
+    full = times["full"][1]
     print(f"  full evaluation / Pinocchio RNEA loop (inverse dynamics alone) = {full / pinocchio:.2f}  "
           f"(target <= 1.00; median {full:.3f} ms, target <= 1.0 ms)")
     default = EvaluationSettings(base=base)
@@ -181,6 +185,8 @@ def main() -> None:
     print(f"  previous default: pseudoinverse split, the paper's penalties {compared['previous'][1]:7.3f} ms  "
           f"(default / previous = {compared['default'][1] / compared['previous'][1]:.2f})")
 
+    if args.no_throughput:
+        return
     fitness = GaitFitness(speed, settings)
     batches = {"random (unplannable ones are cheap)": _random_genomes(args.batch, seed=1),
                "plannable": _plannable_genomes(args.batch, seed=2, speed=speed, settings=settings)}

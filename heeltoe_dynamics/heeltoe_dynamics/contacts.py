@@ -20,7 +20,6 @@ satisfy -L_ab <= -My / Fz <= L_af.
 
 from __future__ import annotations
 
-import functools
 from dataclasses import dataclass
 
 import numba
@@ -30,6 +29,7 @@ from heeltoe_planner.phases import FootPhase
 from heeltoe_planner.robot_model import SIDES, RobotModel
 from heeltoe_ros.choices import Choice, parse_choice
 
+from .model_cache import per_model
 from .parameters import CONTACT_POINTS
 from .rigid_body import ContactKinematics
 from .small_linear_algebra import (
@@ -85,7 +85,7 @@ class ContactSolution:
     reason: np.ndarray
 
 
-@functools.lru_cache(maxsize=16)
+@per_model
 def _inequality_table(model: RobotModel, friction: float) -> np.ndarray:
     """(2, 4, 5, 3) per side and FootPhase, unit rows G with G (Fx, Fz, My) <= 0 for a
     physical contact force; rows a phase does not have are zero."""
@@ -317,20 +317,22 @@ def _least_torque_kernel(
     residual = np.empty(9)
     optimum = -1  # the previous sample's optimal active set, tried first when the phases are the same
     for n in range(count):
-        force[:] = 0.0
+        # Element loops, not slice assignments: numba guards those against overlap with a copy.
+        for c in range(6):
+            force[c] = 0.0
         unsplittable = False
         used = 0
         for side in range(2):
             for component in range(3):
                 if slots_used[phase[n, side], component]:
-                    if component < 2:
-                        rows[used] = jacobian[n, side, point[phase[n, side]], component]
-                    else:
-                        rows[used] = pitch_jacobian[n, side]
+                    for i in range(9):
+                        rows[used, i] = (jacobian[n, side, point[phase[n, side]], component, i] if component < 2
+                                         else pitch_jacobian[n, side, i])
                     slots[used] = 3 * side + component
                     used += 1
         if used == 0:
-            tau[n] = forces[n, :6]
+            for i in range(6):
+                tau[n, i] = forces[n, i]
         else:
             for i in range(3):
                 for c in range(used):
@@ -344,7 +346,8 @@ def _least_torque_kernel(
                 offset[i] = total
             free = used - 3
             if free <= 0:
-                tau[n] = offset
+                for i in range(6):
+                    tau[n, i] = offset[i]
                 for c in range(used):
                     force[slots[c]] = particular[c]
             else:
@@ -372,7 +375,8 @@ def _least_torque_kernel(
                     unit[:free] = 0.0
                     unit[a] = 1.0
                     solve_small(hessian, unit, free, column, lu, rhs)
-                    inverse_hessian[:free, a] = column[:free]
+                    for b in range(free):
+                        inverse_hessian[b, a] = column[b]
                 for a in range(free):
                     total = 0.0
                     for i in range(6):

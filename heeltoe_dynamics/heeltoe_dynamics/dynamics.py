@@ -7,7 +7,6 @@ e.g. a trajectory received by a ROS node.  World frame REP 103, SI units.
 
 from __future__ import annotations
 
-import functools
 from dataclasses import dataclass
 from typing import Protocol
 
@@ -19,6 +18,7 @@ from heeltoe_planner.robot_model import RobotModel
 from heeltoe_ros.choices import parse_choice
 
 from .contacts import DEFAULT_FRICTION_COEFFICIENT, Split, solve_contacts
+from .model_cache import per_model
 from .parameters import CONTACT_POINTS, GRAVITY, LINK_NAMES, Method
 from .rigid_body import ContactKinematics, contact_kinematics, inverse_dynamics, link_kinematics
 
@@ -138,7 +138,7 @@ def kinematic_zmp(model: RobotModel, q: np.ndarray, qd: np.ndarray, qdd: np.ndar
     return zmp
 
 
-@functools.lru_cache(maxsize=16)
+@per_model
 def _link_inertia(model: RobotModel) -> tuple[np.ndarray, np.ndarray]:
     """Mass (kg) and pitch inertia (kg m^2) of each link, in LINK_NAMES order."""
     inertials = [model.trunk] + [link for leg in model.legs for link in (leg.thigh, leg.shank, leg.foot)]

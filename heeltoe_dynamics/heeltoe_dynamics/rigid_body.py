@@ -16,7 +16,11 @@ from heeltoe_planner.robot_model import RobotModel
 from heeltoe_ros.choices import parse_choice
 
 from .codegen import load_generated
+from .model_cache import per_model
 from .parameters import Method, parameter_vector
+
+_parameters = per_model(parameter_vector)
+"""The model's parameter vector, built once per model (the generated kernels only read it)."""
 
 
 class _GeneratedDynamics(Protocol):
@@ -46,17 +50,17 @@ def _samples(array: np.ndarray) -> np.ndarray:
 
 def mass_matrix(model: RobotModel, q: np.ndarray, method: Method = Method.LAGRANGE) -> np.ndarray:
     """M(q): (N, 9, 9) generalised inertia (kg, kg m, kg m^2)."""
-    return _dynamics(method).mass_matrix(_samples(q), parameter_vector(model))
+    return _dynamics(method).mass_matrix(_samples(q), _parameters(model))
 
 
 def bias_forces(model: RobotModel, q: np.ndarray, qd: np.ndarray, method: Method = Method.LAGRANGE) -> np.ndarray:
     """C(q, qd) + G(q): (N, 9) Coriolis, centrifugal and gravity terms (N, N m)."""
-    return _dynamics(method).bias_forces(_samples(q), _samples(qd), parameter_vector(model))
+    return _dynamics(method).bias_forces(_samples(q), _samples(qd), _parameters(model))
 
 
 def gravity_forces(model: RobotModel, q: np.ndarray, method: Method = Method.LAGRANGE) -> np.ndarray:
     """G(q): (N, 9) generalised gravity forces (N, N m)."""
-    return _dynamics(method).gravity_forces(_samples(q), parameter_vector(model))
+    return _dynamics(method).gravity_forces(_samples(q), _parameters(model))
 
 
 def coriolis_forces(model: RobotModel, q: np.ndarray, qd: np.ndarray, method: Method = Method.LAGRANGE) -> np.ndarray:
@@ -69,7 +73,7 @@ def inverse_dynamics(
     model: RobotModel, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray, method: Method = Method.LAGRANGE
 ) -> np.ndarray:
     """M(q) qdd + C(q, qd) + G(q): (N, 9) generalised forces Q of Eq. 9 (N, N m)."""
-    return _dynamics(method).inverse_dynamics(_samples(q), _samples(qd), _samples(qdd), parameter_vector(model))
+    return _dynamics(method).inverse_dynamics(_samples(q), _samples(qd), _samples(qdd), _parameters(model))
 
 
 @dataclass(frozen=True)
@@ -91,7 +95,7 @@ class ContactKinematics:
 def contact_kinematics(model: RobotModel, q: np.ndarray, qd: np.ndarray) -> ContactKinematics:
     """Positions, Jacobians and Jdot qd of each foot's sole, heel and toe points, and the foot pitches."""
     generated = load_generated("kinematics")
-    return ContactKinematics(*generated.contact_kinematics(_samples(q), _samples(qd), parameter_vector(model)))
+    return ContactKinematics(*generated.contact_kinematics(_samples(q), _samples(qd), _parameters(model)))
 
 
 @dataclass(frozen=True)
@@ -109,5 +113,5 @@ def link_kinematics(model: RobotModel, q: np.ndarray, qd: np.ndarray, qdd: np.nd
     """Link CoM positions and accelerations and link pitch accelerations (for Eq. 15)."""
     generated = load_generated("kinematics")
     return LinkKinematics(
-        *generated.link_kinematics(_samples(q), _samples(qd), _samples(qdd), parameter_vector(model))
+        *generated.link_kinematics(_samples(q), _samples(qd), _samples(qdd), _parameters(model))
     )

@@ -183,9 +183,10 @@ def _active_set_candidate(
     -tolerance), cost inf when the rows are dependent or z breaks a row of ``constraint``
     by more than ``tolerance``."""
     rows, free = constraint.shape
-    z, projected, schur = workspace.z[:free], workspace.projected, workspace.schur
+    z, projected, schur = workspace.z, workspace.projected, workspace.schur
     gap, multiplier = workspace.gap, workspace.multiplier
-    z[:] = unconstrained
+    for a in range(free):
+        z[a] = unconstrained[a]
     optimal = True
     if size > 0:
         for r in range(size):
@@ -261,14 +262,16 @@ def active_set_search(
     set (-1 if none was found).  ``workspace`` (``active_set_workspace(d)`` or larger) is scratch.
     """
     rows, free = constraint.shape
-    z = workspace.z[:free]
-    best_z[:] = unconstrained
+    z = workspace.z
+    for a in range(free):
+        best_z[a] = unconstrained[a]
     if 0 <= first < active_sets.shape[0] and sizes[first] <= free and _rows_within(active_sets[first], sizes[first],
                                                                                     rows):
         cost, optimal = _active_set_candidate(active_sets[first], sizes[first], unconstrained, inverse_hessian,
                                               constraint, bound, offset, gain, tolerance, workspace)
         if optimal and np.isfinite(cost):
-            best_z[:] = z
+            for a in range(free):
+                best_z[a] = z[a]
             return cost, first
     best_cost = np.inf
     for j in range(active_sets.shape[0]):
@@ -281,7 +284,8 @@ def active_set_search(
                                               offset, gain, tolerance, workspace)
         if cost < best_cost:
             best_cost = cost
-            best_z[:] = z
+            for a in range(free):
+                best_z[a] = z[a]
         if optimal and np.isfinite(cost):
             return best_cost, j
     return best_cost, -1

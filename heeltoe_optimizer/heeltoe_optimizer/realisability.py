@@ -28,7 +28,6 @@ ZMP does not know: a stabiliser's tracking error and the assumed centres of mass
 
 from __future__ import annotations
 
-import functools
 import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
@@ -36,6 +35,7 @@ from typing import Any
 
 import numpy as np
 
+from heeltoe_dynamics.model_cache import per_model
 from heeltoe_dynamics.parameters import CONTACT_POINTS
 from heeltoe_optimizer.objectives import joint_power, support_margin
 from heeltoe_optimizer.penalties import (
@@ -254,7 +254,7 @@ def _bound_check(kind: ViolationKind, time: np.ndarray, slack: np.ndarray, unit:
                        f"at t={first:.3f} s, at {failing.size} of {slack.shape[0]} samples")
 
 
-@functools.lru_cache(maxsize=16)
+@per_model
 def _joint_limits(model: RobotModel) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """The URDF's (6,) lower and upper position (rad), velocity (rad/s) and effort (N m) limits
     in JOINT_NAMES order, NaN where a velocity or effort limit is not given."""
