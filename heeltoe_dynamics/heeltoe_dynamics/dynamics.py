@@ -146,7 +146,7 @@ def _link_inertia(model: RobotModel) -> tuple[np.ndarray, np.ndarray]:
     return np.array([link.mass for link in inertials]), np.array([link.inertia_yy for link in inertials])
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")  # no vertical force (free fall): inf or NaN, as numpy gives
 def _kinematic_zmp_kernel(com: np.ndarray, com_acceleration: np.ndarray, pitch_acceleration: np.ndarray,
                           mass: np.ndarray, inertia: np.ndarray, gravity: float, zmp: np.ndarray) -> None:
     """zmp[n] = sum(x m (a_z + g) - z m a_x - I alpha) / sum(m (a_z + g)) over the links of sample n."""

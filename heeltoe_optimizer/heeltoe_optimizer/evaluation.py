@@ -32,7 +32,7 @@ from heeltoe_dynamics.contacts import Split
 from heeltoe_dynamics.dynamics import DynamicsResult, compute_dynamics
 from heeltoe_optimizer.objectives import (
     EnergyMeasure,
-    energy_per_metre,
+    energies_per_metre,
     joint_power,
     peak_abs,
     stability_margin_mm,
@@ -191,10 +191,9 @@ def score_motion(
     joint_rates = np.asarray(qd, dtype=float)[:, _JOINTS]
     power = joint_power(tau, joint_rates)
     period, distance = params.cycle_period, 2.0 * params.step_length
-    positive, absolute, signed = (
-        energy_per_metre(tau, joint_rates, period, distance, measure)
-        for measure in (EnergyMeasure.POSITIVE, EnergyMeasure.ABSOLUTE, EnergyMeasure.SIGNED)
-    )
+    energies = energies_per_metre(tau, joint_rates, period, distance)
+    positive, absolute, signed = (energies[measure] for measure in
+                                  (EnergyMeasure.POSITIVE, EnergyMeasure.ABSOLUTE, EnergyMeasure.SIGNED))
     time = np.arange(joint_rates.shape[0]) * (period / joint_rates.shape[0])
     report = check_motion(model, time, q, qd, tau, zmp, support_interval, contact_feasible, contact_reasons,
                           settings.limits, foot_point_height)

@@ -76,9 +76,17 @@ def energy_per_metre(
     ``tau`` (N m) and ``joint_velocity`` (rad/s) are (N, joints) over one cycle of
     ``period = 2*T_c`` seconds that advances the robot ``distance = 2*D_c`` metres.
     """
+    return energies_per_metre(tau, joint_velocity, period, distance)[parse_choice(EnergyMeasure, measure,
+                                                                                 "energy measure")]
+
+
+def energies_per_metre(tau: np.ndarray, joint_velocity: np.ndarray, period: float,
+                       distance: float) -> dict[EnergyMeasure, float]:
+    """``energy_per_metre`` under every measure (J/m), from one computation of the power."""
     if distance <= 0.0:
         raise ValueError(f"distance must be positive, got {distance} m")
-    return cycle_work(joint_power(tau, joint_velocity), period, measure) / distance
+    power = joint_power(tau, joint_velocity)
+    return {measure: cycle_work(power, period, measure) / distance for measure in ENERGY_MEASURES}
 
 
 def support_margin(zmp: np.ndarray, support_interval: np.ndarray) -> np.ndarray:
