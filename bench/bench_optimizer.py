@@ -1,8 +1,9 @@
 """Benchmark of the optimiser's inner loop: one full gait evaluation, and evaluations/s.
 
-Prints the min and median time of one evaluation (plan + dynamics + objectives and
-realisability checks) of Table 3's gait at the sample rate given, on one core, split into
-its stages and timed interleaved with the yardstick: a Python loop over Pinocchio's RNEA
+Prints the min and median wall time and the median CPU time (the process's own, which on
+a shared machine leaves out the time others held the core) of one evaluation (plan +
+dynamics + objectives and realisability checks) of Table 3's gait at the sample rate given,
+on one core, split into its stages and timed interleaved with the yardstick: a Python loop over Pinocchio's RNEA
 on the same samples (inverse dynamics alone); the same full evaluation under the default
 (constrained split, realisable constraints) against the previous default (pseudoinverse
 split, the paper's penalties); and the evaluations per second of a batch of random genomes
@@ -50,18 +51,22 @@ from heeltoe_testing.pinocchio_reference import PinocchioReference
 TABLE3_GENOME = (0.4, 0.15, 0.1, 0.87, 0.9, math.radians(10), math.radians(10), 0.0)
 
 
-def _interleaved_ms(actions: dict[str, Callable[[], object]], repeats: int) -> dict[str, tuple[float, float]]:
-    """(min, median) ms of each action, timed in turn ``repeats`` times after one warm-up
-    each (generated code loaded, caches filled), so load on the machine hits all alike."""
+def _interleaved_ms(actions: dict[str, Callable[[], object]], repeats: int) -> dict[str, tuple[float, float, float]]:
+    """(min, median) wall ms and median CPU ms (this process's, so not the time other
+    processes held the core) of each action, timed in turn ``repeats`` times after one
+    warm-up each (generated code loaded, caches filled), so load on the machine hits all alike."""
     for action in actions.values():
         action()
     times: dict[str, list[float]] = {name: [] for name in actions}
+    cpu: dict[str, list[float]] = {name: [] for name in actions}
     for _ in range(repeats):
         for name, action in actions.items():
-            start = time.perf_counter()
+            start, start_cpu = time.perf_counter(), time.process_time()
             action()
             times[name].append(time.perf_counter() - start)
-    return {name: (1e3 * min(values), 1e3 * statistics.median(values)) for name, values in times.items()}
+            cpu[name].append(time.process_time() - start_cpu)
+    return {name: (1e3 * min(values), 1e3 * statistics.median(values), 1e3 * statistics.median(cpu[name]))
+            for name, values in times.items()}
 
 
 def _random_genomes(count: int, seed: int) -> list[list[float]]:
@@ -164,16 +169,19 @@ def main() -> None:
         "pinocchio": lambda: reference.rnea(cycle.q, cycle.qd, cycle.qdd),
     }, args.repeats)
     print(f"Table 3 gait at 1 km/h, {params.sample_count} samples ({args.sample_rate:g} Hz), split {args.split}, "
-          f"min / median of {args.repeats} interleaved runs on one core (load average {os.getloadavg()[0]:.2f}), "
-          f"and the median's ratio to the Pinocchio RNEA loop's:")
-    pinocchio = times["pinocchio"][1]
+          f"{args.repeats} interleaved runs on one core (load average {os.getloadavg()[0]:.2f}): wall min / median, "
+          f"CPU median (the process's own time: on a loaded machine the fairer figure), each median's ratio to "
+          f"the Pinocchio RNEA loop's:")
     for name, label in (("plan", "plan_cycle"), ("dynamics", "compute_dynamics"),
                         ("checks", "objectives + checks"), ("full", "full evaluation"),
                         ("pinocchio", "Pinocchio RNEA loop")):
-        print(f"  {label:<22}{times[name][0]:7.3f} / {times[name][1]:7.3f} ms  x{times[name][1] / pinocchio:.2f}")
-    full = times["full"][1]
-    print(f"  full evaluation / Pinocchio RNEA loop (inverse dynamics alone) = {full / pinocchio:.2f}  "
-          f"(target <= 1.00; median {full:.3f} ms, target <= 1.0 ms)")
+        low, wall, cpu = times[name]
+        print(f"  {label:<22}{low:7.3f} / {wall:7.3f} ms wall (x{wall / times['pinocchio'][1]:.2f}), "
+              f"{cpu:7.3f} ms CPU (x{cpu / times['pinocchio'][2]:.2f})")
+    full, pinocchio = times["full"][1:], times["pinocchio"][1:]
+    print(f"  full evaluation / Pinocchio RNEA loop (inverse dynamics alone) = {full[0] / pinocchio[0]:.2f} wall, "
+          f"{full[1] / pinocchio[1]:.2f} CPU (target <= 1.00; median {full[0]:.3f} ms wall, {full[1]:.3f} ms CPU, "
+          f"target <= 1.0 ms)")
     default = EvaluationSettings(base=base)
     previous = EvaluationSettings(split=Split.PSEUDOINVERSE, constraints=Constraints.PAPER, base=base)
     compared = _interleaved_ms({
