@@ -1,8 +1,9 @@
 """Benchmark of the optimiser's inner loop: one full gait evaluation, and evaluations/s.
 
-Prints the min and median time of one evaluation (plan + dynamics + objectives and
-realisability checks) of Table 3's gait at the sample rate given, on one core, split into
-its stages and timed interleaved with the yardstick: a Python loop over Pinocchio's RNEA
+Prints the min and median wall time and the median CPU time (the process's own, which on
+a shared machine leaves out the time others held the core) of one evaluation (plan +
+dynamics + objectives and realisability checks) of Table 3's gait at the sample rate given,
+on one core, split into its stages and timed interleaved with the yardstick: a Python loop over Pinocchio's RNEA
 on the same samples (inverse dynamics alone); the same full evaluation under the default
 (constrained split, realisable constraints) against the previous default (pseudoinverse
 split, the paper's penalties); and the evaluations per second of a batch of random genomes
@@ -50,18 +51,22 @@ from heeltoe_testing.pinocchio_reference import PinocchioReference
 TABLE3_GENOME = (0.4, 0.15, 0.1, 0.87, 0.9, math.radians(10), math.radians(10), 0.0)
 
 
-def _interleaved_ms(actions: dict[str, Callable[[], object]], repeats: int) -> dict[str, tuple[float, float]]:
-    """(min, median) ms of each action, timed in turn ``repeats`` times after one warm-up
-    each (generated code loaded, caches filled), so load on the machine hits all alike."""
+def _interleaved_ms(actions: dict[str, Callable[[], object]], repeats: int) -> dict[str, tuple[float, float, float]]:
+    """(min, median) wall ms and median CPU ms (this process's, so not the time other
+    processes held the core) of each action, timed in turn ``repeats`` times after one
+    warm-up each (generated code loaded, caches filled), so load on the machine hits all alike."""
     for action in actions.values():
         action()
     times: dict[str, list[float]] = {name: [] for name in actions}
+    cpu: dict[str, list[float]] = {name: [] for name in actions}
     for _ in range(repeats):
         for name, action in actions.items():
-            start = time.perf_counter()
+            start, start_cpu = time.perf_counter(), time.process_time()
             action()
             times[name].append(time.perf_counter() - start)
-    return {name: (1e3 * min(values), 1e3 * statistics.median(values)) for name, values in times.items()}
+            cpu[name].append(time.process_time() - start_cpu)
+    return {name: (1e3 * min(values), 1e3 * statistics.median(values), 1e3 * statistics.median(cpu[name]))
+            for name, values in times.items()}
 
 
 def _random_genomes(count: int, seed: int) -> list[list[float]]:
@@ -142,6 +147,7 @@ def main() -> None:
     parser.add_argument("--processes", type=int, default=None, help="pool size (default: all cores)")
     parser.add_argument("--rounds", type=int, default=5, help="interleaved throughput rounds")
     parser.add_argument("--no-dask", action="store_true", help="leave out the Dask LocalCluster")
+    parser.add_argument("--no-throughput", action="store_true", help="only the single-evaluation figures")
     args = parser.parse_args()
 
     base = dataclasses.replace(GaitParameters(), sample_rate=args.sample_rate)
@@ -157,19 +163,25 @@ def main() -> None:
         "plan": lambda: plan_cycle(params, model),
         "dynamics": lambda: compute_dynamics(cycle, split=args.split),
         "checks": lambda: score_motion(params, model, cycle.q, cycle.qd, dynamics.tau, dynamics.zmp_kinematic,
-                                       dynamics.support_interval, dynamics.feasible, dynamics.reason, settings),
+                                       dynamics.support_interval, dynamics.feasible, dynamics.reason, settings,
+                                       dynamics.foot_point_height),
         "full": lambda: evaluate_gait(params, model, settings),
         "pinocchio": lambda: reference.rnea(cycle.q, cycle.qd, cycle.qdd),
     }, args.repeats)
     print(f"Table 3 gait at 1 km/h, {params.sample_count} samples ({args.sample_rate:g} Hz), split {args.split}, "
-          f"min / median of {args.repeats} interleaved runs on one core:")
+          f"{args.repeats} interleaved runs on one core (load average {os.getloadavg()[0]:.2f}): wall min / median, "
+          f"CPU median (the process's own time: on a loaded machine the fairer figure), each median's ratio to "
+          f"the Pinocchio RNEA loop's:")
     for name, label in (("plan", "plan_cycle"), ("dynamics", "compute_dynamics"),
                         ("checks", "objectives + checks"), ("full", "full evaluation"),
                         ("pinocchio", "Pinocchio RNEA loop")):
-        print(f"  {label:<22}{times[name][0]:7.3f} / {times[name][1]:7.3f} ms")
-    full, pinocchio = times["full"][1], times["pinocchio"][1]
-    print(f"  full evaluation / Pinocchio RNEA loop (inverse dynamics alone) = {full / pinocchio:.2f}  "
-          f"(target <= 1.00; median {full:.3f} ms, target <= 1.0 ms)")
+        low, wall, cpu = times[name]
+        print(f"  {label:<22}{low:7.3f} / {wall:7.3f} ms wall (x{wall / times['pinocchio'][1]:.2f}), "
+              f"{cpu:7.3f} ms CPU (x{cpu / times['pinocchio'][2]:.2f})")
+    full, pinocchio = times["full"][1:], times["pinocchio"][1:]
+    print(f"  full evaluation / Pinocchio RNEA loop (inverse dynamics alone) = {full[0] / pinocchio[0]:.2f} wall, "
+          f"{full[1] / pinocchio[1]:.2f} CPU (target <= 1.00; median {full[0]:.3f} ms wall, {full[1]:.3f} ms CPU, "
+          f"target <= 1.0 ms)")
     default = EvaluationSettings(base=base)
     previous = EvaluationSettings(split=Split.PSEUDOINVERSE, constraints=Constraints.PAPER, base=base)
     compared = _interleaved_ms({
@@ -181,6 +193,8 @@ def main() -> None:
     print(f"  previous default: pseudoinverse split, the paper's penalties {compared['previous'][1]:7.3f} ms  "
           f"(default / previous = {compared['default'][1] / compared['previous'][1]:.2f})")
 
+    if args.no_throughput:
+        return
     fitness = GaitFitness(speed, settings)
     batches = {"random (unplannable ones are cheap)": _random_genomes(args.batch, seed=1),
                "plannable": _plannable_genomes(args.batch, seed=2, speed=speed, settings=settings)}
