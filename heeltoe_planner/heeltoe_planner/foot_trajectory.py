@@ -4,7 +4,7 @@ Times are those of the right foot, which starts the cycle flat at x = 0 as the r
 foot of a double support: flat on [0, T_dm2], rolling on its toe on [T_dm2, T_d],
 swinging on [T_d, T_c], rolling on its heel on [T_c, T_c + T_dm1] and flat at
 x = 2*D_c on [T_c + T_dm1, 2*T_c].  The left foot is the same motion delayed by T_c and
-shifted forward by D_c (``foot_clock``).  While the foot rolls, its ankle follows from q_f by rigid
+shifted forward by D_c (``sample_kernels.foot_clock``).  While the foot rolls, its ankle follows from q_f by rigid
 rotation about the fixed contact edge, so the contact point neither slides nor sinks.
 
 The paper fixes the knots and asks for "appropriate spline curves" with continuous speed
@@ -14,30 +14,30 @@ default is the planner's original choice), every option C2 through the same knot
 
 from __future__ import annotations
 
-import itertools
-from collections.abc import Sequence
 from dataclasses import dataclass
 from enum import Enum
 
 import numpy as np
 
 from heeltoe_planner.gait_parameters import GaitParameters
-from heeltoe_planner.kinematics import rotate_with_derivative
 from heeltoe_planner.phases import FootPhase
 from heeltoe_planner.robot_model import Leg
+from heeltoe_planner.sample_kernels import rolling_ankle
 from heeltoe_planner.splines import (
     PiecewisePolynomial,
     clamped_spline,
     concatenate,
     constant,
-    in_sorted_runs,
     quintic_hermite,
     shape_preserving_rates,
 )
 
-_PHASE_ORDER = np.array(
+PHASE_ORDER = np.array(
     [FootPhase.FLAT, FootPhase.TOE, FootPhase.SWING, FootPhase.HEEL, FootPhase.FLAT], dtype=np.int8
 )
+"""The FootPhase of each phase of ``FootTrajectory.phase_starts``."""
+SWING_PHASE, FIRST_HEEL_PHASE = 2, 3
+"""The swing's phase; the phases from FIRST_HEEL_PHASE on pivot on the heel, the earlier on the toe."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -90,8 +90,8 @@ def _pitch_curve(knots: list[float], values: list[float], kind: PitchInterpolati
 
 
 def _swing_curve(
-    knots: list[float], lift_off: tuple[np.ndarray, ...], mid: tuple[float, float],
-    strike: tuple[np.ndarray, ...], kind: SwingInterpolation,
+    knots: list[float], lift_off: tuple[float, ...], mid: tuple[float, float],
+    strike: tuple[float, ...], kind: SwingInterpolation,
 ) -> PiecewisePolynomial:
     """Swing ankle (x, z) over ``knots`` = [T_d, T_d + T_sm, T_c] (s), joining the rolling
     states ``lift_off`` and ``strike`` (x, z, x', z', x'', z'') to C2."""
@@ -104,44 +104,15 @@ def _swing_curve(
     return quintic_hermite(knots, values, rates, accelerations)
 
 
-def _rolling_ankle(
-    contact: Sequence[np.ndarray | float],
-    offset: Sequence[np.ndarray | float],
-    pitch: np.ndarray | float,
-    rate: np.ndarray | float,
-    acceleration: np.ndarray | float,
-) -> tuple[np.ndarray, ...]:
-    """Ankle x, z and derivatives of a foot pivoting on the ground point ``contact`` (m).
-
-    ``offset`` is the contact point (x, z) in the foot frame; ankle = contact - R(q) offset.
-    Returns (x, z, x', z', x'', z'').
-    """
-    (rotated_x, rotated_z), (turned_x, turned_z) = rotate_with_derivative(pitch, offset)
-    rate_squared = rate * rate
-    return (
-        contact[0] - rotated_x,
-        contact[1] - rotated_z,
-        -turned_x * rate,
-        -turned_z * rate,
-        rotated_x * rate_squared - turned_x * acceleration,
-        rotated_z * rate_squared - turned_z * acceleration,
-    )
-
-
-def foot_clock(params: GaitParameters, times: np.ndarray, side: int) -> tuple[np.ndarray, np.ndarray]:
-    """Each time (s) as (time within the right foot's cycle [0, 2*T_c), forward x offset in m).
-
-    The right foot (side 0) starts its cycle at t = 0 at x = 0; the left (side 1) is the
-    same motion delayed by T_c and shifted by D_c.  Every cycle advances 2*D_c.
-    """
-    period = params.cycle_period
-    shifted = np.asarray(times, dtype=float) - side * params.step_period
-    cycles = np.floor(shifted / period)
-    return shifted - cycles * period, side * params.step_length + cycles * (2.0 * params.step_length)
+def _rolling_ankle(contact: tuple[float, float], offset: tuple[float, float], pitch: float, rate: float,
+                  acceleration: float) -> tuple[float, ...]:
+    """Ankle (x, z, x', z', x'', z'') of a foot pivoting on the ground point ``contact`` (m)
+    at foot pitch ``pitch`` (rad) and its rate and acceleration (see ``rolling_ankle``)."""
+    return tuple(float(value) for value in rolling_ankle(*contact, *offset, pitch, rate, acceleration))
 
 
 class FootTrajectory:
-    """One foot's continuous motion over the right foot's cycle [0, 2*T_c) (see foot_clock)."""
+    """One foot's continuous motion over the right foot's cycle [0, 2*T_c) (see ``sample_kernels.foot_clock``)."""
 
     def __init__(self, params: GaitParameters, leg: Leg, interpolation: FootInterpolation = FootInterpolation()) -> None:
         period = params.cycle_period
@@ -172,45 +143,19 @@ class FootTrajectory:
         mid_values = (params.swing_mid_x, leg.ankle_height + params.swing_height)
         self.swing = _swing_curve([double, swing_mid, step], lift_off, mid_values, strike, interpolation.swing)
         """Swing ankle (x, z) over [T_d, T_c] (m), matching the rolling motion to C2 at both ends."""
-        self._pivots = [(self.toe_contact, leg.toe)] * 2 + [None] + [(self.heel_contact, leg.heel)] * 2
-        """Per phase of ``phase_starts``: the (ground point, foot-frame offset) it pivots on, None in swing."""
-        self._flat_states = [self._flat_state(self.toe_contact, leg.toe), None, None, None,
-                             self._flat_state(self.heel_contact, leg.heel)]
-        """Per phase: the constant (3, 3, 1) state of a flat foot, None while it moves."""
-
-    @staticmethod
-    def _flat_state(contact: tuple[float, float], offset: tuple[float, float]) -> np.ndarray:
-        """The state (3, 3, 1) of a foot resting flat (pitch 0) on ``contact`` (m)."""
-        ankle = _rolling_ankle(contact, offset, 0.0, 0.0, 0.0)
-        state = np.zeros((3, 3, 1))
-        state[:, :2, 0] = np.reshape(ankle, (3, 2))
-        return state
+        self.pivots = np.array([[*self.toe_contact, *leg.toe], [*self.heel_contact, *leg.heel]])
+        """Toe and heel pivots (2, 4): ground contact x, z and its foot-frame offset x, z (m)."""
 
     def evaluate(self, local: np.ndarray, x_offset: np.ndarray) -> FootMotion:
-        """Ankle pose, its derivatives and phase at cycle times ``local`` (s), shifted by ``x_offset`` (m)."""
+        """Ankle pose, its derivatives and phase at cycle times ``local`` (s, any order; see
+        ``sample_kernels.foot_clock``), shifted forward by ``x_offset`` (m)."""
         local = np.asarray(local, dtype=float)
+        phase = np.searchsorted(self.phase_starts, local, side="right") - 1
+        pitch = self.pitch(local)[:, 0]
+        pivot = self.pivots[(phase >= FIRST_HEEL_PHASE).astype(np.intp)].T  # (4, N)
+        rolling = np.array(rolling_ankle(*pivot, *pitch)).reshape(3, 2, -1)
         state = np.empty((3, 3, local.shape[0]))
-        in_sorted_runs(local, self._evaluate_sorted, state)
+        state[:, :2] = np.where(phase == SWING_PHASE, self.swing(local), rolling)
+        state[:, 2] = pitch
         state[0, 0] += x_offset
-        phase = _PHASE_ORDER[np.searchsorted(self.phase_starts, local, side="right") - 1]
-        return FootMotion(state=state, phase=phase)
-
-    def _evaluate_sorted(self, local: np.ndarray, out: np.ndarray) -> None:
-        """Write the unshifted state (3, 3, N) at non-decreasing ``local`` (s) into ``out``,
-        each phase evaluated only on its own samples."""
-        bounds = [0, *np.searchsorted(local, self.phase_starts[1:]).tolist(), local.shape[0]]
-        for index, (low, high) in enumerate(itertools.pairwise(bounds)):
-            if low == high:
-                continue
-            part = out[..., low:high]
-            flat = self._flat_states[index]
-            if flat is not None:
-                part[:] = flat
-                continue
-            times = local[low:high]
-            self.pitch.evaluate_sorted(times, part[:, 2:])
-            pivot = self._pivots[index]
-            if pivot is None:
-                self.swing.evaluate_sorted(times, part[:, :2])
-            else:
-                part[:, :2] = np.reshape(_rolling_ankle(*pivot, *part[:, 2]), (3, 2, -1))
+        return FootMotion(state=state, phase=PHASE_ORDER[phase])

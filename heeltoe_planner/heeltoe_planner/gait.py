@@ -13,13 +13,14 @@ from dataclasses import dataclass
 import numpy as np
 
 from heeltoe_planner.errors import GaitParameterError, GaitPlanningError, InverseKinematicsError
-from heeltoe_planner.foot_trajectory import FootInterpolation, FootMotion, FootTrajectory, foot_clock
+from heeltoe_planner.foot_trajectory import FootInterpolation, FootMotion, FootTrajectory
 from heeltoe_planner.gait_parameters import GaitParameters, validate
 from heeltoe_planner.hip_trajectory import HipTrajectory
 from heeltoe_planner.inverse_kinematics import DEFAULT_MIN_KNEE_ANGLE, solve_legs
 from heeltoe_planner.kinematics import rotate
 from heeltoe_planner.phases import FootPhase
 from heeltoe_planner.robot_model import RobotModel
+from heeltoe_planner.sample_kernels import foot_clock
 
 __all__ = [
     "GaitCycle",
@@ -75,7 +76,7 @@ class GaitTrajectory:
         """Right and left foot motions (one shared object when the feet are alike)."""
 
     def evaluate(self, times: np.ndarray, min_knee_angle: float = DEFAULT_MIN_KNEE_ANGLE) -> GaitCycle:
-        """All coordinates, their analytic rates and accelerations at ``times`` (s).
+        """All coordinates, their analytic rates and accelerations at ``times`` (s), any order.
 
         Raises InverseKinematicsError (side, sample index into ``times``, time, amount)
         for the earliest sample at which a leg cannot reach its ankle or its knee angle
@@ -96,7 +97,8 @@ class GaitTrajectory:
 
     def evaluate_feet(self, times: np.ndarray) -> FootMotion:
         """Both feet at ``times``, right then left stacked along the sample axis (2N)."""
-        clocks = [foot_clock(self.params, times, side) for side in (0, 1)]
+        times = np.asarray(times, dtype=float)
+        clocks = [foot_clock(times, side, self.params.step_period, self.params.step_length) for side in (0, 1)]
         if self.feet[0] is self.feet[1]:
             local, x_offset = (np.concatenate(parts) for parts in zip(*clocks))
             return self.feet[0].evaluate(local, x_offset)
@@ -110,6 +112,26 @@ class GaitTrajectory:
         """The uniform sample times of one cycle: k * 2*T_c / N, k = 0..N-1 (s)."""
         count = self.params.sample_count
         return np.arange(count) * (self.params.cycle_period / count)
+
+
+def gait_cycle(params: GaitParameters, model: RobotModel, times: np.ndarray, coordinates: np.ndarray,
+               ankle: np.ndarray, phase: np.ndarray, knee: np.ndarray) -> GaitCycle:
+    """A GaitCycle from sample arrays: ``coordinates`` (3, N, 9) [q, qd, qdd]; ``ankle``
+    (3, 3, 2, N) [order] x [x, z, pitch] x side; ``phase`` (N, 2); ``knee`` (2, 2, N) [x, z] x side."""
+    ankle_by_sample = ankle.transpose(0, 3, 2, 1)
+    return GaitCycle(
+        time=times,
+        q=coordinates[0],
+        qd=coordinates[1],
+        qdd=coordinates[2],
+        ankle=ankle_by_sample[0],
+        ankle_d=ankle_by_sample[1],
+        ankle_dd=ankle_by_sample[2],
+        knee=knee.transpose(2, 1, 0),
+        phase=np.asarray(phase, dtype=np.int8),
+        params=params,
+        model=model,
+    )
 
 
 def solve_motion(
@@ -129,27 +151,15 @@ def solve_motion(
     as ``GaitTrajectory.evaluate`` does.
     """
     count = times.shape[0]
-    hip_joints = np.broadcast_to(hip[:, :, None, :], (3, 2, 2, count)).copy()
+    hip_joints = np.empty((3, 2, 2, count))
+    hip_joints[:] = hip[:, :, None, :]
     hip_joints[0] += np.array([leg.hip for leg in model.legs]).T[:, :, None]
     joints = solve_legs(model.legs, times, hip_joints, ankle, min_knee_angle)
     coordinates = np.zeros((3, count, 9))
     by_leg = coordinates.reshape(3, count, 3, 3)  # [order, sample, right/left/base, 3]
     by_leg[:, :, :2] = joints.motion.transpose(0, 3, 2, 1)
     by_leg[:, :, 2, :2] = hip.transpose(0, 2, 1)
-    ankle_by_sample = ankle.transpose(0, 3, 2, 1)
-    return GaitCycle(
-        time=times,
-        q=coordinates[0],
-        qd=coordinates[1],
-        qdd=coordinates[2],
-        ankle=ankle_by_sample[0],
-        ankle_d=ankle_by_sample[1],
-        ankle_dd=ankle_by_sample[2],
-        knee=joints.knee.transpose(2, 1, 0),
-        phase=np.asarray(phase, dtype=np.int8),
-        params=params,
-        model=model,
-    )
+    return gait_cycle(params, model, times, coordinates, ankle, phase, joints.knee)
 
 
 def plan_cycle(

@@ -9,6 +9,7 @@ from __future__ import annotations
 import numpy as np
 
 from heeltoe_planner.gait_parameters import GaitParameters
+from heeltoe_planner.sample_kernels import periodic_time
 from heeltoe_planner.splines import periodic_cubic_spline
 
 
@@ -33,19 +34,13 @@ class HipTrajectory:
         z_times = np.array([0.5 * double, double + half_single, step + 0.5 * double, step + double + half_single])
         self.z = periodic_cubic_spline(np.append(z_times, z_times[0] + self.period), [low, high, low, high, low])
         """z_h over [T_d/2, T_d/2 + 2*T_c] (m)."""
-        self._z_start = z_times[0]
 
     def evaluate(self, times: np.ndarray) -> np.ndarray:
         """Hip [position, velocity, acceleration] x [x, z] at ``times`` (N,): array (3, 2, N) (m, s)."""
         times = np.asarray(times, dtype=float)
         result = np.empty((3, 2, times.shape[0]))
-        result[:, :1] = self.x_drift(self._reduce(times, 0.0))
+        result[:, :1] = self.x_drift(periodic_time(times, float(self.x_drift.breaks[0]), self.period))
         result[0, 0] += self.speed * times
         result[1, 0] += self.speed
-        result[:, 1:] = self.z(self._reduce(times, self._z_start))
+        result[:, 1:] = self.z(periodic_time(times, float(self.z.breaks[0]), self.period))
         return result
-
-    def _reduce(self, times: np.ndarray, start: float) -> np.ndarray:
-        """``times`` (s) moved by whole periods into [start, start + 2*T_c)."""
-        shifted = times - start
-        return times - self.period * np.floor(shifted / self.period)

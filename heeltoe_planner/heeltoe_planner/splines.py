@@ -4,8 +4,8 @@ quintic Hermite curves through given knot states.
 Each curve is built by solving one small linear system (all output dimensions at once,
 as columns of the right-hand side) with LAPACK dgesv directly: numpy.linalg.solve's
 checks cost more than the solve for these ~20x20 systems.  It is evaluated, with its
-first two derivatives, on each interval's own slice of sorted sample times as one small
-matrix product with the powers of the local time.
+first two derivatives, at all sample times at once (``sample_kernels.polynomial_derivatives``
+on each sample's interval coefficients).
 """
 
 from __future__ import annotations
@@ -13,11 +13,13 @@ from __future__ import annotations
 import bisect
 import functools
 import itertools
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 
 import numpy as np
 from numpy.typing import ArrayLike
 from scipy.linalg.lapack import dgesv
+
+from heeltoe_planner.sample_kernels import polynomial_derivatives
 
 _MAX_DEGREE = 5
 _ORDERS = np.arange(_MAX_DEGREE + 1, dtype=float)
@@ -47,73 +49,22 @@ class PiecewisePolynomial:
         """Per interval, the highest power that may have a nonzero coefficient."""
 
     @functools.cached_property
-    def _tables(self) -> list[np.ndarray]:
-        """Per interval, the (3, dims, degree+1) coefficients of the powers 0..degree of the
-        local time in [value, first, second derivative] x dim, trimmed to its own degree."""
-        value = self.coefficients
-        first = np.zeros_like(value)
-        first[..., :-1] = value[..., 1:] * _ORDERS[1:]
-        second = np.zeros_like(value)
-        second[..., :-1] = first[..., 1:] * _ORDERS[1:]
-        tables = np.stack((value, first, second), axis=1)  # (n, 3, dims, 6)
-        return [table[..., : degree + 1] for table, degree in zip(tables, self.degrees)]
+    def _power_table(self) -> np.ndarray:
+        """The coefficients as (6 * dims, n): power-major rows, one column per interval."""
+        return np.ascontiguousarray(self.coefficients.transpose(2, 1, 0)).reshape(-1, self.coefficients.shape[0])
 
     def __call__(self, times: np.ndarray) -> np.ndarray:
-        """Value, first and second time derivative at ``times`` (N,): array (3, dims, N)."""
+        """Value, first and second time derivative at ``times`` (N,), in any order: array (3, dims, N)."""
         times = np.asarray(times, dtype=float)
-        result = np.empty((3, self.dims, times.shape[0]))
-        in_sorted_runs(times, self.evaluate_sorted, result)
-        return result
-
-    def evaluate_sorted(self, times: np.ndarray, out: np.ndarray) -> None:
-        """Write ``self(times)`` for non-decreasing ``times`` (s) into ``out`` (3, dims, N):
-        each interval's polynomial is evaluated only on its own slice of samples."""
-        bounds = [0, *np.searchsorted(times, self.breaks[1:-1]).tolist(), times.shape[0]]
-        for start, table, low, high in zip(self.breaks.tolist(), self._tables, bounds, bounds[1:]):
-            if low == high:
-                continue
-            size = table.shape[-1]
-            if size == 1:
-                out[..., low:high] = table
-                continue
-            powers = np.empty((size, high - low))
-            powers[0] = 1.0
-            np.subtract(times[low:high], start, out=powers[1])
-            for power in range(2, size):
-                np.multiply(powers[power - 1], powers[1], out=powers[power])
-            np.matmul(table, powers, out=out[..., low:high])
+        index = np.searchsorted(self.breaks[1:-1], times, side="right")
+        c = np.take(self._power_table, index, axis=1).reshape(_MAX_DEGREE + 1, self.dims, -1)
+        return np.array(polynomial_derivatives(c[0], c[1], c[2], c[3], c[4], c[5], times - self.breaks[index]))
 
     def derivatives_at(self, time: float) -> np.ndarray:
         """Value, first and second derivative at one time: array (3, dims)."""
         index = min(max(bisect.bisect_right(self.breaks.tolist(), time) - 1, 0), len(self.coefficients) - 1)
-        table = self._tables[index]
-        local = time - float(self.breaks[index])
-        return table @ local ** _ORDERS[: table.shape[-1]]
-
-
-_MAX_RUNS = 8
-"""More sorted runs than this and sorting the times is cheaper than evaluating run by run."""
-
-
-def in_sorted_runs(
-    times: np.ndarray, evaluate_sorted: Callable[[np.ndarray, np.ndarray], None], out: np.ndarray
-) -> None:
-    """Fill ``out`` (..., N) with ``evaluate_sorted(times, out)`` for any order of ``times`` (N,).
-
-    ``evaluate_sorted`` needs non-decreasing times; it is called on each maximal sorted run
-    of ``times`` (e.g. the two runs of times reduced modulo a period), or, for many runs,
-    once on the stably sorted times, whose results are then put back in order.
-    """
-    descents = np.flatnonzero(times[1:] < times[:-1])
-    if descents.shape[0] < _MAX_RUNS:
-        bounds = [0, *(descents + 1).tolist(), times.shape[0]]
-        for low, high in itertools.pairwise(bounds):
-            evaluate_sorted(times[low:high], out[..., low:high])
-        return
-    order = np.argsort(times, kind="stable")
-    ordered = np.empty_like(out)
-    evaluate_sorted(times[order], ordered)
-    out[..., order] = ordered
+        c = self.coefficients[index].T  # (6, dims)
+        return np.array(polynomial_derivatives(c[0], c[1], c[2], c[3], c[4], c[5], time - float(self.breaks[index])))
 
 
 def _end_rows(degree: int, length: float) -> tuple[list[float], list[float], list[float]]:

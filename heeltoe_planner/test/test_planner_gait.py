@@ -14,7 +14,6 @@ from heeltoe_planner.foot_trajectory import (
     FootTrajectory,
     PitchInterpolation,
     SwingInterpolation,
-    foot_clock,
 )
 from heeltoe_planner.gait import (
     GaitTrajectory,
@@ -27,6 +26,7 @@ from heeltoe_planner.hip_trajectory import HipTrajectory
 from heeltoe_planner.kinematics import forward_kinematics, point_velocities
 from heeltoe_planner.phases import FootPhase
 from heeltoe_planner.robot_model import load_robot_model
+from heeltoe_planner.sample_kernels import foot_clock
 
 MODEL = load_robot_model()
 LEG = MODEL.right
@@ -303,7 +303,7 @@ def test_table3_hips_cannot_walk_without_heel_off():
     count = round(2 * params.step_period * params.sample_rate)
     times = np.arange(count) * (2 * params.step_period / count)
     hip = HipTrajectory(params).evaluate(times)[0] + np.array(MODEL.right.hip)[:, None]
-    ankle = FootTrajectory(params, MODEL.right).evaluate(*foot_clock(params, times, 0)).state[0, :2]
+    ankle = FootTrajectory(params, MODEL.right).evaluate(*foot_clock(times, 0, params.step_period, params.step_length)).state[0, :2]
     excess = np.hypot(*(ankle - hip)) - (LEG.thigh_length + LEG.shank_length)
     first = int(np.flatnonzero(excess > 0)[0])
     with pytest.raises(InverseKinematicsError) as raised:

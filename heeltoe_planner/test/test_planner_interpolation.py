@@ -37,8 +37,10 @@ def test_the_default_interpolation_is_the_original_planner(name):
     reference = np.load(REFERENCE)
     cycle = GaitTrajectory(params, MODEL).evaluate(np.linspace(0.0, params.cycle_period, 97, endpoint=False))
     for field in ("q", "qd", "qdd", "ankle", "ankle_d", "ankle_dd"):
-        # Bit-identical on the machine that wrote the file; 1e-12 leaves room for another BLAS build.
-        np.testing.assert_allclose(getattr(cycle, field), reference[f"{name}/{field}"], rtol=0, atol=1e-12,
+        # Equal to rounding: the curves are now evaluated by Horner's scheme instead of a matrix
+        # product with the powers of the local time, which moves the last bits of values up to
+        # ~100 rad/s^2 (qdd) by up to ~1e-12 absolute, ~1e-14 relative; hence rtol 1e-13 too.
+        np.testing.assert_allclose(getattr(cycle, field), reference[f"{name}/{field}"], rtol=1e-13, atol=1e-12,
                                    err_msg=field)
 
 
