@@ -28,6 +28,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from heeltoe_dynamics.compiled_planning import plan_cycle
 from heeltoe_dynamics.contacts import Split
 from heeltoe_dynamics.dynamics import DynamicsResult, compute_dynamics
 from heeltoe_optimizer.objectives import (
@@ -48,7 +49,6 @@ from heeltoe_optimizer.search_space import decode
 from heeltoe_patterns.pattern_store import Objective
 from heeltoe_planner.errors import GaitPlanningError
 from heeltoe_planner.foot_trajectory import FootInterpolation
-from heeltoe_planner.gait import plan_cycle
 from heeltoe_planner.gait_parameters import GaitParameters
 from heeltoe_planner.robot_model import JOINT_NAMES, RobotModel, load_robot_model
 from heeltoe_ros.choices import Choice, parse_choice
