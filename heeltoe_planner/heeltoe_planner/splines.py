@@ -90,42 +90,46 @@ def _solve(
     first and second derivatives; ``start``/``end`` (2, dims): velocity and acceleration
     at the ends.  ``values`` (n+1, dims); each dimension is one right-hand-side column.
     """
-    lengths = np.diff(knots)
-    if np.any(lengths <= 0.0):
+    knot_list = knots.tolist()
+    lengths = [after - before for before, after in itertools.pairwise(knot_list)]
+    if not all(length > 0.0 for length in lengths):
         raise ValueError(f"spline knots must increase strictly, got {knots}")
     segments = len(degrees)
     offsets = [0]
     for degree in degrees:
         offsets.append(offsets[-1] + degree + 1)
     size = offsets[-1]
-    matrix = np.zeros((size, size))
+    # Built as Python rows and converted once: a few hundred numpy element writes cost more
+    # than the solve.
+    rows = [[0.0] * size for _ in range(size)]
     rhs = np.zeros((size, values.shape[1]))
     rhs[0 : 2 * segments : 2] = values[:-1]
     rhs[1 : 2 * segments : 2] = values[1:]
-    ends = [_end_rows(degree, length) for degree, length in zip(degrees, lengths.tolist())]
+    ends = [_end_rows(degree, length) for degree, length in zip(degrees, lengths)]
     for segment in range(segments):
         column = offsets[segment]
-        matrix[2 * segment, column] = 1.0
-        matrix[2 * segment + 1, column : offsets[segment + 1]] = ends[segment][0]
+        rows[2 * segment][column] = 1.0
+        rows[2 * segment + 1][column : offsets[segment + 1]] = ends[segment][0]
     row = 2 * segments
     joins = [(s, s + 1) for s in range(segments - 1)]
     if periodic:
         joins.append((segments - 1, 0))
     for left, right in joins:
         for order in (1, 2):
-            matrix[row, offsets[left] : offsets[left + 1]] = ends[left][order]
-            matrix[row, offsets[right] + order] -= float(order)  # d^order/dt^order of t^order at 0
+            rows[row][offsets[left] : offsets[left + 1]] = ends[left][order]
+            rows[row][offsets[right] + order] -= float(order)  # d^order/dt^order of t^order at 0
             row += 1
     if start is not None:
-        matrix[row, 1] = 1.0
-        matrix[row + 1, 2] = 2.0
+        rows[row][1] = 1.0
+        rows[row + 1][2] = 2.0
         rhs[row : row + 2] = start
         row += 2
     if end is not None:
         for order in (1, 2):
-            matrix[row, offsets[-2] :] = ends[-1][order]
+            rows[row][offsets[-2] :] = ends[-1][order]
             row += 1
         rhs[row - 2 : row] = end
+    matrix = np.array(rows)
     _, _, solution, info = dgesv(matrix, rhs)
     if info != 0:
         raise ValueError(f"spline system is singular (LAPACK dgesv info {info})")
