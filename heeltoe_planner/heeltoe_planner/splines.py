@@ -30,23 +30,17 @@ class PiecewisePolynomial:
 
     ``breaks`` (n+1,) are increasing times (s); ``coefficients`` (n, dims, 6) hold, per
     interval and output dimension, the coefficients of powers 0..5 of the local time
-    ((n, 6) is taken as dims = 1); ``degrees`` (n,), if given, bounds each interval's
-    nonzero powers (found from the coefficients otherwise).  Outside [breaks[0], breaks[-1]] the first or last
+    ((n, 6) is taken as dims = 1).  Outside [breaks[0], breaks[-1]] the first or last
     polynomial is extended.
     """
 
-    def __init__(self, breaks: np.ndarray, coefficients: np.ndarray, degrees: Sequence[int] | None = None) -> None:
+    def __init__(self, breaks: np.ndarray, coefficients: np.ndarray) -> None:
         self.breaks = np.asarray(breaks, dtype=float)
         coefficients = np.asarray(coefficients, dtype=float)
         if coefficients.ndim == 2:
             coefficients = coefficients[:, None, :]
         self.coefficients = coefficients
         self.dims = coefficients.shape[1]
-        if degrees is None:
-            used = np.any(coefficients != 0.0, axis=1)  # (n, 6): powers with a nonzero coefficient
-            degrees = ((_MAX_DEGREE - np.argmax(used[:, ::-1], axis=1)) * used.any(axis=1)).tolist()
-        self.degrees: list[int] = list(degrees)
-        """Per interval, the highest power that may have a nonzero coefficient."""
 
     @functools.cached_property
     def _power_table(self) -> np.ndarray:
@@ -136,7 +130,7 @@ def _solve(
     coefficients = np.zeros((segments, values.shape[1], _MAX_DEGREE + 1))
     for segment in range(segments):
         coefficients[segment, :, : degrees[segment] + 1] = solution[offsets[segment] : offsets[segment + 1]].T
-    return PiecewisePolynomial(knots, coefficients, degrees)
+    return PiecewisePolynomial(knots, coefficients)
 
 
 def periodic_cubic_spline(knots: ArrayLike, values: ArrayLike) -> PiecewisePolynomial:
@@ -184,7 +178,6 @@ def concatenate(pieces: Sequence[PiecewisePolynomial]) -> PiecewisePolynomial:
     return PiecewisePolynomial(
         np.concatenate(breaks),
         np.concatenate([piece.coefficients for piece in pieces]),
-        [degree for piece in pieces for degree in piece.degrees],
     )
 
 
@@ -192,7 +185,7 @@ def constant(start: float, stop: float, value: float) -> PiecewisePolynomial:
     """The constant ``value`` on [start, stop]."""
     coefficients = np.zeros((1, 1, _MAX_DEGREE + 1))
     coefficients[0, 0, 0] = value
-    return PiecewisePolynomial(np.array([start, stop]), coefficients, [0])
+    return PiecewisePolynomial(np.array([start, stop]), coefficients)
 
 
 def quintic_hermite(
@@ -217,7 +210,7 @@ def quintic_hermite(
         matrix = np.vstack((start_rows, np.array(_end_rows(_MAX_DEGREE, length))))
         rhs = np.vstack([state[segment] for state in states] + [state[segment + 1] for state in states])
         coefficients[segment] = np.linalg.solve(matrix, rhs).T
-    return PiecewisePolynomial(knot_times, coefficients, [_MAX_DEGREE] * len(lengths))
+    return PiecewisePolynomial(knot_times, coefficients)
 
 
 def shape_preserving_rates(knots: ArrayLike, values: ArrayLike) -> np.ndarray:
