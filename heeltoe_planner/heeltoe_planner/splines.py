@@ -4,8 +4,8 @@ quintic Hermite curves through given knot states.
 Each curve is built by solving one small linear system (all output dimensions at once,
 as columns of the right-hand side) with LAPACK dgesv directly: numpy.linalg.solve's
 checks cost more than the solve for these ~20x20 systems.  It is evaluated, with its
-first two derivatives, on each interval's own slice of sorted sample times as one small
-matrix product with the powers of the local time.
+first two derivatives, at all sample times at once (``sample_kernels.polynomial_derivatives``
+on each sample's interval coefficients).
 """
 
 from __future__ import annotations
@@ -13,11 +13,13 @@ from __future__ import annotations
 import bisect
 import functools
 import itertools
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 
 import numpy as np
 from numpy.typing import ArrayLike
 from scipy.linalg.lapack import dgesv
+
+from heeltoe_planner.sample_kernels import polynomial_derivatives
 
 _MAX_DEGREE = 5
 _ORDERS = np.arange(_MAX_DEGREE + 1, dtype=float)
@@ -28,92 +30,35 @@ class PiecewisePolynomial:
 
     ``breaks`` (n+1,) are increasing times (s); ``coefficients`` (n, dims, 6) hold, per
     interval and output dimension, the coefficients of powers 0..5 of the local time
-    ((n, 6) is taken as dims = 1); ``degrees`` (n,), if given, bounds each interval's
-    nonzero powers (found from the coefficients otherwise).  Outside [breaks[0], breaks[-1]] the first or last
+    ((n, 6) is taken as dims = 1).  Outside [breaks[0], breaks[-1]] the first or last
     polynomial is extended.
     """
 
-    def __init__(self, breaks: np.ndarray, coefficients: np.ndarray, degrees: Sequence[int] | None = None) -> None:
+    def __init__(self, breaks: np.ndarray, coefficients: np.ndarray) -> None:
         self.breaks = np.asarray(breaks, dtype=float)
         coefficients = np.asarray(coefficients, dtype=float)
         if coefficients.ndim == 2:
             coefficients = coefficients[:, None, :]
         self.coefficients = coefficients
         self.dims = coefficients.shape[1]
-        if degrees is None:
-            used = np.any(coefficients != 0.0, axis=1)  # (n, 6): powers with a nonzero coefficient
-            degrees = ((_MAX_DEGREE - np.argmax(used[:, ::-1], axis=1)) * used.any(axis=1)).tolist()
-        self.degrees: list[int] = list(degrees)
-        """Per interval, the highest power that may have a nonzero coefficient."""
 
     @functools.cached_property
-    def _tables(self) -> list[np.ndarray]:
-        """Per interval, the (3, dims, degree+1) coefficients of the powers 0..degree of the
-        local time in [value, first, second derivative] x dim, trimmed to its own degree."""
-        value = self.coefficients
-        first = np.zeros_like(value)
-        first[..., :-1] = value[..., 1:] * _ORDERS[1:]
-        second = np.zeros_like(value)
-        second[..., :-1] = first[..., 1:] * _ORDERS[1:]
-        tables = np.stack((value, first, second), axis=1)  # (n, 3, dims, 6)
-        return [table[..., : degree + 1] for table, degree in zip(tables, self.degrees)]
+    def _power_table(self) -> np.ndarray:
+        """The coefficients as (6 * dims, n): power-major rows, one column per interval."""
+        return np.ascontiguousarray(self.coefficients.transpose(2, 1, 0)).reshape(-1, self.coefficients.shape[0])
 
     def __call__(self, times: np.ndarray) -> np.ndarray:
-        """Value, first and second time derivative at ``times`` (N,): array (3, dims, N)."""
+        """Value, first and second time derivative at ``times`` (N,), in any order: array (3, dims, N)."""
         times = np.asarray(times, dtype=float)
-        result = np.empty((3, self.dims, times.shape[0]))
-        in_sorted_runs(times, self.evaluate_sorted, result)
-        return result
-
-    def evaluate_sorted(self, times: np.ndarray, out: np.ndarray) -> None:
-        """Write ``self(times)`` for non-decreasing ``times`` (s) into ``out`` (3, dims, N):
-        each interval's polynomial is evaluated only on its own slice of samples."""
-        bounds = [0, *np.searchsorted(times, self.breaks[1:-1]).tolist(), times.shape[0]]
-        for start, table, low, high in zip(self.breaks.tolist(), self._tables, bounds, bounds[1:]):
-            if low == high:
-                continue
-            size = table.shape[-1]
-            if size == 1:
-                out[..., low:high] = table
-                continue
-            powers = np.empty((size, high - low))
-            powers[0] = 1.0
-            np.subtract(times[low:high], start, out=powers[1])
-            for power in range(2, size):
-                np.multiply(powers[power - 1], powers[1], out=powers[power])
-            np.matmul(table, powers, out=out[..., low:high])
+        index = np.searchsorted(self.breaks[1:-1], times, side="right")
+        c = np.take(self._power_table, index, axis=1).reshape(_MAX_DEGREE + 1, self.dims, -1)
+        return np.array(polynomial_derivatives(c[0], c[1], c[2], c[3], c[4], c[5], times - self.breaks[index]))
 
     def derivatives_at(self, time: float) -> np.ndarray:
         """Value, first and second derivative at one time: array (3, dims)."""
         index = min(max(bisect.bisect_right(self.breaks.tolist(), time) - 1, 0), len(self.coefficients) - 1)
-        table = self._tables[index]
-        local = time - float(self.breaks[index])
-        return table @ local ** _ORDERS[: table.shape[-1]]
-
-
-_MAX_RUNS = 8
-"""More sorted runs than this and sorting the times is cheaper than evaluating run by run."""
-
-
-def in_sorted_runs(
-    times: np.ndarray, evaluate_sorted: Callable[[np.ndarray, np.ndarray], None], out: np.ndarray
-) -> None:
-    """Fill ``out`` (..., N) with ``evaluate_sorted(times, out)`` for any order of ``times`` (N,).
-
-    ``evaluate_sorted`` needs non-decreasing times; it is called on each maximal sorted run
-    of ``times`` (e.g. the two runs of times reduced modulo a period), or, for many runs,
-    once on the stably sorted times, whose results are then put back in order.
-    """
-    descents = np.flatnonzero(times[1:] < times[:-1])
-    if descents.shape[0] < _MAX_RUNS:
-        bounds = [0, *(descents + 1).tolist(), times.shape[0]]
-        for low, high in itertools.pairwise(bounds):
-            evaluate_sorted(times[low:high], out[..., low:high])
-        return
-    order = np.argsort(times, kind="stable")
-    ordered = np.empty_like(out)
-    evaluate_sorted(times[order], ordered)
-    out[..., order] = ordered
+        c = self.coefficients[index].T  # (6, dims)
+        return np.array(polynomial_derivatives(c[0], c[1], c[2], c[3], c[4], c[5], time - float(self.breaks[index])))
 
 
 def _end_rows(degree: int, length: float) -> tuple[list[float], list[float], list[float]]:
@@ -139,49 +84,53 @@ def _solve(
     first and second derivatives; ``start``/``end`` (2, dims): velocity and acceleration
     at the ends.  ``values`` (n+1, dims); each dimension is one right-hand-side column.
     """
-    lengths = np.diff(knots)
-    if np.any(lengths <= 0.0):
+    knot_list = knots.tolist()
+    lengths = [after - before for before, after in itertools.pairwise(knot_list)]
+    if not all(length > 0.0 for length in lengths):
         raise ValueError(f"spline knots must increase strictly, got {knots}")
     segments = len(degrees)
     offsets = [0]
     for degree in degrees:
         offsets.append(offsets[-1] + degree + 1)
     size = offsets[-1]
-    matrix = np.zeros((size, size))
+    # Built as Python rows and converted once: a few hundred numpy element writes cost more
+    # than the solve.
+    rows = [[0.0] * size for _ in range(size)]
     rhs = np.zeros((size, values.shape[1]))
     rhs[0 : 2 * segments : 2] = values[:-1]
     rhs[1 : 2 * segments : 2] = values[1:]
-    ends = [_end_rows(degree, length) for degree, length in zip(degrees, lengths.tolist())]
+    ends = [_end_rows(degree, length) for degree, length in zip(degrees, lengths)]
     for segment in range(segments):
         column = offsets[segment]
-        matrix[2 * segment, column] = 1.0
-        matrix[2 * segment + 1, column : offsets[segment + 1]] = ends[segment][0]
+        rows[2 * segment][column] = 1.0
+        rows[2 * segment + 1][column : offsets[segment + 1]] = ends[segment][0]
     row = 2 * segments
     joins = [(s, s + 1) for s in range(segments - 1)]
     if periodic:
         joins.append((segments - 1, 0))
     for left, right in joins:
         for order in (1, 2):
-            matrix[row, offsets[left] : offsets[left + 1]] = ends[left][order]
-            matrix[row, offsets[right] + order] -= float(order)  # d^order/dt^order of t^order at 0
+            rows[row][offsets[left] : offsets[left + 1]] = ends[left][order]
+            rows[row][offsets[right] + order] -= float(order)  # d^order/dt^order of t^order at 0
             row += 1
     if start is not None:
-        matrix[row, 1] = 1.0
-        matrix[row + 1, 2] = 2.0
+        rows[row][1] = 1.0
+        rows[row + 1][2] = 2.0
         rhs[row : row + 2] = start
         row += 2
     if end is not None:
         for order in (1, 2):
-            matrix[row, offsets[-2] :] = ends[-1][order]
+            rows[row][offsets[-2] :] = ends[-1][order]
             row += 1
         rhs[row - 2 : row] = end
+    matrix = np.array(rows)
     _, _, solution, info = dgesv(matrix, rhs)
     if info != 0:
         raise ValueError(f"spline system is singular (LAPACK dgesv info {info})")
     coefficients = np.zeros((segments, values.shape[1], _MAX_DEGREE + 1))
     for segment in range(segments):
         coefficients[segment, :, : degrees[segment] + 1] = solution[offsets[segment] : offsets[segment + 1]].T
-    return PiecewisePolynomial(knots, coefficients, degrees)
+    return PiecewisePolynomial(knots, coefficients)
 
 
 def periodic_cubic_spline(knots: ArrayLike, values: ArrayLike) -> PiecewisePolynomial:
@@ -229,7 +178,6 @@ def concatenate(pieces: Sequence[PiecewisePolynomial]) -> PiecewisePolynomial:
     return PiecewisePolynomial(
         np.concatenate(breaks),
         np.concatenate([piece.coefficients for piece in pieces]),
-        [degree for piece in pieces for degree in piece.degrees],
     )
 
 
@@ -237,7 +185,7 @@ def constant(start: float, stop: float, value: float) -> PiecewisePolynomial:
     """The constant ``value`` on [start, stop]."""
     coefficients = np.zeros((1, 1, _MAX_DEGREE + 1))
     coefficients[0, 0, 0] = value
-    return PiecewisePolynomial(np.array([start, stop]), coefficients, [0])
+    return PiecewisePolynomial(np.array([start, stop]), coefficients)
 
 
 def quintic_hermite(
@@ -262,7 +210,7 @@ def quintic_hermite(
         matrix = np.vstack((start_rows, np.array(_end_rows(_MAX_DEGREE, length))))
         rhs = np.vstack([state[segment] for state in states] + [state[segment + 1] for state in states])
         coefficients[segment] = np.linalg.solve(matrix, rhs).T
-    return PiecewisePolynomial(knot_times, coefficients, [_MAX_DEGREE] * len(lengths))
+    return PiecewisePolynomial(knot_times, coefficients)
 
 
 def shape_preserving_rates(knots: ArrayLike, values: ArrayLike) -> np.ndarray:
