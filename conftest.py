@@ -44,9 +44,10 @@ def warm_up_generated_dynamics() -> float:
     minutes on a loaded one, which would otherwise fall on whichever node process a test
     starts first and miss that test's deadlines.  Kane's method, which only tests use (as the
     second derivation), and the kernels only tests call (mass matrix, bias and gravity forces)
-    are generated and compiled here too, so that no test's time includes a derivation or a
+    are generated and compiled here too, as is the evaluation's compiled planner
+    (``heeltoe_dynamics.compiled_planning``), so that no test's time includes a derivation or a
     compilation.  On a warm cache this only loads them (about 2 s).  Returns the seconds it took."""
-    from heeltoe_dynamics import rigid_body
+    from heeltoe_dynamics import compiled_planning, rigid_body
     from heeltoe_dynamics.dynamics import compute_dynamics
     from heeltoe_dynamics.parameters import METHODS
     from heeltoe_planner.gait import plan_cycle
@@ -56,6 +57,7 @@ def warm_up_generated_dynamics() -> float:
     start = time.perf_counter()
     model = load_robot_model()
     cycle = plan_cycle(GaitParameters(sample_rate=50.0), model)
+    compiled_planning.warm_up(model)
     for split in ("pseudoinverse", "constrained"):
         compute_dynamics(cycle, split=split)
     for method in METHODS:
