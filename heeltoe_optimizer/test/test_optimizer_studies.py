@@ -11,10 +11,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from heeltoe_dynamics import compiled_planning
 from heeltoe_dynamics.dynamics import compute_dynamics
 from heeltoe_optimizer.evaluation import EvaluationSettings, evaluate_gait, evaluate_with_dynamics
 from heeltoe_optimizer.reproduction import records, report, studies
-from heeltoe_planner.gait import plan_cycle
 from heeltoe_planner.gait_parameters import GaitParameters
 from heeltoe_planner.robot_model import load_robot_model
 
@@ -302,7 +302,10 @@ def test_the_interpolation_setting_reaches_the_planner():
     default = EvaluationSettings(split="pseudoinverse", constraints="paper")
     other = dataclasses.replace(default, interpolation=studies.INTERPOLATION_VARIANTS[0][1])
     _, planned = evaluate_with_dynamics(params, MODEL, other)
-    direct = compute_dynamics(plan_cycle(params, MODEL, interpolation=other.interpolation), split="pseudoinverse")
+    # The evaluation plans with the compiled planner, whose samples differ from the numpy
+    # planner's in the last bit (<= 4.4e-16, test_compiled_planning): compare like with like.
+    direct = compute_dynamics(compiled_planning.plan_cycle(params, MODEL, interpolation=other.interpolation),
+                              split="pseudoinverse")
     np.testing.assert_array_equal(planned.zmp_kinematic, direct.zmp_kinematic)
     _, original = evaluate_with_dynamics(params, MODEL, default)
     assert np.abs(original.zmp_kinematic - planned.zmp_kinematic).max() > 1e-3  # m: a different motion
