@@ -24,7 +24,7 @@ try:
     import heeltoe_optimizer  # noqa: F401
     import heeltoe_patterns  # noqa: F401
     import heeltoe_recording  # noqa: F401
-    from heeltoe_ros.node_processes import NodeProcess, wait_for_services
+    from heeltoe_ros.node_processes import NodeProcess, stop_together, wait_for_services
     from heeltoe_ros.ros_environment import claim_domain_id, isolated_environment
     from heeltoe_testing.shared_memory import remove_orphaned_shared_memory
 except ImportError as error:  # pragma: no cover - a set-up problem, not a test failure
@@ -141,12 +141,12 @@ class NodeStarter:
         return node_process
 
     def stop_all(self) -> None:
-        """Stop every node started here, then wait until their services have left the graph, so
+        """Stop every node started here (together), then wait until their services have left the graph, so
         that the next test's wait for a service is not answered by a node that is gone (services
         of the same name that other nodes offer are left to them)."""
         servers = {name: self.ros_node.count_services(name) for name in self.offered}
-        while self.started:
-            self.started.pop().stop()
+        stop_together(self.started[::-1])
+        self.started.clear()
         expected = {name: max(servers[name] - count, 0) for name, count in self.offered.items()}
         self.offered.clear()
 

@@ -69,15 +69,28 @@ class NodeProcess:
 
     def stop(self, timeout: float = 10.0) -> int:
         """SIGINT, as Ctrl-C would; escalate to SIGTERM then SIGKILL. Returns the exit code."""
-        for stop_signal in (signal.SIGINT, signal.SIGTERM, signal.SIGKILL):
-            if not self.running:
-                break
-            self.process.send_signal(stop_signal)
+        stop_together([self], timeout)
+        return self.process.wait()
+
+
+def stop_together(processes: Sequence[NodeProcess], timeout: float = 10.0) -> None:
+    """Stop ``processes`` as ``NodeProcess.stop`` stops one, all at once: SIGINT to each, then
+    SIGTERM and SIGKILL to those still running ``timeout`` s after the signal before; returns
+    once all have exited.  Each stops in parallel with the others, not after them."""
+    for stop_signal in (signal.SIGINT, signal.SIGTERM, signal.SIGKILL):
+        running = [process for process in processes if process.running]
+        if not running:
+            break
+        for process in running:
+            process.process.send_signal(stop_signal)
+        deadline = time.monotonic() + timeout
+        for process in running:
             try:
-                self.process.wait(timeout)
+                process.process.wait(max(deadline - time.monotonic(), 0.0))
             except subprocess.TimeoutExpired:
                 continue
-        return self.process.wait()
+    for process in processes:
+        process.process.wait()
 
 
 def wait_for_services(node, names: list[str], timeout: float, spin: bool = True) -> list[str]:
