@@ -1,15 +1,19 @@
-"""The pattern server's request path in-process (no DDS): the stale-request decision and the
-reuse of answers while the store is unchanged, with the store changed by another process."""
+"""The pattern server's request path in-process: the stale-request decision and the reuse of
+answers while the store is unchanged, with the store changed by another process (no DDS); the
+reception times its executor notes and a Ctrl-C while the executor builds its wait set."""
 
 from __future__ import annotations
 
 import subprocess
 import sys
 import textwrap
+import time
 from pathlib import Path
 
 import pytest
 import rclpy
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.impl.implementation_singleton import rclpy_implementation
 from rclpy.parameter import Parameter
 
 from heeltoe_msgs.srv import GetPattern
@@ -18,6 +22,7 @@ from heeltoe_patterns.ros.pattern_server_node import DROP, REFUSE, SERVE, Patter
 from heeltoe_planner.gait import plan_cycle
 from heeltoe_planner.gait_parameters import GaitParameters
 from heeltoe_planner.robot_model import JOINT_NAMES, load_robot_model
+from heeltoe_ros.timed_services import SingleThreadedTimingExecutor
 
 MODEL = load_robot_model()
 PASSED_CHECKS = tuple({"kind": kind, "passed": True, "headroom": 0.01, "unit": "", "first_time": None,
@@ -86,15 +91,18 @@ def in_other_process(store_path: Path, code: str) -> None:
 
 
 @pytest.fixture
-def server(tmp_path):
+def server(request, tmp_path):
+    """(in-process server node, its store's path); ``request.param`` (indirect parametrisation):
+    more parameters."""
     store_path = tmp_path / "patterns.sqlite3"
     with PatternStore(store_path, MODEL.fingerprint) as store:
         store.put(pattern(0.2, 100.0))
         store.put(pattern(0.3, 130.0))
     context = rclpy.Context()
     rclpy.init(context=context)
+    parameters = {"store_path": str(store_path), "controller_output": "none", **getattr(request, "param", {})}
     node = PatternServerNode(context=context, parameter_overrides=[
-        Parameter("store_path", value=str(store_path)), Parameter("controller_output", value="none")])
+        Parameter(name, value=value) for name, value in parameters.items()])
     yield node, store_path
     node.destroy_node()
     rclpy.shutdown(context=context)
@@ -142,3 +150,62 @@ def test_a_row_corrupted_by_another_process_is_refused_although_its_answer_was_c
     for _ in range(2):  # refusals are not cached: each request reads and verifies again
         refused = ask(node, 0.2)
         assert not refused.success and "checksum mismatch" in refused.message
+
+
+def test_a_ctrl_c_while_the_executor_adds_the_services_to_its_wait_set_stays_a_ctrl_c(server):
+    """Ctrl-C raises KeyboardInterrupt at the next Python call.  rclpy's wait set (C++) must be
+    given the service's own rcl handle: a Python stand-in reaches C++ through pybind11's conduit,
+    which calls Python code, where the interrupt lands, is swallowed by pybind11 and becomes a
+    TypeError (the server exited 1 instead of stopping; seen once in the suite).  Here the
+    interrupt is raised at the first Python call inside add_service: there must be none."""
+    node, _ = server
+    for service in (node.get_pattern_service, node.list_patterns_service):
+        wait_set = rclpy_implementation.WaitSet(0, 0, 0, 0, 1, 0, node.context.handle)
+        handle = service.handle
+
+        def ctrl_c_at_a_python_call(frame, event, arg):
+            if event == "call":
+                raise KeyboardInterrupt
+
+        sys.setprofile(ctrl_c_at_a_python_call)
+        try:
+            wait_set.add_service(handle)
+        finally:
+            sys.setprofile(None)
+
+
+@pytest.mark.ros  # DDS traffic between two nodes of this process
+@pytest.mark.parametrize("server", [{"request_deadline": 0.2}], indirect=True)
+def test_the_executor_notes_when_a_request_arrived_so_one_that_waited_is_refused(server):
+    node, _ = server
+    server_executor = SingleThreadedTimingExecutor(context=node.context)
+    server_executor.add_node(node)
+    client_node = rclpy.create_node("reception_time_client", context=node.context)
+    client_executor = SingleThreadedExecutor(context=node.context)
+    client_executor.add_node(client_node)
+    client = client_node.create_client(GetPattern, "/get_pattern")
+
+    def spin_both_until(condition, timeout: float) -> bool:
+        deadline = time.monotonic() + timeout
+        while not condition() and time.monotonic() < deadline:
+            server_executor.spin_once(timeout_sec=0.02)
+            client_executor.spin_once(timeout_sec=0.02)
+        return condition()
+
+    def ask_over_dds(wait_before_serving: float) -> GetPattern.Response:
+        future = client.call_async(GetPattern.Request(speed=0.2, objective="min_energy"))
+        time.sleep(wait_before_serving)  # the request waits in the server's queue, nobody spinning it
+        assert spin_both_until(future.done, 20.0), "no answer"
+        return future.result()
+
+    try:
+        assert spin_both_until(lambda: client.service_is_ready() and node.count_clients("/get_pattern") > 0, 20.0)
+        waited = ask_over_dds(1.0)
+        assert not waited.success and "the request waited" in waited.message, waited.message
+        assert "request_deadline 0.2 s" in waited.message
+        node.set_parameters([Parameter("request_deadline", value=30.0)])
+        assert ask_over_dds(1.0).success  # the same wait within the deadline is served
+    finally:
+        server_executor.shutdown()
+        client_executor.shutdown()
+        client_node.destroy_node()

@@ -17,30 +17,30 @@ from contextlib import contextmanager
 
 import rclpy
 from rclpy._rclpy_pybind11 import RCLError
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.executors import Executor, ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
 
 from heeltoe_ros.node_parameters import ParameterError
+from heeltoe_ros.timed_services import MultiThreadedTimingExecutor, SingleThreadedTimingExecutor
 
 
 def run_node(name: str, create: Callable[[], Node], args: list[str] | None,
              configuration_errors: tuple[type[Exception], ...], threads: int = 1) -> int:
     """Spin the node ``create()`` builds; returns the process exit code.
 
-    ``threads`` > 1 spins a MultiThreadedExecutor (for nodes whose callbacks wait on
-    other callbacks, such as an action that calls services).
+    ``threads`` > 1 spins a multi-threaded executor (for nodes whose callbacks wait on
+    other callbacks, such as an action that calls services).  Both kinds note the reception
+    times of ReceptionTimedService requests (heeltoe_ros.timed_services).
     """
     exit_with_reason: tuple[type[Exception], ...] = (ParameterError, *configuration_errors)
     rclpy.init(args=args)
     node = None
     try:
         node = create()
-        if threads > 1:
-            executor = MultiThreadedExecutor(num_threads=threads)
-            executor.add_node(node)
-            executor.spin()
-        else:
-            rclpy.spin(node)
+        executor: Executor = (MultiThreadedTimingExecutor(num_threads=threads) if threads > 1
+                              else SingleThreadedTimingExecutor())
+        executor.add_node(node)
+        executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except RCLError:
@@ -75,7 +75,7 @@ def background_node(name: str, args: list[str] | None = None,
     node destroyed, rclpy shut down.  Destroying the node or the context under a spinning
     thread can abort the process (SIGABRT) at exit."""
     rclpy.init(args=args)
-    executor = MultiThreadedExecutor(num_threads=threads)
+    executor = MultiThreadedTimingExecutor(num_threads=threads)
     node = rclpy.create_node(name)
     executor.add_node(node)
     spinner = threading.Thread(target=executor.spin, name=f"{name} executor", daemon=True)

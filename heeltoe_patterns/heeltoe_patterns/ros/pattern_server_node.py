@@ -87,7 +87,6 @@ from collections.abc import Callable
 from pathlib import Path
 
 from rclpy.node import Node
-from rclpy.service import Service
 from trajectory_msgs.msg import JointTrajectory
 
 from heeltoe_msgs.msg import FrontSummary as FrontSummaryMsg
@@ -122,6 +121,7 @@ from heeltoe_planner.walk import WalkParameters, plan_walk
 from heeltoe_ros.node_main import run_node
 from heeltoe_ros.node_parameters import NodeSettings, ParameterSpec
 from heeltoe_ros.qos import CONTROLLER_QOS, request_queue_qos
+from heeltoe_ros.timed_services import ReceptionTimedService
 
 CONTROLLER_OUTPUTS = ("none", "once", "stream")
 
@@ -217,54 +217,6 @@ def pattern_message(pattern: StoredPattern, packed: bool) -> tuple[GaitPattern, 
     message.metrics = metrics_message(pattern)
     return message, packed_samples
 
-
-
-class _ReceptionRecorder:
-    """A service's rcl handle that notes when DDS received each request it hands out."""
-
-    def __init__(self, handle, received: dict[int, int]) -> None:
-        self._handle, self._received = handle, received
-
-    def __enter__(self):
-        return self._handle.__enter__()
-
-    def __exit__(self, *exc_info):
-        return self._handle.__exit__(*exc_info)
-
-    def service_take_request(self, request_type):
-        request, header = self._handle.service_take_request(request_type)
-        if header is not None:
-            self._received[id(request)] = int(header.received_timestamp)
-        return request, header
-
-    def __getattr__(self, name: str):
-        return getattr(self._handle, name)
-
-
-class ReceptionTimedService(Service):
-    """A Service whose callback can ask when its request arrived (``received_ns``).
-
-    The executor takes each request through ``handle``; this one records the reception
-    stamp of rmw's service info (ns, system clock), which rclpy does not pass on.
-    """
-
-    received: dict[int, int]
-    unanswered: set[int]
-    """ids of responses not to send: their clients have gone."""
-
-    @property
-    def handle(self):
-        return _ReceptionRecorder(super().handle, self.received)
-
-    def send_response(self, response, header) -> None:
-        if id(response) in self.unanswered:
-            self.unanswered.discard(id(response))
-            return
-        super().send_response(response, header)
-
-    def received_ns(self, request) -> int:
-        """Reception time of ``request`` (ns since the epoch), 0 if unknown; forgets it."""
-        return self.received.pop(id(request), 0)
 
 MESSAGE_CACHE_SIZE = 64
 """Built pattern messages, answers and controller walks kept for reuse (each about 150-500 kB)."""
@@ -389,11 +341,8 @@ class PatternServerNode(Node):
                                f"({self.model.fingerprint[:12]}), controller output '{self.controller_output}'")
 
     def create_timed_service(self, service_type, name: str, callback) -> ReceptionTimedService:
-        service = self.create_service(service_type, name, callback,
-                                      qos_profile=request_queue_qos(self.parameters.current.request_queue_depth))
-        service.__class__ = ReceptionTimedService  # same object, whose handle also records reception times
-        service.received, service.unanswered = {}, set()
-        return service
+        return ReceptionTimedService.adopt(self.create_service(
+            service_type, name, callback, qos_profile=request_queue_qos(self.parameters.current.request_queue_depth)))
 
     def stale_request(self, service: ReceptionTimedService, request, response) -> str:
         """'' for a request worth serving, else why it is dropped: refused at once with that reason,
