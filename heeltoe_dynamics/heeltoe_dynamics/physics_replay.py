@@ -35,7 +35,6 @@ from typing import Any
 import mujoco
 import mujoco.rollout
 import numpy as np
-from scipy.signal import butter, sosfiltfilt
 
 from heeltoe_planner.phases import FootPhase
 from heeltoe_planner.robot_model import JOINT_NAMES, SIDES, LinkInertial, RobotModel
@@ -339,6 +338,8 @@ def _force_plate(wrench: np.ndarray, rate: float, substeps: int, weight: float) 
     force, torque, point = wrench[:, 0:3], wrench[:, 3:6], wrench[:, 6:9]
     fz = force[:, 2]
     moment = point[:, 0] * fz - point[:, 2] * force[:, 0] - torque[:, 1]
+    from scipy.signal import butter, sosfiltfilt  # here, not at module level: importing it costs seconds
+
     sos = butter(2, FORCE_PLATE_CUTOFF, fs=rate, output="sos")
     fz, moment = sosfiltfilt(sos, fz, padtype=None), sosfiltfilt(sos, moment, padtype=None)
     fz, moment = fz[::substeps], moment[::substeps]
