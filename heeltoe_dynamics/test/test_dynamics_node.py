@@ -133,15 +133,6 @@ def test_a_default_subscriber_receives_every_sample_in_ros_time(start_node, ros_
                                expected.support_interval, atol=1e-9)
 
 
-def test_the_robot_description_reaches_a_late_subscriber(start_node, ros_node, spin_until):
-    start_node("heeltoe_dynamics", "dynamics_node", services=["/compute_dynamics"])
-    received = []
-    subscription = ros_node.create_subscription(String, "/robot_description", received.append, ROBOT_DESCRIPTION_QOS)
-    spin_until(lambda: received, 10)
-    ros_node.destroy_subscription(subscription)
-    assert received and received[0].data == default_urdf_path().read_text()
-
-
 def set_playback_rate(call_service, rate: float) -> bool:
     request = SetParameters.Request(parameters=[Parameter("playback_rate", value=rate).to_parameter_msg()])
     return call_service(SetParameters, "/dynamics_node/set_parameters", request, retries=2).results[0].successful
@@ -346,6 +337,15 @@ def test_non_finite_times_are_refused_naming_the_sample(dynamics, call_service):
     assert response.success and list(response.computed) == [False, False, False, True]
     assert all(message == "non-finite time at sample 4" for message in response.messages[:3]), response.messages
     assert dynamics.running
+
+
+def test_the_robot_description_reaches_a_late_subscriber(dynamics, ros_node, spin_until):
+    """The shared node published its description when it started, before this subscription."""
+    received = []
+    subscription = ros_node.create_subscription(String, "/robot_description", received.append, ROBOT_DESCRIPTION_QOS)
+    spin_until(lambda: received, 10)
+    ros_node.destroy_subscription(subscription)
+    assert received and received[0].data == default_urdf_path().read_text()
 
 
 def test_oversized_batches_are_refused_before_any_cycle_is_read(start_node, call_service):
