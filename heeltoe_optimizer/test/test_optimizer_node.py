@@ -72,7 +72,7 @@ def run_goal(optimisation_goals, spin_until, goal, cancel_after_feedback=False, 
     return goals.result(handle, timeout), feedback
 
 
-def test_service_loop_and_in_process_evaluation_agree_exactly(shared_suite, call_service):
+def test_service_loop_and_in_process_evaluation_agree(shared_suite, call_service):
     shared_suite("service_loop")
     model = load_robot_model()
     gaits = [GaitParameters(), GaitParameters(speed=1.5 / 3.6, q_fb=math.radians(14), q_ff=math.radians(6)),
@@ -86,10 +86,16 @@ def test_service_loop_and_in_process_evaluation_agree_exactly(shared_suite, call
         settings = EvaluationSettings(split=split)
         for gait, received in zip(gaits, response.metrics):
             expected = evaluate_gait(gait, model, settings)
+            # The planner node plans with numpy, the in-process evaluation with the compiled planner
+            # (heeltoe_dynamics.compiled_planning): the same maths, but numpy's vectorised arctan2 and
+            # the C library's (numba's) differ by up to one ulp, so joint angles differ by <= 4.4e-16 rad
+            # (test_compiled_planning).  Verdicts and reasons stay exact; figures agree to 1e-12.
             for name in ("energy_per_metre", "energy_per_metre_absolute", "net_work_per_metre"):
-                np.testing.assert_array_equal(getattr(received, name), getattr(expected, name), err_msg=name)
-            np.testing.assert_array_equal(received.stability_margin * 1000.0, expected.stability_margin_mm)
-            np.testing.assert_array_equal(received.peak_torque, expected.peak_torque)
+                np.testing.assert_allclose(getattr(received, name), getattr(expected, name), rtol=1e-12, atol=1e-12,
+                                           err_msg=name)
+            np.testing.assert_allclose(received.stability_margin * 1000.0, expected.stability_margin_mm,
+                                       rtol=1e-12, atol=1e-12)
+            np.testing.assert_allclose(received.peak_torque, expected.peak_torque, rtol=1e-12, atol=1e-12)
             assert received.feasible == expected.feasible
             assert list(received.infeasibility_reasons) == expected.reasons
     assert not response.metrics[2].feasible and "leg" in response.metrics[2].infeasibility_reasons[0]
