@@ -13,7 +13,9 @@ from __future__ import annotations
 import bisect
 import functools
 import itertools
+import math
 from collections.abc import Sequence
+from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -56,9 +58,13 @@ class PiecewisePolynomial:
 
     def derivatives_at(self, time: float) -> np.ndarray:
         """Value, first and second derivative at one time: array (3, dims)."""
-        index = min(max(bisect.bisect_right(self.breaks.tolist(), time) - 1, 0), len(self.coefficients) - 1)
-        c = self.coefficients[index].T  # (6, dims)
-        return np.array(polynomial_derivatives(c[0], c[1], c[2], c[3], c[4], c[5], time - float(self.breaks[index])))
+        breaks = self.breaks.tolist()
+        index = min(max(bisect.bisect_right(breaks, time) - 1, 0), len(self.coefficients) - 1)
+        local = time - breaks[index]
+        # Python floats: the same IEEE operations as on arrays, without numpy's per-call cost.
+        per_dim = [polynomial_derivatives(c[0], c[1], c[2], c[3], c[4], c[5], local)
+                   for c in self.coefficients[index].tolist()]
+        return np.array(per_dim).T
 
 
 def _end_rows(degree: int, length: float) -> tuple[list[float], list[float], list[float]]:
@@ -68,6 +74,89 @@ def _end_rows(degree: int, length: float) -> tuple[list[float], list[float], lis
     first = [0.0] + [power * powers[power - 1] for power in range(1, degree + 1)]
     second = [0.0, 0.0] + [power * (power - 1) * powers[power - 2] for power in range(2, degree + 1)]
     return value, first, second
+
+
+@dataclass(frozen=True)
+class _SystemLayout:
+    """Where the entries of one spline system go; it depends only on the degrees and the end
+    conditions, so it is built once per shape and the knots only fill in numbers.
+
+    Matrix entry ``cell`` (flat index) = ``factor`` * ``powers[power_index]``, ``powers`` being
+    lengths[segment] ** power flattened as segment * 6 + power; afterwards ``joined`` cells get
+    ``joined_value`` subtracted (the right-hand polynomial's derivative at its start).
+    Right-hand-side rows ``value_rows``/``start_rows``/``end_rows`` take the knot values, start
+    and end states; the solution (size, dims), flattened column by column, goes from
+    ``solution_index`` to ``coefficient_index`` of the flat (segments, dims, 6) coefficients.
+    """
+
+    size: int
+    cell: np.ndarray
+    factor: np.ndarray
+    power_index: np.ndarray
+    joined: np.ndarray
+    joined_value: np.ndarray
+    value_rows: tuple[slice, slice]
+    start_rows: slice | None
+    end_rows: slice | None
+    solution_index: np.ndarray
+    coefficient_index: np.ndarray
+
+
+@functools.lru_cache(maxsize=64)
+def _layout(degrees: tuple[int, ...], periodic: bool, clamped_start: bool, clamped_end: bool,
+            dims: int) -> _SystemLayout:
+    """The layout of ``_solve``'s system for these degrees and end conditions: per interval the
+    value at both ends, per join (and the wrap if ``periodic``) equal first and second
+    derivatives, then the start and end velocity and acceleration rows."""
+    segments = len(degrees)
+    offsets = [0]
+    for degree in degrees:
+        offsets.append(offsets[-1] + degree + 1)
+    size = offsets[-1]
+    entries: list[tuple[int, int, float, int, int]] = []  # row, column, factor, segment, power
+
+    def derivative_row(row: int, segment: int, order: int) -> None:
+        """Row ``row`` += d^order/dt^order of interval ``segment``'s polynomial at its end."""
+        for power in range(order, degrees[segment] + 1):
+            factor = float(math.perm(power, order))
+            entries.append((row, offsets[segment] + power, factor, segment, power - order))
+
+    for segment in range(segments):
+        entries.append((2 * segment, offsets[segment], 1.0, segment, 0))
+        derivative_row(2 * segment + 1, segment, 0)
+    row = 2 * segments
+    joins = [(s, s + 1) for s in range(segments - 1)] + ([(segments - 1, 0)] if periodic else [])
+    joined: list[tuple[int, float]] = []
+    for left, right in joins:
+        for order in (1, 2):
+            derivative_row(row, left, order)
+            joined.append((row * size + offsets[right] + order, float(order)))
+            row += 1
+    start_rows = end_rows = None
+    if clamped_start:
+        entries += [(row, 1, 1.0, 0, 0), (row + 1, 2, 2.0, 0, 0)]
+        start_rows = slice(row, row + 2)
+        row += 2
+    if clamped_end:
+        for order in (1, 2):
+            derivative_row(row + order - 1, segments - 1, order)
+        end_rows = slice(row, row + 2)
+    rows, columns, factors, interval, powers = (np.array(column) for column in zip(*entries))
+    solution_index, coefficient_index = [], []
+    for segment, degree in enumerate(degrees):
+        for dim in range(dims):
+            for power in range(degree + 1):
+                solution_index.append(dim * size + offsets[segment] + power)
+                coefficient_index.append((segment * dims + dim) * (_MAX_DEGREE + 1) + power)
+    return _SystemLayout(
+        size=size, cell=rows * size + columns, factor=factors.astype(float),
+        power_index=interval * (_MAX_DEGREE + 1) + powers,
+        joined=np.array([cell for cell, _ in joined], dtype=np.intp),
+        joined_value=np.array([value for _, value in joined], dtype=float),
+        value_rows=(slice(0, 2 * segments, 2), slice(1, 2 * segments, 2)),
+        start_rows=start_rows, end_rows=end_rows, solution_index=np.array(solution_index),
+        coefficient_index=np.array(coefficient_index),
+    )
 
 
 def _solve(
@@ -83,53 +172,31 @@ def _solve(
     Per interval: the value at both ends; per join (and the wrap if ``periodic``): equal
     first and second derivatives; ``start``/``end`` (2, dims): velocity and acceleration
     at the ends.  ``values`` (n+1, dims); each dimension is one right-hand-side column.
+    The system's shape comes from ``_layout`` (cached), its numbers from the knot spacing.
     """
     knot_list = knots.tolist()
     lengths = [after - before for before, after in itertools.pairwise(knot_list)]
     if not all(length > 0.0 for length in lengths):
         raise ValueError(f"spline knots must increase strictly, got {knots}")
-    segments = len(degrees)
-    offsets = [0]
-    for degree in degrees:
-        offsets.append(offsets[-1] + degree + 1)
-    size = offsets[-1]
-    # Built as Python rows and converted once: a few hundred numpy element writes cost more
-    # than the solve.
-    rows = [[0.0] * size for _ in range(size)]
-    rhs = np.zeros((size, values.shape[1]))
-    rhs[0 : 2 * segments : 2] = values[:-1]
-    rhs[1 : 2 * segments : 2] = values[1:]
-    ends = [_end_rows(degree, length) for degree, length in zip(degrees, lengths)]
-    for segment in range(segments):
-        column = offsets[segment]
-        rows[2 * segment][column] = 1.0
-        rows[2 * segment + 1][column : offsets[segment + 1]] = ends[segment][0]
-    row = 2 * segments
-    joins = [(s, s + 1) for s in range(segments - 1)]
-    if periodic:
-        joins.append((segments - 1, 0))
-    for left, right in joins:
-        for order in (1, 2):
-            rows[row][offsets[left] : offsets[left + 1]] = ends[left][order]
-            rows[row][offsets[right] + order] -= float(order)  # d^order/dt^order of t^order at 0
-            row += 1
-    if start is not None:
-        rows[row][1] = 1.0
-        rows[row + 1][2] = 2.0
-        rhs[row : row + 2] = start
-        row += 2
-    if end is not None:
-        for order in (1, 2):
-            rows[row][offsets[-2] :] = ends[-1][order]
-            row += 1
-        rhs[row - 2 : row] = end
-    matrix = np.array(rows)
-    _, _, solution, info = dgesv(matrix, rhs)
+    dims = values.shape[1]
+    layout = _layout(tuple(degrees), periodic, start is not None, end is not None, dims)
+    # Powers by Python's float power (C pow): numpy's power rounds differently in the last bit.
+    powers = np.array([length**power for length in lengths for power in range(_MAX_DEGREE + 1)])
+    matrix = np.zeros(layout.size * layout.size)
+    matrix[layout.cell] = layout.factor * powers[layout.power_index]
+    matrix[layout.joined] -= layout.joined_value
+    rhs = np.zeros((layout.size, dims))
+    rhs[layout.value_rows[0]] = values[:-1]
+    rhs[layout.value_rows[1]] = values[1:]
+    if layout.start_rows is not None:
+        rhs[layout.start_rows] = start
+    if layout.end_rows is not None:
+        rhs[layout.end_rows] = end
+    _, _, solution, info = dgesv(matrix.reshape(layout.size, layout.size), rhs)
     if info != 0:
         raise ValueError(f"spline system is singular (LAPACK dgesv info {info})")
-    coefficients = np.zeros((segments, values.shape[1], _MAX_DEGREE + 1))
-    for segment in range(segments):
-        coefficients[segment, :, : degrees[segment] + 1] = solution[offsets[segment] : offsets[segment + 1]].T
+    coefficients = np.zeros((len(degrees), dims, _MAX_DEGREE + 1))
+    coefficients.reshape(-1)[layout.coefficient_index] = solution.ravel(order="F")[layout.solution_index]
     return PiecewisePolynomial(knots, coefficients)
 
 
