@@ -24,6 +24,8 @@ from heeltoe_planner.gait_parameters import GaitParameters
 from heeltoe_planner.inverse_kinematics import DEFAULT_MIN_KNEE_ANGLE, leg_constants, raise_first_failure
 from heeltoe_planner.robot_model import RobotModel
 
+from .model_cache import per_model
+
 _compile = numba.njit(cache=True, error_model="numpy")
 _polynomial: Callable[..., tuple[float, float, float]] = _compile(sample_kernels.polynomial_derivatives)
 _periodic_time: Callable[..., float] = _compile(sample_kernels.periodic_time)
@@ -99,6 +101,15 @@ def _sample_kernel(
                 shortfall[row, side, sample] = joints[11 + row]
 
 
+@per_model
+def _leg_arrays(model: RobotModel) -> tuple[np.ndarray, np.ndarray]:
+    """The kernel's model-only inputs: hip joint offsets (2, 2) [x, z] x side (m) and
+    ``inverse_kinematics.leg_constants`` (2, 4), read-only."""
+    hip_offsets = np.array([leg.hip for leg in model.legs]).T
+    hip_offsets.flags.writeable = False
+    return hip_offsets, leg_constants(model.legs)
+
+
 def evaluate(trajectory: GaitTrajectory, times: np.ndarray, min_knee_angle: float = DEFAULT_MIN_KNEE_ANGLE) -> GaitCycle:
     """``trajectory.evaluate(times, min_knee_angle)`` computed by the compiled kernel (same
     results to rounding, same InverseKinematicsError)."""
@@ -111,12 +122,13 @@ def evaluate(trajectory: GaitTrajectory, times: np.ndarray, min_knee_angle: floa
     knee = np.empty((2, 2, count))
     shortfall = np.empty((3, 2, count))
     model = trajectory.model
+    hip_offsets, legs = _leg_arrays(model)
     _sample_kernel(
         times, hip.x_drift.breaks, hip.x_drift.coefficients, hip.z.breaks, hip.z.coefficients, hip.speed, hip.period,
         trajectory.params.step_period, trajectory.params.step_length, feet[0].phase_starts, PHASE_ORDER,
         feet[0].pitch.breaks, feet[0].pitch.coefficients, feet[0].swing.breaks,
         np.stack([foot.swing.coefficients for foot in feet]), np.stack([foot.pivots for foot in feet]),
-        np.array([leg.hip for leg in model.legs]).T, leg_constants(model.legs), min_knee_angle,
+        hip_offsets, legs, min_knee_angle,
         coordinates, ankle, phase, knee, shortfall)
     raise_first_failure(times, overreach=shortfall[0], underreach=shortfall[1], knee_straight=shortfall[2])
     return gait_cycle(trajectory.params, model, times, coordinates, ankle, phase, knee)
