@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import pytest
 
+from heeltoe_optimizer.optimisation import optimise_gait
 from heeltoe_optimizer.pareto import ReferencePoint, hypervolume_2d
 from heeltoe_optimizer.reproduction import pareto_study, report, studies
 from heeltoe_optimizer.reproduction.pareto_study import end_point_comparison, seed_spread
@@ -57,3 +59,63 @@ def test_quick_study_writes_fronts_records_and_figures(tmp_path):
     assert pareto_study.main([str(tmp_path), "--output", str(tmp_path / "report" / "pareto.md")]) == 0
     page = (tmp_path / "report" / "pareto.md").read_text()
     assert "](../pareto_fronts.png)" in page and f"{front['hypervolume']:.0f}" in page
+
+
+TINY_GA = ["--population", "8", "--max-generations", "2", "--patience", "2", "--speeds-kmh", "1.0",
+           "--processes", "1", "--no-progress"]
+"""A GA small enough for a test, the sweep's and the pareto study's single-objective runs alike."""
+
+
+def _pareto_ga_runs(monkeypatch, argv):
+    """``studies.main(argv)``: the pareto study's records and how many GA runs it made itself."""
+    calls = []
+
+    def counted(*args, **kwargs):
+        calls.append(args[0])
+        return optimise_gait(*args, **kwargs)
+
+    monkeypatch.setattr(pareto_study, "optimise_gait", counted)
+    assert studies.main(argv) == 0
+    output = Path(argv[argv.index("--output") + 1])
+    payload = json.loads((output / "pareto.json").read_text())
+    return payload, len(calls)
+
+
+def _without_wall_times(records):
+    return [{k: v for k, v in r.items() if k not in ("wall_time_s", "evaluations_per_second")} for r in records]
+
+
+def test_the_sweeps_identical_runs_are_reused_and_equal_rerunning_them(tmp_path, monkeypatch):
+    rerun, rerun_count = _pareto_ga_runs(monkeypatch, ["pareto", *TINY_GA, "--output", str(tmp_path / "alone")])
+    assert rerun_count == 2
+    together, together_count = _pareto_ga_runs(monkeypatch, ["sweep", "pareto", *TINY_GA,
+                                                             "--output", str(tmp_path / "together")])
+    assert together_count == 0  # both taken from the sweep that ran before in the same command
+    sweep = json.loads((tmp_path / "together" / "sweep.json").read_text())
+    assert sum(run["evaluations"] for run in sweep["runs"]) == sum(
+        r["evaluations"] for r in together["single_objective"])
+    assert _without_wall_times(together["single_objective"]) == _without_wall_times(rerun["single_objective"])
+    assert together["end_points"] == rerun["end_points"]
+
+    # Later, from the sweep file left in the folder: the same reuse.
+    later, later_count = _pareto_ga_runs(monkeypatch, ["pareto", *TINY_GA, "--output", str(tmp_path / "together")])
+    assert later_count == 0
+    assert _without_wall_times(later["single_objective"]) == _without_wall_times(rerun["single_objective"])
+
+
+@pytest.mark.parametrize("sweep_argv, edit, reruns", [
+    (["--power-limit", "150"], None, 2),  # another evaluation setting
+    (["--patience", "1"], None, 2),  # another GA setting
+    ([], "metrics", 1),  # a recorded result its genome no longer scores (other code or model)
+])
+def test_a_sweep_that_differs_in_anything_is_run_again(tmp_path, monkeypatch, sweep_argv, edit, reruns):
+    argv = [*TINY_GA, "--output", str(tmp_path)]
+    assert studies.main(["sweep", *argv, *sweep_argv]) == 0
+    if edit == "metrics":
+        sweep = json.loads((tmp_path / "sweep.json").read_text())
+        sweep["runs"][0]["metrics"]["energy_per_metre"] += 1.0
+        (tmp_path / "sweep.json").write_text(json.dumps(sweep))
+    payload, count = _pareto_ga_runs(monkeypatch, ["pareto", *argv])
+    assert count == reruns
+    alone, _ = _pareto_ga_runs(monkeypatch, ["pareto", *TINY_GA, "--output", str(tmp_path / "alone")])
+    assert _without_wall_times(payload["single_objective"]) == _without_wall_times(alone["single_objective"])

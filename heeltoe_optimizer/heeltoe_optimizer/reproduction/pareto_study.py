@@ -24,7 +24,7 @@ import math
 import os
 import sys
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -33,9 +33,9 @@ import numpy as np
 from heeltoe_optimizer.evaluation import EvaluationSettings
 from heeltoe_optimizer.evaluators import WorkerPool
 from heeltoe_optimizer.genetic import GAConfig
-from heeltoe_optimizer.optimisation import RunOptions, optimise_gait
+from heeltoe_optimizer.optimisation import RunOptions, optimise_gait, problem_key
 from heeltoe_optimizer.pareto import GaitFront, ParetoConfig, optimise_front
-from heeltoe_optimizer.reproduction.records import KMH, sweep_runs
+from heeltoe_optimizer.reproduction.records import KMH, SweepRun, sweep_runs
 from heeltoe_patterns.pattern_store import OBJECTIVES, Objective, PatternStore
 
 
@@ -45,6 +45,25 @@ def single_objective_config(config: ParetoConfig) -> GAConfig:
                     mutation_probability=config.mutation_probability, max_generations=config.max_generations,
                     patience=config.patience, crossover_eta=config.crossover_eta, mutation_eta=config.mutation_eta,
                     gene_mutation_probability=config.gene_mutation_probability)
+
+
+GARunKey = tuple[str, GAConfig, int]
+"""Everything that decides a single-objective GA run's result: its problem
+(``optimisation.problem_key``: speed, settings with the objective, robot physics), GA settings, seed."""
+
+
+def ga_run_key(speed: float, settings: EvaluationSettings, config: GAConfig, seed: int) -> GARunKey:
+    """The key of a GA run at ``speed`` (m/s) under ``settings`` (its objective included)."""
+    return problem_key(speed, settings), config, seed
+
+
+def single_objective_record(run: SweepRun) -> dict[str, Any]:
+    """A GA optimum as the end-point comparison keeps it (energy J/m, margin mm, wall time s)."""
+    return {"speed_kmh": run.speed_kmh, "seed": run.seed, "objective": Objective(run.objective),
+            "energy_per_metre": run.metrics.energy_per_metre, "stability_margin_mm": run.metrics.stability_margin_mm,
+            "feasible": run.metrics.feasible, "genome": list(run.best_genome), "evaluations": run.evaluations,
+            "generations": run.generations, "wall_time_s": run.wall_time_s,
+            "evaluations_per_second": run.evaluations / run.wall_time_s}
 
 
 def _json_number(value: Any) -> Any:
@@ -107,10 +126,15 @@ def run_pareto_study(
     speeds_kmh: Sequence[float], seeds: Sequence[int], settings: EvaluationSettings, config: ParetoConfig,
     processes: int | None = None, progress: bool = True, single_objective: bool = True,
     on_run: Callable[[dict[str, Any]], None] | None = None, log: Callable[[str], None] = print,
-    pool: WorkerPool | None = None,
+    pool: WorkerPool | None = None, known_runs: Mapping[GARunKey, SweepRun] | None = None,
 ) -> dict[str, Any]:
     """Fronts (and, if ``single_objective``, both GA optima) for every speed (km/h) and seed,
-    every run on ``pool`` if given (else a pool of ``processes`` per run)."""
+    every run on ``pool`` if given (else a pool of ``processes`` per run).
+
+    A GA optimum whose ``ga_run_key`` is in ``known_runs`` (e.g. the velocity sweep's, same
+    speed, settings, GA settings and seed) is taken from there instead of run again: the GA is
+    deterministic, so the run would repeat it exactly.
+    """
     outcome: dict[str, Any] = {"fronts": [], "single_objective": [], "end_points": []}
     ga_config = single_objective_config(config)
     for speed_kmh in speeds_kmh:
@@ -125,17 +149,15 @@ def run_pareto_study(
             if single_objective and record["members"]:
                 optima: dict[Objective, dict[str, Any]] = {}
                 for objective in OBJECTIVES:
-                    start = time.perf_counter()
-                    optimum = optimise_gait(speed_kmh * KMH, dataclasses.replace(settings, objective=objective),
-                                            ga_config, seed, RunOptions(pool=pool, processes=processes, progress=progress))
-                    wall_time = time.perf_counter() - start
-                    optima[objective] = {
-                        "speed_kmh": speed_kmh, "seed": seed, "objective": objective,
-                        "energy_per_metre": optimum.metrics.energy_per_metre,
-                        "stability_margin_mm": optimum.metrics.stability_margin_mm,
-                        "feasible": optimum.metrics.feasible, "genome": list(optimum.result.best_individual),
-                        "evaluations": optimum.result.evaluations, "generations": optimum.result.generations,
-                        "wall_time_s": wall_time, "evaluations_per_second": optimum.result.evaluations / wall_time}
+                    run_settings = dataclasses.replace(settings, objective=objective)
+                    known = (known_runs or {}).get(ga_run_key(speed_kmh * KMH, run_settings, ga_config, seed))
+                    if known is not None:
+                        log(f"    {objective}: the sweep's identical run ({known.evaluations} evaluations), reused")
+                        optima[objective] = single_objective_record(known)
+                    else:
+                        optima[objective] = single_objective_record(_single_objective_run(
+                            speed_kmh, seed, run_settings, ga_config,
+                            RunOptions(pool=pool, processes=processes, progress=progress)))
                     outcome["single_objective"].append(optima[objective])
                 comparison = end_point_comparison(record, optima[Objective.MIN_ENERGY], optima[Objective.MAX_STABILITY])
                 outcome["end_points"].append(comparison)
@@ -146,6 +168,15 @@ def run_pareto_study(
                 on_run(outcome)
     outcome["seed_spread"] = seed_spread(outcome["fronts"])
     return outcome
+
+
+def _single_objective_run(speed_kmh: float, seed: int, settings: EvaluationSettings, config: GAConfig,
+                          options: RunOptions) -> SweepRun:
+    """One GA run of ``settings.objective`` at ``speed_kmh``, as the sweep records it."""
+    start = time.perf_counter()
+    optimum = optimise_gait(speed_kmh * KMH, settings, config, seed, options)
+    wall_time = time.perf_counter() - start
+    return SweepRun.of(speed_kmh, settings, seed, optimum, wall_time)
 
 
 def paper_optima(sweep: dict[str, Any]) -> list[dict[str, Any]]:

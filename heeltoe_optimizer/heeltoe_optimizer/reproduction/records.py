@@ -13,8 +13,9 @@ from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
-from heeltoe_optimizer.evaluation import GaitMetrics
+from heeltoe_optimizer.evaluation import EvaluationSettings, GaitMetrics
 from heeltoe_optimizer.genetic import StopReason
+from heeltoe_optimizer.optimisation import GaitOptimum
 from heeltoe_planner.gait_parameters import GaitParameters
 from heeltoe_planner.robot_model import JOINT_NAMES
 
@@ -139,6 +140,20 @@ class SweepRun:
     split: str
     first_realisable_generation: int | None = None
     """None in files written before it was recorded."""
+
+    @classmethod
+    def of(cls, speed_kmh: float, settings: EvaluationSettings, seed: int, optimum: GaitOptimum,
+           wall_time_s: float) -> SweepRun:
+        """The record of ``optimise_gait``'s ``optimum`` at ``speed_kmh`` under ``settings``."""
+        result = optimum.result
+        return cls(
+            speed_kmh=speed_kmh, speed=speed_kmh * KMH, objective=settings.objective, seed=seed,
+            best_genome=tuple(result.best_individual), best_fitness=result.best_fitness,
+            parameters=optimum.parameters, metrics=StudyMetrics.of(optimum.metrics),
+            generations=result.generations, stop_reason=result.stop_reason, evaluations=result.evaluations,
+            resumed_from=result.resumed_from, best_fitness_history=tuple(r.best_fitness for r in result.history),
+            wall_time_s=wall_time_s, split=settings.split,
+            first_realisable_generation=optimum.first_realisable_generation)
 
     def to_json(self) -> dict[str, Any]:
         return {

@@ -76,6 +76,7 @@ from heeltoe_optimizer.reproduction.records import (
     json_numbers,
     sweep_runs,
 )
+from heeltoe_optimizer.search_space import decode
 from heeltoe_patterns.pattern_store import OBJECTIVES, Objective
 from heeltoe_planner.foot_trajectory import FootInterpolation, PitchInterpolation, SwingInterpolation
 from heeltoe_planner.gait_parameters import GaitParameters, without_zero_rolls
@@ -175,14 +176,7 @@ def run_velocity_sweep(
             )
             wall_time = time.perf_counter() - start
             result = optimum.result
-            runs.append(SweepRun(
-                speed_kmh=speed_kmh, speed=speed_kmh * KMH, objective=objective, seed=seed,
-                best_genome=tuple(result.best_individual), best_fitness=result.best_fitness,
-                parameters=optimum.parameters, metrics=StudyMetrics.of(optimum.metrics),
-                generations=result.generations, stop_reason=result.stop_reason, evaluations=result.evaluations,
-                resumed_from=result.resumed_from, best_fitness_history=tuple(r.best_fitness for r in result.history),
-                wall_time_s=wall_time, split=run_settings.split,
-                first_realisable_generation=optimum.first_realisable_generation))
+            runs.append(SweepRun.of(speed_kmh, run_settings, seed, optimum, wall_time))
             m = optimum.metrics
             _log(
                 f"    {result.stop_reason} after {result.generations} generations, {result.evaluations} "
@@ -271,6 +265,27 @@ def angle_grid(low_deg: float, high_deg: float, step_deg: float) -> list[float]:
     """Angles from ``low_deg`` to ``high_deg`` inclusive every ``step_deg``, in rad."""
     count = math.floor((high_deg - low_deg) / step_deg + 1e-9) + 1
     return [math.radians(low_deg + k * step_deg) for k in range(count)]
+
+
+def checked_sweep_runs(sweep: dict[str, Any], settings: EvaluationSettings, config: GAConfig
+                       ) -> dict[pareto_study.GARunKey, SweepRun]:
+    """The runs of a sweep payload (``studies sweep``) that ``settings`` and ``config`` would
+    repeat, by ``pareto_study.ga_run_key``: none unless the file records the same settings and
+    GA settings; each run's best genome decoded and scored again (one evaluation) must give
+    the recorded parameters and metrics, else that run is left out (another model or code)."""
+    config_record = json.loads(json.dumps(dataclasses.asdict(config)))
+    if (sweep.get("study") != "velocity_sweep" or sweep.get("settings") != settings_record(settings)
+            or sweep.get("ga") != config_record):
+        return {}
+    model = cached_model(settings.urdf_path)
+    checked = {}
+    for run in sweep_runs(sweep):
+        run_settings = dataclasses.replace(settings, objective=run.objective)
+        parameters = decode(run.best_genome, run.speed, model, settings.base)
+        rescored = StudyMetrics.of(evaluate_gait(parameters, model, run_settings)).to_json()
+        if parameters == run.parameters and json.loads(json.dumps(rescored)) == run.metrics.to_json():
+            checked[pareto_study.ga_run_key(run.speed, run_settings, config, run.seed)] = run
+    return checked
 
 
 def optimum_at(sweep: dict[str, Any], objective: Objective, speed_kmh: float) -> SweepRun | None:
@@ -401,9 +416,12 @@ def _sweep(arguments: argparse.Namespace, argv: Sequence[str]) -> dict[str, Any]
         payload["wall_time_s"] = time.perf_counter() - start
         write_json(output / FILES["sweep"], payload)
 
-    save(run_velocity_sweep(payload["speeds_kmh"], arguments.objectives, settings, config, arguments.seed,
-                            arguments.processes, arguments.checkpoint_dir, not arguments.no_progress, save,
-                            arguments.pool))
+    runs = run_velocity_sweep(payload["speeds_kmh"], arguments.objectives, settings, config, arguments.seed,
+                              arguments.processes, arguments.checkpoint_dir, not arguments.no_progress, save,
+                              arguments.pool)
+    save(runs)
+    arguments.ga_runs = {pareto_study.ga_run_key(run.speed, dataclasses.replace(settings, objective=run.objective),
+                                                 config, run.seed): run for run in runs}
     study_figures.sweep_figures(payload, output)
     return payload
 
@@ -473,7 +491,9 @@ def _pareto(arguments: argparse.Namespace, argv: Sequence[str]) -> dict[str, Any
     speeds = list(arguments.speeds_kmh) if arguments.speeds_kmh else [SURFACE_SPEED_KMH]
     seeds = list(arguments.seeds) if arguments.seeds else [arguments.seed]
     sweep_path = arguments.paper_sweep or output / FILES["sweep"]
-    optima = pareto_study.paper_optima(read_json(sweep_path)) if sweep_path.exists() else []
+    sweep = read_json(sweep_path) if sweep_path.exists() else {}
+    optima = pareto_study.paper_optima(sweep)
+    known_runs = arguments.ga_runs or checked_sweep_runs(sweep, settings, pareto_study.single_objective_config(config))
     payload = _header(arguments, argv, "pareto") | {
         "speeds_kmh": speeds, "seeds": seeds, "config": dataclasses.asdict(config),
         "reference": dataclasses.asdict(config.reference), "settings": settings_record(settings),
@@ -486,7 +506,7 @@ def _pareto(arguments: argparse.Namespace, argv: Sequence[str]) -> dict[str, Any
 
     save(pareto_study.run_pareto_study(speeds, seeds, settings, config, arguments.processes,
                                        not arguments.no_progress, not arguments.no_single_objective, save, _log,
-                                       arguments.pool))
+                                       arguments.pool, known_runs))
     study_figures.fronts_figure(payload["fronts"], output, optima, payload["reference"])
     study_figures.hypervolume_figure(payload["fronts"], output)
     return payload
@@ -611,6 +631,7 @@ def main(argv: list[str] | None = None) -> int:
     started = time.perf_counter()
     with open_worker_pool(arguments.processes) as pool:
         arguments.pool = pool  # every GA run of every study evaluates on these workers
+        arguments.ga_runs = {}  # the sweep's runs by pareto_study.ga_run_key, for the pareto study to reuse
         for name in names:
             start = time.perf_counter()
             STUDIES[name](arguments, argv)
