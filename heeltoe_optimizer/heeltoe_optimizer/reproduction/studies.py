@@ -280,7 +280,7 @@ def checked_sweep_runs(sweep: dict[str, Any], settings: EvaluationSettings, conf
     model = cached_model(settings.urdf_path)
     checked = {}
     for run in sweep_runs(sweep):
-        run_settings = dataclasses.replace(settings, objective=run.objective)
+        run_settings = dataclasses.replace(settings, objective=Objective(run.objective))
         parameters = decode(run.best_genome, run.speed, model, settings.base)
         rescored = StudyMetrics.of(evaluate_gait(parameters, model, run_settings)).to_json()
         if parameters == run.parameters and json.loads(json.dumps(rescored)) == run.metrics.to_json():
@@ -420,7 +420,7 @@ def _sweep(arguments: argparse.Namespace, argv: Sequence[str]) -> dict[str, Any]
                               arguments.processes, arguments.checkpoint_dir, not arguments.no_progress, save,
                               arguments.pool)
     save(runs)
-    arguments.ga_runs = {pareto_study.ga_run_key(run.speed, dataclasses.replace(settings, objective=run.objective),
+    arguments.ga_runs = {pareto_study.ga_run_key(run.speed, dataclasses.replace(settings, objective=Objective(run.objective)),
                                                  config, run.seed): run for run in runs}
     study_figures.sweep_figures(payload, output)
     return payload
