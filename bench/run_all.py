@@ -83,7 +83,11 @@ def main() -> int:
         runs.append(("velocity sweep", ["-m", "heeltoe_optimizer.reproduction.studies", "sweep", "--no-progress", "--output",
                                         tempfile.mkdtemp(prefix="heeltoe-sweep-")], "part of the full study"))
     if args.with_study:
+        # The sweep's seven speeds passed on, so the pareto study computes one front per speed (its
+        # own default is the surface speed alone) and takes its two end-point GA runs from the sweep.
+        from heeltoe_optimizer.reproduction.studies import DEFAULT_SPEEDS_KMH
         runs.append((STUDY_TITLE, ["-m", "heeltoe_optimizer.reproduction.studies", "sweep", "surface", "pareto",
+                                   "--speeds-kmh", *map(str, DEFAULT_SPEEDS_KMH),
                                    "--no-progress", "--output", tempfile.mkdtemp(prefix="heeltoe-study-")],
                      f"<= {STUDY_TARGET_S:.0f} s wall on 2 cores"))
     # The repository root on the path: bench_dynamics imports heeltoe_testing (test support, not installed).
