@@ -45,11 +45,13 @@ def warm_up_generated_dynamics() -> float:
     starts first and miss that test's deadlines.  Kane's method, which only tests use (as the
     second derivation), and the kernels only tests call (mass matrix, bias and gravity forces)
     are generated and compiled here too, as is the evaluation's compiled planner
-    (``heeltoe_dynamics.compiled_planning``), so that no test's time includes a derivation or a
-    compilation.  On a warm cache this only loads them (about 2 s).  Returns the seconds it took."""
+    (``heeltoe_dynamics.compiled_planning``) and the realisability checks' kernel
+    (``heeltoe_optimizer.compiled_checks``, through one evaluation), so that no test's time
+    includes a derivation or a compilation.  On a warm cache this only loads them (about 2 s).  Returns the seconds it took."""
     from heeltoe_dynamics import compiled_planning, rigid_body
     from heeltoe_dynamics.dynamics import compute_dynamics
     from heeltoe_dynamics.parameters import METHODS
+    from heeltoe_optimizer.evaluation import EvaluationSettings, GaitFitness
     from heeltoe_planner.gait import plan_cycle
     from heeltoe_planner.gait_parameters import GaitParameters
     from heeltoe_planner.robot_model import load_robot_model
@@ -65,6 +67,7 @@ def warm_up_generated_dynamics() -> float:
         rigid_body.mass_matrix(model, cycle.q, method)
         rigid_body.bias_forces(model, cycle.q, cycle.qd, method)
         rigid_body.gravity_forces(model, cycle.q, method)
+    GaitFitness(1.0 / 3.6, EvaluationSettings()).warm_up()
     return time.perf_counter() - start
 
 

@@ -8,6 +8,7 @@
   <license>Apache-2.0</license>
 
   <exec_depend>heeltoe_dynamics</exec_depend>
+  <exec_depend>python3-numba</exec_depend>
   <exec_depend>heeltoe_planner</exec_depend>
   <exec_depend>heeltoe_patterns</exec_depend>
   <exec_depend>heeltoe_ros</exec_depend>

@@ -37,7 +37,7 @@ import numpy as np
 
 from heeltoe_dynamics.model_cache import per_model
 from heeltoe_dynamics.parameters import CONTACT_POINTS
-from heeltoe_optimizer.objectives import joint_power, support_margin
+from heeltoe_optimizer import compiled_checks
 from heeltoe_optimizer.penalties import (
     DEFAULT_GROUND_TOLERANCE,
     DEFAULT_KNEE_MIN_ANGLE,
@@ -71,9 +71,16 @@ _NO_SUPPORT_DISTANCE = 1.0
 _KNEE_COLUMNS = tuple(JOINT_NAMES.index(f"{side}_knee_pitch") for side in SIDES)
 _FOOT_POINTS = ("sole", "toe", "heel")
 _FOOT_POINT_NAMES = [f"{side} {name}" for side in SIDES for name in _FOOT_POINTS]
-_SOLE_TOE_HEEL = [CONTACT_POINTS.index(name) for name in _FOOT_POINTS]
+_SOLE_TOE_HEEL_INDICES = np.array([CONTACT_POINTS.index(name) for name in _FOOT_POINTS], dtype=np.int64)
 """Where each of _FOOT_POINTS is in heeltoe_dynamics' CONTACT_POINTS order."""
-_JOINTS = len(JOINT_NAMES)
+_FOOT_POINT_INDICES = np.arange(len(_FOOT_POINTS), dtype=np.int64)
+"""Each of _FOOT_POINTS in its own order (the forward kinematics' heights)."""
+_KNEE_INDICES = np.array(_KNEE_COLUMNS, dtype=np.int64)
+_NO_CONTACT_CHECK = np.zeros(0, dtype=bool)
+"""``check_pass``'s contact input when the contact check does not run (writeable, like the
+feasibility arrays, so that both have one compiled signature)."""
+for _array in (_SOLE_TOE_HEEL_INDICES, _FOOT_POINT_INDICES, _KNEE_INDICES):
+    _array.flags.writeable = False
 
 
 @dataclass(frozen=True)
@@ -203,55 +210,66 @@ def check_motion(
     kinematics; None computes them from ``q``.
     """
     time = np.asarray(time, dtype=float)
-    q, qd, tau = (np.asarray(array, dtype=float) for array in (q, qd, tau))
-    joints, rates = q[:, :_JOINTS], qd[:, :_JOINTS]
-    checks = [_zmp_check(time, zmp, support_interval, limits.zmp_margin)]
-    if contact_feasible is not None:
-        checks.append(_contact_check(time, contact_feasible, contact_reasons))
+    q, qd, tau = (np.ascontiguousarray(array, dtype=float) for array in (q, qd, tau))
     lower, upper, velocity, effort = _joint_limits(model)
-    checks.append(_bound_check(ViolationKind.JOINT_POSITION, time, np.minimum(joints - lower, upper - joints), "rad",
-                               JOINT_NAMES, lambda j, s: _position_text(joints[s, j], lower[j], upper[j])))
-    for kind, values, bound, unit in ((ViolationKind.JOINT_VELOCITY, rates, velocity, "rad/s"),
-                                      (ViolationKind.JOINT_EFFORT, tau, effort, "N m")):
-        given = np.flatnonzero(np.isfinite(bound))
+    velocity_joints, effort_joints = _given_limits(model)
+    if foot_point_height is None:
+        heights, points = _foot_point_heights(q, model), _FOOT_POINT_INDICES
+    else:
+        heights, points = np.ascontiguousarray(foot_point_height, dtype=float), _SOLE_TOE_HEEL_INDICES
+    feasible = _NO_CONTACT_CHECK if contact_feasible is None else np.ascontiguousarray(contact_feasible, dtype=bool)
+    indices, values = compiled_checks.check_pass(
+        q, qd, tau, np.ascontiguousarray(zmp, dtype=float), np.ascontiguousarray(support_interval, dtype=float),
+        feasible, lower, upper, velocity, effort, velocity_joints, effort_joints, _KNEE_INDICES, heights, points,
+        limits.zmp_margin, -_NO_SUPPORT_DISTANCE, limits.knee_min_angle, limits.ground_tolerance, limits.power_limit)
+
+    def bound(row: int, kind: ViolationKind, unit: str, names: Sequence[str], describe: Callable[[int, float], str]
+              ) -> CheckResult:
+        return _bound_check(kind, time, q.shape[0], indices[row], values[row], unit, names, describe)
+
+    margin_text = f"{1000.0 * limits.zmp_margin:.1f} mm"
+    checks = [bound(compiled_checks.ZMP, ViolationKind.ZMP_MARGIN, "m", ["ZMP"],
+                    lambda j, value: f"margin {1000.0 * value:.1f} mm < required {margin_text}")]
+    if contact_feasible is not None:
+        checks.append(_contact_check(time, feasible.shape[0], indices[compiled_checks.CONTACT], contact_reasons))
+    checks.append(bound(compiled_checks.POSITION, ViolationKind.JOINT_POSITION, "rad", JOINT_NAMES,
+                        lambda j, value: _position_text(value, lower[j], upper[j])))
+    for row, kind, given, bounds, unit in ((compiled_checks.VELOCITY, ViolationKind.JOINT_VELOCITY, velocity_joints,
+                                            velocity, "rad/s"),
+                                           (compiled_checks.EFFORT, ViolationKind.JOINT_EFFORT, effort_joints,
+                                            effort, "N m")):
         if given.size:
-            slack = bound[given] - np.abs(values[:, given])
-            checks.append(_bound_check(kind, time, slack, unit, [JOINT_NAMES[j] for j in given],
-                                       _magnitude_text(values, bound, given, unit)))
-    knees = joints[:, _KNEE_COLUMNS]
-    checks.append(_bound_check(ViolationKind.KNEE_SINGULARITY, time, knees - limits.knee_min_angle, "rad",
-                               [JOINT_NAMES[c] for c in _KNEE_COLUMNS],
-                               lambda j, s: f"at {math.degrees(knees[s, j]):.3f} deg < "
-                                            f"{math.degrees(limits.knee_min_angle):.3f} deg"))
-    heights, names = _foot_point_heights(q, model) if foot_point_height is None else (
-        np.asarray(foot_point_height, dtype=float)[:, :, _SOLE_TOE_HEEL].reshape(-1, 2 * len(_SOLE_TOE_HEEL)),
-        _FOOT_POINT_NAMES)
-    checks.append(_bound_check(ViolationKind.FOOT_BELOW_GROUND, time, heights + limits.ground_tolerance, "m", names,
-                               lambda j, s: f"{-1000.0 * heights[s, j]:.3f} mm below the ground"))
-    power = np.abs(joint_power(tau, rates))
-    checks.append(_bound_check(ViolationKind.POWER_LIMIT, time, limits.power_limit - power, "W", JOINT_NAMES,
-                               lambda j, s: f"needs {power[s, j]:.1f} W > {limits.power_limit:.1f} W"))
+            checks.append(bound(row, kind, unit, [JOINT_NAMES[j] for j in given],
+                                _magnitude_text(bounds, given, unit)))
+    checks.append(bound(compiled_checks.KNEE, ViolationKind.KNEE_SINGULARITY, "rad",
+                        [JOINT_NAMES[c] for c in _KNEE_COLUMNS],
+                        lambda j, value: f"at {math.degrees(value):.3f} deg < "
+                                         f"{math.degrees(limits.knee_min_angle):.3f} deg"))
+    checks.append(bound(compiled_checks.FOOT, ViolationKind.FOOT_BELOW_GROUND, "m", _FOOT_POINT_NAMES,
+                        lambda j, value: f"{-1000.0 * value:.3f} mm below the ground"))
+    checks.append(bound(compiled_checks.POWER, ViolationKind.POWER_LIMIT, "W", JOINT_NAMES,
+                        lambda j, value: f"needs {value:.1f} W > {limits.power_limit:.1f} W"))
     return RealisabilityReport(tuple(checks))
 
 
-def _bound_check(kind: ViolationKind, time: np.ndarray, slack: np.ndarray, unit: str, names: Sequence[str],
-                 describe: Callable[[int, int], str]) -> CheckResult:
-    """A check whose per-sample, per-column ``slack`` (N, k) must stay >= 0.
+def _bound_check(kind: ViolationKind, time: np.ndarray, samples: int, indices: np.ndarray, values: np.ndarray,
+                 unit: str, names: Sequence[str], describe: Callable[[int, float], str]) -> CheckResult:
+    """A check whose per-sample, per-column slack must stay >= 0, from ``compiled_checks.check_pass``'s row.
 
-    The detail names the worst column and sample (``describe(column, sample)``) and when
-    it first fails; a passing check says where it comes closest.
+    The detail names the worst column and sample (``describe(column, value there)``) and
+    when it first fails; a passing check says where it comes closest.
     """
-    sample, column = divmod(int(np.argmin(slack)), slack.shape[1])  # the first minimum (or NaN)
-    headroom = float(slack[sample, column])
-    # A smallest slack >= 0 leaves no sample failing: only otherwise are the failing ones found.
-    failing = np.flatnonzero(np.any(slack < 0.0, axis=1)) if not headroom >= 0.0 else np.empty(0, dtype=np.intp)
-    if failing.size == 0:
+    sample, column = int(indices[compiled_checks.SAMPLE]), int(indices[compiled_checks.COLUMN])
+    headroom = float(values[compiled_checks.HEADROOM])
+    failing = int(indices[compiled_checks.FAILING])
+    if failing == 0:
         return CheckResult(kind, True, headroom, unit, None,
                            f"{names[column]}: {headroom:.4g} {unit} to spare (closest at t={time[sample]:.3f} s)")
-    first = float(time[failing[0]])
+    first = float(time[indices[compiled_checks.FIRST_FAILING]])
     return CheckResult(kind, False, headroom, unit, first,
-                       f"{names[column]} {describe(column, sample)} (worst at t={time[sample]:.3f} s); first fails "
-                       f"at t={first:.3f} s, at {failing.size} of {slack.shape[0]} samples")
+                       f"{names[column]} {describe(column, float(values[compiled_checks.WORST_VALUE]))} "
+                       f"(worst at t={time[sample]:.3f} s); first fails at t={first:.3f} s, at {failing} of "
+                       f"{samples} samples")
 
 
 @per_model
@@ -267,10 +285,19 @@ def _joint_limits(model: RobotModel) -> tuple[np.ndarray, np.ndarray, np.ndarray
     return arrays
 
 
-def _magnitude_text(values: np.ndarray, bound: np.ndarray, given: np.ndarray, unit: str
-                    ) -> Callable[[int, int], str]:
-    """``describe`` of a bound on |values[:, given]|: column j of the check is joint ``given[j]``."""
-    return lambda j, s: f"|{values[s, given[j]]:.3f}| {unit} > {bound[given[j]]:g} {unit}"
+@per_model
+def _given_limits(model: RobotModel) -> tuple[np.ndarray, np.ndarray]:
+    """The joints (int64 indices) whose URDF gives a velocity limit, and those with an effort limit."""
+    _, _, velocity, effort = _joint_limits(model)
+    arrays = tuple(np.flatnonzero(np.isfinite(bound)).astype(np.int64) for bound in (velocity, effort))
+    for array in arrays:
+        array.flags.writeable = False
+    return arrays[0], arrays[1]
+
+
+def _magnitude_text(bound: np.ndarray, given: np.ndarray, unit: str) -> Callable[[int, float], str]:
+    """``describe`` of a bound on |value|: column j of the check is joint ``given[j]``."""
+    return lambda j, value: f"|{value:.3f}| {unit} > {bound[given[j]]:g} {unit}"
 
 
 def _position_text(value: float, lower: float, upper: float) -> str:
@@ -278,31 +305,23 @@ def _position_text(value: float, lower: float, upper: float) -> str:
     return f"at {math.degrees(value):.2f} deg {side} its limit {math.degrees(limit):.2f} deg"
 
 
-def _zmp_check(time: np.ndarray, zmp: np.ndarray, support_interval: np.ndarray, required: float) -> CheckResult:
-    margin = support_margin(zmp, support_interval)
-    margin = np.where(np.isfinite(margin), margin, -_NO_SUPPORT_DISTANCE)
-    slack = (margin - required)[:, None]
-    result = _bound_check(ViolationKind.ZMP_MARGIN, time, slack, "m", ["ZMP"],
-                          lambda j, s: f"margin {1000.0 * margin[s]:.1f} mm < required {1000.0 * required:.1f} mm")
-    return result
-
-
-def _contact_check(time: np.ndarray, feasible: np.ndarray, reasons: Sequence[str] | np.ndarray) -> CheckResult:
-    feasible = np.asarray(feasible, dtype=bool)
-    failing = np.flatnonzero(~feasible)
-    if failing.size == 0:
+def _contact_check(time: np.ndarray, samples: int, indices: np.ndarray, reasons: Sequence[str] | np.ndarray
+                   ) -> CheckResult:
+    failing = int(indices[compiled_checks.FAILING])
+    if failing == 0:
         return CheckResult(ViolationKind.CONTACT_FORCES, True, 0.0, "fraction", None,
                            f"a contact force distribution with Fz >= 0, |Fx| <= mu Fz and the CoP under each flat "
-                           f"foot exists at all {feasible.size} samples")
-    conditions = sorted({part for reason in reasons for part in str(reason).split("; ") if part})
-    first = float(time[failing[0]])
-    return CheckResult(ViolationKind.CONTACT_FORCES, False, -failing.size / feasible.size, "fraction", first,
+                           f"foot exists at all {samples} samples")
+    distinct = set(reasons.tolist()) if isinstance(reasons, np.ndarray) else set(reasons)
+    conditions = sorted({part for reason in distinct for part in str(reason).split("; ") if part})
+    first = float(time[indices[compiled_checks.FIRST_FAILING]])
+    return CheckResult(ViolationKind.CONTACT_FORCES, False, -failing / samples, "fraction", first,
                        f"no contact forces with Fz >= 0, |Fx| <= mu Fz and the CoP under the feet at "
-                       f"{failing.size} of {feasible.size} samples; first fails at t={first:.3f} s"
+                       f"{failing} of {samples} samples; first fails at t={first:.3f} s"
                        + (f" ({'; '.join(conditions)})" if conditions else ""))
 
 
-def _foot_point_heights(q: np.ndarray, model: RobotModel) -> tuple[np.ndarray, list[str]]:
-    """(N, 6) heights (m) of each side's sole, toe and heel points, and their names."""
-    columns = [getattr(points, name)[:, 1] for points in forward_kinematics(q, model) for name in _FOOT_POINTS]
-    return np.stack(columns, axis=1), _FOOT_POINT_NAMES
+def _foot_point_heights(q: np.ndarray, model: RobotModel) -> np.ndarray:
+    """(N, 2, 3) heights (m) of each side's sole, toe and heel points (``_FOOT_POINTS`` order)."""
+    return np.array([[getattr(points, name)[:, 1] for name in _FOOT_POINTS]
+                     for points in forward_kinematics(q, model)]).transpose(2, 0, 1).copy()
