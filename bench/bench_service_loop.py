@@ -8,7 +8,9 @@ genomes (a) serially in this process and (b) through the nodes' plan_gaits and
 compute_dynamics services, as the optimiser node does.  Prints evaluations per
 second of both, their ratio (of the medians, and the spread of the per-generation
 ratios: on a shared 2-core machine the loop's three processes make single generations
-vary by tens of percent), and checks that both gave the same fitness values.
+vary by tens of percent), and checks that both gave the same fitness values to 1e-12
+relative (the planner node plans with numpy, the in-process evaluation with the compiled
+planner: numpy's vectorised arctan2 and the C library's differ by up to one ulp).
 """
 
 from __future__ import annotations
@@ -20,6 +22,8 @@ import tempfile
 import threading
 import time
 from pathlib import Path
+
+import numpy as np
 
 from heeltoe_ros.ros_environment import apply_to_this_process
 
@@ -85,15 +89,23 @@ def main() -> int:
         loop(generations[0][:4])  # warm both paths: generated code, DDS matching
         serial(generations[0][:4])
         rows = []
+        largest_difference = 0.0
         for genomes in generations:
             started = time.perf_counter()
             in_process = serial(genomes)
             middle = time.perf_counter()
             through_loop = loop(genomes)
             finished = time.perf_counter()
-            if in_process != through_loop:
-                print("bench_service_loop: the two evaluations disagree")
+            expected, received = np.asarray(in_process, dtype=float), np.asarray(through_loop, dtype=float)
+            if expected.shape != received.shape:
+                print("bench_service_loop: the service loop answered a different number of genomes")
                 return 1
+            scale = np.maximum(np.maximum(np.abs(expected), np.abs(received)), 1e-300)
+            difference = float(np.max(np.abs(expected - received) / scale, initial=0.0))
+            if not difference <= 1e-12:
+                print(f"bench_service_loop: the two evaluations disagree (largest relative difference {difference:.1e})")
+                return 1
+            largest_difference = max(largest_difference, difference)
             rows.append((len(genomes) / (middle - started), len(genomes) / (finished - middle)))
         loop.close()
     finally:
@@ -110,7 +122,7 @@ def main() -> int:
     print(f"  service loop:                {loop_rate:7.1f} evaluations/s")
     print(f"  service loop / in-process time per generation: {in_rate / loop_rate:.2f}x (target <= 1.5x); "
           f"single generations {ratios[0]:.2f}-{ratios[-1]:.2f}x")
-    print("  fitness values identical: yes")
+    print(f"  fitness values agree: largest relative difference {largest_difference:.1e} (limit 1e-12)")
     return 0
 
 
