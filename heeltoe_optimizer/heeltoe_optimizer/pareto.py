@@ -22,9 +22,9 @@ and NSGA-II selects the next population from parents and children (elitist).  Th
 front is the population's first non-domination level of gaits without violations.
 
 Quality: the hypervolume of the front (``hypervolume_2d``) against ``ReferencePoint``,
-per generation.  The run stops at ``max_generations``, when the hypervolume has not
-grown by more than ``tolerance`` (relative) for ``patience`` generations, or when
-cancelled.  The same batch evaluators as the GA (serial, pool, Dask, the ROS service
+per generation.  The run stops at ``max_generations``, when the hypervolume of a non-empty
+front has not grown by more than ``tolerance`` (relative) for ``patience`` generations, or
+when cancelled.  The same batch evaluators as the GA (serial, pool, Dask, the ROS service
 loop through ``MetricsLoopPoints``) return per genome the ``ObjectivePoint``
 ``(energy J/m, margin mm, violation)``.
 
@@ -482,7 +482,9 @@ def run_nsga2(
     def finish_generation(evaluations: int, rate: float) -> None:
         record, front = _record(state.generation, state.population, evaluations, config.reference)
         previous = state.logbook[-1].hypervolume if state.logbook else None
-        if previous is not None:
+        # Patience counts only once the front has a member: a search that has not yet found a
+        # gait without violations has not converged (it runs on, up to max_generations).
+        if previous is not None and record.front_size > 0:
             improved = record.hypervolume - previous > config.tolerance * max(abs(previous), 1e-12)
             state.stall = 0 if improved else state.stall + 1
         state.logbook.append(record)

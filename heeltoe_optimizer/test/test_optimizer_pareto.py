@@ -107,6 +107,28 @@ def test_front_approaches_the_known_constrained_front():
     assert result.history[-1].front_size == len(result.front)
 
 
+@dataclass(frozen=True)
+class LateFeasibility:
+    """``ConstrainedTradeOff`` behind a wall: every point violates while x1 < 0.97, so the first
+    generations have an empty front (hypervolume 0) and the search must go on to find members."""
+
+    def __call__(self, x: list[float]) -> tuple[float, float, float]:
+        return x[0], math.sqrt(x[0]) - x[1], max(0.0, 0.97 - x[1])
+
+
+def test_an_empty_front_is_not_converged():
+    config = ParetoConfig(population_size=8, max_generations=12, patience=2, reference=UNIT_REFERENCE)
+    result = run_nsga2(SerialEvaluator(LateFeasibility()), UNIT_SQUARE, config, seed=3, progress=False)
+    sizes = [record.front_size for record in result.history]
+    assert sizes[0] == 0  # the run starts with no member (else this test checks nothing)
+    first_member = next((g for g, size in enumerate(sizes) if size > 0), None)
+    if first_member is None:  # never found one: it ran to the cap instead of "converging" at 0
+        assert result.stop_reason == "max_generations" and result.generations == config.max_generations
+    else:  # patience counted from the first member on, never over the empty generations
+        assert first_member > config.patience or result.generations > config.patience
+        assert result.generations >= first_member
+
+
 @pytest.mark.slow  # three NSGA-II runs
 def test_same_seed_same_run_other_seed_other_run():
     first = run_nsga2(SerialEvaluator(ConstrainedTradeOff()), UNIT_SQUARE, SMALL, seed=1, progress=False)
