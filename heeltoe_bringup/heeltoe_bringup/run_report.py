@@ -3,6 +3,7 @@ against speed, the fronts and every stored pattern's physics verdict."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 from collections.abc import Sequence
@@ -52,38 +53,40 @@ def front_report(settings: RunSettings, fronts: Sequence[dict], front_request: d
                  ) -> tuple[list[str], list[Path]]:
     """The stored fronts as a figure (paper-setting optima of ``settings.paper_sweep`` marked) and a
     table, and the front request's answer: (summary.md lines, figures)."""
+    from heeltoe_optimizer.pareto import ReferencePoint
     from heeltoe_optimizer.reproduction.pareto_study import paper_optima, stored_front_records
+    from heeltoe_optimizer.reproduction.records import SweepFile, read_study
     from heeltoe_optimizer.reproduction.study_figures import fronts_figure
     from heeltoe_patterns.pattern_store import PatternStore
     from heeltoe_planner.robot_model import load_robot_model
 
     with PatternStore(settings.store_path, load_robot_model().fingerprint, create=False) as store:
-        records = [{**record, "speed_kmh": round(record["speed_kmh"], 6)}  # matches the sweep's speeds
+        records = [dataclasses.replace(record, speed_kmh=round(record.speed_kmh, 6))  # matches the sweep's speeds
                    for record in stored_front_records(store)]
         stored = store.fronts()
         realisable = {front.id: sum(m.realisable for m in store.front_members(front.id)) for front in stored}
         verified = {front.id: sum(m.physics_passed for m in store.front_members(front.id)) for front in stored}
     references = {json.dumps(dict(front.reference), sort_keys=True) for front in stored}
-    reference = dict(stored[0].reference) if len(references) == 1 else None
-    optima = (paper_optima(json.loads(settings.paper_sweep.read_text())) if settings.paper_sweep.exists() else [])
+    reference = ReferencePoint(**stored[0].reference) if len(references) == 1 else None
+    optima = paper_optima(read_study(settings.paper_sweep, SweepFile) if settings.paper_sweep.exists() else None)
     lines = ["## Pareto fronts: energy against realisability margin (NSGA-II)", "",
              f"Population {settings.front_population}, at most {settings.front_generations} generations, seed "
              f"{settings.seed}, same evaluation path and constraints as the single-objective runs; every member "
              "stored after the physics check of its complete walk. Hypervolume against the "
              "reference point "
-             + (f"({reference['energy_per_metre']:g} J/m, {reference['stability_margin_mm']:g} mm)." if reference
+             + (f"({reference.energy_per_metre:g} J/m, {reference.stability_margin_mm:g} mm)." if reference
                 else "stored with each front.")
              + ("" if optima else f" No paper-setting optima marked ({settings.paper_sweep} not found)."), "",
              "| speed (km/h) | members (non-dominated) | realisable | passed MuJoCo | hypervolume (J/m x mm) | "
              "least energy (J/m) | largest margin (mm) | time (s) |", "|---|---|---|---|---|---|---|---|"]
     times = {round(3.6 * f["speed"], 6): f["wall_time_s"] for f in fronts}
     for record in records:
-        energies = [m["energy_per_metre"] for m in record["members"]]
-        margins = [m["stability_margin_mm"] for m in record["members"]]
-        lines.append(f"| {record['speed_kmh']:.2f} | {len(record['members'])} | {realisable[record['front_id']]} | "
-                     f"{verified[record['front_id']]} | "
-                     f"{record['hypervolume']:.0f} | {min(energies):.2f} | {max(margins):.1f} | "
-                     f"{times.get(record['speed_kmh'], math.nan):.0f} |")
+        energies = [m.energy_per_metre for m in record.members]
+        margins = [m.stability_margin_mm for m in record.members]
+        lines.append(f"| {record.speed_kmh:.2f} | {len(record.members)} | {realisable[record.front_id]} | "
+                     f"{verified[record.front_id]} | "
+                     f"{record.hypervolume:.0f} | {min(energies):.2f} | {max(margins):.1f} | "
+                     f"{times.get(record.speed_kmh, math.nan):.0f} |")
     failed = [f for f in fronts if not f["success"] or not f["members"]]
     lines += [f"- front at {3.6 * f['speed']:.2f} km/h: {f['message']}" for f in failed]
     if front_request is not None:

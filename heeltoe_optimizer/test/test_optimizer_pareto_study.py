@@ -7,36 +7,51 @@ from pathlib import Path
 
 import pytest
 
+from heeltoe_optimizer.genetic import StopReason
 from heeltoe_optimizer.optimisation import optimise_gait
-from heeltoe_optimizer.pareto import ReferencePoint, hypervolume_2d
-from heeltoe_optimizer.reproduction import pareto_study, report, studies
+from heeltoe_optimizer.pareto import ParetoRecord, ReferencePoint, hypervolume_2d
+from heeltoe_optimizer.reproduction import pareto_study, records, report, studies
 from heeltoe_optimizer.reproduction.pareto_study import end_point_comparison, seed_spread
+from heeltoe_patterns.pattern_store import Objective
+from heeltoe_planner.gait_parameters import GaitParameters
 
 
 def _front(seed, members, hypervolume=0.0):
-    return {"speed_kmh": 1.0, "seed": seed, "hypervolume": hypervolume, "front_size": len(members),
-            "members": [{"energy_per_metre": e, "stability_margin_mm": m} for e, m in members],
-            "history": [{"min_energy": min(e for e, _ in members), "max_margin": max(m for _, m in members)}]}
+    """A front at 1 km/h of (energy J/m, margin mm) members; what the comparisons do not read is a placeholder."""
+    last = ParetoRecord(generation=0, hypervolume=hypervolume, front_size=len(members), feasible=len(members),
+                        min_energy=min(e for e, _ in members), max_margin=max(m for _, m in members), evaluations=1)
+    return records.FrontRecord(
+        speed_kmh=1.0, speed=studies.KMH, seed=seed,
+        members=tuple(records.FrontMemberRecord((), GaitParameters(), e, m) for e, m in members), history=(last,),
+        hypervolume=hypervolume, front_size=len(members), generations=0, evaluations=1,
+        stop_reason=StopReason.CONVERGED, wall_time_s=1.0, evaluations_per_second=1.0)
+
+
+def _optimum(objective, energy, margin):
+    """A single-objective GA optimum at 1 km/h (energy J/m, margin mm)."""
+    return records.SingleObjectiveRecord(speed_kmh=1.0, seed=0, objective=objective, energy_per_metre=energy,
+                                         stability_margin_mm=margin, feasible=True, genome=(), evaluations=1,
+                                         generations=0, wall_time_s=1.0, evaluations_per_second=1.0)
 
 
 def test_end_point_gaps_say_how_far_the_optima_lie_behind_the_ends():
     front = _front(0, [(80.0, -100.0), (120.0, 20.0), (200.0, 90.0)])
-    behind = end_point_comparison(front, {"energy_per_metre": 85.0, "stability_margin_mm": -120.0},
-                                  {"energy_per_metre": 210.0, "stability_margin_mm": 85.0})
-    assert behind["energy_gap"] == pytest.approx(5.0) and behind["margin_gap"] == pytest.approx(5.0)
-    assert behind["min_energy_optimum_dominated"] and behind["max_stability_optimum_dominated"]
-    beyond = end_point_comparison(front, {"energy_per_metre": 78.0, "stability_margin_mm": -150.0},
-                                  {"energy_per_metre": 250.0, "stability_margin_mm": 100.0})
-    assert beyond["energy_gap"] == pytest.approx(-2.0) and beyond["margin_gap"] == pytest.approx(-10.0)
-    assert not beyond["min_energy_optimum_dominated"] and not beyond["max_stability_optimum_dominated"]
+    behind = end_point_comparison(front, _optimum(Objective.MIN_ENERGY, 85.0, -120.0),
+                                  _optimum(Objective.MAX_STABILITY, 210.0, 85.0))
+    assert behind.energy_gap == pytest.approx(5.0) and behind.margin_gap == pytest.approx(5.0)
+    assert behind.min_energy_optimum_dominated and behind.max_stability_optimum_dominated
+    beyond = end_point_comparison(front, _optimum(Objective.MIN_ENERGY, 78.0, -150.0),
+                                  _optimum(Objective.MAX_STABILITY, 250.0, 100.0))
+    assert beyond.energy_gap == pytest.approx(-2.0) and beyond.margin_gap == pytest.approx(-10.0)
+    assert not beyond.min_energy_optimum_dominated and not beyond.max_stability_optimum_dominated
 
 
 def test_seed_spread_collects_each_seed():
     spread = seed_spread([_front(1, [(90.0, 10.0)], 3.0), _front(0, [(80.0, 30.0), (100.0, 40.0)], 5.0)])
     (entry,) = spread
-    assert entry["seeds"] == [0, 1]
-    assert entry["hypervolume"] == {"values": [5.0, 3.0], "mean": 4.0, "range": 2.0}
-    assert entry["min_energy"]["values"] == [80.0, 90.0] and entry["max_margin"]["values"] == [40.0, 10.0]
+    assert entry.seeds == (0, 1)
+    assert entry.hypervolume == records.Spread(values=(5.0, 3.0), mean=4.0, range=2.0)
+    assert entry.min_energy.values == (80.0, 90.0) and entry.max_margin.values == (40.0, 10.0)
 
 
 def test_quick_study_writes_fronts_records_and_figures(tmp_path):

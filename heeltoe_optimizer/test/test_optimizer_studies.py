@@ -12,9 +12,13 @@ import numpy as np
 import pytest
 
 from heeltoe_dynamics import compiled_planning
+from heeltoe_dynamics.contacts import SPLITS
 from heeltoe_dynamics.dynamics import compute_dynamics
 from heeltoe_optimizer.evaluation import EvaluationSettings, evaluate_gait, evaluate_with_dynamics
+from heeltoe_optimizer.genetic import GAConfig, StopReason
+from heeltoe_optimizer.objectives import EnergyMeasure
 from heeltoe_optimizer.reproduction import records, report, studies
+from heeltoe_patterns.pattern_store import Objective
 from heeltoe_planner.gait_parameters import GaitParameters
 from heeltoe_planner.robot_model import load_robot_model
 
@@ -102,13 +106,13 @@ def test_report_renders_from_quick_results(quick_results, tmp_path):
 
 @pytest.mark.slow  # quick_results runs all four studies
 def test_report_sets_a_realisable_sweep_beside_the_main_one(quick_results, tmp_path):
-    sweep = studies.read_json(quick_results / "sweep.json")
-    rows = report.realisability_rows(sweep)
+    sweep = _strict_json(quick_results / "sweep.json")
+    rows = report.realisability_rows(records.SweepFile.from_json(sweep))
     for run, row in zip(sweep["runs"], rows):  # each row is the optimum's own full check
         direct = evaluate_gait(records.parameters_from_record(run["parameters"]), MODEL,
                                EvaluationSettings(objective=run["objective"]))
-        assert row["realisable"] == direct.realisable == run["metrics"]["realisable"]
-        assert row["energy_physical"] == direct.energy_per_metre
+        assert row.realisable == direct.realisable == run["metrics"]["realisable"]
+        assert row.energy_physical == direct.energy_per_metre
     text = report.render(quick_results, tmp_path, realisable_sweep=quick_results).read_text()
     section = text.split("## Paper setting against realisable setting")[1]
     assert section.count("| +0.0% | +0.0% |") == len(studies.QUICK_SPEEDS_KMH)  # the same sweep on both sides
@@ -148,16 +152,24 @@ def test_surface_parameters_remove_and_restore_rolling():
 
 
 # --- report verdicts on synthetic results --------------------------------------------------
+# Synthetic results are written as the files hold them (JSON) and read through the records,
+# as the report reads a results folder; what a claim does not read is filled with placeholders.
+
+SETTINGS = records.StudySettings.of(EvaluationSettings())
 
 
 def _run(speed: float, objective: str, energy: float, margin: float, step: float, q_ff_deg: float,
          q_fb_deg: float, hip_min: float, feasible: bool = True) -> dict:
-    return {
-        "speed_kmh": speed, "objective": objective,
-        "parameters": {"step_length": step, "q_ff": math.radians(q_ff_deg), "q_fb": math.radians(q_fb_deg),
-                       "hip_height_min": hip_min, "hip_height_max": hip_min + 0.02},
-        "metrics": {"energy_per_metre": energy, "stability_margin_mm": margin, "feasible": feasible},
-    }
+    parameters = GaitParameters(step_length=step, q_ff=math.radians(q_ff_deg), q_fb=math.radians(q_fb_deg),
+                                hip_height_min=hip_min, hip_height_max=hip_min + 0.02)
+    metrics = records.StudyMetrics(energy_per_metre=energy, energy_per_metre_absolute=None, net_work_per_metre=None,
+                                   stability_margin_mm=margin, peak_torque={}, peak_power={}, feasible=feasible,
+                                   violations=(), reasons=(), double_support_split="constrained")
+    return records.SweepRun(
+        speed_kmh=speed, speed=speed * studies.KMH, objective=Objective(objective), seed=0, best_genome=(),
+        best_fitness=energy, parameters=parameters, metrics=metrics, generations=0,
+        stop_reason=StopReason.CONVERGED, evaluations=1, resumed_from=None, best_fitness_history=(), wall_time_s=1.0,
+        split="constrained").to_json()
 
 
 def _paper_like_sweep() -> dict:
@@ -166,12 +178,18 @@ def _paper_like_sweep() -> dict:
     for k, speed in enumerate((0.5, 1.0, 1.5, 2.0)):
         runs.append(_run(speed, "min_energy", 80 + 10 * k, -20, 0.2 + 0.1 * k, 5 + 2 * k, 5 + 2 * k, 0.72))
         runs.append(_run(speed, "max_stability", 150, 60, 0.4, 20 - 2 * k, 20 - 2 * k, 0.68))
-    return {"runs": runs}
+    return records.SweepFile(command="synthetic", quick=True, speeds_kmh=(0.5, 1.0, 1.5, 2.0),
+                             objectives=(Objective.MIN_ENERGY, Objective.MAX_STABILITY), ga=GAConfig(), seed=0,
+                             processes=1, settings=SETTINGS).to_json() | {"runs": runs}
+
+
+def _sweep(sweep: dict) -> records.SweepFile:
+    return records.SweepFile.from_json(sweep)
 
 
 def test_sweep_claims_agree_on_paper_like_trends_and_differ_on_reversed_ones():
     sweep = _paper_like_sweep()
-    claims = report.evaluate_claims(sweep, None, None)
+    claims = report.evaluate_claims(_sweep(sweep), None, None)
     assert [c.verdict for c in claims] == ["agrees"] * 7, [(c.figure, c.heeltoe) for c in claims]
 
     reversed_sweep = copy.deepcopy(sweep)
@@ -183,7 +201,7 @@ def test_sweep_claims_agree_on_paper_like_trends_and_differ_on_reversed_ones():
             p["step_length"] = 0.5 - 0.1 * k
             p["q_ff"] = p["q_fb"] = math.radians(25.0 - k)  # larger than max stability's, gap grows with speed
             p["hip_height_min"] = 0.60
-    claims = report.evaluate_claims(reversed_sweep, None, None)
+    claims = report.evaluate_claims(_sweep(reversed_sweep), None, None)
     assert [c.verdict for c in claims] == ["differs"] * 7, [(c.figure, c.heeltoe) for c in claims]
     assert all(c.reason for c in claims)
 
@@ -196,7 +214,7 @@ def test_seed_sweeps_are_judged_beside_the_main_one(tmp_path):
         if run["objective"] == "min_energy" and run["speed_kmh"] == 2.0:
             run["metrics"]["energy_per_metre"] += 7.5
             run["parameters"]["step_length"] = 0.1
-    section = "\n".join(report._seed_section([main_sweep, other]))
+    section = "\n".join(report._seed_section([_sweep(main_sweep), _sweep(other)]))
     rows = {line.split(" | ")[0]: line for line in section.splitlines() if line.startswith("| 11a")}
     assert rows["| 11a"].endswith("| agrees | differs |")  # the step-length trend rests on that one optimum
     assert "| 2 | min_energy | 110.0 | 117.5 | 7.5 |" in section
@@ -209,7 +227,7 @@ def test_sweep_claims_skip_infeasible_speeds_and_report_undecided():
     sweep = _paper_like_sweep()
     for run in sweep["runs"]:
         run["metrics"]["feasible"] = run["speed_kmh"] == 0.5
-    verdicts = {c.figure: c.verdict for c in report.evaluate_claims(sweep, None, None)}
+    verdicts = {c.figure: c.verdict for c in report.evaluate_claims(_sweep(sweep), None, None)}
     assert verdicts["10c-d"] == verdicts["11a"] == "undecided"
     assert verdicts["10a"] == verdicts["10b"] == "agrees"
 
@@ -217,12 +235,15 @@ def test_sweep_claims_skip_infeasible_speeds_and_report_undecided():
 def _surface(margin_of, energy_of, feasible_of=lambda ff, fb: True) -> dict:
     grid = list(range(0, 21, 2))
     return {
-        "label": "table3",
+        "label": "table3", "speed": studies.KMH, "speed_kmh": 1.0,
+        "base_parameters": records.parameters_record(GaitParameters()),
         "q_ff": [math.radians(v) for v in grid], "q_fb": [math.radians(v) for v in grid],
         "stability_margin_mm": [[margin_of(ff, fb) for ff in grid] for fb in grid],
         "energy_per_metre": [[energy_of(ff, fb) for ff in grid] for fb in grid],
+        "energy_per_metre_absolute": [[None for _ in grid] for _ in grid],
         "feasible": [[feasible_of(ff, fb) for ff in grid] for fb in grid],
-        "argmin_energy_feasible": None,
+        "violations": [[[] for _ in grid] for _ in grid], "infeasible_count": 0, "violation_counts": {},
+        "argmin_energy_feasible": None, "argmin_energy_planned": None, "settings": SETTINGS.to_json(),
     }
 
 
@@ -230,14 +251,20 @@ def _with_argmin(surface: dict) -> dict:
     best = min(((e, i, j) for i, row in enumerate(surface["energy_per_metre"]) for j, e in enumerate(row)
                 if surface["feasible"][i][j]))
     surface["argmin_energy_feasible"] = {"q_ff": surface["q_ff"][best[2]], "q_fb": surface["q_fb"][best[1]],
-                                         "energy_per_metre": best[0]}
+                                         "energy_per_metre": best[0],
+                                         "stability_margin_mm": surface["stability_margin_mm"][best[1]][best[2]]}
     return surface
+
+
+def _surfaces(surface: dict) -> records.SurfaceFile:
+    return records.SurfaceFile.from_json({"study": "surface", "command": "synthetic", "quick": True,
+                                          "surfaces": [surface]})
 
 
 def test_surface_claims_agree_on_the_papers_shape():
     surface = _with_argmin(_surface(lambda ff, fb: 10.0 * (fb - 10) + 0.2 * ff,
                                     lambda ff, fb: 100 + (ff - 8) ** 2 + (fb - 6) ** 2))
-    claims = report.evaluate_claims(None, {"surfaces": [surface]}, None)
+    claims = report.evaluate_claims(None, _surfaces(surface), None)
     assert [c.verdict for c in claims] == ["agrees"] * 4, [(c.figure, c.heeltoe) for c in claims]
 
 
@@ -247,14 +274,16 @@ def test_surface_claims_differ_on_another_shape_and_ignore_infeasible_points():
     surface = _with_argmin(_surface(lambda ff, fb: -1000.0 if fb < 4 else 50.0 - fb + ff,
                                     lambda ff, fb: 100 + (ff - 16) ** 2 + (fb - 16) ** 2,
                                     lambda ff, fb: fb >= 4))
-    claims = report.evaluate_claims(None, {"surfaces": [surface]}, None)
+    claims = report.evaluate_claims(None, _surfaces(surface), None)
     assert [c.verdict for c in claims] == ["differs"] * 4, [(c.figure, c.heeltoe) for c in claims]
     assert "q_ff = 16 deg, q_fb = 16 deg" in claims[0].heeltoe
 
 
 def test_split_claim_threshold():
-    def split(changes: list[float]) -> dict:
-        return {"gaits": [{"relative_change": {"positive": c}} for c in changes]}
+    def split(changes: list[float]) -> records.SplitFile:
+        gaits = tuple(records.SplitRow(f"gait {k}", 1.0, GaitParameters(), {}, {EnergyMeasure.POSITIVE: c})
+                      for k, c in enumerate(changes))
+        return records.SplitFile("synthetic", True, SPLITS, gaits, SETTINGS)
 
     assert report.claim_split_changes_energy(split([-0.2, -0.15, 0.01])).verdict == "agrees"
     assert report.claim_split_changes_energy(split([-0.02, 0.05, 0.3])).verdict == "differs"
@@ -262,7 +291,7 @@ def test_split_claim_threshold():
 
 @pytest.mark.slow  # quick_results runs all four studies
 def test_ablation_moves_one_choice_at_a_time(quick_results):
-    payload = studies.read_json(quick_results / "ablation.json")
+    payload = _strict_json(quick_results / "ablation.json")
     names = [variant["variant"] for variant in payload["variants"]]
     assert names[0] == "paper setting" and len(names) == 8
     assert [variant["choice"] for variant in payload["variants"]] == [
@@ -276,8 +305,8 @@ def test_ablation_moves_one_choice_at_a_time(quick_results):
     assert urdf.right.thigh.com[1] == pytest.approx(-0.433 * MODEL.right.thigh_length, abs=1e-6)
     assert urdf.right.shank.com[1] == pytest.approx(-0.433 * MODEL.right.shank_length, abs=1e-6)
     assert urdf.trunk == MODEL.trunk and urdf.right.foot == MODEL.right.foot  # nothing else moved
-    rows = report.ablation_rows(payload)
-    assert rows[0]["argmin_moved_deg"] == 0.0
+    rows = report.ablation_rows(records.AblationFile.from_json(payload))
+    assert rows[0].argmin_moved_deg == 0.0
     # Eq. 15's ZMP does not depend on the split: the margin surface is the same (the feasible
     # masks may differ through the power penalty, which sees the split's torques).
     paper, constrained = (next(v["surface"] for v in payload["variants"] if v["variant"] == name)
@@ -287,13 +316,14 @@ def test_ablation_moves_one_choice_at_a_time(quick_results):
 
 def test_interpolation_spread_covers_the_baseline_and_the_interpolation_variants_only():
     def row(choice, margin, slope, moved):
-        return {"choice": choice, "base_margin": margin, "slope_fb": slope, "argmin_moved_deg": moved}
+        return report.AblationRow(variant=choice, choice=choice, argmin_deg=None, energy=None, base_margin=margin,
+                                  slope_fb=slope, slope_ff=0.0, argmin_moved_deg=moved, slope_fb_change=0.0)
 
     rows = [row("baseline", -20.0, -1.0, 0.0), row("split", -90.0, -9.0, 7.0),
             row("interpolation", -26.5, -0.4, 1.0), row("interpolation", -18.0, -1.5, math.sqrt(2.0))]
     spread = report.interpolation_spread(rows)
-    assert spread == {"variants": 3, "margin": (-26.5, -18.0), "slope_fb": (-1.5, -0.4),
-                      "argmin_moved_deg": math.sqrt(2.0)}
+    assert spread == report.InterpolationSpread(variants=3, margin=(-26.5, -18.0), slope_fb=(-1.5, -0.4),
+                                                argmin_moved_deg=math.sqrt(2.0))
     assert report.interpolation_spread(rows[:2]) is None  # an ablation run before the interpolation variants
 
 
@@ -311,20 +341,45 @@ def test_the_interpolation_setting_reaches_the_planner():
     assert np.abs(original.zmp_kinematic - planned.zmp_kinematic).max() > 1e-3  # m: a different motion
 
 
-def test_sweep_runs_of_a_file_written_before_the_records_read_back_as_written():
-    """docs/reproduction/sweep.json predates the realisability fields: each run read as a SweepRun
-    writes back exactly the JSON object it came from (fields it lacks stay absent)."""
-    sweep = json.loads((Path(__file__).parents[2] / "docs" / "reproduction" / "sweep.json").read_text())
-    runs = records.sweep_runs(sweep)
-    assert len(runs) == len(sweep["runs"]) > 0 and runs[0].metrics.constraints is None
-    assert [run.to_json() for run in runs] == sweep["runs"]
+RECORD_OF_STUDY = {kind.STUDY: kind for kind in (records.SweepFile, records.SurfaceFile, records.SwingMidFile,
+                                                 records.SplitFile, records.AblationFile, records.ParetoFile)}
+COMMITTED_RESULTS = sorted((Path(__file__).parents[2] / "docs" / "reproduction").glob("**/*.json"))
+
+
+def test_every_committed_results_file_reads_back_as_written():
+    """docs/reproduction's files, several written before fields existed (the sweeps before the
+    realisability fields, most before the settings recorded constraints): each read as its
+    study's record writes back exactly the JSON it came from, byte for byte (fields it lacks
+    stay absent)."""
+    assert {path.relative_to(COMMITTED_RESULTS[0].parent).as_posix() for path in COMMITTED_RESULTS} >= {
+        "sweep.json", "surface.json", "swing_mid.json", "split.json", "ablation.json", "seed1/sweep.json",
+        "seed2/sweep.json", "realisable/sweep.json", "pareto_seeds/pareto.json", "pareto_speeds/pareto.json"}
+    for path in COMMITTED_RESULTS:
+        text = path.read_text()
+        data = json.loads(text)
+        record = RECORD_OF_STUDY[data["study"]].from_json(data)
+        assert record.to_json() == data, path
+        assert json.dumps(record.to_json(), indent=1, allow_nan=False) + "\n" == text, path
+    sweep = records.read_study(COMMITTED_RESULTS[0].parent / "sweep.json", records.SweepFile)
+    assert sweep.runs and sweep.runs[0].metrics.constraints is None and sweep.settings.constraints is None
+
+
+def test_a_results_file_of_another_study_is_refused_by_name(tmp_path):
+    path = tmp_path / "sweep.json"
+    path.write_text(json.dumps({"study": "surface"}))
+    with pytest.raises(ValueError, match="'surface' results file, not 'velocity_sweep'"):
+        records.read_study(path, records.SweepFile)
 
 
 @pytest.mark.slow  # quick_results runs all four studies
 def test_the_quick_records_round_trip(quick_results):
     sweep = _strict_json(quick_results / "sweep.json")
-    runs = records.sweep_runs(sweep)
+    runs = records.SweepFile.from_json(sweep).runs
     assert [run.to_json() for run in runs] == sweep["runs"]
-    assert [records.SweepRun.from_json(run.to_json()) for run in runs] == runs
+    assert [records.SweepRun.from_json(run.to_json()) for run in runs] == list(runs)
     assert all(run.metrics.constraints == "realisable" and run.first_realisable_generation is not None
                for run in runs)
+    for path in sorted(quick_results.glob("*.json")):
+        data = _strict_json(path)
+        record = RECORD_OF_STUDY[data["study"]].from_json(data)
+        assert record.to_json() == data and type(record).from_json(record.to_json()) == record, path

@@ -10,13 +10,16 @@ from pathlib import Path
 
 import pytest
 
+from heeltoe_optimizer.pareto import ReferencePoint
 from heeltoe_optimizer.reproduction.pareto_study import stored_front_records
+from heeltoe_optimizer.reproduction.records import PaperOptimum
 from heeltoe_optimizer.reproduction.study_figures import fronts_figure
 from heeltoe_patterns import pattern_store
 from heeltoe_patterns.pattern_io import main, read_exported
 from heeltoe_patterns.pattern_store import (
     FRONT_OBJECTIVE,
     InvalidPatternError,
+    Objective,
     PatternNotFoundError,
     PatternStore,
 )
@@ -182,11 +185,12 @@ def test_cli_lists_every_pattern_with_energy_and_margin_and_exports_a_member_by_
 def test_stored_fronts_plot_with_the_paper_optima(tmp_path):
     with _stored(tmp_path / "fronts.sqlite") as store:
         records = stored_front_records(store)
-    assert [(r["seed"], [m["energy_per_metre"] for m in r["members"]]) for r in records] == [
+    assert [(r.seed, [m.energy_per_metre for m in r.members]) for r in records] == [
         (0, [80.0, 95.0, 110.0, 150.0]), (1, [99.0, 104.0, 180.0]), (0, [10.0])]
-    assert records[0]["speed_kmh"] == pytest.approx(1.0)
-    optima = [{"speed_kmh": 1.0, "objective": "min_energy", "energy_per_metre": 84.0, "stability_margin_mm": -146.0}]
-    path = fronts_figure(records, tmp_path, optima, REFERENCE)
+    assert records[0].speed_kmh == pytest.approx(1.0)
+    optima = [PaperOptimum(speed_kmh=1.0, objective=Objective.MIN_ENERGY, energy_per_metre=84.0,
+                           stability_margin_mm=-146.0)]
+    path = fronts_figure(records, tmp_path, optima, ReferencePoint(**REFERENCE))
     assert path.stat().st_size > 10_000
 
 

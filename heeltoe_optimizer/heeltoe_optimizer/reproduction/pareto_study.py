@@ -19,14 +19,13 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
 import math
 import os
 import sys
 import time
 from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
@@ -35,7 +34,23 @@ from heeltoe_optimizer.evaluators import WorkerPool
 from heeltoe_optimizer.genetic import GAConfig
 from heeltoe_optimizer.optimisation import RunOptions, optimise_gait, problem_key
 from heeltoe_optimizer.pareto import GaitFront, ParetoConfig, optimise_front
-from heeltoe_optimizer.reproduction.records import KMH, SweepRun, sweep_runs
+from heeltoe_optimizer.reproduction.records import (
+    KMH,
+    EndPointComparison,
+    EnergyMarginPoint,
+    FrontMemberRecord,
+    FrontRecord,
+    PaperOptimum,
+    ParetoFile,
+    ParetoOutcome,
+    SeedSpread,
+    SingleObjectiveRecord,
+    Spread,
+    SweepFile,
+    SweepRun,
+    json_number,
+    read_study,
+)
 from heeltoe_patterns.pattern_store import OBJECTIVES, Objective, PatternStore
 
 
@@ -57,77 +72,70 @@ def ga_run_key(speed: float, settings: EvaluationSettings, config: GAConfig, see
     return problem_key(speed, settings), config, seed
 
 
-def single_objective_record(run: SweepRun) -> dict[str, Any]:
-    """A GA optimum as the end-point comparison keeps it (energy J/m, margin mm, wall time s)."""
-    return {"speed_kmh": run.speed_kmh, "seed": run.seed, "objective": Objective(run.objective),
-            "energy_per_metre": run.metrics.energy_per_metre, "stability_margin_mm": run.metrics.stability_margin_mm,
-            "feasible": run.metrics.feasible, "genome": list(run.best_genome), "evaluations": run.evaluations,
-            "generations": run.generations, "wall_time_s": run.wall_time_s,
-            "evaluations_per_second": run.evaluations / run.wall_time_s}
-
-
-def _json_number(value: Any) -> Any:
-    """A non-finite float as None (JSON has no NaN); anything else unchanged."""
-    return None if isinstance(value, float) and not math.isfinite(value) else value
-
-
-def front_record(front: GaitFront, seed: int, wall_time: float) -> dict[str, Any]:
+def front_record(front: GaitFront, seed: int, wall_time: float) -> FrontRecord:
+    """The record of ``optimise_front``'s ``front`` (seed ``seed``, ``wall_time`` s)."""
     result = front.result
-    return {
-        "speed_kmh": front.speed / KMH, "speed": front.speed, "seed": seed,
-        "members": [{"genome": list(member.genome), "parameters": dataclasses.asdict(params),
-                     "energy_per_metre": member.energy_per_metre, "stability_margin_mm": member.stability_margin_mm}
-                    for member, params in zip(result.front, front.parameters)],
-        "history": [{key: _json_number(value) for key, value in dataclasses.asdict(record).items()}
-                    for record in result.history],
-        "hypervolume": result.history[-1].hypervolume, "front_size": len(result.front),
-        "generations": result.generations, "evaluations": result.evaluations, "stop_reason": result.stop_reason,
-        "wall_time_s": wall_time, "evaluations_per_second": result.evaluations / wall_time,
-    }
+    return FrontRecord(
+        speed_kmh=front.speed / KMH, speed=front.speed, seed=seed,
+        members=tuple(FrontMemberRecord(member.genome, params, member.energy_per_metre, member.stability_margin_mm)
+                      for member, params in zip(result.front, front.parameters)),
+        history=result.history, hypervolume=result.history[-1].hypervolume, front_size=len(result.front),
+        generations=result.generations, evaluations=result.evaluations, stop_reason=result.stop_reason,
+        wall_time_s=wall_time, evaluations_per_second=result.evaluations / wall_time)
 
 
-def end_point_comparison(front: dict[str, Any], min_energy: dict[str, Any], max_stability: dict[str, Any]
-                         ) -> dict[str, Any]:
+def _planned(value: float | None, what: str) -> float:
+    if value is None:
+        raise ValueError(f"the {what} could not be planned: no end-point comparison")
+    return value
+
+
+def end_point_comparison(front: FrontRecord, min_energy: EnergyMarginPoint, max_stability: EnergyMarginPoint
+                         ) -> EndPointComparison:
     """How far the single-objective optima lie behind (positive) or beyond (negative) the front's ends."""
-    points = [(m["energy_per_metre"], m["stability_margin_mm"]) for m in front["members"]]
+    points = [(m.energy_per_metre, m.stability_margin_mm) for m in front.members]
+    ga_min_energy = _planned(min_energy.energy_per_metre, "min-energy optimum")
+    ga_max_margin = _planned(max_stability.stability_margin_mm, "max-stability optimum")
 
-    def dominated(run: dict[str, Any]) -> bool:
-        return any(e <= run["energy_per_metre"] and m >= run["stability_margin_mm"] for e, m in points)
+    def dominated(optimum: EnergyMarginPoint) -> bool:
+        energy, margin = _planned(optimum.energy_per_metre, "optimum"), _planned(optimum.stability_margin_mm, "optimum")
+        return any(e <= energy and m >= margin for e, m in points)
 
-    return {
-        "speed_kmh": front["speed_kmh"], "seed": front["seed"],
-        "front_min_energy": min(e for e, _ in points), "ga_min_energy": min_energy["energy_per_metre"],
-        "energy_gap": min_energy["energy_per_metre"] - min(e for e, _ in points),
-        "front_max_margin": max(m for _, m in points), "ga_max_margin": max_stability["stability_margin_mm"],
-        "margin_gap": max(m for _, m in points) - max_stability["stability_margin_mm"],
-        "min_energy_optimum_dominated": dominated(min_energy),
-        "max_stability_optimum_dominated": dominated(max_stability),
-    }
+    return EndPointComparison(
+        speed_kmh=front.speed_kmh, seed=front.seed,
+        front_min_energy=min(e for e, _ in points), ga_min_energy=ga_min_energy,
+        energy_gap=ga_min_energy - min(e for e, _ in points),
+        front_max_margin=max(m for _, m in points), ga_max_margin=ga_max_margin,
+        margin_gap=max(m for _, m in points) - ga_max_margin,
+        min_energy_optimum_dominated=dominated(min_energy),
+        max_stability_optimum_dominated=dominated(max_stability),
+    )
 
 
-def seed_spread(fronts: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
+def _spread(values: Sequence[float | None]) -> Spread:
+    known = [v for v in values if v is not None]
+    return Spread(tuple(values), float(np.mean(known)) if known else None, float(np.ptp(known)) if known else None)
+
+
+def seed_spread(fronts: Sequence[FrontRecord]) -> list[SeedSpread]:
     """Per speed: hypervolume, least energy and largest margin of each seed's front, mean and range."""
     spread = []
-    for speed in sorted({f["speed_kmh"] for f in fronts}):
-        runs = sorted((f for f in fronts if f["speed_kmh"] == speed), key=lambda f: f["seed"])
-        entry: dict[str, Any] = {"speed_kmh": speed, "seeds": [f["seed"] for f in runs]}
-        for key, values in (("hypervolume", [f["hypervolume"] for f in runs]),
-                            ("min_energy", [f["history"][-1]["min_energy"] for f in runs]),
-                            ("max_margin", [f["history"][-1]["max_margin"] for f in runs]),
-                            ("front_size", [f["front_size"] for f in runs])):
-            known = [v for v in values if v is not None]
-            entry[key] = {"values": values, "mean": float(np.mean(known)) if known else None,
-                          "range": float(np.ptp(known)) if known else None}
-        spread.append(entry)
+    for speed in sorted({f.speed_kmh for f in fronts}):
+        runs = sorted((f for f in fronts if f.speed_kmh == speed), key=lambda f: f.seed)
+        spread.append(SeedSpread(
+            speed_kmh=speed, seeds=tuple(f.seed for f in runs), hypervolume=_spread([f.hypervolume for f in runs]),
+            min_energy=_spread([json_number(f.history[-1].min_energy) for f in runs]),
+            max_margin=_spread([json_number(f.history[-1].max_margin) for f in runs]),
+            front_size=_spread([f.front_size for f in runs])))
     return spread
 
 
 def run_pareto_study(
     speeds_kmh: Sequence[float], seeds: Sequence[int], settings: EvaluationSettings, config: ParetoConfig,
     processes: int | None = None, progress: bool = True, single_objective: bool = True,
-    on_run: Callable[[dict[str, Any]], None] | None = None, log: Callable[[str], None] = print,
+    on_run: Callable[[ParetoOutcome], None] | None = None, log: Callable[[str], None] = print,
     pool: WorkerPool | None = None, known_runs: Mapping[GARunKey, SweepRun] | None = None,
-) -> dict[str, Any]:
+) -> ParetoOutcome:
     """Fronts (and, if ``single_objective``, both GA optima) for every speed (km/h) and seed,
     every run on ``pool`` if given (else a pool of ``processes`` per run).
 
@@ -135,7 +143,9 @@ def run_pareto_study(
     speed, settings, GA settings and seed) is taken from there instead of run again: the GA is
     deterministic, so the run would repeat it exactly.
     """
-    outcome: dict[str, Any] = {"fronts": [], "single_objective": [], "end_points": []}
+    fronts: list[FrontRecord] = []
+    single: list[SingleObjectiveRecord] = []
+    end_points: list[EndPointComparison] = []
     ga_config = single_objective_config(config)
     for speed_kmh in speeds_kmh:
         for seed in seeds:
@@ -143,31 +153,29 @@ def run_pareto_study(
             front = optimise_front(speed_kmh * KMH, settings, config, seed,
                                    RunOptions(pool=pool, processes=processes, progress=progress))
             record = front_record(front, seed, time.perf_counter() - start)
-            outcome["fronts"].append(record)
-            log(f"front {speed_kmh:g} km/h seed {seed}: {record['front_size']} members, hypervolume "
-                f"{record['hypervolume']:.6g}, {record['evaluations_per_second']:.1f} evaluations/s")
-            if single_objective and record["members"]:
-                optima: dict[Objective, dict[str, Any]] = {}
+            fronts.append(record)
+            log(f"front {speed_kmh:g} km/h seed {seed}: {record.front_size} members, hypervolume "
+                f"{record.hypervolume:.6g}, {record.evaluations_per_second:.1f} evaluations/s")
+            if single_objective and record.members:
+                optima: dict[Objective, SingleObjectiveRecord] = {}
                 for objective in OBJECTIVES:
                     run_settings = dataclasses.replace(settings, objective=objective)
                     known = (known_runs or {}).get(ga_run_key(speed_kmh * KMH, run_settings, ga_config, seed))
                     if known is not None:
                         log(f"    {objective}: the sweep's identical run ({known.evaluations} evaluations), reused")
-                        optima[objective] = single_objective_record(known)
+                        optima[objective] = SingleObjectiveRecord.of(known)
                     else:
-                        optima[objective] = single_objective_record(_single_objective_run(
+                        optima[objective] = SingleObjectiveRecord.of(_single_objective_run(
                             speed_kmh, seed, run_settings, ga_config,
                             RunOptions(pool=pool, processes=processes, progress=progress)))
-                    outcome["single_objective"].append(optima[objective])
+                    single.append(optima[objective])
                 comparison = end_point_comparison(record, optima[Objective.MIN_ENERGY], optima[Objective.MAX_STABILITY])
-                outcome["end_points"].append(comparison)
-                log(f"    ends: energy gap {comparison['energy_gap']:+.2f} J/m, margin gap "
-                    f"{comparison['margin_gap']:+.1f} mm")
-            outcome["seed_spread"] = seed_spread(outcome["fronts"])
+                end_points.append(comparison)
+                log(f"    ends: energy gap {comparison.energy_gap:+.2f} J/m, margin gap "
+                    f"{comparison.margin_gap:+.1f} mm")
             if on_run is not None:
-                on_run(outcome)
-    outcome["seed_spread"] = seed_spread(outcome["fronts"])
-    return outcome
+                on_run(ParetoOutcome(tuple(fronts), tuple(single), tuple(end_points), tuple(seed_spread(fronts))))
+    return ParetoOutcome(tuple(fronts), tuple(single), tuple(end_points), tuple(seed_spread(fronts)))
 
 
 def _single_objective_run(speed_kmh: float, seed: int, settings: EvaluationSettings, config: GAConfig,
@@ -179,75 +187,95 @@ def _single_objective_run(speed_kmh: float, seed: int, settings: EvaluationSetti
     return SweepRun.of(speed_kmh, settings, seed, optimum, wall_time)
 
 
-def paper_optima(sweep: dict[str, Any]) -> list[dict[str, Any]]:
-    """The paper-setting single-objective optima of a sweep payload (``studies sweep``) as plot points."""
-    return [{"speed_kmh": run.speed_kmh, "objective": run.objective, "energy_per_metre": run.metrics.energy_per_metre,
-             "stability_margin_mm": run.metrics.stability_margin_mm}
-            for run in sweep_runs(sweep)
-            if run.metrics.energy_per_metre is not None and math.isfinite(run.metrics.energy_per_metre)]
+def paper_optima(sweep: SweepFile | None) -> list[PaperOptimum]:
+    """The planned single-objective optima of a sweep (``studies sweep``; none without one) as plot points."""
+    points = (PaperOptimum.of(run) for run in (sweep.runs if sweep is not None else ()))
+    return [point for point in points if point is not None]
 
 
 def _number(value: float | None, digits: int = 1) -> str:
-    return "n/a" if value is None else f"{value:.{digits}f}"
+    return "n/a" if value is None or not math.isfinite(value) else f"{value:.{digits}f}"
 
 
-def report_section(payload: dict[str, Any], figures: str = "") -> list[str]:
-    """Markdown lines of a ``studies pareto`` payload: fronts, end-point gaps, seed spread, figures
+def report_section(pareto: ParetoFile, figures: str = "") -> list[str]:
+    """Markdown lines of a ``studies pareto`` file: fronts, end-point gaps, seed spread, figures
     (``figures``: the PNGs' folder relative to the report, '' for the same one)."""
-    reference = payload["reference"]
-    config = payload["config"]
+    reference, config, settings = pareto.reference, pareto.config, pareto.settings
+    outcome = pareto.outcome or ParetoOutcome()
     lines = [
         "## Energy-stability trade-off: Pareto fronts (NSGA-II)", "",
-        f"`{payload['command']}`", "",
-        f"NSGA-II over Table 5's genome, population {config['population_size']}, at most "
-        f"{config['max_generations']} generations, split **{payload['settings']['split']}**, constraints "
-        f"**{payload['settings'].get('constraints', 'n/a')}** (\"paper\": the three printed penalties only, the "
+        f"`{pareto.command}`", "",
+        f"NSGA-II over Table 5's genome, population {config.population_size}, at most "
+        f"{config.max_generations} generations, split **{settings.split}**, constraints "
+        f"**{settings.constraints or 'n/a'}** (\"paper\": the three printed penalties only, the "
         "paper's reading; \"realisable\": every realisability check); constraint-domination "
         "(gaits without violations first, then by total violation). Hypervolume in J/m x mm against the reference "
-        f"point ({reference['energy_per_metre']:g} J/m, {reference['stability_margin_mm']:g} mm): members with a "
+        f"point ({reference.energy_per_metre:g} J/m, {reference.stability_margin_mm:g} mm): members with a "
         "negative margin or more energy add nothing.", "",
         "| km/h | seed | members | hypervolume | least energy (J/m) | largest margin (mm) | generations | evaluations/s |",
         "|---|---|---|---|---|---|---|---|",
     ]
-    for f in payload["fronts"]:
-        last = f["history"][-1]
-        lines.append(f"| {f['speed_kmh']:g} | {f['seed']} | {f['front_size']} | {f['hypervolume']:.0f} | "
-                     f"{_number(last['min_energy'])} | {_number(last['max_margin'])} | {f['generations']} | "
-                     f"{f['evaluations_per_second']:.1f} |")
-    if payload.get("end_points"):
+    for f in outcome.fronts:
+        last = f.history[-1]
+        lines.append(f"| {f.speed_kmh:g} | {f.seed} | {f.front_size} | {f.hypervolume:.0f} | "
+                     f"{_number(last.min_energy)} | {_number(last.max_margin)} | {f.generations} | "
+                     f"{f.evaluations_per_second:.1f} |")
+    if outcome.end_points:
         lines += ["", "Single-objective GA optima (same population, generations, seed and evaluator) against the "
                   "front's ends. Energy gap = GA min-energy optimum's energy minus the front's least energy; margin "
                   "gap = the front's largest margin minus the GA max-stability optimum's margin; positive: the "
                   "optimum lies behind the front's end.", "",
                   "| km/h | seed | GA min energy (J/m) | front least (J/m) | energy gap | GA max margin (mm) | "
                   "front largest (mm) | margin gap | dominated by a member (E / S) |", "|---|---|---|---|---|---|---|---|---|"]
-        for e in payload["end_points"]:
-            lines.append(f"| {e['speed_kmh']:g} | {e['seed']} | {e['ga_min_energy']:.2f} | {e['front_min_energy']:.2f} | "
-                         f"{e['energy_gap']:+.2f} | {e['ga_max_margin']:.1f} | {e['front_max_margin']:.1f} | "
-                         f"{e['margin_gap']:+.1f} | {e['min_energy_optimum_dominated']} / "
-                         f"{e['max_stability_optimum_dominated']} |")
-    for s in payload.get("seed_spread", []):
-        if len(s["seeds"]) > 1:
-            lines += ["", f"Spread over seeds {', '.join(map(str, s['seeds']))} at {s['speed_kmh']:g} km/h: hypervolume "
-                      f"{', '.join(f'{v:.0f}' for v in s['hypervolume']['values'])} (range "
-                      f"{s['hypervolume']['range']:.0f}"
-                      + (f", {s['hypervolume']['range'] / s['hypervolume']['mean']:.1%} of the mean"
-                         if s['hypervolume']['mean'] else "")
-                      + f"); least energy {', '.join(_number(v) for v in s['min_energy']['values'])} J/m; "
-                      f"largest margin {', '.join(_number(v) for v in s['max_margin']['values'])} mm; members "
-                      f"{', '.join(map(str, s['front_size']['values']))}."]
+        for e in outcome.end_points:
+            lines.append(f"| {e.speed_kmh:g} | {e.seed} | {e.ga_min_energy:.2f} | {e.front_min_energy:.2f} | "
+                         f"{e.energy_gap:+.2f} | {e.ga_max_margin:.1f} | {e.front_max_margin:.1f} | "
+                         f"{e.margin_gap:+.1f} | {e.min_energy_optimum_dominated} / "
+                         f"{e.max_stability_optimum_dominated} |")
+    for s in outcome.seed_spread:
+        if len(s.seeds) > 1:
+            hypervolume = s.hypervolume
+            lines += ["", f"Spread over seeds {', '.join(map(str, s.seeds))} at {s.speed_kmh:g} km/h: hypervolume "
+                      f"{', '.join(f'{v:.0f}' for v in hypervolume.values if v is not None)} (range "
+                      f"{_number(hypervolume.range, 0)}"
+                      + (f", {hypervolume.range / hypervolume.mean:.1%} of the mean"
+                         if hypervolume.mean and hypervolume.range is not None else "")
+                      + f"); least energy {', '.join(_number(v) for v in s.min_energy.values)} J/m; "
+                      f"largest margin {', '.join(_number(v) for v in s.max_margin.values)} mm; members "
+                      f"{', '.join(map(str, s.front_size.values))}."]
     return lines + ["", f"![Pareto fronts]({figures}pareto_fronts.png) "
                         f"![Hypervolume and front size per generation]({figures}pareto_hypervolume.png)", ""]
 
 
-def stored_front_records(store: PatternStore) -> list[dict[str, Any]]:
-    """Every front of a pattern store in ``front_record``'s plot form (``speed_kmh``, ``seed``,
-    ``members`` with energy J/m and margin mm), for ``study_figures.fronts_figure`` in a
-    report of what a run stored (e.g. the main job's)."""
-    return [{"speed_kmh": front.speed / KMH, "speed": front.speed, "seed": front.seed, "front_id": front.id,
-             "hypervolume": front.hypervolume,
-             "members": [{"pattern_id": m.id, "energy_per_metre": m.energy_per_metre,
-                          "stability_margin_mm": m.stability_margin_mm} for m in store.front_members(front.id)]}
+@dataclass(frozen=True)
+class StoredFront:
+    """A front of a pattern store as the figures plot it: speed (km/h and m/s), seed, the store's
+    front id and hypervolume (J/m x mm), its members by increasing energy."""
+
+    speed_kmh: float
+    speed: float
+    seed: int
+    front_id: int
+    hypervolume: float
+    members: tuple[StoredMember, ...]
+
+
+@dataclass(frozen=True)
+class StoredMember:
+    """A stored front member: pattern id, energy (J/m) and margin (mm)."""
+
+    pattern_id: int
+    energy_per_metre: float
+    stability_margin_mm: float
+
+
+def stored_front_records(store: PatternStore) -> list[StoredFront]:
+    """Every front of a pattern store, for ``study_figures.fronts_figure`` in a report of what a
+    run stored (e.g. the main job's)."""
+    return [StoredFront(speed_kmh=front.speed / KMH, speed=front.speed, seed=front.seed, front_id=front.id,
+                        hypervolume=front.hypervolume,
+                        members=tuple(StoredMember(m.id, m.energy_per_metre, m.stability_margin_mm)
+                                      for m in store.front_members(front.id)))
             for front in store.fronts()]
 
 
@@ -264,9 +292,8 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     lines = ["# Energy-stability trade-off", ""]
     for folder in arguments.results:
-        payload = json.loads((folder / "pareto.json").read_text())
         relative = os.path.relpath(folder, arguments.output.parent)
-        lines += report_section(payload, f"{relative}/")
+        lines += report_section(read_study(folder / "pareto.json", ParetoFile), f"{relative}/")
     arguments.output.write_text("\n".join(lines) + "\n")
     print(arguments.output)
     return 0

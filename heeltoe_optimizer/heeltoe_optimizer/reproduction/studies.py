@@ -45,7 +45,6 @@ import sys
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
@@ -66,22 +65,34 @@ from heeltoe_optimizer.realisability import RealisabilityLimits
 from heeltoe_optimizer.reproduction import pareto_study, study_figures
 from heeltoe_optimizer.reproduction.records import (
     KMH,
+    AblationFile,
+    AblationVariant,
+    ParetoFile,
+    ParetoOutcome,
+    SplitFile,
     SplitRow,
+    StudyFile,
     StudyMetrics,
+    StudySettings,
+    SurfaceFile,
     SurfacePoint,
     SurfaceResult,
+    SweepFile,
     SweepRun,
     SwingMidCase,
+    SwingMidFile,
+    ZmpOffset,
+    ZmpTrace,
     json_number,
     json_numbers,
-    sweep_runs,
+    read_study,
+    write_study,
 )
 from heeltoe_optimizer.search_space import decode
 from heeltoe_patterns.pattern_store import OBJECTIVES, Objective
 from heeltoe_planner.foot_trajectory import FootInterpolation, PitchInterpolation, SwingInterpolation
 from heeltoe_planner.gait_parameters import GaitParameters, without_zero_rolls
 from heeltoe_planner.phases import FootPhase
-from heeltoe_ros.atomic_file import write_atomically
 
 DEFAULT_SPEEDS_KMH: tuple[float, ...] = (0.5, 0.75, 1.0, 1.25, 1.5, 1.75, 2.0)
 SURFACE_SPEED_KMH = 1.0
@@ -98,36 +109,6 @@ MID_STRIDE_SWING_MID_X_RATIO = 1.0
 """x_am / D_c if the print means D_c (mid-stride)."""
 FILES = {"sweep": "sweep.json", "surface": "surface.json", "swing-mid": "swing_mid.json", "split": "split.json",
          "pareto": "pareto.json", "ablation": "ablation.json"}
-
-
-# --- records ------------------------------------------------------------------------------
-
-
-def settings_record(settings: EvaluationSettings) -> dict[str, Any]:
-    """What, besides the gait, decided the scores: split, energy measure, friction, limits."""
-    return {
-        "split": settings.split,
-        "constraints": settings.constraints,
-        "zmp_margin": settings.limits.zmp_margin,
-        "energy_measure": settings.energy_measure,
-        "friction_coefficient": settings.friction_coefficient,
-        "knee_min_angle": settings.limits.knee_min_angle,
-        "power_limit": settings.limits.power_limit,
-        "ground_tolerance": settings.limits.ground_tolerance,
-        "swing_mid_x_ratio": settings.base.swing_mid_x_ratio,
-        "sample_rate": settings.base.sample_rate,
-        "pitch_interpolation": settings.interpolation.pitch.value,
-        "swing_interpolation": settings.interpolation.swing.value,
-    }
-
-
-def write_json(path: Path, payload: dict[str, Any]) -> None:
-    """Write ``payload`` as strict JSON (no NaN) atomically (heeltoe_ros.atomic_file) to ``path``."""
-    write_atomically(path, json.dumps(payload, indent=1, allow_nan=False) + "\n")
-
-
-def read_json(path: Path) -> dict[str, Any]:
-    return json.loads(Path(path).read_text())
 
 
 def _log(message: str) -> None:
@@ -257,7 +238,7 @@ def run_surface(
         stability_margin_mm=grid(margin), feasible=tuple(tuple(bool(v) for v in row) for row in feasible),
         violations=tuple(tuple(row) for row in reasons), infeasible_count=int((~feasible).sum()),
         violation_counts=dict(sorted(counts.items())), argmin_energy_feasible=argmin(feasible),
-        argmin_energy_planned=argmin(np.isfinite(energy)), settings=settings_record(settings),
+        argmin_energy_planned=argmin(np.isfinite(energy)), settings=StudySettings.of(settings),
     )
 
 
@@ -267,19 +248,17 @@ def angle_grid(low_deg: float, high_deg: float, step_deg: float) -> list[float]:
     return [math.radians(low_deg + k * step_deg) for k in range(count)]
 
 
-def checked_sweep_runs(sweep: dict[str, Any], settings: EvaluationSettings, config: GAConfig
+def checked_sweep_runs(sweep: SweepFile | None, settings: EvaluationSettings, config: GAConfig
                        ) -> dict[pareto_study.GARunKey, SweepRun]:
-    """The runs of a sweep payload (``studies sweep``) that ``settings`` and ``config`` would
-    repeat, by ``pareto_study.ga_run_key``: none unless the file records the same settings and
-    GA settings; each run's best genome decoded and scored again (one evaluation) must give
-    the recorded parameters and metrics, else that run is left out (another model or code)."""
-    config_record = json.loads(json.dumps(dataclasses.asdict(config)))
-    if (sweep.get("study") != "velocity_sweep" or sweep.get("settings") != settings_record(settings)
-            or sweep.get("ga") != config_record):
+    """The runs of a sweep (``studies sweep``) that ``settings`` and ``config`` would repeat, by
+    ``pareto_study.ga_run_key``: none unless the file records the same settings and GA
+    settings; each run's best genome decoded and scored again (one evaluation) must give the
+    recorded parameters and metrics, else that run is left out (another model or code)."""
+    if sweep is None or sweep.settings != StudySettings.of(settings) or sweep.ga != config:
         return {}
     model = cached_model(settings.urdf_path)
     checked = {}
-    for run in sweep_runs(sweep):
+    for run in sweep.runs:
         run_settings = dataclasses.replace(settings, objective=Objective(run.objective))
         parameters = decode(run.best_genome, run.speed, model, settings.base)
         rescored = StudyMetrics.of(evaluate_gait(parameters, model, run_settings)).to_json()
@@ -288,9 +267,9 @@ def checked_sweep_runs(sweep: dict[str, Any], settings: EvaluationSettings, conf
     return checked
 
 
-def optimum_at(sweep: dict[str, Any], objective: Objective, speed_kmh: float) -> SweepRun | None:
+def optimum_at(sweep: SweepFile, objective: Objective, speed_kmh: float) -> SweepRun | None:
     """The sweep run of ``objective`` at ``speed_kmh``, or None."""
-    for run in sweep_runs(sweep):
+    for run in sweep.runs:
         if run.objective == objective and math.isclose(run.speed_kmh, speed_kmh):
             return run
     return None
@@ -307,16 +286,16 @@ def single_support_mask(phase: np.ndarray) -> np.ndarray:
 
 def run_swing_mid(
     speeds_kmh: Sequence[float], ratios: Sequence[float], settings: EvaluationSettings
-) -> dict[str, Any]:
+) -> tuple[list[SwingMidCase], list[ZmpTrace]]:
     """Table 3's gait at each speed with each x_am / D_c ratio: ZMP in single support, margin, energy.
 
     Per case: metrics (all energies, overall margin mm), the single-support margin (mm) and
     the ZMP's offset (m) from the middle of the support foot's sole interval in single
-    support (min, mean, max), and at the figure speed the ZMP and support interval arrays.
+    support (min, mean, max); and at the figure speed the ZMP and support interval traces.
     """
     model = cached_model(settings.urdf_path)
     cases: list[SwingMidCase] = []
-    traces = []
+    traces: list[ZmpTrace] = []
     for speed_kmh in speeds_kmh:
         for ratio in ratios:
             params = dataclasses.replace(GaitParameters.table3(model, speed_kmh * KMH), swing_mid_x_ratio=ratio)
@@ -329,22 +308,19 @@ def run_swing_mid(
                     case,
                     single_support_margin_mm=float(1000.0 * support_margin(dynamics.zmp_kinematic[single],
                                                                            dynamics.support_interval[single]).min()),
-                    single_support_zmp_offset={"min": float(offset[single].min()), "mean": float(offset[single].mean()),
-                                               "max": float(offset[single].max())})
+                    single_support_zmp_offset=ZmpOffset(float(offset[single].min()), float(offset[single].mean()),
+                                                        float(offset[single].max())))
                 if math.isclose(speed_kmh, SURFACE_SPEED_KMH):
-                    traces.append({"swing_mid_x_ratio": ratio, "time": dynamics.time.tolist(),
-                                   "zmp": dynamics.zmp_kinematic.tolist(),
-                                   "support_interval": dynamics.support_interval.tolist()})
+                    traces.append(ZmpTrace(ratio, tuple(dynamics.time.tolist()), tuple(dynamics.zmp_kinematic.tolist()),
+                                           tuple((rear, front) for rear, front in dynamics.support_interval.tolist())))
             cases.append(case)
-    return {"study": "swing_mid", "ratios": list(ratios), "speeds_kmh": list(speeds_kmh),
-            "cases": [case.to_json() for case in cases],
-            "traces": traces, "settings": settings_record(settings)}
+    return cases, traces
 
 
 # --- d. split sensitivity --------------------------------------------------------------------
 
 
-def run_split(gaits: Sequence[tuple[str, GaitParameters]], settings: EvaluationSettings) -> dict[str, Any]:
+def run_split(gaits: Sequence[tuple[str, GaitParameters]], settings: EvaluationSettings) -> list[SplitRow]:
     """Each labelled gait's metrics under every double-support split (``SPLITS``).
 
     Per gait and split the metrics; per gait the relative change of each energy measure
@@ -354,14 +330,13 @@ def run_split(gaits: Sequence[tuple[str, GaitParameters]], settings: EvaluationS
     rows: list[SplitRow] = []
     for label, params in gaits:
         by_split = {split: evaluate_gait(params, model, dataclasses.replace(settings, split=split)) for split in SPLITS}
-        change: dict[str, float | None] = {}
+        change: dict[EnergyMeasure, float | None] = {}
         for measure in ENERGY_MEASURES[:2]:
             reference, other = by_split[Split.PSEUDOINVERSE].energy(measure), by_split[Split.CONSTRAINED].energy(measure)
             change[measure] = json_number((other - reference) / reference) if reference else None
         rows.append(SplitRow(label, params.speed / KMH, params,
                              {split: StudyMetrics.of(m) for split, m in by_split.items()}, change))
-    return {"study": "split", "splits": list(SPLITS), "gaits": [row.to_json() for row in rows],
-            "settings": settings_record(settings)}
+    return rows
 
 
 # --- command line ----------------------------------------------------------------------------
@@ -379,9 +354,9 @@ def _settings(arguments: argparse.Namespace) -> EvaluationSettings:
     )
 
 
-def _header(arguments: argparse.Namespace, argv: Sequence[str], study: str) -> dict[str, Any]:
-    return {"study": study, "command": "python -m heeltoe_optimizer.reproduction.studies " + shlex.join(argv),
-            "quick": arguments.quick}
+def _command(argv: Sequence[str]) -> str:
+    """The command line that made a results file."""
+    return "python -m heeltoe_optimizer.reproduction.studies " + shlex.join(argv)
 
 
 def _speeds(arguments: argparse.Namespace) -> list[float]:
@@ -390,7 +365,7 @@ def _speeds(arguments: argparse.Namespace) -> list[float]:
     return list(QUICK_SPEEDS_KMH if arguments.quick else DEFAULT_SPEEDS_KMH)
 
 
-def _sweep(arguments: argparse.Namespace, argv: Sequence[str]) -> dict[str, Any]:
+def _sweep(arguments: argparse.Namespace, argv: Sequence[str]) -> SweepFile:
     output: Path = arguments.output
     settings = _settings(arguments)
     quick = QUICK_GA if arguments.quick else DEFAULT_GA
@@ -400,33 +375,27 @@ def _sweep(arguments: argparse.Namespace, argv: Sequence[str]) -> dict[str, Any]
         max_generations=arguments.max_generations if arguments.max_generations is not None else quick.max_generations,
         patience=arguments.patience or quick.patience,
     )
-    payload = _header(arguments, argv, "velocity_sweep") | {
-        "speeds_kmh": _speeds(arguments),
-        "objectives": list(arguments.objectives),
-        "ga": dataclasses.asdict(config),
-        "seed": arguments.seed,
-        "processes": arguments.processes or os.cpu_count(),
-        "settings": settings_record(settings),
-        "runs": [],
-    }
+    sweep = SweepFile(command=_command(argv), quick=arguments.quick, speeds_kmh=tuple(_speeds(arguments)),
+                      objectives=tuple(arguments.objectives), ga=config, seed=arguments.seed,
+                      processes=arguments.processes or os.cpu_count() or 1, settings=StudySettings.of(settings))
     start = time.perf_counter()
 
     def save(runs: list[SweepRun]) -> None:
-        payload["runs"] = [run.to_json() for run in runs]
-        payload["wall_time_s"] = time.perf_counter() - start
-        write_json(output / FILES["sweep"], payload)
+        nonlocal sweep
+        sweep = dataclasses.replace(sweep, runs=tuple(runs), wall_time_s=time.perf_counter() - start)
+        write_study(output / FILES["sweep"], sweep)
 
-    runs = run_velocity_sweep(payload["speeds_kmh"], arguments.objectives, settings, config, arguments.seed,
+    runs = run_velocity_sweep(sweep.speeds_kmh, arguments.objectives, settings, config, arguments.seed,
                               arguments.processes, arguments.checkpoint_dir, not arguments.no_progress, save,
                               arguments.pool)
     save(runs)
-    arguments.ga_runs = {pareto_study.ga_run_key(run.speed, dataclasses.replace(settings, objective=Objective(run.objective)),
+    arguments.ga_runs = {pareto_study.ga_run_key(run.speed, dataclasses.replace(settings, objective=run.objective),
                                                  config, run.seed): run for run in runs}
-    study_figures.sweep_figures(payload, output)
-    return payload
+    study_figures.sweep_figures(sweep, output)
+    return sweep
 
 
-def _surface(arguments: argparse.Namespace, argv: Sequence[str]) -> dict[str, Any]:
+def _surface(arguments: argparse.Namespace, argv: Sequence[str]) -> SurfaceFile:
     output: Path = arguments.output
     settings = _settings(arguments)
     model = cached_model(settings.urdf_path)
@@ -437,32 +406,34 @@ def _surface(arguments: argparse.Namespace, argv: Sequence[str]) -> dict[str, An
                                             swing_mid_x_ratio=settings.base.swing_mid_x_ratio))]
     sweep_path = output / FILES["sweep"]
     if sweep_path.exists():
-        run = optimum_at(read_json(sweep_path), Objective.MIN_ENERGY, SURFACE_SPEED_KMH)
+        run = optimum_at(read_study(sweep_path, SweepFile), Objective.MIN_ENERGY, SURFACE_SPEED_KMH)
         if run is not None:
             bases.append(("min_energy_optimum", run.parameters))
     start = time.perf_counter()
     surfaces = []
     for label, base in bases:
         _log(f"surface around {label}: {len(grid)} x {len(grid)} points")
-        surfaces.append(run_surface(base, grid, grid, settings, label).to_json())
-    payload = _header(arguments, argv, "surface") | {"surfaces": surfaces, "wall_time_s": time.perf_counter() - start}
-    write_json(output / FILES["surface"], payload)
-    study_figures.surface_figures(payload, output)
-    return payload
+        surfaces.append(run_surface(base, grid, grid, settings, label))
+    surface = SurfaceFile(_command(argv), arguments.quick, tuple(surfaces), time.perf_counter() - start)
+    write_study(output / FILES["surface"], surface)
+    study_figures.surface_figures(surface, output)
+    return surface
 
 
-def _swing_mid(arguments: argparse.Namespace, argv: Sequence[str]) -> dict[str, Any]:
+def _swing_mid(arguments: argparse.Namespace, argv: Sequence[str]) -> SwingMidFile:
     output: Path = arguments.output
     start = time.perf_counter()
     speeds = sorted(set(_speeds(arguments)) | {SURFACE_SPEED_KMH})
-    result = run_swing_mid(speeds, (PRINTED_SWING_MID_X_RATIO, MID_STRIDE_SWING_MID_X_RATIO), _settings(arguments))
-    payload = _header(arguments, argv, "swing_mid") | result | {"wall_time_s": time.perf_counter() - start}
-    write_json(output / FILES["swing-mid"], payload)
-    study_figures.swing_mid_figure(payload, output)
-    return payload
+    ratios, settings = (PRINTED_SWING_MID_X_RATIO, MID_STRIDE_SWING_MID_X_RATIO), _settings(arguments)
+    cases, traces = run_swing_mid(speeds, ratios, settings)
+    swing_mid = SwingMidFile(_command(argv), arguments.quick, ratios, tuple(speeds), tuple(cases), tuple(traces),
+                             StudySettings.of(settings), time.perf_counter() - start)
+    write_study(output / FILES["swing-mid"], swing_mid)
+    study_figures.swing_mid_figure(swing_mid, output)
+    return swing_mid
 
 
-def _split(arguments: argparse.Namespace, argv: Sequence[str]) -> dict[str, Any]:
+def _split(arguments: argparse.Namespace, argv: Sequence[str]) -> SplitFile:
     output: Path = arguments.output
     settings = _settings(arguments)
     model = cached_model(settings.urdf_path)
@@ -471,16 +442,18 @@ def _split(arguments: argparse.Namespace, argv: Sequence[str]) -> dict[str, Any]
              for v in _speeds(arguments)]
     sweep_path = output / FILES["sweep"]
     if sweep_path.exists():
-        for run in sweep_runs(read_json(sweep_path)):
+        for run in read_study(sweep_path, SweepFile).runs:
             gaits.append((f"{run.objective} {run.speed_kmh:g} km/h", run.parameters))
     start = time.perf_counter()
-    payload = _header(arguments, argv, "split") | run_split(gaits, settings) | {"wall_time_s": time.perf_counter() - start}
-    write_json(output / FILES["split"], payload)
-    study_figures.split_figure(payload, output)
-    return payload
+    rows = run_split(gaits, settings)
+    split = SplitFile(_command(argv), arguments.quick, SPLITS, tuple(rows), StudySettings.of(settings),
+                      time.perf_counter() - start)
+    write_study(output / FILES["split"], split)
+    study_figures.split_figure(split, output)
+    return split
 
 
-def _pareto(arguments: argparse.Namespace, argv: Sequence[str]) -> dict[str, Any]:
+def _pareto(arguments: argparse.Namespace, argv: Sequence[str]) -> ParetoFile:
     output: Path = arguments.output
     settings = _settings(arguments)
     quick = QUICK_PARETO if arguments.quick else ParetoConfig()
@@ -491,25 +464,26 @@ def _pareto(arguments: argparse.Namespace, argv: Sequence[str]) -> dict[str, Any
     speeds = list(arguments.speeds_kmh) if arguments.speeds_kmh else [SURFACE_SPEED_KMH]
     seeds = list(arguments.seeds) if arguments.seeds else [arguments.seed]
     sweep_path = arguments.paper_sweep or output / FILES["sweep"]
-    sweep = read_json(sweep_path) if sweep_path.exists() else {}
+    sweep = read_study(sweep_path, SweepFile) if sweep_path.exists() else None
     optima = pareto_study.paper_optima(sweep)
     known_runs = arguments.ga_runs or checked_sweep_runs(sweep, settings, pareto_study.single_objective_config(config))
-    payload = _header(arguments, argv, "pareto") | {
-        "speeds_kmh": speeds, "seeds": seeds, "config": dataclasses.asdict(config),
-        "reference": dataclasses.asdict(config.reference), "settings": settings_record(settings),
-        "paper_optima": optima}
+    pareto = ParetoFile(command=_command(argv), quick=arguments.quick, speeds_kmh=tuple(speeds), seeds=tuple(seeds),
+                        config=config, reference=config.reference, settings=StudySettings.of(settings),
+                        paper_optima=tuple(optima))
     start = time.perf_counter()
 
-    def save(outcome: dict[str, Any]) -> None:
-        payload.update(outcome, wall_time_s=time.perf_counter() - start)
-        write_json(output / FILES["pareto"], payload)
+    def save(outcome: ParetoOutcome) -> None:
+        nonlocal pareto
+        pareto = dataclasses.replace(pareto, outcome=outcome, wall_time_s=time.perf_counter() - start)
+        write_study(output / FILES["pareto"], pareto)
 
-    save(pareto_study.run_pareto_study(speeds, seeds, settings, config, arguments.processes,
-                                       not arguments.no_progress, not arguments.no_single_objective, save, _log,
-                                       arguments.pool, known_runs))
-    study_figures.fronts_figure(payload["fronts"], output, optima, payload["reference"])
-    study_figures.hypervolume_figure(payload["fronts"], output)
-    return payload
+    outcome = pareto_study.run_pareto_study(speeds, seeds, settings, config, arguments.processes,
+                                            not arguments.no_progress, not arguments.no_single_objective, save, _log,
+                                            arguments.pool, known_runs)
+    save(outcome)
+    study_figures.fronts_figure(outcome.fronts, output, optima, pareto.reference)
+    study_figures.hypervolume_figure(outcome.fronts, output)
+    return pareto
 
 
 ANTHROPOMETRIC_COM_FRACTION = 0.433
@@ -527,11 +501,10 @@ def anthropometric_urdf(text: str, thigh_length: float, shank_length: float) -> 
 
 
 def run_ablation(base: GaitParameters, grid: Sequence[float], variants: Sequence[tuple[str, EvaluationSettings]]
-                 ) -> list[dict[str, Any]]:
+                 ) -> list[AblationVariant]:
     """The q_ff x q_fb surface around ``base`` under each (name, settings) variant, each one
     modelling choice away from the first (the baseline)."""
-    return [{"variant": name, "surface": run_surface(base, grid, grid, settings, name).to_json()}
-            for name, settings in variants]
+    return [AblationVariant(name, run_surface(base, grid, grid, settings, name)) for name, settings in variants]
 
 
 INTERPOLATION_VARIANTS: tuple[tuple[str, FootInterpolation], ...] = (
@@ -543,7 +516,7 @@ INTERPOLATION_VARIANTS: tuple[tuple[str, FootInterpolation], ...] = (
 (the paper asks only for "appropriate spline curves" with continuous speed and acceleration)."""
 
 
-def _ablation(arguments: argparse.Namespace, argv: Sequence[str]) -> dict[str, Any]:
+def _ablation(arguments: argparse.Namespace, argv: Sequence[str]) -> AblationFile:
     """Fig. 12's argmin and Fig. 13's margin slope, moving one modelling choice at a time away
     from the paper setting: the split, x_am, the link centres of mass, the interpolation of
     foot pitch and swing between the knots.  Each variant's record names its ``choice``."""
@@ -566,20 +539,20 @@ def _ablation(arguments: argparse.Namespace, argv: Sequence[str]) -> dict[str, A
           for name, interpolation in INTERPOLATION_VARIANTS],
     ]
     start = time.perf_counter()
-    runs = []
+    runs: list[AblationVariant] = []
     for name, choice, settings in variants:
         variant_model = cached_model(settings.urdf_path)
         base = dataclasses.replace(GaitParameters.table3(variant_model, SURFACE_SPEED_KMH * KMH),
                                    swing_mid_x_ratio=settings.base.swing_mid_x_ratio)
         _log(f"ablation {name}: {len(grid)} x {len(grid)} points")
-        runs += [run | {"choice": choice} for run in run_ablation(base, grid, [(name, settings)])]
-    payload = _header(arguments, argv, "ablation") | {"variants": runs, "wall_time_s": time.perf_counter() - start,
-                                                      "settings": settings_record(baseline)}
-    write_json(output / FILES["ablation"], payload)
-    return payload
+        runs += [dataclasses.replace(run, choice=choice) for run in run_ablation(base, grid, [(name, settings)])]
+    ablation = AblationFile(_command(argv), arguments.quick, tuple(runs), StudySettings.of(baseline),
+                            time.perf_counter() - start)
+    write_study(output / FILES["ablation"], ablation)
+    return ablation
 
 
-STUDIES: dict[str, Callable[[argparse.Namespace, Sequence[str]], dict[str, Any]]] = {
+STUDIES: dict[str, Callable[[argparse.Namespace, Sequence[str]], StudyFile]] = {
     "sweep": _sweep, "surface": _surface, "swing-mid": _swing_mid, "split": _split, "ablation": _ablation,
     "pareto": _pareto}
 ALL_STUDIES = ("sweep", "surface", "swing-mid", "split", "ablation")
