@@ -1,5 +1,6 @@
 """The optimiser node over real DDS: the action with feedback and cancel, and the service loop."""
 
+import dataclasses
 import json
 import math
 import sys
@@ -14,7 +15,7 @@ from heeltoe_msgs.srv import EvaluateGaits
 from heeltoe_optimizer.evaluation import EvaluationSettings, evaluate_gait
 from heeltoe_optimizer.pareto import ReferencePoint, hypervolume_2d
 from heeltoe_optimizer.ros.service_client import ServiceCallError
-from heeltoe_patterns.pattern_store import PatternStore
+from heeltoe_patterns.pattern_store import PatternMetrics, PatternStore
 from heeltoe_planner.gait import plan_cycle
 from heeltoe_planner.gait_parameters import GaitParameters, variant
 from heeltoe_planner.robot_model import load_robot_model
@@ -159,6 +160,11 @@ def test_action_reports_every_generation_and_the_same_seed_repeats(suite, optimi
     assert "passed the physics check of its complete walk" in result.result.message
     assert stored.metrics.physics_passed and set(stored.metrics.segments) == {"start", "cycles", "stop"}
     assert np.all(stored.arrays["start.qd"][0] == 0.0) and np.all(stored.arrays["stop.qd"][-1] == 0.0)
+    # Each run's results line holds the metrics record the store keeps (the physics check aside).
+    lines = [json.loads(line) for line in (tmp_path / "results.jsonl").read_text().splitlines()]
+    assert len(lines) == 2 and lines[0]["objective"] == "min_energy"
+    assert all(PatternMetrics.from_dict(line) == dataclasses.replace(stored.metrics, physics=None, segments=None)
+               for line in lines)
 
 
 def test_a_goal_waits_for_the_feedback_subscribers_it_was_told_of(suite, ros_node, optimisation_goals,

@@ -637,17 +637,15 @@ class OptimizerNode(Node):
             loop.close()
 
     def record_result(self, goal: OptimizeGait.Goal, optimum: GaitOptimum, settings: EvaluationSettings) -> str:
-        """Append the result to the results file (JSON lines); '' if written, else why not."""
-        metrics = optimum.metrics
+        """Append the result to the results file (JSON lines); '' if written, else why not.
+        Its metrics are ``PatternMetrics.to_dict``'s, as the store keeps them (before the physics check)."""
         line = {
             "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
             "objective": goal.objective, "speed": goal.speed, "seed": goal.seed,
             "generations": optimum.result.generations, "stop_reason": str(optimum.result.stop_reason),
             "double_support_split": settings.split, "parameters": asdict(optimum.parameters),
-            "energy_per_metre": metrics.energy_per_metre, "stability_margin_mm": metrics.stability_margin_mm,
-            "feasible": metrics.feasible, "reasons": metrics.reasons, "constraints": settings.constraints,
-            "realisable": metrics.realisable, "first_realisable_generation": optimum.first_realisable_generation,
-            "checks": [] if metrics.realisability is None else metrics.realisability.to_dicts(),
+            **pattern_metrics(optimum.metrics).to_dict(),
+            "first_realisable_generation": optimum.first_realisable_generation,
             "robot_model_fingerprint": self.model.fingerprint,
         }
         try:
