@@ -18,7 +18,7 @@ import os
 import pickle
 from collections.abc import Callable, Sequence
 from types import TracebackType
-from typing import Any
+from typing import Any, Self
 
 import numpy as np
 
@@ -47,7 +47,33 @@ def plain_fitness(value: Any) -> Fitness:
     return float(value)
 
 
-class SerialEvaluator:
+class ClosedOnExit:
+    """A context manager of itself: leaving the ``with`` block calls ``close()``, or
+    ``terminate()`` (by default ``close()`` too) when an exception leaves it."""
+
+    def close(self) -> None:
+        """Release what this object holds (nothing by default)."""
+
+    def terminate(self) -> None:
+        """Release it at once, after an exception (by default as ``close()``)."""
+        self.close()
+
+    def __enter__(self) -> Self:
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        traceback: TracebackType | None,
+    ) -> None:
+        if exc_type is None:
+            self.close()
+        else:
+            self.terminate()
+
+
+class SerialEvaluator(ClosedOnExit):
     """Evaluates the vectors one after the other in this process."""
 
     def __init__(self, fitness: FitnessFunction) -> None:
@@ -55,12 +81,6 @@ class SerialEvaluator:
 
     def __call__(self, vectors: list[list[float]]) -> list[Fitness]:
         return [plain_fitness(self.fitness(vector)) for vector in vectors]
-
-    def __enter__(self) -> SerialEvaluator:
-        return self
-
-    def __exit__(self, *exc_info: object) -> None:
-        return None
 
 
 def _chunks(vectors: list[list[float]], count: int) -> list[np.ndarray]:
@@ -91,7 +111,7 @@ def warm_up(fitness: FitnessFunction) -> None:
         method()
 
 
-class WorkerPool:
+class WorkerPool(ClosedOnExit):
     """Worker processes that evaluate batches for any number of fitness functions in turn.
 
     One pool serves every run of a study (``evaluator(fitness)`` per run), so the workers
@@ -133,28 +153,14 @@ class WorkerPool:
             self._pool = None
 
     def terminate(self) -> None:
-        """Stop the worker processes now, dropping queued tasks (e.g. after Ctrl-C)."""
+        """Stop the worker processes now, dropping queued tasks (e.g. after Ctrl-C or any exception)."""
         if self._pool is not None:
             self._pool.terminate()
             self._pool.join()
             self._pool = None
 
-    def __enter__(self) -> WorkerPool:
-        return self
 
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        traceback: TracebackType | None,
-    ) -> None:
-        if exc_type is None:
-            self.close()
-        else:  # do not wait for the queued evaluations
-            self.terminate()
-
-
-class PoolEvaluator:
+class PoolEvaluator(ClosedOnExit):
     """Evaluates the vectors on a ``WorkerPool`` (its own of ``processes``, all cores by default,
     or a shared ``pool``, which closing this evaluator leaves running)."""
 
@@ -176,17 +182,10 @@ class PoolEvaluator:
         if self._owns_pool:
             self.pool.close()
 
-    def __enter__(self) -> PoolEvaluator:
-        return self
-
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        traceback: TracebackType | None,
-    ) -> None:
+    def terminate(self) -> None:
+        """Stop the worker processes now if this evaluator started them."""
         if self._owns_pool:
-            self.pool.__exit__(exc_type, exc, traceback)
+            self.pool.terminate()
 
 
 class WorkerLoadError(RuntimeError):
@@ -220,7 +219,7 @@ def _evaluate_in_worker(payload: bytes, rows: np.ndarray) -> np.ndarray:
     return _evaluate_rows(rows, _worker_fitness)
 
 
-class DaskEvaluator:
+class DaskEvaluator(ClosedOnExit):
     """Evaluates the vectors on a Dask cluster.
 
     ``scheduler`` is a scheduler address (``"tcp://host:8786"``; the evaluator
@@ -251,20 +250,9 @@ class DaskEvaluator:
         return _interleaved(self.client.gather(futures), len(vectors))
 
     def close(self) -> None:
-        """Close the client if this evaluator opened it."""
+        """Close the client if this evaluator opened it (after an exception too)."""
         if self._owns_client:
             self.client.close()
-
-    def __enter__(self) -> DaskEvaluator:
-        return self
-
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        traceback: TracebackType | None,
-    ) -> None:
-        self.close()
 
 
 def open_evaluator(
