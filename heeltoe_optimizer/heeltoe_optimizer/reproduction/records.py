@@ -14,7 +14,7 @@ import dataclasses
 import json
 import math
 from collections.abc import Iterable, Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, ClassVar, Protocol, TypeVar
 
@@ -53,6 +53,19 @@ def number_or_nan(value: float | None) -> float:
 def grid_array(values: Sequence[Sequence[float | None]]) -> np.ndarray:
     """A surface grid (``[i_fb][i_ff]``) as floats, NaN where the gait could not be planned."""
     return np.array([[number_or_nan(v) for v in row] for row in values], dtype=float)
+
+
+class Dataclass(Protocol):
+    __dataclass_fields__: ClassVar[dict[str, dataclasses.Field[Any]]]
+
+
+Plain = TypeVar("Plain", bound=Dataclass)
+
+
+def plain_record(kind: type[Plain], data: Mapping[str, Any]) -> Plain:
+    """A record whose fields are all JSON numbers, strings or booleans, from the object
+    ``dataclasses.asdict`` writes of it (its keys are the field names)."""
+    return kind(**{attribute.name: data[attribute.name] for attribute in dataclasses.fields(kind)})
 
 
 def parameters_record(params: GaitParameters) -> dict[str, float]:
@@ -230,6 +243,32 @@ class StudyMetrics:
         )
 
 
+# --- what every results file records --------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class ResultsFile:
+    """What every results file records besides its study's results: the command line that made
+    it, whether with the quick preset, and the study's wall time (s; None until its first result)."""
+
+    STUDY: ClassVar[str]
+    """The file's ``study`` name."""
+    command: str
+    quick: bool
+    wall_time_s: float | None = field(default=None, kw_only=True)
+
+    def _header_json(self) -> dict[str, Any]:
+        return {"study": self.STUDY, "command": self.command, "quick": self.quick}
+
+    def _wall_time_json(self) -> dict[str, Any]:
+        return {} if self.wall_time_s is None else {"wall_time_s": self.wall_time_s}
+
+    @staticmethod
+    def _header_from_json(data: Mapping[str, Any]) -> dict[str, Any]:
+        """The constructor arguments of the header fields."""
+        return {"command": data["command"], "quick": data["quick"], "wall_time_s": data.get("wall_time_s")}
+
+
 # --- a. velocity sweep -----------------------------------------------------------------------
 
 
@@ -302,13 +341,10 @@ class SweepRun:
 
 
 @dataclass(frozen=True)
-class SweepFile:
-    """``sweep.json``: one GA run per (speed km/h, objective), all with ``seed``, on ``processes``
-    processes; wall time s (None while the first run goes)."""
+class SweepFile(ResultsFile):
+    """``sweep.json``: one GA run per (speed km/h, objective), all with ``seed``, on ``processes`` processes."""
 
     STUDY: ClassVar[str] = "velocity_sweep"
-    command: str
-    quick: bool
     speeds_kmh: tuple[float, ...]
     objectives: tuple[Objective, ...]
     ga: GAConfig
@@ -316,21 +352,19 @@ class SweepFile:
     processes: int
     settings: StudySettings
     runs: tuple[SweepRun, ...] = ()
-    wall_time_s: float | None = None
 
     def to_json(self) -> dict[str, Any]:
-        return {"study": self.STUDY, "command": self.command, "quick": self.quick,
-                "speeds_kmh": list(self.speeds_kmh), "objectives": list(self.objectives),
+        return {**self._header_json(), "speeds_kmh": list(self.speeds_kmh), "objectives": list(self.objectives),
                 "ga": dataclasses.asdict(self.ga), "seed": self.seed, "processes": self.processes,
                 "settings": self.settings.to_json(), "runs": [run.to_json() for run in self.runs],
-                **({} if self.wall_time_s is None else {"wall_time_s": self.wall_time_s})}
+                **self._wall_time_json()}
 
     @classmethod
     def from_json(cls, data: Mapping[str, Any]) -> SweepFile:
-        return cls(command=data["command"], quick=data["quick"], speeds_kmh=tuple(data["speeds_kmh"]),
+        return cls(**cls._header_from_json(data), speeds_kmh=tuple(data["speeds_kmh"]),
                    objectives=tuple(Objective(o) for o in data["objectives"]), ga=ga_config_from_record(data["ga"]),
                    seed=data["seed"], processes=data["processes"], settings=StudySettings.from_json(data["settings"]),
-                   runs=tuple(SweepRun.from_json(run) for run in data["runs"]), wall_time_s=data.get("wall_time_s"))
+                   runs=tuple(SweepRun.from_json(run) for run in data["runs"]))
 
 
 # --- b. q_ff x q_fb surfaces -----------------------------------------------------------------
@@ -350,8 +384,7 @@ class SurfacePoint:
 
     @classmethod
     def from_json(cls, data: Mapping[str, float]) -> SurfacePoint:
-        return cls(q_ff=data["q_ff"], q_fb=data["q_fb"], energy_per_metre=data["energy_per_metre"],
-                   stability_margin_mm=data["stability_margin_mm"])
+        return plain_record(cls, data)
 
 
 def _grid_json(rows: Sequence[Sequence[Any]]) -> list[list[Any]]:
@@ -422,14 +455,11 @@ class SurfaceResult:
 
 
 @dataclass(frozen=True)
-class SurfaceFile:
-    """``surface.json``: the surface around each base gait; wall time s."""
+class SurfaceFile(ResultsFile):
+    """``surface.json``: the surface around each base gait."""
 
     STUDY: ClassVar[str] = "surface"
-    command: str
-    quick: bool
     surfaces: tuple[SurfaceResult, ...]
-    wall_time_s: float | None = None
 
     @property
     def settings(self) -> StudySettings | None:
@@ -441,15 +471,12 @@ class SurfaceFile:
         return next((s for s in self.surfaces if s.label == label), None)
 
     def to_json(self) -> dict[str, Any]:
-        return {"study": self.STUDY, "command": self.command, "quick": self.quick,
-                "surfaces": [surface.to_json() for surface in self.surfaces],
-                **({} if self.wall_time_s is None else {"wall_time_s": self.wall_time_s})}
+        return {**self._header_json(), "surfaces": [surface.to_json() for surface in self.surfaces],
+                **self._wall_time_json()}
 
     @classmethod
     def from_json(cls, data: Mapping[str, Any]) -> SurfaceFile:
-        return cls(command=data["command"], quick=data["quick"],
-                   surfaces=tuple(SurfaceResult.from_json(s) for s in data["surfaces"]),
-                   wall_time_s=data.get("wall_time_s"))
+        return cls(**cls._header_from_json(data), surfaces=tuple(SurfaceResult.from_json(s) for s in data["surfaces"]))
 
 
 # --- c. x_am = D_c/2 or D_c ------------------------------------------------------------------
@@ -464,11 +491,11 @@ class ZmpOffset:
     max: float
 
     def to_json(self) -> dict[str, float]:
-        return {"min": self.min, "mean": self.mean, "max": self.max}
+        return dataclasses.asdict(self)
 
     @classmethod
     def from_json(cls, data: Mapping[str, float]) -> ZmpOffset:
-        return cls(min=data["min"], mean=data["mean"], max=data["max"])
+        return plain_record(cls, data)
 
 
 @dataclass(frozen=True)
@@ -521,31 +548,27 @@ class ZmpTrace:
 
 
 @dataclass(frozen=True)
-class SwingMidFile:
-    """``swing_mid.json``: every (speed, ratio) case, the traces at the figure speed; wall time s."""
+class SwingMidFile(ResultsFile):
+    """``swing_mid.json``: every (speed, ratio) case, the traces at the figure speed."""
 
     STUDY: ClassVar[str] = "swing_mid"
-    command: str
-    quick: bool
     ratios: tuple[float, ...]
     speeds_kmh: tuple[float, ...]
     cases: tuple[SwingMidCase, ...]
     traces: tuple[ZmpTrace, ...]
     settings: StudySettings
-    wall_time_s: float | None = None
 
     def to_json(self) -> dict[str, Any]:
-        return {"study": self.STUDY, "command": self.command, "quick": self.quick, "ratios": list(self.ratios),
-                "speeds_kmh": list(self.speeds_kmh), "cases": [case.to_json() for case in self.cases],
-                "traces": [trace.to_json() for trace in self.traces], "settings": self.settings.to_json(),
-                **({} if self.wall_time_s is None else {"wall_time_s": self.wall_time_s})}
+        return {**self._header_json(), "ratios": list(self.ratios), "speeds_kmh": list(self.speeds_kmh),
+                "cases": [case.to_json() for case in self.cases], "traces": [trace.to_json() for trace in self.traces],
+                "settings": self.settings.to_json(), **self._wall_time_json()}
 
     @classmethod
     def from_json(cls, data: Mapping[str, Any]) -> SwingMidFile:
-        return cls(command=data["command"], quick=data["quick"], ratios=tuple(data["ratios"]),
-                   speeds_kmh=tuple(data["speeds_kmh"]), cases=tuple(SwingMidCase.from_json(c) for c in data["cases"]),
+        return cls(**cls._header_from_json(data), ratios=tuple(data["ratios"]), speeds_kmh=tuple(data["speeds_kmh"]),
+                   cases=tuple(SwingMidCase.from_json(c) for c in data["cases"]),
                    traces=tuple(ZmpTrace.from_json(t) for t in data["traces"]),
-                   settings=StudySettings.from_json(data["settings"]), wall_time_s=data.get("wall_time_s"))
+                   settings=StudySettings.from_json(data["settings"]))
 
 
 # --- d. split sensitivity --------------------------------------------------------------------
@@ -575,27 +598,23 @@ class SplitRow:
 
 
 @dataclass(frozen=True)
-class SplitFile:
-    """``split.json``: each gait under every split; wall time s."""
+class SplitFile(ResultsFile):
+    """``split.json``: each gait under every split."""
 
     STUDY: ClassVar[str] = "split"
-    command: str
-    quick: bool
     splits: tuple[Split, ...]
     gaits: tuple[SplitRow, ...]
     settings: StudySettings
-    wall_time_s: float | None = None
 
     def to_json(self) -> dict[str, Any]:
-        return {"study": self.STUDY, "command": self.command, "quick": self.quick, "splits": list(self.splits),
-                "gaits": [gait.to_json() for gait in self.gaits], "settings": self.settings.to_json(),
-                **({} if self.wall_time_s is None else {"wall_time_s": self.wall_time_s})}
+        return {**self._header_json(), "splits": list(self.splits), "gaits": [gait.to_json() for gait in self.gaits],
+                "settings": self.settings.to_json(), **self._wall_time_json()}
 
     @classmethod
     def from_json(cls, data: Mapping[str, Any]) -> SplitFile:
-        return cls(command=data["command"], quick=data["quick"], splits=tuple(Split(s) for s in data["splits"]),
+        return cls(**cls._header_from_json(data), splits=tuple(Split(s) for s in data["splits"]),
                    gaits=tuple(SplitRow.from_json(g) for g in data["gaits"]),
-                   settings=StudySettings.from_json(data["settings"]), wall_time_s=data.get("wall_time_s"))
+                   settings=StudySettings.from_json(data["settings"]))
 
 
 # --- ablation --------------------------------------------------------------------------------
@@ -620,27 +639,21 @@ class AblationVariant:
 
 
 @dataclass(frozen=True)
-class AblationFile:
-    """``ablation.json``: every variant's surface, the baseline's settings; wall time s."""
+class AblationFile(ResultsFile):
+    """``ablation.json``: every variant's surface, the baseline's settings."""
 
     STUDY: ClassVar[str] = "ablation"
-    command: str
-    quick: bool
     variants: tuple[AblationVariant, ...]
     settings: StudySettings
-    wall_time_s: float | None = None
 
     def to_json(self) -> dict[str, Any]:
-        return {"study": self.STUDY, "command": self.command, "quick": self.quick,
-                "variants": [variant.to_json() for variant in self.variants],
-                **({} if self.wall_time_s is None else {"wall_time_s": self.wall_time_s}),
-                "settings": self.settings.to_json()}
+        return {**self._header_json(), "variants": [variant.to_json() for variant in self.variants],
+                **self._wall_time_json(), "settings": self.settings.to_json()}
 
     @classmethod
     def from_json(cls, data: Mapping[str, Any]) -> AblationFile:
-        return cls(command=data["command"], quick=data["quick"],
-                   variants=tuple(AblationVariant.from_json(v) for v in data["variants"]),
-                   settings=StudySettings.from_json(data["settings"]), wall_time_s=data.get("wall_time_s"))
+        return cls(**cls._header_from_json(data), variants=tuple(AblationVariant.from_json(v) for v in data["variants"]),
+                   settings=StudySettings.from_json(data["settings"]))
 
 
 # --- Pareto study ----------------------------------------------------------------------------
@@ -779,11 +792,7 @@ class EndPointComparison:
 
     @classmethod
     def from_json(cls, data: Mapping[str, Any]) -> EndPointComparison:
-        return cls(speed_kmh=data["speed_kmh"], seed=data["seed"], front_min_energy=data["front_min_energy"],
-                   ga_min_energy=data["ga_min_energy"], energy_gap=data["energy_gap"],
-                   front_max_margin=data["front_max_margin"], ga_max_margin=data["ga_max_margin"],
-                   margin_gap=data["margin_gap"], min_energy_optimum_dominated=data["min_energy_optimum_dominated"],
-                   max_stability_optimum_dominated=data["max_stability_optimum_dominated"])
+        return plain_record(cls, data)
 
 
 @dataclass(frozen=True)
@@ -879,13 +888,11 @@ class ParetoOutcome:
 
 
 @dataclass(frozen=True)
-class ParetoFile:
+class ParetoFile(ResultsFile):
     """``pareto.json``: the study's speeds (km/h), seeds, front search settings and reference
-    point, the sweep's optima it marks, and its outcome (None before the first front); wall time s."""
+    point, the sweep's optima it marks, and its outcome (None before the first front)."""
 
     STUDY: ClassVar[str] = "pareto"
-    command: str
-    quick: bool
     speeds_kmh: tuple[float, ...]
     seeds: tuple[int, ...]
     config: ParetoConfig
@@ -893,24 +900,20 @@ class ParetoFile:
     settings: StudySettings
     paper_optima: tuple[PaperOptimum, ...]
     outcome: ParetoOutcome | None = None
-    wall_time_s: float | None = None
 
     def to_json(self) -> dict[str, Any]:
-        return {"study": self.STUDY, "command": self.command, "quick": self.quick, "speeds_kmh": list(self.speeds_kmh),
-                "seeds": list(self.seeds), "config": dataclasses.asdict(self.config),
-                "reference": dataclasses.asdict(self.reference), "settings": self.settings.to_json(),
-                "paper_optima": [optimum.to_json() for optimum in self.paper_optima],
-                **({} if self.outcome is None else self.outcome.to_json()),
-                **({} if self.wall_time_s is None else {"wall_time_s": self.wall_time_s})}
+        return {**self._header_json(), "speeds_kmh": list(self.speeds_kmh), "seeds": list(self.seeds),
+                "config": dataclasses.asdict(self.config), "reference": dataclasses.asdict(self.reference),
+                "settings": self.settings.to_json(), "paper_optima": [optimum.to_json() for optimum in self.paper_optima],
+                **({} if self.outcome is None else self.outcome.to_json()), **self._wall_time_json()}
 
     @classmethod
     def from_json(cls, data: Mapping[str, Any]) -> ParetoFile:
-        return cls(command=data["command"], quick=data["quick"], speeds_kmh=tuple(data["speeds_kmh"]),
-                   seeds=tuple(data["seeds"]), config=pareto_config_from_record(data["config"]),
-                   reference=ReferencePoint(**data["reference"]), settings=StudySettings.from_json(data["settings"]),
+        return cls(**cls._header_from_json(data), speeds_kmh=tuple(data["speeds_kmh"]), seeds=tuple(data["seeds"]),
+                   config=pareto_config_from_record(data["config"]), reference=ReferencePoint(**data["reference"]),
+                   settings=StudySettings.from_json(data["settings"]),
                    paper_optima=tuple(PaperOptimum.from_json(o) for o in data["paper_optima"]),
-                   outcome=ParetoOutcome.from_json(data) if "fronts" in data else None,
-                   wall_time_s=data.get("wall_time_s"))
+                   outcome=ParetoOutcome.from_json(data) if "fronts" in data else None)
 
 
 # --- whole files -----------------------------------------------------------------------------

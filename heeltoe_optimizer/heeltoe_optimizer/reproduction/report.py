@@ -122,30 +122,35 @@ def _too_few(figure: str, paper: str, criterion: str, pairs: int) -> Claim:
 # --- sweep claims --------------------------------------------------------------------------
 
 
-def claim_energy_lower_for_min_energy(sweep: SweepFile) -> Claim:
+def _own_objective_better_at_every_speed(sweep: SweepFile, objective: Objective, figure: str, paper: str,
+                                         criterion: str) -> Claim:
+    """Fig. 10a/b: the optimum of ``objective`` beats the other optimum in its own objective
+    (less energy, J/m; a larger margin, mm) at every speed where both are feasible."""
     pairs = paired_optima(sweep)
-    paper = "Min-energy optima consume less energy than max-stability optima at every speed"
-    criterion = "E(min energy) < E(max stability) at every speed where both are feasible"
     if not pairs:
-        return _too_few("10a", paper, criterion, 0)
-    gaps = [(v, _energy(b), _energy(a)) for v, a, b in pairs]
-    holds = all(e_min < e_stab for _, e_stab, e_min in gaps)
-    text = "; ".join(f"{v:g} km/h: {e_min:.1f} vs {e_stab:.1f} J/m" for v, e_stab, e_min in gaps)
-    return Claim("10a", paper, criterion, text, _verdict(holds),
-                 "" if holds else "the GA did not reach the min-energy optimum at some speed (single seed)")
+        return _too_few(figure, paper, criterion, 0)
+    if objective == Objective.MIN_ENERGY:
+        rows = [(v, _energy(a), _energy(b)) for v, a, b in pairs]
+        holds, unit = all(own < other for _, own, other in rows), "J/m"
+    else:
+        rows = [(v, _margin(b), _margin(a)) for v, a, b in pairs]
+        holds, unit = all(own > other for _, own, other in rows), "mm"
+    text = "; ".join(f"{v:g} km/h: {own:.1f} vs {other:.1f} {unit}" for v, own, other in rows)
+    return Claim(figure, paper, criterion, text, _verdict(holds),
+                 "" if holds else f"the GA did not reach the {objective.replace('_', '-')} optimum at some speed "
+                 "(single seed)")
+
+
+def claim_energy_lower_for_min_energy(sweep: SweepFile) -> Claim:
+    return _own_objective_better_at_every_speed(
+        sweep, Objective.MIN_ENERGY, "10a", "Min-energy optima consume less energy than max-stability optima at every "
+        "speed", "E(min energy) < E(max stability) at every speed where both are feasible")
 
 
 def claim_margin_higher_for_max_stability(sweep: SweepFile) -> Claim:
-    pairs = paired_optima(sweep)
-    paper = "Max-stability optima have a larger stability margin than min-energy optima at every speed"
-    criterion = "margin(max stability) > margin(min energy) at every speed where both are feasible"
-    if not pairs:
-        return _too_few("10b", paper, criterion, 0)
-    rows = [(v, _margin(a), _margin(b)) for v, a, b in pairs]
-    holds = all(m_stab > m_min for _, m_min, m_stab in rows)
-    text = "; ".join(f"{v:g} km/h: {m_stab:.1f} vs {m_min:.1f} mm" for v, m_min, m_stab in rows)
-    return Claim("10b", paper, criterion, text, _verdict(holds),
-                 "" if holds else "the GA did not reach the max-stability optimum at some speed (single seed)")
+    return _own_objective_better_at_every_speed(
+        sweep, Objective.MAX_STABILITY, "10b", "Max-stability optima have a larger stability margin than min-energy "
+        "optima at every speed", "margin(max stability) > margin(min energy) at every speed where both are feasible")
 
 
 def claim_larger_angle_for_max_stability(sweep: SweepFile, name: str) -> Claim:

@@ -45,6 +45,7 @@ import sys
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
+from typing import TypeVar
 
 import numpy as np
 
@@ -365,16 +366,23 @@ def _speeds(arguments: argparse.Namespace) -> list[float]:
     return list(QUICK_SPEEDS_KMH if arguments.quick else DEFAULT_SPEEDS_KMH)
 
 
+SearchConfig = TypeVar("SearchConfig", GAConfig, ParetoConfig)
+
+
+def _search_config(arguments: argparse.Namespace, config: SearchConfig) -> SearchConfig:
+    """``config`` with the population, generation cap and patience the command line gives."""
+    return dataclasses.replace(
+        config,
+        population_size=arguments.population or config.population_size,
+        max_generations=arguments.max_generations if arguments.max_generations is not None else config.max_generations,
+        patience=arguments.patience or config.patience,
+    )
+
+
 def _sweep(arguments: argparse.Namespace, argv: Sequence[str]) -> SweepFile:
     output: Path = arguments.output
     settings = _settings(arguments)
-    quick = QUICK_GA if arguments.quick else DEFAULT_GA
-    config = dataclasses.replace(
-        quick,
-        population_size=arguments.population or quick.population_size,
-        max_generations=arguments.max_generations if arguments.max_generations is not None else quick.max_generations,
-        patience=arguments.patience or quick.patience,
-    )
+    config = _search_config(arguments, QUICK_GA if arguments.quick else DEFAULT_GA)
     sweep = SweepFile(command=_command(argv), quick=arguments.quick, speeds_kmh=tuple(_speeds(arguments)),
                       objectives=tuple(arguments.objectives), ga=config, seed=arguments.seed,
                       processes=arguments.processes or os.cpu_count() or 1, settings=StudySettings.of(settings))
@@ -414,7 +422,7 @@ def _surface(arguments: argparse.Namespace, argv: Sequence[str]) -> SurfaceFile:
     for label, base in bases:
         _log(f"surface around {label}: {len(grid)} x {len(grid)} points")
         surfaces.append(run_surface(base, grid, grid, settings, label))
-    surface = SurfaceFile(_command(argv), arguments.quick, tuple(surfaces), time.perf_counter() - start)
+    surface = SurfaceFile(_command(argv), arguments.quick, tuple(surfaces), wall_time_s=time.perf_counter() - start)
     write_study(output / FILES["surface"], surface)
     study_figures.surface_figures(surface, output)
     return surface
@@ -427,7 +435,7 @@ def _swing_mid(arguments: argparse.Namespace, argv: Sequence[str]) -> SwingMidFi
     ratios, settings = (PRINTED_SWING_MID_X_RATIO, MID_STRIDE_SWING_MID_X_RATIO), _settings(arguments)
     cases, traces = run_swing_mid(speeds, ratios, settings)
     swing_mid = SwingMidFile(_command(argv), arguments.quick, ratios, tuple(speeds), tuple(cases), tuple(traces),
-                             StudySettings.of(settings), time.perf_counter() - start)
+                             StudySettings.of(settings), wall_time_s=time.perf_counter() - start)
     write_study(output / FILES["swing-mid"], swing_mid)
     study_figures.swing_mid_figure(swing_mid, output)
     return swing_mid
@@ -447,7 +455,7 @@ def _split(arguments: argparse.Namespace, argv: Sequence[str]) -> SplitFile:
     start = time.perf_counter()
     rows = run_split(gaits, settings)
     split = SplitFile(_command(argv), arguments.quick, SPLITS, tuple(rows), StudySettings.of(settings),
-                      time.perf_counter() - start)
+                      wall_time_s=time.perf_counter() - start)
     write_study(output / FILES["split"], split)
     study_figures.split_figure(split, output)
     return split
@@ -456,11 +464,7 @@ def _split(arguments: argparse.Namespace, argv: Sequence[str]) -> SplitFile:
 def _pareto(arguments: argparse.Namespace, argv: Sequence[str]) -> ParetoFile:
     output: Path = arguments.output
     settings = _settings(arguments)
-    quick = QUICK_PARETO if arguments.quick else ParetoConfig()
-    config = dataclasses.replace(
-        quick, population_size=arguments.population or quick.population_size,
-        max_generations=arguments.max_generations if arguments.max_generations is not None else quick.max_generations,
-        patience=arguments.patience or quick.patience)
+    config = _search_config(arguments, QUICK_PARETO if arguments.quick else ParetoConfig())
     speeds = list(arguments.speeds_kmh) if arguments.speeds_kmh else [SURFACE_SPEED_KMH]
     seeds = list(arguments.seeds) if arguments.seeds else [arguments.seed]
     sweep_path = arguments.paper_sweep or output / FILES["sweep"]
@@ -547,7 +551,7 @@ def _ablation(arguments: argparse.Namespace, argv: Sequence[str]) -> AblationFil
         _log(f"ablation {name}: {len(grid)} x {len(grid)} points")
         runs += [dataclasses.replace(run, choice=choice) for run in run_ablation(base, grid, [(name, settings)])]
     ablation = AblationFile(_command(argv), arguments.quick, tuple(runs), StudySettings.of(baseline),
-                            time.perf_counter() - start)
+                            wall_time_s=time.perf_counter() - start)
     write_study(output / FILES["ablation"], ablation)
     return ablation
 
