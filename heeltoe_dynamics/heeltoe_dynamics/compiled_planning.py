@@ -16,6 +16,7 @@ from collections.abc import Callable
 
 import numba
 import numpy as np
+from numba.extending import register_jitable
 
 from heeltoe_planner import sample_kernels
 from heeltoe_planner.foot_trajectory import FIRST_HEEL_PHASE, PHASE_ORDER, SWING_PHASE, FootInterpolation
@@ -27,6 +28,8 @@ from heeltoe_planner.robot_model import RobotModel
 from .model_cache import per_model
 
 _compile = numba.njit(cache=True, error_model="numpy")
+# A kernel that calls another one: numba compiles the callee where it is called.
+register_jitable(error_model="numpy")(sample_kernels.rotated_with_derivative)
 _polynomial: Callable[..., tuple[float, float, float]] = _compile(sample_kernels.polynomial_derivatives)
 _periodic_time: Callable[..., float] = _compile(sample_kernels.periodic_time)
 _foot_clock: Callable[..., tuple[float, float]] = _compile(sample_kernels.foot_clock)

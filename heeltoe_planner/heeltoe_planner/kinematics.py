@@ -11,6 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from heeltoe_planner import sample_kernels
 from heeltoe_planner.robot_model import Leg, Point2, RobotModel
 
 HIP_X, HIP_Z, TRUNK_PITCH = 6, 7, 8
@@ -31,10 +32,10 @@ def rotate_derivative(pitch: np.ndarray, point: Point2) -> tuple[np.ndarray, np.
 def rotate_with_derivative(
     pitch: np.ndarray | float, point: Sequence[np.ndarray | float]
 ) -> tuple[tuple[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]:
-    """``rotate`` and ``rotate_derivative`` together, sharing one cos and sin."""
-    cosine, sine = np.cos(pitch), np.sin(pitch)
-    px, pz = point
-    return (px * cosine + pz * sine, -px * sine + pz * cosine), (-px * sine + pz * cosine, -px * cosine - pz * sine)
+    """``rotate`` and ``rotate_derivative`` together, sharing one cos and sin
+    (``sample_kernels.rotated_with_derivative``)."""
+    x, z, turned_x, turned_z = sample_kernels.rotated_with_derivative(point[0], point[1], pitch)
+    return (x, z), (turned_x, turned_z)
 
 
 @dataclass(frozen=True, eq=False)

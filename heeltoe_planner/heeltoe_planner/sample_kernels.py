@@ -47,14 +47,20 @@ def foot_clock(time: Value, side: Value, step_period: float, step_length: float)
     return shifted - cycles * period, side * step_length + cycles * (2.0 * step_length)
 
 
+def rotated_with_derivative(x: Value, z: Value, pitch: Value) -> tuple[Value, Value, Value, Value]:
+    """World (x, z) of the link-frame vector (``x``, ``z``) (m) on a link at ``pitch`` (rad),
+    R(pitch) (x, z) = (x cos + z sin, -x sin + z cos), then its derivative in pitch (m/rad),
+    sharing one cos and sin; the second derivative is minus the first pair."""
+    cosine, sine = np.cos(pitch), np.sin(pitch)
+    return x * cosine + z * sine, -x * sine + z * cosine, -x * sine + z * cosine, -x * cosine - z * sine
+
+
 def rolling_ankle(contact_x: Value, contact_z: Value, offset_x: Value, offset_z: Value, pitch: Value,
                   rate: Value, acceleration: Value) -> tuple[Value, Value, Value, Value, Value, Value]:
     """Ankle (x, z, x', z', x'', z'') of a foot pivoting on the ground point ``contact`` (m),
     which sits at ``offset`` (m) in the foot frame: ankle = contact - R(q_f) offset for the
     foot pitch q_f = ``pitch`` (rad) and its ``rate`` and ``acceleration``."""
-    cosine, sine = np.cos(pitch), np.sin(pitch)
-    rotated_x, rotated_z = offset_x * cosine + offset_z * sine, -offset_x * sine + offset_z * cosine
-    turned_x, turned_z = -offset_x * sine + offset_z * cosine, -offset_x * cosine - offset_z * sine
+    rotated_x, rotated_z, turned_x, turned_z = rotated_with_derivative(offset_x, offset_z, pitch)
     rate_squared = rate * rate
     return (contact_x - rotated_x, contact_z - rotated_z, -turned_x * rate, -turned_z * rate,
             rotated_x * rate_squared - turned_x * acceleration, rotated_z * rate_squared - turned_z * acceleration)
