@@ -80,7 +80,7 @@ def test_a_failed_write_leaves_the_old_file_and_no_temporary(tmp_path, monkeypat
 
 
 def test_the_pure_helpers_and_the_cores_using_them_import_without_ros():
-    modules = ["heeltoe_ros.atomic_file", "heeltoe_ros.choices", "heeltoe_dynamics.dynamics",
+    modules = ["heeltoe_ros.atomic_file", "heeltoe_ros.choices", "heeltoe_ros.closing", "heeltoe_dynamics.dynamics",
                "heeltoe_recording.bag_metadata", "heeltoe_optimizer.evaluation", "heeltoe_optimizer.genetic"]
     probe = ("import importlib, json, sys\n"
              f"for name in {modules!r}: importlib.import_module(name)\n"

@@ -17,12 +17,12 @@ import multiprocessing
 import os
 import pickle
 from collections.abc import Callable, Sequence
-from types import TracebackType
-from typing import Any, Self
+from typing import Any
 
 import numpy as np
 
 from heeltoe_ros.choices import Choice
+from heeltoe_ros.closing import ClosedOnExit
 
 
 class EvaluationMode(Choice):
@@ -45,32 +45,6 @@ def plain_fitness(value: Any) -> Fitness:
     if isinstance(value, (tuple, list)):
         return tuple(float(v) for v in value)
     return float(value)
-
-
-class ClosedOnExit:
-    """A context manager of itself: leaving the ``with`` block calls ``close()``, or
-    ``terminate()`` (by default ``close()`` too) when an exception leaves it."""
-
-    def close(self) -> None:
-        """Release what this object holds (nothing by default)."""
-
-    def terminate(self) -> None:
-        """Release it at once, after an exception (by default as ``close()``)."""
-        self.close()
-
-    def __enter__(self) -> Self:
-        return self
-
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        traceback: TracebackType | None,
-    ) -> None:
-        if exc_type is None:
-            self.close()
-        else:
-            self.terminate()
 
 
 class SerialEvaluator(ClosedOnExit):

@@ -60,6 +60,7 @@ from typing import Any
 import numpy as np
 
 from heeltoe_ros.choices import Choice, choice_list
+from heeltoe_ros.closing import ClosedOnExit
 
 
 class Objective(Choice):
@@ -624,7 +625,7 @@ def _insert_arrays(conn: sqlite3.Connection, pattern_id: int, arrays: Mapping[st
     )
 
 
-class PatternStore:
+class PatternStore(ClosedOnExit):
     """A heeltoe pattern store file, opened for one robot model (use as a context manager).
 
     ``create``: make a new store if ``path`` does not exist (else raise
@@ -773,16 +774,8 @@ class PatternStore:
         return _Transaction(self._conn, "BEGIN")
 
     def close(self) -> None:
-        """Close the connection (idempotent)."""
+        """Close the connection (idempotent; also on leaving a ``with`` block)."""
         self._conn.close()
-
-    def __enter__(self) -> PatternStore:
-        return self
-
-    def __exit__(
-        self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None
-    ) -> None:
-        self.close()
 
     def put(self, pattern: WalkingPattern) -> int:
         """Store ``pattern`` in one transaction, replacing any pattern under its key; return its id."""

@@ -41,7 +41,6 @@ import time
 from collections.abc import Callable, Iterable, Sequence
 from importlib.metadata import version
 from pathlib import Path
-from types import TracebackType
 from typing import Any, BinaryIO
 
 import yaml
@@ -69,6 +68,7 @@ from heeltoe_recording.bag_metadata import (
     write_metadata,
 )
 from heeltoe_ros.atomic_file import fsync_path
+from heeltoe_ros.closing import ClosedOnExit
 
 PARTIAL_DIR = ".partial"
 MCAP_CHUNK_BYTES = 768 * 1024
@@ -268,7 +268,7 @@ class _OpenFile:
         self.bytes = 0
 
 
-class SplitBagRecorder:
+class SplitBagRecorder(ClosedOnExit):
     """Record serialized messages into one rosbag2 bag split into short storage files.
 
     A file is finished before a message whose timestamp is ``split_seconds`` (s) or more
@@ -403,14 +403,6 @@ class SplitBagRecorder:
         """Close now, or, if a write is in progress, as soon as it ends. Safe in a signal handler."""
         self._close_requested = True
         self._serve_close_request()
-
-    def __enter__(self) -> SplitBagRecorder:
-        return self
-
-    def __exit__(
-        self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None
-    ) -> None:
-        self.close()
 
     def _serve_close_request(self) -> None:
         """Called after every release of the lock: closes if a close was requested meanwhile."""
