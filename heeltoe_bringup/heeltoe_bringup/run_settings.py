@@ -17,6 +17,16 @@ SERVED_CYCLES = 3
 """Gait cycles of the complete walk served to the sample controller and checked in MuJoCo."""
 
 
+class InOutput:
+    """A file or folder of that name in a run's output folder, read as a ``RunSettings`` attribute."""
+
+    def __init__(self, name: str) -> None:
+        self.name = name
+
+    def __get__(self, settings: RunSettings, owner: type[RunSettings]) -> Path:
+        return settings.output / self.name
+
+
 @dataclass(frozen=True)
 class RunSettings:
     """What one run does; speeds in m/s."""
@@ -39,21 +49,10 @@ class RunSettings:
     paper_sweep: Path = Path("docs/reproduction/sweep.json")
     """The reproduction sweep whose paper-setting optima the fronts figure marks (if it exists)."""
 
-    @property
-    def store_path(self) -> Path:
-        return self.output / "patterns.sqlite3"
-
-    @property
-    def bag_dir(self) -> Path:
-        return self.output / "bag"
-
-    @property
-    def report_dir(self) -> Path:
-        return self.output / "report"
-
-    @property
-    def results_file(self) -> Path:
-        return self.output / "optimisation_results.jsonl"
+    store_path = InOutput("patterns.sqlite3")
+    bag_dir = InOutput("bag")
+    report_dir = InOutput("report")
+    results_file = InOutput("optimisation_results.jsonl")
 
 
 def say(message: str) -> None:
