@@ -21,7 +21,7 @@ from heeltoe_optimizer.evaluation import (
     cached_model,
     evaluate_gait,
 )
-from heeltoe_optimizer.evaluators import BatchEvaluator, WorkerPool, open_evaluator
+from heeltoe_optimizer.evaluators import BatchEvaluator, FitnessFunction, WorkerPool, open_evaluator
 from heeltoe_optimizer.genetic import GAConfig, GAResult, GenerationRecord, GenerationReport, run_ga
 from heeltoe_optimizer.realisability import REALISABLE_FITNESS_BOUND
 from heeltoe_optimizer.search_space import REFERENCE_GENOMES, TABLE5_BOUNDS, decode, repair_hip_order
@@ -60,6 +60,20 @@ class RunOptions:
     seed_reference_gaits: bool = True
     """Start the realisable-constraints GA from the reference gaits too (module docstring)."""
 
+    def opened_evaluator(self, fitness: FitnessFunction) -> contextlib.AbstractContextManager[BatchEvaluator]:
+        """The batch evaluator of ``fitness`` these options name, as a context: the given
+        ``evaluator`` (left open), one on the shared ``pool``, or one opened for the run."""
+        if self.evaluator is not None:
+            return contextlib.nullcontext(self.evaluator)
+        if self.pool is not None:
+            return self.pool.evaluator(fitness)
+        return open_evaluator(fitness, self.processes, self.scheduler_address)
+
+    def initial_genomes(self, settings: EvaluationSettings) -> tuple[tuple[float, ...], ...]:
+        """The genomes the first generation starts from besides random ones: the reference gaits
+        under the realisable constraints, if ``seed_reference_gaits``."""
+        return REFERENCE_GENOMES if self.seed_reference_gaits and settings.constraints == Constraints.REALISABLE else ()
+
 
 def problem_key(speed: float, settings: EvaluationSettings) -> str:
     """Names what a run optimises (speed, settings, robot physics): a checkpoint's identity."""
@@ -82,14 +96,7 @@ def optimise_gait(
     options: RunOptions = RunOptions(),
 ) -> GaitOptimum:
     """Run the GA over ``TABLE5_BOUNDS`` at ``speed`` (m/s) and evaluate the best gait found."""
-    fitness = GaitFitness(speed, settings)
-    if options.evaluator is not None:
-        opened: contextlib.AbstractContextManager[BatchEvaluator] = contextlib.nullcontext(options.evaluator)
-    elif options.pool is not None:
-        opened = options.pool.evaluator(fitness)
-    else:
-        opened = open_evaluator(fitness, options.processes, options.scheduler_address)
-    with opened as evaluator:
+    with options.opened_evaluator(GaitFitness(speed, settings)) as evaluator:
         result = run_ga(
             evaluator,
             TABLE5_BOUNDS,
@@ -98,7 +105,7 @@ def optimise_gait(
             checkpoint_path=options.checkpoint_path,
             problem_key=problem_key(speed, settings),
             repair=repair_hip_order,
-            initial=REFERENCE_GENOMES if options.seed_reference_gaits and settings.constraints == Constraints.REALISABLE else (),
+            initial=options.initial_genomes(settings),
             on_generation=options.on_generation,
             should_cancel=options.should_cancel,
             progress=options.progress,

@@ -37,7 +37,6 @@ with the same arguments resumes and ends with exactly the uninterrupted run's re
 
 from __future__ import annotations
 
-import contextlib
 import hashlib
 import math
 import random
@@ -60,7 +59,7 @@ from heeltoe_optimizer.evaluation import (
     evaluate_gait,
     evaluate_genome,
 )
-from heeltoe_optimizer.evaluators import BatchEvaluator, Fitness, open_evaluator
+from heeltoe_optimizer.evaluators import BatchEvaluator, Fitness
 from heeltoe_optimizer.genetic import (
     CHECKPOINT_FORMAT,
     DEFAULT_MAX_GENERATIONS,
@@ -76,7 +75,7 @@ from heeltoe_optimizer.objectives import EnergyMeasure
 from heeltoe_optimizer.optimisation import RunOptions
 from heeltoe_optimizer.penalties import penalty
 from heeltoe_optimizer.realisability import constrained_fitness
-from heeltoe_optimizer.search_space import REFERENCE_GENOMES, TABLE3_GENOME, TABLE5_BOUNDS, decode, repair_hip_order
+from heeltoe_optimizer.search_space import TABLE3_GENOME, TABLE5_BOUNDS, decode, repair_hip_order
 from heeltoe_planner.gait_parameters import GaitParameters
 from heeltoe_planner.robot_model import RobotModel
 
@@ -565,18 +564,10 @@ def optimise_front(
     return ``ObjectivePoint``s (e.g. ``MetricsLoopPoints`` over the service loop) and its
     ``on_generation`` receives ``ParetoReport``s.
     """
-    fitness = ParetoFitness(speed, settings)
-    if options.evaluator is not None:
-        opened: contextlib.AbstractContextManager[BatchEvaluator] = contextlib.nullcontext(options.evaluator)
-    elif options.pool is not None:
-        opened = options.pool.evaluator(fitness)
-    else:
-        opened = open_evaluator(fitness, options.processes, options.scheduler_address)
-    with opened as evaluator:
+    with options.opened_evaluator(ParetoFitness(speed, settings)) as evaluator:
         result = run_nsga2(evaluator, TABLE5_BOUNDS, config, seed, checkpoint_path=options.checkpoint_path,
                            problem_key=pareto_problem_key(speed, settings), repair=repair_hip_order,
-                           initial=REFERENCE_GENOMES if options.seed_reference_gaits and settings.constraints == Constraints.REALISABLE
-                           else (),
+                           initial=options.initial_genomes(settings),
                            on_generation=options.on_generation,  # type: ignore[arg-type]
                            should_cancel=options.should_cancel, progress=options.progress)
     model = cached_model(settings.urdf_path)
