@@ -28,6 +28,7 @@ __all__ = [
     "GaitPlanningError",
     "GaitTrajectory",
     "InverseKinematicsError",
+    "PlannedSamples",
     "minimum_foot_height",
     "plan_cycle",
     "solve_motion",
@@ -35,13 +36,12 @@ __all__ = [
 
 
 @dataclass(frozen=True, eq=False)
-class GaitCycle:
-    """Samples of a planned gait (SI units, world frame REP 103).
+class PlannedSamples:
+    """Samples of a planned motion (SI units, world frame REP 103).
 
     ``time`` (N,) s; ``q, qd, qdd`` (N, 9) in Eq. 8's order; ``ankle, ankle_d,
     ankle_dd`` (N, 2, 3) per side (0 right, 1 left) ankle x, z, foot pitch; ``knee``
-    (N, 2, 2) world knee x, z; ``phase`` (N, 2) int8 FootPhase per side.  From
-    ``plan_cycle`` the times are uniform over [0, 2*T_c).
+    (N, 2, 2) world knee x, z; ``phase`` (N, 2) int8 FootPhase per side.
     """
 
     time: np.ndarray
@@ -53,6 +53,13 @@ class GaitCycle:
     ankle_dd: np.ndarray
     knee: np.ndarray
     phase: np.ndarray
+
+
+@dataclass(frozen=True, eq=False)
+class GaitCycle(PlannedSamples):
+    """The samples of a planned gait cycle of ``params`` on ``model``; from ``plan_cycle`` the
+    times are uniform over [0, 2*T_c)."""
+
     params: GaitParameters
     model: RobotModel
 

@@ -45,7 +45,7 @@ from enum import IntEnum
 import numpy as np
 
 from heeltoe_planner.errors import GaitParameterError
-from heeltoe_planner.gait import GaitCycle, GaitTrajectory, solve_motion
+from heeltoe_planner.gait import GaitCycle, GaitTrajectory, PlannedSamples, solve_motion
 from heeltoe_planner.gait_parameters import GaitParameters
 from heeltoe_planner.inverse_kinematics import DEFAULT_MIN_KNEE_ANGLE
 from heeltoe_planner.phases import FootPhase
@@ -85,24 +85,13 @@ class WalkParameters:
 
 
 @dataclass(frozen=True, eq=False)
-class CompleteWalk:
-    """Samples of a complete walk from rest to rest, uniform at the gait's sample rate.
-
-    ``time (N,)`` s from 0 to the final rest; ``q, qd, qdd (N, 9)`` Eq. 8 order;
-    ``ankle, ankle_d, ankle_dd (N, 2, 3)``; ``knee (N, 2, 2)``; ``phase (N, 2)`` int8
-    FootPhase; ``segment (N,)`` int8 WalkSegment; ``junctions`` the walk times (s) where
-    the start ends and the stop begins.  Has the fields ``compute_dynamics`` reads.
+class CompleteWalk(PlannedSamples):
+    """The samples of a complete walk from rest to rest, uniform at the gait's sample rate,
+    ``time`` from 0 to the final rest; ``segment (N,)`` int8 WalkSegment; ``junctions`` the
+    walk times (s) where the start ends and the stop begins.  Has the fields
+    ``compute_dynamics`` reads.
     """
 
-    time: np.ndarray
-    q: np.ndarray
-    qd: np.ndarray
-    qdd: np.ndarray
-    ankle: np.ndarray
-    ankle_d: np.ndarray
-    ankle_dd: np.ndarray
-    knee: np.ndarray
-    phase: np.ndarray
     segment: np.ndarray
     junctions: tuple[float, float]
     params: GaitParameters

@@ -16,7 +16,7 @@ import math
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, ClassVar, Protocol, TypeVar
+from typing import Any, ClassVar, Protocol, Self, TypeVar
 
 import numpy as np
 
@@ -55,17 +55,18 @@ def grid_array(values: Sequence[Sequence[float | None]]) -> np.ndarray:
     return np.array([[number_or_nan(v) for v in row] for row in values], dtype=float)
 
 
-class Dataclass(Protocol):
+class PlainRecord:
+    """The JSON pair of a record whose fields are all JSON numbers, strings or booleans: the
+    object ``dataclasses.asdict`` writes of it, its keys the field names."""
+
     __dataclass_fields__: ClassVar[dict[str, dataclasses.Field[Any]]]
 
+    def to_json(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
 
-Plain = TypeVar("Plain", bound=Dataclass)
-
-
-def plain_record(kind: type[Plain], data: Mapping[str, Any]) -> Plain:
-    """A record whose fields are all JSON numbers, strings or booleans, from the object
-    ``dataclasses.asdict`` writes of it (its keys are the field names)."""
-    return kind(**{attribute.name: data[attribute.name] for attribute in dataclasses.fields(kind)})
+    @classmethod
+    def from_json(cls, data: Mapping[str, Any]) -> Self:
+        return cls(**{attribute.name: data[attribute.name] for attribute in dataclasses.fields(cls)})
 
 
 def parameters_record(params: GaitParameters) -> dict[str, float]:
@@ -371,20 +372,13 @@ class SweepFile(ResultsFile):
 
 
 @dataclass(frozen=True)
-class SurfacePoint:
+class SurfacePoint(PlainRecord):
     """A grid point of a surface (angles rad) with its energy (J/m, the settings' measure) and margin (mm)."""
 
     q_ff: float
     q_fb: float
     energy_per_metre: float
     stability_margin_mm: float
-
-    def to_json(self) -> dict[str, float]:
-        return dataclasses.asdict(self)
-
-    @classmethod
-    def from_json(cls, data: Mapping[str, float]) -> SurfacePoint:
-        return plain_record(cls, data)
 
 
 def _grid_json(rows: Sequence[Sequence[Any]]) -> list[list[Any]]:
@@ -483,19 +477,12 @@ class SurfaceFile(ResultsFile):
 
 
 @dataclass(frozen=True)
-class ZmpOffset:
+class ZmpOffset(PlainRecord):
     """The ZMP's offset from the middle of the support foot's sole interval (m) over single support."""
 
     min: float
     mean: float
     max: float
-
-    def to_json(self) -> dict[str, float]:
-        return dataclasses.asdict(self)
-
-    @classmethod
-    def from_json(cls, data: Mapping[str, float]) -> ZmpOffset:
-        return plain_record(cls, data)
 
 
 @dataclass(frozen=True)
@@ -772,7 +759,7 @@ class SingleObjectiveRecord:
 
 
 @dataclass(frozen=True)
-class EndPointComparison:
+class EndPointComparison(PlainRecord):
     """How far the single-objective optima lie behind (positive) or beyond (negative) a front's
     ends: energies J/m, margins mm, and whether a member weakly dominates each optimum."""
 
@@ -786,13 +773,6 @@ class EndPointComparison:
     margin_gap: float
     min_energy_optimum_dominated: bool
     max_stability_optimum_dominated: bool
-
-    def to_json(self) -> dict[str, Any]:
-        return dataclasses.asdict(self)
-
-    @classmethod
-    def from_json(cls, data: Mapping[str, Any]) -> EndPointComparison:
-        return plain_record(cls, data)
 
 
 @dataclass(frozen=True)

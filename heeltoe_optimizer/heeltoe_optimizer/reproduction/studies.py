@@ -403,20 +403,27 @@ def _sweep(arguments: argparse.Namespace, argv: Sequence[str]) -> SweepFile:
     return sweep
 
 
+def table3_gait(settings: EvaluationSettings, speed_kmh: float) -> GaitParameters:
+    """Table 3's gait at ``speed_kmh`` on the settings' robot, with the settings' x_am / D_c."""
+    return dataclasses.replace(GaitParameters.table3(cached_model(settings.urdf_path), speed_kmh * KMH),
+                               swing_mid_x_ratio=settings.base.swing_mid_x_ratio)
+
+
+def _sweep_at(path: Path) -> SweepFile | None:
+    """The sweep results file at ``path`` (``studies sweep``'s), None if there is none."""
+    return read_study(path, SweepFile) if path.exists() else None
+
+
 def _surface(arguments: argparse.Namespace, argv: Sequence[str]) -> SurfaceFile:
     output: Path = arguments.output
     settings = _settings(arguments)
-    model = cached_model(settings.urdf_path)
     step = arguments.step_deg or (QUICK_SURFACE_STEP_DEG if arguments.quick else 1.0)
     grid = angle_grid(arguments.low_deg, arguments.high_deg, step)
-    speed = SURFACE_SPEED_KMH * KMH
-    bases = [("table3", dataclasses.replace(GaitParameters.table3(model, speed),
-                                            swing_mid_x_ratio=settings.base.swing_mid_x_ratio))]
-    sweep_path = output / FILES["sweep"]
-    if sweep_path.exists():
-        run = optimum_at(read_study(sweep_path, SweepFile), Objective.MIN_ENERGY, SURFACE_SPEED_KMH)
-        if run is not None:
-            bases.append(("min_energy_optimum", run.parameters))
+    bases = [("table3", table3_gait(settings, SURFACE_SPEED_KMH))]
+    sweep = _sweep_at(output / FILES["sweep"])
+    run = None if sweep is None else optimum_at(sweep, Objective.MIN_ENERGY, SURFACE_SPEED_KMH)
+    if run is not None:
+        bases.append(("min_energy_optimum", run.parameters))
     start = time.perf_counter()
     surfaces = []
     for label, base in bases:
@@ -444,14 +451,9 @@ def _swing_mid(arguments: argparse.Namespace, argv: Sequence[str]) -> SwingMidFi
 def _split(arguments: argparse.Namespace, argv: Sequence[str]) -> SplitFile:
     output: Path = arguments.output
     settings = _settings(arguments)
-    model = cached_model(settings.urdf_path)
-    gaits = [(f"table3 {v:g} km/h", dataclasses.replace(GaitParameters.table3(model, v * KMH),
-                                                       swing_mid_x_ratio=settings.base.swing_mid_x_ratio))
-             for v in _speeds(arguments)]
-    sweep_path = output / FILES["sweep"]
-    if sweep_path.exists():
-        for run in read_study(sweep_path, SweepFile).runs:
-            gaits.append((f"{run.objective} {run.speed_kmh:g} km/h", run.parameters))
+    gaits = [(f"table3 {v:g} km/h", table3_gait(settings, v)) for v in _speeds(arguments)]
+    sweep = _sweep_at(output / FILES["sweep"])
+    gaits += [(f"{run.objective} {run.speed_kmh:g} km/h", run.parameters) for run in (sweep.runs if sweep else ())]
     start = time.perf_counter()
     rows = run_split(gaits, settings)
     split = SplitFile(_command(argv), arguments.quick, SPLITS, tuple(rows), StudySettings.of(settings),
@@ -467,8 +469,7 @@ def _pareto(arguments: argparse.Namespace, argv: Sequence[str]) -> ParetoFile:
     config = _search_config(arguments, QUICK_PARETO if arguments.quick else ParetoConfig())
     speeds = list(arguments.speeds_kmh) if arguments.speeds_kmh else [SURFACE_SPEED_KMH]
     seeds = list(arguments.seeds) if arguments.seeds else [arguments.seed]
-    sweep_path = arguments.paper_sweep or output / FILES["sweep"]
-    sweep = read_study(sweep_path, SweepFile) if sweep_path.exists() else None
+    sweep = _sweep_at(arguments.paper_sweep or output / FILES["sweep"])
     optima = pareto_study.paper_optima(sweep)
     known_runs = arguments.ga_runs or checked_sweep_runs(sweep, settings, pareto_study.single_objective_config(config))
     pareto = ParetoFile(command=_command(argv), quick=arguments.quick, speeds_kmh=tuple(speeds), seeds=tuple(seeds),
@@ -545,9 +546,7 @@ def _ablation(arguments: argparse.Namespace, argv: Sequence[str]) -> AblationFil
     start = time.perf_counter()
     runs: list[AblationVariant] = []
     for name, choice, settings in variants:
-        variant_model = cached_model(settings.urdf_path)
-        base = dataclasses.replace(GaitParameters.table3(variant_model, SURFACE_SPEED_KMH * KMH),
-                                   swing_mid_x_ratio=settings.base.swing_mid_x_ratio)
+        base = table3_gait(settings, SURFACE_SPEED_KMH)
         _log(f"ablation {name}: {len(grid)} x {len(grid)} points")
         runs += [dataclasses.replace(run, choice=choice) for run in run_ablation(base, grid, [(name, settings)])]
     ablation = AblationFile(_command(argv), arguments.quick, tuple(runs), StudySettings.of(baseline),
