@@ -71,28 +71,91 @@ def warm_up_generated_dynamics() -> float:
     return time.perf_counter() - start
 
 
+def _distributes_tests(config: pytest.Config) -> bool:
+    """Whether this process is a pytest-xdist controller, which only hands tests to its workers
+    (``-n N`` with N >= 1); False for a worker and for a run without xdist (``-n 0``, ``-p no:xdist``)."""
+    return config.getoption("dist", "no") != "no" and bool(config.getoption("tx", None))
+
+
 def pytest_configure(config: pytest.Config) -> None:
+    """Claim the process's ROS domain and warm up the generated dynamics code.
+
+    Under pytest-xdist this runs in the controller first, which warms up (writes the caches) before it
+    starts any worker, then in each worker, which only loads them.  Every process that runs tests
+    (each worker, or the one process of a serial run) claims a domain of its own
+    (``claim_domain_id``: an flock per domain, so also apart from other sessions' domains), so nodes of
+    the same names in two workers never see each other; the controller starts no rclpy and claims none.
+    """
     log_dir = Path(os.environ.get("HEELTOE_TEST_LOG_DIR", REPO / "output" / "test_logs"))
     log_dir.mkdir(parents=True, exist_ok=True)
-    domain_id = claim_domain_id()
-    os.environ.update(isolated_environment(domain_id, log_dir=log_dir, base={}))
-    remove_orphaned_shared_memory()  # segments of nodes earlier runs SIGKILLed
-    config.stash[_DOMAIN_KEY] = domain_id
+    if not hasattr(config, "workerinput"):
+        remove_orphaned_shared_memory()  # segments of nodes earlier runs SIGKILLed
+    if not _distributes_tests(config):
+        domain_id = claim_domain_id()
+        os.environ.update(isolated_environment(domain_id, log_dir=log_dir, base={}))
+        config.stash[_DOMAIN_KEY] = domain_id
     config.stash[_WARM_UP_KEY] = warm_up_generated_dynamics()
 
 
-def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
-    """Every test that uses the session's rclpy node (every node fixture does) is a ``ros`` test;
-    tests that start rclpy or node processes without these fixtures carry the marker themselves."""
+@pytest.hookimpl(wrapper=True)
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> Iterator[None]:
+    """Every test that uses the session's rclpy node (every node fixture does) is a ``ros`` test
+    (marked before ``-m`` selects); tests that start rclpy or node processes without these fixtures
+    carry the marker themselves.  In an xdist worker, after every other hook, the tests are then
+    grouped and ordered for the scheduler (``schedule_for_workers``)."""
     for item in items:
         if "ros_node" in getattr(item, "fixturenames", ()):
             item.add_marker(pytest.mark.ros)
+    yield
+    if hasattr(config, "workerinput"):
+        schedule_for_workers(items)
+
+
+SCHEDULING_WEIGHTS = {"e2e": 60.0, "slow": 15.0, "ros": 3.0}
+"""Rough duration, s, the scheduler assumes for a test by its first marker of these (else
+``UNMARKED_WEIGHT``): the main-job runs take 30-150 s, the other slow tests 10-40 s, a node test
+1-5 s, most others well under a second."""
+UNMARKED_WEIGHT = 0.1
+
+
+def schedule_for_workers(items: list[pytest.Item]) -> None:
+    """Group and order the tests for ``--dist loadgroup`` (xdist hands out work units in
+    collection order, a unit being a test or an ``xdist_group``).
+
+    A test that uses a module- or class-scoped fixture (a module's shared nodes, a computed
+    cycle) joins its module's group, so the fixture is set up in one worker, not in each.  Units
+    are then ordered by their assumed duration (``SCHEDULING_WEIGHTS``), longest first, so the
+    main-job runs start at once instead of forming the tail; a unit's tests keep their order.
+    Every worker collects and orders alike, as xdist requires."""
+    def shares_a_fixture(item: pytest.Item) -> bool:
+        fixture_info = getattr(item, "_fixtureinfo", None)  # no public API lists an item's fixture scopes
+        if fixture_info is None:
+            return False
+        return any(definitions[-1].scope in ("module", "class", "package")
+                   for definitions in fixture_info.name2fixturedefs.values() if definitions)
+
+    def weight(item: pytest.Item) -> float:
+        return next((w for name, w in SCHEDULING_WEIGHTS.items() if item.get_closest_marker(name)),
+                    UNMARKED_WEIGHT)
+
+    units: dict[str, list[pytest.Item]] = {}
+    for item in items:
+        if item.get_closest_marker("xdist_group") is None and shares_a_fixture(item):
+            item.add_marker(pytest.mark.xdist_group(item.nodeid.split("::", 1)[0]))
+        group = item.get_closest_marker("xdist_group")
+        key = item.nodeid if group is None else str(group.args[0] if group.args else group.kwargs.get("name"))
+        units.setdefault(key, []).append(item)
+    ordered = sorted(units.values(), key=lambda unit: -sum(weight(item) for item in unit))  # stable
+    items[:] = [item for unit in ordered for item in unit]
 
 
 def pytest_report_header(config: pytest.Config) -> str:
-    return (f"ROS_DOMAIN_ID={os.environ['ROS_DOMAIN_ID']} "
-            f"ROS_AUTOMATIC_DISCOVERY_RANGE={os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE']}; "
-            f"generated dynamics code ready in {config.stash[_WARM_UP_KEY]:.1f} s")
+    if _DOMAIN_KEY in config.stash:
+        network = (f"ROS_DOMAIN_ID={os.environ['ROS_DOMAIN_ID']} "
+                   f"ROS_AUTOMATIC_DISCOVERY_RANGE={os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE']}")
+    else:
+        network = "each xdist worker claims a ROS domain of its own, DDS on loopback"
+    return f"{network}; generated dynamics code ready in {config.stash[_WARM_UP_KEY]:.1f} s"
 
 
 @pytest.fixture(scope="session")
