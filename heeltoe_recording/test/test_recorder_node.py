@@ -14,6 +14,7 @@ import pytest
 from geometry_msgs.msg import PointStamped, WrenchStamped
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosbags.highlevel import AnyReader
 from rosbags.rosbag2 import Reader
 from sensor_msgs.msg import JointState
@@ -37,6 +38,10 @@ DYNAMICS_TOPICS = {"/joint_states": JointState, "/right_foot_wrench": WrenchStam
 FEEDBACK_TOPIC = "/optimize_gait/_action/feedback"
 FEEDBACK_TYPE = "heeltoe_msgs/action/OptimizeGait_FeedbackMessage"
 CONTROLLER_TOPIC = "/joint_trajectory_controller/joint_trajectory"
+EVERY_SAMPLE_QOS = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE)
+"""The test's own check subscriptions keep every sample, as the recorder's do: with SAMPLE_QOS's
+100-sample history a test process starved of CPU (other tests running beside it) lost the oldest
+samples of a 200 Hz burst before it took them, and the count below failed."""
 
 
 
@@ -105,7 +110,7 @@ def publisher_type_hashes(ros_node, topics) -> dict[str, str]:
 def test_planned_run_is_recorded_read_back_and_drawn(start_node, ros_node, call_service, spin_until, tmp_path):
     recording = tmp_path / "recording"
     received = {topic: [] for topic in DYNAMICS_TOPICS}
-    subscriptions = [ros_node.create_subscription(kind, topic, received[topic].append, SAMPLE_QOS)
+    subscriptions = [ros_node.create_subscription(kind, topic, received[topic].append, EVERY_SAMPLE_QOS)
                      for topic, kind in DYNAMICS_TOPICS.items()]
     # Small split files, so the run spans several and the readers must join them.
     recorder = start_node("heeltoe_recording", "recorder_node", services=["/recorder_status"],
