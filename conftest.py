@@ -111,10 +111,11 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
         schedule_for_workers(items)
 
 
-SCHEDULING_WEIGHTS = {"e2e": 60.0, "slow": 15.0, "ros": 3.0}
+SCHEDULING_WEIGHTS = {"e2e": 100.0, "slow": 15.0, "ros": 3.0}
 """Rough duration, s, the scheduler assumes for a test by its first marker of these (else
-``UNMARKED_WEIGHT``): the main-job runs take 30-150 s, the other slow tests 10-40 s, a node test
-1-5 s, most others well under a second."""
+``UNMARKED_WEIGHT``), on a quiet 2-core machine: the main-job runs take 30-150 s (so they start
+first, one per worker), the other slow tests 10-40 s, a node test 1-5 s, most others well under a
+second."""
 UNMARKED_WEIGHT = 0.1
 
 

@@ -85,6 +85,7 @@ def _without_wall_times(records):
     return [{k: v for k, v in r.items() if k not in ("wall_time_s", "evaluations_per_second")} for r in records]
 
 
+@pytest.mark.slow  # three runs of the studies command (GA runs, NSGA-II fronts, the sweep's figures)
 def test_the_sweeps_identical_runs_are_reused_and_equal_rerunning_them(tmp_path, monkeypatch):
     rerun, rerun_count = _pareto_ga_runs(monkeypatch, ["pareto", *TINY_GA, "--output", str(tmp_path / "alone")])
     assert rerun_count == 2
@@ -103,6 +104,7 @@ def test_the_sweeps_identical_runs_are_reused_and_equal_rerunning_them(tmp_path,
     assert _without_wall_times(later["single_objective"]) == _without_wall_times(rerun["single_objective"])
 
 
+@pytest.mark.slow  # a sweep and two pareto studies per case, end to end through the studies command
 @pytest.mark.parametrize("sweep_argv, edit, reruns", [
     (["--power-limit", "150"], None, 2),  # another evaluation setting
     (["--patience", "1"], None, 2),  # another GA setting
