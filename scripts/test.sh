@@ -12,7 +12,9 @@ bash scripts/check.sh  # ruff and mypy: a finding fails the run before any test 
 # Workers: the suite mostly waits (node start-up, DDS discovery, paced playback), so more
 # workers than cores pay; HEELTOE_TEST_WORKERS overrides this default.
 workers="${HEELTOE_TEST_WORKERS:-3}"
-parallel=(-n "$workers" --dist loadgroup)
+# loadgroup: tests sharing a module fixture stay in one worker; no reorder: the units go out
+# longest first, in the order conftest.py gives them (schedule_for_workers).
+parallel=(-n "$workers" --dist loadgroup --no-loadscope-reorder)
 previous=""
 for argument in "$@"; do
   case "$previous$argument" in
