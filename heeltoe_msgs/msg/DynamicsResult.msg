@@ -9,6 +9,7 @@ float64[] zmp_kinematic       # ZMP from the motion (Eq. 15), world x, m
 float64[] zmp_reaction        # ZMP from the ground reactions (Eq. 16 at the actual contact points), world x, m
 float64[] support_min         # rear end of the support interval, world x, m
 float64[] support_max         # front end of the support interval, world x, m
+float64[] foot_point_height   # world z of each foot's sole, heel and toe points, m, N x 2 x 3 row-major (right, left)
 bool[] feasible               # per sample: the contact forces are physical (push only, inside friction, CoP under the foot)
 string[] infeasibility_reasons  # distinct reasons over the cycle
 string double_support_split   # "pseudoinverse" or "constrained"

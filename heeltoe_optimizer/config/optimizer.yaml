@@ -8,6 +8,7 @@
     service_timeout: 60.0               # s, deadline of one batch call
     service_retries: 2                  # further attempts after a missed deadline
     service_availability_timeout: 5.0   # s a service may be absent from the ROS graph (before or during a call) before the attempt fails: a dead server is given up in about 3 x this plus the DDS lease
+    service_loop_chunk_size: 20         # gaits per plan_gaits / compute_dynamics call: a generation goes in chunks, the next planned while the last is computed and scored
     max_concurrent_goals: 1             # goals running at once (1..3); more, or one identical to a running goal, is aborted at once with the reason
     min_goal_speed: 0.1                 # m/s; a goal outside [min, max] is refused: slower cycles grow long (12 s at 0.6 m steps), faster ones are too short to plan at 200 Hz
     max_goal_speed: 2.0                 # m/s

@@ -45,6 +45,7 @@ from visualization_msgs.msg import MarkerArray
 
 from heeltoe_dynamics.contacts import SPLITS, Split
 from heeltoe_dynamics.dynamics import DynamicsResult, compute_dynamics_from_arrays, wrench_in_sole_frame
+from heeltoe_dynamics.ros.result_message import result_to_message
 from heeltoe_dynamics.ros.walk_markers import WalkGeometry, walk_markers
 from heeltoe_msgs.msg import DynamicsResult as DynamicsResultMsg
 from heeltoe_msgs.msg import GaitPattern, SampledCycle
@@ -63,7 +64,6 @@ from heeltoe_planner.ros.messages import (
     WORLD_FRAME,
     PatternMessageError,
     SampledMotion,
-    float64_field,
     motion_from_message,
     motion_from_sampled_message,
 )
@@ -153,24 +153,6 @@ def check_rates(motion: SampledMotion, tolerance: float) -> str:
             return (f"{name} of {names[worst]} disagree with the change of their integral by "
                     f"{100 * error[worst]:.0f}% of a step at their peak rate (tolerance {100 * tolerance:.0f}%)")
     return ""
-
-
-def result_to_message(result: DynamicsResult) -> DynamicsResultMsg:
-    """Flatten a DynamicsResult into its message (row-major arrays)."""
-    return DynamicsResultMsg(
-        joint_names=list(JOINT_NAMES),
-        time=float64_field(result.time),
-        effort=float64_field(result.tau),
-        right_wrench=float64_field(result.wrench[:, 0, :]),
-        left_wrench=float64_field(result.wrench[:, 1, :]),
-        zmp_kinematic=float64_field(result.zmp_kinematic),
-        zmp_reaction=float64_field(result.zmp_reaction),
-        support_min=float64_field(result.support_interval[:, 0]),
-        support_max=float64_field(result.support_interval[:, 1]),
-        feasible=result.feasible.tolist(),
-        infeasibility_reasons=sorted(set(result.reason.tolist()) - {""}),  # np.unique's result, 0.006 ms instead of 0.11
-        double_support_split=result.split,
-    )
 
 
 class DynamicsNode(Node):

@@ -113,6 +113,8 @@ PARAMETERS = (
                   read_only=False),
     ParameterSpec("service_availability_timeout", float, "s a service may be absent from the ROS graph before "
                   "an attempt fails", above=0.0, read_only=False),
+    ParameterSpec("service_loop_chunk_size", int, "gaits per plan_gaits and compute_dynamics call; a generation goes "
+                  "in chunks, pipelined", minimum=1, maximum=100_000, read_only=False),
     ParameterSpec("max_concurrent_goals", int, "goals running at once; more, or one identical to a running goal, "
                   "is aborted at once with the reason", minimum=1, maximum=3, read_only=False),
     ParameterSpec("min_goal_speed", float, "m/s: slowest goal speed accepted", above=0.0, read_only=False),
@@ -184,6 +186,7 @@ class OptimizerSettings:
     service_timeout: float
     service_retries: int
     service_availability_timeout: float
+    service_loop_chunk_size: int
     max_concurrent_goals: int
     min_goal_speed: float
     max_goal_speed: float
@@ -235,7 +238,8 @@ class OptimizerSettings:
     def loop_config(self) -> ServiceLoopConfig:
         return ServiceLoopConfig(planner_service=self.planner_service, dynamics_service=self.dynamics_service,
                                  timeout=self.service_timeout, retries=self.service_retries,
-                                 availability_timeout=self.service_availability_timeout)
+                                 availability_timeout=self.service_availability_timeout,
+                                 chunk_size=self.service_loop_chunk_size)
 
 
 def physics_note(metrics) -> str:
