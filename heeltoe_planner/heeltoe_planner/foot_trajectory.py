@@ -14,6 +14,7 @@ default is the planner's original choice), every option C2 through the same knot
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from enum import Enum
 
@@ -28,6 +29,7 @@ from heeltoe_planner.splines import (
     clamped_spline,
     concatenate,
     constant,
+    evaluate_curves,
     quintic_hermite,
     shape_preserving_rates,
 )
@@ -149,13 +151,22 @@ class FootTrajectory:
     def evaluate(self, local: np.ndarray, x_offset: np.ndarray) -> FootMotion:
         """Ankle pose, its derivatives and phase at cycle times ``local`` (s, any order; see
         ``sample_kernels.foot_clock``), shifted forward by ``x_offset`` (m)."""
-        local = np.asarray(local, dtype=float)
-        phase = np.searchsorted(self.phase_starts, local, side="right") - 1
-        pitch = self.pitch(local)[:, 0]
-        pivot = self.pivots[(phase >= FIRST_HEEL_PHASE).astype(np.intp)].T  # (4, N)
-        rolling = np.array(rolling_ankle(*pivot, *pitch)).reshape(3, 2, -1)
-        state = np.empty((3, 3, local.shape[0]))
-        state[:, :2] = np.where(phase == SWING_PHASE, self.swing(local), rolling)
-        state[:, 2] = pitch
-        state[0, 0] += x_offset
-        return FootMotion(state=state, phase=PHASE_ORDER[phase])
+        return evaluate_feet([self], [np.asarray(local, dtype=float)], [x_offset])
+
+
+def evaluate_feet(feet: Sequence[FootTrajectory], local: Sequence[np.ndarray],
+                  x_offset: Sequence[np.ndarray]) -> FootMotion:
+    """Each foot trajectory at its own float cycle times ``local`` and shifts ``x_offset``, in
+    one numpy pass: as ``FootTrajectory.evaluate`` gives each, the samples one after another."""
+    phases = [np.searchsorted(foot.phase_starts, at, side="right") - 1 for foot, at in zip(feet, local)]
+    pivots = [foot.pivots[(phase >= FIRST_HEEL_PHASE).astype(np.intp)] for foot, phase in zip(feet, phases)]
+    if len(feet) > 1:
+        phases, pivots, x_offset = [np.concatenate(phases)], [np.concatenate(pivots)], [np.concatenate(x_offset)]
+    phase = phases[0]
+    pitch = evaluate_curves([foot.pitch for foot in feet], local)[:, 0]
+    rolling = np.array(rolling_ankle(*pivots[0].T, *pitch)).reshape(3, 2, -1)  # pivots (N, 4)
+    state = np.empty((3, 3, phase.shape[0]))
+    state[:, :2] = np.where(phase == SWING_PHASE, evaluate_curves([foot.swing for foot in feet], local), rolling)
+    state[:, 2] = pitch
+    state[0, 0] += x_offset[0]
+    return FootMotion(state=state, phase=PHASE_ORDER[phase])

@@ -8,15 +8,16 @@ period the gait repeats, advanced by 2*D_c per cycle.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
 from heeltoe_planner.errors import GaitParameterError, GaitPlanningError, InverseKinematicsError
-from heeltoe_planner.foot_trajectory import FootInterpolation, FootMotion, FootTrajectory
+from heeltoe_planner.foot_trajectory import FootInterpolation, FootMotion, FootTrajectory, evaluate_feet
 from heeltoe_planner.gait_parameters import GaitParameters, validate
-from heeltoe_planner.hip_trajectory import HipTrajectory
-from heeltoe_planner.inverse_kinematics import DEFAULT_MIN_KNEE_ANGLE, solve_legs
+from heeltoe_planner.hip_trajectory import HipTrajectory, evaluate_hips
+from heeltoe_planner.inverse_kinematics import DEFAULT_MIN_KNEE_ANGLE, leg_motion, raise_first_failure
 from heeltoe_planner.kinematics import rotate
 from heeltoe_planner.phases import FootPhase
 from heeltoe_planner.robot_model import RobotModel
@@ -30,6 +31,7 @@ __all__ = [
     "InverseKinematicsError",
     "minimum_foot_height",
     "plan_cycle",
+    "plan_cycles",
     "solve_motion",
 ]
 
@@ -82,31 +84,11 @@ class GaitTrajectory:
         for the earliest sample at which a leg cannot reach its ankle or its knee angle
         would fall below ``min_knee_angle`` (rad).
         """
-        times = np.asarray(times, dtype=float)
-        feet = self.evaluate_feet(times)
-        count = times.shape[0]
-        return solve_motion(
-            self.params,
-            self.model,
-            times,
-            self.hip.evaluate(times),
-            feet.state.reshape(3, 3, 2, count),
-            feet.phase.reshape(2, count).T,
-            min_knee_angle,
-        )
+        return _planned(evaluate_trajectories([self], [np.asarray(times, dtype=float)], min_knee_angle)[0])
 
     def evaluate_feet(self, times: np.ndarray) -> FootMotion:
         """Both feet at ``times``, right then left stacked along the sample axis (2N)."""
-        times = np.asarray(times, dtype=float)
-        clocks = [foot_clock(times, side, self.params.step_period, self.params.step_length) for side in (0, 1)]
-        if self.feet[0] is self.feet[1]:
-            local, x_offset = (np.concatenate(parts) for parts in zip(*clocks))
-            return self.feet[0].evaluate(local, x_offset)
-        motions = [foot.evaluate(*clock) for foot, clock in zip(self.feet, clocks)]
-        return FootMotion(
-            state=np.concatenate([motion.state for motion in motions], axis=-1),
-            phase=np.concatenate([motion.phase for motion in motions]),
-        )
+        return _feet_at([self], [np.asarray(times, dtype=float)])
 
     def sample_times(self) -> np.ndarray:
         """The uniform sample times of one cycle: k * 2*T_c / N, k = 0..N-1 (s)."""
@@ -150,16 +132,69 @@ def solve_motion(
     (N, 2) FootPhase per side.  The trunk stays upright.  Raises InverseKinematicsError
     as ``GaitTrajectory.evaluate`` does.
     """
-    count = times.shape[0]
+    return _planned(_solve_motions([params], model, [times], hip, ankle, phase, min_knee_angle)[0])
+
+
+def _solve_motions(params: Sequence[GaitParameters], model: RobotModel, times: Sequence[np.ndarray], hip: np.ndarray,
+                   ankle: np.ndarray, phase: np.ndarray, min_knee_angle: float
+                   ) -> list[GaitCycle | InverseKinematicsError]:
+    """``solve_motion`` of several motions in one numpy pass: ``hip``, ``ankle`` and ``phase`` hold
+    their samples one after another (the motion of ``params[k]`` at ``times[k]``); each gets its
+    GaitCycle or the InverseKinematicsError ``solve_motion`` raises for it."""
+    count = hip.shape[-1]
     hip_joints = np.empty((3, 2, 2, count))
     hip_joints[:] = hip[:, :, None, :]
     hip_joints[0] += np.array([leg.hip for leg in model.legs]).T[:, :, None]
-    joints = solve_legs(model.legs, times, hip_joints, ankle, min_knee_angle)
+    joints, shortfalls = leg_motion(model.legs, hip_joints, ankle, min_knee_angle)
     coordinates = np.zeros((3, count, 9))
     by_leg = coordinates.reshape(3, count, 3, 3)  # [order, sample, right/left/base, 3]
     by_leg[:, :, :2] = joints.motion.transpose(0, 3, 2, 1)
     by_leg[:, :, 2, :2] = hip.transpose(0, 2, 1)
-    return gait_cycle(params, model, times, coordinates, ankle, phase, joints.knee)
+    outcomes: list[GaitCycle | InverseKinematicsError] = []
+    start = 0
+    for gait, at in zip(params, times):
+        part = slice(start, start + at.shape[0])
+        start = part.stop
+        try:
+            raise_first_failure(at, **{kind: amount[:, part] for kind, amount in shortfalls.items()})
+        except InverseKinematicsError as error:
+            outcomes.append(error)
+            continue
+        outcomes.append(gait_cycle(gait, model, at, coordinates[:, part], ankle[..., part], phase[part],
+                                   joints.knee[..., part]))
+    return outcomes
+
+
+def evaluate_trajectories(trajectories: Sequence[GaitTrajectory], times: Sequence[np.ndarray],
+                          min_knee_angle: float = DEFAULT_MIN_KNEE_ANGLE) -> list[GaitCycle | InverseKinematicsError]:
+    """``GaitTrajectory.evaluate`` of several trajectories of one robot model, each at its own float
+    ``times``, in one numpy pass over all their samples: each gets its GaitCycle (the same numbers
+    as evaluating it alone) or the InverseKinematicsError that would raise."""
+    total = sum(at.shape[0] for at in times)
+    feet = _feet_at(trajectories, times)
+    hip = evaluate_hips([trajectory.hip for trajectory in trajectories], times)
+    return _solve_motions([trajectory.params for trajectory in trajectories], trajectories[0].model, times, hip,
+                          feet.state.reshape(3, 3, 2, total), feet.phase.reshape(2, total).T, min_knee_angle)
+
+
+def _feet_at(trajectories: Sequence[GaitTrajectory], times: Sequence[np.ndarray]) -> FootMotion:
+    """Both feet of each trajectory at its ``times``: the right feet's samples of every trajectory
+    in turn, then the left feet's, along the sample axis."""
+    feet, local, x_offset = [], [], []
+    for side in (0, 1):
+        for trajectory, at in zip(trajectories, times):
+            clock = foot_clock(at, side, trajectory.params.step_period, trajectory.params.step_length)
+            feet.append(trajectory.feet[side])
+            local.append(clock[0])
+            x_offset.append(clock[1])
+    return evaluate_feet(feet, local, x_offset)
+
+
+def _planned(outcome: GaitCycle | InverseKinematicsError) -> GaitCycle:
+    """The cycle, or raise its error."""
+    if isinstance(outcome, InverseKinematicsError):
+        raise outcome
+    return outcome
 
 
 def plan_cycle(
@@ -170,6 +205,42 @@ def plan_cycle(
     interpolated between their knots as ``interpolation`` says."""
     trajectory = GaitTrajectory(params, model, interpolation)
     return trajectory.evaluate(trajectory.sample_times(), min_knee_angle)
+
+
+PLANNING_BLOCK_SAMPLES = 20_000
+"""Samples ``plan_cycles`` computes in one numpy pass at most (a longer cycle alone): planning
+peaks at ~1.1 kB per sample, so a pass stays near 20 MB whatever the batch."""
+
+
+def plan_cycles(
+    params: Sequence[GaitParameters], model: RobotModel, min_knee_angle: float = DEFAULT_MIN_KNEE_ANGLE,
+    interpolation: FootInterpolation = FootInterpolation(),
+) -> list[GaitCycle | GaitPlanningError]:
+    """``plan_cycle`` of each gait, the samples of consecutive gaits computed in one numpy pass
+    (up to PLANNING_BLOCK_SAMPLES samples): each gait gets the cycle ``plan_cycle`` returns for
+    it, number for number, or the GaitPlanningError it raises.  One numpy call then serves
+    many gaits, where planning one 200 Hz cycle at a time spends about half its time in the
+    calls' own overhead."""
+    outcomes: dict[int, GaitCycle | GaitPlanningError] = {}
+    blocks: list[list[tuple[int, GaitTrajectory]]] = [[]]
+    samples = 0
+    for index, gait in enumerate(params):
+        try:
+            trajectory = GaitTrajectory(gait, model, interpolation)
+        except GaitPlanningError as error:
+            outcomes[index] = error
+            continue
+        if blocks[-1] and samples + gait.sample_count > PLANNING_BLOCK_SAMPLES:
+            blocks.append([])
+            samples = 0
+        blocks[-1].append((index, trajectory))
+        samples += gait.sample_count
+    for block in blocks:
+        if block:
+            planned = evaluate_trajectories([trajectory for _, trajectory in block],
+                                            [trajectory.sample_times() for _, trajectory in block], min_knee_angle)
+            outcomes.update(zip([index for index, _ in block], planned))
+    return [outcomes[index] for index in range(len(params))]
 
 
 def minimum_foot_height(cycle: GaitCycle, phase: FootPhase | None = None) -> float:

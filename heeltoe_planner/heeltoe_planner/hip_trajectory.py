@@ -6,11 +6,13 @@ everywhere, across the cycle's wrap too; the trunk stays upright (pitch 0).
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 
 from heeltoe_planner.gait_parameters import GaitParameters
 from heeltoe_planner.sample_kernels import periodic_time
-from heeltoe_planner.splines import periodic_cubic_spline
+from heeltoe_planner.splines import evaluate_curves, periodic_cubic_spline
 
 
 class HipTrajectory:
@@ -37,10 +39,19 @@ class HipTrajectory:
 
     def evaluate(self, times: np.ndarray) -> np.ndarray:
         """Hip [position, velocity, acceleration] x [x, z] at ``times`` (N,): array (3, 2, N) (m, s)."""
-        times = np.asarray(times, dtype=float)
-        result = np.empty((3, 2, times.shape[0]))
-        result[:, :1] = self.x_drift(periodic_time(times, float(self.x_drift.breaks[0]), self.period))
-        result[0, 0] += self.speed * times
-        result[1, 0] += self.speed
-        result[:, 1:] = self.z(periodic_time(times, float(self.z.breaks[0]), self.period))
-        return result
+        return evaluate_hips([self], [np.asarray(times, dtype=float)])
+
+
+def evaluate_hips(hips: Sequence[HipTrajectory], times: Sequence[np.ndarray]) -> np.ndarray:
+    """Each hip trajectory at its own float ``times``, in one numpy pass: array (3, 2, total) as
+    ``HipTrajectory.evaluate`` gives each, the trajectories' samples one after another."""
+    counts = [at.shape[0] for at in times]
+    result = np.empty((3, 2, sum(counts)))
+    result[:, :1] = evaluate_curves([hip.x_drift for hip in hips], [
+        periodic_time(at, float(hip.x_drift.breaks[0]), hip.period) for hip, at in zip(hips, times)])
+    drift = [hip.speed * at for hip, at in zip(hips, times)]
+    result[0, 0] += drift[0] if len(hips) == 1 else np.concatenate(drift)
+    result[1, 0] += hips[0].speed if len(hips) == 1 else np.repeat([hip.speed for hip in hips], counts)
+    result[:, 1:] = evaluate_curves([hip.z for hip in hips], [
+        periodic_time(at, float(hip.z.breaks[0]), hip.period) for hip, at in zip(hips, times)])
+    return result

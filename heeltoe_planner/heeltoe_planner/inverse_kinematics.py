@@ -64,14 +64,23 @@ def solve_legs(
     ankle.  Raises InverseKinematicsError for the earliest of ``times`` (s) at which a leg
     is out of reach or would have q_k < min_knee_angle.
     """
+    joints, shortfalls = leg_motion(legs, hip, ankle, min_knee_angle)
+    raise_first_failure(times, **shortfalls)
+    return joints
+
+
+def leg_motion(legs: Sequence[Leg], hip: np.ndarray, ankle: np.ndarray,
+               min_knee_angle: float = DEFAULT_MIN_KNEE_ANGLE) -> tuple[LegJoints, dict[str, np.ndarray]]:
+    """``solve_legs`` without the check: the joint motion and, by failure kind ("overreach",
+    "underreach", "knee_straight"), the shortfall (legs, N), positive where a leg fails."""
     thigh, shank, thigh_offset, shank_offset = leg_constants(tuple(legs)).T[:, :, None]  # each (legs, 1)
     relative = (ankle[:, :2] - hip).reshape(6, *ankle.shape[2:])
-    with np.errstate(divide="ignore", invalid="ignore"):  # a straight leg fails below, its rates unused
+    with np.errstate(divide="ignore", invalid="ignore"):  # a straight leg fails its check, its rates unused
         joints = leg_joints(hip[0, 0], hip[0, 1], tuple(relative), tuple(ankle[:, 2]), thigh, shank, thigh_offset,
                             shank_offset, min_knee_angle)
     overreach, underreach, knee_straight = joints[11:]
-    raise_first_failure(times, overreach=overreach, underreach=underreach, knee_straight=knee_straight)
-    return LegJoints(np.array(joints[:9]).reshape(3, 3, *ankle.shape[2:]), np.array(joints[9:11]))
+    return (LegJoints(np.array(joints[:9]).reshape(3, 3, *ankle.shape[2:]), np.array(joints[9:11])),
+            {"overreach": overreach, "underreach": underreach, "knee_straight": knee_straight})
 
 
 def raise_first_failure(times: np.ndarray, **amounts: np.ndarray) -> None:

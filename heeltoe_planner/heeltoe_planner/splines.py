@@ -51,10 +51,7 @@ class PiecewisePolynomial:
 
     def __call__(self, times: np.ndarray) -> np.ndarray:
         """Value, first and second time derivative at ``times`` (N,), in any order: array (3, dims, N)."""
-        times = np.asarray(times, dtype=float)
-        index = np.searchsorted(self.breaks[1:-1], times, side="right")
-        c = np.take(self._power_table, index, axis=1).reshape(_MAX_DEGREE + 1, self.dims, -1)
-        return np.array(polynomial_derivatives(c[0], c[1], c[2], c[3], c[4], c[5], times - self.breaks[index]))
+        return evaluate_curves([self], [np.asarray(times, dtype=float)])
 
     def derivatives_at(self, time: float) -> np.ndarray:
         """Value, first and second derivative at one time: array (3, dims)."""
@@ -65,6 +62,19 @@ class PiecewisePolynomial:
         per_dim = [polynomial_derivatives(c[0], c[1], c[2], c[3], c[4], c[5], local)
                    for c in self.coefficients[index].tolist()]
         return np.array(per_dim).T
+
+
+def evaluate_curves(curves: Sequence[PiecewisePolynomial], times: Sequence[np.ndarray]) -> np.ndarray:
+    """Each curve (all with the same ``dims``) at its own float ``times``, in one numpy pass over
+    all samples: value, first and second derivative, array (3, dims, total), the curves' samples
+    one after another.  Each sample's numbers are those of evaluating its curve alone."""
+    indices = [np.searchsorted(curve.breaks[1:-1], at, side="right") for curve, at in zip(curves, times)]
+    tables = [np.take(curve._power_table, index, axis=1) for curve, index in zip(curves, indices)]
+    local = [at - curve.breaks[index] for curve, at, index in zip(curves, times, indices)]
+    if len(curves) > 1:
+        tables, local = [np.concatenate(tables, axis=1)], [np.concatenate(local)]
+    c = tables[0].reshape(_MAX_DEGREE + 1, curves[0].dims, -1)
+    return np.array(polynomial_derivatives(c[0], c[1], c[2], c[3], c[4], c[5], local[0]))
 
 
 def _end_rows(degree: int, length: float) -> tuple[list[float], list[float], list[float]]:

@@ -118,6 +118,51 @@ def test_batch_plans_each_entry_on_its_own(shared_planner, call_service):
     assert len(response.cycles[1].time) == 0
 
 
+def test_a_batch_answers_each_entry_as_plan_gait_answers_it_alone(shared_planner, call_service):
+    """plan_gaits plans its batch in one numpy pass (heeltoe_planner.gait.plan_cycles); each
+    entry's answer is plan_gait's for that gait: the same samples to the last bit, or the same
+    refusal (too many samples, invalid parameters, a leg out of reach)."""
+    from heeltoe_planner.gait_parameters import variant
+
+    gaits = [GaitParameters(), GaitParameters(sample_rate=8000.0),  # 23,040 samples: over max_samples_per_cycle
+             GaitParameters(speed=1.5 / 3.6), GaitParameters(speed=-1.0),
+             variant(GaitParameters(), "no-heel-off"), GaitParameters(sample_rate=333.0)]
+    batch = call_service(PlanGaits, "/plan_gaits", PlanGaits.Request(parameters=[parameters_to_message(g)
+                                                                                 for g in gaits]), timeout=30)
+    assert batch.success, batch.message
+    assert list(batch.planned) == [True, False, True, False, False, True]
+    for index, gait in enumerate(gaits):
+        alone = call_service(PlanGait, "/plan_gait", PlanGait.Request(parameters=parameters_to_message(gait)))
+        assert batch.planned[index] == alone.success
+        assert (batch.messages[index], batch.failure_kinds[index], batch.failure_amounts[index]) == (
+            alone.message, alone.failure_kind, alone.failure_amount)
+        if alone.success:
+            packed, trajectory = motion_from_sampled_message(batch.cycles[index]), motion_from_message(alone.pattern)
+            for name in ("q", "qd", "qdd", "phase"):
+                np.testing.assert_array_equal(getattr(packed, name), getattr(trajectory, name), err_msg=name)
+
+
+def test_a_batch_whose_one_pass_fails_is_planned_gait_by_gait(ros_node, monkeypatch):
+    """Should the batch's numpy pass fail unexpectedly (here: out of memory), every gait is
+    planned alone and the batch is answered as a whole, each entry with its own outcome."""
+    from heeltoe_planner.ros import planner_node
+
+    def failing_pass(*_arguments, **_keywords):
+        raise MemoryError
+
+    node = planner_node.PlannerNode("batch_fallback_planner")
+    try:
+        gaits = [GaitParameters(), GaitParameters(speed=-1.0)]
+        expected = [node.plan(gait) for gait in gaits]
+        monkeypatch.setattr(planner_node, "plan_cycles", failing_pass)
+        outcomes = node.plan_batch(gaits)
+    finally:
+        node.destroy_node()
+    assert [outcome.message for outcome in outcomes] == [outcome.message for outcome in expected]
+    assert outcomes[0].cycle is not None and outcomes[0].cycle.q.tobytes() == expected[0].cycle.q.tobytes()
+    assert outcomes[1].cycle is None and outcomes[1].field == "speed"
+
+
 def test_node_stops_cleanly_on_sigint(planner):
     assert planner.stop() == 0, planner.log()
 

@@ -1,6 +1,7 @@
 """ROS 2 node serving gait plans: thin glue around heeltoe_planner.gait.
 
-Services ``plan_gait`` (heeltoe_msgs/PlanGait) and ``plan_gaits`` (PlanGaits, a batch);
+Services ``plan_gait`` (heeltoe_msgs/PlanGait) and ``plan_gaits`` (PlanGaits, a batch, planned
+in one numpy pass over its gaits' samples: ``heeltoe_planner.gait.plan_cycles``);
 topic ``planned_gait`` (heeltoe_msgs/GaitPattern, transient local) carrying the latest
 single plan.  Parameters and their defaults: config/planner.yaml.  Work per request is bounded
 (``max_samples_per_cycle``, ``max_gaits_per_batch``, ``max_samples_per_batch``): a
@@ -11,13 +12,14 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Sequence
 
 from rclpy.node import Node
 
 from heeltoe_msgs.msg import GaitPattern, SampledCycle
 from heeltoe_msgs.srv import PlanGait, PlanGaits
 from heeltoe_planner.errors import GaitParameterError, GaitPlanningError
-from heeltoe_planner.gait import GaitCycle, plan_cycle
+from heeltoe_planner.gait import GaitCycle, plan_cycle, plan_cycles
 from heeltoe_planner.gait_parameters import GaitParameters, check_sample_budget, planned_samples, validate
 from heeltoe_planner.robot_model import RobotModelError, load_robot_model
 from heeltoe_planner.ros.messages import cycle_to_message, cycle_to_sampled_message, parameters_from_message
@@ -36,6 +38,12 @@ class PlanOutcome:
     field: str = ""
     failure_kind: str = ""
     failure_amount: float = 0.0
+
+
+def refused(error: GaitPlanningError) -> PlanOutcome:
+    """The outcome of a gait the planner refused with ``error``."""
+    field = error.field if isinstance(error, GaitParameterError) else ""
+    return PlanOutcome(None, str(error), field, error.kind, error.amount)
 
 
 PARAMETERS = (
@@ -109,8 +117,7 @@ class PlannerNode(Node):
             check_sample_budget(params, self.parameters.current.max_samples_per_cycle)
             cycle = plan_cycle(params, self.model, self.parameters.current.min_knee_angle)
         except GaitPlanningError as error:
-            field = error.field if isinstance(error, GaitParameterError) else ""
-            return PlanOutcome(None, str(error), field, error.kind, error.amount)
+            return refused(error)
         except MemoryError:  # a bound set too high for this machine: answer, do not die
             self.get_logger().error("planning ran out of memory")
             return PlanOutcome(None, "out of memory while planning: lower max_samples_per_cycle", "",
@@ -119,6 +126,27 @@ class PlannerNode(Node):
             self.get_logger().error(f"planning failed unexpectedly: {error!r}")
             return PlanOutcome(None, f"internal error: {error!r}", "", "internal_error", 1.0)
         return PlanOutcome(cycle)
+
+    def plan_batch(self, batch: Sequence[GaitParameters]) -> list[PlanOutcome]:
+        """``plan`` of each gait, the samples of many computed in one numpy pass (``plan_cycles``).
+        Should that pass fail unexpectedly (out of memory, a bug), each gait is planned alone
+        instead, so that only the gait at fault gets the reason."""
+        settings = self.parameters.current
+        outcomes: dict[int, PlanOutcome] = {}
+        for index, params in enumerate(batch):
+            try:
+                check_sample_budget(params, settings.max_samples_per_cycle)
+            except GaitPlanningError as error:
+                outcomes[index] = refused(error)
+        within = [index for index in range(len(batch)) if index not in outcomes]
+        try:
+            planned = plan_cycles([batch[index] for index in within], self.model, settings.min_knee_angle)
+        except Exception as error:  # MemoryError included
+            self.get_logger().warning(f"planning the batch at once failed ({error!r}); planning each gait alone")
+            return [self.plan(params) for params in batch]
+        for index, cycle in zip(within, planned):
+            outcomes[index] = refused(cycle) if isinstance(cycle, GaitPlanningError) else PlanOutcome(cycle)
+        return [outcomes[index] for index in range(len(batch))]
 
     def handle_plan_gait(self, request: PlanGait.Request, response: PlanGait.Response) -> PlanGait.Response:
         outcome = self.plan(parameters_from_message(request.parameters))
@@ -147,7 +175,7 @@ class PlannerNode(Node):
         if response.message:
             response.success = False
             return response
-        outcomes = [self.plan(parameters_from_message(message)) for message in request.parameters]
+        outcomes = self.plan_batch([parameters_from_message(message) for message in request.parameters])
         response.success = True
         response.planned = [outcome.cycle is not None for outcome in outcomes]
         response.messages = [outcome.message for outcome in outcomes]
