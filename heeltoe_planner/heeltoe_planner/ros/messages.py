@@ -172,7 +172,8 @@ def motion_from_sampled_message(cycle: SampledCycle, minimum_samples: int = 3) -
         if values.shape != (time.shape[0] * len(names),):
             raise PatternMessageError(f"{attribute}: {values.shape[0]} values for {time.shape[0]} samples "
                                       f"of {len(names)} coordinates")
-        arrays.append(_finite(values.reshape(time.shape[0], len(names)), attribute)[:, order])
+        rows = _finite(values.reshape(time.shape[0], len(names)), attribute)
+        arrays.append(rows if names == list(COORDINATES) else rows[:, order])  # columns in order: no copy
     _check_increasing(time, "time")
     return SampledMotion(time=time, q=arrays[0], qd=arrays[1], qdd=arrays[2], phase=_phases(cycle, time.shape[0]))
 
@@ -192,7 +193,7 @@ def _check_names(names: list[str], expected: tuple[str, ...], field: str) -> Non
 
 
 def _finite(values: np.ndarray, what: str) -> np.ndarray:
-    if not np.all(np.isfinite(values)):
+    if not np.isfinite(values).all():
         row = int(np.argwhere(~np.isfinite(values))[0, 0])
         raise PatternMessageError(f"non-finite {what} at sample {row}")
     return values
@@ -205,17 +206,20 @@ def _check_increasing(time: np.ndarray, field: str) -> None:
         raise PatternMessageError(f"{field} not strictly increasing at sample {row}")
 
 
+_LAST_PHASE = max(FootPhase)
+
+
 def _phases(message: GaitPattern | SampledCycle, count: int) -> np.ndarray:
     """(N, 2) int8 foot phases of a message, checked for length and known values."""
-    phases = []
-    for side in ("right", "left"):
-        raw = np.frombuffer(bytes(getattr(message, f"{side}_foot_phase")), dtype=np.uint8)
+    phases = np.empty((count, 2), dtype=np.int8)
+    for column, side in enumerate(("right", "left")):
+        raw = np.frombuffer(getattr(message, f"{side}_foot_phase"), dtype=np.uint8)  # array.array or bytes
         if raw.shape[0] != count:
             raise PatternMessageError(f"{side}_foot_phase has {raw.shape[0]} entries for {count} samples")
-        if raw.size and raw.max() > max(FootPhase):
+        if raw.size and raw.max() > _LAST_PHASE:
             raise PatternMessageError(f"{side}_foot_phase holds unknown phase {int(raw.max())}")
-        phases.append(raw.astype(np.int8))
-    return np.stack(phases, axis=1)
+        phases[:, column] = raw
+    return phases
 
 
 def _trajectory_arrays(trajectory: JointTrajectory, expected: tuple[str, ...], field: str,
