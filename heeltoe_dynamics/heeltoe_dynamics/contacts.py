@@ -21,6 +21,7 @@ satisfy -L_ab <= -My / Fz <= L_af.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numba
 import numpy as np
@@ -33,13 +34,15 @@ from .model_cache import per_model
 from .parameters import CONTACT_POINTS
 from .rigid_body import ContactKinematics
 from .small_linear_algebra import (
+    ActiveSetWorkspace,
     active_set_search,
     active_set_table,
     active_set_workspace,
     batched_minimum_norm_rows_solution,
-    minimum_norm_rows_solution,
-    orthogonal_complement,
-    solve_small,
+    lane_inverse,
+    lane_minimum_norm_rows_solution,
+    lane_orthogonal_complement,
+    lane_products,
 )
 
 
@@ -178,61 +181,126 @@ def _base_force_scale(forces: np.ndarray) -> float:
 
 
 @numba.njit(cache=True)
+def _phase_pair_groups(phase: np.ndarray, phases: int) -> tuple[np.ndarray, np.ndarray]:
+    """The samples grouped by phase pair (code phase[n, 0] * phases + phase[n, 1]), each group
+    in sample order: (order (N,), starts (phases^2 + 1,)), group g being order[starts[g]:starts[g + 1]]."""
+    count = phase.shape[0]
+    starts = np.zeros(phases * phases + 1, dtype=np.int64)
+    for n in range(count):
+        starts[phase[n, 0] * phases + phase[n, 1] + 1] += 1
+    for code in range(phases * phases):
+        starts[code + 1] += starts[code]
+    filled = starts[:-1].copy()
+    order = np.empty(count, dtype=np.int64)
+    for n in range(count):
+        code = phase[n, 0] * phases + phase[n, 1]
+        order[filled[code]] = n
+        filled[code] += 1
+    return order, starts
+
+
+@numba.njit(cache=True)
+def _gather_rows(samples: np.ndarray, pair: np.ndarray, point: np.ndarray, slots_used: np.ndarray,
+                 jacobian: np.ndarray, pitch_jacobian: np.ndarray, slots: np.ndarray, rows: np.ndarray) -> int:
+    """The force slots the phase ``pair`` (2,) uses (side-major, 3 * side + component) into
+    slots[:used], and for each of them the Jacobian row (9,) of every sample k of ``samples``
+    into rows[slot, :, k]: the contact point's x or z row, or the foot pitch row for My.
+    Returns ``used``."""
+    used = 0
+    for side in range(2):
+        for component in range(3):
+            if slots_used[pair[side], component]:
+                slots[used] = 3 * side + component
+                used += 1
+    for c in range(used):
+        side, component = slots[c] // 3, slots[c] % 3
+        contact = point[pair[side]]
+        for k in range(samples.shape[0]):
+            for i in range(9):
+                rows[c, i, k] = (jacobian[samples[k], side, contact, component, i] if component < 2
+                                 else pitch_jacobian[samples[k], side, i])
+    return used
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _check_group(
+    samples: np.ndarray, pair: np.ndarray, slots: np.ndarray, used: int, rows: np.ndarray, position: np.ndarray,
+    forces: np.ndarray, tau: np.ndarray, force: np.ndarray, tolerance: np.ndarray, table: np.ndarray,
+    point: np.ndarray, sole: int, unrealisable_bit: int, wrench: np.ndarray, problems: np.ndarray,
+    residual: np.ndarray,
+) -> None:
+    """The check of the samples k of one phase ``pair`` (2,) with the ``used`` ``slots`` and
+    their Jacobian ``rows`` (``_gather_rows``): problems[n] = the bit set of broken contact
+    conditions (bit 5 side + row of ``table``, G F > tolerance) and of a residual Q - S^T tau
+    - J_c^T F above 1e3 tolerances (the contacts cannot produce the motion), tolerance[k]
+    (m, relative to the sample's base force) for sample n = samples[k]; fills wrench[n] (2, 3):
+    the padded (6,) forces at their contact points as (Fx, Fz, My) about each sole point (My
+    gains the edge force's moment about it; zero for a sole).  ``residual`` (9, lanes) is scratch."""
+    lanes, rows_per_side = samples.shape[0], table.shape[2]
+    for i in range(9):
+        for k in range(lanes):
+            residual[i, k] = forces[samples[k], i] - (tau[samples[k], i] if i < 6 else 0.0)
+    for c in range(used):
+        for i in range(9):
+            for k in range(lanes):
+                residual[i, k] -= rows[c, i, k] * force[samples[k], slots[c]]
+    for k in range(lanes):
+        problems[samples[k]] = 0
+    for side in range(2):
+        foot = pair[side]
+        contact = point[foot]
+        for r in range(rows_per_side):
+            g = table[side, foot, r]
+            for k in range(lanes):
+                n = samples[k]
+                if g[0] * force[n, 3 * side] + g[1] * force[n, 3 * side + 1] + g[2] * force[n, 3 * side + 2] \
+                        > tolerance[k]:
+                    problems[n] |= 1 << (side * rows_per_side + r)
+        for k in range(lanes):
+            n = samples[k]
+            fx, fz, my = force[n, 3 * side], force[n, 3 * side + 1], force[n, 3 * side + 2]
+            lever_x = position[n, side, contact, 0] - position[n, side, sole, 0]
+            lever_z = position[n, side, contact, 1] - position[n, side, sole, 1]
+            wrench[n, side, 0] = fx
+            wrench[n, side, 1] = fz
+            wrench[n, side, 2] = my + lever_z * fx - lever_x * fz
+    for k in range(lanes):
+        largest = 0.0
+        for i in range(9):
+            largest = max(largest, abs(residual[i, k]))
+        if largest > tolerance[k] * 1e3:
+            problems[samples[k]] |= 1 << unrealisable_bit
+
+
+@numba.njit(cache=True)
+def _group_tolerance(samples: np.ndarray, forces: np.ndarray, relative_tolerance: float,
+                     tolerance: np.ndarray) -> None:
+    """tolerance[k] = the constraint and residual tolerance of sample samples[k]: its base force
+    scale times ``relative_tolerance``."""
+    for k in range(samples.shape[0]):
+        tolerance[k] = _base_force_scale(forces[samples[k]]) * relative_tolerance
+
+
+@numba.njit(cache=True)
 def _check_contacts_kernel(
     phase: np.ndarray, position: np.ndarray, jacobian: np.ndarray, pitch_jacobian: np.ndarray, forces: np.ndarray,
     tau: np.ndarray, force: np.ndarray, table: np.ndarray, point: np.ndarray, sole: int, slots_used: np.ndarray,
     relative_tolerance: float, unrealisable_bit: int, wrench: np.ndarray, problems: np.ndarray,
 ) -> None:
-    """``_check_sample`` of every sample n of the split tau (N, 6), padded forces (N, 6)."""
-    residual = np.empty(9)
-    for n in range(phase.shape[0]):
-        problems[n] = _check_sample(phase[n], position[n], jacobian[n], pitch_jacobian[n], forces[n], tau[n],
-                                    force[n], table, point, sole, slots_used, relative_tolerance, unrealisable_bit,
-                                    wrench[n], residual)
-
-
-@numba.njit(cache=True)
-def _check_sample(
-    phase: np.ndarray, position: np.ndarray, jacobian: np.ndarray, pitch_jacobian: np.ndarray, forces: np.ndarray,
-    tau: np.ndarray, force: np.ndarray, table: np.ndarray, point: np.ndarray, sole: int, slots_used: np.ndarray,
-    relative_tolerance: float, unrealisable_bit: int, wrench: np.ndarray, residual: np.ndarray,
-) -> int:
-    """One sample's bit set of broken contact conditions (bit 5 side + row of ``table``, G F >
-    tolerance) and of a residual Q - S^T tau - J_c^T F above 1e3 tolerances (the contacts
-    cannot produce the motion); fills its wrench (2, 3): the padded (6,) forces at their
-    contact points as (Fx, Fz, My) about each sole point (My gains the edge force's moment
-    about it; zero for a sole).  ``residual`` (9,) is scratch."""
-    rows_per_side = table.shape[2]
-    scale = _base_force_scale(forces) * relative_tolerance
-    for i in range(9):
-        residual[i] = forces[i] - (tau[i] if i < 6 else 0.0)
-    bits = 0
-    for side in range(2):
-        foot = phase[side]
-        contact = point[foot]
-        fx, fz, my = force[3 * side], force[3 * side + 1], force[3 * side + 2]
-        for component in range(3):
-            if not slots_used[foot, component]:
-                continue
-            value = force[3 * side + component]
-            for i in range(9):
-                row = jacobian[side, contact, component, i] if component < 2 else pitch_jacobian[side, i]
-                residual[i] -= row * value
-        for r in range(rows_per_side):
-            g = table[side, foot, r]
-            if g[0] * fx + g[1] * fz + g[2] * my > scale:
-                bits |= 1 << (side * rows_per_side + r)
-        lever_x = position[side, contact, 0] - position[side, sole, 0]
-        lever_z = position[side, contact, 1] - position[side, sole, 1]
-        wrench[side, 0] = fx
-        wrench[side, 1] = fz
-        wrench[side, 2] = my + lever_z * fx - lever_x * fz
-    largest = 0.0
-    for i in range(9):
-        largest = max(largest, abs(residual[i]))
-    if largest > scale * 1e3:
-        bits |= 1 << unrealisable_bit
-    return bits
+    """``_check_group`` of every sample n of the split tau (N, 6), padded forces (N, 6)."""
+    count = phase.shape[0]
+    order, starts = _phase_pair_groups(phase, slots_used.shape[0])
+    slots, rows = np.empty(6, dtype=np.int64), np.empty((6, 9, count))
+    tolerance, residual = np.empty(count), np.empty((9, count))
+    for group in range(starts.shape[0] - 1):
+        samples = order[starts[group]:starts[group + 1]]
+        if samples.shape[0] == 0:
+            continue
+        pair = phase[samples[0]]
+        used = _gather_rows(samples, pair, point, slots_used, jacobian, pitch_jacobian, slots, rows)
+        _group_tolerance(samples, forces, relative_tolerance, tolerance)
+        _check_group(samples, pair, slots, used, rows, position, forces, tau, force, tolerance, table, point, sole,
+                     unrealisable_bit, wrench, problems, residual)
 
 
 def _describe(problems: int) -> str:
@@ -287,11 +355,92 @@ def _least_torque_kernel(
     sizes: np.ndarray, relative_tolerance: float, unrealisable_bit: int, unsplittable_bit: int,
     tau: np.ndarray, wrench: np.ndarray, problems: np.ndarray,
 ) -> None:
-    """The constrained split of every sample n and its check, in one pass without allocating
-    per sample: min sum(tau^2) over the forces meeting the base rows of Eq. 13 and G F <= 0
-    into tau[n] (6,), and ``_check_sample``'s wrench[n] (2, 3) and problems[n], with the
-    unsplittable bit where no split meets G F <= 0 (tau then the least-torque split of the
-    equalities alone).
+    """The constrained split of every sample n and its check: min sum(tau^2) over the forces
+    meeting the base rows of Eq. 13 and G F <= 0 into tau[n] (6,), and ``_check_group``'s
+    wrench[n] (2, 3) and problems[n], with the unsplittable bit where no split meets G F <= 0
+    (tau then the least-torque split of the equalities alone).
+
+    The samples are solved in groups of one phase pair (``_least_torque_group``), each step
+    over all samples of the group at once: every sample's arithmetic is independent of the
+    others', so the processor overlaps them (and vectorises the steps that do not branch)
+    instead of waiting on one sample's chain of tiny dependent operations; the numbers are
+    those of solving each sample alone, operation for operation.
+    """
+    count = phase.shape[0]
+    order, starts = _phase_pair_groups(phase, slots_used.shape[0])
+    force = np.zeros((count, 6))
+    unsplittable = np.zeros(count, dtype=np.bool_)
+    workspace = _group_workspace(count)
+    slots, rows, residual = np.empty(6, dtype=np.int64), np.empty((6, 9, count)), np.empty((9, count))
+    for group in range(starts.shape[0] - 1):
+        samples = order[starts[group]:starts[group + 1]]
+        if samples.shape[0] == 0:
+            continue
+        pair = phase[samples[0]]
+        used = _gather_rows(samples, pair, point, slots_used, jacobian, pitch_jacobian, slots, rows)
+        _group_tolerance(samples, forces, relative_tolerance, workspace.tolerance)
+        _least_torque_group(samples, pair, slots, used, rows, forces, table, active_sets, sizes, tau, force,
+                            unsplittable, workspace)
+        _check_group(samples, pair, slots, used, rows, position, forces, tau, force, workspace.tolerance, table,
+                     point, sole, unrealisable_bit, wrench, problems, residual)
+    for n in range(count):
+        if unsplittable[n]:
+            problems[n] |= 1 << unsplittable_bit
+
+
+class _GroupWorkspace(NamedTuple):
+    """Scratch of ``_least_torque_group`` for up to ``lanes`` samples, the sample (lane) last,
+    made once per kernel call.  Per lane: the base rows B (3, 6), their right-hand side (3,)
+    and minimum-norm solution F_p (6,) with its success flag, the offset (6, 1), the null
+    space work (6, 3), reflectors (3, 6) and basis N (6, 3), the gain (6, 3), Hessian (3, 3)
+    and the columns of its inverse (3, 3), the linear term (3, 1) and free optimum (3, 1), the
+    inequality rows on the slots G^T (6, 10) and in z (10, 3), their bounds (10,), the
+    tolerance, the optimum z (3,); and one sample's base rows (3, 6) and ``active_set_search``
+    scratch."""
+
+    base: np.ndarray
+    base_rhs: np.ndarray
+    particular: np.ndarray
+    solved: np.ndarray
+    offset: np.ndarray
+    work: np.ndarray
+    reflectors: np.ndarray
+    null_space: np.ndarray
+    gain: np.ndarray
+    hessian: np.ndarray
+    inverse_columns: np.ndarray
+    linear: np.ndarray
+    unconstrained: np.ndarray
+    inequality: np.ndarray
+    constraint: np.ndarray
+    bound: np.ndarray
+    tolerance: np.ndarray
+    best_z: np.ndarray
+    sample_base: np.ndarray
+    search: ActiveSetWorkspace
+
+
+@numba.njit(cache=True)
+def _group_workspace(lanes: int) -> _GroupWorkspace:
+    most = 2 * _INEQUALITIES_PER_SIDE
+    return _GroupWorkspace(
+        np.empty((3, 6, lanes)), np.empty((3, lanes)), np.empty((6, lanes)), np.empty(lanes, dtype=np.bool_),
+        np.empty((6, 1, lanes)), np.empty((6, 3, lanes)), np.empty((3, 6, lanes)), np.empty((6, 3, lanes)),
+        np.empty((6, 3, lanes)), np.empty((3, 3, lanes)), np.empty((3, 3, lanes)), np.empty((3, 1, lanes)),
+        np.empty((3, 1, lanes)), np.empty((6, most, lanes)), np.empty((most, 3, lanes)), np.empty((most, lanes)),
+        np.empty(lanes), np.empty((3, lanes)), np.empty((3, 6)), active_set_workspace(3))
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _least_torque_group(
+    samples: np.ndarray, pair: np.ndarray, slots: np.ndarray, used: int, rows: np.ndarray, forces: np.ndarray,
+    table: np.ndarray, active_sets: np.ndarray, sizes: np.ndarray, tau: np.ndarray, force: np.ndarray,
+    unsplittable: np.ndarray, workspace: _GroupWorkspace,
+) -> None:
+    """The constrained split of the ``samples`` k (increasing) of one phase ``pair`` (2,),
+    with the ``used`` force ``slots`` and their Jacobian ``rows`` (``_gather_rows``) and
+    ``workspace.tolerance`` filled: tau[n] (6,), the padded forces force[n] (6,) and
+    unsplittable[n] for each sample n = samples[k].
 
     On the force slots the phases use (nc of the 6, side-major): the base rows B F = Q_base
     (B the base columns of J_c^T, 3 x nc) have the minimum-norm particular solution F_p, and
@@ -299,131 +448,118 @@ def _least_torque_kernel(
     gain z with offset = Q_joints - J^T F_p and gain = J^T N.  The least sum(tau^2) with the
     unit inequality rows G F <= 0 (the nonzero rows of ``table`` for both sides) is found by
     ``active_set_search`` over z, starting from the previous sample's optimal active set when
-    the phases are the same; fewer than 4 used slots leave no freedom (F = F_p).
+    that sample has the same phases; fewer than 4 used slots leave no freedom (F = F_p).
+    The free optimum, when it meets every row, is taken without calling the search (whose
+    first candidate it then is, and its answer).
     """
-    count = phase.shape[0]
-    most = 2 * table.shape[2]  # inequality rows of two soles
-    rows = np.empty((6, 9))  # the used rows of J_c, one per force slot
-    slots = np.empty(6, dtype=np.int64)
-    base = np.empty((3, 6))
-    gram, y = np.empty((3, 3)), np.empty(3)
-    particular, offset, force = np.empty(6), np.empty(6), np.empty(6)
-    columns, reflectors, null_space = np.empty((6, 3)), np.empty((3, 6)), np.empty((6, 3))
-    gain, hessian, inverse_hessian = np.empty((6, 3)), np.empty((3, 3)), np.empty((3, 3))
-    unit, column, linear, unconstrained, best_z = np.empty(3), np.empty(3), np.empty(3), np.empty(3), np.empty(3)
-    lu, rhs = np.empty((3, 3)), np.empty(3)
-    inequality, constraint, bound = np.empty((most, 6)), np.empty((most, 3)), np.empty(most)
-    workspace = active_set_workspace(3)
-    residual = np.empty(9)
-    optimum = -1  # the previous sample's optimal active set, tried first when the phases are the same
-    for n in range(count):
-        # Element loops, not slice assignments: numba guards those against overlap with a copy.
-        for c in range(6):
-            force[c] = 0.0
-        unsplittable = False
-        used = 0
-        for side in range(2):
-            for component in range(3):
-                if slots_used[phase[n, side], component]:
-                    for i in range(9):
-                        rows[used, i] = (jacobian[n, side, point[phase[n, side]], component, i] if component < 2
-                                         else pitch_jacobian[n, side, i])
-                    slots[used] = 3 * side + component
-                    used += 1
-        if used == 0:
+    lanes = samples.shape[0]
+    if used == 0:  # flight: no force, tau balances Q's joint rows
+        for k in range(lanes):
             for i in range(6):
-                tau[n, i] = forces[n, i]
-        else:
+                tau[samples[k], i] = forces[samples[k], i]
+        return
+    base, rhs, particular, solved = workspace.base, workspace.base_rhs, workspace.particular, workspace.solved
+    for i in range(3):
+        for c in range(used):
+            for k in range(lanes):
+                base[i, c, k] = rows[c, 6 + i, k]
+        for k in range(lanes):
+            rhs[i, k] = forces[samples[k], 6 + i]
+    if used >= 3:
+        lane_minimum_norm_rows_solution(base, rhs, 3, used, lanes, particular, solved)
+    for k in range(lanes):
+        if used < 3 or not solved[k]:  # rare: dependent rows, or too few to determine F
+            sample_base = workspace.sample_base
             for i in range(3):
                 for c in range(used):
-                    base[i, c] = rows[c, 6 + i]
-            if used < 3 or not minimum_norm_rows_solution(base[:, :used], forces[n, 6:], gram, y, particular[:used]):
-                particular[:used] = np.linalg.pinv(base[:, :used]) @ forces[n, 6:]  # rare: dependent rows
-            for i in range(6):  # offset = Q_joints - J_joints^T F_p
-                total = forces[n, i]
-                for c in range(used):
-                    total -= rows[c, i] * particular[c]
-                offset[i] = total
-            free = used - 3
-            if free <= 0:
-                for i in range(6):
-                    tau[n, i] = offset[i]
-                for c in range(used):
-                    force[slots[c]] = particular[c]
-            else:
-                for c in range(used):
-                    for i in range(3):
-                        columns[c, i] = base[i, c]
-                orthogonal_complement(columns[:used], reflectors[:, :used], null_space[:used, :free])
-                for i in range(6):
-                    for a in range(free):
-                        total = 0.0
-                        for c in range(used):
-                            total += rows[c, i] * null_space[c, a]
-                        gain[i, a] = total
-                trace = 0.0
-                for a in range(free):
-                    for b in range(free):
-                        total = 0.0
-                        for i in range(6):
-                            total += gain[i, a] * gain[i, b]
-                        hessian[a, b] = total
-                    trace += hessian[a, a]
-                for a in range(free):
-                    hessian[a, a] += 1e-12 * trace + 1e-12
-                for a in range(free):
-                    unit[:free] = 0.0
-                    unit[a] = 1.0
-                    solve_small(hessian, unit, free, column, lu, rhs)
-                    for b in range(free):
-                        inverse_hessian[b, a] = column[b]
-                for a in range(free):
-                    total = 0.0
-                    for i in range(6):
-                        total += gain[i, a] * offset[i]
-                    linear[a] = total
-                for a in range(free):
-                    total = 0.0
-                    for b in range(free):
-                        total += inverse_hessian[a, b] * linear[b]
-                    unconstrained[a] = total
-                count_rows = 0
-                for side in range(2):  # both sides' rows on the used slots, zero rows dropped
-                    for r in range(table.shape[2]):
-                        nonzero = False
-                        for c in range(used):
-                            value = table[side, phase[n, side], r, slots[c] % 3] if slots[c] // 3 == side else 0.0
-                            inequality[count_rows, c] = value
-                            nonzero = nonzero or value != 0.0
-                        if nonzero:
-                            count_rows += 1
-                for r in range(count_rows):  # G N z <= -G F_p
-                    for a in range(free):
-                        total = 0.0
-                        for c in range(used):
-                            total += inequality[r, c] * null_space[c, a]
-                        constraint[r, a] = total
-                    total = 0.0
-                    for c in range(used):
-                        total -= inequality[r, c] * particular[c]
-                    bound[r] = total
-                tolerance = _base_force_scale(forces[n]) * relative_tolerance
-                same_phases = n > 0 and phase[n, 0] == phase[n - 1, 0] and phase[n, 1] == phase[n - 1, 1]
-                cost, optimum = active_set_search(unconstrained[:free], inverse_hessian[:free, :free],
-                                                  constraint[:count_rows, :free], bound[:count_rows], offset,
-                                                  gain[:, :free], tolerance, active_sets, sizes, best_z[:free],
-                                                  optimum if same_phases else -1, workspace)
-                unsplittable = not np.isfinite(cost)
-                for i in range(6):
-                    total = offset[i]
-                    for a in range(free):
-                        total -= gain[i, a] * best_z[a]
-                    tau[n, i] = total
-                for c in range(used):
-                    total = particular[c]
-                    for a in range(free):
-                        total += null_space[c, a] * best_z[a]
-                    force[slots[c]] = total
-        bits = _check_sample(phase[n], position[n], jacobian[n], pitch_jacobian[n], forces[n], tau[n], force, table,
-                             point, sole, slots_used, relative_tolerance, unrealisable_bit, wrench[n], residual)
-        problems[n] = bits | (1 << unsplittable_bit) if unsplittable else bits
+                    sample_base[i, c] = base[i, c, k]
+            particular[:used, k] = np.linalg.pinv(sample_base[:, :used]) @ forces[samples[k], 6:]
+    offset = workspace.offset  # Q_joints - J_joints^T F_p
+    for i in range(6):
+        for k in range(lanes):
+            offset[i, 0, k] = forces[samples[k], i]
+        for c in range(used):
+            for k in range(lanes):
+                offset[i, 0, k] -= rows[c, i, k] * particular[c, k]
+    free = used - 3
+    if free <= 0:
+        for k in range(lanes):
+            for i in range(6):
+                tau[samples[k], i] = offset[i, 0, k]
+            for c in range(used):
+                force[samples[k], slots[c]] = particular[c, k]
+        return
+    work, null_space, gain, hessian = workspace.work, workspace.null_space, workspace.gain, workspace.hessian
+    for c in range(used):
+        for i in range(3):
+            for k in range(lanes):
+                work[c, i, k] = base[i, c, k]
+    lane_orthogonal_complement(work, workspace.reflectors, null_space, used, 3, lanes)
+    lane_products(rows, null_space, gain, 6, free, used, lanes)
+    lane_products(gain, gain, hessian, free, free, 6, lanes)
+    for k in range(lanes):
+        trace = 0.0
+        for a in range(free):
+            trace += hessian[a, a, k]
+        for a in range(free):
+            hessian[a, a, k] += 1e-12 * trace + 1e-12
+    inverse_columns, linear, unconstrained = workspace.inverse_columns, workspace.linear, workspace.unconstrained
+    lane_inverse(hessian, free, lanes, inverse_columns)
+    lane_products(gain, offset, linear, free, 1, 6, lanes)
+    lane_products(inverse_columns, linear, unconstrained, free, 1, free, lanes)  # row a of H^-1 is its column a
+    inequality, count_rows = workspace.inequality, 0
+    for side in range(2):  # both sides' rows on the used slots, zero rows dropped: the same for every sample
+        for r in range(table.shape[2]):
+            nonzero = False
+            for c in range(used):
+                value = table[side, pair[side], r, slots[c] % 3] if slots[c] // 3 == side else 0.0
+                for k in range(lanes):
+                    inequality[c, count_rows, k] = value
+                nonzero = nonzero or value != 0.0
+            if nonzero:
+                count_rows += 1
+    constraint, bound, tolerance = workspace.constraint, workspace.bound, workspace.tolerance
+    lane_products(inequality, null_space, constraint, count_rows, free, used, lanes)  # G N z <= -G F_p
+    for r in range(count_rows):
+        for k in range(lanes):
+            bound[r, k] = 0.0
+        for c in range(used):
+            for k in range(lanes):
+                bound[r, k] -= inequality[c, r, k] * particular[c, k]
+    best_z = workspace.best_z
+    optimum = -1  # the previous sample's optimal active set, tried first when it has the same phases
+    for k in range(lanes):
+        first = optimum if k > 0 and samples[k - 1] == samples[k] - 1 else -1
+        feasible = True
+        for r in range(count_rows):
+            total = -bound[r, k]
+            for a in range(free):
+                total += constraint[r, a, k] * unconstrained[a, 0, k]
+            feasible = feasible and not total > tolerance[k]
+        cost = 0.0
+        for i in range(6):
+            residual = offset[i, 0, k]
+            for a in range(free):
+                residual -= gain[i, a, k] * unconstrained[a, 0, k]
+            cost += residual * residual
+        if first <= 0 and feasible and np.isfinite(cost):
+            optimum = 0
+            for a in range(free):
+                best_z[a, k] = unconstrained[a, 0, k]
+        else:
+            cost, optimum = active_set_search(unconstrained[:free, 0, k], inverse_columns[:free, :free, k].T,
+                                              constraint[:count_rows, :free, k], bound[:count_rows, k],
+                                              offset[:, 0, k], gain[:, :free, k], tolerance[k], active_sets, sizes,
+                                              best_z[:free, k], first, workspace.search)
+        unsplittable[samples[k]] = not np.isfinite(cost)
+    for k in range(lanes):
+        for i in range(6):
+            total = offset[i, 0, k]
+            for a in range(free):
+                total -= gain[i, a, k] * best_z[a, k]
+            tau[samples[k], i] = total
+        for c in range(used):
+            total = particular[c, k]
+            for a in range(free):
+                total += null_space[c, a, k] * best_z[a, k]
+            force[samples[k], slots[c]] = total

@@ -3,10 +3,15 @@ per-sample kernels, where a LAPACK call's overhead would exceed the arithmetic.
 
 Used by ``contacts``: the minimum-norm solution of the base rows of Eq. 13, a basis of
 their null space, and the exact active-set search of the constrained split's small
-convex QP.  Every function works on one sample's arrays; those a kernel calls per sample
-(``minimum_norm_rows_solution``, ``orthogonal_complement``, ``active_set_search``,
-``solve_small``) allocate nothing, their scratch is made once by the caller: an
-allocation costs more than one of these tiny solves.
+convex QP.  The ``lane_`` functions work on many samples at once, each sample a lane: the
+last axis of every array, with the sizes given (the arrays may be larger).  Each lane gets
+exactly the operations, in the same order, that the one-sample computation would do, so
+the numbers do not depend on how many lanes run together; but since the lanes are
+independent, the processor overlaps them (and vectorises the steps without branches,
+which is why the rare branches, e.g. a column needing no reflection, are selects).
+``active_set_search`` and ``solve_small`` work on one sample's arrays and allocate
+nothing, their scratch made once by the caller: an allocation costs more than one of
+these tiny solves.
 """
 
 from __future__ import annotations
@@ -18,124 +23,228 @@ import numba
 import numpy as np
 
 
-@numba.njit(cache=True)
-def minimum_norm_rows_solution(matrix: np.ndarray, rhs: np.ndarray, gram: np.ndarray, y: np.ndarray,
-                               solution: np.ndarray) -> bool:
-    """solution = M^T (M M^T)^-1 rhs for one (r, c) matrix M, r <= c, by Cholesky of M M^T
-    (``gram`` (r, r) and ``y`` (r,) scratch): the minimum-norm solution of M x = rhs.
+@numba.njit(cache=True, error_model="numpy")
+def lane_products(left: np.ndarray, right: np.ndarray, out: np.ndarray, rows: int, columns: int, terms: int,
+                  count: int) -> None:
+    """out[i, j, k] = sum over c < terms of left[c, i, k] * right[c, j, k], for i < rows,
+    j < columns and the lanes k < count: left^T right of each lane, the terms added in
+    order of c from 0.0 (as a scalar dot product)."""
+    for i in range(rows):
+        for j in range(columns):
+            for k in range(count):
+                out[i, j, k] = 0.0
+            for c in range(terms):
+                for k in range(count):
+                    out[i, j, k] += left[c, i, k] * right[c, j, k]
 
-    Returns False (``solution`` unspecified) when a pivot is not clearly positive, i.e. the
-    rows of M are dependent to rounding; the caller then takes the pseudoinverse.
+
+@numba.njit(cache=True, error_model="numpy")
+def lane_minimum_norm_rows_solution(matrix: np.ndarray, rhs: np.ndarray, rows: int, columns: int, count: int,
+                                    solution: np.ndarray, solved: np.ndarray) -> None:
+    """solution[:columns, k] = M^T (M M^T)^-1 rhs[:rows, k], the minimum-norm solution of
+    M x = rhs, for the (rows, columns) matrix M = matrix[:rows, :columns, k] of each lane
+    k < count, rows <= columns, by Cholesky of M M^T.
+
+    solved[k] is False (``solution[:, k]`` unspecified) where a pivot is not clearly positive,
+    i.e. the rows of M are dependent to rounding; the caller then takes the pseudoinverse.
     """
-    rows, columns = matrix.shape
-    scale = 0.0
+    gram, y, scale = np.empty((rows, rows, count)), np.empty((rows, count)), np.zeros(count)
     for i in range(rows):
         for j in range(i + 1):
-            total = 0.0
+            for k in range(count):
+                gram[i, j, k] = 0.0
             for c in range(columns):
-                total += matrix[i, c] * matrix[j, c]
-            gram[i, j] = total
-        scale = max(scale, gram[i, i])
+                for k in range(count):
+                    gram[i, j, k] += matrix[i, c, k] * matrix[j, c, k]
+        for k in range(count):
+            scale[k] = max(scale[k], gram[i, i, k])
+    for k in range(count):
+        solved[k] = True
+    pivot = np.empty(count)
     for j in range(rows):  # in place: gram's lower triangle becomes L, M M^T = L L^T
-        pivot = gram[j, j]
+        for k in range(count):
+            pivot[k] = gram[j, j, k]
         for q in range(j):
-            pivot -= gram[j, q] * gram[j, q]
-        if pivot <= 1e-12 * scale:
-            return False
-        pivot = np.sqrt(pivot)
-        gram[j, j] = pivot
+            for k in range(count):
+                pivot[k] -= gram[j, q, k] * gram[j, q, k]
+        for k in range(count):  # a lane that fails goes on with a harmless pivot, its solution unused
+            failed = pivot[k] <= 1e-12 * scale[k]
+            solved[k] = solved[k] and not failed
+            gram[j, j, k] = np.sqrt(1.0 if failed else pivot[k])
         for i in range(j + 1, rows):
-            total = gram[i, j]
             for q in range(j):
-                total -= gram[i, q] * gram[j, q]
-            gram[i, j] = total / pivot
+                for k in range(count):
+                    gram[i, j, k] -= gram[i, q, k] * gram[j, q, k]
+            for k in range(count):
+                gram[i, j, k] = gram[i, j, k] / gram[j, j, k]
     for i in range(rows):  # L z = rhs
-        total = rhs[i]
+        for k in range(count):
+            y[i, k] = rhs[i, k]
         for q in range(i):
-            total -= gram[i, q] * y[q]
-        y[i] = total / gram[i, i]
+            for k in range(count):
+                y[i, k] -= gram[i, q, k] * y[q, k]
+        for k in range(count):
+            y[i, k] = y[i, k] / gram[i, i, k]
     for i in range(rows - 1, -1, -1):  # L^T y = z
-        total = y[i]
         for q in range(i + 1, rows):
-            total -= gram[q, i] * y[q]
-        y[i] = total / gram[i, i]
+            for k in range(count):
+                y[i, k] -= gram[q, i, k] * y[q, k]
+        for k in range(count):
+            y[i, k] = y[i, k] / gram[i, i, k]
     for c in range(columns):
-        total = 0.0
+        for k in range(count):
+            solution[c, k] = 0.0
         for i in range(rows):
-            total += matrix[i, c] * y[i]
-        solution[c] = total
-    return True
+            for k in range(count):
+                solution[c, k] += matrix[i, c, k] * y[i, k]
 
 
 @numba.njit(cache=True)
 def batched_minimum_norm_rows_solution(matrix: np.ndarray, rhs: np.ndarray, solution: np.ndarray,
                                        solved: np.ndarray) -> None:
-    """``minimum_norm_rows_solution`` of each sample k of (n, r, c) ``matrix`` and (n, r)
-    ``rhs`` into solution[k], solved[k] set; solved[k] left False where the rows are dependent."""
-    count, rows, _ = matrix.shape
-    gram = np.empty((rows, rows))
-    y = np.empty(rows)
+    """``lane_minimum_norm_rows_solution`` of each sample k of (n, r, c) ``matrix`` and (n, r)
+    ``rhs`` into solution[k], solved[k] set; solution[k] left as it is where the rows are dependent."""
+    count, rows, columns = matrix.shape
+    lanes = np.empty((columns, count))
+    lane_minimum_norm_rows_solution(np.ascontiguousarray(matrix.transpose(1, 2, 0)), np.ascontiguousarray(rhs.T),
+                                    rows, columns, count, lanes, solved)
     for k in range(count):
-        solved[k] = minimum_norm_rows_solution(matrix[k], rhs[k], gram, y, solution[k])
+        if solved[k]:
+            for c in range(columns):
+                solution[k, c] = lanes[c, k]
 
 
 @numba.njit(cache=True)
 def minimum_norm_solution(matrix: np.ndarray, rhs: np.ndarray) -> np.ndarray:
-    """pinv(matrix) rhs for one (r, c) matrix: by ``minimum_norm_rows_solution`` where the
+    """pinv(matrix) rhs for one (r, c) matrix: by ``lane_minimum_norm_rows_solution`` where the
     rows are clearly independent, by the SVD pseudoinverse otherwise (c < r, or dependent rows)."""
     rows, columns = matrix.shape
-    solution = np.zeros(columns)
-    if columns >= rows and minimum_norm_rows_solution(matrix, rhs, np.empty((rows, rows)), np.empty(rows), solution):
-        return solution
+    solution = np.zeros((columns, 1))
+    solved = np.zeros(1, dtype=np.bool_)
+    if columns >= rows:
+        lane_minimum_norm_rows_solution(np.ascontiguousarray(matrix).reshape(rows, columns, 1),
+                                        np.ascontiguousarray(rhs).reshape(rows, 1), rows, columns, 1, solution, solved)
+    if solved[0]:
+        return solution[:, 0].copy()
     pseudoinverse_solution: np.ndarray = np.linalg.pinv(matrix) @ rhs
     return pseudoinverse_solution
 
 
+@numba.njit(cache=True, error_model="numpy")
+def lane_orthogonal_complement(work: np.ndarray, reflectors: np.ndarray, basis: np.ndarray, n: int, m: int,
+                               count: int) -> None:
+    """basis[:n, :n - m, k] = an orthonormal basis of the complement of the span of the m
+    columns of work[:n, :m, k], m <= n, for each lane k < count: the last n - m columns of Q
+    in the complete Householder QR ``work = Q R`` (as LAPACK's geqrf/orgqr; a column already
+    zero below the diagonal is left unreflected).  ``work`` is overwritten (with R) and
+    ``reflectors`` (>= m, >= n, >= count) is scratch."""
+    norm, length, dot = np.empty(count), np.empty(count), np.empty(count)
+    unreflected = np.empty(count, dtype=np.bool_)
+    for j in range(m):
+        for k in range(count):
+            norm[k] = 0.0
+        for i in range(j, n):
+            for k in range(count):
+                norm[k] += work[i, j, k] * work[i, j, k]
+        for k in range(count):
+            norm[k] = np.sqrt(norm[k])
+            unreflected[k] = norm[k] == 0.0  # no reflection: H_j = I, its reflector zero
+            beta = -norm[k] if work[j, j, k] >= 0.0 else norm[k]
+            reflectors[j, j, k] = 0.0 if unreflected[k] else work[j, j, k] - beta
+        for i in range(j + 1, n):
+            for k in range(count):
+                reflectors[j, i, k] = 0.0 if unreflected[k] else work[i, j, k]
+        for k in range(count):
+            length[k] = 0.0
+        for i in range(j, n):
+            for k in range(count):
+                length[k] += reflectors[j, i, k] * reflectors[j, i, k]
+        for i in range(j, n):
+            for k in range(count):
+                reflectors[j, i, k] = reflectors[j, i, k] / (1.0 if unreflected[k] else np.sqrt(length[k]))
+        for c in range(j, m):  # work = (I - 2 v v^T) work
+            for k in range(count):
+                dot[k] = 0.0
+            for i in range(j, n):
+                for k in range(count):
+                    dot[k] += reflectors[j, i, k] * work[i, c, k]
+            for i in range(j, n):
+                for k in range(count):
+                    reflected = work[i, c, k] - 2.0 * reflectors[j, i, k] * dot[k]
+                    work[i, c, k] = work[i, c, k] if unreflected[k] else reflected
+    for i in range(n):
+        for c in range(n - m):
+            for k in range(count):
+                basis[i, c, k] = 1.0 if i == m + c else 0.0
+    for j in range(m - 1, -1, -1):  # basis = H_0 H_1 ... H_{m-1} [e_m ... e_{n-1}]
+        for c in range(n - m):
+            for k in range(count):
+                dot[k] = 0.0
+            for i in range(j, n):
+                for k in range(count):
+                    dot[k] += reflectors[j, i, k] * basis[i, c, k]
+            for i in range(j, n):
+                for k in range(count):
+                    basis[i, c, k] -= 2.0 * reflectors[j, i, k] * dot[k]
+
+
 @numba.njit(cache=True)
 def orthogonal_complement(work: np.ndarray, reflectors: np.ndarray, basis: np.ndarray) -> None:
-    """basis (n, n - k) = an orthonormal basis of the complement of the span of the k
-    columns of ``work`` (n, k), k <= n: the last n - k columns of Q in the complete
-    Householder QR ``work = Q R`` (as LAPACK's geqrf/orgqr; a column already zero below
-    the diagonal is left unreflected).  ``work`` is overwritten (with R) and
-    ``reflectors`` (k, n) is scratch, so a per-sample caller allocates nothing."""
+    """``lane_orthogonal_complement`` of one (n, k) matrix ``work`` (C-contiguous, like
+    ``reflectors`` (k, n) and ``basis`` (n, n - k)): basis = an orthonormal basis of the
+    complement of the span of its columns; work is overwritten, reflectors is scratch."""
     n, k = work.shape
-    for j in range(k):
-        norm = 0.0
-        for i in range(j, n):
-            norm += work[i, j] * work[i, j]
-        norm = np.sqrt(norm)
-        if norm == 0.0:
-            for i in range(j, n):
-                reflectors[j, i] = 0.0  # no reflection: H_j = I below
-            continue
-        alpha = work[j, j]
-        beta = -norm if alpha >= 0.0 else norm
-        v = reflectors[j]
-        v[j] = alpha - beta
-        for i in range(j + 1, n):
-            v[i] = work[i, j]
-        length = 0.0
-        for i in range(j, n):
-            length += v[i] * v[i]
-        for i in range(j, n):
-            v[i] /= np.sqrt(length)
-        for c in range(j, k):  # work = (I - 2 v v^T) work
-            dot = 0.0
-            for i in range(j, n):
-                dot += v[i] * work[i, c]
-            for i in range(j, n):
-                work[i, c] -= 2.0 * v[i] * dot
-    for i in range(n):
-        for c in range(n - k):
-            basis[i, c] = 1.0 if i == k + c else 0.0
-    for j in range(k - 1, -1, -1):  # basis = H_0 H_1 ... H_{k-1} [e_k ... e_{n-1}]
-        v = reflectors[j]
-        for c in range(n - k):
-            dot = 0.0
-            for i in range(j, n):
-                dot += v[i] * basis[i, c]
-            for i in range(j, n):
-                basis[i, c] -= 2.0 * v[i] * dot
+    lane_orthogonal_complement(work.reshape(n, k, 1), reflectors.reshape(k, n, 1), basis.reshape(n, n - k, 1), n, k,
+                               1)
+
+
+@numba.njit(cache=True, error_model="numpy")
+def lane_inverse(matrix: np.ndarray, size: int, count: int, inverse: np.ndarray) -> None:
+    """inverse[a, :size, k] = column a of matrix[:size, :size, k]^-1, for each lane k < count:
+    what ``solve_small`` gives for each unit vector, from one LU factorisation with partial
+    pivoting per lane (the same operations, so the same numbers).  A lane whose matrix is
+    exactly singular gets NaN columns."""
+    lu, b = np.empty((size, size)), np.empty(size)
+    pivots, factors = np.empty(size, dtype=np.int64), np.empty((size, size))
+    for k in range(count):
+        for r in range(size):
+            for c in range(size):
+                lu[r, c] = matrix[r, c, k]
+        singular = False
+        for c in range(size):
+            pivot = c
+            for r in range(c + 1, size):
+                if abs(lu[r, c]) > abs(lu[pivot, c]):
+                    pivot = r
+            if lu[pivot, c] == 0.0:
+                singular = True
+                break
+            pivots[c] = pivot
+            if pivot != c:
+                for q in range(size):
+                    lu[c, q], lu[pivot, q] = lu[pivot, q], lu[c, q]
+            for r in range(c + 1, size):
+                factor = lu[r, c] / lu[c, c]
+                factors[r, c] = factor
+                for q in range(c, size):
+                    lu[r, q] -= factor * lu[c, q]
+        for a in range(size):
+            if singular:
+                for r in range(size):
+                    inverse[a, r, k] = np.nan
+                continue
+            for r in range(size):
+                b[r] = 1.0 if r == a else 0.0
+            for c in range(size):
+                if pivots[c] != c:
+                    b[c], b[pivots[c]] = b[pivots[c]], b[c]
+                for r in range(c + 1, size):
+                    b[r] -= factors[r, c] * b[c]
+            for r in range(size - 1, -1, -1):
+                total = b[r]
+                for q in range(r + 1, size):
+                    total -= lu[r, q] * inverse[a, q, k]
+                inverse[a, r, k] = total / lu[r, r]
 
 
 def active_set_table(rows: int, largest: int) -> tuple[np.ndarray, np.ndarray]:
