@@ -33,7 +33,7 @@ from heeltoe_dynamics.contacts import Split
 from heeltoe_dynamics.dynamics import DynamicsResult, compute_dynamics
 from heeltoe_optimizer.objectives import (
     EnergyMeasure,
-    energies_per_metre,
+    energies_per_metre_of_power,
     joint_power,
     peak_abs,
     stability_margin_mm,
@@ -191,7 +191,7 @@ def score_motion(
     joint_rates = np.asarray(qd, dtype=float)[:, _JOINTS]
     power = joint_power(tau, joint_rates)
     period, distance = params.cycle_period, 2.0 * params.step_length
-    energies = energies_per_metre(tau, joint_rates, period, distance)
+    energies = energies_per_metre_of_power(power, period, distance)
     positive, absolute, signed = (energies[measure] for measure in
                                   (EnergyMeasure.POSITIVE, EnergyMeasure.ABSOLUTE, EnergyMeasure.SIGNED))
     time = np.arange(joint_rates.shape[0]) * (period / joint_rates.shape[0])

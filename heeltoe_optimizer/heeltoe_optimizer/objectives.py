@@ -53,14 +53,17 @@ def cycle_work(power: np.ndarray, period: float, measure: EnergyMeasure = Energy
     power = np.asarray(power, dtype=float)
     if period <= 0.0:
         raise ValueError(f"period must be positive, got {period} s")
-    measure = parse_choice(EnergyMeasure, measure, "energy measure")
+    return _work(power, period / power.shape[0], parse_choice(EnergyMeasure, measure, "energy measure"))
+
+
+def _work(power: np.ndarray, dt: float, measure: EnergyMeasure) -> float:
+    """The rectangle-rule integral (J) of ``measure``'s integrand of ``power`` (N, joints) W, samples ``dt`` s apart."""
     if measure == EnergyMeasure.POSITIVE:
         integrand = np.maximum(power, 0.0)
     elif measure == EnergyMeasure.ABSOLUTE:
         integrand = np.abs(power)
     else:
         integrand = power
-    dt = period / power.shape[0]
     return float(integrand.sum() * dt)
 
 
@@ -83,10 +86,17 @@ def energy_per_metre(
 def energies_per_metre(tau: np.ndarray, joint_velocity: np.ndarray, period: float,
                        distance: float) -> dict[EnergyMeasure, float]:
     """``energy_per_metre`` under every measure (J/m), from one computation of the power."""
+    return energies_per_metre_of_power(joint_power(tau, joint_velocity), period, distance)
+
+
+def energies_per_metre_of_power(power: np.ndarray, period: float, distance: float) -> dict[EnergyMeasure, float]:
+    """``energies_per_metre`` from the joint power (N, joints) W already computed (``joint_power``)."""
     if distance <= 0.0:
         raise ValueError(f"distance must be positive, got {distance} m")
-    power = joint_power(tau, joint_velocity)
-    return {measure: cycle_work(power, period, measure) / distance for measure in ENERGY_MEASURES}
+    if period <= 0.0:
+        raise ValueError(f"period must be positive, got {period} s")
+    dt = period / power.shape[0]
+    return {measure: _work(power, dt, measure) / distance for measure in ENERGY_MEASURES}
 
 
 def support_margin(zmp: np.ndarray, support_interval: np.ndarray) -> np.ndarray:
@@ -109,5 +119,6 @@ def stability_margin_mm(zmp: np.ndarray, support_interval: np.ndarray) -> float:
 
 def peak_abs(values: np.ndarray) -> np.ndarray:
     """Largest magnitude of each column (same unit as ``values``), shape (columns,)."""
-    peaks: np.ndarray = np.abs(np.asarray(values, dtype=float)).max(axis=0)
+    # Reduced along contiguous rows: numpy's max over axis 0 of an (N, 6) array costs several times more.
+    peaks: np.ndarray = np.ascontiguousarray(np.abs(np.asarray(values, dtype=float)).T).max(axis=1)
     return peaks

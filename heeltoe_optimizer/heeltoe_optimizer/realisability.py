@@ -223,15 +223,17 @@ def check_motion(
         feasible, lower, upper, velocity, effort, velocity_joints, effort_joints, _KNEE_INDICES, heights, points,
         limits.zmp_margin, -_NO_SUPPORT_DISTANCE, limits.knee_min_angle, limits.ground_tolerance, limits.power_limit)
 
+    index_rows, value_rows = indices.tolist(), values.tolist()  # Python numbers: cheaper to read and format
+
     def bound(row: int, kind: ViolationKind, unit: str, names: Sequence[str], describe: Callable[[int, float], str]
               ) -> CheckResult:
-        return _bound_check(kind, time, q.shape[0], indices[row], values[row], unit, names, describe)
+        return _bound_check(kind, time, q.shape[0], index_rows[row], value_rows[row], unit, names, describe)
 
     margin_text = f"{1000.0 * limits.zmp_margin:.1f} mm"
     checks = [bound(compiled_checks.ZMP, ViolationKind.ZMP_MARGIN, "m", ["ZMP"],
                     lambda j, value: f"margin {1000.0 * value:.1f} mm < required {margin_text}")]
     if contact_feasible is not None:
-        checks.append(_contact_check(time, feasible.shape[0], indices[compiled_checks.CONTACT], contact_reasons))
+        checks.append(_contact_check(time, feasible.shape[0], index_rows[compiled_checks.CONTACT], contact_reasons))
     checks.append(bound(compiled_checks.POSITION, ViolationKind.JOINT_POSITION, "rad", JOINT_NAMES,
                         lambda j, value: _position_text(value, lower[j], upper[j])))
     for row, kind, given, bounds, unit in ((compiled_checks.VELOCITY, ViolationKind.JOINT_VELOCITY, velocity_joints,
@@ -252,23 +254,24 @@ def check_motion(
     return RealisabilityReport(tuple(checks))
 
 
-def _bound_check(kind: ViolationKind, time: np.ndarray, samples: int, indices: np.ndarray, values: np.ndarray,
+def _bound_check(kind: ViolationKind, time: np.ndarray, samples: int, indices: Sequence[int], values: Sequence[float],
                  unit: str, names: Sequence[str], describe: Callable[[int, float], str]) -> CheckResult:
     """A check whose per-sample, per-column slack must stay >= 0, from ``compiled_checks.check_pass``'s row.
 
     The detail names the worst column and sample (``describe(column, value there)``) and
     when it first fails; a passing check says where it comes closest.
     """
-    sample, column = int(indices[compiled_checks.SAMPLE]), int(indices[compiled_checks.COLUMN])
-    headroom = float(values[compiled_checks.HEADROOM])
-    failing = int(indices[compiled_checks.FAILING])
+    sample, column = indices[compiled_checks.SAMPLE], indices[compiled_checks.COLUMN]
+    headroom = values[compiled_checks.HEADROOM]
+    failing = indices[compiled_checks.FAILING]
+    closest = float(time[sample])
     if failing == 0:
         return CheckResult(kind, True, headroom, unit, None,
-                           f"{names[column]}: {headroom:.4g} {unit} to spare (closest at t={time[sample]:.3f} s)")
+                           f"{names[column]}: {headroom:.4g} {unit} to spare (closest at t={closest:.3f} s)")
     first = float(time[indices[compiled_checks.FIRST_FAILING]])
     return CheckResult(kind, False, headroom, unit, first,
-                       f"{names[column]} {describe(column, float(values[compiled_checks.WORST_VALUE]))} "
-                       f"(worst at t={time[sample]:.3f} s); first fails at t={first:.3f} s, at {failing} of "
+                       f"{names[column]} {describe(column, values[compiled_checks.WORST_VALUE])} "
+                       f"(worst at t={closest:.3f} s); first fails at t={first:.3f} s, at {failing} of "
                        f"{samples} samples")
 
 
@@ -305,9 +308,9 @@ def _position_text(value: float, lower: float, upper: float) -> str:
     return f"at {math.degrees(value):.2f} deg {side} its limit {math.degrees(limit):.2f} deg"
 
 
-def _contact_check(time: np.ndarray, samples: int, indices: np.ndarray, reasons: Sequence[str] | np.ndarray
+def _contact_check(time: np.ndarray, samples: int, indices: Sequence[int], reasons: Sequence[str] | np.ndarray
                    ) -> CheckResult:
-    failing = int(indices[compiled_checks.FAILING])
+    failing = indices[compiled_checks.FAILING]
     if failing == 0:
         return CheckResult(ViolationKind.CONTACT_FORCES, True, 0.0, "fraction", None,
                            f"a contact force distribution with Fz >= 0, |Fx| <= mu Fz and the CoP under each flat "
