@@ -44,7 +44,8 @@ def warm_up_generated_dynamics() -> float:
     minutes on a loaded one, which would otherwise fall on whichever node process a test
     starts first and miss that test's deadlines.  Kane's method, which only tests use (as the
     second derivation), and the kernels only tests call (mass matrix, bias and gravity forces)
-    are generated and compiled here too, as is the evaluation's compiled planner
+    are generated and compiled here too, as are the separate kernels the dynamics' fused pass
+    (``rigid_body.motion_terms``) stands in for, the evaluation's compiled planner
     (``heeltoe_dynamics.compiled_planning``) and the realisability checks' kernel
     (``heeltoe_optimizer.compiled_checks``, through one evaluation), so that no test's time
     includes a derivation or a compilation.  On a warm cache this only loads them (about 2 s).  Returns the seconds it took."""
@@ -62,8 +63,11 @@ def warm_up_generated_dynamics() -> float:
     compiled_planning.warm_up(model)
     for split in ("pseudoinverse", "constrained"):
         compute_dynamics(cycle, split=split)
+    rigid_body.contact_kinematics(model, cycle.q, cycle.qd)  # compute_dynamics runs the fused motion_terms
+    rigid_body.link_kinematics(model, cycle.q, cycle.qd, cycle.qdd)
     for method in METHODS:
         compute_dynamics(cycle, method=method)
+        rigid_body.inverse_dynamics(model, cycle.q, cycle.qd, cycle.qdd, method)
         rigid_body.mass_matrix(model, cycle.q, method)
         rigid_body.bias_forces(model, cycle.q, cycle.qd, method)
         rigid_body.gravity_forces(model, cycle.q, method)

@@ -50,13 +50,15 @@ def _sample_kernel(
     times: np.ndarray, hip_x_breaks: np.ndarray, hip_x: np.ndarray, hip_z_breaks: np.ndarray, hip_z: np.ndarray,
     speed: float, period: float, step_period: float, step_length: float, phase_starts: np.ndarray,
     phase_order: np.ndarray, pitch_breaks: np.ndarray, pitch: np.ndarray, swing_breaks: np.ndarray,
-    swings: np.ndarray, pivots: np.ndarray, hip_offsets: np.ndarray, legs: np.ndarray, min_knee_angle: float,
+    right_swing: np.ndarray, left_swing: np.ndarray, right_pivots: np.ndarray, left_pivots: np.ndarray,
+    hip_offsets: np.ndarray, legs: np.ndarray, min_knee_angle: float,
     coordinates: np.ndarray, ankle: np.ndarray, phase: np.ndarray, knee: np.ndarray, shortfall: np.ndarray,
-) -> None:
+) -> bool:
     """Fill the output arrays (as ``gait_cycle`` takes them, ``shortfall`` (3, 2, N)) for every
-    sample: piecewise polynomials as breaks and (n, dims, 6) coefficients, ``swings`` (2, n,
-    2, 6) and ``pivots`` (2, 2, 4) per foot, ``hip_offsets`` (2, 2) and ``legs`` (2, 4) as
-    ``inverse_kinematics.leg_constants``."""
+    sample: piecewise polynomials as breaks and (n, dims, 6) coefficients, each foot's swing
+    (n, 2, 6) and pivots (2, 4), ``hip_offsets`` (2, 2) and ``legs`` (2, 4) as
+    ``inverse_kinematics.leg_constants``.  Returns whether any shortfall is positive (a leg fails)."""
+    failed = False
     for sample in range(times.shape[0]):
         time = times[sample]
         hx, hx_rate, hx_acceleration = _curve(hip_x_breaks, hip_x, 0, _periodic_time(time, hip_x_breaks[0], period))
@@ -75,10 +77,11 @@ def _sample_kernel(
             phase[sample, side] = phase_order[count - 1]
             foot = _curve(pitch_breaks, pitch, 0, local)
             if count - 1 == SWING_PHASE:
-                x, x_rate, x_acceleration = _curve(swing_breaks, swings[side], 0, local)
-                z, z_rate, z_acceleration = _curve(swing_breaks, swings[side], 1, local)
+                swing = right_swing if side == 0 else left_swing
+                x, x_rate, x_acceleration = _curve(swing_breaks, swing, 0, local)
+                z, z_rate, z_acceleration = _curve(swing_breaks, swing, 1, local)
             else:
-                pivot = pivots[side, 1 if count - 1 >= FIRST_HEEL_PHASE else 0]
+                pivot = (right_pivots if side == 0 else left_pivots)[1 if count - 1 >= FIRST_HEEL_PHASE else 0]
                 x, z, x_rate, z_rate, x_acceleration, z_acceleration = _rolling_ankle(
                     pivot[0], pivot[1], pivot[2], pivot[3], foot[0], foot[1], foot[2])
             x += x_offset
@@ -99,6 +102,8 @@ def _sample_kernel(
             knee[1, side, sample] = joints[10]
             for row in range(3):
                 shortfall[row, side, sample] = joints[11 + row]
+                failed = failed or joints[11 + row] > 0.0
+    return failed
 
 
 @per_model
@@ -123,14 +128,13 @@ def evaluate(trajectory: GaitTrajectory, times: np.ndarray, min_knee_angle: floa
     shortfall = np.empty((3, 2, count))
     model = trajectory.model
     hip_offsets, legs = _leg_arrays(model)
-    _sample_kernel(
-        times, hip.x_drift.breaks, hip.x_drift.coefficients, hip.z.breaks, hip.z.coefficients, hip.speed, hip.period,
-        trajectory.params.step_period, trajectory.params.step_length, feet[0].phase_starts, PHASE_ORDER,
-        feet[0].pitch.breaks, feet[0].pitch.coefficients, feet[0].swing.breaks,
-        np.stack([foot.swing.coefficients for foot in feet]), np.stack([foot.pivots for foot in feet]),
-        hip_offsets, legs, min_knee_angle,
-        coordinates, ankle, phase, knee, shortfall)
-    raise_first_failure(times, overreach=shortfall[0], underreach=shortfall[1], knee_straight=shortfall[2])
+    if _sample_kernel(
+            times, hip.x_drift.breaks, hip.x_drift.coefficients, hip.z.breaks, hip.z.coefficients, hip.speed,
+            hip.period, trajectory.params.step_period, trajectory.params.step_length, feet[0].phase_starts,
+            PHASE_ORDER, feet[0].pitch.breaks, feet[0].pitch.coefficients, feet[0].swing.breaks,
+            feet[0].swing.coefficients, feet[1].swing.coefficients, feet[0].pivots, feet[1].pivots,
+            hip_offsets, legs, min_knee_angle, coordinates, ankle, phase, knee, shortfall):
+        raise_first_failure(times, overreach=shortfall[0], underreach=shortfall[1], knee_straight=shortfall[2])
     return gait_cycle(trajectory.params, model, times, coordinates, ankle, phase, knee)
 
 

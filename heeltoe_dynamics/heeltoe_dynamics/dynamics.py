@@ -20,7 +20,7 @@ from heeltoe_ros.choices import parse_choice
 from .contacts import DEFAULT_FRICTION_COEFFICIENT, Split, solve_contacts
 from .model_cache import per_model
 from .parameters import CONTACT_POINTS, GRAVITY, LINK_NAMES, Method
-from .rigid_body import ContactKinematics, contact_kinematics, inverse_dynamics, link_kinematics
+from .rigid_body import ContactKinematics, LinkKinematics, link_kinematics, motion_terms
 
 _SOLE, _HEEL, _TOE = (CONTACT_POINTS.index(name) for name in ("sole", "heel", "toe"))
 _SWING, _FLAT, _HEEL_EDGE = int(FootPhase.SWING), int(FootPhase.FLAT), int(FootPhase.HEEL)
@@ -109,14 +109,13 @@ def compute_dynamics_from_arrays(
     phase = np.asarray(phase, dtype=np.int8)
     if phase.shape != (q.shape[0], 2) or qd.shape != q.shape or qdd.shape != q.shape:
         raise ValueError(f"inconsistent shapes: q {q.shape}, qd {qd.shape}, qdd {qdd.shape}, phase {phase.shape}")
-    kinematics = contact_kinematics(model, q, qd)
-    generalized = inverse_dynamics(model, q, qd, qdd, method)
+    kinematics, links, generalized = motion_terms(model, q, qd, qdd, method)
     contacts = solve_contacts(model, phase, generalized, kinematics, split, friction_coefficient)
     return DynamicsResult(
         time=np.asarray(time, dtype=float),
         tau=contacts.tau,
         wrench=contacts.wrench,
-        zmp_kinematic=kinematic_zmp(model, q, qd, qdd),
+        zmp_kinematic=_zmp_of_links(model, links),
         zmp_reaction=reaction_zmp(contacts.wrench, kinematics),
         support_interval=support_interval(phase, kinematics),
         foot_point_height=kinematics.position[..., 1],
@@ -131,7 +130,11 @@ def compute_dynamics_from_arrays(
 
 def kinematic_zmp(model: RobotModel, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:
     """Eq. 15: world x (m) on z = 0 where gravity and inertia of all links have no moment."""
-    links = link_kinematics(model, q, qd, qdd)
+    return _zmp_of_links(model, link_kinematics(model, q, qd, qdd))
+
+
+def _zmp_of_links(model: RobotModel, links: LinkKinematics) -> np.ndarray:
+    """``kinematic_zmp`` from the link kinematics of the samples."""
     mass, inertia = _link_inertia(model)
     zmp = np.empty(links.com.shape[0])
     _kinematic_zmp_kernel(links.com, links.com_acceleration, links.pitch_acceleration, mass, inertia, GRAVITY, zmp)

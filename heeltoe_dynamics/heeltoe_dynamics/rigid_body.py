@@ -81,13 +81,14 @@ class ContactKinematics:
     """Foot points (sole, heel, toe; see ``parameters.CONTACT_POINTS``) per side (right, left).
 
     position (N, 2, 3, 2) world x, z (m); jacobian (N, 2, 3, 2, 9) d position / d q;
-    jdot_qd (N, 2, 3, 2) the velocity-product acceleration Jdot qd (m/s^2);
-    pitch (N, 2) foot pitch (rad) and pitch_jacobian (N, 2, 9).
+    jdot_qd (N, 2, 3, 2) the velocity-product acceleration Jdot qd (m/s^2), None from
+    ``motion_terms`` (the dynamics does not need it); pitch (N, 2) foot pitch (rad) and
+    pitch_jacobian (N, 2, 9).
     """
 
     position: np.ndarray
     jacobian: np.ndarray
-    jdot_qd: np.ndarray
+    jdot_qd: np.ndarray | None
     pitch: np.ndarray
     pitch_jacobian: np.ndarray
 
@@ -115,3 +116,16 @@ def link_kinematics(model: RobotModel, q: np.ndarray, qd: np.ndarray, qdd: np.nd
     return LinkKinematics(
         *generated.link_kinematics(_samples(q), _samples(qd), _samples(qdd), _parameters(model))
     )
+
+
+def motion_terms(model: RobotModel, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray,
+                 method: Method = Method.LAGRANGE) -> tuple[ContactKinematics, LinkKinematics, np.ndarray]:
+    """``contact_kinematics`` (without jdot_qd), ``link_kinematics`` and ``inverse_dynamics`` of
+    the same samples in one generated pass (``codegen.EVALUATION_PARTS``): the same numbers,
+    the angles' sines and cosines computed once for all three."""
+    method = parse_choice(Method, method, "method")
+    generated = load_generated(f"evaluation_{method}")
+    (position, jacobian, pitch, pitch_jacobian, com, com_acceleration, link_pitch, pitch_acceleration,
+     forces) = generated.motion_terms(_samples(q), _samples(qd), _samples(qdd), _parameters(model))
+    return (ContactKinematics(position, jacobian, None, pitch, pitch_jacobian),
+            LinkKinematics(com, com_acceleration, link_pitch, pitch_acceleration), forces)
