@@ -147,3 +147,37 @@ def test_minimum_norm_solution_matches_lstsq() -> None:
         np.testing.assert_allclose(minimum_norm_solution(matrix, rhs), np.linalg.lstsq(matrix, rhs, rcond=None)[0],
                                    rtol=1e-10, atol=1e-12)
 
+
+
+def _all_phase_pairs(count: int, seed: int) -> tuple[np.ndarray, ...]:
+    """Random states near standing with random phase pairs, all 16 (flight and single edges too)."""
+    time, q, qd, qdd, _ = _random_double_support(count, seed)
+    pairs = [(a, b) for a in FootPhase for b in FootPhase]
+    phase = np.array([pairs[k] for k in np.random.default_rng(seed + 1).integers(0, len(pairs), count)], dtype=np.int8)
+    return time, q, qd, qdd, phase
+
+
+@pytest.mark.parametrize("split", ["constrained", "pseudoinverse"])
+def test_samples_solved_together_get_the_numbers_they_get_alone(split: str) -> None:
+    """The split kernels solve the samples of one phase pair together, each step over all of
+    them: every sample must come out byte for byte as when it is solved on its own (a lane
+    mixing into another, or a group cut wrong, would show), in any order of the samples, on
+    random states of every phase pair and on a planned cycle (whose consecutive samples of the
+    same phases start the active-set search from the previous optimum)."""
+    fields = ("tau", "wrench", "feasible", "reason")
+    planned = plan_cycle(GaitParameters.table3(MODEL), MODEL)
+    for time, q, qd, qdd, phase in [_all_phase_pairs(160, seed=31),
+                                    (planned.time, planned.q, planned.qd, planned.qdd, planned.phase)]:
+        together = compute_dynamics_from_arrays(time, q, qd, qdd, phase, MODEL, split=split)
+        for k in range(0, len(time), 3):
+            alone = compute_dynamics_from_arrays(time[k:k + 1], q[k:k + 1], qd[k:k + 1], qdd[k:k + 1],
+                                                 phase[k:k + 1], MODEL, split=split)
+            for field in fields:
+                assert getattr(alone, field)[0].tobytes() == getattr(together, field)[k].tobytes(), (k, field)
+    time, q, qd, qdd, phase = _all_phase_pairs(160, seed=33)
+    order = np.random.default_rng(34).permutation(len(time))
+    straight = compute_dynamics_from_arrays(time, q, qd, qdd, phase, MODEL, split=split)
+    shuffled = compute_dynamics_from_arrays(time[order], q[order], qd[order], qdd[order], phase[order], MODEL,
+                                            split=split)
+    for field in fields:
+        assert getattr(shuffled, field).tobytes() == getattr(straight, field)[order].tobytes(), field

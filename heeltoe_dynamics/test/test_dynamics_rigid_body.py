@@ -196,3 +196,25 @@ def test_generated_code_is_not_loaded_from_a_folder_others_control(tmp_path, mon
     monkeypatch.setattr(codegen, "_loaded", {})
     with pytest.raises(codegen.CodeCacheError, match=reason):
         codegen.load_generated("kinematics")
+
+
+def test_the_fused_pass_gives_the_separate_kernels_numbers_bit_for_bit() -> None:
+    """``motion_terms`` (one generated loop put together from the three kernels) against
+    ``contact_kinematics``, ``link_kinematics`` and ``inverse_dynamics`` run separately, for
+    every method, at random states of the shipped robot and of made-up ones: identical bytes,
+    since each output must be the same expression evaluated in the same order."""
+    q, qd, qdd = random_states(300, seed=11)
+    for method in METHODS:
+        for p in [rigid_body._parameters(MODEL), *random_robots(3, seed=12)]:
+            fused = codegen.load_generated(f"evaluation_{method}").motion_terms(q, qd, qdd, p)
+            kinematics = codegen.load_generated("kinematics")
+            position, jacobian, _, pitch, pitch_jacobian = kinematics.contact_kinematics(q, qd, p)
+            separate = (position, jacobian, pitch, pitch_jacobian, *kinematics.link_kinematics(q, qd, qdd, p),
+                        codegen.load_generated(f"dynamics_{method}").inverse_dynamics(q, qd, qdd, p))
+            assert len(fused) == len(separate) == 9
+            for ours, reference in zip(fused, separate):
+                assert ours.shape == reference.shape and ours.tobytes() == reference.tobytes(), method
+    contact, links, forces = rigid_body.motion_terms(MODEL, q, qd, qdd)
+    assert contact.jdot_qd is None
+    np.testing.assert_array_equal(forces, rigid_body.inverse_dynamics(MODEL, q, qd, qdd))
+    np.testing.assert_array_equal(links.pitch_acceleration, rigid_body.link_kinematics(MODEL, q, qd, qdd).pitch_acceleration)
