@@ -1,7 +1,8 @@
 """Session-wide test set-up for every heeltoe package and the integration tests.
 
-Before any test imports rclpy, the session claims a ROS domain of its own and keeps
-DDS on loopback (heeltoe_ros.ros_environment, the one place these are set).
+Before any test imports rclpy, each process that runs tests (the one of a serial run, or each
+pytest-xdist worker) claims a ROS domain of its own and keeps DDS on loopback
+(heeltoe_ros.ros_environment, the one place these are set).
 Fixtures here start installed node executables as real processes in that domain
 and give tests an rclpy node to talk to them.
 """

@@ -18,7 +18,7 @@ parallel=(-n "$workers" --dist loadgroup --no-loadscope-reorder)
 previous=""
 for argument in "$@"; do
   case "$previous$argument" in
-    -pno:xdist | -p=no:xdist) parallel=() ;;
+    -pno:xdist) parallel=() ;;  # "-p no:xdist" or "-pno:xdist"
   esac
   if [ "$argument" = "-p" ]; then previous="-p"; else previous=""; fi
 done

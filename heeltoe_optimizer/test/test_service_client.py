@@ -156,3 +156,17 @@ def test_a_lost_result_is_asked_for_again_once_the_goal_has_ended(executor_with,
     assert lossy.result_requests == 2
     goals.destroy()
     server.destroy()
+
+
+def test_clients_destroyed_while_an_executor_spins_their_node_leave_the_executor_spinning(executor_with):
+    """The main job destroys its OptimizeGaitClient while its executor thread spins the node.  With
+    rclpy's ActionClient that thread died within 1 to 26 of these cycles (RCLError "action client
+    pointer is invalid": the executor adds a client destroyed after it listed the node's waitables),
+    and the main job answered nothing after; heeltoe's client adds nothing once destroyed."""
+    add, thread = executor_with
+    node = add("short_lived_clients")
+    thread.start()
+    for _ in range(200):
+        OptimizeGaitClient(node, "nobody_serves_this_action").destroy()
+    time.sleep(0.2)  # an executor cycle that began with the last client has ended
+    assert thread.is_alive()

@@ -32,6 +32,7 @@ from collections.abc import Callable
 from action_msgs.msg import GoalStatus
 from rclpy.action import ActionClient
 from rclpy.callback_groups import ReentrantCallbackGroup
+from rclpy.exceptions import InvalidHandle
 from rclpy.node import Node
 from rclpy.task import Future
 
@@ -168,13 +169,20 @@ class ServiceClient:
 
 
 class RegisteringActionClient(ActionClient):
-    """rclpy's ActionClient without its race of rclpy issue 1123 (open in Jazzy's rclpy).
+    """rclpy's ActionClient without two races of Jazzy's rclpy.
 
-    ``send_goal_async`` and the cancel and result requests send first and register the
-    request's sequence number after; an executor thread that takes the response in
-    between drops it ("Ignoring unexpected goal response") and the future never
-    completes.  Here sending and registering hold a lock that processing a response
+    Issue 1123: ``send_goal_async`` and the cancel and result requests send first and
+    register the request's sequence number after; an executor thread that takes the
+    response in between drops it ("Ignoring unexpected goal response") and the future
+    never completes.  Here sending and registering hold a lock that processing a response
     waits for.
+
+    Destroying the client while an executor spins its node in another thread: the executor
+    lists the node's waitables, then enters each, skipping (not counting) one destroyed
+    meanwhile, but adds that one to its wait set all the same, and the RCLError "action
+    client pointer is invalid" ends the executor's thread (the main job's, which then
+    answered nothing: seen at load 8; reproduced in test_service_client).  Here
+    a destroyed client adds nothing to a wait set, is never ready and has nothing to take.
     """
 
     def __init__(self, *args, **kwargs) -> None:
@@ -197,6 +205,27 @@ class RegisteringActionClient(ActionClient):
         with self._registering:  # any request whose response this may be is registered now
             pass
         await super().execute(taken_data)
+
+    def add_to_wait_set(self, wait_set) -> None:
+        try:
+            with self:  # the handle, kept from destruction meanwhile; InvalidHandle once destroyed
+                super().add_to_wait_set(wait_set)
+        except InvalidHandle:  # destroyed: the executor did not count it either
+            pass
+
+    def is_ready(self, wait_set) -> bool:
+        try:
+            with self:
+                return super().is_ready(wait_set)
+        except InvalidHandle:
+            return False
+
+    def take_data(self):
+        try:
+            with self:
+                return super().take_data()
+        except InvalidHandle:
+            return {}
 
 
 class OptimizeGaitClient:
