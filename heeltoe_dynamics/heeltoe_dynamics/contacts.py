@@ -154,8 +154,9 @@ def solve_contacts(
     wrench = np.empty((count, 2, 3))
     problems = np.empty(count, dtype=np.int64)
     if split == Split.PSEUDOINVERSE:
-        tau, force = _minimum_norm(_contact_jacobian(phase, kinematics), forces, _SLOTS_USED[phase].reshape(count, 6))
-        _check_contacts_kernel(phase, position, jacobian, pitch_jacobian, forces, tau, np.ascontiguousarray(force),
+        tau, force = (np.ascontiguousarray(array) for array in _minimum_norm(
+            _contact_jacobian(phase, kinematics), forces, _SLOTS_USED[phase].reshape(count, 6)))
+        _check_contacts_kernel(phase, position, jacobian, pitch_jacobian, forces, tau, force,
                                table, _POINT, _SOLE, _SLOTS_USED, _RELATIVE_TOLERANCE, _UNREALISABLE_BIT, wrench,
                                problems)
     else:

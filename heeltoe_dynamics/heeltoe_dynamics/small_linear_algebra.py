@@ -8,7 +8,9 @@ last axis of every array, with the sizes given (the arrays may be larger).  Each
 exactly the operations, in the same order, that the one-sample computation would do, so
 the numbers do not depend on how many lanes run together; but since the lanes are
 independent, the processor overlaps them (and vectorises the steps without branches,
-which is why the rare branches, e.g. a column needing no reflection, are selects).
+which is why the rare branches, e.g. a column needing no reflection, are selects).  Each
+is compiled for its one signature (C-contiguous arrays, int64 sizes): numba would otherwise
+compile another specialisation for every call with a literal size.
 ``active_set_search`` and ``solve_small`` work on one sample's arrays and allocate
 nothing, their scratch made once by the caller: an allocation costs more than one of
 these tiny solves.
@@ -23,7 +25,7 @@ import numba
 import numpy as np
 
 
-@numba.njit(cache=True, error_model="numpy")
+@numba.njit("void(f8[:, :, ::1], f8[:, :, ::1], f8[:, :, ::1], i8, i8, i8, i8)", cache=True, error_model="numpy")
 def lane_products(left: np.ndarray, right: np.ndarray, out: np.ndarray, rows: int, columns: int, terms: int,
                   count: int) -> None:
     """out[i, j, k] = sum over c < terms of left[c, i, k] * right[c, j, k], for i < rows,
@@ -38,7 +40,7 @@ def lane_products(left: np.ndarray, right: np.ndarray, out: np.ndarray, rows: in
                     out[i, j, k] += left[c, i, k] * right[c, j, k]
 
 
-@numba.njit(cache=True, error_model="numpy")
+@numba.njit("void(f8[:, :, ::1], f8[:, ::1], i8, i8, i8, f8[:, ::1], b1[::1])", cache=True, error_model="numpy")
 def lane_minimum_norm_rows_solution(matrix: np.ndarray, rhs: np.ndarray, rows: int, columns: int, count: int,
                                     solution: np.ndarray, solved: np.ndarray) -> None:
     """solution[:columns, k] = M^T (M M^T)^-1 rhs[:rows, k], the minimum-norm solution of
@@ -130,7 +132,7 @@ def minimum_norm_solution(matrix: np.ndarray, rhs: np.ndarray) -> np.ndarray:
     return pseudoinverse_solution
 
 
-@numba.njit(cache=True, error_model="numpy")
+@numba.njit("void(f8[:, :, ::1], f8[:, :, ::1], f8[:, :, ::1], i8, i8, i8)", cache=True, error_model="numpy")
 def lane_orthogonal_complement(work: np.ndarray, reflectors: np.ndarray, basis: np.ndarray, n: int, m: int,
                                count: int) -> None:
     """basis[:n, :n - m, k] = an orthonormal basis of the complement of the span of the m
@@ -198,7 +200,7 @@ def orthogonal_complement(work: np.ndarray, reflectors: np.ndarray, basis: np.nd
                                1)
 
 
-@numba.njit(cache=True, error_model="numpy")
+@numba.njit("void(f8[:, :, ::1], i8, i8, f8[:, :, ::1])", cache=True, error_model="numpy")
 def lane_inverse(matrix: np.ndarray, size: int, count: int, inverse: np.ndarray) -> None:
     """inverse[a, :size, k] = column a of matrix[:size, :size, k]^-1, for each lane k < count:
     what ``solve_small`` gives for each unit vector, from one LU factorisation with partial
