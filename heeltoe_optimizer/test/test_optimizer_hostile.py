@@ -185,6 +185,22 @@ def test_unwritable_outputs_keep_the_optimum_in_the_result(optimiser, optimisati
     assert node.running
 
 
+def test_a_checkpoint_folder_that_cannot_be_made_fails_each_kind_of_goal_with_the_reason(
+        optimiser, optimisation_goals, tmp_path):
+    """A checkpoint folder under a regular file (ENOTDIR) fails a GA goal and a front goal before any
+    evaluation, each with the folder named; the node keeps serving."""
+    (tmp_path / "a_file").write_text("")
+    node = optimiser(checkpoint_dir=str(tmp_path / "a_file" / "checkpoints"))
+    for objective in ("min_energy", "pareto"):
+        done = outcome(optimisation_goals, small_goal(4, objective=objective))
+        assert done.status == GoalStatus.STATUS_ABORTED and not done.result.success
+        assert f"checkpoint folder {tmp_path / 'a_file' / 'checkpoints'} cannot be made" in done.result.message, (
+            done.result.message)
+        assert done.result.generations == 0 and not done.result.best.joint_trajectory.points
+    assert node.running
+    assert not (tmp_path / "patterns.sqlite").exists() and not (tmp_path / "results.jsonl").exists()
+
+
 def test_an_unwritable_results_file_alone_fails_the_goal_and_the_store_keeps_the_optimum(
         optimiser, optimisation_goals, tmp_path):
     node = optimiser(results_file="/dev/full")

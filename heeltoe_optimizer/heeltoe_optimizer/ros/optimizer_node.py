@@ -378,7 +378,9 @@ class OptimizerNode(Node):
     def run_admitted(self, goal_handle, goal: OptimizeGait.Goal, settings: EvaluationSettings,
                      config: GAConfig | ParetoConfig, result: OptimizeGait.Result, run) -> OptimizeGait.Result:
         """Admit a goal by the goal policy (its identity, which names its checkpoint, must not be
-        running), ``run(goal_handle, goal, settings, config, checkpoint, result)`` it, release it."""
+        running), wait for feedback subscribers, make the checkpoint folder and the service loop (if
+        evaluation is ``service_loop``), ``run(goal_handle, goal, settings, config, checkpoint, loop,
+        result)`` it, release it."""
         identity = hashlib.sha256(f"{problem_key(goal.speed, settings)}|{config!r}|{goal.seed}".encode()).hexdigest()
         checkpoint = self.checkpoint_dir / f"{goal.objective}_{identity[:24]}.json"
         refusal = self.admit(checkpoint.name)
@@ -387,7 +389,17 @@ class OptimizerNode(Node):
             result.message = refusal
             return result
         try:
-            return run(goal_handle, goal, settings, config, checkpoint, result)
+            self.wait_for_feedback_subscribers()
+            try:
+                checkpoint.parent.mkdir(parents=True, exist_ok=True)
+            except OSError as error:
+                goal_handle.abort()
+                result.message = f"checkpoint folder {checkpoint.parent} cannot be made: {error}"
+                return result
+            loop = None
+            if self.settings.evaluation == EvaluationMode.SERVICE_LOOP:
+                loop = ServiceLoopEvaluator(self, self.model, goal.speed, settings, self.settings.loop_config)
+            return run(goal_handle, goal, settings, config, checkpoint, loop, result)
         finally:
             with self.goals_lock:
                 self.running_goals.discard(checkpoint.name)
@@ -425,19 +437,10 @@ class OptimizerNode(Node):
         return None
 
     def run_goal(self, goal_handle, goal: OptimizeGait.Goal, settings: EvaluationSettings, config: GAConfig,
-                 checkpoint: Path, result: OptimizeGait.Result) -> OptimizeGait.Result:
-        """Run an admitted goal to its end; every outcome is a result with a message."""
-        self.wait_for_feedback_subscribers()
-        try:
-            checkpoint.parent.mkdir(parents=True, exist_ok=True)
-        except OSError as error:
-            goal_handle.abort()
-            result.message = f"checkpoint folder {checkpoint.parent} cannot be made: {error}"
-            return result
-        loop = None
-        if self.settings.evaluation == EvaluationMode.SERVICE_LOOP:
-            loop = ServiceLoopEvaluator(self, self.model, goal.speed, settings, self.settings.loop_config)
-
+                 checkpoint: Path, loop: ServiceLoopEvaluator | None,
+                 result: OptimizeGait.Result) -> OptimizeGait.Result:
+        """Run an admitted goal to its end (evaluated by ``loop``, or in process if None); every
+        outcome is a result with a message."""
         feedback_sent = False
 
         def feedback(report: GenerationReport) -> None:
@@ -496,20 +499,11 @@ class OptimizerNode(Node):
                             patience=ga.patience)
 
     def run_front_search(self, goal_handle, goal: OptimizeGait.Goal, settings: EvaluationSettings,
-                         config: ParetoConfig, checkpoint: Path, result: OptimizeGait.Result) -> OptimizeGait.Result:
+                         config: ParetoConfig, checkpoint: Path, loop: ServiceLoopEvaluator | None,
+                         result: OptimizeGait.Result) -> OptimizeGait.Result:
         """Run an admitted "pareto" goal (NSGA-II at the goal's speed; feedback carries hypervolume
-        and front size) to its end; every outcome is a result with a message."""
-        self.wait_for_feedback_subscribers()
-        try:
-            checkpoint.parent.mkdir(parents=True, exist_ok=True)
-        except OSError as error:
-            goal_handle.abort()
-            result.message = f"checkpoint folder {checkpoint.parent} cannot be made: {error}"
-            return result
-        loop = None
-        if self.settings.evaluation == EvaluationMode.SERVICE_LOOP:
-            loop = ServiceLoopEvaluator(self, self.model, goal.speed, settings, self.settings.loop_config)
-
+        and front size; evaluated by ``loop``, or in process if None) to its end; every outcome is a
+        result with a message."""
         def feedback(report: ParetoReport) -> None:
             message = OptimizeGait.Feedback(generation=report.record.generation,
                                             evaluations_per_second=report.evaluations_per_second,
