@@ -6,9 +6,11 @@ constraint-domination (Deb 2000): a gait without violations dominates any gait w
 some; of two gaits with violations the one with the smaller total violation
 (``constraint_violation``) dominates; two gaits with equal violation (in particular two
 without) compare by Pareto dominance of their objectives.  The domination lives in the
-fitness class (``ConstrainedFitness.dominates``), so DEAP's own NSGA-II selection
+fitness class (``ConstrainedFitness.dominates``), so DEAP's NSGA-II selection
 (``selNSGA2``: non-dominated sorting and crowding distance) and its dominance-and-crowding
-tournament (``selTournamentDCD``) apply it unchanged.
+tournament (``selTournamentDCD``) apply it unchanged.  The selection runs as
+``select_nsga2``: DEAP's, with the same result, its O(n^2) pairwise ``dominates`` calls in
+Python done as one array comparison (``domination_matrix``).
 
 Why NSGA-II and not NSGA-III: with two objectives the crowding distance spreads a front
 evenly along its one dimension; NSGA-III's reference directions are meant for many (>= 3)
@@ -48,6 +50,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any, Protocol
 
+import numpy as np
 from deap import algorithms, base, creator, tools
 from deap.tools.emo import assignCrowdingDist
 from tqdm import tqdm
@@ -309,12 +312,85 @@ def hypervolume_2d(points: Sequence[tuple[float, float]], reference: ReferencePo
     return area
 
 
+def domination_matrix(fitnesses: Sequence[ConstrainedFitness]) -> np.ndarray:
+    """``D[i, j] = fitnesses[i].dominates(fitnesses[j])`` for every pair, as one (n, n) bool array.
+
+    The same rule as ``ConstrainedFitness.dominates``: the smaller violation dominates; at equal
+    violation, Pareto dominance of the weighted values (no worse in any, better in one).
+    """
+    if not fitnesses:
+        return np.zeros((0, 0), dtype=bool)
+    weighted = np.array([fitness.wvalues for fitness in fitnesses], dtype=float)
+    violation = np.array([fitness.violation for fitness in fitnesses], dtype=float)
+    better = np.zeros((len(fitnesses), len(fitnesses)), dtype=bool)
+    worse = better.copy()
+    for column in weighted.T:
+        better |= column[:, None] > column[None, :]
+        worse |= column[:, None] < column[None, :]
+    dominates: np.ndarray = np.where(violation[:, None] != violation[None, :],
+                                     violation[:, None] < violation[None, :], better & ~worse)
+    return dominates
+
+
+def sort_nondominated(individuals: Sequence[Any], k: int) -> list[list[Any]]:
+    """DEAP's ``tools.sortNondominated(individuals, k)``, with the same fronts in the same order,
+    its pairwise ``dominates`` calls (O(n^2) in Python, most of a front search's own time)
+    replaced by one ``domination_matrix``.
+
+    As DEAP: individuals with equal fitness (``ConstrainedFitness.__eq__``) are one entry,
+    in order of first appearance; for i < j DEAP asks "i dominates j?" and only if not "j
+    dominates i?"; the first front is the entries nobody dominates, in index order; each next
+    front the entries whose last dominators are in the current front, in the order DEAP's
+    release loop (the current front's entries in turn, each over whom it dominates in index
+    order) brings their count of dominators to zero.
+    """
+    if k == 0:
+        return []
+    groups: dict[Any, list[Any]] = {}
+    for ind in individuals:
+        groups.setdefault(ind.fitness, []).append(ind)
+    fitnesses = list(groups)
+    dominates = domination_matrix(fitnesses)
+    recorded = np.triu(dominates, 1) | np.tril(dominates & ~dominates.T, -1)
+    remaining = recorded.sum(axis=0)
+    current = np.flatnonzero(remaining == 0)
+    fronts = [[ind for i in current.tolist() for ind in groups[fitnesses[i]]]]
+    placed = len(fronts[-1])
+    wanted = min(len(individuals), k)
+    while placed < wanted:
+        released = recorded[current]
+        hits = released.sum(axis=0)
+        remaining -= hits
+        following = np.flatnonzero((remaining == 0) & (hits > 0))
+        # DEAP appends an entry when its last dominator in the current front releases it:
+        # by that dominator's place in the front, then (each releases in index order) by index.
+        last_dominator = len(current) - 1 - np.argmax(released[::-1, following], axis=0)
+        current = following[np.lexsort((following, last_dominator))]
+        fronts.append([ind for i in current.tolist() for ind in groups[fitnesses[i]]])
+        placed += len(fronts[-1])
+    return fronts
+
+
+def select_nsga2(individuals: Sequence[Any], k: int) -> list[Any]:
+    """DEAP's ``tools.selNSGA2(individuals, k)`` (same individuals, same order, same crowding
+    distances) over ``sort_nondominated``."""
+    fronts = sort_nondominated(individuals, k)
+    for front in fronts:
+        assignCrowdingDist(front)
+    chosen = [ind for front in fronts[:-1] for ind in front]
+    rest = k - len(chosen)
+    if rest > 0:
+        chosen.extend(sorted(fronts[-1], key=lambda ind: ind.fitness.crowding_dist, reverse=True)[:rest])
+    return chosen
+
+
 def _front(population: Sequence[Any]) -> tuple[FrontMember, ...]:
     """The non-dominated members without violations (one per distinct genome), by energy."""
     feasible = [ind for ind in population if ind.fitness.violation == 0.0]
+    dominated: list[bool] = np.asarray(domination_matrix([ind.fitness for ind in feasible]).any(axis=0)).tolist()
     members: dict[tuple[float, ...], FrontMember] = {}
-    for ind in feasible:
-        if not any(other.fitness.dominates(ind.fitness) for other in feasible):
+    for ind, is_dominated in zip(feasible, dominated):
+        if not is_dominated:
             energy, margin = ind.fitness.values
             members.setdefault(tuple(ind), FrontMember(tuple(ind), energy, margin))
     return tuple(sorted(members.values(), key=lambda m: (m.energy_per_metre, -m.stability_margin_mm, m.genome)))
@@ -410,7 +486,7 @@ def _evaluate(evaluator: BatchEvaluator, individuals: Sequence[Any]) -> tuple[in
 
 def _assign_crowding(population: list[Any]) -> None:
     """Crowding distances within the population's own fronts, as the tournament needs them."""
-    for front in tools.sortNondominated(population, len(population)):
+    for front in sort_nondominated(population, len(population)):
         assignCrowdingDist(front)
 
 
@@ -499,7 +575,7 @@ def run_nsga2(
         if not state.logbook:
             evaluations, rate = _evaluate(evaluator, state.population)
             state.evaluations += evaluations
-            state.population = tools.selNSGA2(state.population, config.population_size)
+            state.population = select_nsga2(state.population, config.population_size)
             finish_generation(evaluations, rate)
         while True:
             if state.generation >= config.max_generations:
@@ -524,7 +600,7 @@ def run_nsga2(
                     if not ind.fitness.valid:
                         repair(ind)
             evaluations, rate = _evaluate(evaluator, offspring)
-            state.population = tools.selNSGA2(state.population + offspring, config.population_size)
+            state.population = select_nsga2(state.population + offspring, config.population_size)
             state.generation += 1
             state.evaluations += evaluations
             finish_generation(evaluations, rate)

@@ -10,10 +10,12 @@ from dataclasses import dataclass
 import moocore
 import numpy as np
 import pytest
+from deap import tools
 
 from heeltoe_optimizer.evaluation import EvaluationSettings, cached_model, evaluate_gait
 from heeltoe_optimizer.evaluators import DaskEvaluator, PoolEvaluator, SerialEvaluator
 from heeltoe_optimizer.genetic import Bounds, CheckpointError, read_checkpoint
+from heeltoe_optimizer import pareto
 from heeltoe_optimizer.optimisation import RunOptions
 from heeltoe_optimizer.pareto import (
     ConstrainedFitness,
@@ -23,8 +25,11 @@ from heeltoe_optimizer.pareto import (
     ReferencePoint,
     hypervolume_2d,
     objective_point,
+    domination_matrix,
     optimise_front,
     run_nsga2,
+    select_nsga2,
+    sort_nondominated,
 )
 from heeltoe_optimizer.search_space import TABLE5_BOUNDS, decode
 
@@ -90,6 +95,53 @@ def test_constraint_domination_is_debs_rule():
     a, b = fitness(100.0, 20.0, 0.0), fitness(110.0, 30.0, 0.0)
     assert not a.dominates(b) and not b.dominates(a)
     assert fitness(1.0, 2.0, 0.0) != fitness(1.0, 2.0, 0.5)  # grouped apart in non-dominated sorting
+
+
+def _tied_population(rng: random.Random, size: int) -> list:
+    """Individuals with few distinct objective values and violations, so ties, equal fitnesses
+    (grouped by DEAP's sort), equal values with different violations, and plain duplicates abound."""
+    individual_class = pareto._individual_class()
+    population = []
+    for index in range(size):
+        individual = individual_class([float(index)])
+        individual.fitness.values = (float(rng.randint(0, 4)), float(rng.randint(-2, 2)))
+        individual.fitness.violation = rng.choice((0.0, 0.0, 0.0, 0.5, 1.0, 2.5))
+        population.append(individual)
+    return population + [population[i] for i in range(0, size, 7)]  # the same individual twice
+
+
+def test_domination_matrix_is_the_fitness_pairwise_rule():
+    rng = random.Random(5)
+    fitnesses = [ind.fitness for ind in _tied_population(rng, 40)]
+    expected = np.array([[a.dominates(b) for b in fitnesses] for a in fitnesses])
+    assert expected.any() and not expected.all()
+    np.testing.assert_array_equal(domination_matrix(fitnesses), expected)
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_sort_and_selection_are_deaps_individual_for_individual(seed):
+    """DEAP's own sortNondominated and selNSGA2 are the truth: the same individuals (by identity),
+    in the same order, with the same crowding distances, for every k."""
+    rng = random.Random(seed)
+    population = _tied_population(rng, rng.randint(0, 60))
+    for k in sorted({0, 1, len(population) // 3, len(population) // 2, len(population)}):
+        ours, deaps = sort_nondominated(population, k), tools.sortNondominated(population, k)
+        assert [[id(ind) for ind in front] for front in ours] == [[id(ind) for ind in front] for front in deaps]
+        deap_selection = tools.selNSGA2(population, k)
+        deap_distances = [ind.fitness.crowding_dist for ind in deap_selection]
+        selection = select_nsga2(population, k)
+        assert [id(ind) for ind in selection] == [id(ind) for ind in deap_selection]
+        assert [ind.fitness.crowding_dist for ind in selection] == deap_distances
+
+
+def test_a_front_search_is_the_one_with_deaps_selection(monkeypatch):
+    """A whole NSGA-II run gives exactly the same history and front as with DEAP's sort and selection."""
+    config = ParetoConfig(population_size=24, max_generations=12, patience=12, reference=UNIT_REFERENCE)
+    ours = run_nsga2(SerialEvaluator(ConstrainedTradeOff()), UNIT_SQUARE, config, seed=2, progress=False)
+    monkeypatch.setattr(pareto, "sort_nondominated", tools.sortNondominated)
+    monkeypatch.setattr(pareto, "select_nsga2", tools.selNSGA2)
+    deaps = run_nsga2(SerialEvaluator(ConstrainedTradeOff()), UNIT_SQUARE, config, seed=2, progress=False)
+    assert _history(ours) == _history(deaps) and ours.front == deaps.front and len(ours.front) > 5
 
 
 def test_front_approaches_the_known_constrained_front():
