@@ -7,7 +7,9 @@ ROS service loop, a process pool or a Dask cluster plug in alike.  The per-vecto
 fitness handed to the pool and Dask evaluators must be picklable (a top-level
 function, or an instance of a top-level class holding frozen settings) and pure:
 the same vector always gives the same value, so every evaluator gives the same
-GA run for the same seed.
+GA run for the same seed.  That purity also lets ``MemoisedEvaluator`` answer a vector
+asked for again from memory: the GA asks again for about 4 % of its genomes (children equal to
+a parent: crossover of two copies, a mutation that moved no gene), identical by the bytes.
 """
 
 from __future__ import annotations
@@ -16,7 +18,9 @@ import contextlib
 import multiprocessing
 import os
 import pickle
+import threading
 from collections.abc import Callable, Sequence
+from concurrent.futures import Future
 from types import TracebackType
 from typing import Any
 
@@ -61,6 +65,82 @@ class SerialEvaluator:
 
     def __exit__(self, *exc_info: object) -> None:
         return None
+
+
+def vector_key(vector: Sequence[float]) -> bytes:
+    """A vector's identity for memoising: its exact float64 bytes (two vectors share a key only
+    if every gene is the same double; 0.0 and -0.0 differ, which only costs a repeat)."""
+    return np.asarray(vector, dtype=np.float64).tobytes()
+
+
+class MemoisedEvaluator:
+    """A batch evaluator that sends each distinct vector (``vector_key``) to ``evaluator`` once
+    and answers every later request for it with the value it gave (the fitness is pure, so
+    this is the value a new evaluation would give, to the bit).
+
+    A vector's first occurrence in a batch is sent, in batch order; repeats within a batch and
+    of earlier batches are not.  Thread-safe: a vector that another thread's batch is being
+    evaluated for waits for that value instead of being sent again.  ``requested`` and
+    ``computed`` count the vectors asked for and those sent to ``evaluator``.
+    """
+
+    memoised = True
+    """Marks an evaluator that already memoises (``memoised`` leaves it as it is)."""
+
+    def __init__(self, evaluator: BatchEvaluator) -> None:
+        self.evaluator = evaluator
+        self.requested = 0
+        self.computed = 0
+        self._values: dict[bytes, Fitness] = {}
+        self._pending: dict[bytes, Future[Fitness]] = {}
+        self._lock = threading.Lock()
+
+    def __call__(self, vectors: list[list[float]]) -> list[Fitness]:
+        return self.evaluate(vectors)[0]
+
+    def evaluate(self, vectors: list[list[float]]) -> tuple[list[Fitness], int]:
+        """The value of each vector and how many of them this call sent to be evaluated."""
+        keys = [vector_key(vector) for vector in vectors]
+        answers: list[Fitness | Future[Fitness]] = []
+        mine: dict[bytes, tuple[list[float], Future[Fitness]]] = {}
+        with self._lock:
+            self.requested += len(vectors)
+            for key, vector in zip(keys, vectors):
+                if key in self._values:
+                    answers.append(self._values[key])
+                    continue
+                if key not in self._pending:
+                    self._pending[key] = Future()
+                    mine[key] = (vector, self._pending[key])
+                answers.append(self._pending[key])
+            self.computed += len(mine)
+        if mine:
+            self._compute(mine)
+        return [answer.result() if isinstance(answer, Future) else answer for answer in answers], len(mine)
+
+    def _compute(self, mine: dict[bytes, tuple[list[float], Future[Fitness]]]) -> None:
+        """Evaluate the vectors of ``mine`` as one batch and publish their values (or the error)."""
+        try:
+            values = list(self.evaluator([vector for vector, _ in mine.values()]))
+            if len(values) != len(mine):
+                raise ValueError(f"evaluator returned {len(values)} values for {len(mine)} vectors")
+        except BaseException as error:  # every waiter sees the failure, none waits for ever
+            with self._lock:
+                for key, (_, future) in mine.items():
+                    del self._pending[key]
+                    future.set_exception(error)
+            raise
+        with self._lock:
+            for (key, (_, future)), value in zip(mine.items(), values):
+                self._values[key] = value
+                del self._pending[key]
+                future.set_result(value)
+
+
+def memoised(evaluator: BatchEvaluator) -> BatchEvaluator:
+    """``evaluator`` answering repeated vectors from memory (``MemoisedEvaluator``), unless it
+    already does (``memoised`` attribute)."""
+    return evaluator if getattr(evaluator, "memoised", False) else MemoisedEvaluator(evaluator)
 
 
 def _chunks(vectors: list[list[float]], count: int) -> list[np.ndarray]:

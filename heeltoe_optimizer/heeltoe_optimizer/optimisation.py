@@ -21,7 +21,7 @@ from heeltoe_optimizer.evaluation import (
     cached_model,
     evaluate_gait,
 )
-from heeltoe_optimizer.evaluators import BatchEvaluator, WorkerPool, open_evaluator
+from heeltoe_optimizer.evaluators import BatchEvaluator, WorkerPool, memoised, open_evaluator
 from heeltoe_optimizer.genetic import GAConfig, GAResult, GenerationRecord, GenerationReport, run_ga
 from heeltoe_optimizer.realisability import REALISABLE_FITNESS_BOUND
 from heeltoe_optimizer.search_space import REFERENCE_GENOMES, TABLE5_BOUNDS, decode, repair_hip_order
@@ -81,7 +81,10 @@ def optimise_gait(
     seed: int = 0,
     options: RunOptions = RunOptions(),
 ) -> GaitOptimum:
-    """Run the GA over ``TABLE5_BOUNDS`` at ``speed`` (m/s) and evaluate the best gait found."""
+    """Run the GA over ``TABLE5_BOUNDS`` at ``speed`` (m/s) and evaluate the best gait found.
+
+    Each distinct genome is evaluated once (``evaluators.memoised``): a repeat gets the value
+    its first evaluation gave, so the run is the one without memoisation, to the bit."""
     fitness = GaitFitness(speed, settings)
     if options.evaluator is not None:
         opened: contextlib.AbstractContextManager[BatchEvaluator] = contextlib.nullcontext(options.evaluator)
@@ -91,7 +94,7 @@ def optimise_gait(
         opened = open_evaluator(fitness, options.processes, options.scheduler_address)
     with opened as evaluator:
         result = run_ga(
-            evaluator,
+            memoised(evaluator),  # a genome asked for again is not evaluated again
             TABLE5_BOUNDS,
             config,
             seed,

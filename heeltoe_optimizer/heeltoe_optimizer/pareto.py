@@ -63,7 +63,7 @@ from heeltoe_optimizer.evaluation import (
     evaluate_gait,
     evaluate_genome,
 )
-from heeltoe_optimizer.evaluators import BatchEvaluator, Fitness, open_evaluator
+from heeltoe_optimizer.evaluators import BatchEvaluator, Fitness, memoised, open_evaluator
 from heeltoe_optimizer.genetic import (
     CHECKPOINT_FORMAT,
     DEFAULT_MAX_GENERATIONS,
@@ -639,7 +639,8 @@ def optimise_front(
     ``options`` as for ``optimisation.optimise_gait`` (the reference gaits seed the first
     generation under the "realisable" constraints, as there); its ``evaluator``, if given, must
     return ``ObjectivePoint``s (e.g. ``MetricsLoopPoints`` over the service loop) and its
-    ``on_generation`` receives ``ParetoReport``s.
+    ``on_generation`` receives ``ParetoReport``s.  Each distinct genome is evaluated once
+    (``evaluators.memoised``), as in ``optimise_gait``.
     """
     fitness = ParetoFitness(speed, settings)
     if options.evaluator is not None:
@@ -649,7 +650,7 @@ def optimise_front(
     else:
         opened = open_evaluator(fitness, options.processes, options.scheduler_address)
     with opened as evaluator:
-        result = run_nsga2(evaluator, TABLE5_BOUNDS, config, seed, checkpoint_path=options.checkpoint_path,
+        result = run_nsga2(memoised(evaluator), TABLE5_BOUNDS, config, seed, checkpoint_path=options.checkpoint_path,
                            problem_key=pareto_problem_key(speed, settings), repair=repair_hip_order,
                            initial=REFERENCE_GENOMES if options.seed_reference_gaits and settings.constraints == Constraints.REALISABLE
                            else (),

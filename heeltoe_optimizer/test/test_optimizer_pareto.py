@@ -12,10 +12,10 @@ import numpy as np
 import pytest
 from deap import tools
 
+from heeltoe_optimizer import pareto
 from heeltoe_optimizer.evaluation import EvaluationSettings, cached_model, evaluate_gait
 from heeltoe_optimizer.evaluators import DaskEvaluator, PoolEvaluator, SerialEvaluator
 from heeltoe_optimizer.genetic import Bounds, CheckpointError, read_checkpoint
-from heeltoe_optimizer import pareto
 from heeltoe_optimizer.optimisation import RunOptions
 from heeltoe_optimizer.pareto import (
     ConstrainedFitness,
@@ -23,9 +23,9 @@ from heeltoe_optimizer.pareto import (
     ParetoConfig,
     ParetoFitness,
     ReferencePoint,
+    domination_matrix,
     hypervolume_2d,
     objective_point,
-    domination_matrix,
     optimise_front,
     run_nsga2,
     select_nsga2,

@@ -36,6 +36,7 @@ from heeltoe_optimizer.genetic import GAConfig
 from heeltoe_optimizer.optimisation import RunOptions, optimise_gait, problem_key
 from heeltoe_optimizer.pareto import GaitFront, ParetoConfig, optimise_front
 from heeltoe_optimizer.reproduction.records import KMH, SweepRun, sweep_runs
+from heeltoe_optimizer.shared_scores import ScoreBook
 from heeltoe_patterns.pattern_store import OBJECTIVES, Objective, PatternStore
 
 
@@ -127,9 +128,11 @@ def run_pareto_study(
     processes: int | None = None, progress: bool = True, single_objective: bool = True,
     on_run: Callable[[dict[str, Any]], None] | None = None, log: Callable[[str], None] = print,
     pool: WorkerPool | None = None, known_runs: Mapping[GARunKey, SweepRun] | None = None,
+    scores: ScoreBook | None = None,
 ) -> dict[str, Any]:
     """Fronts (and, if ``single_objective``, both GA optima) for every speed (km/h) and seed,
-    every run on ``pool`` if given (else a pool of ``processes`` per run).
+    every run on ``pool`` if given (else a pool of ``processes`` per run), or through ``scores``
+    if given (with the other runs at the speed, e.g. the sweep's: each genome evaluated once).
 
     A GA optimum whose ``ga_run_key`` is in ``known_runs`` (e.g. the velocity sweep's, same
     speed, settings, GA settings and seed) is taken from there instead of run again: the GA is
@@ -140,12 +143,15 @@ def run_pareto_study(
     for speed_kmh in speeds_kmh:
         for seed in seeds:
             start = time.perf_counter()
+            points = None if scores is None else scores.point_evaluator(speed_kmh * KMH, settings)
             front = optimise_front(speed_kmh * KMH, settings, config, seed,
-                                   RunOptions(pool=pool, processes=processes, progress=progress))
+                                   RunOptions(evaluator=points, pool=pool, processes=processes, progress=progress))
             record = front_record(front, seed, time.perf_counter() - start)
             outcome["fronts"].append(record)
             log(f"front {speed_kmh:g} km/h seed {seed}: {record['front_size']} members, hypervolume "
-                f"{record['hypervolume']:.6g}, {record['evaluations_per_second']:.1f} evaluations/s")
+                f"{record['hypervolume']:.6g}, {record['evaluations_per_second']:.1f} evaluations/s"
+                + ("" if points is None else f" ({points.computed} of {record['evaluations']} evaluated, the others "
+                                              "repeats or shared)"))
             if single_objective and record["members"]:
                 optima: dict[Objective, dict[str, Any]] = {}
                 for objective in OBJECTIVES:
@@ -155,9 +161,10 @@ def run_pareto_study(
                         log(f"    {objective}: the sweep's identical run ({known.evaluations} evaluations), reused")
                         optima[objective] = single_objective_record(known)
                     else:
+                        evaluator = None if scores is None else scores.fitness_evaluator(speed_kmh * KMH, run_settings)
                         optima[objective] = single_objective_record(_single_objective_run(
                             speed_kmh, seed, run_settings, ga_config,
-                            RunOptions(pool=pool, processes=processes, progress=progress)))
+                            RunOptions(evaluator=evaluator, pool=pool, processes=processes, progress=progress)))
                     outcome["single_objective"].append(optima[objective])
                 comparison = end_point_comparison(record, optima[Objective.MIN_ENERGY], optima[Objective.MAX_STABILITY])
                 outcome["end_points"].append(comparison)

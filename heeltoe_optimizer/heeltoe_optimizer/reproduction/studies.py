@@ -77,6 +77,7 @@ from heeltoe_optimizer.reproduction.records import (
     sweep_runs,
 )
 from heeltoe_optimizer.search_space import decode
+from heeltoe_optimizer.shared_scores import ScoreBook, ScoreView
 from heeltoe_patterns.pattern_store import OBJECTIVES, Objective
 from heeltoe_planner.foot_trajectory import FootInterpolation, PitchInterpolation, SwingInterpolation
 from heeltoe_planner.gait_parameters import GaitParameters, without_zero_rolls
@@ -148,9 +149,11 @@ def run_velocity_sweep(
     progress: bool = True,
     on_run: Callable[[list[SweepRun]], None] | None = None,
     pool: WorkerPool | None = None,
+    scores: ScoreBook | None = None,
 ) -> list[SweepRun]:
     """One GA per (speed in km/h, objective); ``settings.objective`` is replaced per run,
-    every run on ``pool`` if given (else a pool of ``processes`` per run).
+    every run on ``pool`` if given (else a pool of ``processes`` per run), or through
+    ``scores`` if given (the runs at one speed then evaluate each genome once between them).
 
     Returns one record per run: speed, best genome, decoded parameters, metrics, GA
     outcome (generations, stop reason, evaluations, best-so-far history), wall time (s)
@@ -167,12 +170,14 @@ def run_velocity_sweep(
                 checkpoint = checkpoint_dir / f"ga_{objective}_{speed_kmh:.3f}kmh_seed{seed}.json"
             _log(f"[{len(runs) + 1}/{total}] {speed_kmh:g} km/h {objective}")
             start = time.perf_counter()
+            evaluator = None if scores is None else scores.fitness_evaluator(speed_kmh * KMH, run_settings)
             optimum = optimise_gait(
                 speed_kmh * KMH,
                 run_settings,
                 config,
                 seed,
-                RunOptions(pool=pool, processes=processes, checkpoint_path=checkpoint, progress=progress),
+                RunOptions(evaluator=evaluator, pool=pool, processes=processes, checkpoint_path=checkpoint,
+                           progress=progress),
             )
             wall_time = time.perf_counter() - start
             result = optimum.result
@@ -180,13 +185,19 @@ def run_velocity_sweep(
             m = optimum.metrics
             _log(
                 f"    {result.stop_reason} after {result.generations} generations, {result.evaluations} "
-                f"evaluations, {wall_time:.1f} s: {m.energy_per_metre:.2f} J/m, {m.stability_margin_mm:.1f} mm"
+                f"evaluations{_computed(evaluator)}, {wall_time:.1f} s: {m.energy_per_metre:.2f} J/m, "
+                f"{m.stability_margin_mm:.1f} mm"
                 + ("" if m.feasible else f", INFEASIBLE ({'; '.join(m.reasons)})")
                 + ("" if m.realisable else ", NOT REALISABLE")
             )
             if on_run is not None:
                 on_run(runs)
     return runs
+
+
+def _computed(evaluator: ScoreView | None) -> str:
+    """How many of a run's genomes were evaluated for it (the rest were repeats or shared)."""
+    return "" if evaluator is None else f" ({evaluator.computed} evaluated, the others repeats or shared)"
 
 
 # --- b. q_ff x q_fb surfaces -----------------------------------------------------------------
@@ -418,7 +429,7 @@ def _sweep(arguments: argparse.Namespace, argv: Sequence[str]) -> dict[str, Any]
 
     runs = run_velocity_sweep(payload["speeds_kmh"], arguments.objectives, settings, config, arguments.seed,
                               arguments.processes, arguments.checkpoint_dir, not arguments.no_progress, save,
-                              arguments.pool)
+                              arguments.pool, arguments.scores)
     save(runs)
     arguments.ga_runs = {pareto_study.ga_run_key(run.speed, dataclasses.replace(settings, objective=Objective(run.objective)),
                                                  config, run.seed): run for run in runs}
@@ -506,7 +517,7 @@ def _pareto(arguments: argparse.Namespace, argv: Sequence[str]) -> dict[str, Any
 
     save(pareto_study.run_pareto_study(speeds, seeds, settings, config, arguments.processes,
                                        not arguments.no_progress, not arguments.no_single_objective, save, _log,
-                                       arguments.pool, known_runs))
+                                       arguments.pool, known_runs, arguments.scores))
     study_figures.fronts_figure(payload["fronts"], output, optima, payload["reference"])
     study_figures.hypervolume_figure(payload["fronts"], output)
     return payload
@@ -631,6 +642,7 @@ def main(argv: list[str] | None = None) -> int:
     started = time.perf_counter()
     with open_worker_pool(arguments.processes) as pool:
         arguments.pool = pool  # every GA run of every study evaluates on these workers
+        arguments.scores = ScoreBook(pool)  # each genome once per speed, whichever run asks
         arguments.ga_runs = {}  # the sweep's runs by pareto_study.ga_run_key, for the pareto study to reuse
         for name in names:
             start = time.perf_counter()
