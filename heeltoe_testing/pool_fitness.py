@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import math
 import os
+import time
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -32,3 +33,31 @@ class SumAndProcess:
 
     def __call__(self, vector: Sequence[float]) -> tuple[float, float]:
         return math.fsum(vector), float(os.getpid())
+
+
+_warm_ups: dict[str, int] = {}
+"""``CountedWarmUps.warm_up`` calls in this process, by name."""
+
+
+@dataclass(frozen=True)
+class CountedWarmUps:
+    """How many times this fitness (by ``name``) was warmed up in the evaluating process."""
+
+    name: str
+
+    def __call__(self, vector: Sequence[float]) -> float:
+        return float(_warm_ups.get(self.name, 0))
+
+    def warm_up(self) -> None:
+        _warm_ups[self.name] = _warm_ups.get(self.name, 0) + 1
+
+
+@dataclass(frozen=True)
+class SlowSum:
+    """``sum(vector)`` after sleeping ``seconds``: a batch that is still out when the test acts."""
+
+    seconds: float
+
+    def __call__(self, vector: Sequence[float]) -> float:
+        time.sleep(self.seconds)
+        return math.fsum(vector)

@@ -181,15 +181,18 @@ class WorkerPool:
     per worker (interleaved chunks of the vectors as a float array) and comes back as one
     float array per task.  A fitness is pickled once per evaluator and sent with each task
     (a few hundred bytes: settings, never the robot model, which each worker loads itself);
-    a worker unpickles it once and calls its ``warm_up()`` if it has one.  A fitness a
-    worker cannot load (e.g. defined in a module the workers cannot import) raises
-    ``WorkerLoadError`` instead of hanging the pool.  Use as a context manager, or call
-    ``close()``.
+    a worker unpickles it once and calls its ``warm_up()`` if it has one, and keeps the last
+    ``WORKER_FITNESSES`` it loaded (runs evaluating in turn, e.g. concurrently from several
+    threads, do not load theirs again).  A fitness a worker cannot load (e.g. defined in a
+    module the workers cannot import) raises ``WorkerLoadError`` instead of hanging the pool.
+    Batches may come from several threads at once; a thread waiting for a batch when the pool
+    is terminated gets ``WorkerPoolStopped``.  Use as a context manager, or call ``close()``.
     """
 
     def __init__(self, processes: int | None = None) -> None:
         self.processes = processes or os.cpu_count() or 1
         self._pool: Any = None
+        self._lock = threading.Lock()
 
     def evaluator(self, fitness: FitnessFunction) -> PoolEvaluator:
         """A batch evaluator of ``fitness`` on these workers (closing it leaves them running)."""
@@ -197,13 +200,20 @@ class WorkerPool:
 
     def map_chunks(self, payload: bytes, chunks: list[np.ndarray]) -> list[np.ndarray]:
         """Each chunk's fitness array, by the fitness pickled as ``payload``; one task per chunk."""
-        if self._pool is None:
-            methods = multiprocessing.get_all_start_methods()
-            context = multiprocessing.get_context("forkserver" if "forkserver" in methods else "spawn")
-            self._pool = context.Pool(self.processes, initializer=_load_worker_fitness, initargs=(payload,))
-        values: list[np.ndarray] = self._pool.starmap(_evaluate_in_worker, [(payload, chunk) for chunk in chunks],
-                                                      chunksize=1)
-        return values
+        with self._lock:
+            if self._pool is None:
+                methods = multiprocessing.get_all_start_methods()
+                context = multiprocessing.get_context("forkserver" if "forkserver" in methods else "spawn")
+                self._pool = context.Pool(self.processes, initializer=_load_worker_fitness, initargs=(payload,))
+            pool = self._pool
+        result = pool.starmap_async(_evaluate_in_worker, [(payload, chunk) for chunk in chunks], chunksize=1)
+        while True:  # a terminated pool never answers: notice it instead of waiting for ever
+            try:
+                values: list[np.ndarray] = result.get(timeout=_STOP_POLL_S)
+                return values
+            except multiprocessing.TimeoutError:
+                if self._pool is not pool and not result.ready():
+                    raise WorkerPoolStopped("the worker pool was stopped while a batch was out") from None
 
     def close(self) -> None:
         """Stop the worker processes once their tasks are done."""
@@ -273,31 +283,43 @@ class WorkerLoadError(RuntimeError):
     """A pool worker could not load the fitness function."""
 
 
-_worker_payload = b""
-_worker_fitness: FitnessFunction | None = None
+class WorkerPoolStopped(RuntimeError):
+    """The pool was terminated while a batch was being evaluated."""
+
+
+_STOP_POLL_S = 0.5
+"""How often a thread waiting for a batch checks that its pool still runs (s)."""
+WORKER_FITNESSES = 8
+"""Fitness functions a pool worker keeps loaded, the most recently used."""
+_worker_fitnesses: dict[bytes, FitnessFunction] = {}
+"""A worker's loaded fitness functions by their pickle, least recently used first."""
 _worker_load_failure = ""
 
 
 def _load_worker_fitness(payload: bytes) -> None:
-    """Unpickle and warm up the fitness of ``payload`` unless it is the one loaded (also the pool's
+    """Unpickle and warm up the fitness of ``payload`` unless it is loaded (also the pool's
     initializer, with the first batch's fitness); remember why if that fails."""
-    global _worker_payload, _worker_fitness, _worker_load_failure
-    if payload == _worker_payload:
+    global _worker_load_failure
+    if payload in _worker_fitnesses:
+        _worker_fitnesses[payload] = _worker_fitnesses.pop(payload)  # now the most recent
         return
-    _worker_payload, _worker_fitness = payload, None
     try:
-        _worker_fitness = pickle.loads(payload)
+        fitness = pickle.loads(payload)
     except Exception as error:  # any import or unpickling failure: reported per task below
         _worker_load_failure = f"{type(error).__name__}: {error}"
         return
-    warm_up(_worker_fitness)
+    warm_up(fitness)
+    _worker_fitnesses[payload] = fitness
+    while len(_worker_fitnesses) > WORKER_FITNESSES:
+        del _worker_fitnesses[next(iter(_worker_fitnesses))]
 
 
 def _evaluate_in_worker(payload: bytes, rows: np.ndarray) -> np.ndarray:
     _load_worker_fitness(payload)
-    if _worker_fitness is None:
+    fitness = _worker_fitnesses.get(payload)
+    if fitness is None:
         raise WorkerLoadError(f"a pool worker could not load the fitness function ({_worker_load_failure})")
-    return _evaluate_rows(rows, _worker_fitness)
+    return _evaluate_rows(rows, fitness)
 
 
 class DaskEvaluator:

@@ -14,7 +14,8 @@ Reproducibility: DEAP's operators draw from the global ``random`` module.  The
 run keeps its own state of that generator and installs it only around
 initialisation, selection and variation, restoring the caller's state after, so
 neither the evaluator, the callbacks nor other code drawing random numbers
-disturb the run.  After every generation a checkpoint (population, generation,
+disturb the run; a lock makes that block atomic, so runs in several threads (a study's
+concurrent runs) each draw from their own state only.  After every generation a checkpoint (population, generation,
 hall of fame, logbook, generator state) is written atomically; a run killed at
 any point and started again with the same arguments resumes from it and ends
 with exactly the result of an uninterrupted run.
@@ -37,6 +38,7 @@ import json
 import math
 import random
 import sys
+import threading
 import time
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import asdict, dataclass
@@ -178,13 +180,19 @@ class _RunState:
     stop_reason: StopReason | None = None
 
 
+RUN_LOCK = threading.RLock()
+"""Held while a run's generator state is installed in ``random`` and while DEAP's classes are
+created: runs in several threads of a process stay those of one thread."""
+
+
 def ensure_creator_classes() -> tuple[type, type]:
     """Create (once per process) the DEAP fitness and individual classes; return them."""
-    if not hasattr(creator, _FITNESS_CLASS):
-        creator.create(_FITNESS_CLASS, base.Fitness, weights=(-1.0,))
-    if not hasattr(creator, _INDIVIDUAL_CLASS):
-        creator.create(_INDIVIDUAL_CLASS, list, fitness=getattr(creator, _FITNESS_CLASS))
-    return getattr(creator, _FITNESS_CLASS), getattr(creator, _INDIVIDUAL_CLASS)
+    with RUN_LOCK:
+        if not hasattr(creator, _FITNESS_CLASS):
+            creator.create(_FITNESS_CLASS, base.Fitness, weights=(-1.0,))
+        if not hasattr(creator, _INDIVIDUAL_CLASS):
+            creator.create(_INDIVIDUAL_CLASS, list, fitness=getattr(creator, _FITNESS_CLASS))
+        return getattr(creator, _FITNESS_CLASS), getattr(creator, _INDIVIDUAL_CLASS)
 
 
 def _build_toolbox(bounds: Bounds, config: GAConfig) -> base.Toolbox:
@@ -201,14 +209,16 @@ def _build_toolbox(bounds: Bounds, config: GAConfig) -> base.Toolbox:
 
 @contextlib.contextmanager
 def _run_random(state: _RunState) -> Iterator[None]:
-    """Install the run's generator state in ``random`` for the block, then put the caller's back."""
-    outer = random.getstate()
-    random.setstate(state.random_state)
-    try:
-        yield
-    finally:
-        state.random_state = random.getstate()
-        random.setstate(outer)
+    """Install the run's generator state in ``random`` for the block, then put the caller's back
+    (holding ``RUN_LOCK``: no other thread's run draws in between)."""
+    with RUN_LOCK:
+        outer = random.getstate()
+        random.setstate(state.random_state)
+        try:
+            yield
+        finally:
+            state.random_state = random.getstate()
+            random.setstate(outer)
 
 
 def _fingerprint(bounds: Bounds, config: GAConfig, seed: int, problem_key: str,

@@ -68,6 +68,7 @@ from heeltoe_optimizer.genetic import (
     CHECKPOINT_FORMAT,
     DEFAULT_MAX_GENERATIONS,
     PAPER_POPULATION_SIZE,
+    RUN_LOCK,
     Bounds,
     CheckpointError,
     StopReason,
@@ -272,10 +273,11 @@ class ConstrainedFitness(base.Fitness):  # type: ignore[misc]  # deap has no typ
 
 
 def _individual_class() -> type:
-    if not hasattr(creator, _INDIVIDUAL_CLASS):
-        creator.create(_INDIVIDUAL_CLASS, list, fitness=ConstrainedFitness)
-    individual_class: type = getattr(creator, _INDIVIDUAL_CLASS)
-    return individual_class
+    with RUN_LOCK:
+        if not hasattr(creator, _INDIVIDUAL_CLASS):
+            creator.create(_INDIVIDUAL_CLASS, list, fitness=ConstrainedFitness)
+        individual_class: type = getattr(creator, _INDIVIDUAL_CLASS)
+        return individual_class
 
 
 def _set_point(individual: Any, point: Fitness) -> None:

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import functools
 import json
 import math
 import os
@@ -35,6 +36,7 @@ from heeltoe_optimizer.evaluators import WorkerPool
 from heeltoe_optimizer.genetic import GAConfig
 from heeltoe_optimizer.optimisation import RunOptions, optimise_gait, problem_key
 from heeltoe_optimizer.pareto import GaitFront, ParetoConfig, optimise_front
+from heeltoe_optimizer.reproduction.concurrent_runs import Cancelled, run_concurrently
 from heeltoe_optimizer.reproduction.records import KMH, SweepRun, sweep_runs
 from heeltoe_optimizer.shared_scores import ScoreBook
 from heeltoe_patterns.pattern_store import OBJECTIVES, Objective, PatternStore
@@ -128,53 +130,77 @@ def run_pareto_study(
     processes: int | None = None, progress: bool = True, single_objective: bool = True,
     on_run: Callable[[dict[str, Any]], None] | None = None, log: Callable[[str], None] = print,
     pool: WorkerPool | None = None, known_runs: Mapping[GARunKey, SweepRun] | None = None,
-    scores: ScoreBook | None = None,
+    scores: ScoreBook | None = None, concurrent: int = 1,
 ) -> dict[str, Any]:
     """Fronts (and, if ``single_objective``, both GA optima) for every speed (km/h) and seed,
     every run on ``pool`` if given (else a pool of ``processes`` per run), or through ``scores``
-    if given (with the other runs at the speed, e.g. the sweep's: each genome evaluated once).
+    if given (with the other runs at the speed, e.g. the sweep's: each genome evaluated once);
+    ``concurrent`` (speed, seed) cases at a time (``concurrent_runs``; the same records, in order).
 
     A GA optimum whose ``ga_run_key`` is in ``known_runs`` (e.g. the velocity sweep's, same
     speed, settings, GA settings and seed) is taken from there instead of run again: the GA is
     deterministic, so the run would repeat it exactly.
     """
-    outcome: dict[str, Any] = {"fronts": [], "single_objective": [], "end_points": []}
     ga_config = single_objective_config(config)
-    for speed_kmh in speeds_kmh:
-        for seed in seeds:
-            start = time.perf_counter()
-            points = None if scores is None else scores.point_evaluator(speed_kmh * KMH, settings)
-            front = optimise_front(speed_kmh * KMH, settings, config, seed,
-                                   RunOptions(evaluator=points, pool=pool, processes=processes, progress=progress))
-            record = front_record(front, seed, time.perf_counter() - start)
-            outcome["fronts"].append(record)
-            log(f"front {speed_kmh:g} km/h seed {seed}: {record['front_size']} members, hypervolume "
-                f"{record['hypervolume']:.6g}, {record['evaluations_per_second']:.1f} evaluations/s"
-                + ("" if points is None else f" ({points.computed} of {record['evaluations']} evaluated, the others "
-                                              "repeats or shared)"))
-            if single_objective and record["members"]:
-                optima: dict[Objective, dict[str, Any]] = {}
-                for objective in OBJECTIVES:
-                    run_settings = dataclasses.replace(settings, objective=objective)
-                    known = (known_runs or {}).get(ga_run_key(speed_kmh * KMH, run_settings, ga_config, seed))
-                    if known is not None:
-                        log(f"    {objective}: the sweep's identical run ({known.evaluations} evaluations), reused")
-                        optima[objective] = single_objective_record(known)
-                    else:
-                        evaluator = None if scores is None else scores.fitness_evaluator(speed_kmh * KMH, run_settings)
-                        optima[objective] = single_objective_record(_single_objective_run(
-                            speed_kmh, seed, run_settings, ga_config,
-                            RunOptions(evaluator=evaluator, pool=pool, processes=processes, progress=progress)))
-                    outcome["single_objective"].append(optima[objective])
-                comparison = end_point_comparison(record, optima[Objective.MIN_ENERGY], optima[Objective.MAX_STABILITY])
-                outcome["end_points"].append(comparison)
-                log(f"    ends: energy gap {comparison['energy_gap']:+.2f} J/m, margin gap "
-                    f"{comparison['margin_gap']:+.1f} mm")
-            outcome["seed_spread"] = seed_spread(outcome["fronts"])
-            if on_run is not None:
-                on_run(outcome)
-    outcome["seed_spread"] = seed_spread(outcome["fronts"])
-    return outcome
+    cases = [(speed_kmh, seed) for speed_kmh in speeds_kmh for seed in seeds]
+
+    def run(index: int, cancelled: Cancelled) -> _Case:
+        speed_kmh, seed = cases[index]
+        start = time.perf_counter()
+        points = None if scores is None else scores.point_evaluator(speed_kmh * KMH, settings)
+        options = RunOptions(pool=pool, processes=processes, should_cancel=cancelled, progress=progress)
+        front = optimise_front(speed_kmh * KMH, settings, config, seed, dataclasses.replace(options, evaluator=points))
+        record = front_record(front, seed, time.perf_counter() - start)
+        log(f"front {speed_kmh:g} km/h seed {seed}: {record['front_size']} members, hypervolume "
+            f"{record['hypervolume']:.6g}, {record['evaluations_per_second']:.1f} evaluations/s"
+            + ("" if points is None else f" ({points.computed} of {record['evaluations']} evaluated, the others "
+                                          "repeats or shared)"))
+        case = _Case(record, [], None)
+        if single_objective and record["members"]:
+            optima: dict[Objective, dict[str, Any]] = {}
+            for objective in OBJECTIVES:
+                run_settings = dataclasses.replace(settings, objective=objective)
+                known = (known_runs or {}).get(ga_run_key(speed_kmh * KMH, run_settings, ga_config, seed))
+                if known is not None:
+                    log(f"    {speed_kmh:g} km/h seed {seed} {objective}: the sweep's identical run "
+                        f"({known.evaluations} evaluations), reused")
+                    optima[objective] = single_objective_record(known)
+                else:
+                    evaluator = None if scores is None else scores.fitness_evaluator(speed_kmh * KMH, run_settings)
+                    optima[objective] = single_objective_record(_single_objective_run(
+                        speed_kmh, seed, run_settings, ga_config, dataclasses.replace(options, evaluator=evaluator)))
+                case.single_objective.append(optima[objective])
+            case.end_points = end_point_comparison(record, optima[Objective.MIN_ENERGY],
+                                                   optima[Objective.MAX_STABILITY])
+            log(f"    {speed_kmh:g} km/h seed {seed} ends: energy gap {case.end_points['energy_gap']:+.2f} J/m, "
+                f"margin gap {case.end_points['margin_gap']:+.1f} mm")
+        return case
+
+    finished: dict[int, _Case] = {}
+
+    def outcome() -> dict[str, Any]:
+        done = [finished[index] for index in sorted(finished)]
+        fronts = [case.front for case in done]
+        return {"fronts": fronts, "single_objective": [r for case in done for r in case.single_objective],
+                "end_points": [case.end_points for case in done if case.end_points is not None],
+                "seed_spread": seed_spread(fronts)}
+
+    def record_case(index: int, case: _Case) -> None:
+        finished[index] = case
+        if on_run is not None:
+            on_run(outcome())
+
+    run_concurrently([functools.partial(run, index) for index in range(len(cases))], concurrent, record_case)
+    return outcome()
+
+
+@dataclasses.dataclass
+class _Case:
+    """What one (speed, seed) of the study adds: its front, the GA optima beside it, their comparison."""
+
+    front: dict[str, Any]
+    single_objective: list[dict[str, Any]]
+    end_points: dict[str, Any] | None
 
 
 def _single_objective_run(speed_kmh: float, seed: int, settings: EvaluationSettings, config: GAConfig,

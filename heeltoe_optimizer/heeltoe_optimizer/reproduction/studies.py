@@ -37,6 +37,7 @@ from __future__ import annotations
 import argparse
 import collections
 import dataclasses
+import functools
 import json
 import math
 import os
@@ -64,6 +65,7 @@ from heeltoe_optimizer.optimisation import RunOptions, optimise_gait
 from heeltoe_optimizer.pareto import ParetoConfig
 from heeltoe_optimizer.realisability import RealisabilityLimits
 from heeltoe_optimizer.reproduction import pareto_study, study_figures
+from heeltoe_optimizer.reproduction.concurrent_runs import CONCURRENT_RUNS, Cancelled, run_concurrently
 from heeltoe_optimizer.reproduction.records import (
     KMH,
     SplitRow,
@@ -150,49 +152,57 @@ def run_velocity_sweep(
     on_run: Callable[[list[SweepRun]], None] | None = None,
     pool: WorkerPool | None = None,
     scores: ScoreBook | None = None,
+    concurrent: int = 1,
 ) -> list[SweepRun]:
     """One GA per (speed in km/h, objective); ``settings.objective`` is replaced per run,
     every run on ``pool`` if given (else a pool of ``processes`` per run), or through
-    ``scores`` if given (the runs at one speed then evaluate each genome once between them).
+    ``scores`` if given (the runs at one speed then evaluate each genome once between them);
+    ``concurrent`` runs at a time (``concurrent_runs``; the same records, in the same order).
 
     Returns one record per run: speed, best genome, decoded parameters, metrics, GA
     outcome (generations, stop reason, evaluations, best-so-far history), wall time (s)
-    and split.  ``on_run`` receives the records so far after every run.
+    and split.  ``on_run`` receives the records finished so far, in order, after every run.
     """
-    runs: list[SweepRun] = []
-    total = len(speeds_kmh) * len(objectives)
-    for speed_kmh in speeds_kmh:
-        for objective in objectives:
-            run_settings = dataclasses.replace(settings, objective=objective)
-            checkpoint = None
-            if checkpoint_dir is not None:
-                checkpoint_dir.mkdir(parents=True, exist_ok=True)
-                checkpoint = checkpoint_dir / f"ga_{objective}_{speed_kmh:.3f}kmh_seed{seed}.json"
-            _log(f"[{len(runs) + 1}/{total}] {speed_kmh:g} km/h {objective}")
-            start = time.perf_counter()
-            evaluator = None if scores is None else scores.fitness_evaluator(speed_kmh * KMH, run_settings)
-            optimum = optimise_gait(
-                speed_kmh * KMH,
-                run_settings,
-                config,
-                seed,
-                RunOptions(evaluator=evaluator, pool=pool, processes=processes, checkpoint_path=checkpoint,
-                           progress=progress),
-            )
-            wall_time = time.perf_counter() - start
-            result = optimum.result
-            runs.append(SweepRun.of(speed_kmh, run_settings, seed, optimum, wall_time))
-            m = optimum.metrics
-            _log(
-                f"    {result.stop_reason} after {result.generations} generations, {result.evaluations} "
-                f"evaluations{_computed(evaluator)}, {wall_time:.1f} s: {m.energy_per_metre:.2f} J/m, "
-                f"{m.stability_margin_mm:.1f} mm"
-                + ("" if m.feasible else f", INFEASIBLE ({'; '.join(m.reasons)})")
-                + ("" if m.realisable else ", NOT REALISABLE")
-            )
-            if on_run is not None:
-                on_run(runs)
-    return runs
+    cases = [(speed_kmh, objective) for speed_kmh in speeds_kmh for objective in objectives]
+
+    def run(index: int, cancelled: Cancelled) -> SweepRun:
+        speed_kmh, objective = cases[index]
+        run_settings = dataclasses.replace(settings, objective=objective)
+        checkpoint = None
+        if checkpoint_dir is not None:
+            checkpoint_dir.mkdir(parents=True, exist_ok=True)
+            checkpoint = checkpoint_dir / f"ga_{objective}_{speed_kmh:.3f}kmh_seed{seed}.json"
+        _log(f"[{index + 1}/{len(cases)}] {speed_kmh:g} km/h {objective}")
+        start = time.perf_counter()
+        evaluator = None if scores is None else scores.fitness_evaluator(speed_kmh * KMH, run_settings)
+        optimum = optimise_gait(
+            speed_kmh * KMH,
+            run_settings,
+            config,
+            seed,
+            RunOptions(evaluator=evaluator, pool=pool, processes=processes, checkpoint_path=checkpoint,
+                       should_cancel=cancelled, progress=progress),
+        )
+        wall_time = time.perf_counter() - start
+        result = optimum.result
+        m = optimum.metrics
+        _log(
+            f"    [{index + 1}/{len(cases)}] {speed_kmh:g} km/h {objective}: {result.stop_reason} after "
+            f"{result.generations} generations, {result.evaluations} evaluations{_computed(evaluator)}, "
+            f"{wall_time:.1f} s: {m.energy_per_metre:.2f} J/m, {m.stability_margin_mm:.1f} mm"
+            + ("" if m.feasible else f", INFEASIBLE ({'; '.join(m.reasons)})")
+            + ("" if m.realisable else ", NOT REALISABLE")
+        )
+        return SweepRun.of(speed_kmh, run_settings, seed, optimum, wall_time)
+
+    finished: dict[int, SweepRun] = {}
+
+    def record(index: int, sweep_run: SweepRun) -> None:
+        finished[index] = sweep_run
+        if on_run is not None:
+            on_run([finished[i] for i in sorted(finished)])
+
+    return run_concurrently([functools.partial(run, index) for index in range(len(cases))], concurrent, record)
 
 
 def _computed(evaluator: ScoreView | None) -> str:
@@ -401,6 +411,11 @@ def _speeds(arguments: argparse.Namespace) -> list[float]:
     return list(QUICK_SPEEDS_KMH if arguments.quick else DEFAULT_SPEEDS_KMH)
 
 
+def _concurrent_runs(arguments: argparse.Namespace) -> int:
+    """Runs at a time: ``CONCURRENT_RUNS`` on a worker pool, one when evaluating in this process."""
+    return 1 if arguments.pool is None else CONCURRENT_RUNS
+
+
 def _sweep(arguments: argparse.Namespace, argv: Sequence[str]) -> dict[str, Any]:
     output: Path = arguments.output
     settings = _settings(arguments)
@@ -429,7 +444,7 @@ def _sweep(arguments: argparse.Namespace, argv: Sequence[str]) -> dict[str, Any]
 
     runs = run_velocity_sweep(payload["speeds_kmh"], arguments.objectives, settings, config, arguments.seed,
                               arguments.processes, arguments.checkpoint_dir, not arguments.no_progress, save,
-                              arguments.pool, arguments.scores)
+                              arguments.pool, arguments.scores, _concurrent_runs(arguments))
     save(runs)
     arguments.ga_runs = {pareto_study.ga_run_key(run.speed, dataclasses.replace(settings, objective=Objective(run.objective)),
                                                  config, run.seed): run for run in runs}
@@ -517,7 +532,7 @@ def _pareto(arguments: argparse.Namespace, argv: Sequence[str]) -> dict[str, Any
 
     save(pareto_study.run_pareto_study(speeds, seeds, settings, config, arguments.processes,
                                        not arguments.no_progress, not arguments.no_single_objective, save, _log,
-                                       arguments.pool, known_runs, arguments.scores))
+                                       arguments.pool, known_runs, arguments.scores, _concurrent_runs(arguments)))
     study_figures.fronts_figure(payload["fronts"], output, optima, payload["reference"])
     study_figures.hypervolume_figure(payload["fronts"], output)
     return payload
