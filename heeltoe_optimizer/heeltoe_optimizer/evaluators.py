@@ -15,9 +15,11 @@ a parent: crossover of two copies, a mutation that moved no gene), identical by 
 from __future__ import annotations
 
 import contextlib
+import ctypes
 import multiprocessing
 import os
 import pickle
+import sys
 import threading
 from collections.abc import Callable, Sequence
 from concurrent.futures import Future
@@ -331,9 +333,13 @@ class DaskEvaluator:
     (``warm_up``), and a batch goes out as ``chunks_per_worker`` interleaved chunks per
     worker (float arrays; each task returns one float array): a task per vector would cost
     Dask's per-task overhead (about a millisecond) per evaluation of about the same duration.
+    With ``lean_workers`` (the default) every worker is made lean first (``lean_dask_worker``:
+    no sampling profiler, no eager malloc trimming), which otherwise cost it about a quarter
+    more CPU per evaluation than a pool worker (bench/bench_parallel.py).
     """
 
-    def __init__(self, fitness: FitnessFunction, scheduler: Any, chunks_per_worker: int = 1) -> None:
+    def __init__(self, fitness: FitnessFunction, scheduler: Any, chunks_per_worker: int = 1,
+                 lean_workers: bool = True) -> None:
         from distributed import Client
 
         self.fitness = fitness
@@ -341,6 +347,8 @@ class DaskEvaluator:
         self._owns_client = isinstance(scheduler, str)
         # distributed ships py.typed, but Client.__init__ has no annotations:
         self.client = Client(scheduler) if self._owns_client else scheduler  # type: ignore[no-untyped-call]
+        if lean_workers:
+            self.client.run(lean_dask_worker)
         self._fitness_future = self.client.scatter(fitness, broadcast=True, hash=False)
         self.client.run(warm_up, fitness)
 
@@ -367,6 +375,37 @@ class DaskEvaluator:
         traceback: TracebackType | None,
     ) -> None:
         self.close()
+
+
+M_TRIM_THRESHOLD = -1
+M_MMAP_THRESHOLD = -3
+"""glibc ``mallopt`` parameters (malloc.h)."""
+LEAN_MMAP_THRESHOLD = 32 * 2**20
+LEAN_TRIM_THRESHOLD = 2 * LEAN_MMAP_THRESHOLD
+"""Where glibc's own adaptive thresholds end up in a long-running 64-bit process (bytes)."""
+
+
+def lean_dask_worker(dask_worker: Any) -> None:
+    """Make a Dask worker process spend its CPU on evaluations (``client.run`` passes the worker).
+
+    Stops its sampling profiler (a stack sample of the running task every 10 ms, kept for the
+    dashboard) and undoes its nanny's eager memory trimming: workers start with
+    ``MALLOC_TRIM_THRESHOLD_=65536``, which also fixes glibc's mmap threshold at 128 kB, so the
+    evaluation's short-lived numpy arrays go back to the kernel and fault in again (about 1 ms
+    of system CPU per evaluation, none in a pool worker).  The thresholds are set where glibc's
+    adaptive ones settle by themselves (``LEAN_*``); other C libraries are left alone.
+    """
+    for name in ("profile", "profile-cycle"):
+        callback = dask_worker.periodic_callbacks.pop(name, None)
+        if callback is not None:
+            callback.stop()
+    if sys.platform.startswith("linux"):
+        try:
+            libc = ctypes.CDLL("libc.so.6")
+        except OSError:  # not glibc (e.g. musl): nothing to undo
+            return
+        libc.mallopt(M_MMAP_THRESHOLD, LEAN_MMAP_THRESHOLD)
+        libc.mallopt(M_TRIM_THRESHOLD, LEAN_TRIM_THRESHOLD)
 
 
 def open_evaluator(

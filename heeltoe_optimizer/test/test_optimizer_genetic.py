@@ -118,6 +118,22 @@ def test_serial_pool_and_dask_give_the_same_run():
     assert _history(serial) == _history(pooled) == _history(distributed_run)
 
 
+@pytest.mark.slow  # starts a dask cluster
+def test_lean_dask_workers_stop_sampling_and_give_the_same_values():
+    from distributed import Client, LocalCluster
+
+    vectors = [[0.1 * i] * 8 for i in range(5)]
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
+        with Client(cluster) as client:
+            def profiling(dask_worker):  # cloudpickle sends it by value
+                return sorted(set(dask_worker.periodic_callbacks) & {"profile", "profile-cycle"})
+
+            assert list(client.run(profiling).values()) == [["profile", "profile-cycle"]]  # as Dask starts it
+            with DaskEvaluator(DISTANCE, client, lean_workers=True) as dask:
+                assert dask(vectors) == SerialEvaluator(DISTANCE)(vectors)
+            assert list(client.run(profiling).values()) == [[]]
+
+
 def test_a_fitness_the_workers_cannot_load_fails_instead_of_hanging():
     with PoolEvaluator(_fitness_from_nowhere(), processes=1) as pool:
         with pytest.raises(WorkerLoadError, match="could not load"):

@@ -20,7 +20,10 @@ surface around the 1 km/h min-energy optimum, the split of every optimum).
 
 The sweep runs the DEAP GA of ``genetic`` over Table 5's genome (``search_space``) once per
 (speed, objective), all with the same seed, evaluated on a ``WorkerPool`` over every
-core by default, one pool for every run of the command (its workers start and warm up once).
+core by default, one pool for every run of the command (its workers start and warm up once),
+two runs at a time (``concurrent_runs``; ``--concurrent-runs``), and every run at one speed
+sharing one evaluation of each genome (``shared_scores``: the two objectives' GA runs and the
+front search there start from the same generation).  Neither changes a result.
 GA defaults (``genetic.GAConfig``): Eq. 19's population 100, crossover 0.8, mutation 0.2; the paper gives no generation count, so a run stops when its best fitness has not
 improved by more than 1e-6 for 15 generations ("converged") or at 100 generations ("max_generations").
 Each (speed, objective) result is written to the JSON as soon as it is known, and a run
@@ -412,7 +415,10 @@ def _speeds(arguments: argparse.Namespace) -> list[float]:
 
 
 def _concurrent_runs(arguments: argparse.Namespace) -> int:
-    """Runs at a time: ``CONCURRENT_RUNS`` on a worker pool, one when evaluating in this process."""
+    """Runs at a time: ``--concurrent-runs``, by default ``CONCURRENT_RUNS`` on a worker pool and
+    one when evaluating in this process (threads would only share its one core)."""
+    if arguments.concurrent_runs:
+        return int(arguments.concurrent_runs)
     return 1 if arguments.pool is None else CONCURRENT_RUNS
 
 
@@ -634,6 +640,9 @@ def build_parser() -> argparse.ArgumentParser:
                         help=f"stop after this many generations without improvement; default {DEFAULT_GA.patience}")
     parser.add_argument("--processes", type=int, help="evaluation processes (default: all cores; 1: serial)")
     parser.add_argument("--checkpoint-dir", type=Path, help="GA checkpoints, to resume a killed sweep")
+    parser.add_argument("--concurrent-runs", type=int, choices=range(1, 9), metavar="N",
+                        help=f"GA and front runs at a time on the worker pool (default {CONCURRENT_RUNS}; 1 without a "
+                             "pool); the results do not depend on it")
     parser.add_argument("--no-progress", action="store_true", help="no per-generation progress bar")
     parser.add_argument("--paper-setting", action="store_true",
                         help="the paper's literal reading: pseudoinverse split (not physically consistent), only the "
