@@ -5,11 +5,13 @@ Prints, in one run, with the machine's load average beside each figure:
 - evaluations/s of plannable genomes serial, on a pool of ``--processes`` workers and on a
   Dask LocalCluster of as many (bench_optimizer's throughput run), with their ratios to
   serial (target, issue 17: >= 1.8x with 2 workers);
-- the pool's own cost per batch: the same pool on a no-op fitness (the sum of the genes), a
-  GA generation's batch of vectors out and its values back, against serial no-op;
-- the CPU time the pool's workers got per second of wall time (cores obtained) and their CPU
-  time per evaluation against serial's: a pool below 1.8x whose workers spend no more CPU per
-  evaluation than serial is limited by the cores the machine leaves it, not by its own costs;
+- the pool's and Dask's own cost per batch: a no-op fitness (the sum of the genes), a GA
+  generation's batch of vectors out and its values back, against serial no-op;
+- the CPU time the pool's and Dask's workers got per second of wall time (cores obtained) and
+  their CPU time per evaluation (user + system) against serial's: a pool below 1.8x whose workers
+  spend no more CPU per evaluation than serial is limited by the cores the machine leaves it, not
+  by its own costs; Dask's workers as Dask starts them (sampling profiler, eager malloc trimming)
+  beside the lean ones ``DaskEvaluator`` makes by default;
 - the pool's start-up: from creating it to its first batch answered (processes started,
   modules imported, robot model loaded, kernels warmed up), which a study sharing one pool
   over its runs pays once;
@@ -27,6 +29,7 @@ for _variable in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_variable, "1")  # one core per evaluation: set before numpy loads
 
 import argparse
+import contextlib
 import math
 import multiprocessing
 import statistics
@@ -37,7 +40,7 @@ from pathlib import Path
 from bench_optimizer import _plannable_genomes, _throughput
 
 from heeltoe_optimizer.evaluation import EvaluationSettings, GaitFitness
-from heeltoe_optimizer.evaluators import BatchEvaluator, Fitness, PoolEvaluator, SerialEvaluator
+from heeltoe_optimizer.evaluators import BatchEvaluator, DaskEvaluator, Fitness, PoolEvaluator, SerialEvaluator
 from heeltoe_optimizer.genetic import GAConfig, run_ga
 from heeltoe_optimizer.search_space import REFERENCE_GENOMES, TABLE5_BOUNDS, repair_hip_order
 
@@ -52,35 +55,53 @@ def _load() -> str:
 
 def _cpu_seconds(pids: Sequence[int]) -> float:
     """User + system CPU s used so far by the processes ``pids`` (Linux /proc)."""
+    return sum(_user_system_seconds(pids))
+
+
+def _user_system_seconds(pids: Sequence[int]) -> tuple[float, float]:
+    """(user, system) CPU s used so far by the processes ``pids`` (Linux /proc)."""
     ticks = os.sysconf("SC_CLK_TCK")
-    total = 0
+    user = system = 0
     for pid in pids:
         fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
-        total += int(fields[11]) + int(fields[12])  # utime, stime (fields 14 and 15 of stat)
-    return total / ticks
+        user, system = user + int(fields[11]), system + int(fields[12])  # utime, stime (fields 14 and 15 of stat)
+    return user / ticks, system / ticks
 
 
-def _cpu_use(fitness: GaitFitness, genomes: list[list[float]], processes: int, rounds: int) -> None:
-    """Serial and pooled wall and CPU time per evaluation, and the cores the pool's workers got."""
-    serial = SerialEvaluator(fitness)
-    with PoolEvaluator(fitness, processes=processes) as pool:
+def _cpu_use(fitness: GaitFitness, genomes: list[list[float]], processes: int, rounds: int, with_dask: bool) -> None:
+    """Wall and CPU time (user + system) per evaluation, serial, on the pool and on Dask (its workers
+    as Dask starts them and as ``DaskEvaluator`` makes them lean), and the cores each obtained."""
+    with contextlib.ExitStack() as stack:
+        pool = stack.enter_context(PoolEvaluator(fitness, processes=processes))
         pool(genomes[:processes])
-        workers = [child.pid for child in multiprocessing.active_children() if child.pid is not None]
-        serial_wall = serial_cpu = pool_wall = pool_cpu = 0.0
+        evaluators: dict[str, tuple[BatchEvaluator, list[int] | None]] = {
+            "serial": (SerialEvaluator(fitness), None),
+            f"pool of {processes}": (pool, [c.pid for c in multiprocessing.active_children() if c.pid is not None])}
+        if with_dask:
+            from distributed import Client, LocalCluster
+
+            for name, lean in (("Dask, workers as started", False), ("Dask, lean workers", True)):
+                cluster = stack.enter_context(LocalCluster(n_workers=processes, threads_per_worker=1, processes=True,
+                                                           dashboard_address=None))
+                client = stack.enter_context(Client(cluster))
+                evaluators[name] = (stack.enter_context(DaskEvaluator(fitness, client, lean_workers=lean)),
+                                    list(client.run(os.getpid).values()))
+        totals = {name: [0.0, 0.0, 0.0] for name in evaluators}  # wall, user, system
         for _ in range(rounds):
-            start, cpu = time.perf_counter(), time.process_time()
-            serial(genomes)
-            serial_wall += time.perf_counter() - start
-            serial_cpu += time.process_time() - cpu
-            start, cpu = time.perf_counter(), _cpu_seconds(workers)
-            pool(genomes)
-            pool_wall += time.perf_counter() - start
-            pool_cpu += _cpu_seconds(workers) - cpu
+            for name, (evaluator, pids) in evaluators.items():
+                start = time.perf_counter()
+                user, system = (time.thread_time(), 0.0) if pids is None else _user_system_seconds(pids)
+                evaluator(genomes)
+                end_user, end_system = (time.thread_time(), 0.0) if pids is None else _user_system_seconds(pids)
+                for index, value in enumerate((time.perf_counter() - start, end_user - user, end_system - system)):
+                    totals[name][index] += value
     count = rounds * len(genomes)
-    print(f"CPU use over {count} plannable evaluations each: serial {1e3 * serial_cpu / count:.2f} ms CPU per "
-          f"evaluation ({serial_cpu / serial_wall:.2f} cores obtained), pool of {processes} "
-          f"{1e3 * pool_cpu / count:.2f} ms CPU per evaluation in {len(workers)} workers "
-          f"({pool_cpu / pool_wall:.2f} cores obtained); wall ratio x{serial_wall / pool_wall:.2f} ({_load()})")
+    serial_wall = totals["serial"][0]
+    print(f"CPU use over {count} plannable evaluations each (ms of CPU per evaluation, user + system):")
+    for name, (wall, user, system) in totals.items():
+        print(f"  {name:<26} {1e3 * (user + system) / count:5.2f} ms ({1e3 * user / count:.2f} + "
+              f"{1e3 * system / count:.2f}), {(user + system) / wall:.2f} cores obtained, wall x{serial_wall / wall:.2f}")
+    print(f"  ({_load()}; serial's CPU is this thread's, user and system together)")
 
 
 def _batch_ms(evaluator: BatchEvaluator, vectors: list[list[float]], repeats: int) -> float:
@@ -131,7 +152,7 @@ def main() -> None:
 
     genomes = _plannable_genomes(args.batch, seed=2, speed=SPEED, settings=settings)
     _throughput(fitness, {"plannable": genomes}, args.processes, not args.no_dask, args.rounds)
-    _cpu_use(fitness, genomes, args.processes, args.rounds)
+    _cpu_use(fitness, genomes, args.processes, args.rounds, not args.no_dask)
 
     start = time.perf_counter()
     with PoolEvaluator(fitness, processes=args.processes) as pool:
@@ -148,6 +169,15 @@ def main() -> None:
     print(f"pool overhead: a no-op batch of {len(generation)} vectors takes {pooled_ms:.2f} ms on the pool of "
           f"{args.processes} against {serial_ms:.3f} ms serial; the same batch evaluated serially takes "
           f"{evaluated_ms:.0f} ms, so the pool's own cost is {100 * pooled_ms / evaluated_ms:.1f} % of it ({_load()})")
+    if not args.no_dask:
+        from distributed import Client, LocalCluster
+
+        with (LocalCluster(n_workers=args.processes, threads_per_worker=1, processes=True, dashboard_address=None)
+              as cluster, Client(cluster) as client, DaskEvaluator(no_op, client) as dask):
+            dask_ms = _batch_ms(dask, generation, 50)
+        print(f"Dask overhead: the same no-op batch takes {dask_ms:.1f} ms on a LocalCluster of {args.processes} "
+              f"workers (scheduler round trips), {100 * dask_ms / evaluated_ms:.1f} % of its serial evaluation "
+              f"({_load()})")
 
     serial_wall, serial_parent = _ga_split(SerialEvaluator(fitness), config)
     with PoolEvaluator(fitness, processes=args.processes) as pool:

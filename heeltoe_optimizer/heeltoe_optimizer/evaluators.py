@@ -16,11 +16,13 @@ from __future__ import annotations
 
 import contextlib
 import ctypes
+import math
 import multiprocessing
 import os
 import pickle
 import sys
 import threading
+import time
 from collections.abc import Callable, Sequence
 from concurrent.futures import Future
 from types import TracebackType
@@ -324,6 +326,10 @@ def _evaluate_in_worker(payload: bytes, rows: np.ndarray) -> np.ndarray:
     return _evaluate_rows(rows, fitness)
 
 
+WORKER_COUNT_AGE_S = 10.0
+"""How long a ``DaskEvaluator`` trusts its count of the cluster's workers (s)."""
+
+
 class DaskEvaluator:
     """Evaluates the vectors on a Dask cluster.
 
@@ -332,8 +338,9 @@ class DaskEvaluator:
     The fitness is sent to every worker once (scattered, broadcast) and warmed up there
     (``warm_up``), and a batch goes out as ``chunks_per_worker`` interleaved chunks per
     worker (float arrays; each task returns one float array): a task per vector would cost
-    Dask's per-task overhead (about a millisecond) per evaluation of about the same duration.
-    With ``lean_workers`` (the default) every worker is made lean first (``lean_dask_worker``:
+    Dask's per-task overhead (a scheduler round trip: 8-45 ms per batch on this 2-core machine
+    under load, against about 1 ms for a ``WorkerPool``) per evaluation of a few milliseconds.
+    The worker count is asked for at most every ``WORKER_COUNT_AGE_S``.  With ``lean_workers`` (the default) every worker is made lean first (``lean_dask_worker``:
     no sampling profiler, no eager malloc trimming), which otherwise cost it about a quarter
     more CPU per evaluation than a pool worker (bench/bench_parallel.py).
     """
@@ -351,12 +358,20 @@ class DaskEvaluator:
             self.client.run(lean_dask_worker)
         self._fitness_future = self.client.scatter(fitness, broadcast=True, hash=False)
         self.client.run(warm_up, fitness)
+        self._worker_count, self._counted_at = 1, -math.inf
+
+    def _workers(self) -> int:
+        """The cluster's worker count, asked of the scheduler at most every ``WORKER_COUNT_AGE_S``
+        (a round trip, about 4 ms here, that every batch paid)."""
+        if time.monotonic() - self._counted_at > WORKER_COUNT_AGE_S:
+            self._worker_count = max(1, len(self.client.scheduler_info().get("workers", {})))
+            self._counted_at = time.monotonic()
+        return self._worker_count
 
     def __call__(self, vectors: list[list[float]]) -> list[Fitness]:
         if not vectors:
             return []
-        workers = max(1, len(self.client.scheduler_info().get("workers", {})))
-        chunks = _chunks(vectors, self.chunks_per_worker * workers)
+        chunks = _chunks(vectors, self.chunks_per_worker * self._workers())
         futures = self.client.map(_evaluate_rows, chunks, fitness=self._fitness_future, pure=False)
         return _interleaved(self.client.gather(futures), len(vectors))
 
