@@ -3,7 +3,7 @@
 Runs a reduced study (``studies sweep surface pareto``, default 2 speeds and 30 generations)
 with ``--concurrent-runs 1`` (one run at a time, as before) and with the default (two runs at
 a time), alternating, and prints for each: wall time, CPU time of the whole process tree
-(user + system), the cores it obtained (CPU / wall), and the evaluations the runs asked for
+(user + system, the study's process and its pool workers), the cores it obtained (CPU / wall), and the evaluations the runs asked for
 against those computed (the rest repeats or shared between the runs at one speed).  The two
 must write the same results (sweep, surface and pareto JSON, bar wall times): checked.
 
@@ -16,10 +16,10 @@ import argparse
 import json
 import os
 import re
-import resource
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 from pathlib import Path
 from typing import Any
@@ -41,29 +41,55 @@ def _without_timings(value: Any) -> Any:
     return value
 
 
-def _children_cpu_s() -> float:
-    usage = resource.getrusage(resource.RUSAGE_CHILDREN)
-    return usage.ru_utime + usage.ru_stime
+def _tree_cpu_s(root: int) -> dict[int, float]:
+    """User + system CPU s so far of ``root`` and every process below it (Linux /proc)."""
+    parents, cpu = {}, {}
+    ticks = os.sysconf("SC_CLK_TCK")
+    for entry in Path("/proc").iterdir():
+        if entry.name.isdigit():
+            try:
+                fields = (entry / "stat").read_text().rsplit(")", 1)[1].split()
+            except OSError:  # exited meanwhile
+                continue
+            parents[int(entry.name)] = int(fields[1])
+            cpu[int(entry.name)] = (int(fields[11]) + int(fields[12])) / ticks
+    tree, frontier = {root}, [root]
+    while frontier:
+        children = [pid for pid, parent in parents.items() if parent in frontier and pid not in tree]
+        tree.update(children)
+        frontier = children
+    return {pid: cpu[pid] for pid in tree if pid in cpu}
 
 
 def _run_study(arguments: list[str], output: Path) -> tuple[float, float, int, int]:
-    """(wall s, CPU s of the process tree, evaluations asked for, evaluations computed) of one study."""
+    """(wall s, CPU s of the process tree, evaluations asked for, evaluations computed) of one study.
+
+    The tree's CPU is sampled every 0.2 s (its processes live until the study ends), so it
+    misses at most the last 0.2 s of each."""
     command = [sys.executable, "-m", "heeltoe_optimizer.reproduction.studies", "sweep", "surface", "pareto",
                *arguments, "--no-progress", "--output", str(output)]
-    cpu, start = _children_cpu_s(), time.perf_counter()
-    finished = subprocess.run(command, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
-    wall, cpu = time.perf_counter() - start, _children_cpu_s() - cpu
-    if finished.returncode != 0:
-        sys.exit(f"bench_study: the study failed:\n{finished.stderr[-2000:]}")
+    start = time.perf_counter()
+    seen: dict[int, float] = {}
+    with subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True) as process:
+        stderr: list[str] = []
+        reader = threading.Thread(target=lambda: stderr.extend(process.stderr or []))
+        reader.start()
+        while process.poll() is None:
+            seen.update(_tree_cpu_s(process.pid))
+            time.sleep(0.2)
+        reader.join()
+    wall = time.perf_counter() - start
+    if process.returncode != 0:
+        sys.exit(f"bench_study: the study failed:\n{''.join(stderr)[-2000:]}")
     asked = computed = 0
-    for line in finished.stderr.splitlines():  # the runs' log lines (studies._computed, pareto_study)
+    for line in stderr:  # the runs' log lines (studies._computed, pareto_study)
         sweep = re.search(r"(\d+) evaluations \((\d+) evaluated", line)
         front = re.search(r"\((\d+) of (\d+) evaluated", line)
         if sweep:
             asked, computed = asked + int(sweep[1]), computed + int(sweep[2])
         elif front:
             asked, computed = asked + int(front[2]), computed + int(front[1])
-    return wall, cpu, asked, computed
+    return wall, sum(seen.values()), asked, computed
 
 
 def main() -> None:

@@ -14,8 +14,9 @@ Reproducibility: DEAP's operators draw from the global ``random`` module.  The
 run keeps its own state of that generator and installs it only around
 initialisation, selection and variation, restoring the caller's state after, so
 neither the evaluator, the callbacks nor other code drawing random numbers
-disturb the run; a lock makes that block atomic, so runs in several threads (a study's
-concurrent runs) each draw from their own state only.  After every generation a checkpoint (population, generation,
+disturb the run; a lock (``RUN_LOCK``) makes that block atomic, so runs in several
+threads (a study's concurrent runs) each draw from their own state only.  After every
+generation a checkpoint (population, generation,
 hall of fame, logbook, generator state) is written atomically; a run killed at
 any point and started again with the same arguments resumes from it and ends
 with exactly the result of an uninterrupted run.

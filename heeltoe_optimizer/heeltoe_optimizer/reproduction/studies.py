@@ -137,7 +137,9 @@ def read_json(path: Path) -> dict[str, Any]:
 
 
 def _log(message: str) -> None:
-    print(message, file=sys.stderr, flush=True)
+    """One line to stderr, written whole (concurrent runs log from two threads)."""
+    sys.stderr.write(message + "\n")
+    sys.stderr.flush()
 
 
 # --- a. velocity sweep ---------------------------------------------------------------------
