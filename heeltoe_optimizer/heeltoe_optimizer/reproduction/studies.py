@@ -20,7 +20,10 @@ surface around the 1 km/h min-energy optimum, the split of every optimum).
 
 The sweep runs the DEAP GA of ``genetic`` over Table 5's genome (``search_space``) once per
 (speed, objective), all with the same seed, evaluated on a ``WorkerPool`` over every
-core by default, one pool for every run of the command (its workers start and warm up once).
+core by default, one pool for every run of the command (its workers start and warm up once),
+two runs at a time (``concurrent_runs``; ``--concurrent-runs``), and every run at one speed
+sharing one evaluation of each genome (``shared_scores``: the two objectives' GA runs and the
+front search there start from the same generation).  Neither changes a result.
 GA defaults (``genetic.GAConfig``): Eq. 19's population 100, crossover 0.8, mutation 0.2; the paper gives no generation count, so a run stops when its best fitness has not
 improved by more than 1e-6 for 15 generations ("converged") or at 100 generations ("max_generations").
 Each (speed, objective) result is written to the JSON as soon as it is known, and a run
@@ -37,6 +40,7 @@ from __future__ import annotations
 import argparse
 import collections
 import dataclasses
+import functools
 import json
 import math
 import os
@@ -64,6 +68,7 @@ from heeltoe_optimizer.optimisation import RunOptions, optimise_gait
 from heeltoe_optimizer.pareto import ParetoConfig
 from heeltoe_optimizer.realisability import RealisabilityLimits
 from heeltoe_optimizer.reproduction import pareto_study, study_figures
+from heeltoe_optimizer.reproduction.concurrent_runs import CONCURRENT_RUNS, Cancelled, run_concurrently
 from heeltoe_optimizer.reproduction.records import (
     KMH,
     AblationFile,
@@ -90,6 +95,7 @@ from heeltoe_optimizer.reproduction.records import (
     write_study,
 )
 from heeltoe_optimizer.search_space import decode
+from heeltoe_optimizer.shared_scores import ScoreBook, ScoreView
 from heeltoe_patterns.pattern_store import OBJECTIVES, Objective
 from heeltoe_planner.foot_trajectory import FootInterpolation, PitchInterpolation, SwingInterpolation
 from heeltoe_planner.gait_parameters import GaitParameters, without_zero_rolls
@@ -113,7 +119,9 @@ FILES = {"sweep": "sweep.json", "surface": "surface.json", "swing-mid": "swing_m
 
 
 def _log(message: str) -> None:
-    print(message, file=sys.stderr, flush=True)
+    """One line to stderr, written whole (concurrent runs log from two threads)."""
+    sys.stderr.write(message + "\n")
+    sys.stderr.flush()
 
 
 # --- a. velocity sweep ---------------------------------------------------------------------
@@ -130,45 +138,63 @@ def run_velocity_sweep(
     progress: bool = True,
     on_run: Callable[[list[SweepRun]], None] | None = None,
     pool: WorkerPool | None = None,
+    scores: ScoreBook | None = None,
+    concurrent: int = 1,
 ) -> list[SweepRun]:
     """One GA per (speed in km/h, objective); ``settings.objective`` is replaced per run,
-    every run on ``pool`` if given (else a pool of ``processes`` per run).
+    every run on ``pool`` if given (else a pool of ``processes`` per run), or through
+    ``scores`` if given (the runs at one speed then evaluate each genome once between them);
+    ``concurrent`` runs at a time (``concurrent_runs``; the same records, in the same order).
 
     Returns one record per run: speed, best genome, decoded parameters, metrics, GA
     outcome (generations, stop reason, evaluations, best-so-far history), wall time (s)
-    and split.  ``on_run`` receives the records so far after every run.
+    and split.  ``on_run`` receives the records finished so far, in order, after every run.
     """
-    runs: list[SweepRun] = []
-    total = len(speeds_kmh) * len(objectives)
-    for speed_kmh in speeds_kmh:
-        for objective in objectives:
-            run_settings = dataclasses.replace(settings, objective=objective)
-            checkpoint = None
-            if checkpoint_dir is not None:
-                checkpoint_dir.mkdir(parents=True, exist_ok=True)
-                checkpoint = checkpoint_dir / f"ga_{objective}_{speed_kmh:.3f}kmh_seed{seed}.json"
-            _log(f"[{len(runs) + 1}/{total}] {speed_kmh:g} km/h {objective}")
-            start = time.perf_counter()
-            optimum = optimise_gait(
-                speed_kmh * KMH,
-                run_settings,
-                config,
-                seed,
-                RunOptions(pool=pool, processes=processes, checkpoint_path=checkpoint, progress=progress),
-            )
-            wall_time = time.perf_counter() - start
-            result = optimum.result
-            runs.append(SweepRun.of(speed_kmh, run_settings, seed, optimum, wall_time))
-            m = optimum.metrics
-            _log(
-                f"    {result.stop_reason} after {result.generations} generations, {result.evaluations} "
-                f"evaluations, {wall_time:.1f} s: {m.energy_per_metre:.2f} J/m, {m.stability_margin_mm:.1f} mm"
-                + ("" if m.feasible else f", INFEASIBLE ({'; '.join(m.reasons)})")
-                + ("" if m.realisable else ", NOT REALISABLE")
-            )
-            if on_run is not None:
-                on_run(runs)
-    return runs
+    cases = [(speed_kmh, objective) for speed_kmh in speeds_kmh for objective in objectives]
+
+    def run(index: int, cancelled: Cancelled) -> SweepRun:
+        speed_kmh, objective = cases[index]
+        run_settings = dataclasses.replace(settings, objective=objective)
+        checkpoint = None
+        if checkpoint_dir is not None:
+            checkpoint_dir.mkdir(parents=True, exist_ok=True)
+            checkpoint = checkpoint_dir / f"ga_{objective}_{speed_kmh:.3f}kmh_seed{seed}.json"
+        _log(f"[{index + 1}/{len(cases)}] {speed_kmh:g} km/h {objective}")
+        start = time.perf_counter()
+        evaluator = None if scores is None else scores.fitness_evaluator(speed_kmh * KMH, run_settings)
+        optimum = optimise_gait(
+            speed_kmh * KMH,
+            run_settings,
+            config,
+            seed,
+            RunOptions(evaluator=evaluator, pool=pool, processes=processes, checkpoint_path=checkpoint,
+                       should_cancel=cancelled, progress=progress),
+        )
+        wall_time = time.perf_counter() - start
+        result = optimum.result
+        m = optimum.metrics
+        _log(
+            f"    [{index + 1}/{len(cases)}] {speed_kmh:g} km/h {objective}: {result.stop_reason} after "
+            f"{result.generations} generations, {result.evaluations} evaluations{_computed(evaluator)}, "
+            f"{wall_time:.1f} s: {m.energy_per_metre:.2f} J/m, {m.stability_margin_mm:.1f} mm"
+            + ("" if m.feasible else f", INFEASIBLE ({'; '.join(m.reasons)})")
+            + ("" if m.realisable else ", NOT REALISABLE")
+        )
+        return SweepRun.of(speed_kmh, run_settings, seed, optimum, wall_time)
+
+    finished: dict[int, SweepRun] = {}
+
+    def record(index: int, sweep_run: SweepRun) -> None:
+        finished[index] = sweep_run
+        if on_run is not None:
+            on_run([finished[i] for i in sorted(finished)])
+
+    return run_concurrently([functools.partial(run, index) for index in range(len(cases))], concurrent, record)
+
+
+def _computed(evaluator: ScoreView | None) -> str:
+    """How many of a run's genomes were evaluated for it (the rest were repeats or shared)."""
+    return "" if evaluator is None else f" ({evaluator.computed} evaluated, the others repeats or shared)"
 
 
 # --- b. q_ff x q_fb surfaces -----------------------------------------------------------------
@@ -379,6 +405,14 @@ def _search_config(arguments: argparse.Namespace, config: SearchConfig) -> Searc
     )
 
 
+def _concurrent_runs(arguments: argparse.Namespace) -> int:
+    """Runs at a time: ``--concurrent-runs``, by default ``CONCURRENT_RUNS`` on a worker pool and
+    one when evaluating in this process (threads would only share its one core)."""
+    if arguments.concurrent_runs:
+        return int(arguments.concurrent_runs)
+    return 1 if arguments.pool is None else CONCURRENT_RUNS
+
+
 def _sweep(arguments: argparse.Namespace, argv: Sequence[str]) -> SweepFile:
     output: Path = arguments.output
     settings = _settings(arguments)
@@ -395,7 +429,7 @@ def _sweep(arguments: argparse.Namespace, argv: Sequence[str]) -> SweepFile:
 
     runs = run_velocity_sweep(sweep.speeds_kmh, arguments.objectives, settings, config, arguments.seed,
                               arguments.processes, arguments.checkpoint_dir, not arguments.no_progress, save,
-                              arguments.pool)
+                              arguments.pool, arguments.scores, _concurrent_runs(arguments))
     save(runs)
     arguments.ga_runs = {pareto_study.ga_run_key(run.speed, dataclasses.replace(settings, objective=run.objective),
                                                  config, run.seed): run for run in runs}
@@ -484,7 +518,7 @@ def _pareto(arguments: argparse.Namespace, argv: Sequence[str]) -> ParetoFile:
 
     outcome = pareto_study.run_pareto_study(speeds, seeds, settings, config, arguments.processes,
                                             not arguments.no_progress, not arguments.no_single_objective, save, _log,
-                                            arguments.pool, known_runs)
+                                            arguments.pool, known_runs, arguments.scores, _concurrent_runs(arguments))
     save(outcome)
     study_figures.fronts_figure(outcome.fronts, output, optima, pareto.reference)
     study_figures.hypervolume_figure(outcome.fronts, output)
@@ -584,6 +618,9 @@ def build_parser() -> argparse.ArgumentParser:
                         help=f"stop after this many generations without improvement; default {DEFAULT_GA.patience}")
     parser.add_argument("--processes", type=int, help="evaluation processes (default: all cores; 1: serial)")
     parser.add_argument("--checkpoint-dir", type=Path, help="GA checkpoints, to resume a killed sweep")
+    parser.add_argument("--concurrent-runs", type=int, choices=range(1, 9), metavar="N",
+                        help=f"GA and front runs at a time on the worker pool (default {CONCURRENT_RUNS}; 1 without a "
+                             "pool); the results do not depend on it")
     parser.add_argument("--no-progress", action="store_true", help="no per-generation progress bar")
     parser.add_argument("--paper-setting", action="store_true",
                         help="the paper's literal reading: pseudoinverse split (not physically consistent), only the "
@@ -607,6 +644,7 @@ def main(argv: list[str] | None = None) -> int:
     started = time.perf_counter()
     with open_worker_pool(arguments.processes) as pool:
         arguments.pool = pool  # every GA run of every study evaluates on these workers
+        arguments.scores = ScoreBook(pool)  # each genome once per speed, whichever run asks
         arguments.ga_runs = {}  # the sweep's runs by pareto_study.ga_run_key, for the pareto study to reuse
         for name in names:
             start = time.perf_counter()
