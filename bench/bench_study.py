@@ -3,8 +3,9 @@
 Runs a reduced study (``studies sweep surface pareto``, default 2 speeds and 30 generations)
 with ``--concurrent-runs 1`` (one run at a time, as before) and with the default (two runs at
 a time), alternating, and prints for each: wall time, CPU time of the whole process tree
-(user + system, the study's process and its pool workers), the cores it obtained (CPU / wall), and the evaluations the runs asked for
-against those computed (the rest repeats or shared between the runs at one speed).  The two
+(user + system, the study's process and its pool workers), the cores it obtained (CPU /
+wall), and the evaluations the runs asked for against those computed (the rest repeats or
+shared between the runs at one speed).  The two
 must write the same results (sweep, surface and pareto JSON, bar wall times): checked.
 
     source scripts/env.sh && python bench/bench_study.py [--speeds-kmh 0.75 1.5] [--generations 30] [--rounds 1]

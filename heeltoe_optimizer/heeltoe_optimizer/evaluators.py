@@ -313,9 +313,10 @@ class DaskEvaluator(ClosedOnExit):
     worker (float arrays; each task returns one float array): a task per vector would cost
     Dask's per-task overhead (a scheduler round trip: 8-45 ms per batch on this 2-core machine
     under load, against about 1 ms for a ``WorkerPool``) per evaluation of a few milliseconds.
-    The worker count is asked for at most every ``WORKER_COUNT_AGE_S``.  With ``lean_workers`` (the default) every worker is made lean first (``lean_dask_worker``:
-    no sampling profiler, no eager malloc trimming), which otherwise cost it about a quarter
-    more CPU per evaluation than a pool worker (bench/bench_parallel.py).
+    The worker count is asked for at most every ``WORKER_COUNT_AGE_S``.  With ``lean_workers``
+    (the default) every worker is made lean first (``lean_dask_worker``: no sampling profiler,
+    no eager malloc trimming), which otherwise cost it about a quarter more CPU per evaluation
+    than a pool worker (bench/bench_parallel.py).
     """
 
     def __init__(self, fitness: FitnessFunction, scheduler: Any, chunks_per_worker: int = 1,
