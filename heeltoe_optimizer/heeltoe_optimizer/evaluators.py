@@ -7,16 +7,24 @@ ROS service loop, a process pool or a Dask cluster plug in alike.  The per-vecto
 fitness handed to the pool and Dask evaluators must be picklable (a top-level
 function, or an instance of a top-level class holding frozen settings) and pure:
 the same vector always gives the same value, so every evaluator gives the same
-GA run for the same seed.
+GA run for the same seed.  That purity also lets ``MemoisedEvaluator`` answer a vector
+asked for again from memory: the GA asks again for about 4 % of its genomes (children equal to
+a parent: crossover of two copies, a mutation that moved no gene), identical by the bytes.
 """
 
 from __future__ import annotations
 
 import contextlib
+import ctypes
+import math
 import multiprocessing
 import os
 import pickle
+import sys
+import threading
+import time
 from collections.abc import Callable, Sequence
+from concurrent.futures import Future
 from typing import Any
 
 import numpy as np
@@ -57,6 +65,82 @@ class SerialEvaluator(ClosedOnExit):
         return [plain_fitness(self.fitness(vector)) for vector in vectors]
 
 
+def vector_key(vector: Sequence[float]) -> bytes:
+    """A vector's identity for memoising: its exact float64 bytes (two vectors share a key only
+    if every gene is the same double; 0.0 and -0.0 differ, which only costs a repeat)."""
+    return np.asarray(vector, dtype=np.float64).tobytes()
+
+
+class MemoisedEvaluator:
+    """A batch evaluator that sends each distinct vector (``vector_key``) to ``evaluator`` once
+    and answers every later request for it with the value it gave (the fitness is pure, so
+    this is the value a new evaluation would give, to the bit).
+
+    A vector's first occurrence in a batch is sent, in batch order; repeats within a batch and
+    of earlier batches are not.  Thread-safe: a vector that another thread's batch is being
+    evaluated for waits for that value instead of being sent again.  ``requested`` and
+    ``computed`` count the vectors asked for and those sent to ``evaluator``.
+    """
+
+    memoised = True
+    """Marks an evaluator that already memoises (``memoised`` leaves it as it is)."""
+
+    def __init__(self, evaluator: BatchEvaluator) -> None:
+        self.evaluator = evaluator
+        self.requested = 0
+        self.computed = 0
+        self._values: dict[bytes, Fitness] = {}
+        self._pending: dict[bytes, Future[Fitness]] = {}
+        self._lock = threading.Lock()
+
+    def __call__(self, vectors: list[list[float]]) -> list[Fitness]:
+        return self.evaluate(vectors)[0]
+
+    def evaluate(self, vectors: list[list[float]]) -> tuple[list[Fitness], int]:
+        """The value of each vector and how many of them this call sent to be evaluated."""
+        keys = [vector_key(vector) for vector in vectors]
+        answers: list[Fitness | Future[Fitness]] = []
+        mine: dict[bytes, tuple[list[float], Future[Fitness]]] = {}
+        with self._lock:
+            self.requested += len(vectors)
+            for key, vector in zip(keys, vectors):
+                if key in self._values:
+                    answers.append(self._values[key])
+                    continue
+                if key not in self._pending:
+                    self._pending[key] = Future()
+                    mine[key] = (vector, self._pending[key])
+                answers.append(self._pending[key])
+            self.computed += len(mine)
+        if mine:
+            self._compute(mine)
+        return [answer.result() if isinstance(answer, Future) else answer for answer in answers], len(mine)
+
+    def _compute(self, mine: dict[bytes, tuple[list[float], Future[Fitness]]]) -> None:
+        """Evaluate the vectors of ``mine`` as one batch and publish their values (or the error)."""
+        try:
+            values = list(self.evaluator([vector for vector, _ in mine.values()]))
+            if len(values) != len(mine):
+                raise ValueError(f"evaluator returned {len(values)} values for {len(mine)} vectors")
+        except BaseException as error:  # every waiter sees the failure, none waits for ever
+            with self._lock:
+                for key, (_, future) in mine.items():
+                    del self._pending[key]
+                    future.set_exception(error)
+            raise
+        with self._lock:
+            for (key, (_, future)), value in zip(mine.items(), values):
+                self._values[key] = value
+                del self._pending[key]
+                future.set_result(value)
+
+
+def memoised(evaluator: BatchEvaluator) -> BatchEvaluator:
+    """``evaluator`` answering repeated vectors from memory (``MemoisedEvaluator``), unless it
+    already does (``memoised`` attribute)."""
+    return evaluator if getattr(evaluator, "memoised", False) else MemoisedEvaluator(evaluator)
+
+
 def _chunks(vectors: list[list[float]], count: int) -> list[np.ndarray]:
     """``vectors`` as ``count`` interleaved (vectors[k::count]) float arrays (rows, genes): cheap
     (unplannable) and costly genomes spread alike over the chunks, so the workers finish together."""
@@ -95,15 +179,18 @@ class WorkerPool(ClosedOnExit):
     per worker (interleaved chunks of the vectors as a float array) and comes back as one
     float array per task.  A fitness is pickled once per evaluator and sent with each task
     (a few hundred bytes: settings, never the robot model, which each worker loads itself);
-    a worker unpickles it once and calls its ``warm_up()`` if it has one.  A fitness a
-    worker cannot load (e.g. defined in a module the workers cannot import) raises
-    ``WorkerLoadError`` instead of hanging the pool.  Use as a context manager, or call
-    ``close()``.
+    a worker unpickles it once and calls its ``warm_up()`` if it has one, and keeps the last
+    ``WORKER_FITNESSES`` it loaded (runs evaluating in turn, e.g. concurrently from several
+    threads, do not load theirs again).  A fitness a worker cannot load (e.g. defined in a
+    module the workers cannot import) raises ``WorkerLoadError`` instead of hanging the pool.
+    Batches may come from several threads at once; a thread waiting for a batch when the pool
+    is terminated gets ``WorkerPoolStopped``.  Use as a context manager, or call ``close()``.
     """
 
     def __init__(self, processes: int | None = None) -> None:
         self.processes = processes or os.cpu_count() or 1
         self._pool: Any = None
+        self._lock = threading.Lock()
 
     def evaluator(self, fitness: FitnessFunction) -> PoolEvaluator:
         """A batch evaluator of ``fitness`` on these workers (closing it leaves them running)."""
@@ -111,13 +198,20 @@ class WorkerPool(ClosedOnExit):
 
     def map_chunks(self, payload: bytes, chunks: list[np.ndarray]) -> list[np.ndarray]:
         """Each chunk's fitness array, by the fitness pickled as ``payload``; one task per chunk."""
-        if self._pool is None:
-            methods = multiprocessing.get_all_start_methods()
-            context = multiprocessing.get_context("forkserver" if "forkserver" in methods else "spawn")
-            self._pool = context.Pool(self.processes, initializer=_load_worker_fitness, initargs=(payload,))
-        values: list[np.ndarray] = self._pool.starmap(_evaluate_in_worker, [(payload, chunk) for chunk in chunks],
-                                                      chunksize=1)
-        return values
+        with self._lock:
+            if self._pool is None:
+                methods = multiprocessing.get_all_start_methods()
+                context = multiprocessing.get_context("forkserver" if "forkserver" in methods else "spawn")
+                self._pool = context.Pool(self.processes, initializer=_load_worker_fitness, initargs=(payload,))
+            pool = self._pool
+        result = pool.starmap_async(_evaluate_in_worker, [(payload, chunk) for chunk in chunks], chunksize=1)
+        while True:  # a terminated pool never answers: notice it instead of waiting for ever
+            try:
+                values: list[np.ndarray] = result.get(timeout=_STOP_POLL_S)
+                return values
+            except multiprocessing.TimeoutError:
+                if self._pool is not pool and not result.ready():
+                    raise WorkerPoolStopped("the worker pool was stopped while a batch was out") from None
 
     def close(self) -> None:
         """Stop the worker processes once their tasks are done."""
@@ -166,31 +260,47 @@ class WorkerLoadError(RuntimeError):
     """A pool worker could not load the fitness function."""
 
 
-_worker_payload = b""
-_worker_fitness: FitnessFunction | None = None
+class WorkerPoolStopped(RuntimeError):
+    """The pool was terminated while a batch was being evaluated."""
+
+
+_STOP_POLL_S = 0.5
+"""How often a thread waiting for a batch checks that its pool still runs (s)."""
+WORKER_FITNESSES = 8
+"""Fitness functions a pool worker keeps loaded, the most recently used."""
+_worker_fitnesses: dict[bytes, FitnessFunction] = {}
+"""A worker's loaded fitness functions by their pickle, least recently used first."""
 _worker_load_failure = ""
 
 
 def _load_worker_fitness(payload: bytes) -> None:
-    """Unpickle and warm up the fitness of ``payload`` unless it is the one loaded (also the pool's
+    """Unpickle and warm up the fitness of ``payload`` unless it is loaded (also the pool's
     initializer, with the first batch's fitness); remember why if that fails."""
-    global _worker_payload, _worker_fitness, _worker_load_failure
-    if payload == _worker_payload:
+    global _worker_load_failure
+    if payload in _worker_fitnesses:
+        _worker_fitnesses[payload] = _worker_fitnesses.pop(payload)  # now the most recent
         return
-    _worker_payload, _worker_fitness = payload, None
     try:
-        _worker_fitness = pickle.loads(payload)
+        fitness = pickle.loads(payload)
     except Exception as error:  # any import or unpickling failure: reported per task below
         _worker_load_failure = f"{type(error).__name__}: {error}"
         return
-    warm_up(_worker_fitness)
+    warm_up(fitness)
+    _worker_fitnesses[payload] = fitness
+    while len(_worker_fitnesses) > WORKER_FITNESSES:
+        del _worker_fitnesses[next(iter(_worker_fitnesses))]
 
 
 def _evaluate_in_worker(payload: bytes, rows: np.ndarray) -> np.ndarray:
     _load_worker_fitness(payload)
-    if _worker_fitness is None:
+    fitness = _worker_fitnesses.get(payload)
+    if fitness is None:
         raise WorkerLoadError(f"a pool worker could not load the fitness function ({_worker_load_failure})")
-    return _evaluate_rows(rows, _worker_fitness)
+    return _evaluate_rows(rows, fitness)
+
+
+WORKER_COUNT_AGE_S = 10.0
+"""How long a ``DaskEvaluator`` trusts its count of the cluster's workers (s)."""
 
 
 class DaskEvaluator(ClosedOnExit):
@@ -201,10 +311,16 @@ class DaskEvaluator(ClosedOnExit):
     The fitness is sent to every worker once (scattered, broadcast) and warmed up there
     (``warm_up``), and a batch goes out as ``chunks_per_worker`` interleaved chunks per
     worker (float arrays; each task returns one float array): a task per vector would cost
-    Dask's per-task overhead (about a millisecond) per evaluation of about the same duration.
+    Dask's per-task overhead (a scheduler round trip: 8-45 ms per batch on this 2-core machine
+    under load, against about 1 ms for a ``WorkerPool``) per evaluation of a few milliseconds.
+    The worker count is asked for at most every ``WORKER_COUNT_AGE_S``.  With ``lean_workers``
+    (the default) every worker is made lean first (``lean_dask_worker``: no sampling profiler,
+    no eager malloc trimming), which otherwise cost it about a quarter more CPU per evaluation
+    than a pool worker (bench/bench_parallel.py).
     """
 
-    def __init__(self, fitness: FitnessFunction, scheduler: Any, chunks_per_worker: int = 1) -> None:
+    def __init__(self, fitness: FitnessFunction, scheduler: Any, chunks_per_worker: int = 1,
+                 lean_workers: bool = True) -> None:
         from distributed import Client
 
         self.fitness = fitness
@@ -212,14 +328,24 @@ class DaskEvaluator(ClosedOnExit):
         self._owns_client = isinstance(scheduler, str)
         # distributed ships py.typed, but Client.__init__ has no annotations:
         self.client = Client(scheduler) if self._owns_client else scheduler  # type: ignore[no-untyped-call]
+        if lean_workers:
+            self.client.run(lean_dask_worker)
         self._fitness_future = self.client.scatter(fitness, broadcast=True, hash=False)
         self.client.run(warm_up, fitness)
+        self._worker_count, self._counted_at = 1, -math.inf
+
+    def _workers(self) -> int:
+        """The cluster's worker count, asked of the scheduler at most every ``WORKER_COUNT_AGE_S``
+        (a round trip, about 4 ms here, that every batch paid)."""
+        if time.monotonic() - self._counted_at > WORKER_COUNT_AGE_S:
+            self._worker_count = max(1, len(self.client.scheduler_info().get("workers", {})))
+            self._counted_at = time.monotonic()
+        return self._worker_count
 
     def __call__(self, vectors: list[list[float]]) -> list[Fitness]:
         if not vectors:
             return []
-        workers = max(1, len(self.client.scheduler_info().get("workers", {})))
-        chunks = _chunks(vectors, self.chunks_per_worker * workers)
+        chunks = _chunks(vectors, self.chunks_per_worker * self._workers())
         futures = self.client.map(_evaluate_rows, chunks, fitness=self._fitness_future, pure=False)
         return _interleaved(self.client.gather(futures), len(vectors))
 
@@ -227,6 +353,37 @@ class DaskEvaluator(ClosedOnExit):
         """Close the client if this evaluator opened it (after an exception too)."""
         if self._owns_client:
             self.client.close()
+
+
+M_TRIM_THRESHOLD = -1
+M_MMAP_THRESHOLD = -3
+"""glibc ``mallopt`` parameters (malloc.h)."""
+LEAN_MMAP_THRESHOLD = 32 * 2**20
+LEAN_TRIM_THRESHOLD = 2 * LEAN_MMAP_THRESHOLD
+"""Where glibc's own adaptive thresholds end up in a long-running 64-bit process (bytes)."""
+
+
+def lean_dask_worker(dask_worker: Any) -> None:
+    """Make a Dask worker process spend its CPU on evaluations (``client.run`` passes the worker).
+
+    Stops its sampling profiler (a stack sample of the running task every 10 ms, kept for the
+    dashboard) and undoes its nanny's eager memory trimming: workers start with
+    ``MALLOC_TRIM_THRESHOLD_=65536``, which also fixes glibc's mmap threshold at 128 kB, so the
+    evaluation's short-lived numpy arrays go back to the kernel and fault in again (about 1 ms
+    of system CPU per evaluation, none in a pool worker).  The thresholds are set where glibc's
+    adaptive ones settle by themselves (``LEAN_*``); other C libraries are left alone.
+    """
+    for name in ("profile", "profile-cycle"):
+        callback = dask_worker.periodic_callbacks.pop(name, None)
+        if callback is not None:
+            callback.stop()
+    if sys.platform.startswith("linux"):
+        try:
+            libc = ctypes.CDLL("libc.so.6")
+        except OSError:  # not glibc (e.g. musl): nothing to undo
+            return
+        libc.mallopt(M_MMAP_THRESHOLD, LEAN_MMAP_THRESHOLD)
+        libc.mallopt(M_TRIM_THRESHOLD, LEAN_TRIM_THRESHOLD)
 
 
 def open_evaluator(
