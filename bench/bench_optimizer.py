@@ -10,6 +10,9 @@ split, the paper's penalties); and the evaluations per second of a batch of rand
 and of plannable ones, serial, on a process pool and on a Dask LocalCluster of as many
 worker processes.  Targets (issue 17): full evaluation <= 1.0 ms and no slower than the
 Pinocchio loop; pool and Dask >= 1.8x serial on plannable genomes with 2 workers.
+Each stage also shows its minor page faults per call: the process keeps its freed heap
+memory, as the evaluators make their processes do (``process_memory``; ``--default-malloc``
+leaves malloc's defaults, under which every evaluation faults its arrays' pages in afresh).
 
     PYTHONPATH=heeltoe_planner:heeltoe_dynamics:heeltoe_optimizer \\
         .venv/bin/python bench/bench_optimizer.py
@@ -27,10 +30,12 @@ import contextlib
 import dataclasses
 import math
 import random
+import resource
 import statistics
 import time
 from collections.abc import Callable
 
+from heeltoe_dynamics import compiled_planning
 from heeltoe_dynamics.contacts import Split
 from heeltoe_dynamics.dynamics import compute_dynamics
 from heeltoe_optimizer.evaluation import (
@@ -42,6 +47,7 @@ from heeltoe_optimizer.evaluation import (
     score_motion,
 )
 from heeltoe_optimizer.evaluators import DaskEvaluator, PoolEvaluator, SerialEvaluator
+from heeltoe_optimizer.process_memory import retain_freed_memory
 from heeltoe_optimizer.search_space import TABLE5_BOUNDS, decode, repair_hip_order
 from heeltoe_planner.errors import GaitPlanningError
 from heeltoe_planner.gait import plan_cycle
@@ -51,21 +57,27 @@ from heeltoe_testing.pinocchio_reference import PinocchioReference
 TABLE3_GENOME = (0.4, 0.15, 0.1, 0.87, 0.9, math.radians(10), math.radians(10), 0.0)
 
 
-def _interleaved_ms(actions: dict[str, Callable[[], object]], repeats: int) -> dict[str, tuple[float, float, float]]:
-    """(min, median) wall ms and median CPU ms (this process's, so not the time other
-    processes held the core) of each action, timed in turn ``repeats`` times after one
-    warm-up each (generated code loaded, caches filled), so load on the machine hits all alike."""
+def _interleaved_ms(actions: dict[str, Callable[[], object]], repeats: int
+                    ) -> dict[str, tuple[float, float, float, float]]:
+    """(min, median) wall ms, median CPU ms (this process's, so not the time other
+    processes held the core) and mean minor page faults of each action, timed in turn
+    ``repeats`` times after one warm-up each (generated code loaded, caches filled), so load
+    on the machine hits all alike."""
     for action in actions.values():
         action()
     times: dict[str, list[float]] = {name: [] for name in actions}
     cpu: dict[str, list[float]] = {name: [] for name in actions}
+    faults = dict.fromkeys(actions, 0)
     for _ in range(repeats):
         for name, action in actions.items():
+            start_faults = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
             start, start_cpu = time.perf_counter(), time.process_time()
             action()
             times[name].append(time.perf_counter() - start)
             cpu[name].append(time.process_time() - start_cpu)
-    return {name: (1e3 * min(values), 1e3 * statistics.median(values), 1e3 * statistics.median(cpu[name]))
+            faults[name] += resource.getrusage(resource.RUSAGE_SELF).ru_minflt - start_faults
+    return {name: (1e3 * min(values), 1e3 * statistics.median(values), 1e3 * statistics.median(cpu[name]),
+                   faults[name] / repeats)
             for name, values in times.items()}
 
 
@@ -148,7 +160,10 @@ def main() -> None:
     parser.add_argument("--rounds", type=int, default=5, help="interleaved throughput rounds")
     parser.add_argument("--no-dask", action="store_true", help="leave out the Dask LocalCluster")
     parser.add_argument("--no-throughput", action="store_true", help="only the single-evaluation figures")
+    parser.add_argument("--default-malloc", action="store_true",
+                        help="leave malloc's thresholds alone (the evaluators set them: process_memory)")
     args = parser.parse_args()
+    retained = False if args.default_malloc else retain_freed_memory()
 
     base = dataclasses.replace(GaitParameters(), sample_rate=args.sample_rate)
     settings = EvaluationSettings(split=args.split, base=base)
@@ -161,6 +176,7 @@ def main() -> None:
     dynamics = compute_dynamics(cycle, split=args.split)
     times = _interleaved_ms({
         "plan": lambda: plan_cycle(params, model),
+        "compiled plan": lambda: compiled_planning.plan_cycle(params, model),
         "dynamics": lambda: compute_dynamics(cycle, split=args.split),
         "checks": lambda: score_motion(params, model, cycle.q, cycle.qd, dynamics.tau, dynamics.zmp_kinematic,
                                        dynamics.support_interval, dynamics.feasible, dynamics.reason, settings,
@@ -171,14 +187,15 @@ def main() -> None:
     print(f"Table 3 gait at 1 km/h, {params.sample_count} samples ({args.sample_rate:g} Hz), split {args.split}, "
           f"{args.repeats} interleaved runs on one core (load average {os.getloadavg()[0]:.2f}): wall min / median, "
           f"CPU median (the process's own time: on a loaded machine the fairer figure), each median's ratio to "
-          f"the Pinocchio RNEA loop's:")
-    for name, label in (("plan", "plan_cycle"), ("dynamics", "compute_dynamics"),
-                        ("checks", "objectives + checks"), ("full", "full evaluation"),
-                        ("pinocchio", "Pinocchio RNEA loop")):
-        low, wall, cpu = times[name]
+          f"the Pinocchio RNEA loop's, minor page faults per call; freed heap memory "
+          f"{'retained (process_memory, as the evaluators do)' if retained else 'returned (malloc defaults)'}:")
+    for name, label in (("plan", "plan_cycle (numpy)"), ("compiled plan", "plan_cycle (compiled)"),
+                        ("dynamics", "compute_dynamics"), ("checks", "objectives + checks"),
+                        ("full", "full evaluation"), ("pinocchio", "Pinocchio RNEA loop")):
+        low, wall, cpu, faults = times[name]
         print(f"  {label:<22}{low:7.3f} / {wall:7.3f} ms wall (x{wall / times['pinocchio'][1]:.2f}), "
-              f"{cpu:7.3f} ms CPU (x{cpu / times['pinocchio'][2]:.2f})")
-    full, pinocchio = times["full"][1:], times["pinocchio"][1:]
+              f"{cpu:7.3f} ms CPU (x{cpu / times['pinocchio'][2]:.2f}), {faults:6.1f} faults")
+    full, pinocchio = times["full"][1:3], times["pinocchio"][1:3]
     print(f"  full evaluation / Pinocchio RNEA loop (inverse dynamics alone) = {full[0] / pinocchio[0]:.2f} wall, "
           f"{full[1] / pinocchio[1]:.2f} CPU (target <= 1.00; median {full[0]:.3f} ms wall, {full[1]:.3f} ms CPU, "
           f"target <= 1.0 ms)")

@@ -21,6 +21,7 @@ from typing import Any
 
 import numpy as np
 
+from heeltoe_optimizer.process_memory import retain_freed_memory
 from heeltoe_ros.choices import Choice
 from heeltoe_ros.closing import ClosedOnExit
 
@@ -48,10 +49,12 @@ def plain_fitness(value: Any) -> Fitness:
 
 
 class SerialEvaluator(ClosedOnExit):
-    """Evaluates the vectors one after the other in this process."""
+    """Evaluates the vectors one after the other in this process (which keeps its freed
+    heap memory from then on: ``process_memory``)."""
 
     def __init__(self, fitness: FitnessFunction) -> None:
         self.fitness = fitness
+        retain_freed_memory()
 
     def __call__(self, vectors: list[list[float]]) -> list[Fitness]:
         return [plain_fitness(self.fitness(vector)) for vector in vectors]
@@ -79,7 +82,9 @@ def _evaluate_rows(rows: np.ndarray, fitness: FitnessFunction) -> np.ndarray:
 
 def warm_up(fitness: FitnessFunction) -> None:
     """Call ``fitness.warm_up()`` if it has one (e.g. ``GaitFitness``: load the robot model and
-    the compiled kernels once, so a worker's first batch does not pay for them)."""
+    the compiled kernels once, so a worker's first batch does not pay for them), after making
+    the worker process keep its freed heap memory (``process_memory``)."""
+    retain_freed_memory()
     method = getattr(fitness, "warm_up", None)
     if callable(method):
         method()
