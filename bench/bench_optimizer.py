@@ -47,11 +47,11 @@ from heeltoe_optimizer.evaluation import (
     score_motion,
 )
 from heeltoe_optimizer.evaluators import DaskEvaluator, PoolEvaluator, SerialEvaluator
-from heeltoe_optimizer.process_memory import retain_freed_memory
 from heeltoe_optimizer.search_space import TABLE5_BOUNDS, decode, repair_hip_order
 from heeltoe_planner.errors import GaitPlanningError
 from heeltoe_planner.gait import plan_cycle
 from heeltoe_planner.gait_parameters import GaitParameters
+from heeltoe_ros.process_memory import retain_freed_memory
 from heeltoe_testing.pinocchio_reference import PinocchioReference
 
 TABLE3_GENOME = (0.4, 0.15, 0.1, 0.87, 0.9, math.radians(10), math.radians(10), 0.0)

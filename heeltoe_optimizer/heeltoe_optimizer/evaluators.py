@@ -29,9 +29,9 @@ from typing import Any
 
 import numpy as np
 
-from heeltoe_optimizer.process_memory import retain_freed_memory
 from heeltoe_ros.choices import Choice
 from heeltoe_ros.closing import ClosedOnExit
+from heeltoe_ros.process_memory import retain_freed_memory
 
 
 class EvaluationMode(Choice):

@@ -8,12 +8,12 @@ import sys
 
 import pytest
 
-from heeltoe_optimizer.process_memory import retain_freed_memory
+from heeltoe_ros.process_memory import retain_freed_memory
 
 _CHILD = """
 import json, resource
 from heeltoe_optimizer.evaluation import EvaluationSettings, cached_model, evaluate_gait
-from heeltoe_optimizer.process_memory import retain_freed_memory
+from heeltoe_ros.process_memory import retain_freed_memory
 from heeltoe_optimizer.search_space import TABLE3_GENOME, decode
 
 settings = EvaluationSettings()

@@ -70,6 +70,7 @@ from heeltoe_planner.ros.messages import (
 from heeltoe_ros.choices import choice_list
 from heeltoe_ros.node_main import run_node
 from heeltoe_ros.node_parameters import NodeSettings, ParameterSpec
+from heeltoe_ros.process_memory import retain_freed_memory
 from heeltoe_ros.qos import LATEST_PLAN_QOS, ROBOT_DESCRIPTION_QOS, SAMPLE_QOS
 from heeltoe_ros.ros_time import time_from_nanoseconds
 
@@ -320,6 +321,7 @@ class DynamicsNode(Node):
 
 
 def main(args: list[str] | None = None) -> int:
+    retain_freed_memory()  # each request allocates MBs of arrays: no fresh pages each time
     return run_node("dynamics_node", DynamicsNode, args, (RobotModelError,), threads=2)
 
 

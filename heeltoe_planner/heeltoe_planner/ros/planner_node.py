@@ -25,6 +25,7 @@ from heeltoe_planner.robot_model import RobotModelError, load_robot_model
 from heeltoe_planner.ros.messages import cycle_to_message, cycle_to_sampled_message, parameters_from_message
 from heeltoe_ros.node_main import run_node
 from heeltoe_ros.node_parameters import NodeSettings, ParameterError, ParameterSpec
+from heeltoe_ros.process_memory import retain_freed_memory
 from heeltoe_ros.qos import LATEST_PLAN_QOS
 
 
@@ -187,6 +188,7 @@ class PlannerNode(Node):
 
 
 def main(args: list[str] | None = None) -> int:
+    retain_freed_memory()  # a batch of plans allocates MBs per request: no fresh pages each time
     return run_node("planner_node", PlannerNode, args, (RobotModelError,))
 
 

@@ -8,7 +8,8 @@ touch: hundreds per evaluation, a millisecond or more of an evaluation of about 
 (issue 17).  ``retain_freed_memory`` raises both thresholds, so after the first evaluation
 the blocks come from memory the process already holds; the process then keeps up to its
 peak heap (tens of MB for the optimiser).  It changes where arrays live, never a number.
-Elsewhere than glibc it does nothing.
+Elsewhere than glibc it does nothing.  Every evaluating process sets it: the optimiser's
+evaluators (serial, pool and Dask workers) and the service loop's planner and dynamics nodes.
 """
 
 from __future__ import annotations
