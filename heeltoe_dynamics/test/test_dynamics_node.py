@@ -10,7 +10,6 @@ import pytest
 from geometry_msgs.msg import PointStamped, WrenchStamped
 from rcl_interfaces.srv import SetParameters
 from rclpy.parameter import Parameter
-from rclpy.qos import QoSProfile
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 from visualization_msgs.msg import MarkerArray
@@ -22,6 +21,7 @@ from heeltoe_planner.gait_parameters import GaitParameters
 from heeltoe_planner.robot_model import JOINT_NAMES, default_urdf_path, load_robot_model
 from heeltoe_planner.ros.messages import cycle_to_sampled_message, parameters_to_message
 from heeltoe_ros.qos import ROBOT_DESCRIPTION_QOS
+from heeltoe_testing.default_subscriber import DefaultSubscriber
 
 TOPICS = {"/joint_states": JointState, "/right_foot_wrench": WrenchStamped, "/left_foot_wrench": WrenchStamped,
           "/zmp": PointStamped, "/zmp_kinematic": PointStamped}
@@ -33,26 +33,22 @@ def dynamics(shared_node):
     return shared_node("heeltoe_dynamics", "dynamics_node", services=["/compute_dynamics"])
 
 
-DEFAULT_QOS = QoSProfile(depth=10)
-"""rclpy's default subscription (reliable, volatile, keep last 10), as a plain ``ros2 topic echo`` of a
-reliable topic subscribes."""
-
-
-def receive_a_plan(ros_node, call_service, spin_until, topics, params):
-    """Subscribe to ``topics`` at default QoS, plan ``params``; every message received per topic."""
-    received = {topic: [] for topic in topics}
+def receive_a_plan(ros_node, call_service, spin_until, topics, params, directory):
+    """Subscribe to ``topics`` at default QoS from a process of their own, plan ``params``;
+    every message received per topic."""
     kinds = {**TOPICS, "/walk_markers": MarkerArray}
-    subscriptions = [ros_node.create_subscription(kinds[topic], topic, received[topic].append, DEFAULT_QOS)
-                     for topic in topics]
-    assert spin_until(lambda: all(ros_node.count_publishers(t) for t in topics), 10)
-    spin_until(lambda: False, 0.5)  # the publishers match the new subscriptions
-    response = call_service(PlanGait, "/plan_gait", PlanGait.Request(parameters=parameters_to_message(params)))
-    assert response.success, response.message
-    spin_until(lambda: all(len(v) >= params.sample_count for v in received.values()), 60)
-    spin_until(lambda: False, 0.5)  # nothing more arrives
-    for subscription in subscriptions:
-        ros_node.destroy_subscription(subscription)
-    return received
+    subscriber = DefaultSubscriber({topic: kinds[topic] for topic in topics}, directory)
+    try:
+        assert spin_until(lambda: subscriber.subscribed(ros_node) and all(ros_node.count_publishers(t) for t in topics),
+                          20)
+        spin_until(lambda: False, 0.5)  # the publishers match the new subscriptions
+        response = call_service(PlanGait, "/plan_gait", PlanGait.Request(parameters=parameters_to_message(params)))
+        assert response.success, response.message
+        spin_until(lambda: all(subscriber.count(t) >= params.sample_count for t in topics), 60)
+        spin_until(lambda: False, 0.5)  # nothing more arrives
+    finally:
+        subscriber.stop()
+    return {topic: subscriber.messages(topic) for topic in topics}
 
 
 def ros_nanoseconds(message) -> int:
@@ -73,7 +69,8 @@ of real time it lost 11 consecutive samples of 480).  At 20 messages per second 
 
 
 @pytest.mark.slow  # two slowed-down playbacks
-def test_a_default_subscriber_receives_every_sample_in_ros_time(start_node, ros_node, call_service, spin_until):
+def test_a_default_subscriber_receives_every_sample_in_ros_time(start_node, ros_node, call_service, spin_until,
+                                                                tmp_path):
     node = start_node("heeltoe_dynamics", "dynamics_node", services=["/compute_dynamics"],
                       parameters={"playback_rate": PLAYBACK_RATE})
     start_node("heeltoe_planner", "planner_node", services=["/plan_gait"],
@@ -81,7 +78,8 @@ def test_a_default_subscriber_receives_every_sample_in_ros_time(start_node, ros_
     params = GaitParameters(speed=2.0 / 3.6, sample_rate=SAMPLE_RATE)
     count = params.sample_count
     requested = ros_node.get_clock().now().nanoseconds
-    received = receive_a_plan(ros_node, call_service, spin_until, [*TOPICS, "/walk_markers"], params)
+    received = receive_a_plan(ros_node, call_service, spin_until, [*TOPICS, "/walk_markers"], params,
+                              tmp_path / "first")
     assert node.process.poll() is None
     stamps = np.array([ros_nanoseconds(s) for s in received["/joint_states"]])
     step = np.diff(stamps).min() if len(stamps) > 1 else 0
@@ -97,7 +95,7 @@ def test_a_default_subscriber_receives_every_sample_in_ros_time(start_node, ros_
         np.testing.assert_array_equal([ros_nanoseconds(m) for m in stamped], stamps, err_msg=topic)
 
     # The next plan continues after the last sample: stamps keep increasing from plan to plan.
-    again = receive_a_plan(ros_node, call_service, spin_until, ["/zmp"], params)["/zmp"]
+    again = receive_a_plan(ros_node, call_service, spin_until, ["/zmp"], params, tmp_path / "again")["/zmp"]
     assert len(again) == count and ros_nanoseconds(again[0]) > stamps[-1]
     expected = compute_dynamics(cycle, split="constrained")  # the node's default split (dynamics.yaml)
     states = received["/joint_states"]
@@ -145,7 +143,6 @@ from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from geometry_msgs.msg import PointStamped, WrenchStamped
 from rcl_interfaces.srv import SetParameters
 from rclpy.parameter import Parameter
-from rclpy.qos import QoSProfile
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 from visualization_msgs.msg import MarkerArray
@@ -180,32 +177,36 @@ def start_subscriber_process(mode, tmp_path):
     return process
 
 
-def quiet_for(received: list, seconds: float):
-    """A condition that holds once ``received`` has not grown for ``seconds``."""
-    last = [len(received), time.monotonic()]
+def quiet_for(count, seconds: float):
+    """A condition that holds once ``count()`` has not grown for ``seconds``."""
+    last = [count(), time.monotonic()]
 
     def quiet() -> bool:
-        if len(received) != last[0]:
-            last[:] = [len(received), time.monotonic()]
+        if count() != last[0]:
+            last[:] = [count(), time.monotonic()]
         return time.monotonic() - last[1] >= seconds
     return quiet
 
 
-def plan_and_count(call_service, ros_node, spin_until, params):
-    """Plan ``params`` and count what a default subscriber receives on /joint_states."""
-    received: list = []
-    subscription = ros_node.create_subscription(JointState, "/joint_states", received.append, DEFAULT_QOS)
-    spin_until(lambda: ros_node.count_publishers("/joint_states") > 0, 10)
-    spin_until(lambda: False, 0.5)  # let the publisher match the new subscription
-    # The plan before may still be playing (late, behind a stalled subscriber): its samples are
-    # not this plan's, so count only after half a second without any.
-    assert spin_until(quiet_for(received, 0.5), 60), f"{len(received)} samples and still arriving"
-    received.clear()
-    response = call_service(PlanGait, "/plan_gait", PlanGait.Request(parameters=parameters_to_message(params)))
-    assert response.success, response.message
-    spin_until(lambda: len(received) >= params.sample_count, 30)
-    ros_node.destroy_subscription(subscription)
-    return len(received)
+def plan_and_count(call_service, ros_node, spin_until, params, directory):
+    """Plan ``params`` and count what a default subscriber (a process of its own) receives on /joint_states."""
+    subscriber = DefaultSubscriber({"/joint_states": JointState}, directory)
+    try:
+        assert spin_until(lambda: subscriber.subscribed(ros_node) and ros_node.count_publishers("/joint_states") > 0,
+                          20)
+        spin_until(lambda: False, 0.5)  # let the publisher match the new subscription
+        # The plan before may still be playing (late, behind a stalled subscriber): its samples are
+        # not this plan's, so count only after half a second without any.
+        before = quiet_for(lambda: subscriber.count("/joint_states"), 0.5)
+        assert spin_until(before, 60), f"{subscriber.count('/joint_states')} samples and still arriving"
+        already = subscriber.count("/joint_states")
+        response = call_service(PlanGait, "/plan_gait", PlanGait.Request(parameters=parameters_to_message(params)))
+        assert response.success, response.message
+        spin_until(lambda: subscriber.count("/joint_states") - already >= params.sample_count, 30)
+        spin_until(lambda: False, 0.5)  # nothing more arrives
+    finally:
+        subscriber.stop()
+    return subscriber.count("/joint_states") - already
 
 
 @pytest.mark.slow  # 25 plans behind a stalled subscriber, then a counted playback
@@ -236,7 +237,7 @@ def test_a_lagging_or_vanished_subscriber_costs_only_its_own_samples(mode, start
         assert answer.success and answer.computed[0]
         assert set_playback_rate(call_service, PLAYBACK_RATE)
         params = GaitParameters(speed=2.0 / 3.6, sample_rate=SAMPLE_RATE)
-        assert plan_and_count(call_service, ros_node, spin_until, params) == params.sample_count
+        assert plan_and_count(call_service, ros_node, spin_until, params, tmp_path / "counted") == params.sample_count
         assert dynamics.process.poll() is None, dynamics.log()
     finally:
         subscriber.kill()
