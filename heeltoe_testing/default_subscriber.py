@@ -25,6 +25,8 @@ from typing import Any
 
 from rclpy.qos import QoSProfile
 
+from heeltoe_ros.ros_environment import isolated_environment
+
 DEFAULT_QOS = QoSProfile(depth=10)
 """rclpy's default subscription (reliable, volatile, keep last 10), as a plain ``ros2 topic echo``
 of a reliable topic subscribes."""
@@ -75,7 +77,8 @@ class DefaultSubscriber:
         self.process = subprocess.Popen(
             [sys.executable, "-m", "heeltoe_testing.default_subscriber", str(directory),
              *(f"{topic}={_spec(kind)}" for topic, kind in topics.items())],
-            cwd=REPOSITORY, stdout=self.log, stderr=subprocess.STDOUT)
+            cwd=REPOSITORY, stdout=self.log, stderr=subprocess.STDOUT,
+            env=isolated_environment(int(os.environ["ROS_DOMAIN_ID"])))  # the test's domain, on loopback
 
     @property
     def node_name(self) -> str:
