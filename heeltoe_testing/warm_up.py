@@ -107,7 +107,7 @@ class Task:
 
     name: str
     run: Callable[..., None]
-    arguments: tuple[str, ...] = ()
+    arguments: tuple[object, ...] = ()
     needs: tuple[str, ...] = ()
 
 
@@ -144,7 +144,7 @@ def generated_code_cached() -> bool:
     return all(generated_module_path(module).exists() for module in GENERATED_MODULES)
 
 
-def _timed(run: Callable[..., None], *arguments: str) -> tuple[float, float]:
+def _timed(run: Callable[..., None], *arguments: object) -> tuple[float, float]:
     """``run(*arguments)``; the CPU and wall seconds it took in its process."""
     cpu, wall = time.process_time(), time.perf_counter()
     run(*arguments)
