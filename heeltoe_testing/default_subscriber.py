@@ -7,7 +7,10 @@ for longer than a depth-10 queue lasts, and then the test measures its own proce
 the publisher.  The child here does nothing but take messages: rclpy's default
 subscription QoS (reliable, volatile, keep last 10), one callback per message, each
 message's serialized bytes appended to a file per topic (length-prefixed, flushed), which
-the test reads back and deserializes.
+the test reads back and deserializes.  A topic counts as matched once the child's own
+subscription reports a matched publisher (its ``matched`` event, written as a marker file):
+the child being in the test's graph view says nothing of whether the publisher's process
+has discovered it, and a volatile subscriber misses what is published before that.
 
 Child: ``python -m heeltoe_testing.default_subscriber DIRECTORY TOPIC=package.msg:Type ...``
 """
@@ -51,6 +54,10 @@ def _file_name(topic: str) -> str:
     return topic.strip("/").replace("/", "__") + ".bin"
 
 
+def _matched_marker(topic: str) -> str:
+    return _file_name(topic) + ".matched"
+
+
 def _records(path: Path) -> list[bytes]:
     """The complete records of a topic's file (a record being written is left for later)."""
     data = path.read_bytes() if path.exists() else b""
@@ -73,6 +80,7 @@ class DefaultSubscriber:
         directory.mkdir(parents=True, exist_ok=True)
         for topic in topics:
             (directory / _file_name(topic)).unlink(missing_ok=True)
+            (directory / _matched_marker(topic)).unlink(missing_ok=True)
         self.log = open(directory / "default_subscriber.log", "w")  # noqa: SIM115 - closed in stop()
         self.process = subprocess.Popen(
             [sys.executable, "-m", "heeltoe_testing.default_subscriber", str(directory),
@@ -88,6 +96,10 @@ class DefaultSubscriber:
         """Whether the graph, as ``ros_node`` sees it, holds this child's subscription of every topic."""
         return all(any(info.node_name == self.node_name for info in ros_node.get_subscriptions_info_by_topic(topic))
                    for topic in self.topics)
+
+    def matched(self) -> bool:
+        """Whether the child's subscription of every topic has matched a publisher."""
+        return all((self.directory / _matched_marker(topic)).exists() for topic in self.topics)
 
     def count(self, topic: str) -> int:
         """Messages received on ``topic`` so far."""
@@ -114,6 +126,7 @@ class DefaultSubscriber:
 
 def main(arguments: list[str]) -> int:
     import rclpy
+    from rclpy.event_handler import QoSSubscriptionMatchedInfo, SubscriptionEventCallbacks
     from rclpy.executors import ExternalShutdownException
 
     directory, topics = Path(arguments[0]), dict(argument.split("=", 1) for argument in arguments[1:])
@@ -129,8 +142,15 @@ def main(arguments: list[str]) -> int:
             out.flush()
         return write
 
+    def on_matched(topic: str):
+        def mark(status: QoSSubscriptionMatchedInfo) -> None:
+            if status.current_count > 0:
+                (directory / _matched_marker(topic)).touch()
+        return mark
+
     for topic, spec in topics.items():
-        node.create_subscription(_message_type(spec), topic, writer(topic), DEFAULT_QOS, raw=True)
+        node.create_subscription(_message_type(spec), topic, writer(topic), DEFAULT_QOS, raw=True,
+                                 event_callbacks=SubscriptionEventCallbacks(matched=on_matched(topic)))
     print("subscribed", flush=True)
     try:
         rclpy.spin(node)

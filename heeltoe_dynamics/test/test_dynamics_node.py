@@ -39,9 +39,8 @@ def receive_a_plan(ros_node, call_service, spin_until, topics, params, directory
     kinds = {**TOPICS, "/walk_markers": MarkerArray}
     subscriber = DefaultSubscriber({topic: kinds[topic] for topic in topics}, directory)
     try:
-        assert spin_until(lambda: subscriber.subscribed(ros_node) and all(ros_node.count_publishers(t) for t in topics),
-                          20)
-        spin_until(lambda: False, 0.5)  # the publishers match the new subscriptions
+        assert spin_until(lambda: subscriber.subscribed(ros_node) and subscriber.matched(), 20)
+        spin_until(lambda: False, 0.5)  # the publishers' side of the match, which no one here can see
         response = call_service(PlanGait, "/plan_gait", PlanGait.Request(parameters=parameters_to_message(params)))
         assert response.success, response.message
         spin_until(lambda: all(subscriber.count(t) >= params.sample_count for t in topics), 60)
@@ -192,9 +191,8 @@ def plan_and_count(call_service, ros_node, spin_until, params, directory):
     """Plan ``params`` and count what a default subscriber (a process of its own) receives on /joint_states."""
     subscriber = DefaultSubscriber({"/joint_states": JointState}, directory)
     try:
-        assert spin_until(lambda: subscriber.subscribed(ros_node) and ros_node.count_publishers("/joint_states") > 0,
-                          20)
-        spin_until(lambda: False, 0.5)  # let the publisher match the new subscription
+        assert spin_until(lambda: subscriber.subscribed(ros_node) and subscriber.matched(), 20)
+        spin_until(lambda: False, 0.5)  # the publisher's side of the match, which no one here can see
         # The plan before may still be playing (late, behind a stalled subscriber): its samples are
         # not this plan's, so count only after half a second without any.
         before = quiet_for(lambda: subscriber.count("/joint_states"), 0.5)
