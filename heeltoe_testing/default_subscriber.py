@@ -88,15 +88,6 @@ class DefaultSubscriber:
             cwd=REPOSITORY, stdout=self.log, stderr=subprocess.STDOUT,
             env=isolated_environment(int(os.environ["ROS_DOMAIN_ID"])))  # the test's domain, on loopback
 
-    @property
-    def node_name(self) -> str:
-        return f"default_subscriber_{self.process.pid}"
-
-    def subscribed(self, ros_node: Any) -> bool:
-        """Whether the graph, as ``ros_node`` sees it, holds this child's subscription of every topic."""
-        return all(any(info.node_name == self.node_name for info in ros_node.get_subscriptions_info_by_topic(topic))
-                   for topic in self.topics)
-
     def matched(self) -> bool:
         """Whether the child's subscription of every topic has matched a publisher."""
         return all((self.directory / _matched_marker(topic)).exists() for topic in self.topics)

@@ -33,13 +33,13 @@ def dynamics(shared_node):
     return shared_node("heeltoe_dynamics", "dynamics_node", services=["/compute_dynamics"])
 
 
-def receive_a_plan(ros_node, call_service, spin_until, topics, params, directory):
+def receive_a_plan(call_service, spin_until, topics, params, directory):
     """Subscribe to ``topics`` at default QoS from a process of their own, plan ``params``;
     every message received per topic."""
     kinds = {**TOPICS, "/walk_markers": MarkerArray}
     subscriber = DefaultSubscriber({topic: kinds[topic] for topic in topics}, directory)
     try:
-        assert spin_until(lambda: subscriber.subscribed(ros_node) and subscriber.matched(), 20)
+        assert spin_until(subscriber.matched, 20)  # the child is up, subscribed and matched
         spin_until(lambda: False, 0.5)  # the publishers' side of the match, which no one here can see
         response = call_service(PlanGait, "/plan_gait", PlanGait.Request(parameters=parameters_to_message(params)))
         assert response.success, response.message
@@ -77,7 +77,7 @@ def test_a_default_subscriber_receives_every_sample_in_ros_time(start_node, ros_
     params = GaitParameters(speed=2.0 / 3.6, sample_rate=SAMPLE_RATE)
     count = params.sample_count
     requested = ros_node.get_clock().now().nanoseconds
-    received = receive_a_plan(ros_node, call_service, spin_until, [*TOPICS, "/walk_markers"], params,
+    received = receive_a_plan(call_service, spin_until, [*TOPICS, "/walk_markers"], params,
                               tmp_path / "first")
     assert node.process.poll() is None
     stamps = np.array([ros_nanoseconds(s) for s in received["/joint_states"]])
@@ -94,7 +94,7 @@ def test_a_default_subscriber_receives_every_sample_in_ros_time(start_node, ros_
         np.testing.assert_array_equal([ros_nanoseconds(m) for m in stamped], stamps, err_msg=topic)
 
     # The next plan continues after the last sample: stamps keep increasing from plan to plan.
-    again = receive_a_plan(ros_node, call_service, spin_until, ["/zmp"], params, tmp_path / "again")["/zmp"]
+    again = receive_a_plan(call_service, spin_until, ["/zmp"], params, tmp_path / "again")["/zmp"]
     assert len(again) == count and ros_nanoseconds(again[0]) > stamps[-1]
     expected = compute_dynamics(cycle, split="constrained")  # the node's default split (dynamics.yaml)
     states = received["/joint_states"]
@@ -187,11 +187,11 @@ def quiet_for(count, seconds: float):
     return quiet
 
 
-def plan_and_count(call_service, ros_node, spin_until, params, directory):
+def plan_and_count(call_service, spin_until, params, directory):
     """Plan ``params`` and count what a default subscriber (a process of its own) receives on /joint_states."""
     subscriber = DefaultSubscriber({"/joint_states": JointState}, directory)
     try:
-        assert spin_until(lambda: subscriber.subscribed(ros_node) and subscriber.matched(), 20)
+        assert spin_until(subscriber.matched, 20)  # the child is up, subscribed and matched
         spin_until(lambda: False, 0.5)  # the publisher's side of the match, which no one here can see
         # The plan before may still be playing (late, behind a stalled subscriber): its samples are
         # not this plan's, so count only after half a second without any.
@@ -235,7 +235,7 @@ def test_a_lagging_or_vanished_subscriber_costs_only_its_own_samples(mode, start
         assert answer.success and answer.computed[0]
         assert set_playback_rate(call_service, PLAYBACK_RATE)
         params = GaitParameters(speed=2.0 / 3.6, sample_rate=SAMPLE_RATE)
-        assert plan_and_count(call_service, ros_node, spin_until, params, tmp_path / "counted") == params.sample_count
+        assert plan_and_count(call_service, spin_until, params, tmp_path / "counted") == params.sample_count
         assert dynamics.process.poll() is None, dynamics.log()
     finally:
         subscriber.kill()

@@ -376,7 +376,8 @@ class OptimizerNode(Node):
         return self.run_admitted(goal_handle, goal, settings, self.ga_config(goal), result, self.run_goal)
 
     def run_admitted(self, goal_handle, goal: OptimizeGait.Goal, settings: EvaluationSettings,
-                     config: GAConfig | ParetoConfig, result: OptimizeGait.Result, run) -> OptimizeGait.Result:
+                     config: GAConfig | ParetoConfig, result: OptimizeGait.Result,
+                     run: Callable[..., OptimizeGait.Result]) -> OptimizeGait.Result:
         """Admit a goal by the goal policy (its identity, which names its checkpoint, must not be
         running), wait for feedback subscribers, make the checkpoint folder and the service loop (if
         evaluation is ``service_loop``), ``run(goal_handle, goal, settings, config, checkpoint, loop,
