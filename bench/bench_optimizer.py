@@ -8,7 +8,7 @@ on the same samples (inverse dynamics alone); the same full evaluation under the
 (constrained split, realisable constraints) against the previous default (pseudoinverse
 split, the paper's penalties); and the evaluations per second of a batch of random genomes
 and of plannable ones, serial, on a process pool and on a Dask LocalCluster of as many
-worker processes.  Targets (issue 17): full evaluation <= 1.0 ms and no slower than the
+worker processes (``local_dask_cluster``).  Targets (issue 17): full evaluation <= 1.0 ms and no slower than the
 Pinocchio loop; pool and Dask >= 1.8x serial on plannable genomes with 2 workers.
 Each stage also shows its minor page faults per call: the process keeps its freed heap
 memory, as the evaluators make their processes do (``process_memory``; ``--default-malloc``
@@ -46,7 +46,7 @@ from heeltoe_optimizer.evaluation import (
     evaluate_gait,
     score_motion,
 )
-from heeltoe_optimizer.evaluators import DaskEvaluator, PoolEvaluator, SerialEvaluator
+from heeltoe_optimizer.evaluators import DaskEvaluator, PoolEvaluator, SerialEvaluator, local_dask_cluster
 from heeltoe_optimizer.search_space import TABLE5_BOUNDS, decode, repair_hip_order
 from heeltoe_planner.errors import GaitPlanningError
 from heeltoe_planner.gait import plan_cycle
@@ -132,10 +132,9 @@ def _throughput(fitness: GaitFitness, batches: dict[str, list[list[float]]], pro
         evaluators: dict[str, Callable[[list[list[float]]], object]] = {
             "serial": SerialEvaluator(fitness), f"pool of {pool.processes}": pool}
         if with_dask:
-            from distributed import Client, LocalCluster
+            from distributed import Client
 
-            cluster = stack.enter_context(LocalCluster(n_workers=pool.processes, threads_per_worker=1, processes=True,
-                                                       dashboard_address=None))
+            cluster = stack.enter_context(local_dask_cluster(pool.processes))
             client = stack.enter_context(Client(cluster))
             evaluators[f"Dask, {pool.processes} workers"] = stack.enter_context(DaskEvaluator(fitness, client))
         for batch, genomes in batches.items():

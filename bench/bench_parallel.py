@@ -10,8 +10,12 @@ Prints, in one run, with the machine's load average beside each figure:
 - the CPU time the pool's and Dask's workers got per second of wall time (cores obtained) and
   their CPU time per evaluation (user + system) against serial's: a pool below 1.8x whose workers
   spend no more CPU per evaluation than serial is limited by the cores the machine leaves it, not
-  by its own costs; Dask's workers as Dask starts them (sampling profiler, eager malloc trimming)
-  beside the lean ones ``DaskEvaluator`` makes by default;
+  by its own costs; beside it the CPU this process used meanwhile (a LocalCluster's scheduler and
+  nannies run in it, competing with the workers for the cores) and how evenly a batch's CPU fell
+  on the workers (1.00: even; about 0: one worker did the batch); Dask on ``local_dask_cluster``
+  with lean workers (as ``DaskEvaluator`` runs by default) and on a LocalCluster of Dask's
+  defaults with its workers as started (sampling profiler, eager malloc trimming, housekeeping
+  every 20-100 ms);
 - the pool's start-up: from creating it to its first batch answered (processes started,
   modules imported, robot model loaded, kernels warmed up), which a study sharing one pool
   over its runs pays once;
@@ -32,6 +36,7 @@ import argparse
 import contextlib
 import math
 import multiprocessing
+import resource
 import statistics
 import time
 from collections.abc import Sequence
@@ -40,7 +45,14 @@ from pathlib import Path
 from bench_optimizer import _plannable_genomes, _throughput
 
 from heeltoe_optimizer.evaluation import EvaluationSettings, GaitFitness
-from heeltoe_optimizer.evaluators import BatchEvaluator, DaskEvaluator, Fitness, PoolEvaluator, SerialEvaluator
+from heeltoe_optimizer.evaluators import (
+    BatchEvaluator,
+    DaskEvaluator,
+    Fitness,
+    PoolEvaluator,
+    SerialEvaluator,
+    local_dask_cluster,
+)
 from heeltoe_optimizer.genetic import GAConfig, run_ga
 from heeltoe_optimizer.search_space import REFERENCE_GENOMES, TABLE5_BOUNDS, repair_hip_order
 
@@ -68,40 +80,77 @@ def _user_system_seconds(pids: Sequence[int]) -> tuple[float, float]:
     return user / ticks, system / ticks
 
 
-def _cpu_use(fitness: GaitFitness, genomes: list[list[float]], processes: int, rounds: int, with_dask: bool) -> None:
-    """Wall and CPU time (user + system) per evaluation, serial, on the pool and on Dask (its workers
-    as Dask starts them and as ``DaskEvaluator`` makes them lean), and the cores each obtained."""
-    with contextlib.ExitStack() as stack:
-        pool = stack.enter_context(PoolEvaluator(fitness, processes=processes))
-        pool(genomes[:processes])
-        evaluators: dict[str, tuple[BatchEvaluator, list[int] | None]] = {
-            "serial": (SerialEvaluator(fitness), None),
-            f"pool of {processes}": (pool, [c.pid for c in multiprocessing.active_children() if c.pid is not None])}
-        if with_dask:
-            from distributed import Client, LocalCluster
+def _this_process_seconds() -> float:
+    """User + system CPU s used so far by this process, all its threads (for Dask: the scheduler, the
+    nannies and the client's event loop, which a LocalCluster runs here)."""
+    usage = resource.getrusage(resource.RUSAGE_SELF)
+    return usage.ru_utime + usage.ru_stime
 
-            for name, lean in (("Dask, workers as started", False), ("Dask, lean workers", True)):
-                cluster = stack.enter_context(LocalCluster(n_workers=processes, threads_per_worker=1, processes=True,
-                                                           dashboard_address=None))
-                client = stack.enter_context(Client(cluster))
-                evaluators[name] = (stack.enter_context(DaskEvaluator(fitness, client, lean_workers=lean)),
-                                    list(client.run(os.getpid).values()))
-        totals = {name: [0.0, 0.0, 0.0] for name in evaluators}  # wall, user, system
-        for _ in range(rounds):
-            for name, (evaluator, pids) in evaluators.items():
-                start = time.perf_counter()
-                user, system = (time.thread_time(), 0.0) if pids is None else _user_system_seconds(pids)
-                evaluator(genomes)
-                end_user, end_system = (time.thread_time(), 0.0) if pids is None else _user_system_seconds(pids)
-                for index, value in enumerate((time.perf_counter() - start, end_user - user, end_system - system)):
-                    totals[name][index] += value
+
+def _cpu_use(fitness: GaitFitness, genomes: list[list[float]], processes: int, rounds: int, with_dask: bool) -> None:
+    """Wall and CPU time (user + system) per evaluation, serial, on the pool and on Dask, and the cores
+    each obtained; for the pool and Dask also this process's CPU (Dask's scheduler and nannies run
+    here) and how evenly the batch's CPU fell on the workers.  Dask runs twice, each time beside
+    serial and the pool in interleaved rounds and with no other cluster alive (an idle cluster's
+    housekeeping takes CPU too): on ``local_dask_cluster`` with lean workers, as ``DaskEvaluator``
+    is meant to run, and on a LocalCluster of Dask's defaults with its workers as started."""
+    clusters: list[tuple[str, bool]] = [("", False)]
+    if with_dask:
+        clusters = [("Dask, local_dask_cluster", True), ("Dask, Dask's defaults", False)]
+    print(f"CPU use over {rounds * len(genomes)} plannable evaluations each (ms of CPU per evaluation, user + "
+          f"system; cores the evaluating processes obtained; cores this process used meanwhile; lowest / "
+          f"highest worker CPU in a batch, median):")
+    with PoolEvaluator(fitness, processes=processes) as pool:
+        pool(genomes[:processes])
+        pool_pids = [c.pid for c in multiprocessing.active_children() if c.pid is not None]
+        for dask_name, lean in clusters:
+            with contextlib.ExitStack() as stack:
+                evaluators: dict[str, tuple[BatchEvaluator, list[int] | None]] = {
+                    "serial": (SerialEvaluator(fitness), None), f"pool of {processes}": (pool, pool_pids)}
+                if dask_name:
+                    from distributed import Client, LocalCluster
+
+                    cluster = stack.enter_context(local_dask_cluster(processes) if lean else LocalCluster(
+                        n_workers=processes, threads_per_worker=1, processes=True, dashboard_address=None))
+                    client = stack.enter_context(Client(cluster))
+                    dask = stack.enter_context(DaskEvaluator(fitness, client, lean_workers=lean))
+                    dask(genomes[: 8 * processes])
+                    evaluators[dask_name] = (dask, list(client.run(os.getpid).values()))
+                _print_cpu_use(evaluators, genomes, rounds)
+    print(f"  ({_load()}; serial's CPU is this thread's, user and system together)")
+
+
+def _print_cpu_use(evaluators: dict[str, tuple[BatchEvaluator, list[int] | None]], genomes: list[list[float]],
+                   rounds: int) -> None:
+    """``_cpu_use``'s figures for ``evaluators`` (name: evaluator, worker pids or None for this thread)."""
+    totals = {name: [0.0, 0.0, 0.0, 0.0] for name in evaluators}  # wall, user, system, this process
+    balance: dict[str, list[float]] = {name: [] for name in evaluators}
+    for _ in range(rounds):
+        for name, (evaluator, pids) in evaluators.items():
+            before = [_user_system_seconds([pid]) for pid in pids or []]
+            this_process, thread = _this_process_seconds(), time.thread_time()
+            start = time.perf_counter()
+            evaluator(genomes)
+            wall = time.perf_counter() - start
+            after = [_user_system_seconds([pid]) for pid in pids or []]
+            if pids is None:
+                user, system, here = time.thread_time() - thread, 0.0, 0.0
+            else:
+                user = sum(a[0] - b[0] for a, b in zip(after, before))
+                system = sum(a[1] - b[1] for a, b in zip(after, before))
+                here = _this_process_seconds() - this_process
+                per_worker = [sum(a) - sum(b) for a, b in zip(after, before)]
+                balance[name].append(min(per_worker) / max(max(per_worker), 1e-9))
+            for index, value in enumerate((wall, user, system, here)):
+                totals[name][index] += value
     count = rounds * len(genomes)
     serial_wall = totals["serial"][0]
-    print(f"CPU use over {count} plannable evaluations each (ms of CPU per evaluation, user + system):")
-    for name, (wall, user, system) in totals.items():
-        print(f"  {name:<26} {1e3 * (user + system) / count:5.2f} ms ({1e3 * user / count:.2f} + "
-              f"{1e3 * system / count:.2f}), {(user + system) / wall:.2f} cores obtained, wall x{serial_wall / wall:.2f}")
-    print(f"  ({_load()}; serial's CPU is this thread's, user and system together)")
+    for name, (wall, user, system, here) in totals.items():
+        line = (f"  {name:<26} {1e3 * (user + system) / count:5.2f} ms ({1e3 * user / count:.2f} + "
+                f"{1e3 * system / count:.2f}), {(user + system) / wall:.2f} cores obtained")
+        if balance[name]:
+            line += f", this process {here / wall:.3f} cores, worker balance {statistics.median(balance[name]):.2f}"
+        print(line + f", wall x{serial_wall / wall:.2f}")
 
 
 def _batch_ms(evaluator: BatchEvaluator, vectors: list[list[float]], repeats: int) -> float:
@@ -170,10 +219,9 @@ def main() -> None:
           f"{args.processes} against {serial_ms:.3f} ms serial; the same batch evaluated serially takes "
           f"{evaluated_ms:.0f} ms, so the pool's own cost is {100 * pooled_ms / evaluated_ms:.1f} % of it ({_load()})")
     if not args.no_dask:
-        from distributed import Client, LocalCluster
+        from distributed import Client
 
-        with (LocalCluster(n_workers=args.processes, threads_per_worker=1, processes=True, dashboard_address=None)
-              as cluster, Client(cluster) as client, DaskEvaluator(no_op, client) as dask):
+        with local_dask_cluster(args.processes) as cluster, Client(cluster) as client, DaskEvaluator(no_op, client) as dask:
             dask_ms = _batch_ms(dask, generation, 50)
         print(f"Dask overhead: the same no-op batch takes {dask_ms:.1f} ms on a LocalCluster of {args.processes} "
               f"workers (scheduler round trips), {100 * dask_ms / evaluated_ms:.1f} % of its serial evaluation "

@@ -305,7 +305,7 @@ def _evaluate_in_worker(payload: bytes, rows: np.ndarray) -> np.ndarray:
 
 
 WORKER_COUNT_AGE_S = 10.0
-"""How long a ``DaskEvaluator`` trusts its count of the cluster's workers (s)."""
+"""How long a ``DaskEvaluator`` trusts its list of the cluster's worker threads (s)."""
 
 
 class DaskEvaluator(ClosedOnExit):
@@ -315,13 +315,18 @@ class DaskEvaluator(ClosedOnExit):
     then owns the client and closes it) or an existing ``distributed.Client``.
     The fitness is sent to every worker once (scattered, broadcast) and warmed up there
     (``warm_up``), and a batch goes out as ``chunks_per_worker`` interleaved chunks per
-    worker (float arrays; each task returns one float array): a task per vector would cost
-    Dask's per-task overhead (a scheduler round trip: 8-45 ms per batch on this 2-core machine
-    under load, against about 1 ms for a ``WorkerPool``) per evaluation of a few milliseconds.
-    The worker count is asked for at most every ``WORKER_COUNT_AGE_S``.  With ``lean_workers``
-    (the default) every worker is made lean first (``lean_dask_worker``: no sampling profiler,
-    no eager malloc trimming), which otherwise cost it about a quarter more CPU per evaluation
-    than a pool worker (bench/bench_parallel.py).
+    worker thread (float arrays; each task returns one float array): a task per vector would
+    cost Dask's per-task overhead (a scheduler round trip: 8-45 ms per batch on this 2-core
+    machine under load, against about 1 ms for a ``WorkerPool``) per evaluation of a few
+    milliseconds.  Each chunk is pinned to its own worker thread's worker (``workers=``, loose,
+    so a worker that left does not strand it): left to itself, the scheduler put both chunks
+    of a batch on one worker of two in some batches, the other idle until work stealing moved
+    one (bench/bench_parallel.py).  The workers are asked for at most every
+    ``WORKER_COUNT_AGE_S``.  With ``lean_workers`` (the default) every worker is made lean
+    first (``lean_dask_worker``: no sampling profiler, no eager malloc trimming), which
+    otherwise cost it about a quarter more CPU per evaluation than a pool worker.  The
+    scheduler's and the workers' own housekeeping is cut where the cluster is made
+    (``local_dask_cluster``).
     """
 
     def __init__(self, fitness: FitnessFunction, scheduler: Any, chunks_per_worker: int = 1,
@@ -337,21 +342,28 @@ class DaskEvaluator(ClosedOnExit):
             self.client.run(lean_dask_worker)
         self._fitness_future = self.client.scatter(fitness, broadcast=True, hash=False)
         self.client.run(warm_up, fitness)
-        self._worker_count, self._counted_at = 1, -math.inf
+        self._slots: list[str] = []
+        self._counted_at = -math.inf
 
-    def _workers(self) -> int:
-        """The cluster's worker count, asked of the scheduler at most every ``WORKER_COUNT_AGE_S``
-        (a round trip, about 4 ms here, that every batch paid)."""
-        if time.monotonic() - self._counted_at > WORKER_COUNT_AGE_S:
-            self._worker_count = max(1, len(self.client.scheduler_info().get("workers", {})))
+    def _worker_slots(self) -> list[str]:
+        """One worker address per worker thread (sorted), asked of the scheduler at most every
+        ``WORKER_COUNT_AGE_S`` (a round trip, about 4 ms here, that every batch paid)."""
+        if not self._slots or time.monotonic() - self._counted_at > WORKER_COUNT_AGE_S:
+            threads: dict[str, int] = self.client.nthreads()
+            self._slots = [address for address, count in sorted(threads.items()) for _ in range(count)]
             self._counted_at = time.monotonic()
-        return self._worker_count
+            if not self._slots:
+                raise RuntimeError("the Dask cluster has no workers to evaluate on")
+        return self._slots
 
     def __call__(self, vectors: list[list[float]]) -> list[Fitness]:
         if not vectors:
             return []
-        chunks = _chunks(vectors, self.chunks_per_worker * self._workers())
-        futures = self.client.map(_evaluate_rows, chunks, fitness=self._fitness_future, pure=False)
+        slots = self._worker_slots()
+        chunks = _chunks(vectors, self.chunks_per_worker * len(slots))
+        futures = [self.client.submit(_evaluate_rows, chunk, fitness=self._fitness_future, pure=False,
+                                      workers=[slots[k % len(slots)]], allow_other_workers=True)
+                   for k, chunk in enumerate(chunks)]
         return _interleaved(self.client.gather(futures), len(vectors))
 
     def close(self) -> None:
@@ -389,6 +401,33 @@ def lean_dask_worker(dask_worker: Any) -> None:
             return
         libc.mallopt(M_MMAP_THRESHOLD, LEAN_MMAP_THRESHOLD)
         libc.mallopt(M_TRIM_THRESHOLD, LEAN_TRIM_THRESHOLD)
+
+
+LEAN_DASK_CONFIG: dict[str, object] = {
+    "distributed.worker.profile.enabled": False,
+    "distributed.admin.tick.interval": "1s",
+    "distributed.admin.system-monitor.interval": "5s",
+    "distributed.worker.memory.monitor-interval": "1s",
+}
+"""Dask settings under which ``local_dask_cluster`` makes its scheduler, nannies and workers
+(Dask's defaults in brackets): no sampling profiler (a stack sample every 10 ms); the event-loop
+latency probe every 1 s (20 ms), the host monitor for the dashboard every 5 s (500 ms), the
+nanny's and the worker's memory check every 1 s (100 ms: spilling, pausing and the nanny's
+restart of a worker near its memory limit react that much later)."""
+
+
+def local_dask_cluster(workers: int | None = None) -> Any:
+    """A Dask ``LocalCluster`` on this machine for ``DaskEvaluator``: ``workers`` worker processes
+    (default all cores) of one thread each, no dashboard, its periodic housekeeping cut
+    (``LEAN_DASK_CONFIG``).  Its scheduler and nannies run in this process's event loop thread.
+    Close it (``with``)."""
+    import dask
+    from distributed import LocalCluster
+
+    with dask.config.set(LEAN_DASK_CONFIG):
+        # distributed ships py.typed, but LocalCluster.__init__ has no annotations:
+        return LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1,  # type: ignore[no-untyped-call]
+                            processes=True, dashboard_address=None)
 
 
 def open_evaluator(

@@ -20,7 +20,13 @@ from pathlib import Path
 
 import pytest
 
-from heeltoe_optimizer.evaluators import DaskEvaluator, PoolEvaluator, SerialEvaluator, WorkerLoadError
+from heeltoe_optimizer.evaluators import (
+    DaskEvaluator,
+    PoolEvaluator,
+    SerialEvaluator,
+    WorkerLoadError,
+    local_dask_cluster,
+)
 from heeltoe_optimizer.genetic import (
     Bounds,
     CheckpointError,
@@ -132,6 +138,28 @@ def test_lean_dask_workers_stop_sampling_and_give_the_same_values():
             with DaskEvaluator(DISTANCE, client, lean_workers=True) as dask:
                 assert dask(vectors) == SerialEvaluator(DISTANCE)(vectors)
             assert list(client.run(profiling).values()) == [[]]
+
+
+@pytest.mark.slow  # starts a dask cluster of two worker processes
+def test_local_dask_cluster_keeps_house_less_often_and_each_chunk_runs_on_its_own_worker():
+    from distributed import Client
+
+    with local_dask_cluster(2) as cluster, Client(cluster) as client:
+        def housekeeping(dask_worker):  # cloudpickle sends it by value
+            callbacks = dask_worker.periodic_callbacks
+            return "profile" in callbacks, [callbacks[name].callback_time for name in ("tick", "memory_monitor", "monitor")]
+
+        assert list(client.run(housekeeping).values()) == [(False, [1000, 1000, 5000])] * 2  # Dask: True, 20, 100, 500 ms
+        assert cluster.scheduler.periodic_callbacks["tick"].callback_time == 1000
+        assert [nanny.periodic_callbacks["memory_monitor"].callback_time for nanny in cluster.workers.values()] == [1000] * 2
+        pids = client.run(os.getpid)  # worker address: its process id
+
+        def worker_pid(vector):
+            return os.getpid()
+
+        with DaskEvaluator(worker_pid, client) as dask:
+            for _ in range(5):  # chunk k (vectors k, k + 2, ...) on the k-th worker by address, every batch
+                assert dask([[float(i)] * 8 for i in range(6)]) == [pids[a] for a in sorted(pids)] * 3
 
 
 def test_a_fitness_the_workers_cannot_load_fails_instead_of_hanging():
