@@ -318,12 +318,12 @@ class DaskEvaluator(ClosedOnExit):
     worker thread (float arrays; each task returns one float array): a task per vector would
     cost Dask's per-task overhead (a scheduler round trip: 8-45 ms per batch on this 2-core
     machine under load, against about 1 ms for a ``WorkerPool``) per evaluation of a few
-    milliseconds.  Each chunk is pinned to its own worker thread's worker (``workers=``, loose,
-    so a worker that left does not strand it): left to itself, the scheduler put both chunks
-    of a batch on one worker of two in some batches, the other idle until work stealing moved
-    one (bench/bench_parallel.py).  The workers are asked for at most every
-    ``WORKER_COUNT_AGE_S``.  With ``lean_workers`` (the default) every worker is made lean
-    first (``lean_dask_worker``: no sampling profiler, no eager malloc trimming), which
+    milliseconds.  Chunk k is pinned to the k-th worker thread's worker (``workers=``, loose, so
+    a chunk whose worker left runs elsewhere): left to itself, the scheduler put both chunks of
+    a batch on one worker of two now and then (in 1 of 8 batches of 200 evaluations, measured),
+    where, one thread per worker, they run one after the other.  The workers are asked for at
+    most every ``WORKER_COUNT_AGE_S``.  With ``lean_workers`` (the default) every worker is made
+    lean first (``lean_dask_worker``: no sampling profiler, no eager malloc trimming), which
     otherwise cost it about a quarter more CPU per evaluation than a pool worker.  The
     scheduler's and the workers' own housekeeping is cut where the cluster is made
     (``local_dask_cluster``).
