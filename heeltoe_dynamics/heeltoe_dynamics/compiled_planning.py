@@ -24,6 +24,7 @@ from heeltoe_planner.gait import GaitCycle, GaitTrajectory, gait_cycle
 from heeltoe_planner.gait_parameters import GaitParameters
 from heeltoe_planner.inverse_kinematics import DEFAULT_MIN_KNEE_ANGLE, leg_constants, raise_first_failure
 from heeltoe_planner.robot_model import RobotModel
+from heeltoe_planner.splines import SystemLayout, solve_system
 
 from .model_cache import per_model
 
@@ -109,6 +110,63 @@ def _sample_kernel(
     return failed
 
 
+@_compile
+def _spline_system_kernel(size: int, cell: np.ndarray, factor: np.ndarray, power_index: np.ndarray,
+                          joined: np.ndarray, joined_value: np.ndarray, start_row: int, end_row: int,
+                          solution_index: np.ndarray, coefficient_index: np.ndarray, powers: np.ndarray,
+                          values: np.ndarray, start: np.ndarray, end: np.ndarray, coefficients: np.ndarray) -> None:
+    """``splines.solve_system``'s operations, in the same order, into ``coefficients`` (flat,
+    zeros): the layout's arrays and its start and end rows (-1: none), ``start``/``end``
+    (2, dims) read only when their row is given.  numba's solve calls the same LAPACK dgesv as
+    scipy's wrapper (scipy.linalg.cython_lapack), so the solution is the same to the bit; it
+    raises LinAlgError for a singular or non-finite system."""
+    matrix = np.zeros(size * size)
+    for entry in range(cell.shape[0]):
+        matrix[cell[entry]] = factor[entry] * powers[power_index[entry]]
+    for entry in range(joined.shape[0]):
+        matrix[joined[entry]] -= joined_value[entry]
+    dims = values.shape[1]
+    rhs = np.zeros((size, dims))
+    for knot in range(values.shape[0] - 1):
+        for dim in range(dims):
+            rhs[2 * knot, dim] = values[knot, dim]
+            rhs[2 * knot + 1, dim] = values[knot + 1, dim]
+    for row in range(2):
+        for dim in range(dims):
+            if start_row >= 0:
+                rhs[start_row + row, dim] = start[row, dim]
+            if end_row >= 0:
+                rhs[end_row + row, dim] = end[row, dim]
+    solution = np.linalg.solve(matrix.reshape(size, size), rhs)
+    for entry in range(coefficient_index.shape[0]):
+        index = solution_index[entry]
+        coefficients[coefficient_index[entry]] = solution[index % size, index // size]
+
+
+_NO_END_STATE = np.zeros((2, 1))
+"""``_spline_system_kernel``'s start or end input of a spline without that end condition."""
+
+
+def compiled_system_solver(layout: SystemLayout, powers: np.ndarray, values: np.ndarray, start: np.ndarray | None,
+                           end: np.ndarray | None) -> np.ndarray:
+    """``splines.solve_system`` by the compiled kernel, the same numbers to the bit; a system
+    the kernel refuses (singular, or not finite) goes to ``solve_system`` itself, which reports it."""
+    values = np.ascontiguousarray(values, dtype=float)
+    coefficients = np.zeros((powers.shape[0] // 6, values.shape[1], 6))
+    start_row = -1 if layout.start_rows is None else layout.start_rows.start
+    end_row = -1 if layout.end_rows is None else layout.end_rows.start
+    try:
+        _spline_system_kernel(layout.size, layout.cell, layout.factor, layout.power_index, layout.joined,
+                              layout.joined_value, start_row, end_row, layout.solution_index,
+                              layout.coefficient_index, powers, values,
+                              _NO_END_STATE if start is None else np.ascontiguousarray(start, dtype=float),
+                              _NO_END_STATE if end is None else np.ascontiguousarray(end, dtype=float),
+                              coefficients.reshape(-1))
+    except np.linalg.LinAlgError:
+        return solve_system(layout, powers, values, start, end)
+    return coefficients
+
+
 @per_model
 def _leg_arrays(model: RobotModel) -> tuple[np.ndarray, np.ndarray]:
     """The kernel's model-only inputs: hip joint offsets (2, 2) [x, z] x side (m) and
@@ -145,8 +203,8 @@ def plan_cycle(
     params: GaitParameters, model: RobotModel, min_knee_angle: float = DEFAULT_MIN_KNEE_ANGLE,
     interpolation: FootInterpolation = FootInterpolation(),
 ) -> GaitCycle:
-    """``gait.plan_cycle`` with the samples from the compiled kernel."""
-    trajectory = GaitTrajectory(params, model, interpolation)
+    """``gait.plan_cycle`` with the splines' systems and the samples from the compiled kernels."""
+    trajectory = GaitTrajectory(params, model, interpolation, compiled_system_solver)
     return evaluate(trajectory, trajectory.sample_times(), min_knee_angle)
 
 

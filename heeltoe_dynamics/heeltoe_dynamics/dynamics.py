@@ -85,10 +85,14 @@ def compute_dynamics(
     split: Split = Split.PSEUDOINVERSE,
     friction_coefficient: float = DEFAULT_FRICTION_COEFFICIENT,
     method: Method = Method.LAGRANGE,
+    with_reaction_zmp: bool = True,
 ) -> DynamicsResult:
-    """Torques, ground reactions and ZMPs of a planned cycle (see ``DynamicsResult``)."""
+    """Torques, ground reactions and ZMPs of a planned cycle (see ``DynamicsResult``);
+    ``with_reaction_zmp`` False leaves ``zmp_reaction`` uncomputed (NaN), for a caller that does
+    not read it."""
     return compute_dynamics_from_arrays(
-        cycle.time, cycle.q, cycle.qd, cycle.qdd, cycle.phase, cycle.model, split, friction_coefficient, method
+        cycle.time, cycle.q, cycle.qd, cycle.qdd, cycle.phase, cycle.model, split, friction_coefficient, method,
+        with_reaction_zmp,
     )
 
 
@@ -102,6 +106,7 @@ def compute_dynamics_from_arrays(
     split: Split = Split.PSEUDOINVERSE,
     friction_coefficient: float = DEFAULT_FRICTION_COEFFICIENT,
     method: Method = Method.LAGRANGE,
+    with_reaction_zmp: bool = True,
 ) -> DynamicsResult:
     """``compute_dynamics`` on plain arrays: time (N,) s, q/qd/qdd (N, 9), phase (N, 2)."""
     split, method = parse_choice(Split, split, "split"), parse_choice(Method, method, "method")
@@ -116,7 +121,8 @@ def compute_dynamics_from_arrays(
         tau=contacts.tau,
         wrench=contacts.wrench,
         zmp_kinematic=_zmp_of_links(model, links),
-        zmp_reaction=reaction_zmp(contacts.wrench, kinematics),
+        zmp_reaction=(reaction_zmp(contacts.wrench, kinematics) if with_reaction_zmp
+                      else np.full(q.shape[0], np.nan)),
         support_interval=support_interval(phase, kinematics),
         foot_point_height=kinematics.position[..., 1],
         phase=phase,

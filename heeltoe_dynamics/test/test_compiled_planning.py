@@ -1,6 +1,7 @@
 """The compiled planner (heeltoe_dynamics.compiled_planning): the numpy planner's samples, the
 planner of commit e4da256's, rates and accelerations that are the derivatives of the positions,
-joint angles whose forward kinematics reach the planned ankles and knees, the same errors."""
+joint angles whose forward kinematics reach the planned ankles and knees, the same errors; its
+spline systems solved to the bit as the planner's LAPACK path solves them."""
 
 from __future__ import annotations
 
@@ -9,8 +10,8 @@ import dataclasses
 import numpy as np
 import pytest
 
-from heeltoe_dynamics.compiled_planning import evaluate, plan_cycle, warm_up
-from heeltoe_planner import gait
+from heeltoe_dynamics.compiled_planning import compiled_system_solver, evaluate, plan_cycle, warm_up
+from heeltoe_planner import gait, splines
 from heeltoe_planner.errors import InverseKinematicsError
 from heeltoe_planner.foot_trajectory import FootInterpolation, PitchInterpolation, SwingInterpolation
 from heeltoe_planner.gait_parameters import GaitParameters, variant
@@ -111,3 +112,35 @@ def test_an_unreachable_ankle_is_the_same_error():
     with pytest.raises(InverseKinematicsError) as compiled_error:
         plan_cycle(params, MODEL)
     assert str(compiled_error.value) == str(numpy_error.value)
+
+
+def _splines(trajectory: gait.GaitTrajectory) -> list:
+    return [trajectory.hip.x_drift, trajectory.hip.z] + [curve for foot in trajectory.feet
+                                                         for curve in (foot.pitch, foot.swing)]
+
+
+@pytest.mark.parametrize("case", list(CASES))
+def test_compiled_spline_systems_are_lapacks_to_the_bit(case):
+    """The compiled planner's spline systems (compiled_system_solver) against the planner's
+    numpy assembly and scipy's dgesv (splines.solve_system): the same coefficients exactly."""
+    params = CASES[case]
+    planner = gait.GaitTrajectory(params, MODEL)
+    compiled = gait.GaitTrajectory(params, MODEL, spline_solver=compiled_system_solver)
+    for expected, curve in zip(_splines(planner), _splines(compiled), strict=True):
+        np.testing.assert_array_equal(curve.breaks, expected.breaks)
+        np.testing.assert_array_equal(curve.coefficients, expected.coefficients)
+
+
+def test_a_spline_system_the_kernel_refuses_is_solved_as_before():
+    """Non-finite knot values (numba's solve refuses them) give the planner's NaN coefficients,
+    and a system the compiled kernel accepts gives exactly dgesv's on a quartic-ended spline."""
+    knots = [0.0, 0.3, 0.7, 1.0]
+    values = [[0.0, 1.0], [np.nan, 2.0], [0.5, -1.0], [0.0, 0.0]]
+    ends = ([[0.0, 1.0], [0.0, 0.0]], [[0.0, 0.0], [2.0, 3.0]])
+    expected = splines.clamped_spline(knots, values, *ends)
+    refused = splines.clamped_spline(knots, values, *ends, solver=compiled_system_solver)
+    np.testing.assert_array_equal(refused.coefficients, expected.coefficients)
+    assert np.isnan(refused.coefficients).any()
+    finite = [[0.0, 1.0], [0.4, 2.0], [0.5, -1.0], [0.0, 0.0]]
+    np.testing.assert_array_equal(splines.clamped_spline(knots, finite, *ends, solver=compiled_system_solver).coefficients,
+                                  splines.clamped_spline(knots, finite, *ends).coefficients)

@@ -1,4 +1,4 @@
-"""The realisability checks' per-sample arithmetic in one compiled pass over the samples.
+"""The realisability checks' and the objectives' per-sample arithmetic, each in one compiled pass.
 
 ``check_pass`` computes, for each bound check of ``heeltoe_optimizer.realisability``, what
 its verdict and text need: the first smallest slack (numpy's ``argmin`` order: row-major,
@@ -6,7 +6,9 @@ the first NaN wins), the value at that sample, and how many samples fail and the
 them; and for the contact check the count and first infeasible sample.  It forms each slack
 with the same floating-point operations as the numpy definition (``np.minimum`` and
 ``np.maximum`` propagate NaN), so verdicts, amounts and texts are bit-identical to it; its
-only temporaries are one slack and one value array, reused by every check.  It compiles on first use, which ``GaitFitness.warm_up`` (one
+only temporaries are one slack and one value array, reused by every check.  ``objective_pass``
+computes the objectives' sums and extremes as ``heeltoe_optimizer.objectives`` defines
+them, in numpy's order of summation.  They compile on first use, which ``GaitFitness.warm_up`` (one
 evaluation) triggers; numba caches the machine code on disk.
 """
 
@@ -169,3 +171,111 @@ def _scan(slack: np.ndarray, value: np.ndarray, samples: int, columns: int, indi
             failing += 1
     indices[SAMPLE], indices[COLUMN], indices[FAILING], indices[FIRST_FAILING] = best_sample, best_column, failing, first
     values[HEADROOM], values[WORST_VALUE] = best, worst
+
+
+@_compile
+def objective_pass(tau: np.ndarray, qd: np.ndarray, zmp: np.ndarray, support_interval: np.ndarray,
+                   power: np.ndarray, work_sums: np.ndarray, peak_torque: np.ndarray, peak_power: np.ndarray
+                   ) -> float:
+    """The objectives' sums and extremes (``heeltoe_optimizer.objectives``) in one pass, the
+    same numbers as those numpy definitions to the bit.
+
+    ``tau`` (N, J) N m and ``qd`` (N, >=J) with the joint rates first (rad/s); ``zmp`` (N,)
+    and ``support_interval`` (N, 2) world x (m).  Fills ``power`` (N, J) = tau * qd (W)
+    (``joint_power``), ``work_sums`` (3,) the sums over all of power's entries of max(p, 0),
+    |p| and p (``EnergyMeasure`` order: positive, absolute, signed) in numpy's pairwise
+    order (``_pairwise_sum``), and the column maxima of |tau| and |power| (``peak_abs``);
+    returns the smallest support margin (m, ``support_margin``'s minimum).  A NaN wins every
+    extreme, as in numpy's.
+    """
+    samples, joints = tau.shape
+    for s in range(samples):
+        for c in range(joints):
+            power[s, c] = tau[s, c] * qd[s, c]
+    flat = power.reshape(samples * joints)
+    for measure in range(3):
+        work_sums[measure] = 0.0 + _pairwise_sum(flat, measure)
+    for c in range(joints):
+        peak_torque[c], peak_power[c] = abs(tau[0, c]), abs(power[0, c])
+    smallest = 0.0
+    for s in range(samples):
+        for c in range(joints):
+            peak_torque[c] = _maximum(peak_torque[c], abs(tau[s, c]))
+            peak_power[c] = _maximum(peak_power[c], abs(power[s, c]))
+        low = _minimum(support_interval[s, 0], support_interval[s, 1])
+        high = _maximum(support_interval[s, 0], support_interval[s, 1])
+        margin = _minimum(zmp[s] - low, high - zmp[s])
+        smallest = margin if s == 0 else _minimum(smallest, margin)
+    return smallest
+
+
+@_inline
+def _integrand(value: float, measure: int) -> float:
+    """Measure ``measure``'s integrand of one power value: ``np.maximum(p, 0.0)``, ``|p|`` or ``p``."""
+    if measure == 0:
+        return value if (value >= 0.0 or value != value) else 0.0
+    if measure == 1:
+        return abs(value)
+    return value
+
+
+@_compile
+def _pairwise_sum(values: np.ndarray, measure: int) -> float:
+    """The sum of ``_integrand`` of ``values`` (1-D) added as numpy's pairwise summation adds a
+    contiguous float64 array (``pairwise_sum`` of its loops_utils): a block of more than 128
+    terms is split in two halves, the first a multiple of 8 long, each summed so, and the two
+    sums added; a smaller block is ``_block_sum``.  The halves are walked with an explicit
+    stack (numba's cache does not take recursive functions)."""
+    depth = 64
+    starts, counts = np.empty(depth, dtype=np.int64), np.empty(depth, dtype=np.int64)
+    stages, sums = np.zeros(depth, dtype=np.int64), np.empty(depth)
+    starts[0], counts[0], stages[0], top, done = 0, values.shape[0], 0, 0, 0
+    while top >= 0:
+        start, count = starts[top], counts[top]
+        if count <= 128:
+            sums[done] = _block_sum(values, start, count, measure)
+            done += 1
+            top -= 1
+            continue
+        half = count // 2
+        half -= half % 8
+        if stages[top] == 2:  # both halves summed: add them
+            sums[done - 2] += sums[done - 1]
+            done -= 1
+            top -= 1
+            continue
+        stages[top] += 1
+        first = stages[top] == 1
+        top += 1
+        starts[top], counts[top], stages[top] = (start, half, 0) if first else (start + half, count - half, 0)
+    return sums[0]
+
+
+@_inline
+def _block_sum(values: np.ndarray, start: int, count: int, measure: int) -> float:
+    """numpy's pairwise sum of ``_integrand`` of values[start:start + count], count <= 128:
+    fewer than 8 terms in turn; else 8 interleaved partial sums combined as a tree, then the
+    remainder in turn."""
+    if count < 8:
+        total = 0.0
+        for i in range(start, start + count):
+            total += _integrand(values[i], measure)
+        return total
+    r0, r1 = _integrand(values[start], measure), _integrand(values[start + 1], measure)
+    r2, r3 = _integrand(values[start + 2], measure), _integrand(values[start + 3], measure)
+    r4, r5 = _integrand(values[start + 4], measure), _integrand(values[start + 5], measure)
+    r6, r7 = _integrand(values[start + 6], measure), _integrand(values[start + 7], measure)
+    end = start + count - count % 8
+    for i in range(start + 8, end, 8):
+        r0 += _integrand(values[i], measure)
+        r1 += _integrand(values[i + 1], measure)
+        r2 += _integrand(values[i + 2], measure)
+        r3 += _integrand(values[i + 3], measure)
+        r4 += _integrand(values[i + 4], measure)
+        r5 += _integrand(values[i + 5], measure)
+        r6 += _integrand(values[i + 6], measure)
+        r7 += _integrand(values[i + 7], measure)
+    total = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
+    for i in range(end, start + count):
+        total += _integrand(values[i], measure)
+    return total

@@ -31,13 +31,8 @@ import numpy as np
 from heeltoe_dynamics.compiled_planning import plan_cycle
 from heeltoe_dynamics.contacts import Split
 from heeltoe_dynamics.dynamics import DynamicsResult, compute_dynamics
-from heeltoe_optimizer.objectives import (
-    EnergyMeasure,
-    energies_per_metre_of_power,
-    joint_power,
-    peak_abs,
-    stability_margin_mm,
-)
+from heeltoe_optimizer import compiled_checks
+from heeltoe_optimizer.objectives import ENERGY_MEASURES, EnergyMeasure, energies_per_metre_of_sums
 from heeltoe_optimizer.penalties import PAPER_PENALTY_KINDS, Violation, penalty, planning_violation
 from heeltoe_optimizer.realisability import (
     RealisabilityLimits,
@@ -65,7 +60,6 @@ class Constraints(Choice):
 
 CONSTRAINT_SETTINGS: tuple[Constraints, ...] = tuple(Constraints)
 """Every constraint setting, in its order of definition."""
-_JOINTS = slice(0, len(JOINT_NAMES))
 
 
 @dataclass(frozen=True)
@@ -188,13 +182,23 @@ def score_motion(
     kinematics.  In-process evaluation and the ROS service loop both score through here, so
     they give the same fitness.
     """
-    joint_rates = np.asarray(qd, dtype=float)[:, _JOINTS]
-    power = joint_power(tau, joint_rates)
+    qd, tau = np.ascontiguousarray(qd, dtype=float), np.ascontiguousarray(tau, dtype=float)
+    zmp, support_interval = np.ascontiguousarray(zmp, dtype=float), np.ascontiguousarray(support_interval, dtype=float)
+    samples, joints = tau.shape
+    if qd.shape[0] != samples or qd.shape[1] < joints or zmp.shape != (samples,) or support_interval.shape != (
+            samples, 2):
+        raise ValueError(f"inconsistent shapes: qd {qd.shape}, tau {tau.shape}, zmp {zmp.shape}, "
+                         f"support_interval {support_interval.shape}")
     period, distance = params.cycle_period, 2.0 * params.step_length
-    energies = energies_per_metre_of_power(power, period, distance)
+    sample_period = period / samples
+    power, power_sums = np.empty((samples, joints)), np.empty(len(ENERGY_MEASURES))
+    peak_torque, peak_power = np.empty(joints), np.empty(joints)
+    smallest_margin = compiled_checks.objective_pass(tau, qd, zmp, support_interval, power, power_sums, peak_torque,
+                                                     peak_power)
+    energies = energies_per_metre_of_sums(power_sums.tolist(), samples, period, distance)
     positive, absolute, signed = (energies[measure] for measure in
                                   (EnergyMeasure.POSITIVE, EnergyMeasure.ABSOLUTE, EnergyMeasure.SIGNED))
-    time = np.arange(joint_rates.shape[0]) * (period / joint_rates.shape[0])
+    time = np.arange(samples) * sample_period
     report = check_motion(model, time, q, qd, tau, zmp, support_interval, contact_feasible, contact_reasons,
                           settings.limits, foot_point_height)
     violations = report.violations
@@ -204,9 +208,9 @@ def score_motion(
         energy_per_metre=positive,
         energy_per_metre_absolute=absolute,
         net_work_per_metre=signed,
-        stability_margin_mm=stability_margin_mm(zmp, support_interval),
-        peak_torque=peak_abs(tau),
-        peak_power=peak_abs(power),
+        stability_margin_mm=1000.0 * smallest_margin,
+        peak_torque=peak_torque,
+        peak_power=peak_power,
         violations=violations,
         double_support_split=settings.split,
         realisability=report,
@@ -227,20 +231,29 @@ def evaluate_gait(params: GaitParameters, model: RobotModel, settings: Evaluatio
     ``check_contacts`` False skips the physical contact check when the split is the
     pseudoinverse (a second, constrained solve); the report is then never realisable.
     """
-    return evaluate_with_dynamics(params, model, settings, check_contacts)[0]
+    return _evaluate(params, model, settings, check_contacts, reaction_zmp=False)[0]
 
 
 def evaluate_with_dynamics(params: GaitParameters, model: RobotModel, settings: EvaluationSettings,
                            check_contacts: bool = True) -> tuple[GaitMetrics, DynamicsResult | None]:
     """``evaluate_gait`` and the dynamics it scored (None for a gait the planner refused)."""
+    return _evaluate(params, model, settings, check_contacts, reaction_zmp=True)
+
+
+def _evaluate(params: GaitParameters, model: RobotModel, settings: EvaluationSettings, check_contacts: bool,
+              reaction_zmp: bool) -> tuple[GaitMetrics, DynamicsResult | None]:
+    """``evaluate_with_dynamics``; ``reaction_zmp`` False leaves the dynamics' reaction ZMP,
+    which scoring does not read, uncomputed (NaN)."""
     try:
         cycle = plan_cycle(params, model, interpolation=settings.interpolation)
     except GaitPlanningError as error:
         return unplanned_metrics(planning_violation(error), settings), None
-    dynamics = compute_dynamics(cycle, split=settings.split, friction_coefficient=settings.friction_coefficient)
+    dynamics = compute_dynamics(cycle, split=settings.split, friction_coefficient=settings.friction_coefficient,
+                                with_reaction_zmp=reaction_zmp)
     physical: DynamicsResult | None = dynamics if settings.split == Split.CONSTRAINED else None
     if physical is None and check_contacts:
-        physical = compute_dynamics(cycle, split=Split.CONSTRAINED, friction_coefficient=settings.friction_coefficient)
+        physical = compute_dynamics(cycle, split=Split.CONSTRAINED, friction_coefficient=settings.friction_coefficient,
+                                    with_reaction_zmp=False)
     metrics = score_motion(params, model, cycle.q, cycle.qd, dynamics.tau, dynamics.zmp_kinematic,
                            dynamics.support_interval, None if physical is None else physical.feasible,
                            () if physical is None else physical.reason, settings, dynamics.foot_point_height)

@@ -17,6 +17,8 @@ cycle, reported in millimetres (the GA maximises it, i.e. minimises ``-margin``)
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 
 from heeltoe_ros.choices import Choice, parse_choice
@@ -91,12 +93,27 @@ def energies_per_metre(tau: np.ndarray, joint_velocity: np.ndarray, period: floa
 
 def energies_per_metre_of_power(power: np.ndarray, period: float, distance: float) -> dict[EnergyMeasure, float]:
     """``energies_per_metre`` from the joint power (N, joints) W already computed (``joint_power``)."""
+    _check_cycle(period, distance)
+    dt = period / power.shape[0]
+    return {measure: _work(power, dt, measure) / distance for measure in ENERGY_MEASURES}
+
+
+def energies_per_metre_of_sums(power_sums: Sequence[float], samples: int, period: float, distance: float
+                               ) -> dict[EnergyMeasure, float]:
+    """``energies_per_metre_of_power`` from the sums over all ``samples`` of each measure's
+    integrand of the power (W, in ``ENERGY_MEASURES`` order, each added as ``ndarray.sum``
+    adds): the same numbers."""
+    _check_cycle(period, distance)
+    dt = period / samples
+    return {measure: total * dt / distance for measure, total in zip(ENERGY_MEASURES, power_sums)}
+
+
+def _check_cycle(period: float, distance: float) -> None:
+    """Raise ValueError unless the cycle's ``period`` (s) and ``distance`` (m) are positive."""
     if distance <= 0.0:
         raise ValueError(f"distance must be positive, got {distance} m")
     if period <= 0.0:
         raise ValueError(f"period must be positive, got {period} s")
-    dt = period / power.shape[0]
-    return {measure: _work(power, dt, measure) / distance for measure in ENERGY_MEASURES}
 
 
 def support_margin(zmp: np.ndarray, support_interval: np.ndarray) -> np.ndarray:

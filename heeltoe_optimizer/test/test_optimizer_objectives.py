@@ -5,8 +5,11 @@ import math
 import numpy as np
 import pytest
 
+from heeltoe_optimizer import compiled_checks
 from heeltoe_optimizer.objectives import (
     cycle_work,
+    energies_per_metre_of_power,
+    energies_per_metre_of_sums,
     energy_per_metre,
     joint_power,
     peak_abs,
@@ -113,3 +116,32 @@ def test_margin_follows_a_moving_interval():
 def test_peaks_per_column():
     values = np.array([[1.0, -7.0], [-3.0, 2.0], [2.5, 6.5]])
     assert peak_abs(values) == pytest.approx([3.0, 7.0])
+
+
+@pytest.mark.parametrize("samples", [1, 7, 8, 100, 129, 576, 1003])
+def test_the_compiled_objective_pass_is_the_numpy_definitions_to_the_bit(samples):
+    """compiled_checks.objective_pass (the evaluation's fused pass) against the functions above
+    on random (N, 6) torques and (N, 9) rates spread over six decades, with negative and zero
+    powers, a swapped interval and no support (NaN) at one sample: every sum, peak and the
+    margin equal exactly (numpy's pairwise summation order reproduced)."""
+    rng = np.random.default_rng(samples)
+    tau = rng.standard_normal((samples, 6)) * 10.0 ** rng.uniform(-3.0, 3.0, (samples, 6))
+    qd = rng.standard_normal((samples, 9))
+    qd[::5, 2] = 0.0
+    zmp = rng.uniform(-0.1, 0.3, samples)
+    interval = np.sort(rng.uniform(-0.1, 0.3, (samples, 2)), axis=1)
+    interval[::3] = interval[::3, ::-1]
+    power, sums, peak_torque, peak_power = np.empty((samples, 6)), np.empty(3), np.empty(6), np.empty(6)
+    margin = compiled_checks.objective_pass(tau, qd, zmp, interval, power, sums, peak_torque, peak_power)
+    expected_power = joint_power(tau, qd[:, :6])
+    np.testing.assert_array_equal(power, expected_power)
+    expected_sums = [np.maximum(expected_power, 0.0).sum(), np.abs(expected_power).sum(), expected_power.sum()]
+    assert sums.tolist() == [float(total) for total in expected_sums]
+    assert energies_per_metre_of_sums(sums.tolist(), samples, PERIOD, 0.8) == energies_per_metre_of_power(
+        expected_power, PERIOD, 0.8)
+    np.testing.assert_array_equal(peak_torque, peak_abs(tau))
+    np.testing.assert_array_equal(peak_power, peak_abs(expected_power))
+    assert 1000.0 * margin == stability_margin_mm(zmp, interval)
+    interval[samples // 2] = np.nan
+    margin = compiled_checks.objective_pass(tau, qd, zmp, interval, power, sums, peak_torque, peak_power)
+    assert math.isnan(margin) and math.isnan(stability_margin_mm(zmp, interval))

@@ -26,12 +26,14 @@ from heeltoe_planner.robot_model import Leg
 from heeltoe_planner.sample_kernels import rolling_ankle
 from heeltoe_planner.splines import (
     PiecewisePolynomial,
+    SystemSolver,
     clamped_spline,
     concatenate,
     constant,
     evaluate_curves,
     quintic_hermite,
     shape_preserving_rates,
+    solve_system,
 )
 
 PHASE_ORDER = np.array(
@@ -83,22 +85,26 @@ class FootInterpolation:
     swing: SwingInterpolation = SwingInterpolation.CLAMPED
 
 
-def _pitch_curve(knots: list[float], values: list[float], kind: PitchInterpolation) -> PiecewisePolynomial:
-    """q_f (rad) through ``values`` at ``knots`` (s), at rest (rate, acceleration 0) at both ends."""
+def _pitch_curve(knots: list[float], values: list[float], kind: PitchInterpolation, solver: SystemSolver
+                 ) -> PiecewisePolynomial:
+    """q_f (rad) through ``values`` at ``knots`` (s), at rest (rate, acceleration 0) at both ends
+    (a clamped spline's system solved by ``solver``)."""
     if kind is PitchInterpolation.CLAMPED:
-        return clamped_spline(knots, values, (0.0, 0.0), (0.0, 0.0))
+        return clamped_spline(knots, values, (0.0, 0.0), (0.0, 0.0), solver)
     rates = np.zeros(len(knots)) if kind is PitchInterpolation.REST_QUINTIC else shape_preserving_rates(knots, values)
     return quintic_hermite(knots, np.array(values), rates, np.zeros(len(knots)))
 
 
 def _swing_curve(
     knots: list[float], lift_off: tuple[float, ...], mid: tuple[float, float],
-    strike: tuple[float, ...], kind: SwingInterpolation,
+    strike: tuple[float, ...], kind: SwingInterpolation, solver: SystemSolver,
 ) -> PiecewisePolynomial:
     """Swing ankle (x, z) over ``knots`` = [T_d, T_d + T_sm, T_c] (s), joining the rolling
-    states ``lift_off`` and ``strike`` (x, z, x', z', x'', z'') to C2."""
+    states ``lift_off`` and ``strike`` (x, z, x', z', x'', z'') to C2 (a clamped spline's
+    system solved by ``solver``)."""
     if kind is SwingInterpolation.CLAMPED:
-        return clamped_spline(knots, np.array([lift_off[:2], mid, strike[:2]], dtype=float), lift_off[2:], strike[2:])
+        return clamped_spline(knots, np.array([lift_off[:2], mid, strike[:2]], dtype=float), lift_off[2:], strike[2:],
+                              solver)
     mean_speed = (float(strike[0]) - float(lift_off[0])) / (knots[2] - knots[0])
     values = np.array([lift_off[:2], mid, strike[:2]], dtype=float)
     rates = np.array([lift_off[2:4], (mean_speed, 0.0), strike[2:4]], dtype=float)
@@ -114,9 +120,11 @@ def _rolling_ankle(contact: tuple[float, float], offset: tuple[float, float], pi
 
 
 class FootTrajectory:
-    """One foot's continuous motion over the right foot's cycle [0, 2*T_c) (see ``sample_kernels.foot_clock``)."""
+    """One foot's continuous motion over the right foot's cycle [0, 2*T_c) (see ``sample_kernels.foot_clock``);
+    ``solver`` solves the clamped splines' linear systems (``splines.SystemSolver``)."""
 
-    def __init__(self, params: GaitParameters, leg: Leg, interpolation: FootInterpolation = FootInterpolation()) -> None:
+    def __init__(self, params: GaitParameters, leg: Leg, interpolation: FootInterpolation = FootInterpolation(),
+                 solver: SystemSolver = solve_system) -> None:
         period = params.cycle_period
         step = params.step_period
         double = params.double_support_time
@@ -129,7 +137,7 @@ class FootTrajectory:
         pitch_values = [0.0, params.q_fb, params.q_fm, -params.q_ff, 0.0]
         keep = [0] + [i for i in range(1, 5) if pitch_knots[i] > pitch_knots[i - 1]]
         rolling_pitch = _pitch_curve(
-            [pitch_knots[i] for i in keep], [pitch_values[i] for i in keep], interpolation.pitch
+            [pitch_knots[i] for i in keep], [pitch_values[i] for i in keep], interpolation.pitch, solver
         )
         self.pitch: PiecewisePolynomial = concatenate(
             [constant(0.0, toe_roll_start, 0.0), rolling_pitch, constant(heel_roll_end, period, 0.0)]
@@ -143,7 +151,8 @@ class FootTrajectory:
         lift_off = _rolling_ankle(self.toe_contact, leg.toe, *self.pitch.derivatives_at(double)[:, 0])
         strike = _rolling_ankle(self.heel_contact, leg.heel, *self.pitch.derivatives_at(step)[:, 0])
         mid_values = (params.swing_mid_x, leg.ankle_height + params.swing_height)
-        self.swing = _swing_curve([double, swing_mid, step], lift_off, mid_values, strike, interpolation.swing)
+        self.swing = _swing_curve([double, swing_mid, step], lift_off, mid_values, strike, interpolation.swing,
+                                  solver)
         """Swing ankle (x, z) over [T_d, T_c] (m), matching the rolling motion to C2 at both ends."""
         self.pivots = np.array([[*self.toe_contact, *leg.toe], [*self.heel_contact, *leg.heel]])
         """Toe and heel pivots (2, 4): ground contact x, z and its foot-frame offset x, z (m)."""

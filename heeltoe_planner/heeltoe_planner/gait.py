@@ -22,6 +22,7 @@ from heeltoe_planner.kinematics import rotate
 from heeltoe_planner.phases import FootPhase
 from heeltoe_planner.robot_model import RobotModel
 from heeltoe_planner.sample_kernels import foot_clock
+from heeltoe_planner.splines import SystemSolver, solve_system
 
 __all__ = [
     "GaitCycle",
@@ -70,18 +71,21 @@ class GaitTrajectory:
     """The continuous planned motion of hip, feet and joints for ``params`` on ``model``.
 
     ``interpolation`` selects the feet's curves between the paper's knots (default: the
-    planner's original).  Raises GaitParameterError if ``validate`` rejects the parameters.
+    planner's original); ``spline_solver`` solves the splines' linear systems
+    (``splines.SystemSolver``).  Raises GaitParameterError if ``validate`` rejects the parameters.
     """
 
     def __init__(self, params: GaitParameters, model: RobotModel,
-                 interpolation: FootInterpolation = FootInterpolation()) -> None:
+                 interpolation: FootInterpolation = FootInterpolation(),
+                 spline_solver: SystemSolver = solve_system) -> None:
         validate(params, model)
         self.params = params
         self.model = model
-        self.hip = HipTrajectory(params)
-        right = FootTrajectory(params, model.right, interpolation)
+        self.hip = HipTrajectory(params, spline_solver)
+        right = FootTrajectory(params, model.right, interpolation, spline_solver)
         same_feet = all(getattr(model.left, name) == getattr(model.right, name) for name in ("sole", "toe", "heel"))
-        self.feet = (right, right if same_feet else FootTrajectory(params, model.left, interpolation))
+        left = right if same_feet else FootTrajectory(params, model.left, interpolation, spline_solver)
+        self.feet = (right, left)
         """Right and left foot motions (one shared object when the feet are alike)."""
 
     def evaluate(self, times: np.ndarray, min_knee_angle: float = DEFAULT_MIN_KNEE_ANGLE) -> GaitCycle:

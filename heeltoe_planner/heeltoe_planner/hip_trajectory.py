@@ -12,13 +12,14 @@ import numpy as np
 
 from heeltoe_planner.gait_parameters import GaitParameters
 from heeltoe_planner.sample_kernels import periodic_time
-from heeltoe_planner.splines import evaluate_curves, periodic_cubic_spline
+from heeltoe_planner.splines import SystemSolver, evaluate_curves, periodic_cubic_spline, solve_system
 
 
 class HipTrajectory:
-    """World x, z of the hip (the trunk frame origin) as continuous functions of time."""
+    """World x, z of the hip (the trunk frame origin) as continuous functions of time;
+    ``solver`` solves the splines' linear systems (``splines.SystemSolver``)."""
 
-    def __init__(self, params: GaitParameters) -> None:
+    def __init__(self, params: GaitParameters, solver: SystemSolver = solve_system) -> None:
         step = params.step_period
         double = params.double_support_time
         half_single = 0.5 * params.single_support_time
@@ -30,11 +31,12 @@ class HipTrajectory:
         at_end = params.x_ed
         at_start = length - params.x_sd - self.speed * double
         x_values = np.array([at_end, at_start, at_end, at_start, at_end])
-        self.x_drift = periodic_cubic_spline(x_times, x_values)
+        self.x_drift = periodic_cubic_spline(x_times, x_values, solver)
         """x_h - V*t over [0, 2*T_c] (m)."""
         low, high = params.hip_height_min, params.hip_height_max
         z_times = np.array([0.5 * double, double + half_single, step + 0.5 * double, step + double + half_single])
-        self.z = periodic_cubic_spline(np.append(z_times, z_times[0] + self.period), [low, high, low, high, low])
+        self.z = periodic_cubic_spline(np.append(z_times, z_times[0] + self.period), [low, high, low, high, low],
+                                       solver)
         """z_h over [T_d/2, T_d/2 + 2*T_c] (m)."""
 
     def evaluate(self, times: np.ndarray) -> np.ndarray:

@@ -3,7 +3,9 @@ quintic Hermite curves through given knot states.
 
 Each curve is built by solving one small linear system (all output dimensions at once,
 as columns of the right-hand side) with LAPACK dgesv directly: numpy.linalg.solve's
-checks cost more than the solve for these ~20x20 systems.  It is evaluated, with its
+checks cost more than the solve for these ~20x20 systems.  The system's assembly and
+solve is a ``SystemSolver`` (``solve_system`` here; the optimiser's compiled planner passes
+one that does the same operations in compiled code).  It is evaluated, with its
 first two derivatives, at all sample times at once (``sample_kernels.polynomial_derivatives``
 on each sample's interval coefficients).
 """
@@ -14,7 +16,7 @@ import bisect
 import functools
 import itertools
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -87,7 +89,7 @@ def _end_rows(degree: int, length: float) -> tuple[list[float], list[float], lis
 
 
 @dataclass(frozen=True)
-class _SystemLayout:
+class SystemLayout:
     """Where the entries of one spline system go; it depends only on the degrees and the end
     conditions, so it is built once per shape and the knots only fill in numbers.
 
@@ -114,7 +116,7 @@ class _SystemLayout:
 
 @functools.lru_cache(maxsize=64)
 def _layout(degrees: tuple[int, ...], periodic: bool, clamped_start: bool, clamped_end: bool,
-            dims: int) -> _SystemLayout:
+            dims: int) -> SystemLayout:
     """The layout of ``_solve``'s system for these degrees and end conditions: per interval the
     value at both ends, per join (and the wrap if ``periodic``) equal first and second
     derivatives, then the start and end velocity and acceleration rows."""
@@ -158,7 +160,7 @@ def _layout(degrees: tuple[int, ...], periodic: bool, clamped_start: bool, clamp
             for power in range(degree + 1):
                 solution_index.append(dim * size + offsets[segment] + power)
                 coefficient_index.append((segment * dims + dim) * (_MAX_DEGREE + 1) + power)
-    return _SystemLayout(
+    return SystemLayout(
         size=size, cell=rows * size + columns, factor=factors.astype(float),
         power_index=interval * (_MAX_DEGREE + 1) + powers,
         joined=np.array([cell for cell, _ in joined], dtype=np.intp),
@@ -169,32 +171,20 @@ def _layout(degrees: tuple[int, ...], periodic: bool, clamped_start: bool, clamp
     )
 
 
-def _solve(
-    knots: np.ndarray,
-    values: np.ndarray,
-    degrees: Sequence[int],
-    periodic: bool,
-    start: np.ndarray | None,
-    end: np.ndarray | None,
-) -> PiecewisePolynomial:
-    """Coefficients of a C2 piecewise polynomial from one square linear system.
+SystemSolver = Callable[[SystemLayout, np.ndarray, np.ndarray, np.ndarray | None, np.ndarray | None], np.ndarray]
+"""``solver(layout, powers, values, start, end)`` -> the coefficients (segments, dims, 6) of
+``_solve``'s system: ``powers`` (segments * 6,) each interval's length to the powers 0..5,
+``values`` (n+1, dims) the knot values, ``start``/``end`` (2, dims) or None; raises
+ValueError for a singular system."""
 
-    Per interval: the value at both ends; per join (and the wrap if ``periodic``): equal
-    first and second derivatives; ``start``/``end`` (2, dims): velocity and acceleration
-    at the ends.  ``values`` (n+1, dims); each dimension is one right-hand-side column.
-    The system's shape comes from ``_layout`` (cached), its numbers from the knot spacing.
-    """
-    knot_list = knots.tolist()
-    lengths = [after - before for before, after in itertools.pairwise(knot_list)]
-    if not all(length > 0.0 for length in lengths):
-        raise ValueError(f"spline knots must increase strictly, got {knots}")
-    dims = values.shape[1]
-    layout = _layout(tuple(degrees), periodic, start is not None, end is not None, dims)
-    # Powers by Python's float power (C pow): numpy's power rounds differently in the last bit.
-    powers = np.array([length**power for length in lengths for power in range(_MAX_DEGREE + 1)])
+
+def solve_system(layout: SystemLayout, powers: np.ndarray, values: np.ndarray, start: np.ndarray | None,
+                 end: np.ndarray | None) -> np.ndarray:
+    """The ``SystemSolver`` of the planner: the system assembled in numpy, solved by LAPACK dgesv."""
     matrix = np.zeros(layout.size * layout.size)
     matrix[layout.cell] = layout.factor * powers[layout.power_index]
     matrix[layout.joined] -= layout.joined_value
+    dims = values.shape[1]
     rhs = np.zeros((layout.size, dims))
     rhs[layout.value_rows[0]] = values[:-1]
     rhs[layout.value_rows[1]] = values[1:]
@@ -205,21 +195,50 @@ def _solve(
     _, _, solution, info = dgesv(matrix.reshape(layout.size, layout.size), rhs)
     if info != 0:
         raise ValueError(f"spline system is singular (LAPACK dgesv info {info})")
-    coefficients = np.zeros((len(degrees), dims, _MAX_DEGREE + 1))
+    coefficients = np.zeros((powers.shape[0] // (_MAX_DEGREE + 1), dims, _MAX_DEGREE + 1))
     coefficients.reshape(-1)[layout.coefficient_index] = solution.ravel(order="F")[layout.solution_index]
-    return PiecewisePolynomial(knots, coefficients)
+    return coefficients
 
 
-def periodic_cubic_spline(knots: ArrayLike, values: ArrayLike) -> PiecewisePolynomial:
+def _solve(
+    knots: np.ndarray,
+    values: np.ndarray,
+    degrees: Sequence[int],
+    periodic: bool,
+    start: np.ndarray | None,
+    end: np.ndarray | None,
+    solver: SystemSolver = solve_system,
+) -> PiecewisePolynomial:
+    """Coefficients of a C2 piecewise polynomial from one square linear system.
+
+    Per interval: the value at both ends; per join (and the wrap if ``periodic``): equal
+    first and second derivatives; ``start``/``end`` (2, dims): velocity and acceleration
+    at the ends.  ``values`` (n+1, dims); each dimension is one right-hand-side column.
+    The system's shape comes from ``_layout`` (cached), its numbers from the knot spacing;
+    ``solver`` assembles and solves it.
+    """
+    knot_list = knots.tolist()
+    lengths = [after - before for before, after in itertools.pairwise(knot_list)]
+    if not all(length > 0.0 for length in lengths):
+        raise ValueError(f"spline knots must increase strictly, got {knots}")
+    layout = _layout(tuple(degrees), periodic, start is not None, end is not None, values.shape[1])
+    # Powers by Python's float power (C pow): numpy's power rounds differently in the last bit.
+    powers = np.array([length**power for length in lengths for power in range(_MAX_DEGREE + 1)])
+    return PiecewisePolynomial(knots, solver(layout, powers, values, start, end))
+
+
+def periodic_cubic_spline(knots: ArrayLike, values: ArrayLike, solver: SystemSolver = solve_system
+                          ) -> PiecewisePolynomial:
     """C2 periodic cubic spline through (knots[i], values[i]); values[-1] must equal values[0].
 
     The period is knots[-1] - knots[0]; evaluate it at times reduced into that range.
+    ``solver`` solves its linear system (``SystemSolver``).
     """
     knot_times = np.asarray(knots, dtype=float)
     knot_values = np.asarray(values, dtype=float)
     if knot_values[-1] != knot_values[0]:
         raise ValueError("a periodic spline must end at its start value")
-    return _solve(knot_times, knot_values[:, None], [3] * (len(knot_times) - 1), True, None, None)
+    return _solve(knot_times, knot_values[:, None], [3] * (len(knot_times) - 1), True, None, None, solver)
 
 
 def clamped_spline(
@@ -227,13 +246,15 @@ def clamped_spline(
     values: ArrayLike,
     start: ArrayLike,
     end: ArrayLike,
+    solver: SystemSolver = solve_system,
 ) -> PiecewisePolynomial:
     """C2 spline through (knots[i], values[i]) with (velocity, acceleration) given at both ends.
 
     ``values`` (n+1,) or (n+1, dims) for a vector-valued spline, whose ``start`` and
     ``end`` are then (2, dims): velocities, then accelerations.  Interior intervals are
     cubic; the first and last are quartic, which supplies the two extra degrees of freedom
-    the end accelerations need (quintic if only one interval).
+    the end accelerations need (quintic if only one interval).  ``solver`` solves its
+    linear system (``SystemSolver``).
     """
     knot_times = np.asarray(knots, dtype=float)
     knot_values = np.asarray(values, dtype=float).reshape(len(knot_times), -1)
@@ -242,7 +263,7 @@ def clamped_spline(
     degrees = [5] if segments == 1 else [4] + [3] * (segments - 2) + [4]
     start_state = np.asarray(start, dtype=float).reshape(2, dims)
     end_state = np.asarray(end, dtype=float).reshape(2, dims)
-    return _solve(knot_times, knot_values, degrees, False, start_state, end_state)
+    return _solve(knot_times, knot_values, degrees, False, start_state, end_state, solver)
 
 
 def concatenate(pieces: Sequence[PiecewisePolynomial]) -> PiecewisePolynomial:
