@@ -192,9 +192,7 @@ def objective_pass(tau: np.ndarray, qd: np.ndarray, zmp: np.ndarray, support_int
     for s in range(samples):
         for c in range(joints):
             power[s, c] = tau[s, c] * qd[s, c]
-    flat = power.reshape(samples * joints)
-    for measure in range(3):
-        work_sums[measure] = 0.0 + _pairwise_sum(flat, measure)
+    _pairwise_sums(power.reshape(samples * joints), work_sums)
     for c in range(joints):
         peak_torque[c], peak_power[c] = abs(tau[0, c]), abs(power[0, c])
     smallest = 0.0
@@ -209,73 +207,72 @@ def objective_pass(tau: np.ndarray, qd: np.ndarray, zmp: np.ndarray, support_int
     return smallest
 
 
-@_inline
-def _integrand(value: float, measure: int) -> float:
-    """Measure ``measure``'s integrand of one power value: ``np.maximum(p, 0.0)``, ``|p|`` or ``p``."""
-    if measure == 0:
-        return value if (value >= 0.0 or value != value) else 0.0
-    if measure == 1:
-        return abs(value)
-    return value
-
-
 @_compile
-def _pairwise_sum(values: np.ndarray, measure: int) -> float:
-    """The sum of ``_integrand`` of ``values`` (1-D) added as numpy's pairwise summation adds a
-    contiguous float64 array (``pairwise_sum`` of its loops_utils): a block of more than 128
-    terms is split in two halves, the first a multiple of 8 long, each summed so, and the two
-    sums added; a smaller block is ``_block_sum``.  The halves are walked with an explicit
-    stack (numba's cache does not take recursive functions)."""
+def _pairwise_sums(values: np.ndarray, sums: np.ndarray) -> None:
+    """sums[0:3] = the sums of max(p, 0) (as ``np.maximum(p, 0.0)``), |p| and p over ``values``
+    (1-D), each added as numpy's pairwise summation adds a contiguous float64 array
+    (``pairwise_sum`` of its loops_utils): a block of more than 128 terms is split in two
+    halves, the first a multiple of 8 long, each summed so, and the two sums added; a smaller
+    block is ``_block_sums``.  The halves are walked with an explicit stack (numba's cache
+    does not take recursive functions)."""
     depth = 64
     starts, counts = np.empty(depth, dtype=np.int64), np.empty(depth, dtype=np.int64)
-    stages, sums = np.zeros(depth, dtype=np.int64), np.empty(depth)
+    stages, partial = np.zeros(depth, dtype=np.int64), np.empty((depth, 3))
     starts[0], counts[0], stages[0], top, done = 0, values.shape[0], 0, 0, 0
     while top >= 0:
         start, count = starts[top], counts[top]
         if count <= 128:
-            sums[done] = _block_sum(values, start, count, measure)
+            _block_sums(values, start, count, partial[done])
             done += 1
+            top -= 1
+            continue
+        if stages[top] == 2:  # both halves summed: add them
+            for measure in range(3):
+                partial[done - 2, measure] += partial[done - 1, measure]
+            done -= 1
             top -= 1
             continue
         half = count // 2
         half -= half % 8
-        if stages[top] == 2:  # both halves summed: add them
-            sums[done - 2] += sums[done - 1]
-            done -= 1
-            top -= 1
-            continue
         stages[top] += 1
         first = stages[top] == 1
         top += 1
         starts[top], counts[top], stages[top] = (start, half, 0) if first else (start + half, count - half, 0)
-    return sums[0]
+    for measure in range(3):
+        sums[measure] = 0.0 + partial[0, measure]
 
 
-@_inline
-def _block_sum(values: np.ndarray, start: int, count: int, measure: int) -> float:
-    """numpy's pairwise sum of ``_integrand`` of values[start:start + count], count <= 128:
-    fewer than 8 terms in turn; else 8 interleaved partial sums combined as a tree, then the
-    remainder in turn."""
+@_compile
+def _block_sums(values: np.ndarray, start: int, count: int, sums: np.ndarray) -> None:
+    """numpy's pairwise sums (``_pairwise_sums``' three) of values[start:start + count],
+    count <= 128, into sums[0:3]: fewer than 8 terms in turn; else per sum 8 interleaved
+    partial sums combined as a tree, then the remainder in turn."""
     if count < 8:
-        total = 0.0
+        positive, absolute, signed = 0.0, 0.0, 0.0
         for i in range(start, start + count):
-            total += _integrand(values[i], measure)
-        return total
-    r0, r1 = _integrand(values[start], measure), _integrand(values[start + 1], measure)
-    r2, r3 = _integrand(values[start + 2], measure), _integrand(values[start + 3], measure)
-    r4, r5 = _integrand(values[start + 4], measure), _integrand(values[start + 5], measure)
-    r6, r7 = _integrand(values[start + 6], measure), _integrand(values[start + 7], measure)
+            value = values[i]
+            positive += value if (value >= 0.0 or value != value) else 0.0
+            absolute += abs(value)
+            signed += value
+        sums[0], sums[1], sums[2] = positive, absolute, signed
+        return
+    lanes = np.empty((3, 8))
+    for lane in range(8):
+        value = values[start + lane]
+        lanes[0, lane] = value if (value >= 0.0 or value != value) else 0.0
+        lanes[1, lane], lanes[2, lane] = abs(value), value
     end = start + count - count % 8
     for i in range(start + 8, end, 8):
-        r0 += _integrand(values[i], measure)
-        r1 += _integrand(values[i + 1], measure)
-        r2 += _integrand(values[i + 2], measure)
-        r3 += _integrand(values[i + 3], measure)
-        r4 += _integrand(values[i + 4], measure)
-        r5 += _integrand(values[i + 5], measure)
-        r6 += _integrand(values[i + 6], measure)
-        r7 += _integrand(values[i + 7], measure)
-    total = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
+        for lane in range(8):
+            value = values[i + lane]
+            lanes[0, lane] += value if (value >= 0.0 or value != value) else 0.0
+            lanes[1, lane] += abs(value)
+            lanes[2, lane] += value
+    for measure in range(3):
+        r = lanes[measure]
+        sums[measure] = ((r[0] + r[1]) + (r[2] + r[3])) + ((r[4] + r[5]) + (r[6] + r[7]))
     for i in range(end, start + count):
-        total += _integrand(values[i], measure)
-    return total
+        value = values[i]
+        sums[0] += value if (value >= 0.0 or value != value) else 0.0
+        sums[1] += abs(value)
+        sums[2] += value
