@@ -1,4 +1,4 @@
-"""The realisability checks' per-sample arithmetic in one compiled pass over the samples.
+"""The realisability checks' and the objectives' per-sample arithmetic, each in one compiled pass.
 
 ``check_pass`` computes, for each bound check of ``heeltoe_optimizer.realisability``, what
 its verdict and text need: the first smallest slack (numpy's ``argmin`` order: row-major,
@@ -6,7 +6,9 @@ the first NaN wins), the value at that sample, and how many samples fail and the
 them; and for the contact check the count and first infeasible sample.  It forms each slack
 with the same floating-point operations as the numpy definition (``np.minimum`` and
 ``np.maximum`` propagate NaN), so verdicts, amounts and texts are bit-identical to it; its
-only temporaries are one slack and one value array, reused by every check.  It compiles on first use, which ``GaitFitness.warm_up`` (one
+only temporaries are one slack and one value array, reused by every check.  ``objective_pass``
+computes the objectives' sums and extremes as ``heeltoe_optimizer.objectives`` defines
+them, in numpy's order of summation.  They compile on first use, which ``GaitFitness.warm_up`` (one
 evaluation) triggers; numba caches the machine code on disk.
 """
 
@@ -169,3 +171,108 @@ def _scan(slack: np.ndarray, value: np.ndarray, samples: int, columns: int, indi
             failing += 1
     indices[SAMPLE], indices[COLUMN], indices[FAILING], indices[FIRST_FAILING] = best_sample, best_column, failing, first
     values[HEADROOM], values[WORST_VALUE] = best, worst
+
+
+@_compile
+def objective_pass(tau: np.ndarray, qd: np.ndarray, zmp: np.ndarray, support_interval: np.ndarray,
+                   power: np.ndarray, work_sums: np.ndarray, peak_torque: np.ndarray, peak_power: np.ndarray
+                   ) -> float:
+    """The objectives' sums and extremes (``heeltoe_optimizer.objectives``) in one pass, the
+    same numbers as those numpy definitions to the bit.
+
+    ``tau`` (N, J) N m and ``qd`` (N, >=J) with the joint rates first (rad/s); ``zmp`` (N,)
+    and ``support_interval`` (N, 2) world x (m).  Fills ``power`` (N, J) = tau * qd (W)
+    (``joint_power``), ``work_sums`` (3,) the sums over all of power's entries of max(p, 0),
+    |p| and p (``EnergyMeasure`` order: positive, absolute, signed) in numpy's pairwise
+    order (``_pairwise_sum``), and the column maxima of |tau| and |power| (``peak_abs``);
+    returns the smallest support margin (m, ``support_margin``'s minimum).  A NaN wins every
+    extreme, as in numpy's.
+    """
+    samples, joints = tau.shape
+    for s in range(samples):
+        for c in range(joints):
+            power[s, c] = tau[s, c] * qd[s, c]
+    _pairwise_sums(power.reshape(samples * joints), work_sums)
+    for c in range(joints):
+        peak_torque[c], peak_power[c] = abs(tau[0, c]), abs(power[0, c])
+    smallest = 0.0
+    for s in range(samples):
+        for c in range(joints):
+            peak_torque[c] = _maximum(peak_torque[c], abs(tau[s, c]))
+            peak_power[c] = _maximum(peak_power[c], abs(power[s, c]))
+        low = _minimum(support_interval[s, 0], support_interval[s, 1])
+        high = _maximum(support_interval[s, 0], support_interval[s, 1])
+        margin = _minimum(zmp[s] - low, high - zmp[s])
+        smallest = margin if s == 0 else _minimum(smallest, margin)
+    return smallest
+
+
+@_compile
+def _pairwise_sums(values: np.ndarray, sums: np.ndarray) -> None:
+    """sums[0:3] = the sums of max(p, 0) (as ``np.maximum(p, 0.0)``), |p| and p over ``values``
+    (1-D), each added as numpy's pairwise summation adds a contiguous float64 array
+    (``pairwise_sum`` of its loops_utils): a block of more than 128 terms is split in two
+    halves, the first a multiple of 8 long, each summed so, and the two sums added; a smaller
+    block is ``_block_sums``.  The halves are walked with an explicit stack (numba's cache
+    does not take recursive functions)."""
+    depth = 64
+    starts, counts = np.empty(depth, dtype=np.int64), np.empty(depth, dtype=np.int64)
+    stages, partial = np.zeros(depth, dtype=np.int64), np.empty((depth, 3))
+    starts[0], counts[0], stages[0], top, done = 0, values.shape[0], 0, 0, 0
+    while top >= 0:
+        start, count = starts[top], counts[top]
+        if count <= 128:
+            _block_sums(values, start, count, partial[done])
+            done += 1
+            top -= 1
+            continue
+        if stages[top] == 2:  # both halves summed: add them
+            for measure in range(3):
+                partial[done - 2, measure] += partial[done - 1, measure]
+            done -= 1
+            top -= 1
+            continue
+        half = count // 2
+        half -= half % 8
+        stages[top] += 1
+        first = stages[top] == 1
+        top += 1
+        starts[top], counts[top], stages[top] = (start, half, 0) if first else (start + half, count - half, 0)
+    for measure in range(3):
+        sums[measure] = 0.0 + partial[0, measure]
+
+
+@_compile
+def _block_sums(values: np.ndarray, start: int, count: int, sums: np.ndarray) -> None:
+    """numpy's pairwise sums (``_pairwise_sums``' three) of values[start:start + count],
+    count <= 128, into sums[0:3]: fewer than 8 terms in turn; else per sum 8 interleaved
+    partial sums combined as a tree, then the remainder in turn."""
+    if count < 8:
+        positive, absolute, signed = 0.0, 0.0, 0.0
+        for i in range(start, start + count):
+            value = values[i]
+            positive += value if (value >= 0.0 or value != value) else 0.0
+            absolute += abs(value)
+            signed += value
+        sums[0], sums[1], sums[2] = positive, absolute, signed
+        return
+    lanes = np.empty((3, 8))
+    for lane in range(8):
+        value = values[start + lane]
+        lanes[0, lane] = value if (value >= 0.0 or value != value) else 0.0
+        lanes[1, lane], lanes[2, lane] = abs(value), value
+    end = start + count - count % 8
+    for i in range(start + 8, end, 8):
+        for lane in range(8):
+            value = values[i + lane]
+            lanes[0, lane] += value if (value >= 0.0 or value != value) else 0.0
+            lanes[1, lane] += abs(value)
+            lanes[2, lane] += value
+    for measure in range(3):
+        r = lanes[measure]
+        sums[measure] = ((r[0] + r[1]) + (r[2] + r[3])) + ((r[4] + r[5]) + (r[6] + r[7]))
+    for i in range(end, start + count):
+        value = values[i]
+        sums[0] += value if (value >= 0.0 or value != value) else 0.0
+        sums[1] += abs(value)
+        sums[2] += value
