@@ -22,8 +22,6 @@ from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wai
 from dataclasses import dataclass
 from functools import cache
 
-GENERATED_MODULES = ("kinematics", "dynamics_lagrange", "dynamics_kane", "evaluation_lagrange", "evaluation_kane")
-"""Every module ``heeltoe_dynamics.codegen`` generates."""
 WORKERS_ENV_VAR = "HEELTOE_WARM_UP_WORKERS"
 """Number of warm-up processes; default the machine's cores, at most two (the longest chain,
 Lagrange's derivation and compilation, is about half of the work)."""
@@ -139,7 +137,7 @@ def warm_up_workers() -> int:
 
 def generated_code_cached() -> bool:
     """Whether every generated module of the current derivation code is in the cache."""
-    from heeltoe_dynamics.codegen import generated_module_path
+    from heeltoe_dynamics.codegen import GENERATED_MODULES, generated_module_path
 
     return all(generated_module_path(module).exists() for module in GENERATED_MODULES)
 

@@ -158,6 +158,22 @@ def test_generated_code_is_cached_per_derivation_version(tmp_path, monkeypatch) 
     assert path.read_bytes() == session_path.read_bytes()
 
 
+def test_every_listed_generated_module_loads_with_the_functions_rigid_body_calls() -> None:
+    """codegen.GENERATED_MODULES names each module rigid_body loads (the kinematics, each method's
+    dynamics and fused pass), and each loads with the functions rigid_body calls on it; a name
+    not in the list is refused before any derivation."""
+    called = {"kinematics": ("contact_kinematics", "link_kinematics"),
+              **{f"dynamics_{method}": ("mass_matrix", "bias_forces", "gravity_forces", "inverse_dynamics")
+                 for method in METHODS},
+              **{f"evaluation_{method}": ("motion_terms",) for method in METHODS}}
+    assert sorted(codegen.GENERATED_MODULES) == sorted(called)
+    for name, functions in called.items():
+        module = codegen.load_generated(name)
+        assert all(callable(getattr(module, function)) for function in functions), name
+    with pytest.raises(ValueError, match="unknown generated module 'dynamics_newton'"):
+        codegen.load_generated("dynamics_newton")
+
+
 def test_a_changed_cached_module_is_regenerated_not_imported(tmp_path, monkeypatch) -> None:
     """What is checked is the cache, so a one-line module stands in for the sympy output (the
     real generation is tested above)."""
