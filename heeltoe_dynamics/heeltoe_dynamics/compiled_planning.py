@@ -38,13 +38,15 @@ _leg_joints: Callable[..., tuple[float, ...]] = _compile(sample_kernels.leg_join
 
 
 @_compile
-def _curve(breaks: np.ndarray, coefficients: np.ndarray, dim: int, time: float) -> tuple[float, float, float]:
-    """Value and two derivatives of dimension ``dim`` of a piecewise polynomial (breaks (n+1,),
-    coefficients (n, dims, 6), as ``splines.PiecewisePolynomial``) at ``time``."""
+def _curve(breaks: np.ndarray, coefficients: np.ndarray, time: float) -> tuple[float, float, float]:
+    """Value and two derivatives of one dimension of a piecewise polynomial (breaks (n+1,), that
+    dimension's coefficients (n, 6), a ``splines.PiecewisePolynomial``'s [:, dim]) at ``time``.
+    (The dimension is picked by the caller, not passed: numba would compile one ``_curve`` per
+    literal dimension.)"""
     index = 0
     while index < breaks.shape[0] - 2 and breaks[index + 1] <= time:
         index += 1
-    c = coefficients[index, dim]
+    c = coefficients[index]
     return _polynomial(c[0], c[1], c[2], c[3], c[4], c[5], time - breaks[index])
 
 
@@ -64,10 +66,10 @@ def _sample_kernel(
     failed = False
     for sample in range(times.shape[0]):
         time = times[sample]
-        hx, hx_rate, hx_acceleration = _curve(hip_x_breaks, hip_x, 0, _periodic_time(time, hip_x_breaks[0], period))
+        hx, hx_rate, hx_acceleration = _curve(hip_x_breaks, hip_x[:, 0], _periodic_time(time, hip_x_breaks[0], period))
         hx += speed * time
         hx_rate += speed
-        hz, hz_rate, hz_acceleration = _curve(hip_z_breaks, hip_z, 0, _periodic_time(time, hip_z_breaks[0], period))
+        hz, hz_rate, hz_acceleration = _curve(hip_z_breaks, hip_z[:, 0], _periodic_time(time, hip_z_breaks[0], period))
         hip = ((hx, hz), (hx_rate, hz_rate), (hx_acceleration, hz_acceleration))
         for order in range(3):
             coordinates[order, sample, 6] = hip[order][0]
@@ -78,11 +80,11 @@ def _sample_kernel(
             while count < phase_starts.shape[0] and phase_starts[count] <= local:
                 count += 1
             phase[sample, side] = phase_order[count - 1]
-            foot = _curve(pitch_breaks, pitch, 0, local)
+            foot = _curve(pitch_breaks, pitch[:, 0], local)
             if count - 1 == SWING_PHASE:
                 swing = right_swing if side == 0 else left_swing
-                x, x_rate, x_acceleration = _curve(swing_breaks, swing, 0, local)
-                z, z_rate, z_acceleration = _curve(swing_breaks, swing, 1, local)
+                x, x_rate, x_acceleration = _curve(swing_breaks, swing[:, 0], local)
+                z, z_rate, z_acceleration = _curve(swing_breaks, swing[:, 1], local)
             else:
                 pivot = (right_pivots if side == 0 else left_pivots)[1 if count - 1 >= FIRST_HEEL_PHASE else 0]
                 x, z, x_rate, z_rate, x_acceleration, z_acceleration = _rolling_ankle(

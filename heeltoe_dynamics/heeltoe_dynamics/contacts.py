@@ -474,7 +474,9 @@ def _least_torque_group(
             for i in range(3):
                 for c in range(used):
                     sample_base[i, c] = base[i, c, k]
-            particular[:used, k] = np.linalg.pinv(sample_base[:, :used]) @ forces[samples[k], 6:]
+            solution = np.linalg.pinv(sample_base[:, :used]) @ forces[samples[k], 6:]
+            for c in range(used):  # element-wise: a slice assignment would compile its shape-error message
+                particular[c, k] = solution[c]
     offset = workspace.offset  # Q_joints - J_joints^T F_p
     for i in range(6):
         for k in range(lanes):
@@ -528,7 +530,9 @@ def _least_torque_group(
             for k in range(lanes):
                 bound[r, k] -= inequality[c, r, k] * particular[c, k]
     best_z = workspace.best_z
-    optimum = -1  # the previous sample's optimal active set, tried first when it has the same phases
+    # The previous sample's optimal active set, tried first when it has the same phases; an int64
+    # from the start (for numba; an int to mypy), else numba also compiles active_set_search for a literal -1.
+    optimum: int = np.int64(-1)  # type: ignore[assignment]
     for k in range(lanes):
         first = optimum if k > 0 and samples[k - 1] == samples[k] - 1 else -1
         feasible = True
