@@ -74,6 +74,19 @@ def vector_key(vector: Sequence[float]) -> bytes:
     return np.asarray(vector, dtype=np.float64).tobytes()
 
 
+class _Pending:
+    """A vector's place in a batch being evaluated: the batch's values, once known, at ``index``."""
+
+    __slots__ = ("batch", "index")
+
+    def __init__(self, batch: Future[list[Fitness]], index: int) -> None:
+        self.batch = batch
+        self.index = index
+
+    def value(self) -> Fitness:
+        return self.batch.result()[self.index]
+
+
 class MemoisedEvaluator:
     """A batch evaluator that sends each distinct vector (``vector_key``) to ``evaluator`` once
     and answers every later request for it with the value it gave (the fitness is pure, so
@@ -81,7 +94,8 @@ class MemoisedEvaluator:
 
     A vector's first occurrence in a batch is sent, in batch order; repeats within a batch and
     of earlier batches are not.  Thread-safe: a vector that another thread's batch is being
-    evaluated for waits for that value instead of being sent again.  ``requested`` and
+    evaluated for waits for that batch's values instead of being sent again (one future per
+    batch, not per vector: a run's own CPU is the workers' loss).  ``requested`` and
     ``computed`` count the vectors asked for and those sent to ``evaluator``.
     """
 
@@ -93,7 +107,7 @@ class MemoisedEvaluator:
         self.requested = 0
         self.computed = 0
         self._values: dict[bytes, Fitness] = {}
-        self._pending: dict[bytes, Future[Fitness]] = {}
+        self._pending: dict[bytes, _Pending] = {}
         self._lock = threading.Lock()
 
     def __call__(self, vectors: list[list[float]]) -> list[Fitness]:
@@ -102,8 +116,9 @@ class MemoisedEvaluator:
     def evaluate(self, vectors: list[list[float]]) -> tuple[list[Fitness], int]:
         """The value of each vector and how many of them this call sent to be evaluated."""
         keys = [vector_key(vector) for vector in vectors]
-        answers: list[Fitness | Future[Fitness]] = []
-        mine: dict[bytes, tuple[list[float], Future[Fitness]]] = {}
+        answers: list[Fitness | _Pending] = []
+        batch: Future[list[Fitness]] = Future()
+        mine: dict[bytes, list[float]] = {}
         with self._lock:
             self.requested += len(vectors)
             for key, vector in zip(keys, vectors):
@@ -111,31 +126,31 @@ class MemoisedEvaluator:
                     answers.append(self._values[key])
                     continue
                 if key not in self._pending:
-                    self._pending[key] = Future()
-                    mine[key] = (vector, self._pending[key])
+                    self._pending[key] = _Pending(batch, len(mine))
+                    mine[key] = vector
                 answers.append(self._pending[key])
             self.computed += len(mine)
         if mine:
-            self._compute(mine)
-        return [answer.result() if isinstance(answer, Future) else answer for answer in answers], len(mine)
+            self._compute(mine, batch)
+        return [answer.value() if isinstance(answer, _Pending) else answer for answer in answers], len(mine)
 
-    def _compute(self, mine: dict[bytes, tuple[list[float], Future[Fitness]]]) -> None:
+    def _compute(self, mine: dict[bytes, list[float]], batch: Future[list[Fitness]]) -> None:
         """Evaluate the vectors of ``mine`` as one batch and publish their values (or the error)."""
         try:
-            values = list(self.evaluator([vector for vector, _ in mine.values()]))
+            values = list(self.evaluator(list(mine.values())))
             if len(values) != len(mine):
                 raise ValueError(f"evaluator returned {len(values)} values for {len(mine)} vectors")
         except BaseException as error:  # every waiter sees the failure, none waits for ever
             with self._lock:
-                for key, (_, future) in mine.items():
+                for key in mine:
                     del self._pending[key]
-                    future.set_exception(error)
+            batch.set_exception(error)
             raise
         with self._lock:
-            for (key, (_, future)), value in zip(mine.items(), values):
+            for key, value in zip(mine, values):
                 self._values[key] = value
                 del self._pending[key]
-                future.set_result(value)
+        batch.set_result(values)
 
 
 def memoised(evaluator: BatchEvaluator) -> BatchEvaluator:

@@ -34,6 +34,7 @@ one starts afresh under its new ``.json`` name, or is refused if given the old p
 from __future__ import annotations
 
 import contextlib
+import copy
 import hashlib
 import json
 import math
@@ -186,13 +187,25 @@ RUN_LOCK = threading.RLock()
 created: runs in several threads of a process stay those of one thread."""
 
 
+def deep_copied_individual(individual: Any, memo: dict[int, Any]) -> Any:
+    """``copy.deepcopy`` of a DEAP individual (a list of immutable genes with attributes, e.g. its
+    fitness) without the generic machinery, which took about a third of a run's own CPU (DEAP clones
+    every parent and each hall-of-fame entry): the same class and genes, each attribute deep-copied."""
+    duplicate = individual.__class__.__new__(individual.__class__)
+    memo[id(individual)] = duplicate
+    duplicate.extend(individual)
+    duplicate.__dict__.update({name: copy.deepcopy(value, memo) for name, value in individual.__dict__.items()})
+    return duplicate
+
+
 def ensure_creator_classes() -> tuple[type, type]:
     """Create (once per process) the DEAP fitness and individual classes; return them."""
     with RUN_LOCK:
         if not hasattr(creator, _FITNESS_CLASS):
             creator.create(_FITNESS_CLASS, base.Fitness, weights=(-1.0,))
         if not hasattr(creator, _INDIVIDUAL_CLASS):
-            creator.create(_INDIVIDUAL_CLASS, list, fitness=getattr(creator, _FITNESS_CLASS))
+            creator.create(_INDIVIDUAL_CLASS, list, fitness=getattr(creator, _FITNESS_CLASS),
+                           __deepcopy__=deep_copied_individual)
         return getattr(creator, _FITNESS_CLASS), getattr(creator, _INDIVIDUAL_CLASS)
 
 

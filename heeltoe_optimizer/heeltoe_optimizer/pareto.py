@@ -72,6 +72,7 @@ from heeltoe_optimizer.genetic import (
     CheckpointError,
     StopReason,
     _run_random,
+    deep_copied_individual,
     read_checkpoint,
     write_checkpoint,
 )
@@ -274,7 +275,7 @@ class ConstrainedFitness(base.Fitness):  # type: ignore[misc]  # deap has no typ
 def _individual_class() -> type:
     with RUN_LOCK:
         if not hasattr(creator, _INDIVIDUAL_CLASS):
-            creator.create(_INDIVIDUAL_CLASS, list, fitness=ConstrainedFitness)
+            creator.create(_INDIVIDUAL_CLASS, list, fitness=ConstrainedFitness, __deepcopy__=deep_copied_individual)
         individual_class: type = getattr(creator, _INDIVIDUAL_CLASS)
         return individual_class
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import copy
 import functools
 import json
 import math
@@ -26,6 +27,7 @@ from heeltoe_optimizer.genetic import (
     CheckpointError,
     GAConfig,
     GenerationReport,
+    ensure_creator_classes,
     read_checkpoint,
     run_ga,
     write_checkpoint,
@@ -72,6 +74,34 @@ def test_converges_near_the_known_optimum():
     assert all(lo <= x <= up for x, lo, up in zip(result.best_individual, BOUNDS.lower, BOUNDS.upper))
     bests = [r.best_fitness for r in result.history]
     assert bests == sorted(bests, reverse=True)  # elitism: the best never gets worse
+
+
+class _PlainIndividual(list):  # type: ignore[type-arg]
+    """An individual without ``deep_copied_individual``: ``copy.deepcopy``'s generic path."""
+
+
+@pytest.mark.parametrize("individual_class", ["ga", "pareto"])
+def test_an_individual_copies_as_the_generic_deepcopy_does(individual_class):
+    from heeltoe_optimizer import pareto
+
+    cls = ensure_creator_classes()[1] if individual_class == "ga" else pareto._individual_class()
+    original = cls([0.1, -2.5, 3.0])
+    original.fitness.values = (1.5,) if individual_class == "ga" else (70.0, 12.0)
+    if individual_class == "pareto":
+        original.fitness.violation = 0.25
+    original.fitness.crowding_dist = 0.7  # the fitness's own __deepcopy__ decides what carries over
+    plain = _PlainIndividual(original)
+    plain.fitness = original.fitness
+    fast, generic = copy.deepcopy(original), copy.deepcopy(plain)
+    assert type(fast) is cls and list(fast) == list(generic) == list(original)
+    assert fast.fitness is not original.fitness and type(fast.fitness) is type(generic.fitness)
+    assert vars(fast.fitness) == vars(generic.fitness) and fast.fitness.valid
+    fast[0] = 9.0
+    fast.fitness.values = (0.0,) if individual_class == "ga" else (0.0, 0.0)
+    assert original[0] == 0.1 and original.fitness.values == plain.fitness.values
+    shared = [original, original]
+    twice = copy.deepcopy(shared)
+    assert twice[0] is twice[1] and twice[0] is not original  # the memo keeps shared references shared
 
 
 def test_same_seed_same_run_and_other_seed_other_run():
