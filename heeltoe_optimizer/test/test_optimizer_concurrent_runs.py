@@ -17,6 +17,7 @@ from heeltoe_optimizer.evaluation import EvaluationSettings
 from heeltoe_optimizer.evaluators import SerialEvaluator, WorkerPool, WorkerPoolStopped
 from heeltoe_optimizer.genetic import Bounds, GAConfig, run_ga
 from heeltoe_optimizer.pareto import ParetoConfig, ReferencePoint, run_nsga2
+from heeltoe_optimizer.reproduction import studies
 from heeltoe_optimizer.reproduction.concurrent_runs import run_concurrently
 from heeltoe_optimizer.reproduction.pareto_study import run_pareto_study
 from heeltoe_optimizer.reproduction.studies import run_velocity_sweep
@@ -175,3 +176,34 @@ def test_a_sweep_and_fronts_two_at_a_time_on_shared_scores_are_the_plain_ones():
                                     log=lambda line: None)
     assert _front_records(fronts) == _front_records(plain_fronts)
     assert len(fronts.fronts) == 2
+
+
+def _study_files(folder) -> dict[str, object]:
+    """The study's results files without what records how they were run (wall times, rates, command, processes)."""
+    def plain(value: object) -> object:
+        if isinstance(value, dict):
+            return {k: plain(v) for k, v in value.items() if k not in ("wall_time_s", "evaluations_per_second", "command", "processes")}
+        return [plain(v) for v in value] if isinstance(value, list) else value
+    return {name: plain(json.loads((folder / name).read_text())) for name in ("sweep.json", "surface.json", "pareto.json")}
+
+
+@pytest.mark.slow  # starts a process pool and runs three studies twice
+def test_studies_beside_the_pool_write_what_they_write_in_turn(tmp_path, monkeypatch):
+    """``studies.main`` on a pool runs the surface (in-process) and the sweep's figures in a thread
+    beside the pool's studies: the same files as one study after the other in one process."""
+    threads = []
+    surface = studies.run_surface
+
+    def recorded(*args, **kwargs):
+        threads.append(threading.current_thread().name)
+        return surface(*args, **kwargs)
+
+    monkeypatch.setattr(studies, "run_surface", recorded)
+    argv = ["sweep", "surface", "pareto", "--quick", "--speeds-kmh", "1.0", "--no-progress", "--step-deg", "10"]
+    assert studies.main([*argv, "--processes", "2", "--output", str(tmp_path / "pool")]) == 0
+    assert threads and all(name.startswith("beside") for name in threads)
+    assert studies.main([*argv, "--processes", "1", "--output", str(tmp_path / "serial")]) == 0
+    assert threads[-1] == threading.main_thread().name
+    assert _study_files(tmp_path / "pool") == _study_files(tmp_path / "serial")
+    assert sorted(p.name for p in (tmp_path / "pool").glob("*.png")) == sorted(
+        p.name for p in (tmp_path / "serial").glob("*.png")) != []

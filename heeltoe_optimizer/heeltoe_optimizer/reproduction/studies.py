@@ -48,6 +48,7 @@ import shlex
 import sys
 import time
 from collections.abc import Callable, Sequence
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import TypeVar
 
@@ -433,7 +434,7 @@ def _sweep(arguments: argparse.Namespace, argv: Sequence[str]) -> SweepFile:
     save(runs)
     arguments.ga_runs = {pareto_study.ga_run_key(run.speed, dataclasses.replace(settings, objective=run.objective),
                                                  config, run.seed): run for run in runs}
-    study_figures.sweep_figures(sweep, output)
+    _beside(arguments, study_figures.sweep_figures, sweep, output)
     return sweep
 
 
@@ -594,6 +595,8 @@ STUDIES: dict[str, Callable[[argparse.Namespace, Sequence[str]], StudyFile]] = {
     "pareto": _pareto}
 ALL_STUDIES = ("sweep", "surface", "swing-mid", "split", "ablation")
 """What ``all`` runs: the paper's studies and their ablation (the Pareto study goes beyond the paper)."""
+IN_PROCESS_STUDIES = frozenset({"surface", "swing-mid", "split", "ablation"})
+"""The studies that evaluate in this process, not on the worker pool (``main`` runs them beside it)."""
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -636,20 +639,55 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _beside(arguments: argparse.Namespace, work: Callable[..., object], *args: object) -> None:
+    """Do ``work(*args)`` in the thread beside the pool's studies if there is one (``main``), else now."""
+    if arguments.beside is None:
+        work(*args)
+    else:
+        arguments.beside_work.append(arguments.beside.submit(work, *args))
+
+
+def _finish_beside(arguments: argparse.Namespace) -> None:
+    """Wait for the work handed to the thread beside the pool's studies so far; raise its first failure."""
+    while arguments.beside_work:
+        arguments.beside_work.pop(0).result()
+
+
+def _run_study(name: str, arguments: argparse.Namespace, argv: Sequence[str]) -> None:
+    start = time.perf_counter()
+    STUDIES[name](arguments, argv)
+    _log(f"{name}: {time.perf_counter() - start:.1f} s -> {arguments.output / FILES[name]}")
+
+
 def main(argv: list[str] | None = None) -> int:
+    """Run the studies named in ``argv`` in turn on one worker pool.  With a pool, the studies that
+    evaluate in this process (``IN_PROCESS_STUDIES``) and the sweep's figures run in one thread beside
+    the pool's studies, in order, each after the studies before it in the command: the parent's one
+    core of work (the sweep's figures, the surfaces) no longer leaves the workers idle.  A sweep waits
+    for that thread first, as the others read its file.  No result depends on it."""
     argv = list(sys.argv[1:] if argv is None else argv)
     arguments = build_parser().parse_args(argv)
     arguments.output.mkdir(parents=True, exist_ok=True)
     names = [name for study in arguments.study for name in (ALL_STUDIES if study == "all" else [study])]
     started = time.perf_counter()
-    with open_worker_pool(arguments.processes) as pool:
+    with open_worker_pool(arguments.processes) as pool, ThreadPoolExecutor(1, thread_name_prefix="beside") as beside:
         arguments.pool = pool  # every GA run of every study evaluates on these workers
         arguments.scores = ScoreBook(pool)  # each genome once per speed, whichever run asks
         arguments.ga_runs = {}  # the sweep's runs by pareto_study.ga_run_key, for the pareto study to reuse
-        for name in names:
-            start = time.perf_counter()
-            STUDIES[name](arguments, argv)
-            _log(f"{name}: {time.perf_counter() - start:.1f} s -> {arguments.output / FILES[name]}")
+        arguments.beside = None if pool is None else beside
+        arguments.beside_work = []
+        try:
+            for name in names:
+                if name == "sweep":
+                    _finish_beside(arguments)
+                if name in IN_PROCESS_STUDIES:
+                    _beside(arguments, _run_study, name, arguments, argv)
+                else:
+                    _run_study(name, arguments, argv)
+            _finish_beside(arguments)
+        except BaseException:
+            beside.shutdown(wait=False, cancel_futures=True)
+            raise
     if len(names) > 1:
         _log(f"{' + '.join(names)}: {time.perf_counter() - started:.1f} s")
     return 0
