@@ -62,14 +62,16 @@ def _interleaved_ms(actions: dict[str, Callable[[], object]], repeats: int
     """(min, median) wall ms, median CPU ms (this process's, so not the time other
     processes held the core) and mean minor page faults of each action, timed in turn
     ``repeats`` times after one warm-up each (generated code loaded, caches filled), so load
-    on the machine hits all alike."""
+    on the machine hits all alike; every other round runs the actions in reverse order, so
+    that no action always follows the same one (the cache state an action leaves)."""
     for action in actions.values():
         action()
     times: dict[str, list[float]] = {name: [] for name in actions}
     cpu: dict[str, list[float]] = {name: [] for name in actions}
     faults = dict.fromkeys(actions, 0)
-    for _ in range(repeats):
-        for name, action in actions.items():
+    forward = list(actions.items())
+    for round_index in range(repeats):
+        for name, action in (forward if round_index % 2 == 0 else forward[::-1]):
             start_faults = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
             start, start_cpu = time.perf_counter(), time.process_time()
             action()
@@ -194,10 +196,11 @@ def main() -> None:
         low, wall, cpu, faults = times[name]
         print(f"  {label:<22}{low:7.3f} / {wall:7.3f} ms wall (x{wall / times['pinocchio'][1]:.2f}), "
               f"{cpu:7.3f} ms CPU (x{cpu / times['pinocchio'][2]:.2f}), {faults:6.1f} faults")
-    full, pinocchio = times["full"][1:3], times["pinocchio"][1:3]
-    print(f"  full evaluation / Pinocchio RNEA loop (inverse dynamics alone) = {full[0] / pinocchio[0]:.2f} wall, "
-          f"{full[1] / pinocchio[1]:.2f} CPU (target <= 1.00; median {full[0]:.3f} ms wall, {full[1]:.3f} ms CPU, "
-          f"target <= 1.0 ms)")
+    full, pinocchio = times["full"], times["pinocchio"]
+    print(f"  full evaluation / Pinocchio RNEA loop (inverse dynamics alone) = {full[1] / pinocchio[1]:.2f} wall, "
+          f"{full[2] / pinocchio[2]:.2f} CPU (target <= 1.00; median {full[1]:.3f} ms wall, {full[2]:.3f} ms CPU, "
+          f"target <= 1.0 ms); by the minimums {full[0] / pinocchio[0]:.2f} ({full[0]:.3f} against "
+          f"{pinocchio[0]:.3f} ms)")
     default = EvaluationSettings(base=base)
     previous = EvaluationSettings(split=Split.PSEUDOINVERSE, constraints=Constraints.PAPER, base=base)
     compared = _interleaved_ms({
