@@ -48,43 +48,14 @@ def warm_up_generated_dynamics(parallel: bool = True) -> float:
     are generated and compiled here too, as are the separate kernels the dynamics' fused pass
     (``rigid_body.motion_terms``) stands in for, the evaluation's compiled planner
     (``heeltoe_dynamics.compiled_planning``) and the realisability checks' kernel
-    (``heeltoe_optimizer.compiled_checks``, through one evaluation), so that no test's time
-    includes a derivation or a compilation.  On a warm cache this only loads them (about 2 s).  With
-    ``parallel`` and cold caches, ``heeltoe_testing.warm_up`` first fills them in worker processes,
+    (``heeltoe_optimizer.compiled_checks``, through one evaluation): ``heeltoe_testing.warm_up.TASKS``,
+    so that no test's time includes a derivation or a compilation.  On a warm cache this only loads
+    them (about 2 s).  With ``parallel`` and cold caches the tasks first run in worker processes,
     one per core (an xdist worker passes False: the controller has filled them).  Returns the seconds it took."""
     from heeltoe_testing import warm_up
 
-    def serial_warm_up() -> None:
-        # Imported here, after the warm-up processes: the kernels compiled for a declared signature
-        # compile when their module is imported, so an earlier import would compile them twice.
-        from heeltoe_dynamics import compiled_planning, rigid_body
-        from heeltoe_dynamics.dynamics import compute_dynamics
-        from heeltoe_dynamics.parameters import METHODS
-        from heeltoe_optimizer.evaluation import EvaluationSettings, GaitFitness
-        from heeltoe_planner.gait import plan_cycle
-        from heeltoe_planner.gait_parameters import GaitParameters
-        from heeltoe_planner.robot_model import load_robot_model
-
-        model = load_robot_model()
-        cycle = plan_cycle(GaitParameters(sample_rate=50.0), model)
-        compiled_planning.warm_up(model)
-        for split in ("pseudoinverse", "constrained"):
-            compute_dynamics(cycle, split=split)
-        rigid_body.contact_kinematics(model, cycle.q, cycle.qd)  # compute_dynamics runs the fused motion_terms
-        rigid_body.link_kinematics(model, cycle.q, cycle.qd, cycle.qdd)
-        for method in METHODS:
-            compute_dynamics(cycle, method=method)
-            rigid_body.inverse_dynamics(model, cycle.q, cycle.qd, cycle.qdd, method)
-            rigid_body.mass_matrix(model, cycle.q, method)
-            rigid_body.bias_forces(model, cycle.q, cycle.qd, method)
-            rigid_body.gravity_forces(model, cycle.q, method)
-        GaitFitness(1.0 / 3.6, EvaluationSettings()).warm_up()
-
     start = time.perf_counter()
-    if parallel:
-        warm_up.warm_up(serial_warm_up)
-    else:
-        serial_warm_up()
+    warm_up.warm_up(parallel)
     return time.perf_counter() - start
 
 

@@ -5,8 +5,8 @@ with empty generated-code and numba caches, the modes interleaved.
     source scripts/env.sh && nice -n 5 python bench/bench_warm_up.py [--rounds 1]
 
 Prints per run the wall and CPU seconds (the run's own process and its worker processes), the
-numba compilations left to the calling process (all of them when serial; 0 when the tasks
-cover the serial warm-up), the load average beside it, and the ratio serial / parallel.
+numba compilations left to the calling process (all of them when serial; 0 when what the
+workers compiled reached it through numba's cache), the load average beside it, and the ratio serial / parallel.
 """
 
 from __future__ import annotations

@@ -6,10 +6,10 @@ compiles every kernel a test calls.  Done in one process that is minutes of one 
 the others idle.  ``warm_up`` instead runs the ``TASKS`` in a pool of worker processes, each
 task started once the tasks it needs are done, the longest chains first; each task derives
 or compiles something no other task does, so no work is repeated (every cache file is
-written atomically, by numba as by ``codegen``).  The caller then runs its own, serial
-warm-up, which only loads what the tasks wrote (and compiles whatever they missed, so a
-task list out of date costs time, never a kernel).  With the generated modules already
-cached the pool is not started: the serial pass alone takes about 2 s.
+written atomically, by numba as by ``codegen``).  Then every task runs once more, in order,
+in the calling process, which loads what the workers wrote into it (on one core, or with
+``parallel`` False, that pass is the whole warm-up).  With the generated modules already
+cached the pool is not started: that pass alone takes about 2 s.
 """
 
 from __future__ import annotations
@@ -124,7 +124,7 @@ TASKS = (  # in order of priority: the head of the longest chain first
     Task("compile checks", _compile_checks, (),
          ("compile planner", "compile evaluation_lagrange", "compile contacts")),
 )
-"""What the session's serial warm-up compiles, as independent tasks; each kernel in one task."""
+"""What the session's warm-up compiles, as independent tasks; each kernel in one task."""
 
 
 def warm_up_workers() -> int:
@@ -169,13 +169,15 @@ def run_tasks(workers: int) -> dict[str, tuple[float, float]]:
     return done
 
 
-def warm_up(serial_warm_up: Callable[[], None]) -> dict[str, tuple[float, float]]:
-    """Fill cold caches with ``run_tasks`` when there is more than one core, then run
-    ``serial_warm_up`` (which loads, or compiles what is left).  The caller should not have
-    imported ``heeltoe_dynamics.contacts`` yet: the kernels declared with a signature compile
-    when their module is imported, so they would compile in the caller too.  Returns ``run_tasks``' times
-    (empty when the pool was not started)."""
+def warm_up(parallel: bool = True) -> dict[str, tuple[float, float]]:
+    """Fill cold caches with ``run_tasks`` if ``parallel`` and there is more than one core, then
+    run every task in this process, in order (loading what the workers wrote; compiling it here
+    when they did not run).  The caller should not have imported ``heeltoe_dynamics.contacts``
+    yet: the kernels declared with a signature compile when their module is imported, so they
+    would compile in the caller too.  Returns ``run_tasks``' times (empty when the pool was not
+    started)."""
     workers = warm_up_workers()
-    timings = run_tasks(workers) if workers > 1 and not generated_code_cached() else {}
-    serial_warm_up()
+    timings = run_tasks(workers) if parallel and workers > 1 and not generated_code_cached() else {}
+    for task in TASKS:
+        task.run(*task.arguments)
     return timings

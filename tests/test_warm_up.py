@@ -1,6 +1,6 @@
 """heeltoe_testing.warm_up's scheduler: a task starts only after the tasks it needs, and a
-task list whose needs cannot be met is an error, not a hang.  (That the tasks cover the
-session's serial warm-up, so it compiles nothing after them, is measured by
+task list whose needs cannot be met is an error, not a hang.  (That what the workers compile
+reaches the calling process, so its own pass over the tasks compiles nothing, is measured by
 bench/bench_warm_up.py: it counts the compilations left to the calling process.)"""
 
 from __future__ import annotations

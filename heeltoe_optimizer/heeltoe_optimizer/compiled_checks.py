@@ -44,6 +44,13 @@ def _maximum(a: float, b: float) -> float:
 
 
 @_inline
+def _positive_part(value: float) -> float:
+    """``np.maximum(value, 0.0)`` but for a zero's sign (a NaN wins; -0.0 stays -0.0, where numpy gives
+    0.0: a sum of such terms differs only when it is a zero, which ``_pairwise_sums`` adds to 0.0)."""
+    return value if (value >= 0.0 or value != value) else 0.0
+
+
+@_inline
 def _keeps(found: bool, best: float, slack: float) -> bool:
     """Whether ``slack`` replaces ``best`` as the first smallest so far in numpy's argmin order
     (nothing found yet, or a first NaN; a NaN once found stays)."""
@@ -251,7 +258,7 @@ def _block_sums(values: np.ndarray, start: int, count: int, sums: np.ndarray) ->
         positive, absolute, signed = 0.0, 0.0, 0.0
         for i in range(start, start + count):
             value = values[i]
-            positive += value if (value >= 0.0 or value != value) else 0.0
+            positive += _positive_part(value)
             absolute += abs(value)
             signed += value
         sums[0], sums[1], sums[2] = positive, absolute, signed
@@ -259,13 +266,13 @@ def _block_sums(values: np.ndarray, start: int, count: int, sums: np.ndarray) ->
     lanes = np.empty((3, 8))
     for lane in range(8):
         value = values[start + lane]
-        lanes[0, lane] = value if (value >= 0.0 or value != value) else 0.0
+        lanes[0, lane] = _positive_part(value)
         lanes[1, lane], lanes[2, lane] = abs(value), value
     end = start + count - count % 8
     for i in range(start + 8, end, 8):
         for lane in range(8):
             value = values[i + lane]
-            lanes[0, lane] += value if (value >= 0.0 or value != value) else 0.0
+            lanes[0, lane] += _positive_part(value)
             lanes[1, lane] += abs(value)
             lanes[2, lane] += value
     for measure in range(3):
@@ -273,6 +280,6 @@ def _block_sums(values: np.ndarray, start: int, count: int, sums: np.ndarray) ->
         sums[measure] = ((r[0] + r[1]) + (r[2] + r[3])) + ((r[4] + r[5]) + (r[6] + r[7]))
     for i in range(end, start + count):
         value = values[i]
-        sums[0] += value if (value >= 0.0 or value != value) else 0.0
+        sums[0] += _positive_part(value)
         sums[1] += abs(value)
         sums[2] += value
