@@ -32,7 +32,7 @@ import itertools
 import os
 import re
 import sys
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
 from importlib.metadata import version
 from pathlib import Path
@@ -180,13 +180,11 @@ def _evaluation_functions(method: str) -> list[str]:
 
     Its kernel is the parts' generated kernels put together line for line (their temporaries
     renamed apart, the ones only a left-out output needs dropped), not derived again: every
-    output is the same expression evaluated in the same order, so the same number.  A
-    temporary whose expression, as written, repeats an earlier part's is not computed again
-    but read from that one (the same operations on the same values: the same number); so
-    each angle's sine and cosine, which every part takes and which the compiler does not
-    share between library calls, is computed once.  The kernel writes every element of its
-    outputs, the structural zeros too, so the wrapper allocates them uninitialised.  No
-    sympy runs for it; it is rebuilt whenever the parts' modules are (same derivation key).
+    output is the same expression evaluated in the same order, so the same number, and the
+    compiler computes once what the parts share (the angles' sines and cosines).  The kernel
+    writes every element of its outputs, the structural zeros too, so the wrapper allocates
+    them uninitialised.  No sympy runs for it; it is rebuilt whenever the parts' modules are
+    (same derivation key).
     """
     parts = [(prefix, _generated_kernel(_verified_module_source(module.format(method=method)), function), kept)
              for prefix, module, function, kept in EVALUATION_PARTS]
@@ -199,19 +197,10 @@ def _evaluation_functions(method: str) -> list[str]:
     lines = ["@numba.njit(cache=True)", f"def _motion_terms_kernel({', '.join(inputs)}, p, {output_names}):"]
     lines += parameters
     lines.append("    for i in range(q.shape[0]):")
-    lines += dict.fromkeys(line for _, kernel, _ in parts for line in kernel.loads)  # each input read once
-    bodies = [(kernel.renamed_temporaries(prefix, kept), kernel.renamed_assignments(prefix, kept),
-               [(f"{prefix}_{name}", kernel.shapes[name]) for name in kept]) for prefix, kernel, kept in parts]
-    shared = _shared_temporaries([temporary for temporaries, _, _ in bodies for temporary in temporaries],
-                                 [prefix for prefix, _, _ in parts])
-    for temporaries, assignments, kept_outputs in bodies:  # part by part, as each part's kernel orders its lines
-        lines += [f"        {name} = {shared(expression)}" for name, expression in temporaries if shared(name) == name]
-        lines += [f"        {array}[i, {subscript}] = {shared(expression)}"
-                  for array, subscript, expression in assignments]
-        for name, shape in kept_outputs:  # the elements no expression gives: structural zeros
-            written = {subscript for array, subscript, _ in assignments if array == name}
-            lines += [f"        {name}[i, {subscript}] = 0.0" for subscript in _subscripts(shape)
-                      if subscript not in written]
+    loads = dict.fromkeys(line for _, kernel, _ in parts for line in kernel.loads)  # each input read once
+    lines += loads
+    for prefix, kernel, kept in parts:
+        lines += kernel.body(prefix, kept)
     lines += ["", "", "def motion_terms(q, qd, qdd, p):"]
     lines.append(f'    """Generated: {output_names} over N samples."""')
     for argument in inputs:
@@ -223,22 +212,6 @@ def _evaluation_functions(method: str) -> list[str]:
                  f"{output_names})")
     lines.append(f"    return {output_names}")
     return ["\n".join(lines) + "\n"]
-
-
-def _shared_temporaries(temporaries: Sequence[tuple[str, str]], prefixes: Sequence[str]) -> Callable[[str], str]:
-    """A rewrite of text that names, for each of the (name, expression) ``temporaries`` (in order
-    of computation, named ``<prefix>_t<k>``), the first whose expression, so rewritten, is the
-    same text; a temporary that repeats no earlier one stays itself."""
-    temporary = re.compile(rf"\b(?:{'|'.join(map(re.escape, prefixes))})_t\d+\b")
-    first: dict[str, str] = {}
-    by_expression: dict[str, str] = {}
-
-    def rewrite(text: str) -> str:
-        return temporary.sub(lambda match: first.get(match.group(0), match.group(0)), text)
-
-    for name, expression in temporaries:
-        first[name] = by_expression.setdefault(rewrite(expression), name)
-    return rewrite
 
 
 def _subscripts(shape: str) -> list[str]:
@@ -273,28 +246,29 @@ class _GeneratedKernel:
     assignments: tuple[tuple[str, str, str], ...]
     shapes: dict[str, str]
 
-    def renamed_temporaries(self, prefix: str, kept: tuple[str, ...]) -> list[tuple[str, str]]:
-        """The (name, expression) temporaries the ``kept`` outputs need, in order, renamed
-        ``<prefix>_t<k>``; the ones they do not need dropped."""
-        needed = {name for array, _, expression in self.assignments if array in kept
-                  for name in _TEMPORARY.findall(expression)}
+    def body(self, prefix: str, kept: tuple[str, ...]) -> list[str]:
+        """The temporaries and assignments of the ``kept`` outputs, the temporaries renamed
+        ``<prefix>_t<k>`` and the outputs ``<prefix>_<output>``; temporaries they do not need
+        dropped; every element no assignment gives (a structural zero) set to 0.0."""
+        assignments = [(array, subscript, expression) for array, subscript, expression in self.assignments
+                       if array in kept]
+        needed = {name for _, _, expression in assignments for name in _TEMPORARY.findall(expression)}
         temporaries = []
         for name, expression in reversed(self.temporaries):
             if name.removeprefix("t") in needed:
                 temporaries.append((name, expression))
                 needed.update(_TEMPORARY.findall(expression))
-        return [(_renamed(name, prefix), _renamed(expression, prefix)) for name, expression in reversed(temporaries)]
+        given = {(array, subscript) for array, subscript, _ in assignments}
+        zeros = [(array, subscript) for array in kept for subscript in _subscripts(self.shapes[array])
+                 if (array, subscript) not in given]
 
-    def renamed_assignments(self, prefix: str, kept: tuple[str, ...]) -> list[tuple[str, str, str]]:
-        """The (array, subscript, expression) assignments of the ``kept`` outputs, the arrays
-        renamed ``<prefix>_<output>`` and the temporaries ``<prefix>_t<k>``."""
-        return [(f"{prefix}_{array}", subscript, _renamed(expression, prefix))
-                for array, subscript, expression in self.assignments if array in kept]
+        def rename(text: str) -> str:
+            return _TEMPORARY.sub(rf"{prefix}_t\1", text)
 
-
-def _renamed(text: str, prefix: str) -> str:
-    """``text`` with every generated temporary t<k> renamed ``<prefix>_t<k>``."""
-    return _TEMPORARY.sub(rf"{prefix}_t\1", text)
+        return ([f"        {rename(name)} = {rename(expression)}" for name, expression in reversed(temporaries)]
+                + [f"        {prefix}_{array}[i, {subscript}] = {rename(expression)}"
+                   for array, subscript, expression in assignments]
+                + [f"        {prefix}_{array}[i, {subscript}] = 0.0" for array, subscript in zeros])
 
 
 def _generated_kernel(source: str, name: str) -> _GeneratedKernel:

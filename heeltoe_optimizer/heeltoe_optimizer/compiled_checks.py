@@ -5,8 +5,8 @@ its verdict and text need: the first smallest slack (numpy's ``argmin`` order: r
 the first NaN wins), the value at that sample, and how many samples fail and the first of
 them; and for the contact check the count and first infeasible sample.  It forms each slack
 with the same floating-point operations as the numpy definition (``np.minimum`` and
-``np.maximum`` propagate NaN), so verdicts, amounts and texts are bit-identical to it; its
-only temporaries are one slack and one value array, reused by every check.  ``objective_pass``
+``np.maximum`` propagate NaN), so verdicts, amounts and texts are bit-identical to it; it
+scans each slack as it forms it, so it stores none.  ``objective_pass``
 computes the objectives' sums and extremes as ``heeltoe_optimizer.objectives`` defines
 them, in numpy's order of summation.  They compile on first use, which ``GaitFitness.warm_up`` (one
 evaluation) triggers; numba caches the machine code on disk.
@@ -74,108 +74,108 @@ def check_pass(q: np.ndarray, qd: np.ndarray, tau: np.ndarray, zmp: np.ndarray, 
     indices of the checked points (each side's points in that order make the columns);
     ``no_support_margin`` the margin (m) a sample with a non-finite one counts as.
     Returns (8, 4) int64 and (8, 2) float arrays indexed by the constants above (a check
-    without columns, e.g. no velocity limits given, reports zeros).  Each bound check fills
-    its slack and checked quantity per sample and column (``_slacks``), then one scan finds
-    what the verdict needs (``_scan``).
+    without columns, e.g. no velocity limits given, reports zeros).  Each bound check forms
+    its slack and checked quantity per sample and column and scans them as it goes
+    (``_visit``, ``_end_row``), storing neither.
     """
     samples = q.shape[0]
     indices = np.zeros((len(CHECKS), 4), dtype=np.int64)
     values = np.zeros((len(CHECKS), 2))
-    widest = max(lower.shape[0], velocity_joints.shape[0], effort_joints.shape[0], knees.shape[0],
-                 foot_point_height.shape[1] * foot_points.shape[0], tau.shape[1], 1)
-    slack, value = np.empty((samples, widest)), np.empty((samples, widest))
-    for check in range(len(CHECKS)):
-        if check == CONTACT:
-            for s in range(contact_feasible.shape[0]):
-                if not contact_feasible[s]:
-                    if indices[check, FAILING] == 0:
-                        indices[check, FIRST_FAILING] = s
-                    indices[check, FAILING] += 1
-            continue
-        columns = _slacks(check, q, qd, tau, zmp, support_interval, lower, upper, velocity, effort, velocity_joints,
-                          effort_joints, knees, foot_point_height, foot_points, zmp_margin, no_support_margin,
-                          knee_min_angle, ground_tolerance, power_limit, slack, value)
-        _scan(slack, value, samples, columns, indices[check], values[check])
+    scan = _START
+    for s in range(samples):
+        low = _minimum(support_interval[s, 0], support_interval[s, 1])
+        high = _maximum(support_interval[s, 0], support_interval[s, 1])
+        margin = _minimum(zmp[s] - low, high - zmp[s])
+        if not np.isfinite(margin):
+            margin = no_support_margin
+        scan = _end_row(_visit(scan, s, 0, margin - zmp_margin, margin), s, margin - zmp_margin < 0.0)
+    _store(scan, indices[ZMP], values[ZMP])
+    scan = _START
+    for s in range(samples):
+        row_fails = False
+        for c in range(lower.shape[0]):
+            slack = _minimum(q[s, c] - lower[c], upper[c] - q[s, c])
+            scan, row_fails = _visit(scan, s, c, slack, q[s, c]), row_fails | (slack < 0.0)
+        scan = _end_row(scan, s, row_fails)
+    _store(scan, indices[POSITION], values[POSITION])
+    for check, quantity, bound, joints in ((VELOCITY, qd, velocity, velocity_joints), (EFFORT, tau, effort, effort_joints)):
+        scan = _START
+        for s in range(samples):
+            row_fails = False
+            for c in range(joints.shape[0]):
+                value = quantity[s, joints[c]]
+                slack = bound[joints[c]] - abs(value)
+                scan, row_fails = _visit(scan, s, c, slack, value), row_fails | (slack < 0.0)
+            scan = _end_row(scan, s, row_fails)
+        _store(scan, indices[check], values[check])
+    scan = _START
+    for s in range(samples):
+        row_fails = False
+        for c in range(knees.shape[0]):
+            slack = q[s, knees[c]] - knee_min_angle
+            scan, row_fails = _visit(scan, s, c, slack, q[s, knees[c]]), row_fails | (slack < 0.0)
+        scan = _end_row(scan, s, row_fails)
+    _store(scan, indices[KNEE], values[KNEE])
+    scan = _START
+    for s in range(samples):
+        row_fails = False
+        for side in range(foot_point_height.shape[1]):
+            for point in range(foot_points.shape[0]):
+                value = foot_point_height[s, side, foot_points[point]]
+                slack = value + ground_tolerance
+                c = side * foot_points.shape[0] + point
+                scan, row_fails = _visit(scan, s, c, slack, value), row_fails | (slack < 0.0)
+        scan = _end_row(scan, s, row_fails)
+    _store(scan, indices[FOOT], values[FOOT])
+    scan = _START
+    for s in range(samples):
+        row_fails = False
+        for c in range(tau.shape[1]):
+            value = abs(tau[s, c] * qd[s, c])
+            slack = power_limit - value
+            scan, row_fails = _visit(scan, s, c, slack, value), row_fails | (slack < 0.0)
+        scan = _end_row(scan, s, row_fails)
+    _store(scan, indices[POWER], values[POWER])
+    for s in range(contact_feasible.shape[0]):
+        if not contact_feasible[s]:
+            if indices[CONTACT, FAILING] == 0:
+                indices[CONTACT, FIRST_FAILING] = s
+            indices[CONTACT, FAILING] += 1
     return indices, values
 
 
-@_compile
-def _slacks(check: int, q: np.ndarray, qd: np.ndarray, tau: np.ndarray, zmp: np.ndarray,
-            support_interval: np.ndarray, lower: np.ndarray, upper: np.ndarray, velocity: np.ndarray,
-            effort: np.ndarray, velocity_joints: np.ndarray, effort_joints: np.ndarray, knees: np.ndarray,
-            foot_point_height: np.ndarray, foot_points: np.ndarray, zmp_margin: float, no_support_margin: float,
-            knee_min_angle: float, ground_tolerance: float, power_limit: float, slack: np.ndarray,
-            value: np.ndarray) -> int:
-    """Bound check ``check``'s slack (>= 0 passes) and checked quantity at every sample s and
-    column c into slack[s, c] and value[s, c]; returns its number of columns."""
-    samples = q.shape[0]
-    if check == ZMP:
-        for s in range(samples):
-            low = _minimum(support_interval[s, 0], support_interval[s, 1])
-            high = _maximum(support_interval[s, 0], support_interval[s, 1])
-            margin = _minimum(zmp[s] - low, high - zmp[s])
-            if not np.isfinite(margin):
-                margin = no_support_margin
-            value[s, 0], slack[s, 0] = margin, margin - zmp_margin
-        return 1
-    if check == POSITION:
-        for s in range(samples):
-            for c in range(lower.shape[0]):
-                value[s, c], slack[s, c] = q[s, c], _minimum(q[s, c] - lower[c], upper[c] - q[s, c])
-        return lower.shape[0]
-    if check == VELOCITY:
-        return _magnitude_slacks(qd, velocity, velocity_joints, slack, value)
-    if check == EFFORT:
-        return _magnitude_slacks(tau, effort, effort_joints, slack, value)
-    if check == KNEE:
-        for s in range(samples):
-            for c in range(knees.shape[0]):
-                value[s, c], slack[s, c] = q[s, knees[c]], q[s, knees[c]] - knee_min_angle
-        return knees.shape[0]
-    if check == FOOT:
-        for s in range(samples):
-            for side in range(foot_point_height.shape[1]):
-                for point in range(foot_points.shape[0]):
-                    c = side * foot_points.shape[0] + point
-                    value[s, c] = foot_point_height[s, side, foot_points[point]]
-                    slack[s, c] = value[s, c] + ground_tolerance
-        return foot_point_height.shape[1] * foot_points.shape[0]
-    for s in range(samples):  # POWER
-        for c in range(tau.shape[1]):
-            value[s, c] = abs(tau[s, c] * qd[s, c])
-            slack[s, c] = power_limit - value[s, c]
-    return tau.shape[1]
+_START = (False, 0.0, 0.0, 0, 0, 0, 0)
+"""A scan before its first slack: (found, smallest slack, checked quantity there, its sample
+and column, failing samples so far, the first of them)."""
 
 
 @_inline
-def _magnitude_slacks(quantity: np.ndarray, bound: np.ndarray, joints: np.ndarray, slack: np.ndarray,
-                      value: np.ndarray) -> int:
-    """The slacks bound[j] - |quantity[s, j]| of the ``joints`` j (the columns); returns their number."""
-    for s in range(quantity.shape[0]):
-        for c in range(joints.shape[0]):
-            value[s, c] = quantity[s, joints[c]]
-            slack[s, c] = bound[joints[c]] - abs(value[s, c])
-    return joints.shape[0]
+def _visit(scan: tuple[bool, float, float, int, int, int, int], s: int, c: int, slack: float, value: float
+           ) -> tuple[bool, float, float, int, int, int, int]:
+    """The scan after the slack (and checked quantity) at sample s, column c, visited in numpy's
+    argmin order (row-major): kept when it is the first smallest so far (``_keeps``)."""
+    found, best, _, _, _, failing, first = scan
+    if slack < best or _keeps(found, best, slack):  # the first test decides most slacks (a NaN never passes it)
+        return True, slack, value, s, c, failing, first
+    return scan
 
 
-@_compile
-def _scan(slack: np.ndarray, value: np.ndarray, samples: int, columns: int, indices: np.ndarray,
-          values: np.ndarray) -> None:
-    """The first smallest slack of slack[:samples, :columns] in numpy's argmin order (row-major,
-    the first NaN wins) into indices[SAMPLE, COLUMN] and values[HEADROOM], the checked quantity
-    there into values[WORST_VALUE], and the number of samples with a negative slack and the
-    first of them into indices[FAILING, FIRST_FAILING]; all zeros without columns."""
-    found, best, worst, best_sample, best_column, failing, first = False, 0.0, 0.0, 0, 0, 0, 0
-    for s in range(samples):
-        row_fails = False
-        for c in range(columns):
-            if _keeps(found, best, slack[s, c]):
-                found, best, worst, best_sample, best_column = True, slack[s, c], value[s, c], s, c
-            row_fails |= slack[s, c] < 0.0
-        if row_fails:
-            if failing == 0:
-                first = s
-            failing += 1
+@_inline
+def _end_row(scan: tuple[bool, float, float, int, int, int, int], s: int, row_fails: bool
+             ) -> tuple[bool, float, float, int, int, int, int]:
+    """The scan after sample s, which fails when any of its slacks is negative."""
+    if not row_fails:
+        return scan
+    found, best, worst, best_sample, best_column, failing, first = scan
+    return found, best, worst, best_sample, best_column, failing + 1, s if failing == 0 else first
+
+
+@_inline
+def _store(scan: tuple[bool, float, float, int, int, int, int], indices: np.ndarray, values: np.ndarray) -> None:
+    """A finished scan into a check's rows: indices[SAMPLE, COLUMN] the first smallest slack,
+    values[HEADROOM] it and values[WORST_VALUE] the checked quantity there, and
+    indices[FAILING, FIRST_FAILING] the failing samples' number and first; all zeros without columns."""
+    _, best, worst, best_sample, best_column, failing, first = scan
     indices[SAMPLE], indices[COLUMN], indices[FAILING], indices[FIRST_FAILING] = best_sample, best_column, failing, first
     values[HEADROOM], values[WORST_VALUE] = best, worst
 
