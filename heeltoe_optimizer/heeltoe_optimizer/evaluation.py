@@ -198,7 +198,7 @@ def score_motion(
     energies = energies_per_metre_of_sums(power_sums.tolist(), samples, period, distance)
     positive, absolute, signed = (energies[measure] for measure in
                                   (EnergyMeasure.POSITIVE, EnergyMeasure.ABSOLUTE, EnergyMeasure.SIGNED))
-    time = np.arange(samples) * sample_period
+    time = np.arange(samples, dtype=float) * sample_period  # k * sample_period exactly as an int arange gives it
     report = check_motion(model, time, q, qd, tau, zmp, support_interval, contact_feasible, contact_reasons,
                           settings.limits, foot_point_height)
     violations = report.violations

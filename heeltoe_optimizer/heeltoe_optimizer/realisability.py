@@ -213,6 +213,7 @@ def check_motion(
     q, qd, tau = (np.ascontiguousarray(array, dtype=float) for array in (q, qd, tau))
     lower, upper, velocity, effort = _joint_limits(model)
     velocity_joints, effort_joints = _given_limits(model)
+    velocity_names, effort_names = _given_limit_names(model)
     if foot_point_height is None:
         heights, points = _foot_point_heights(q, model), _FOOT_POINT_INDICES
     else:
@@ -236,13 +237,12 @@ def check_motion(
         checks.append(_contact_check(time, feasible.shape[0], index_rows[compiled_checks.CONTACT], contact_reasons))
     checks.append(bound(compiled_checks.POSITION, ViolationKind.JOINT_POSITION, "rad", JOINT_NAMES,
                         lambda j, value: _position_text(value, lower[j], upper[j])))
-    for row, kind, given, bounds, unit in ((compiled_checks.VELOCITY, ViolationKind.JOINT_VELOCITY, velocity_joints,
-                                            velocity, "rad/s"),
-                                           (compiled_checks.EFFORT, ViolationKind.JOINT_EFFORT, effort_joints,
-                                            effort, "N m")):
-        if given.size:
-            checks.append(bound(row, kind, unit, [JOINT_NAMES[j] for j in given],
-                                _magnitude_text(bounds, given, unit)))
+    for row, kind, given, names, bounds, unit in ((compiled_checks.VELOCITY, ViolationKind.JOINT_VELOCITY,
+                                                   velocity_joints, velocity_names, velocity, "rad/s"),
+                                                  (compiled_checks.EFFORT, ViolationKind.JOINT_EFFORT, effort_joints,
+                                                   effort_names, effort, "N m")):
+        if names:
+            checks.append(bound(row, kind, unit, names, _magnitude_text(bounds, given, unit)))
     checks.append(bound(compiled_checks.KNEE, ViolationKind.KNEE_SINGULARITY, "rad",
                         [JOINT_NAMES[c] for c in _KNEE_COLUMNS],
                         lambda j, value: f"at {math.degrees(value):.3f} deg < "
@@ -296,6 +296,13 @@ def _given_limits(model: RobotModel) -> tuple[np.ndarray, np.ndarray]:
     for array in arrays:
         array.flags.writeable = False
     return arrays[0], arrays[1]
+
+
+@per_model
+def _given_limit_names(model: RobotModel) -> tuple[tuple[str, ...], tuple[str, ...]]:
+    """The names of ``_given_limits``' joints: those with a velocity limit, and those with an effort limit."""
+    velocity_joints, effort_joints = _given_limits(model)
+    return tuple(JOINT_NAMES[j] for j in velocity_joints), tuple(JOINT_NAMES[j] for j in effort_joints)
 
 
 def _magnitude_text(bound: np.ndarray, given: np.ndarray, unit: str) -> Callable[[int, float], str]:
