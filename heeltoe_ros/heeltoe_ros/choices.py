@@ -32,6 +32,8 @@ def choice_list(kind: type[StrEnum]) -> str:
 
 def parse_choice(kind: type[Member], value: object, name: str) -> Member:
     """``value`` as a member of ``kind``; ValueError naming ``name`` and the allowed values if it is none."""
+    if type(value) is kind:  # already a member (the per-evaluation calls): itself, without the enum's lookup
+        return value
     if isinstance(value, str):
         with contextlib.suppress(ValueError):
             return kind(value)
