@@ -225,11 +225,12 @@ def _pairwise_sums(values: np.ndarray, sums: np.ndarray) -> None:
     depth = 64
     starts, counts = np.empty(depth, dtype=np.int64), np.empty(depth, dtype=np.int64)
     stages, partial = np.zeros(depth, dtype=np.int64), np.empty((depth, 3))
+    lanes = np.empty((3, 8))  # every block's partial sums in turn
     starts[0], counts[0], stages[0], top, done = 0, values.shape[0], 0, 0, 0
     while top >= 0:
         start, count = starts[top], counts[top]
         if count <= 128:
-            _block_sums(values, start, count, partial[done])
+            _block_sums(values, start, count, partial[done], lanes)
             done += 1
             top -= 1
             continue
@@ -250,7 +251,7 @@ def _pairwise_sums(values: np.ndarray, sums: np.ndarray) -> None:
 
 
 @_compile
-def _block_sums(values: np.ndarray, start: int, count: int, sums: np.ndarray) -> None:
+def _block_sums(values: np.ndarray, start: int, count: int, sums: np.ndarray, lanes: np.ndarray) -> None:
     """numpy's pairwise sums (``_pairwise_sums``' three) of values[start:start + count],
     count <= 128, into sums[0:3]: fewer than 8 terms in turn; else per sum 8 interleaved
     partial sums combined as a tree, then the remainder in turn."""
@@ -263,7 +264,6 @@ def _block_sums(values: np.ndarray, start: int, count: int, sums: np.ndarray) ->
             signed += value
         sums[0], sums[1], sums[2] = positive, absolute, signed
         return
-    lanes = np.empty((3, 8))
     for lane in range(8):
         value = values[start + lane]
         lanes[0, lane] = _positive_part(value)
