@@ -24,11 +24,9 @@ hash) is regenerated, never imported.
 
 from __future__ import annotations
 
-import ast
 import functools
 import hashlib
 import importlib.util
-import itertools
 import os
 import re
 import sys
@@ -181,10 +179,8 @@ def _evaluation_functions(method: str) -> list[str]:
     Its kernel is the parts' generated kernels put together line for line (their temporaries
     renamed apart, the ones only a left-out output needs dropped), not derived again: every
     output is the same expression evaluated in the same order, so the same number, and the
-    compiler computes once what the parts share (the angles' sines and cosines).  The kernel
-    writes every element of its outputs, the structural zeros too, so the wrapper allocates
-    them uninitialised.  No sympy runs for it; it is rebuilt whenever the parts' modules are
-    (same derivation key).
+    compiler computes once what the parts share (the angles' sines and cosines).  No sympy
+    runs for it; it is rebuilt whenever the parts' modules are (same derivation key).
     """
     parts = [(prefix, _generated_kernel(_verified_module_source(module.format(method=method)), function), kept)
              for prefix, module, function, kept in EVALUATION_PARTS]
@@ -207,18 +203,11 @@ def _evaluation_functions(method: str) -> list[str]:
         lines.append(f"    {argument} = numpy.ascontiguousarray({argument}, dtype=numpy.float64)")
     lines.append("    n = q.shape[0]")
     for name, shape in outputs:
-        lines.append(f"    {name} = numpy.empty((n,) + {shape})")
+        lines.append(f"    {name} = numpy.zeros((n,) + {shape})")
     lines.append(f"    _motion_terms_kernel({', '.join(inputs)}, numpy.ascontiguousarray(p, dtype=numpy.float64), "
                  f"{output_names})")
     lines.append(f"    return {output_names}")
     return ["\n".join(lines) + "\n"]
-
-
-def _subscripts(shape: str) -> list[str]:
-    """Every subscript of an output of per-sample shape ``shape`` (its text, e.g. "(2, 9)"), in
-    the format of the generated assignments ("0, 0", "0, 1", ...)."""
-    sizes = ast.literal_eval(shape)
-    return [", ".join(map(str, index)) for index in itertools.product(*(range(size) for size in sizes))]
 
 
 def _verified_module_source(module_name: str) -> str:
@@ -248,8 +237,7 @@ class _GeneratedKernel:
 
     def body(self, prefix: str, kept: tuple[str, ...]) -> list[str]:
         """The temporaries and assignments of the ``kept`` outputs, the temporaries renamed
-        ``<prefix>_t<k>`` and the outputs ``<prefix>_<output>``; temporaries they do not need
-        dropped; every element no assignment gives (a structural zero) set to 0.0."""
+        ``<prefix>_t<k>`` and the outputs ``<prefix>_<output>``; temporaries they do not need dropped."""
         assignments = [(array, subscript, expression) for array, subscript, expression in self.assignments
                        if array in kept]
         needed = {name for _, _, expression in assignments for name in _TEMPORARY.findall(expression)}
@@ -258,17 +246,13 @@ class _GeneratedKernel:
             if name.removeprefix("t") in needed:
                 temporaries.append((name, expression))
                 needed.update(_TEMPORARY.findall(expression))
-        given = {(array, subscript) for array, subscript, _ in assignments}
-        zeros = [(array, subscript) for array in kept for subscript in _subscripts(self.shapes[array])
-                 if (array, subscript) not in given]
 
         def rename(text: str) -> str:
             return _TEMPORARY.sub(rf"{prefix}_t\1", text)
 
         return ([f"        {rename(name)} = {rename(expression)}" for name, expression in reversed(temporaries)]
                 + [f"        {prefix}_{array}[i, {subscript}] = {rename(expression)}"
-                   for array, subscript, expression in assignments]
-                + [f"        {prefix}_{array}[i, {subscript}] = 0.0" for array, subscript in zeros])
+                   for array, subscript, expression in assignments])
 
 
 def _generated_kernel(source: str, name: str) -> _GeneratedKernel:

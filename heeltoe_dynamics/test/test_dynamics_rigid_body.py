@@ -218,8 +218,7 @@ def test_the_fused_pass_gives_the_separate_kernels_numbers_bit_for_bit() -> None
     """``motion_terms`` (one generated loop put together from the three kernels) against
     ``contact_kinematics``, ``link_kinematics`` and ``inverse_dynamics`` run separately, for
     every method, at random states of the shipped robot and of made-up ones: identical bytes,
-    since each output must be the same expression evaluated in the same order; and the kernel
-    writes every element of its outputs (NaN-filled ones come out the same), zeros too."""
+    since each output must be the same expression evaluated in the same order."""
     q, qd, qdd = random_states(300, seed=11)
     for method in METHODS:
         for p in [rigid_body._parameters(MODEL), *random_robots(3, seed=12)]:
@@ -231,9 +230,6 @@ def test_the_fused_pass_gives_the_separate_kernels_numbers_bit_for_bit() -> None
             assert len(fused) == len(separate) == 9
             for ours, reference in zip(fused, separate):
                 assert ours.shape == reference.shape and ours.tobytes() == reference.tobytes(), method
-            filled = [np.full_like(output, np.nan) for output in fused]  # the wrapper allocates them uninitialised
-            codegen.load_generated(f"evaluation_{method}")._motion_terms_kernel(q, qd, qdd, p, *filled)
-            assert all(ours.tobytes() == output.tobytes() for ours, output in zip(filled, fused)), method
     contact, links, forces = rigid_body.motion_terms(MODEL, q, qd, qdd)
     assert contact.jdot_qd is None
     np.testing.assert_array_equal(forces, rigid_body.inverse_dynamics(MODEL, q, qd, qdd))
