@@ -12,6 +12,7 @@ rules (a straight leg's rates are inf, as in the numpy planner, and that sample 
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable
 
 import numba
@@ -19,12 +20,22 @@ import numpy as np
 from numba.extending import register_jitable
 
 from heeltoe_planner import sample_kernels
-from heeltoe_planner.foot_trajectory import FIRST_HEEL_PHASE, PHASE_ORDER, SWING_PHASE, FootInterpolation
-from heeltoe_planner.gait import GaitCycle, GaitTrajectory, gait_cycle
-from heeltoe_planner.gait_parameters import GaitParameters
+from heeltoe_planner.foot_trajectory import (
+    FIRST_HEEL_PHASE,
+    PHASE_ORDER,
+    SWING_PHASE,
+    FootInterpolation,
+    PitchInterpolation,
+    SwingInterpolation,
+    foot_contacts,
+    foot_knots,
+)
+from heeltoe_planner.gait import GaitCycle, GaitTrajectory, alike_feet, gait_cycle
+from heeltoe_planner.gait_parameters import GaitParameters, validate
+from heeltoe_planner.hip_trajectory import hip_knots
 from heeltoe_planner.inverse_kinematics import DEFAULT_MIN_KNEE_ANGLE, leg_constants, raise_first_failure
 from heeltoe_planner.robot_model import RobotModel
-from heeltoe_planner.splines import SystemLayout, solve_system
+from heeltoe_planner.splines import SystemLayout, clamped_degrees, solve_system, system_layout
 
 from .model_cache import per_model
 
@@ -201,15 +212,210 @@ def evaluate(trajectory: GaitTrajectory, times: np.ndarray, min_knee_angle: floa
     return gait_cycle(trajectory.params, model, times, coordinates, ankle, phase, knee)
 
 
+_HIP_SYSTEM, _Z_SYSTEM, _PITCH_SYSTEM, _SWING_SYSTEM = range(4)
+"""``_plan_kernel``'s spline systems: the hip's x drift and z, the foot pitch's rolling part, the swing ankle."""
+_EXPONENTS = np.arange(6.0)
+"""The powers 0..5 an interval's length is raised to, read by ``_plan_kernel`` at run time: a
+power the compiler sees as a constant may become a multiplication, which can round otherwise
+than the C pow that ``splines._solve`` calls."""
+
+
+@functools.cache
+def _packed_layouts(pitch_segments: int) -> tuple[np.ndarray, ...]:
+    """The ``SystemLayout`` of each of ``_plan_kernel``'s four systems (the default feet's
+    clamped curves, the pitch's of ``pitch_segments`` intervals), packed into few arrays:
+    ``meta`` (4, 9) int per system [size, start row, end row (-1: none), then the start and stop
+    of its cell entries, its joined cells and its solution entries]; ``cells`` (2, n) [cell,
+    power_index]; ``factors`` (n,); ``joined`` (m,); ``joined_values`` (m,); ``solution`` (2, k)
+    [solution_index, coefficient_index].  Read-only."""
+    layouts = (
+        system_layout((3,) * 4, True, False, False, 1),
+        system_layout((3,) * 4, True, False, False, 1),
+        system_layout(tuple(clamped_degrees(pitch_segments)), False, True, True, 1),
+        system_layout(tuple(clamped_degrees(2)), False, True, True, 2),
+    )
+    meta, ends = [], [0, 0, 0]
+    for layout in layouts:
+        row = [layout.size, -1 if layout.start_rows is None else layout.start_rows.start,
+               -1 if layout.end_rows is None else layout.end_rows.start]
+        for part, length in enumerate((layout.cell.shape[0], layout.joined.shape[0], layout.solution_index.shape[0])):
+            row += [ends[part], ends[part] + length]
+            ends[part] += length
+        meta.append(row)
+    packed = (
+        np.array(meta, dtype=np.intp),
+        np.array([np.concatenate([layout.cell for layout in layouts]),
+                  np.concatenate([layout.power_index for layout in layouts])], dtype=np.intp),
+        np.concatenate([layout.factor for layout in layouts]),
+        np.concatenate([layout.joined for layout in layouts]).astype(np.intp),
+        np.concatenate([layout.joined_value for layout in layouts]),
+        np.array([np.concatenate([layout.solution_index for layout in layouts]),
+                  np.concatenate([layout.coefficient_index for layout in layouts])], dtype=np.intp),
+    )
+    for array in packed:
+        array.flags.writeable = False
+    return packed
+
+
+@_compile
+def _increasing(knots: np.ndarray) -> bool:
+    """Whether ``knots`` increase strictly, as ``splines._solve`` requires (its lengths all > 0)."""
+    for index in range(knots.shape[0] - 1):  # noqa: SIM110 - a loop numba compiles, not a generator
+        if not knots[index + 1] - knots[index] > 0.0:
+            return False
+    return True
+
+
+@_compile
+def _solve_spline(system: int, knots: np.ndarray, values: np.ndarray, start: np.ndarray, end: np.ndarray,
+                  exponents: np.ndarray, meta: np.ndarray, cells: np.ndarray, factors: np.ndarray, joined: np.ndarray,
+                  joined_values: np.ndarray, solution: np.ndarray) -> np.ndarray:
+    """``splines._solve``'s coefficients (segments, dims, 6) of ``system`` of ``_packed_layouts``
+    through ``knots`` (n+1,) and ``values`` (n+1, dims), ``start``/``end`` (2, dims) read if that
+    system has them, the knots increasing strictly (``_increasing``).  The same operations: the
+    interval lengths' powers by pow (``exponents`` 0..5), then ``_spline_system_kernel``."""
+    segments = knots.shape[0] - 1
+    powers = np.empty(6 * segments)
+    for segment in range(segments):
+        length = knots[segment + 1] - knots[segment]
+        for power in range(6):
+            powers[6 * segment + power] = length ** exponents[power]
+    size, start_row, end_row, cell_start, cell_stop, joined_start, joined_stop, solution_start, solution_stop = (
+        meta[system, 0], meta[system, 1], meta[system, 2], meta[system, 3], meta[system, 4], meta[system, 5],
+        meta[system, 6], meta[system, 7], meta[system, 8])
+    coefficients = np.zeros((segments, values.shape[1], 6))
+    _spline_system_kernel(size, cells[0, cell_start:cell_stop], factors[cell_start:cell_stop],
+                          cells[1, cell_start:cell_stop], joined[joined_start:joined_stop],
+                          joined_values[joined_start:joined_stop], start_row, end_row,
+                          solution[0, solution_start:solution_stop], solution[1, solution_start:solution_stop],
+                          powers, values, start, end, coefficients.reshape(-1))
+    return coefficients
+
+
+_PLANNED, _LEG_FAILS, _KNOTS_REFUSED = range(3)
+"""``_plan_kernel``'s outcomes: every sample planned; a leg fails (a shortfall is positive); a
+spline's knots do not increase strictly (the splines' own code reports it)."""
+
+
+@_compile
+def _plan_kernel(
+    hip: np.ndarray, phase_starts: np.ndarray, phase_order: np.ndarray, pitch_curve: np.ndarray, swing_knots: np.ndarray, pivots: np.ndarray,
+    swing_mid: np.ndarray, alike: bool, speed: float, period: float, step_period: float, step_length: float,
+    spacing: float, exponents: np.ndarray, meta: np.ndarray, cells: np.ndarray, factors: np.ndarray,
+    joined: np.ndarray, joined_values: np.ndarray, solution: np.ndarray, hip_offsets: np.ndarray, legs: np.ndarray,
+    min_knee_angle: float, times: np.ndarray, coordinates: np.ndarray, ankle: np.ndarray, phase: np.ndarray,
+    knee: np.ndarray, shortfall: np.ndarray,
+) -> int:
+    """``GaitTrajectory`` with the default ``FootInterpolation`` and its ``_sample_kernel`` at the
+    uniform times k * ``spacing`` (written to ``times``), the same operations in one call:
+    ``hip`` (4, 5) as ``hip_knots`` gives it; ``phase_starts`` (``phase_order`` their FootPhase), ``pitch_curve`` (2, n) [knots,
+    values] and ``swing_knots`` as ``foot_knots``; per side ``pivots`` (2, 2, 4) as
+    ``FootTrajectory.pivots`` and ``swing_mid`` (2, 2) the mid-swing ankle (x, z) (m); ``alike``
+    the right foot's swing serves both (``alike_feet``); the systems' layouts from
+    ``_packed_layouts``.  Returns ``_PLANNED``, ``_LEG_FAILS`` or ``_KNOTS_REFUSED``."""
+    if not (_increasing(hip[0]) and _increasing(hip[2]) and _increasing(pitch_curve[0]) and _increasing(swing_knots)):
+        return _KNOTS_REFUSED
+    none = np.zeros((2, 1))
+    hip_x = _solve_spline(_HIP_SYSTEM, hip[0], hip[1].copy().reshape(-1, 1), none, none, exponents, meta, cells,
+                          factors, joined, joined_values, solution)
+    hip_z = _solve_spline(_Z_SYSTEM, hip[2], hip[3].copy().reshape(-1, 1), none, none, exponents, meta, cells,
+                          factors, joined, joined_values, solution)
+    rolling = _solve_spline(_PITCH_SYSTEM, pitch_curve[0], pitch_curve[1].copy().reshape(-1, 1), none, none,
+                            exponents, meta, cells, factors, joined, joined_values, solution)
+    # The pitch: 0 before the first rolling knot, the rolling curve, 0 after the last (``concatenate``).
+    knots = pitch_curve.shape[1]
+    pitch_breaks = np.empty(knots + 2)
+    pitch_breaks[0] = 0.0
+    pitch_breaks[1:knots + 1] = pitch_curve[0]
+    pitch_breaks[knots + 1] = period
+    pitch = np.zeros((knots + 1, 1, 6))
+    pitch[1:knots] = rolling
+    lift_off = _curve(pitch_breaks, pitch[:, 0], swing_knots[0])
+    strike = _curve(pitch_breaks, pitch[:, 0], swing_knots[2])
+    swings = np.empty((2, 2, 2, 6))
+    for side in range(1 if alike else 2):
+        values = np.empty((3, 2))
+        ends = np.empty((2, 2, 2))  # lift-off, strike x [rate, acceleration] x [x, z]
+        for end in range(2):
+            pivot, state = pivots[side, end], lift_off if end == 0 else strike
+            rolled = _rolling_ankle(pivot[0], pivot[1], pivot[2], pivot[3], state[0], state[1], state[2])
+            values[2 * end, 0], values[2 * end, 1] = rolled[0], rolled[1]
+            ends[end, 0, 0], ends[end, 0, 1] = rolled[2], rolled[3]
+            ends[end, 1, 0], ends[end, 1, 1] = rolled[4], rolled[5]
+        values[1, 0], values[1, 1] = swing_mid[side, 0], swing_mid[side, 1]
+        swings[side] = _solve_spline(_SWING_SYSTEM, swing_knots, values, ends[0], ends[1], exponents, meta, cells,
+                                     factors, joined, joined_values, solution)
+    if alike:
+        swings[1] = swings[0]
+    for sample in range(times.shape[0]):
+        times[sample] = sample * spacing
+    hip_x_breaks = hip[0].copy()
+    hip_z_breaks = hip[2].copy()
+    failed = _sample_kernel(times, hip_x_breaks, hip_x, hip_z_breaks, hip_z, speed, period, step_period, step_length,
+                            phase_starts, phase_order, pitch_breaks, pitch, swing_knots, swings[0], swings[1],
+                            pivots[0], pivots[1], hip_offsets, legs, min_knee_angle, coordinates, ankle, phase, knee,
+                            shortfall)
+    return _LEG_FAILS if failed else _PLANNED
+
+
+@per_model
+def _foot_data(model: RobotModel) -> bool:
+    """Whether the model's feet are alike (``alike_feet``)."""
+    return alike_feet(model)
+
+
 def plan_cycle(
     params: GaitParameters, model: RobotModel, min_knee_angle: float = DEFAULT_MIN_KNEE_ANGLE,
     interpolation: FootInterpolation = FootInterpolation(),
 ) -> GaitCycle:
-    """``gait.plan_cycle`` with the splines' systems and the samples from the compiled kernels."""
+    """``gait.plan_cycle`` with the splines' systems and the samples from the compiled kernels,
+    the same numbers and errors as the ``GaitTrajectory`` built with ``compiled_system_solver``
+    and ``evaluate`` at its ``sample_times``.  For the default feet's curves (the evaluation's)
+    everything after ``validate`` is one compiled call (``_plan_kernel``)."""
+    if interpolation.pitch is not PitchInterpolation.CLAMPED or interpolation.swing is not SwingInterpolation.CLAMPED:
+        return _plan_by_trajectory(params, model, min_knee_angle, interpolation)
+    validate(params, model)
+    phase_starts, pitch_knots, pitch_values, swing_knots = foot_knots(params)
+    count = params.sample_count
+    pivots, swing_mid = [], []
+    for leg in model.legs:
+        toe_contact, heel_contact = foot_contacts(params, leg)
+        pivots.append([[*toe_contact, *leg.toe], [*heel_contact, *leg.heel]])
+        swing_mid.append((params.swing_mid_x, leg.ankle_height + params.swing_height))
+    times = np.empty(count)
+    coordinates = np.zeros((3, count, 9))
+    ankle = np.empty((3, 3, 2, count))
+    phase = np.empty((count, 2), dtype=np.int8)
+    knee = np.empty((2, 2, count))
+    shortfall = np.empty((3, 2, count))
+    hip_offsets, legs = _leg_arrays(model)
+    meta, cells, factors, joined, joined_values, solution = _packed_layouts(len(pitch_knots) - 1)
+    try:
+        outcome = _plan_kernel(
+            np.array(hip_knots(params)), np.array(phase_starts), PHASE_ORDER, np.array([pitch_knots, pitch_values]),
+            np.array(swing_knots), np.array(pivots), np.array(swing_mid), _foot_data(model), params.speed,
+            params.cycle_period, params.step_period, params.step_length, params.cycle_period / count, _EXPONENTS,
+            meta, cells, factors, joined, joined_values, solution, hip_offsets, legs, min_knee_angle, times, coordinates, ankle,
+            phase, knee, shortfall)
+    except np.linalg.LinAlgError:
+        outcome = _KNOTS_REFUSED  # a singular or non-finite system: ``compiled_system_solver`` reports it
+    if outcome == _KNOTS_REFUSED:
+        return _plan_by_trajectory(params, model, min_knee_angle, interpolation)
+    if outcome == _LEG_FAILS:
+        raise_first_failure(times, overreach=shortfall[0], underreach=shortfall[1], knee_straight=shortfall[2])
+    return gait_cycle(params, model, times, coordinates, ankle, phase, knee)
+
+
+def _plan_by_trajectory(params: GaitParameters, model: RobotModel, min_knee_angle: float,
+                        interpolation: FootInterpolation) -> GaitCycle:
+    """``plan_cycle`` through a ``GaitTrajectory`` and ``evaluate``."""
     trajectory = GaitTrajectory(params, model, interpolation, compiled_system_solver)
     return evaluate(trajectory, trajectory.sample_times(), min_knee_angle)
 
 
 def warm_up(model: RobotModel) -> None:
-    """Compile (or load from numba's cache) the kernel by planning one coarse cycle on ``model``."""
-    plan_cycle(GaitParameters(sample_rate=10.0), model)
+    """Compile (or load from numba's cache) the kernels by planning one coarse cycle on ``model``
+    with the default feet's curves (``_plan_kernel``) and with others (``_sample_kernel``)."""
+    coarse = GaitParameters(sample_rate=10.0)
+    plan_cycle(coarse, model)
+    plan_cycle(coarse, model, interpolation=FootInterpolation(swing=SwingInterpolation.APEX_QUINTIC))

@@ -119,39 +119,51 @@ def _rolling_ankle(contact: tuple[float, float], offset: tuple[float, float], pi
     return tuple(float(value) for value in rolling_ankle(*contact, *offset, pitch, rate, acceleration))
 
 
+def foot_knots(params: GaitParameters) -> tuple[list[float], list[float], list[float], list[float]]:
+    """The right foot's knots (s): where its phases of ``PHASE_ORDER`` start; the rolling pitch's
+    knots T_dm2, T_d, T_d + T_sm, T_c, T_c + T_dm1 and values 0, q_fb, q_fm, -q_ff, 0 (rad), a knot
+    that does not come after the one before (a roll left out) dropped; the swing's knots T_d,
+    T_d + T_sm, T_c.  The pitch is 0 before the first rolling knot and after the last."""
+    step = params.step_period
+    double = params.double_support_time
+    toe_roll_start = params.toe_roll_start_time
+    heel_roll_end = step + params.heel_roll_time
+    swing_mid = double + params.swing_mid_time
+    knots = [toe_roll_start, double, swing_mid, step, heel_roll_end]
+    values = [0.0, params.q_fb, params.q_fm, -params.q_ff, 0.0]
+    keep = [0] + [i for i in range(1, 5) if knots[i] > knots[i - 1]]
+    return ([0.0, toe_roll_start, double, step, heel_roll_end], [knots[i] for i in keep], [values[i] for i in keep],
+            [double, swing_mid, step])
+
+
+def foot_contacts(params: GaitParameters, leg: Leg) -> tuple[tuple[float, float], tuple[float, float]]:
+    """The ground points (x, z) (m) the foot pivots on: its toe while flat at ankle x = 0 and
+    rolling off, its heel at heel strike (the ankle at x = 2*D_c once flat)."""
+    return (leg.toe[0], 0.0), (2.0 * params.step_length + leg.heel[0], 0.0)
+
+
 class FootTrajectory:
     """One foot's continuous motion over the right foot's cycle [0, 2*T_c) (see ``sample_kernels.foot_clock``);
     ``solver`` solves the clamped splines' linear systems (``splines.SystemSolver``)."""
 
     def __init__(self, params: GaitParameters, leg: Leg, interpolation: FootInterpolation = FootInterpolation(),
                  solver: SystemSolver = solve_system) -> None:
-        period = params.cycle_period
-        step = params.step_period
-        double = params.double_support_time
-        toe_roll_start = params.toe_roll_start_time
-        heel_roll_end = step + params.heel_roll_time
-        swing_mid = double + params.swing_mid_time
-        self.phase_starts = np.array([0.0, toe_roll_start, double, step, heel_roll_end])
-
-        pitch_knots = [toe_roll_start, double, swing_mid, step, heel_roll_end]
-        pitch_values = [0.0, params.q_fb, params.q_fm, -params.q_ff, 0.0]
-        keep = [0] + [i for i in range(1, 5) if pitch_knots[i] > pitch_knots[i - 1]]
-        rolling_pitch = _pitch_curve(
-            [pitch_knots[i] for i in keep], [pitch_values[i] for i in keep], interpolation.pitch, solver
-        )
+        phase_starts, pitch_knots, pitch_values, swing_knots = foot_knots(params)
+        self.phase_starts = np.array(phase_starts)
+        rolling_pitch = _pitch_curve(pitch_knots, pitch_values, interpolation.pitch, solver)
         self.pitch: PiecewisePolynomial = concatenate(
-            [constant(0.0, toe_roll_start, 0.0), rolling_pitch, constant(heel_roll_end, period, 0.0)]
+            [constant(0.0, pitch_knots[0], 0.0), rolling_pitch, constant(pitch_knots[-1], params.cycle_period, 0.0)]
         )
         """q_f over [0, 2*T_c] (rad): Eq. 1 with q_f(T_d) = +q_fb, q_f(T_c) = -q_ff."""
-        self.toe_contact = (leg.toe[0], 0.0)
-        """Toe point on the ground while the foot is flat at ankle x = 0, then rolls (m)."""
-        self.heel_contact = (2.0 * params.step_length + leg.heel[0], 0.0)
-        """Heel point at heel strike; the ankle is at x = 2*D_c once flat (m)."""
+        self.toe_contact, self.heel_contact = foot_contacts(params, leg)
+        """Toe point on the ground while the foot is flat at ankle x = 0, then rolls; heel point at
+        heel strike, the ankle at x = 2*D_c once flat (m)."""
 
+        double, step = swing_knots[0], swing_knots[-1]
         lift_off = _rolling_ankle(self.toe_contact, leg.toe, *self.pitch.derivatives_at(double)[:, 0])
         strike = _rolling_ankle(self.heel_contact, leg.heel, *self.pitch.derivatives_at(step)[:, 0])
         mid_values = (params.swing_mid_x, leg.ankle_height + params.swing_height)
-        self.swing = _swing_curve([double, swing_mid, step], lift_off, mid_values, strike, interpolation.swing,
+        self.swing = _swing_curve(swing_knots, lift_off, mid_values, strike, interpolation.swing,
                                   solver)
         """Swing ankle (x, z) over [T_d, T_c] (m), matching the rolling motion to C2 at both ends."""
         self.pivots = np.array([[*self.toe_contact, *leg.toe], [*self.heel_contact, *leg.heel]])

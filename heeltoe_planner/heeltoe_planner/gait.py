@@ -83,8 +83,7 @@ class GaitTrajectory:
         self.model = model
         self.hip = HipTrajectory(params, spline_solver)
         right = FootTrajectory(params, model.right, interpolation, spline_solver)
-        same_feet = all(getattr(model.left, name) == getattr(model.right, name) for name in ("sole", "toe", "heel"))
-        left = right if same_feet else FootTrajectory(params, model.left, interpolation, spline_solver)
+        left = right if alike_feet(model) else FootTrajectory(params, model.left, interpolation, spline_solver)
         self.feet = (right, left)
         """Right and left foot motions (one shared object when the feet are alike)."""
 
@@ -105,6 +104,11 @@ class GaitTrajectory:
         """The uniform sample times of one cycle: k * 2*T_c / N, k = 0..N-1 (s)."""
         count = self.params.sample_count
         return np.arange(count) * (self.params.cycle_period / count)
+
+
+def alike_feet(model: RobotModel) -> bool:
+    """Whether both feet have the same sole, toe and heel points, and so the same motion."""
+    return all(getattr(model.left, name) == getattr(model.right, name) for name in ("sole", "toe", "heel"))
 
 
 def gait_cycle(params: GaitParameters, model: RobotModel, times: np.ndarray, coordinates: np.ndarray,

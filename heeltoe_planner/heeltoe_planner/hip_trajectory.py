@@ -20,28 +20,34 @@ class HipTrajectory:
     ``solver`` solves the splines' linear systems (``splines.SystemSolver``)."""
 
     def __init__(self, params: GaitParameters, solver: SystemSolver = solve_system) -> None:
-        step = params.step_period
-        double = params.double_support_time
-        half_single = 0.5 * params.single_support_time
-        length = params.step_length
         self.speed = params.speed
         self.period = params.cycle_period
-        x_times = np.array([0.0, double, step, step + double, 2.0 * step])
-        # Eq. 4 less V*t; V*T_c = D_c, so the drift repeats every T_c.
-        at_end = params.x_ed
-        at_start = length - params.x_sd - self.speed * double
-        x_values = np.array([at_end, at_start, at_end, at_start, at_end])
+        x_times, x_values, z_times, z_values = hip_knots(params)
         self.x_drift = periodic_cubic_spline(x_times, x_values, solver)
         """x_h - V*t over [0, 2*T_c] (m)."""
-        low, high = params.hip_height_min, params.hip_height_max
-        z_times = np.array([0.5 * double, double + half_single, step + 0.5 * double, step + double + half_single])
-        self.z = periodic_cubic_spline(np.append(z_times, z_times[0] + self.period), [low, high, low, high, low],
-                                       solver)
+        self.z = periodic_cubic_spline(z_times, z_values, solver)
         """z_h over [T_d/2, T_d/2 + 2*T_c] (m)."""
 
     def evaluate(self, times: np.ndarray) -> np.ndarray:
         """Hip [position, velocity, acceleration] x [x, z] at ``times`` (N,): array (3, 2, N) (m, s)."""
         return evaluate_hips([self], [np.asarray(times, dtype=float)])
+
+
+def hip_knots(params: GaitParameters) -> tuple[list[float], list[float], list[float], list[float]]:
+    """The knots of the hip's two periodic splines: times (s) and values (m) of x_h - V*t over
+    [0, 2*T_c] (Eq. 4 less V*t), then of z_h over [T_d/2, T_d/2 + 2*T_c] (Eq. 5), each ending
+    one period after its start at its start value."""
+    step = params.step_period
+    double = params.double_support_time
+    half_single = 0.5 * params.single_support_time
+    # V*T_c = D_c, so the drift repeats every T_c.
+    at_end = params.x_ed
+    at_start = params.step_length - params.x_sd - params.speed * double
+    low, high = params.hip_height_min, params.hip_height_max
+    z_start = 0.5 * double
+    return ([0.0, double, step, step + double, 2.0 * step], [at_end, at_start, at_end, at_start, at_end],
+            [z_start, double + half_single, step + 0.5 * double, step + double + half_single,
+             z_start + params.cycle_period], [low, high, low, high, low])
 
 
 def evaluate_hips(hips: Sequence[HipTrajectory], times: Sequence[np.ndarray]) -> np.ndarray:

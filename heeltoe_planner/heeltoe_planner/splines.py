@@ -115,9 +115,9 @@ class SystemLayout:
 
 
 @functools.lru_cache(maxsize=64)
-def _layout(degrees: tuple[int, ...], periodic: bool, clamped_start: bool, clamped_end: bool,
+def system_layout(degrees: tuple[int, ...], periodic: bool, clamped_start: bool, clamped_end: bool,
             dims: int) -> SystemLayout:
-    """The layout of ``_solve``'s system for these degrees and end conditions: per interval the
+    """The layout (cached) of ``_solve``'s system for these degrees and end conditions: per interval the
     value at both ends, per join (and the wrap if ``periodic``) equal first and second
     derivatives, then the start and end velocity and acceleration rows."""
     segments = len(degrees)
@@ -214,14 +214,14 @@ def _solve(
     Per interval: the value at both ends; per join (and the wrap if ``periodic``): equal
     first and second derivatives; ``start``/``end`` (2, dims): velocity and acceleration
     at the ends.  ``values`` (n+1, dims); each dimension is one right-hand-side column.
-    The system's shape comes from ``_layout`` (cached), its numbers from the knot spacing;
+    The system's shape comes from ``system_layout`` (cached), its numbers from the knot spacing;
     ``solver`` assembles and solves it.
     """
     knot_list = knots.tolist()
     lengths = [after - before for before, after in itertools.pairwise(knot_list)]
     if not all(length > 0.0 for length in lengths):
         raise ValueError(f"spline knots must increase strictly, got {knots}")
-    layout = _layout(tuple(degrees), periodic, start is not None, end is not None, values.shape[1])
+    layout = system_layout(tuple(degrees), periodic, start is not None, end is not None, values.shape[1])
     # Powers by Python's float power (C pow): numpy's power rounds differently in the last bit.
     powers = np.array([length**power for length in lengths for power in range(_MAX_DEGREE + 1)])
     return PiecewisePolynomial(knots, solver(layout, powers, values, start, end))
@@ -239,6 +239,11 @@ def periodic_cubic_spline(knots: ArrayLike, values: ArrayLike, solver: SystemSol
     if knot_values[-1] != knot_values[0]:
         raise ValueError("a periodic spline must end at its start value")
     return _solve(knot_times, knot_values[:, None], [3] * (len(knot_times) - 1), True, None, None, solver)
+
+
+def clamped_degrees(segments: int) -> list[int]:
+    """The degrees of a ``clamped_spline``'s ``segments`` intervals."""
+    return [5] if segments == 1 else [4] + [3] * (segments - 2) + [4]
 
 
 def clamped_spline(
@@ -260,7 +265,7 @@ def clamped_spline(
     knot_values = np.asarray(values, dtype=float).reshape(len(knot_times), -1)
     dims = knot_values.shape[1]
     segments = len(knot_times) - 1
-    degrees = [5] if segments == 1 else [4] + [3] * (segments - 2) + [4]
+    degrees = clamped_degrees(segments)
     start_state = np.asarray(start, dtype=float).reshape(2, dims)
     end_state = np.asarray(end, dtype=float).reshape(2, dims)
     return _solve(knot_times, knot_values, degrees, False, start_state, end_state, solver)
