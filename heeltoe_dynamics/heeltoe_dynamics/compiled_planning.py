@@ -299,20 +299,21 @@ spline's knots do not increase strictly (the splines' own code reports it)."""
 
 @_compile
 def _plan_kernel(
-    hip: np.ndarray, phase_starts: np.ndarray, phase_order: np.ndarray, pitch_curve: np.ndarray, swing_knots: np.ndarray, pivots: np.ndarray,
-    swing_mid: np.ndarray, alike: bool, speed: float, period: float, step_period: float, step_length: float,
-    spacing: float, exponents: np.ndarray, meta: np.ndarray, cells: np.ndarray, factors: np.ndarray,
-    joined: np.ndarray, joined_values: np.ndarray, solution: np.ndarray, hip_offsets: np.ndarray, legs: np.ndarray,
-    min_knee_angle: float, times: np.ndarray, coordinates: np.ndarray, ankle: np.ndarray, phase: np.ndarray,
-    knee: np.ndarray, shortfall: np.ndarray,
+    hip: np.ndarray, phase_starts: np.ndarray, phase_order: np.ndarray, pitch_curve: np.ndarray,
+    swing_knots: np.ndarray, pivots: np.ndarray, swing_mid: np.ndarray, alike: bool, speed: float, period: float,
+    step_period: float, step_length: float, spacing: float, exponents: np.ndarray, meta: np.ndarray,
+    cells: np.ndarray, factors: np.ndarray, joined: np.ndarray, joined_values: np.ndarray, solution: np.ndarray,
+    hip_offsets: np.ndarray, legs: np.ndarray, min_knee_angle: float, times: np.ndarray, coordinates: np.ndarray,
+    ankle: np.ndarray, phase: np.ndarray, knee: np.ndarray, shortfall: np.ndarray,
 ) -> int:
     """``GaitTrajectory`` with the default ``FootInterpolation`` and its ``_sample_kernel`` at the
     uniform times k * ``spacing`` (written to ``times``), the same operations in one call:
-    ``hip`` (4, 5) as ``hip_knots`` gives it; ``phase_starts`` (``phase_order`` their FootPhase), ``pitch_curve`` (2, n) [knots,
-    values] and ``swing_knots`` as ``foot_knots``; per side ``pivots`` (2, 2, 4) as
-    ``FootTrajectory.pivots`` and ``swing_mid`` (2, 2) the mid-swing ankle (x, z) (m); ``alike``
-    the right foot's swing serves both (``alike_feet``); the systems' layouts from
-    ``_packed_layouts``.  Returns ``_PLANNED``, ``_LEG_FAILS`` or ``_KNOTS_REFUSED``."""
+    ``hip`` (4, 5) as ``hip_knots`` gives it; ``phase_starts`` (``phase_order`` their FootPhase),
+    ``pitch_curve`` (2, n) [knots, values] and ``swing_knots`` as ``foot_knots``; per side
+    ``pivots`` (2, 2, 4) as ``FootTrajectory.pivots`` and ``swing_mid`` (2, 2) the mid-swing
+    ankle (x, z) (m); ``alike``: the right foot's swing serves both (``alike_feet``); the
+    systems' layouts from ``_packed_layouts``.  Returns ``_PLANNED``, ``_LEG_FAILS`` or
+    ``_KNOTS_REFUSED``."""
     if not (_increasing(hip[0]) and _increasing(hip[2]) and _increasing(pitch_curve[0]) and _increasing(swing_knots)):
         return _KNOTS_REFUSED
     none = np.zeros((2, 1))
