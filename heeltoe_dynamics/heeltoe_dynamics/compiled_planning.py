@@ -13,6 +13,7 @@ rules (a straight leg's rates are inf, as in the numpy planner, and that sample 
 from __future__ import annotations
 
 import functools
+from array import array
 from collections.abc import Callable
 
 import numba
@@ -75,43 +76,52 @@ def _sample_kernel(
     sample: piecewise polynomials as breaks and (n, dims, 6) coefficients, each foot's swing
     (n, 2, 6) and pivots (2, 4), ``hip_offsets`` (2, 2) and ``legs`` (2, 4) as
     ``inverse_kinematics.leg_constants``.  Returns whether any shortfall is positive (a leg fails)."""
-    failed = False
-    for sample in range(times.shape[0]):
+    # Three passes over the samples (hip, feet, legs), each short enough for the processor to
+    # overlap consecutive samples; the legs read back the stored hip and ankle values.
+    count = times.shape[0]
+    for sample in range(count):
         time = times[sample]
         hx, hx_rate, hx_acceleration = _curve(hip_x_breaks, hip_x[:, 0], _periodic_time(time, hip_x_breaks[0], period))
-        hx += speed * time
-        hx_rate += speed
         hz, hz_rate, hz_acceleration = _curve(hip_z_breaks, hip_z[:, 0], _periodic_time(time, hip_z_breaks[0], period))
-        hip = ((hx, hz), (hx_rate, hz_rate), (hx_acceleration, hz_acceleration))
-        for order in range(3):
-            coordinates[order, sample, 6] = hip[order][0]
-            coordinates[order, sample, 7] = hip[order][1]
-        for side in range(2):
-            local, x_offset = _foot_clock(time, side, step_period, step_length)
-            count = 0
-            while count < phase_starts.shape[0] and phase_starts[count] <= local:
-                count += 1
-            phase[sample, side] = phase_order[count - 1]
+        coordinates[0, sample, 6], coordinates[0, sample, 7] = hx + speed * time, hz
+        coordinates[1, sample, 6], coordinates[1, sample, 7] = hx_rate + speed, hz_rate
+        coordinates[2, sample, 6], coordinates[2, sample, 7] = hx_acceleration, hz_acceleration
+    for side in range(2):
+        swing = right_swing if side == 0 else left_swing
+        pivots = right_pivots if side == 0 else left_pivots
+        for sample in range(count):
+            local, x_offset = _foot_clock(times[sample], side, step_period, step_length)
+            foot_phase = 0
+            while foot_phase < phase_starts.shape[0] and phase_starts[foot_phase] <= local:
+                foot_phase += 1
+            foot_phase -= 1
+            phase[sample, side] = phase_order[foot_phase]
             foot = _curve(pitch_breaks, pitch[:, 0], local)
-            if count - 1 == SWING_PHASE:
-                swing = right_swing if side == 0 else left_swing
+            if foot_phase == SWING_PHASE:
                 x, x_rate, x_acceleration = _curve(swing_breaks, swing[:, 0], local)
                 z, z_rate, z_acceleration = _curve(swing_breaks, swing[:, 1], local)
             else:
-                pivot = (right_pivots if side == 0 else left_pivots)[1 if count - 1 >= FIRST_HEEL_PHASE else 0]
+                pivot = pivots[1 if foot_phase >= FIRST_HEEL_PHASE else 0]
                 x, z, x_rate, z_rate, x_acceleration, z_acceleration = _rolling_ankle(
                     pivot[0], pivot[1], pivot[2], pivot[3], foot[0], foot[1], foot[2])
-            x += x_offset
-            target = ((x, z), (x_rate, z_rate), (x_acceleration, z_acceleration))
-            for order in range(3):
-                ankle[order, 0, side, sample] = target[order][0]
-                ankle[order, 1, side, sample] = target[order][1]
-                ankle[order, 2, side, sample] = foot[order]
-            joint_x, joint_z = hx + hip_offsets[0, side], hz + hip_offsets[1, side]
-            relative = (x - joint_x, z - joint_z, x_rate - hx_rate, z_rate - hz_rate,
-                        x_acceleration - hx_acceleration, z_acceleration - hz_acceleration)
-            joints = _leg_joints(joint_x, joint_z, relative, foot, legs[side, 0], legs[side, 1], legs[side, 2],
-                                 legs[side, 3], min_knee_angle)
+            ankle[0, 0, side, sample], ankle[0, 1, side, sample], ankle[0, 2, side, sample] = x + x_offset, z, foot[0]
+            ankle[1, 0, side, sample], ankle[1, 1, side, sample], ankle[1, 2, side, sample] = x_rate, z_rate, foot[1]
+            ankle[2, 0, side, sample], ankle[2, 1, side, sample], ankle[2, 2, side, sample] = (
+                x_acceleration, z_acceleration, foot[2])
+    failed = False
+    for side in range(2):
+        thigh, shank, thigh_offset, shank_offset = legs[side, 0], legs[side, 1], legs[side, 2], legs[side, 3]
+        for sample in range(count):
+            joint_x = coordinates[0, sample, 6] + hip_offsets[0, side]
+            joint_z = coordinates[0, sample, 7] + hip_offsets[1, side]
+            relative = (ankle[0, 0, side, sample] - joint_x, ankle[0, 1, side, sample] - joint_z,
+                        ankle[1, 0, side, sample] - coordinates[1, sample, 6],
+                        ankle[1, 1, side, sample] - coordinates[1, sample, 7],
+                        ankle[2, 0, side, sample] - coordinates[2, sample, 6],
+                        ankle[2, 1, side, sample] - coordinates[2, sample, 7])
+            foot = (ankle[0, 2, side, sample], ankle[1, 2, side, sample], ankle[2, 2, side, sample])
+            joints = _leg_joints(joint_x, joint_z, relative, foot, thigh, shank, thigh_offset, shank_offset,
+                                 min_knee_angle)
             for order in range(3):
                 for joint in range(3):
                     coordinates[order, sample, 3 * side + joint] = joints[3 * order + joint]
@@ -252,8 +262,8 @@ def _packed_layouts(pitch_segments: int) -> tuple[np.ndarray, ...]:
         np.array([np.concatenate([layout.solution_index for layout in layouts]),
                   np.concatenate([layout.coefficient_index for layout in layouts])], dtype=np.intp),
     )
-    for array in packed:
-        array.flags.writeable = False
+    for packed_array in packed:
+        packed_array.flags.writeable = False
     return packed
 
 
@@ -297,23 +307,50 @@ _PLANNED, _LEG_FAILS, _KNOTS_REFUSED = range(3)
 spline's knots do not increase strictly (the splines' own code reports it)."""
 
 
+_HIP, _PHASE_STARTS, _SWING_KNOTS, _FEET, _SCALARS, _PITCH = 0, 20, 25, 28, 48, 53
+"""Where ``_plan_kernel``'s numbers start (see ``_gait_numbers``)."""
+
+
+def _gait_numbers(params: GaitParameters, model: RobotModel, count: int) -> np.ndarray:
+    """The per-gait numbers ``_plan_kernel`` reads, in one array: from ``_HIP`` the hip's knots
+    (4 x 5, ``hip_knots``); from ``_PHASE_STARTS`` and ``_SWING_KNOTS`` those of ``foot_knots``;
+    from ``_FEET`` per side its pivots (2 x 4, as ``FootTrajectory.pivots``) and its mid-swing
+    ankle x, z (m); from ``_SCALARS`` the speed (m/s), the cycle and step periods (s), the step
+    length (m) and the spacing of the ``count`` samples (s); from ``_PITCH`` the rolling pitch's
+    knots (s), then its values (rad)."""
+    phase_starts, pitch_knots, pitch_values, swing_knots = foot_knots(params)
+    x_times, x_values, z_times, z_values = hip_knots(params)
+    numbers = [*x_times, *x_values, *z_times, *z_values, *phase_starts, *swing_knots]
+    for leg in model.legs:
+        toe_contact, heel_contact = foot_contacts(params, leg)
+        numbers += [*toe_contact, *leg.toe, *heel_contact, *leg.heel, params.swing_mid_x,
+                    leg.ankle_height + params.swing_height]
+    period = params.cycle_period
+    numbers += [params.speed, period, params.step_period, params.step_length, period / count, *pitch_knots,
+                *pitch_values]
+    return np.frombuffer(array("d", numbers))  # np.array parses a list of floats several times slower
+
+
 @_compile
 def _plan_kernel(
-    hip: np.ndarray, phase_starts: np.ndarray, phase_order: np.ndarray, pitch_curve: np.ndarray,
-    swing_knots: np.ndarray, pivots: np.ndarray, swing_mid: np.ndarray, alike: bool, speed: float, period: float,
-    step_period: float, step_length: float, spacing: float, exponents: np.ndarray, meta: np.ndarray,
+    numbers: np.ndarray, phase_order: np.ndarray, alike: bool, exponents: np.ndarray, meta: np.ndarray,
     cells: np.ndarray, factors: np.ndarray, joined: np.ndarray, joined_values: np.ndarray, solution: np.ndarray,
     hip_offsets: np.ndarray, legs: np.ndarray, min_knee_angle: float, times: np.ndarray, coordinates: np.ndarray,
     ankle: np.ndarray, phase: np.ndarray, knee: np.ndarray, shortfall: np.ndarray,
 ) -> int:
     """``GaitTrajectory`` with the default ``FootInterpolation`` and its ``_sample_kernel`` at the
-    uniform times k * ``spacing`` (written to ``times``), the same operations in one call:
-    ``hip`` (4, 5) as ``hip_knots`` gives it; ``phase_starts`` (``phase_order`` their FootPhase),
-    ``pitch_curve`` (2, n) [knots, values] and ``swing_knots`` as ``foot_knots``; per side
-    ``pivots`` (2, 2, 4) as ``FootTrajectory.pivots`` and ``swing_mid`` (2, 2) the mid-swing
-    ankle (x, z) (m); ``alike``: the right foot's swing serves both (``alike_feet``); the
-    systems' layouts from ``_packed_layouts``.  Returns ``_PLANNED``, ``_LEG_FAILS`` or
-    ``_KNOTS_REFUSED``."""
+    uniform sample times (written to ``times``), the same operations in one call: ``numbers`` as
+    ``_gait_numbers`` gives them, ``phase_order`` the FootPhase of each phase; ``alike``: the
+    right foot's swing serves both (``alike_feet``); the systems' layouts from ``_packed_layouts``.
+    Returns ``_PLANNED``, ``_LEG_FAILS`` or ``_KNOTS_REFUSED``."""
+    hip = numbers[_HIP:_PHASE_STARTS].copy().reshape(4, 5)
+    phase_starts = numbers[_PHASE_STARTS:_SWING_KNOTS].copy()
+    swing_knots = numbers[_SWING_KNOTS:_FEET].copy()
+    feet = numbers[_FEET:_SCALARS].copy().reshape(2, 10)
+    pivots = feet[:, :8].copy().reshape(2, 2, 4)
+    speed, period, step_period, step_length, spacing = (
+        numbers[_SCALARS], numbers[_SCALARS + 1], numbers[_SCALARS + 2], numbers[_SCALARS + 3], numbers[_SCALARS + 4])
+    pitch_curve = numbers[_PITCH:].copy().reshape(2, -1)
     if not (_increasing(hip[0]) and _increasing(hip[2]) and _increasing(pitch_curve[0]) and _increasing(swing_knots)):
         return _KNOTS_REFUSED
     none = np.zeros((2, 1))
@@ -343,7 +380,7 @@ def _plan_kernel(
             values[2 * end, 0], values[2 * end, 1] = rolled[0], rolled[1]
             ends[end, 0, 0], ends[end, 0, 1] = rolled[2], rolled[3]
             ends[end, 1, 0], ends[end, 1, 1] = rolled[4], rolled[5]
-        values[1, 0], values[1, 1] = swing_mid[side, 0], swing_mid[side, 1]
+        values[1, 0], values[1, 1] = feet[side, 8], feet[side, 9]
         swings[side] = _solve_spline(_SWING_SYSTEM, swing_knots, values, ends[0], ends[1], exponents, meta, cells,
                                      factors, joined, joined_values, solution)
     if alike:
@@ -360,7 +397,7 @@ def _plan_kernel(
 
 
 @per_model
-def _foot_data(model: RobotModel) -> bool:
+def _alike_feet(model: RobotModel) -> bool:
     """Whether the model's feet are alike (``alike_feet``)."""
     return alike_feet(model)
 
@@ -376,13 +413,8 @@ def plan_cycle(
     if interpolation.pitch is not PitchInterpolation.CLAMPED or interpolation.swing is not SwingInterpolation.CLAMPED:
         return _plan_by_trajectory(params, model, min_knee_angle, interpolation)
     validate(params, model)
-    phase_starts, pitch_knots, pitch_values, swing_knots = foot_knots(params)
     count = params.sample_count
-    pivots, swing_mid = [], []
-    for leg in model.legs:
-        toe_contact, heel_contact = foot_contacts(params, leg)
-        pivots.append([[*toe_contact, *leg.toe], [*heel_contact, *leg.heel]])
-        swing_mid.append((params.swing_mid_x, leg.ankle_height + params.swing_height))
+    numbers = _gait_numbers(params, model, count)
     times = np.empty(count)
     coordinates = np.zeros((3, count, 9))
     ankle = np.empty((3, 3, 2, count))
@@ -390,14 +422,11 @@ def plan_cycle(
     knee = np.empty((2, 2, count))
     shortfall = np.empty((3, 2, count))
     hip_offsets, legs = _leg_arrays(model)
-    meta, cells, factors, joined, joined_values, solution = _packed_layouts(len(pitch_knots) - 1)
+    meta, cells, factors, joined, joined_values, solution = _packed_layouts((numbers.shape[0] - _PITCH) // 2 - 1)
     try:
-        outcome = _plan_kernel(
-            np.array(hip_knots(params)), np.array(phase_starts), PHASE_ORDER, np.array([pitch_knots, pitch_values]),
-            np.array(swing_knots), np.array(pivots), np.array(swing_mid), _foot_data(model), params.speed,
-            params.cycle_period, params.step_period, params.step_length, params.cycle_period / count, _EXPONENTS,
-            meta, cells, factors, joined, joined_values, solution, hip_offsets, legs, min_knee_angle, times, coordinates, ankle,
-            phase, knee, shortfall)
+        outcome = _plan_kernel(numbers, PHASE_ORDER, _alike_feet(model), _EXPONENTS, meta, cells, factors, joined,
+                               joined_values, solution, hip_offsets, legs, min_knee_angle, times, coordinates, ankle,
+                               phase, knee, shortfall)
     except np.linalg.LinAlgError:
         outcome = _KNOTS_REFUSED  # a singular or non-finite system: ``compiled_system_solver`` reports it
     if outcome == _KNOTS_REFUSED:
