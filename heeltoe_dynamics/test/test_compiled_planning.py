@@ -144,3 +144,32 @@ def test_a_spline_system_the_kernel_refuses_is_solved_as_before():
     finite = [[0.0, 1.0], [0.4, 2.0], [0.5, -1.0], [0.0, 0.0]]
     np.testing.assert_array_equal(splines.clamped_spline(knots, finite, *ends, solver=compiled_system_solver).coefficients,
                                   splines.clamped_spline(knots, finite, *ends).coefficients)
+
+
+DIFFERENT_FEET = dataclasses.replace(MODEL, legs=(MODEL.right, dataclasses.replace(
+    MODEL.left, toe=(MODEL.left.toe[0] + 0.02, MODEL.left.toe[1]), heel=(MODEL.left.heel[0] - 0.01, MODEL.left.heel[1]))))
+
+
+@pytest.mark.parametrize("model", [MODEL, DIFFERENT_FEET], ids=["alike-feet", "different-feet"])
+@pytest.mark.parametrize("case", list(CASES))
+def test_the_one_call_plan_is_the_trajectorys_to_the_bit(case, model):
+    """plan_cycle with the default curves (everything in one compiled call) against the
+    GaitTrajectory built with the compiled spline solver and evaluated at its sample times:
+    every array the same to the bit, on alike feet and on feet that differ (two swings)."""
+    params = CASES[case]
+    trajectory = gait.GaitTrajectory(params, model, spline_solver=compiled_system_solver)
+    expected = evaluate(trajectory, trajectory.sample_times())
+    cycle = plan_cycle(params, model)
+    for field in (*FIELDS, "phase"):
+        np.testing.assert_array_equal(getattr(cycle, field), getattr(expected, field), err_msg=field)
+        assert getattr(cycle, field).dtype == getattr(expected, field).dtype
+
+
+@pytest.mark.parametrize("changes", [dict(speed=-1.0), dict(x_ed=0.3, x_sd=0.2), dict(q_fb=0.0)])
+def test_refused_parameters_are_the_same_error(changes):
+    params = dataclasses.replace(GaitParameters(), **changes)
+    with pytest.raises(gait.GaitParameterError) as numpy_error:
+        gait.plan_cycle(params, MODEL)
+    with pytest.raises(gait.GaitParameterError) as compiled_error:
+        plan_cycle(params, MODEL)
+    assert str(compiled_error.value) == str(numpy_error.value)
