@@ -237,7 +237,9 @@ def _packed_layouts(pitch_segments: int) -> tuple[np.ndarray, ...]:
     ``meta`` (4, 9) int per system [size, start row, end row (-1: none), then the start and stop
     of its cell entries, its joined cells and its solution entries]; ``cells`` (2, n) [cell,
     power_index]; ``factors`` (n,); ``joined`` (m,); ``joined_values`` (m,); ``solution`` (2, k)
-    [solution_index, coefficient_index].  Read-only."""
+    [solution_index, coefficient_index].  Shared by every call: not to be written to (left
+    writeable, as ``SystemLayout``'s arrays are, so that numba compiles ``_spline_system_kernel``
+    once for both)."""
     layouts = (
         system_layout((3,) * 4, True, False, False, 1),
         system_layout((3,) * 4, True, False, False, 1),
@@ -262,8 +264,6 @@ def _packed_layouts(pitch_segments: int) -> tuple[np.ndarray, ...]:
         np.array([np.concatenate([layout.solution_index for layout in layouts]),
                   np.concatenate([layout.coefficient_index for layout in layouts])], dtype=np.intp),
     )
-    for packed_array in packed:
-        packed_array.flags.writeable = False
     return packed
 
 
@@ -277,11 +277,12 @@ def _increasing(knots: np.ndarray) -> bool:
 
 
 @_compile
-def _solve_spline(system: int, knots: np.ndarray, values: np.ndarray, start: np.ndarray, end: np.ndarray,
-                  exponents: np.ndarray, meta: np.ndarray, cells: np.ndarray, factors: np.ndarray, joined: np.ndarray,
+def _solve_spline(layout: np.ndarray, knots: np.ndarray, values: np.ndarray, start: np.ndarray, end: np.ndarray,
+                  exponents: np.ndarray, cells: np.ndarray, factors: np.ndarray, joined: np.ndarray,
                   joined_values: np.ndarray, solution: np.ndarray) -> np.ndarray:
-    """``splines._solve``'s coefficients (segments, dims, 6) of ``system`` of ``_packed_layouts``
-    through ``knots`` (n+1,) and ``values`` (n+1, dims), ``start``/``end`` (2, dims) read if that
+    """``splines._solve``'s coefficients (segments, dims, 6) of the system whose ``meta`` row of
+    ``_packed_layouts`` is ``layout`` (a row, not its index: numba would compile one function per
+    literal index) through ``knots`` (n+1,) and ``values`` (n+1, dims), ``start``/``end`` (2, dims) read if that
     system has them, the knots increasing strictly (``_increasing``).  The same operations: the
     interval lengths' powers by pow (``exponents`` 0..5), then ``_spline_system_kernel``."""
     segments = knots.shape[0] - 1
@@ -291,8 +292,7 @@ def _solve_spline(system: int, knots: np.ndarray, values: np.ndarray, start: np.
         for power in range(6):
             powers[6 * segment + power] = length ** exponents[power]
     size, start_row, end_row, cell_start, cell_stop, joined_start, joined_stop, solution_start, solution_stop = (
-        meta[system, 0], meta[system, 1], meta[system, 2], meta[system, 3], meta[system, 4], meta[system, 5],
-        meta[system, 6], meta[system, 7], meta[system, 8])
+        layout[0], layout[1], layout[2], layout[3], layout[4], layout[5], layout[6], layout[7], layout[8])
     coefficients = np.zeros((segments, values.shape[1], 6))
     _spline_system_kernel(size, cells[0, cell_start:cell_stop], factors[cell_start:cell_stop],
                           cells[1, cell_start:cell_stop], joined[joined_start:joined_stop],
@@ -354,12 +354,12 @@ def _plan_kernel(
     if not (_increasing(hip[0]) and _increasing(hip[2]) and _increasing(pitch_curve[0]) and _increasing(swing_knots)):
         return _KNOTS_REFUSED
     none = np.zeros((2, 1))
-    hip_x = _solve_spline(_HIP_SYSTEM, hip[0], hip[1].copy().reshape(-1, 1), none, none, exponents, meta, cells,
+    hip_x = _solve_spline(meta[_HIP_SYSTEM], hip[0], hip[1].copy().reshape(-1, 1), none, none, exponents, cells,
                           factors, joined, joined_values, solution)
-    hip_z = _solve_spline(_Z_SYSTEM, hip[2], hip[3].copy().reshape(-1, 1), none, none, exponents, meta, cells,
+    hip_z = _solve_spline(meta[_Z_SYSTEM], hip[2], hip[3].copy().reshape(-1, 1), none, none, exponents, cells,
                           factors, joined, joined_values, solution)
-    rolling = _solve_spline(_PITCH_SYSTEM, pitch_curve[0], pitch_curve[1].copy().reshape(-1, 1), none, none,
-                            exponents, meta, cells, factors, joined, joined_values, solution)
+    rolling = _solve_spline(meta[_PITCH_SYSTEM], pitch_curve[0], pitch_curve[1].copy().reshape(-1, 1), none, none,
+                            exponents, cells, factors, joined, joined_values, solution)
     # The pitch: 0 before the first rolling knot, the rolling curve, 0 after the last (``concatenate``).
     knots = pitch_curve.shape[1]
     pitch_breaks = np.empty(knots + 2)
@@ -381,7 +381,7 @@ def _plan_kernel(
             ends[end, 0, 0], ends[end, 0, 1] = rolled[2], rolled[3]
             ends[end, 1, 0], ends[end, 1, 1] = rolled[4], rolled[5]
         values[1, 0], values[1, 1] = feet[side, 8], feet[side, 9]
-        swings[side] = _solve_spline(_SWING_SYSTEM, swing_knots, values, ends[0], ends[1], exponents, meta, cells,
+        swings[side] = _solve_spline(meta[_SWING_SYSTEM], swing_knots, values, ends[0], ends[1], exponents, cells,
                                      factors, joined, joined_values, solution)
     if alike:
         swings[1] = swings[0]

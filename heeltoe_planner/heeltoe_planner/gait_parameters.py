@@ -142,6 +142,9 @@ class GaitParameters:
         )
 
 
+_FIELD_NAMES = tuple(field.name for field in dataclasses.fields(GaitParameters))
+"""GaitParameters' field names, in order (``validate`` checks each)."""
+
 OPTIMISATION_PARAMETERS: tuple[str, ...] = (
     "step_length",
     "x_ed",
@@ -231,10 +234,10 @@ def validate(params: GaitParameters, model: RobotModel) -> None:
     the double-support knots (the two feet's rolls may overlap in either order); the full reach check over the cycle is the inverse
     kinematics' (InverseKinematicsError).
     """
-    for field in dataclasses.fields(params):
-        value = getattr(params, field.name)
+    for name in _FIELD_NAMES:
+        value = getattr(params, name)
         if not isinstance(value, (int, float)) or not math.isfinite(value):
-            raise GaitParameterError(field.name, f"must be a finite number, is {value!r}")
+            raise GaitParameterError(name, f"must be a finite number, is {value!r}")
     for name in ("speed", "step_length", "sample_rate", "swing_height"):
         if getattr(params, name) <= 0.0:
             raise GaitParameterError(name, f"must be positive, is {getattr(params, name)!r}")
@@ -291,8 +294,9 @@ def validate(params: GaitParameters, model: RobotModel) -> None:
         raise GaitParameterError(
             "sample_rate", f"gives {params.sample_count} samples per cycle, fewer than {_MIN_SAMPLES}"
         )
-    _check_swing_mid_x(params, model)
-    _check_reach(params, model)
+    rolled_ankle_x = _rolled_ankle_x(params, model)
+    _check_swing_mid_x(params, rolled_ankle_x)
+    _check_reach(params, model, rolled_ankle_x)
 
 
 def planned_samples(params: GaitParameters) -> float:
@@ -362,8 +366,9 @@ def _rolled_ankle_x(params: GaitParameters, model: RobotModel) -> tuple[float, f
     return lift_off, strike
 
 
-def _check_swing_mid_x(params: GaitParameters, model: RobotModel) -> None:
-    lift_off, strike = _rolled_ankle_x(params, model)
+def _check_swing_mid_x(params: GaitParameters, rolled_ankle_x: tuple[float, float]) -> None:
+    """x_am lies between the ankle x at lift-off and at heel strike (``_rolled_ankle_x``)."""
+    lift_off, strike = rolled_ankle_x
     if not lift_off < params.swing_mid_x < strike:
         raise GaitParameterError(
             "swing_mid_x_ratio",
@@ -372,13 +377,14 @@ def _check_swing_mid_x(params: GaitParameters, model: RobotModel) -> None:
         )
 
 
-def _check_reach(params: GaitParameters, model: RobotModel) -> None:
+def _check_reach(params: GaitParameters, model: RobotModel, rolled_ankle_x: tuple[float, float]) -> None:
     """Necessary reach condition: even at the lowest hip, the legs must span the double support.
 
     At t = 0 the front (left) foot strikes at x ~ D_c with the hip at x_ed; at t = T_d the
-    rear (right) foot leaves on its toe near x = 0 with the hip at D_c - x_sd.
+    rear (right) foot leaves on its toe near x = 0 with the hip at D_c - x_sd
+    (``rolled_ankle_x``: ``_rolled_ankle_x``).
     """
-    lift_off, strike = _rolled_ankle_x(params, model)
+    lift_off, strike = rolled_ankle_x
     for leg in model.legs:
         reach = leg.thigh_length + leg.shank_length
         strike_z = leg.heel_length * math.sin(params.q_ff) + leg.ankle_height * math.cos(params.q_ff)
