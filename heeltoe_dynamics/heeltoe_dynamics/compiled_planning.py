@@ -1,8 +1,10 @@
 """``plan_cycle`` with its samples computed in one numba loop: the optimiser's evaluation path.
 
 The per-sample maths is ``sample_kernels``' (the same functions the numpy planner runs on
-whole arrays), compiled here by numba; this module only adds the loop over samples and
-feet and the interval look-ups.  It lives with the other compiled kernels, in the package
+whole arrays), compiled here by numba; this module adds the loop over samples and feet and
+the interval look-ups, and, for the feet's default curves (the evaluation's), the splines'
+set-up from the planner's knots (``hip_knots``, ``foot_knots``) in the same compiled call, so
+that planning a gait is ``validate`` and one call.  It lives with the other compiled kernels, in the package
 that depends on numba, so that the planner package (and the pattern server on top of it)
 stays free of numba (tests/test_layout.py); the optimiser's evaluation imports it.  Compilation
 happens in ``warm_up``, which callers run before they time or parallelise anything; numba
