@@ -139,37 +139,54 @@ def solve_contacts(
     flagged; with split="constrained", a sample with no physical split keeps the
     least-torque split of the equalities alone and is flagged.
     """
-    split = parse_choice(Split, split, "split")
+    split = split if type(split) is Split else parse_choice(Split, split, "split")
     if friction_coefficient <= 0.0:
         raise ValueError(f"friction coefficient must be positive, got {friction_coefficient}")
-    phase = np.asarray(phase, dtype=np.intp)
-    if phase.size and (phase.min() < 0 or phase.max() >= len(FootPhase)):
+    phase = np.ascontiguousarray(phase, dtype=np.int64)
+    if not _phases_valid(phase, len(FootPhase)):
         raise ValueError(f"foot phases must be FootPhase values 0-{len(FootPhase) - 1}, got {np.unique(phase)}")
     count = phase.shape[0]
     table = _inequality_table(model, float(friction_coefficient))
-    phase = np.ascontiguousarray(phase, dtype=np.int64)
-    position, jacobian, pitch_jacobian = (np.ascontiguousarray(array, dtype=float) for array in (
-        kinematics.position, kinematics.jacobian, kinematics.pitch_jacobian))
+    position = np.ascontiguousarray(kinematics.position, dtype=float)
+    jacobian = np.ascontiguousarray(kinematics.jacobian, dtype=float)
+    pitch_jacobian = np.ascontiguousarray(kinematics.pitch_jacobian, dtype=float)
     forces = np.ascontiguousarray(generalized_forces, dtype=float)
-    wrench = np.empty((count, 2, 3))
-    problems = np.empty(count, dtype=np.int64)
+    wrench, problems, feasible = np.empty((count, 2, 3)), np.empty(count, dtype=np.int64), np.empty(count, dtype=bool)
     if split == Split.PSEUDOINVERSE:
         tau, force = (np.ascontiguousarray(array) for array in _minimum_norm(
             _contact_jacobian(phase, kinematics), forces, _SLOTS_USED[phase].reshape(count, 6)))
-        _check_contacts_kernel(phase, position, jacobian, pitch_jacobian, forces, tau, force,
-                               table, _POINT, _SOLE, _SLOTS_USED, _RELATIVE_TOLERANCE, _UNREALISABLE_BIT, wrench,
-                               problems)
+        any_problem = _check_contacts_kernel(phase, position, jacobian, pitch_jacobian, forces, tau, force, table,
+                                             wrench, problems, feasible)
     else:
         tau = np.empty((count, 6))
-        _least_torque_kernel(phase, position, jacobian, pitch_jacobian, forces, table, _POINT, _SOLE, _SLOTS_USED,
-                             _ACTIVE_SETS, _ACTIVE_SET_SIZES, _RELATIVE_TOLERANCE, _UNREALISABLE_BIT,
-                             _UNSPLITTABLE_BIT, tau, wrench, problems)
-    if not problems.any():  # the usual case: no reason to build
-        reason = np.full(count, "", dtype="<U1")
+        any_problem = _least_torque_kernel(phase, position, jacobian, pitch_jacobian, forces, table, tau, wrench,
+                                           problems, feasible)
+    if not any_problem:  # the usual case: no reason to build
+        reason = np.zeros(count, dtype="<U1")
     else:
         codes, sample_code = np.unique(problems, return_inverse=True)
         reason = np.array([_describe(int(code)) for code in codes], dtype=str)[sample_code.reshape(-1)]
-    return ContactSolution(tau=tau, wrench=wrench, feasible=problems == 0, reason=reason)
+    return ContactSolution(tau=tau, wrench=wrench, feasible=feasible, reason=reason)
+
+
+@numba.njit(cache=True)
+def _phases_valid(phase: np.ndarray, phases: int) -> bool:
+    """Whether every entry of ``phase`` (N, 2) is a FootPhase value, 0 to ``phases`` - 1."""
+    for n in range(phase.shape[0]):
+        for side in range(phase.shape[1]):
+            if not 0 <= phase[n, side] < phases:
+                return False
+    return True
+
+
+@numba.njit(cache=True)
+def _feasibility(problems: np.ndarray, feasible: np.ndarray) -> bool:
+    """feasible[n] = no bit of problems[n] (N,) set; returns whether any sample has a problem."""
+    any_problem = False
+    for n in range(problems.shape[0]):
+        feasible[n] = problems[n] == 0
+        any_problem = any_problem or problems[n] != 0
+    return any_problem
 
 
 @numba.njit(cache=True)
@@ -285,10 +302,14 @@ def _group_tolerance(samples: np.ndarray, forces: np.ndarray, relative_tolerance
 @numba.njit(cache=True)
 def _check_contacts_kernel(
     phase: np.ndarray, position: np.ndarray, jacobian: np.ndarray, pitch_jacobian: np.ndarray, forces: np.ndarray,
-    tau: np.ndarray, force: np.ndarray, table: np.ndarray, point: np.ndarray, sole: int, slots_used: np.ndarray,
-    relative_tolerance: float, unrealisable_bit: int, wrench: np.ndarray, problems: np.ndarray,
-) -> None:
-    """``_check_group`` of every sample n of the split tau (N, 6), padded forces (N, 6)."""
+    tau: np.ndarray, force: np.ndarray, table: np.ndarray, wrench: np.ndarray, problems: np.ndarray,
+    feasible: np.ndarray,
+) -> bool:
+    """``_check_group`` of every sample n of the split tau (N, 6), padded forces (N, 6), and
+    ``_feasibility``'s feasible (N,) and its answer (whether any sample has a problem).  The
+    module's tables and tolerances are compiled in as constants."""
+    point, sole, slots_used = _POINT, _SOLE, _SLOTS_USED
+    relative_tolerance, unrealisable_bit = _RELATIVE_TOLERANCE, _UNREALISABLE_BIT
     count = phase.shape[0]
     order, starts = _phase_pair_groups(phase, slots_used.shape[0])
     slots, rows = np.empty(6, dtype=np.int64), np.empty((6, 9, count))
@@ -302,6 +323,7 @@ def _check_contacts_kernel(
         _group_tolerance(samples, forces, relative_tolerance, tolerance)
         _check_group(samples, pair, slots, used, rows, position, forces, tau, force, tolerance, table, point, sole,
                      unrealisable_bit, wrench, problems, residual)
+    return _feasibility(problems, feasible)
 
 
 def _describe(problems: int) -> str:
@@ -344,6 +366,8 @@ def _minimum_norm_solution(matrix: np.ndarray, rhs: np.ndarray) -> np.ndarray:
     return solution
 
 
+_LANES = 64
+"""Samples the constrained split solves together (see ``_least_torque_kernel``)."""
 _ACTIVE_SETS, _ACTIVE_SET_SIZES = active_set_table(2 * _INEQUALITIES_PER_SIDE, 3)
 """Candidate active sets of the constrained split: at most 3 (the most free force
 components, two soles) of the at most 10 inequality rows of a sample."""
@@ -352,41 +376,48 @@ components, two soles) of the at most 10 inequality rows of a sample."""
 @numba.njit(cache=True)
 def _least_torque_kernel(
     phase: np.ndarray, position: np.ndarray, jacobian: np.ndarray, pitch_jacobian: np.ndarray, forces: np.ndarray,
-    table: np.ndarray, point: np.ndarray, sole: int, slots_used: np.ndarray, active_sets: np.ndarray,
-    sizes: np.ndarray, relative_tolerance: float, unrealisable_bit: int, unsplittable_bit: int,
-    tau: np.ndarray, wrench: np.ndarray, problems: np.ndarray,
-) -> None:
+    table: np.ndarray, tau: np.ndarray, wrench: np.ndarray, problems: np.ndarray, feasible: np.ndarray,
+) -> bool:
     """The constrained split of every sample n and its check: min sum(tau^2) over the forces
     meeting the base rows of Eq. 13 and G F <= 0 into tau[n] (6,), and ``_check_group``'s
     wrench[n] (2, 3) and problems[n], with the unsplittable bit where no split meets G F <= 0
-    (tau then the least-torque split of the equalities alone).
+    (tau then the least-torque split of the equalities alone); ``_feasibility``'s feasible
+    (N,) and its answer (whether any sample has a problem).  The module's tables and
+    tolerances are compiled in as constants.
 
-    The samples are solved in groups of one phase pair (``_least_torque_group``), each step
-    over all samples of the group at once: every sample's arithmetic is independent of the
-    others', so the processor overlaps them (and vectorises the steps that do not branch)
-    instead of waiting on one sample's chain of tiny dependent operations; the numbers are
-    those of solving each sample alone, operation for operation.
+    The samples are solved in groups of one phase pair, in chunks of up to ``_LANES``
+    consecutive samples of a group (``_least_torque_group``), each step over all samples of
+    the chunk at once: every sample's arithmetic is independent of the others', so the
+    processor overlaps them (and vectorises the steps that do not branch) instead of waiting
+    on one sample's chain of tiny dependent operations, and a chunk's scratch stays in the
+    processor's cache; the numbers are those of solving each sample alone, operation for
+    operation.
     """
+    point, sole, slots_used, active_sets, sizes = _POINT, _SOLE, _SLOTS_USED, _ACTIVE_SETS, _ACTIVE_SET_SIZES
+    relative_tolerance, unrealisable_bit, unsplittable_bit = _RELATIVE_TOLERANCE, _UNREALISABLE_BIT, _UNSPLITTABLE_BIT
     count = phase.shape[0]
     order, starts = _phase_pair_groups(phase, slots_used.shape[0])
     force = np.zeros((count, 6))
     unsplittable = np.zeros(count, dtype=np.bool_)
-    workspace = _group_workspace(count)
-    slots, rows, residual = np.empty(6, dtype=np.int64), np.empty((6, 9, count)), np.empty((9, count))
+    lanes = max(1, min(count, _LANES))
+    workspace = _group_workspace(lanes)
+    slots, rows, residual = np.empty(6, dtype=np.int64), np.empty((6, 9, lanes)), np.empty((9, lanes))
     for group in range(starts.shape[0] - 1):
-        samples = order[starts[group]:starts[group + 1]]
-        if samples.shape[0] == 0:
-            continue
-        pair = phase[samples[0]]
-        used = _gather_rows(samples, pair, point, slots_used, jacobian, pitch_jacobian, slots, rows)
-        _group_tolerance(samples, forces, relative_tolerance, workspace.tolerance)
-        _least_torque_group(samples, pair, slots, used, rows, forces, table, active_sets, sizes, tau, force,
-                            unsplittable, workspace)
-        _check_group(samples, pair, slots, used, rows, position, forces, tau, force, workspace.tolerance, table,
-                     point, sole, unrealisable_bit, wrench, problems, residual)
+        optimum, previous = -1, -2  # the last sample solved in this group and its optimal active set
+        for start in range(starts[group], starts[group + 1], lanes):
+            samples = order[start:min(start + lanes, starts[group + 1])]
+            pair = phase[samples[0]]
+            used = _gather_rows(samples, pair, point, slots_used, jacobian, pitch_jacobian, slots, rows)
+            _group_tolerance(samples, forces, relative_tolerance, workspace.tolerance)
+            optimum = _least_torque_group(samples, previous, optimum, pair, slots, used, rows, forces, table,
+                                          active_sets, sizes, tau, force, unsplittable, workspace)
+            _check_group(samples, pair, slots, used, rows, position, forces, tau, force, workspace.tolerance, table,
+                         point, sole, unrealisable_bit, wrench, problems, residual)
+            previous = samples[-1]
     for n in range(count):
         if unsplittable[n]:
             problems[n] |= 1 << unsplittable_bit
+    return _feasibility(problems, feasible)
 
 
 class _GroupWorkspace(NamedTuple):
@@ -434,14 +465,16 @@ def _group_workspace(lanes: int) -> _GroupWorkspace:
 
 @numba.njit(cache=True, error_model="numpy")
 def _least_torque_group(
-    samples: np.ndarray, pair: np.ndarray, slots: np.ndarray, used: int, rows: np.ndarray, forces: np.ndarray,
-    table: np.ndarray, active_sets: np.ndarray, sizes: np.ndarray, tau: np.ndarray, force: np.ndarray,
-    unsplittable: np.ndarray, workspace: _GroupWorkspace,
-) -> None:
+    samples: np.ndarray, previous: int, optimum: int, pair: np.ndarray, slots: np.ndarray, used: int,
+    rows: np.ndarray, forces: np.ndarray, table: np.ndarray, active_sets: np.ndarray, sizes: np.ndarray,
+    tau: np.ndarray, force: np.ndarray, unsplittable: np.ndarray, workspace: _GroupWorkspace,
+) -> int:
     """The constrained split of the ``samples`` k (increasing) of one phase ``pair`` (2,),
     with the ``used`` force ``slots`` and their Jacobian ``rows`` (``_gather_rows``) and
     ``workspace.tolerance`` filled: tau[n] (6,), the padded forces force[n] (6,) and
-    unsplittable[n] for each sample n = samples[k].
+    unsplittable[n] for each sample n = samples[k].  ``previous`` is the sample of the same
+    phases solved just before (-2 for none) and ``optimum`` its optimal active set; returns
+    the last sample's (-1 when the samples have no freedom or no set is optimal).
 
     On the force slots the phases use (nc of the 6, side-major): the base rows B F = Q_base
     (B the base columns of J_c^T, 3 x nc) have the minimum-norm particular solution F_p, and
@@ -449,7 +482,7 @@ def _least_torque_group(
     gain z with offset = Q_joints - J^T F_p and gain = J^T N.  The least sum(tau^2) with the
     unit inequality rows G F <= 0 (the nonzero rows of ``table`` for both sides) is found by
     ``active_set_search`` over z, starting from the previous sample's optimal active set when
-    that sample has the same phases; fewer than 4 used slots leave no freedom (F = F_p).
+    that sample has the same phases (``previous`` for the first sample k); fewer than 4 used slots leave no freedom (F = F_p).
     The free optimum, when it meets every row, is taken without calling the search (whose
     first candidate it then is, and its answer).
     """
@@ -458,7 +491,7 @@ def _least_torque_group(
         for k in range(lanes):
             for i in range(6):
                 tau[samples[k], i] = forces[samples[k], i]
-        return
+        return -1
     base, rhs, particular, solved = workspace.base, workspace.base_rhs, workspace.particular, workspace.solved
     for i in range(3):
         for c in range(used):
@@ -491,7 +524,7 @@ def _least_torque_group(
                 tau[samples[k], i] = offset[i, 0, k]
             for c in range(used):
                 force[samples[k], slots[c]] = particular[c, k]
-        return
+        return -1
     work, null_space, gain, hessian = workspace.work, workspace.null_space, workspace.gain, workspace.hessian
     for c in range(used):
         for i in range(3):
@@ -530,11 +563,10 @@ def _least_torque_group(
             for k in range(lanes):
                 bound[r, k] -= inequality[c, r, k] * particular[c, k]
     best_z = workspace.best_z
-    # The previous sample's optimal active set, tried first when it has the same phases; an int64
-    # from the start (for numba; an int to mypy), else numba also compiles active_set_search for a literal -1.
-    optimum: int = np.int64(-1)  # type: ignore[assignment]
+    # The previous sample's optimal active set, tried first when it has the same phases and is the sample before.
     for k in range(lanes):
-        first = optimum if k > 0 and samples[k - 1] == samples[k] - 1 else -1
+        first = optimum if previous == samples[k] - 1 else -1
+        previous = samples[k]
         feasible = True
         for r in range(count_rows):
             total = -bound[r, k]
@@ -568,3 +600,4 @@ def _least_torque_group(
             for a in range(free):
                 total += null_space[c, a, k] * best_z[a, k]
             force[samples[k], slots[c]] = total
+    return optimum
