@@ -204,49 +204,60 @@ def orthogonal_complement(work: np.ndarray, reflectors: np.ndarray, basis: np.nd
 def lane_inverse(matrix: np.ndarray, size: int, count: int, inverse: np.ndarray) -> None:
     """inverse[a, :size, k] = column a of matrix[:size, :size, k]^-1, for each lane k < count:
     what ``solve_small`` gives for each unit vector, from one LU factorisation with partial
-    pivoting per lane (the same operations, so the same numbers).  A lane whose matrix is
-    exactly singular gets NaN columns."""
-    lu, b = np.empty((size, size)), np.empty(size)
-    pivots, factors = np.empty(size, dtype=np.int64), np.empty((size, size))
-    for k in range(count):
-        for r in range(size):
-            for c in range(size):
-                lu[r, c] = matrix[r, c, k]
-        singular = False
+    pivoting per lane (the same operations, so the same numbers; the pivot choices and row
+    swaps are selects, so every lane takes one path).  A lane whose matrix is exactly
+    singular gets NaN columns (its other arithmetic, divisions by a zero pivot, is discarded)."""
+    lu, b = np.empty((size, size, count)), np.empty((size, count))
+    pivots, factors = np.empty((size, count), dtype=np.int64), np.empty((size, size, count))
+    largest, singular = np.empty(count), np.zeros(count, dtype=np.bool_)
+    for r in range(size):
         for c in range(size):
-            pivot = c
+            for k in range(count):
+                lu[r, c, k] = matrix[r, c, k]
+    for c in range(size):
+        for k in range(count):  # the first row of largest |entry| at or below the diagonal
+            pivots[c, k] = c
+            largest[k] = abs(lu[c, c, k])
+        for r in range(c + 1, size):
+            for k in range(count):
+                larger = abs(lu[r, c, k]) > largest[k]
+                pivots[c, k] = r if larger else pivots[c, k]
+                largest[k] = abs(lu[r, c, k]) if larger else largest[k]
+        for k in range(count):
+            singular[k] = singular[k] or largest[k] == 0.0
+        for r in range(c + 1, size):
+            for q in range(size):
+                for k in range(count):
+                    swap = pivots[c, k] == r
+                    upper, lower = lu[c, q, k], lu[r, q, k]
+                    lu[c, q, k] = lower if swap else upper
+                    lu[r, q, k] = upper if swap else lower
+        for r in range(c + 1, size):
+            for k in range(count):
+                factors[r, c, k] = lu[r, c, k] / lu[c, c, k]
+            for q in range(c, size):
+                for k in range(count):
+                    lu[r, q, k] -= factors[r, c, k] * lu[c, q, k]
+    for a in range(size):
+        for r in range(size):
+            for k in range(count):
+                b[r, k] = 1.0 if r == a else 0.0
+        for c in range(size):
             for r in range(c + 1, size):
-                if abs(lu[r, c]) > abs(lu[pivot, c]):
-                    pivot = r
-            if lu[pivot, c] == 0.0:
-                singular = True
-                break
-            pivots[c] = pivot
-            if pivot != c:
-                for q in range(size):
-                    lu[c, q], lu[pivot, q] = lu[pivot, q], lu[c, q]
+                for k in range(count):
+                    swap = pivots[c, k] == r
+                    upper, lower = b[c, k], b[r, k]
+                    b[c, k] = lower if swap else upper
+                    b[r, k] = upper if swap else lower
             for r in range(c + 1, size):
-                factor = lu[r, c] / lu[c, c]
-                factors[r, c] = factor
-                for q in range(c, size):
-                    lu[r, q] -= factor * lu[c, q]
-        for a in range(size):
-            if singular:
-                for r in range(size):
-                    inverse[a, r, k] = np.nan
-                continue
-            for r in range(size):
-                b[r] = 1.0 if r == a else 0.0
-            for c in range(size):
-                if pivots[c] != c:
-                    b[c], b[pivots[c]] = b[pivots[c]], b[c]
-                for r in range(c + 1, size):
-                    b[r] -= factors[r, c] * b[c]
-            for r in range(size - 1, -1, -1):
-                total = b[r]
+                for k in range(count):
+                    b[r, k] -= factors[r, c, k] * b[c, k]
+        for r in range(size - 1, -1, -1):
+            for k in range(count):
+                total = b[r, k]
                 for q in range(r + 1, size):
-                    total -= lu[r, q] * inverse[a, q, k]
-                inverse[a, r, k] = total / lu[r, r]
+                    total -= lu[r, q, k] * inverse[a, q, k]
+                inverse[a, r, k] = np.nan if singular[k] else total / lu[r, r, k]
 
 
 def active_set_table(rows: int, largest: int) -> tuple[np.ndarray, np.ndarray]:
