@@ -245,7 +245,6 @@ def _check_group(
     samples: np.ndarray, pair: np.ndarray, slots: np.ndarray, used: int, rows: np.ndarray, position: np.ndarray,
     forces: np.ndarray, tau: np.ndarray, force: np.ndarray, tolerance: np.ndarray, table: np.ndarray,
     point: np.ndarray, sole: int, unrealisable_bit: int, wrench: np.ndarray, problems: np.ndarray,
-    residual: np.ndarray,
 ) -> None:
     """The check of the samples k of one phase ``pair`` (2,) with the ``used`` ``slots`` and
     their Jacobian ``rows`` (``_gather_rows``): problems[n] = the bit set of broken contact
@@ -253,41 +252,37 @@ def _check_group(
     - J_c^T F above 1e3 tolerances (the contacts cannot produce the motion), tolerance[k]
     (m, relative to the sample's base force) for sample n = samples[k]; fills wrench[n] (2, 3):
     the padded (6,) forces at their contact points as (Fx, Fz, My) about each sole point (My
-    gains the edge force's moment about it; zero for a sole).  ``residual`` (9, lanes) is scratch."""
-    lanes, rows_per_side = samples.shape[0], table.shape[2]
-    for i in range(9):
-        for k in range(lanes):
-            residual[i, k] = forces[samples[k], i] - (tau[samples[k], i] if i < 6 else 0.0)
-    for c in range(used):
+    gains the edge force's moment about it; zero for a sole).  A zero row of ``table`` (a
+    condition the phase does not have) is skipped: G F is then 0 (or NaN), never above the
+    positive tolerance.  One pass per sample: its residual is never stored."""
+    rows_per_side = table.shape[2]
+    for k in range(samples.shape[0]):
+        n = samples[k]
+        largest = 0.0
         for i in range(9):
-            for k in range(lanes):
-                residual[i, k] -= rows[c, i, k] * force[samples[k], slots[c]]
-    for k in range(lanes):
-        problems[samples[k]] = 0
-    for side in range(2):
-        foot = pair[side]
-        contact = point[foot]
-        for r in range(rows_per_side):
-            g = table[side, foot, r]
-            for k in range(lanes):
-                n = samples[k]
-                if g[0] * force[n, 3 * side] + g[1] * force[n, 3 * side + 1] + g[2] * force[n, 3 * side + 2] \
-                        > tolerance[k]:
-                    problems[n] |= 1 << (side * rows_per_side + r)
-        for k in range(lanes):
-            n = samples[k]
+            residual = forces[n, i] - (tau[n, i] if i < 6 else 0.0)
+            for c in range(used):
+                residual -= rows[c, i, k] * force[n, slots[c]]
+            largest = max(largest, abs(residual))
+        broken = 0
+        for side in range(2):
+            foot = pair[side]
+            contact = point[foot]
             fx, fz, my = force[n, 3 * side], force[n, 3 * side + 1], force[n, 3 * side + 2]
+            for r in range(rows_per_side):
+                g = table[side, foot, r]
+                if g[0] == 0.0 and g[1] == 0.0 and g[2] == 0.0:
+                    continue
+                if g[0] * fx + g[1] * fz + g[2] * my > tolerance[k]:
+                    broken |= 1 << (side * rows_per_side + r)
             lever_x = position[n, side, contact, 0] - position[n, side, sole, 0]
             lever_z = position[n, side, contact, 1] - position[n, side, sole, 1]
             wrench[n, side, 0] = fx
             wrench[n, side, 1] = fz
             wrench[n, side, 2] = my + lever_z * fx - lever_x * fz
-    for k in range(lanes):
-        largest = 0.0
-        for i in range(9):
-            largest = max(largest, abs(residual[i, k]))
         if largest > tolerance[k] * 1e3:
-            problems[samples[k]] |= 1 << unrealisable_bit
+            broken |= 1 << unrealisable_bit
+        problems[n] = broken
 
 
 @numba.njit(cache=True)
@@ -312,8 +307,7 @@ def _check_contacts_kernel(
     relative_tolerance, unrealisable_bit = _RELATIVE_TOLERANCE, _UNREALISABLE_BIT
     count = phase.shape[0]
     order, starts = _phase_pair_groups(phase, slots_used.shape[0])
-    slots, rows = np.empty(6, dtype=np.int64), np.empty((6, 9, count))
-    tolerance, residual = np.empty(count), np.empty((9, count))
+    slots, rows, tolerance = np.empty(6, dtype=np.int64), np.empty((6, 9, count)), np.empty(count)
     for group in range(starts.shape[0] - 1):
         samples = order[starts[group]:starts[group + 1]]
         if samples.shape[0] == 0:
@@ -322,7 +316,7 @@ def _check_contacts_kernel(
         used = _gather_rows(samples, pair, point, slots_used, jacobian, pitch_jacobian, slots, rows)
         _group_tolerance(samples, forces, relative_tolerance, tolerance)
         _check_group(samples, pair, slots, used, rows, position, forces, tau, force, tolerance, table, point, sole,
-                     unrealisable_bit, wrench, problems, residual)
+                     unrealisable_bit, wrench, problems)
     return _feasibility(problems, feasible)
 
 
@@ -366,7 +360,7 @@ def _minimum_norm_solution(matrix: np.ndarray, rhs: np.ndarray) -> np.ndarray:
     return solution
 
 
-_LANES = 64
+_LANES = 128
 """Samples the constrained split solves together (see ``_least_torque_kernel``)."""
 _ACTIVE_SETS, _ACTIVE_SET_SIZES = active_set_table(2 * _INEQUALITIES_PER_SIDE, 3)
 """Candidate active sets of the constrained split: at most 3 (the most free force
@@ -401,7 +395,7 @@ def _least_torque_kernel(
     unsplittable = np.zeros(count, dtype=np.bool_)
     lanes = max(1, min(count, _LANES))
     workspace = _group_workspace(lanes)
-    slots, rows, residual = np.empty(6, dtype=np.int64), np.empty((6, 9, lanes)), np.empty((9, lanes))
+    slots, rows = np.empty(6, dtype=np.int64), np.empty((6, 9, lanes))
     for group in range(starts.shape[0] - 1):
         optimum, previous = -1, -2  # the last sample solved in this group and its optimal active set
         for start in range(starts[group], starts[group + 1], lanes):
@@ -412,7 +406,7 @@ def _least_torque_kernel(
             optimum = _least_torque_group(samples, previous, optimum, pair, slots, used, rows, forces, table,
                                           active_sets, sizes, tau, force, unsplittable, workspace)
             _check_group(samples, pair, slots, used, rows, position, forces, tau, force, workspace.tolerance, table,
-                         point, sole, unrealisable_bit, wrench, problems, residual)
+                         point, sole, unrealisable_bit, wrench, problems)
             previous = samples[-1]
     for n in range(count):
         if unsplittable[n]:
