@@ -419,10 +419,11 @@ class _GroupWorkspace(NamedTuple):
     made once per kernel call.  Per lane: the base rows B (3, 6), their right-hand side (3,)
     and minimum-norm solution F_p (6,) with its success flag, the offset (6, 1), the null
     space work (6, 3), reflectors (3, 6) and basis N (6, 3), the gain (6, 3), Hessian (3, 3)
-    and the columns of its inverse (3, 3), the linear term (3, 1) and free optimum (3, 1), the
-    inequality rows on the slots G^T (6, 10) and in z (10, 3), their bounds (10,), the
-    tolerance, the optimum z (3,); and one sample's base rows (3, 6) and ``active_set_search``
-    scratch."""
+    and the columns of its inverse (3, 3), the linear term (3, 1) and free optimum (3, 1) with
+    whether it meets every row and its cost, the inequality rows in z (10, 3), their bounds
+    (10,), the tolerance, the optimum z (3,); and, the same for every sample of a phase pair,
+    the inequality rows on the slots G^T (6, 10); one sample's base rows (3, 6) and
+    ``active_set_search`` scratch."""
 
     base: np.ndarray
     base_rhs: np.ndarray
@@ -437,11 +438,13 @@ class _GroupWorkspace(NamedTuple):
     inverse_columns: np.ndarray
     linear: np.ndarray
     unconstrained: np.ndarray
-    inequality: np.ndarray
+    free_feasible: np.ndarray
+    free_cost: np.ndarray
     constraint: np.ndarray
     bound: np.ndarray
     tolerance: np.ndarray
     best_z: np.ndarray
+    inequality: np.ndarray
     sample_base: np.ndarray
     search: ActiveSetWorkspace
 
@@ -453,8 +456,9 @@ def _group_workspace(lanes: int) -> _GroupWorkspace:
         np.empty((3, 6, lanes)), np.empty((3, lanes)), np.empty((6, lanes)), np.empty(lanes, dtype=np.bool_),
         np.empty((6, 1, lanes)), np.empty((6, 3, lanes)), np.empty((3, 6, lanes)), np.empty((6, 3, lanes)),
         np.empty((6, 3, lanes)), np.empty((3, 3, lanes)), np.empty((3, 3, lanes)), np.empty((3, 1, lanes)),
-        np.empty((3, 1, lanes)), np.empty((6, most, lanes)), np.empty((most, 3, lanes)), np.empty((most, lanes)),
-        np.empty(lanes), np.empty((3, lanes)), np.empty((3, 6)), active_set_workspace(3))
+        np.empty((3, 1, lanes)), np.empty(lanes, dtype=np.bool_), np.empty(lanes), np.empty((most, 3, lanes)),
+        np.empty((most, lanes)), np.empty(lanes), np.empty((3, lanes)), np.empty((6, most)), np.empty((3, 6)),
+        active_set_workspace(3))
 
 
 @numba.njit(cache=True, error_model="numpy")
@@ -542,38 +546,46 @@ def _least_torque_group(
         for r in range(table.shape[2]):
             nonzero = False
             for c in range(used):
-                value = table[side, pair[side], r, slots[c] % 3] if slots[c] // 3 == side else 0.0
-                for k in range(lanes):
-                    inequality[c, count_rows, k] = value
-                nonzero = nonzero or value != 0.0
+                inequality[c, count_rows] = table[side, pair[side], r, slots[c] % 3] if slots[c] // 3 == side else 0.0
+                nonzero = nonzero or inequality[c, count_rows] != 0.0
             if nonzero:
                 count_rows += 1
     constraint, bound, tolerance = workspace.constraint, workspace.bound, workspace.tolerance
-    lane_products(inequality, null_space, constraint, count_rows, free, used, lanes)  # G N z <= -G F_p
-    for r in range(count_rows):
+    for r in range(count_rows):  # G N z <= -G F_p, each sum from 0.0 in the order of the slots
+        for a in range(free):
+            for k in range(lanes):
+                constraint[r, a, k] = 0.0
+            for c in range(used):
+                for k in range(lanes):
+                    constraint[r, a, k] += inequality[c, r] * null_space[c, a, k]
         for k in range(lanes):
             bound[r, k] = 0.0
         for c in range(used):
             for k in range(lanes):
-                bound[r, k] -= inequality[c, r, k] * particular[c, k]
+                bound[r, k] -= inequality[c, r] * particular[c, k]
+    free_feasible, free_cost = workspace.free_feasible, workspace.free_cost  # of the free optimum
+    for k in range(lanes):
+        free_feasible[k] = True
+        free_cost[k] = 0.0
+    for r in range(count_rows):
+        for k in range(lanes):
+            total = -bound[r, k]
+            for a in range(free):
+                total += constraint[r, a, k] * unconstrained[a, 0, k]
+            free_feasible[k] = free_feasible[k] and not total > tolerance[k]
+    for i in range(6):
+        for k in range(lanes):
+            residual = offset[i, 0, k]
+            for a in range(free):
+                residual -= gain[i, a, k] * unconstrained[a, 0, k]
+            free_cost[k] += residual * residual
     best_z = workspace.best_z
     # The previous sample's optimal active set, tried first when it has the same phases and is the sample before.
     for k in range(lanes):
         first = optimum if previous == samples[k] - 1 else -1
         previous = samples[k]
-        feasible = True
-        for r in range(count_rows):
-            total = -bound[r, k]
-            for a in range(free):
-                total += constraint[r, a, k] * unconstrained[a, 0, k]
-            feasible = feasible and not total > tolerance[k]
-        cost = 0.0
-        for i in range(6):
-            residual = offset[i, 0, k]
-            for a in range(free):
-                residual -= gain[i, a, k] * unconstrained[a, 0, k]
-            cost += residual * residual
-        if first <= 0 and feasible and np.isfinite(cost):
+        cost = free_cost[k]
+        if first <= 0 and free_feasible[k] and np.isfinite(cost):
             optimum = 0
             for a in range(free):
                 best_z[a, k] = unconstrained[a, 0, k]
