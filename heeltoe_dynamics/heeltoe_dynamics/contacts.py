@@ -360,7 +360,7 @@ def _minimum_norm_solution(matrix: np.ndarray, rhs: np.ndarray) -> np.ndarray:
     return solution
 
 
-_LANES = 128
+_LANES = 64
 """Samples the constrained split solves together (see ``_least_torque_kernel``)."""
 _ACTIVE_SETS, _ACTIVE_SET_SIZES = active_set_table(2 * _INEQUALITIES_PER_SIDE, 3)
 """Candidate active sets of the constrained split: at most 3 (the most free force

@@ -161,9 +161,11 @@ def lane_orthogonal_complement(work: np.ndarray, reflectors: np.ndarray, basis: 
         for i in range(j, n):
             for k in range(count):
                 length[k] += reflectors[j, i, k] * reflectors[j, i, k]
+        for k in range(count):  # the reflector's norm, taken once per lane
+            length[k] = 1.0 if unreflected[k] else np.sqrt(length[k])
         for i in range(j, n):
             for k in range(count):
-                reflectors[j, i, k] = reflectors[j, i, k] / (1.0 if unreflected[k] else np.sqrt(length[k]))
+                reflectors[j, i, k] = reflectors[j, i, k] / length[k]
         for c in range(j, m):  # work = (I - 2 v v^T) work
             for k in range(count):
                 dot[k] = 0.0
