@@ -139,7 +139,7 @@ def solve_contacts(
     flagged; with split="constrained", a sample with no physical split keeps the
     least-torque split of the equalities alone and is flagged.
     """
-    split = split if type(split) is Split else parse_choice(Split, split, "split")
+    split = parse_choice(Split, split, "split")
     if friction_coefficient <= 0.0:
         raise ValueError(f"friction coefficient must be positive, got {friction_coefficient}")
     phase = np.ascontiguousarray(phase, dtype=np.int64)
