@@ -309,8 +309,14 @@ _PLANNED, _LEG_FAILS, _KNOTS_REFUSED = range(3)
 spline's knots do not increase strictly (the splines' own code reports it)."""
 
 
-_HIP, _PHASE_STARTS, _SWING_KNOTS, _FEET, _SCALARS, _PITCH = 0, 20, 25, 28, 48, 53
-"""Where ``_plan_kernel``'s numbers start (see ``_gait_numbers``)."""
+_HIP = 0
+_PHASE_STARTS = _HIP + 4 * 5  # the hip's 2 splines x (5 knot times, 5 values)
+_SWING_KNOTS = _PHASE_STARTS + 5  # the foot's 5 phase starts
+_FEET = _SWING_KNOTS + 3  # the swing's 3 knots
+_SCALARS = _FEET + 2 * 10  # per side 2 pivots x 4 numbers and the mid-swing ankle x, z
+_PITCH = _SCALARS + 5  # speed, cycle and step periods, step length, sample spacing
+"""Where each part of ``_plan_kernel``'s numbers starts (see ``_gait_numbers``): each offset is
+the one before plus that part's length."""
 
 
 def _gait_numbers(params: GaitParameters, model: RobotModel, count: int) -> np.ndarray:
