@@ -174,11 +174,11 @@ def main() -> None:
     cycle = plan_cycle(params, model)
 
     reference = PinocchioReference(model)
-    dynamics = compute_dynamics(cycle, split=args.split)
+    dynamics = compute_dynamics(cycle, split=args.split, mirror_steps=True)  # as the evaluation does
     times = _interleaved_ms({
         "plan": lambda: plan_cycle(params, model),
         "compiled plan": lambda: compiled_planning.plan_cycle(params, model),
-        "dynamics": lambda: compute_dynamics(cycle, split=args.split),
+        "dynamics": lambda: compute_dynamics(cycle, split=args.split, mirror_steps=True),
         "checks": lambda: score_motion(params, model, cycle.q, cycle.qd, dynamics.tau, dynamics.zmp_kinematic,
                                        dynamics.support_interval, dynamics.feasible, dynamics.reason, settings,
                                        dynamics.foot_point_height),
@@ -191,7 +191,7 @@ def main() -> None:
           f"the Pinocchio RNEA loop's, minor page faults per call; freed heap memory "
           f"{'retained (process_memory, as the evaluators do)' if retained else 'returned (malloc defaults)'}:")
     for name, label in (("plan", "plan_cycle (numpy)"), ("compiled plan", "plan_cycle (compiled)"),
-                        ("dynamics", "compute_dynamics"), ("checks", "objectives + checks"),
+                        ("dynamics", "dynamics (1st step)"), ("checks", "objectives + checks"),
                         ("full", "full evaluation"), ("pinocchio", "Pinocchio RNEA loop")):
         low, wall, cpu, faults = times[name]
         print(f"  {label:<22}{low:7.3f} / {wall:7.3f} ms wall (x{wall / times['pinocchio'][1]:.2f}), "

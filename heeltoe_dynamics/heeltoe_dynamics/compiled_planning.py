@@ -33,14 +33,21 @@ from heeltoe_planner.foot_trajectory import (
     foot_contacts,
     foot_knots,
 )
-from heeltoe_planner.gait import GaitCycle, GaitTrajectory, alike_feet, gait_cycle
+from heeltoe_planner.gait import (
+    GaitCycle,
+    GaitTrajectory,
+    alike_feet,
+    computed_times,
+    gait_cycle,
+    with_mirrored_step,
+)
 from heeltoe_planner.gait_parameters import GaitParameters, validate
 from heeltoe_planner.hip_trajectory import hip_knots
 from heeltoe_planner.inverse_kinematics import DEFAULT_MIN_KNEE_ANGLE, leg_constants, raise_first_failure
 from heeltoe_planner.robot_model import RobotModel
 from heeltoe_planner.splines import SystemLayout, clamped_degrees, solve_system, system_layout
 
-from .model_cache import per_model
+from .model_cache import legs_alike, per_model
 
 _compile = numba.njit(cache=True, error_model="numpy")
 # A kernel that calls another one: numba compiles the callee where it is called.
@@ -71,16 +78,15 @@ def _sample_kernel(
     speed: float, period: float, step_period: float, step_length: float, phase_starts: np.ndarray,
     phase_order: np.ndarray, pitch_breaks: np.ndarray, pitch: np.ndarray, swing_breaks: np.ndarray,
     right_swing: np.ndarray, left_swing: np.ndarray, right_pivots: np.ndarray, left_pivots: np.ndarray,
-    hip_offsets: np.ndarray, legs: np.ndarray, min_knee_angle: float,
+    hip_offsets: np.ndarray, legs: np.ndarray, min_knee_angle: float, count: int,
     coordinates: np.ndarray, ankle: np.ndarray, phase: np.ndarray, knee: np.ndarray, shortfall: np.ndarray,
 ) -> bool:
-    """Fill the output arrays (as ``gait_cycle`` takes them, ``shortfall`` (3, 2, N)) for every
-    sample: piecewise polynomials as breaks and (n, dims, 6) coefficients, each foot's swing
-    (n, 2, 6) and pivots (2, 4), ``hip_offsets`` (2, 2) and ``legs`` (2, 4) as
+    """Fill the output arrays (as ``gait_cycle`` takes them, ``shortfall`` (3, 2, N)) for the
+    first ``count`` samples: piecewise polynomials as breaks and (n, dims, 6) coefficients, each
+    foot's swing (n, 2, 6) and pivots (2, 4), ``hip_offsets`` (2, 2) and ``legs`` (2, 4) as
     ``inverse_kinematics.leg_constants``.  Returns whether any shortfall is positive (a leg fails)."""
     # Three passes over the samples (hip, feet, legs), each short enough for the processor to
     # overlap consecutive samples; the legs read back the stored hip and ankle values.
-    count = times.shape[0]
     for sample in range(count):
         time = times[sample]
         hx, hx_rate, hx_acceleration = _curve(hip_x_breaks, hip_x[:, 0], _periodic_time(time, hip_x_breaks[0], period))
@@ -133,6 +139,39 @@ def _sample_kernel(
                 shortfall[row, side, sample] = joints[11 + row]
                 failed = failed or joints[11 + row] > 0.0
     return failed
+
+
+@_compile
+def _mirror_first_step(step_length: float, coordinates: np.ndarray, ankle: np.ndarray, phase: np.ndarray,
+                       knee: np.ndarray, shortfall: np.ndarray) -> None:
+    """Fill the second half of ``_sample_kernel``'s output arrays (N even) from the first: on
+    a robot whose legs are alike, sample k + N/2 (one step period T_c later) is sample k with
+    the legs swapped and every world x D_c = ``step_length`` (m) ahead, the hip's drift being
+    periodic in T_c and V T_c = D_c; rates and accelerations, heights and pitches are equal
+    (``gait.with_mirrored_step``'s operations, so its numbers to the bit)."""
+    half = coordinates.shape[1] // 2
+    for sample in range(half):
+        later = sample + half
+        for order in range(3):
+            for joint in range(3):
+                coordinates[order, later, joint] = coordinates[order, sample, 3 + joint]
+                coordinates[order, later, 3 + joint] = coordinates[order, sample, joint]
+            coordinates[order, later, 7] = coordinates[order, sample, 7]
+            coordinates[order, later, 8] = coordinates[order, sample, 8]
+        coordinates[0, later, 6] = coordinates[0, sample, 6] + step_length
+        coordinates[1, later, 6] = coordinates[1, sample, 6]
+        coordinates[2, later, 6] = coordinates[2, sample, 6]
+        for side in range(2):
+            other = 1 - side
+            for order in range(3):
+                for axis in range(3):
+                    ankle[order, axis, side, later] = ankle[order, axis, other, sample]
+            ankle[0, 0, side, later] += step_length
+            phase[later, side] = phase[sample, other]
+            knee[0, side, later] = knee[0, other, sample] + step_length
+            knee[1, side, later] = knee[1, other, sample]
+            for row in range(3):
+                shortfall[row, side, later] = shortfall[row, other, sample]
 
 
 @_compile
@@ -219,7 +258,7 @@ def evaluate(trajectory: GaitTrajectory, times: np.ndarray, min_knee_angle: floa
             hip.period, trajectory.params.step_period, trajectory.params.step_length, feet[0].phase_starts,
             PHASE_ORDER, feet[0].pitch.breaks, feet[0].pitch.coefficients, feet[0].swing.breaks,
             feet[0].swing.coefficients, feet[1].swing.coefficients, feet[0].pivots, feet[1].pivots,
-            hip_offsets, legs, min_knee_angle, coordinates, ankle, phase, knee, shortfall):
+            hip_offsets, legs, min_knee_angle, count, coordinates, ankle, phase, knee, shortfall):
         raise_first_failure(times, overreach=shortfall[0], underreach=shortfall[1], knee_straight=shortfall[2])
     return gait_cycle(trajectory.params, model, times, coordinates, ankle, phase, knee)
 
@@ -341,7 +380,7 @@ def _gait_numbers(params: GaitParameters, model: RobotModel, count: int) -> np.n
 
 @_compile
 def _plan_kernel(
-    numbers: np.ndarray, phase_order: np.ndarray, alike: bool, exponents: np.ndarray, meta: np.ndarray,
+    numbers: np.ndarray, phase_order: np.ndarray, alike: bool, mirrored: bool, exponents: np.ndarray, meta: np.ndarray,
     cells: np.ndarray, factors: np.ndarray, joined: np.ndarray, joined_values: np.ndarray, solution: np.ndarray,
     hip_offsets: np.ndarray, legs: np.ndarray, min_knee_angle: float, times: np.ndarray, coordinates: np.ndarray,
     ankle: np.ndarray, phase: np.ndarray, knee: np.ndarray, shortfall: np.ndarray,
@@ -349,8 +388,9 @@ def _plan_kernel(
     """``GaitTrajectory`` with the default ``FootInterpolation`` and its ``_sample_kernel`` at the
     uniform sample times (written to ``times``), the same operations in one call: ``numbers`` as
     ``_gait_numbers`` gives them, ``phase_order`` the FootPhase of each phase; ``alike``: the
-    right foot's swing serves both (``alike_feet``); the systems' layouts from ``_packed_layouts``.
-    Returns ``_PLANNED``, ``_LEG_FAILS`` or ``_KNOTS_REFUSED``."""
+    right foot's swing serves both (``alike_feet``); ``mirrored``: the second step's samples are
+    the first's (``_mirror_first_step``; the legs alike and N even); the systems' layouts from
+    ``_packed_layouts``.  Returns ``_PLANNED``, ``_LEG_FAILS`` or ``_KNOTS_REFUSED``."""
     hip = numbers[_HIP:_PHASE_STARTS].copy().reshape(4, 5)
     phase_starts = numbers[_PHASE_STARTS:_SWING_KNOTS].copy()
     swing_knots = numbers[_SWING_KNOTS:_FEET].copy()
@@ -397,10 +437,13 @@ def _plan_kernel(
         times[sample] = sample * spacing
     hip_x_breaks = hip[0].copy()
     hip_z_breaks = hip[2].copy()
+    computed = times.shape[0] // 2 if mirrored else times.shape[0]
     failed = _sample_kernel(times, hip_x_breaks, hip_x, hip_z_breaks, hip_z, speed, period, step_period, step_length,
                             phase_starts, phase_order, pitch_breaks, pitch, swing_knots, swings[0], swings[1],
-                            pivots[0], pivots[1], hip_offsets, legs, min_knee_angle, coordinates, ankle, phase, knee,
-                            shortfall)
+                            pivots[0], pivots[1], hip_offsets, legs, min_knee_angle, computed, coordinates, ankle,
+                            phase, knee, shortfall)
+    if mirrored:
+        _mirror_first_step(step_length, coordinates, ankle, phase, knee, shortfall)
     return _LEG_FAILS if failed else _PLANNED
 
 
@@ -417,7 +460,9 @@ def plan_cycle(
     """``gait.plan_cycle`` with the splines' systems and the samples from the compiled kernels,
     the same numbers and errors as the ``GaitTrajectory`` built with ``compiled_system_solver``
     and ``evaluate`` at its ``sample_times``.  For the default feet's curves (the evaluation's)
-    everything after ``validate`` is one compiled call (``_plan_kernel``)."""
+    everything after ``validate`` is one compiled call (``_plan_kernel``); on a robot whose legs
+    are alike it computes the first step's samples and mirrors the second step's from them, as
+    ``gait.plan_cycle`` does (``_mirror_first_step``, the same operations as ``with_mirrored_step``)."""
     if interpolation.pitch is not PitchInterpolation.CLAMPED or interpolation.swing is not SwingInterpolation.CLAMPED:
         return _plan_by_trajectory(params, model, min_knee_angle, interpolation)
     validate(params, model)
@@ -432,7 +477,7 @@ def plan_cycle(
     hip_offsets, legs = _leg_arrays(model)
     meta, cells, factors, joined, joined_values, solution = _packed_layouts((numbers.shape[0] - _PITCH) // 2 - 1)
     try:
-        outcome = _plan_kernel(numbers, PHASE_ORDER, _alike_feet(model), _EXPONENTS, meta, cells, factors, joined,
+        outcome = _plan_kernel(numbers, PHASE_ORDER, _alike_feet(model), legs_alike(model), _EXPONENTS, meta, cells, factors, joined,
                                joined_values, solution, hip_offsets, legs, min_knee_angle, times, coordinates, ankle,
                                phase, knee, shortfall)
     except np.linalg.LinAlgError:
@@ -446,9 +491,11 @@ def plan_cycle(
 
 def _plan_by_trajectory(params: GaitParameters, model: RobotModel, min_knee_angle: float,
                         interpolation: FootInterpolation) -> GaitCycle:
-    """``plan_cycle`` through a ``GaitTrajectory`` and ``evaluate``."""
+    """``plan_cycle`` through a ``GaitTrajectory`` and ``evaluate`` at its ``computed_times``."""
     trajectory = GaitTrajectory(params, model, interpolation, compiled_system_solver)
-    return evaluate(trajectory, trajectory.sample_times(), min_knee_angle)
+    times = trajectory.sample_times()
+    planned = evaluate(trajectory, computed_times(params, model, times), min_knee_angle)
+    return planned if planned.time.shape[0] == times.shape[0] else with_mirrored_step(planned, times)
 
 
 def warm_up(model: RobotModel) -> None:

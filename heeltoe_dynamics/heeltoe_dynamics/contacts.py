@@ -80,12 +80,64 @@ _INEQUALITIES_PER_SIDE = 5
 class ContactSolution:
     """Per sample: tau (N, 6) joint torques (N m); wrench (N, 2, 3) per side (Fx, Fz, My)
     about the sole point, world axes (N, N m), zeros in swing; feasible (N,) and reason (N,)
-    ("" when feasible) naming each violated contact condition."""
+    ("" when feasible) naming each violated contact condition, from problems (N,), the bit set
+    of those conditions (``problem_reasons``)."""
 
     tau: np.ndarray
     wrench: np.ndarray
     feasible: np.ndarray
     reason: np.ndarray
+    problems: np.ndarray
+
+
+def solution_with_mirrored_step(first: ContactSolution) -> ContactSolution:
+    """The solution of a whole cycle of 2n samples from that of its first n, ``first``, when
+    sample k + n is sample k with the legs swapped (a robot whose legs are alike, one step
+    later: ``dynamics.compute_dynamics``' ``step_shift``): the torques' joints, the wrenches'
+    sides and the sides named in the problems swap places."""
+    tau, wrench, feasible, problems, any_problem = _mirrored_solution(first.tau, first.wrench, first.feasible,
+                                                                       first.problems)
+    reason = problem_reasons(problems) if any_problem else np.zeros(problems.shape[0], dtype="<U1")
+    return ContactSolution(tau=tau, wrench=wrench, feasible=feasible, reason=reason, problems=problems)
+
+
+@numba.njit(cache=True)
+def _mirrored_solution(tau: np.ndarray, wrench: np.ndarray, feasible: np.ndarray, problems: np.ndarray
+                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, bool]:
+    """``solution_with_mirrored_step``'s arrays (2n samples from the n given) and whether any
+    sample has a problem.  A problem bit set holds ``_INEQUALITIES_PER_SIDE`` bits per side
+    (right's lowest), then the two whole-sample bits, which stay."""
+    count = tau.shape[0]
+    per_side = _INEQUALITIES_PER_SIDE
+    side_bits = (1 << per_side) - 1
+    whole_tau, whole_wrench = np.empty((2 * count, 6)), np.empty((2 * count, 2, 3))
+    whole_feasible, whole_problems = np.empty(2 * count, dtype=np.bool_), np.empty(2 * count, dtype=np.int64)
+    any_problem = False
+    for sample in range(count):
+        later = sample + count
+        for joint in range(6):
+            whole_tau[sample, joint] = tau[sample, joint]
+            whole_tau[later, joint] = tau[sample, (joint + 3) % 6]
+        for side in range(2):
+            for axis in range(3):
+                whole_wrench[sample, side, axis] = wrench[sample, side, axis]
+                whole_wrench[later, side, axis] = wrench[sample, 1 - side, axis]
+        whole_feasible[sample] = whole_feasible[later] = feasible[sample]
+        bits = problems[sample]
+        whole_problems[sample] = bits
+        whole_problems[later] = (bits & ~(side_bits | side_bits << per_side)) | (bits & side_bits) << per_side \
+            | (bits >> per_side & side_bits)
+        any_problem = any_problem or bits != 0
+    return whole_tau, whole_wrench, whole_feasible, whole_problems, any_problem
+
+
+def problem_reasons(problems: np.ndarray) -> np.ndarray:
+    """(N,) str: each sample's bit set of contact problems as text, "" for none."""
+    if not problems.any():  # the usual case: no reason to build
+        return np.zeros(problems.shape[0], dtype="<U1")
+    codes, sample_code = np.unique(problems, return_inverse=True)
+    reason: np.ndarray = np.array([_describe(int(code)) for code in codes], dtype=str)[sample_code.reshape(-1)]
+    return reason
 
 
 @per_model
@@ -161,12 +213,8 @@ def solve_contacts(
         tau = np.empty((count, 6))
         any_problem = _least_torque_kernel(phase, position, jacobian, pitch_jacobian, forces, table, tau, wrench,
                                            problems, feasible)
-    if not any_problem:  # the usual case: no reason to build
-        reason = np.zeros(count, dtype="<U1")
-    else:
-        codes, sample_code = np.unique(problems, return_inverse=True)
-        reason = np.array([_describe(int(code)) for code in codes], dtype=str)[sample_code.reshape(-1)]
-    return ContactSolution(tau=tau, wrench=wrench, feasible=feasible, reason=reason)
+    reason = problem_reasons(problems) if any_problem else np.zeros(count, dtype="<U1")
+    return ContactSolution(tau=tau, wrench=wrench, feasible=feasible, reason=reason, problems=problems)
 
 
 @numba.njit(cache=True)

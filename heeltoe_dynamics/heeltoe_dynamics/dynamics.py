@@ -13,12 +13,13 @@ from typing import Protocol
 import numba
 import numpy as np
 
+from heeltoe_planner.gait import MIRRORED_JOINTS
 from heeltoe_planner.phases import FootPhase
 from heeltoe_planner.robot_model import RobotModel
 from heeltoe_ros.choices import parse_choice
 
-from .contacts import DEFAULT_FRICTION_COEFFICIENT, Split, solve_contacts
-from .model_cache import per_model
+from .contacts import DEFAULT_FRICTION_COEFFICIENT, Split, solution_with_mirrored_step, solve_contacts
+from .model_cache import legs_alike, per_model
 from .parameters import CONTACT_POINTS, GRAVITY, LINK_NAMES, Method
 from .rigid_body import ContactKinematics, LinkKinematics, link_kinematics, motion_terms
 
@@ -86,13 +87,14 @@ def compute_dynamics(
     friction_coefficient: float = DEFAULT_FRICTION_COEFFICIENT,
     method: Method = Method.LAGRANGE,
     with_reaction_zmp: bool = True,
+    mirror_steps: bool = False,
 ) -> DynamicsResult:
     """Torques, ground reactions and ZMPs of a planned cycle (see ``DynamicsResult``);
     ``with_reaction_zmp`` False leaves ``zmp_reaction`` uncomputed (NaN), for a caller that does
-    not read it."""
+    not read it.  ``mirror_steps``: see ``compute_dynamics_from_arrays``."""
     return compute_dynamics_from_arrays(
         cycle.time, cycle.q, cycle.qd, cycle.qdd, cycle.phase, cycle.model, split, friction_coefficient, method,
-        with_reaction_zmp,
+        with_reaction_zmp, mirror_steps,
     )
 
 
@@ -107,24 +109,43 @@ def compute_dynamics_from_arrays(
     friction_coefficient: float = DEFAULT_FRICTION_COEFFICIENT,
     method: Method = Method.LAGRANGE,
     with_reaction_zmp: bool = True,
+    mirror_steps: bool = False,
 ) -> DynamicsResult:
-    """``compute_dynamics`` on plain arrays: time (N,) s, q/qd/qdd (N, 9), phase (N, 2)."""
+    """``compute_dynamics`` on plain arrays: time (N,) s, q/qd/qdd (N, 9), phase (N, 2).
+
+    ``mirror_steps``: where the samples are a cycle's two steps, the second the first's with the
+    legs swapped and the hip a step length D_c ahead (``mirrored_step_shift``; as planned on a
+    robot whose legs are alike: ``heeltoe_planner.gait.with_mirrored_step``), solve the first
+    N/2 samples only and mirror the second step's torques, reactions and ZMPs from theirs (the
+    same physics one step later: equal to solving every sample, to rounding); other samples
+    are all solved."""
     split, method = parse_choice(Split, split, "split"), parse_choice(Method, method, "method")
     q, qd, qdd = (np.asarray(array, dtype=float) for array in (q, qd, qdd))
     phase = np.asarray(phase, dtype=np.int8)
     if phase.shape != (q.shape[0], 2) or qd.shape != q.shape or qdd.shape != q.shape:
         raise ValueError(f"inconsistent shapes: q {q.shape}, qd {qd.shape}, qdd {qdd.shape}, phase {phase.shape}")
-    kinematics, links, generalized = motion_terms(model, q, qd, qdd, method)
-    contacts = solve_contacts(model, phase, generalized, kinematics, split, friction_coefficient)
+    solved = q.shape[0]
+    step_shift = mirrored_step_shift(model, q, qd, qdd, phase) if mirror_steps else None
+    if step_shift is not None:
+        solved //= 2
+    kinematics, links, generalized = motion_terms(model, q[:solved], qd[:solved], qdd[:solved], method)
+    contacts = solve_contacts(model, phase[:solved], generalized, kinematics, split, friction_coefficient)
+    zmp_kinematic = _zmp_of_links(model, links)
+    zmp_of_reactions = (reaction_zmp(contacts.wrench, kinematics) if with_reaction_zmp else np.full(solved, np.nan))
+    support = support_interval(phase[:solved], kinematics)
+    foot_point_height = kinematics.position[..., 1]
+    if step_shift is not None:
+        contacts = solution_with_mirrored_step(contacts)
+        zmp_kinematic, zmp_of_reactions, support, foot_point_height = _with_mirrored_places(
+            zmp_kinematic, zmp_of_reactions, support, np.ascontiguousarray(foot_point_height), step_shift)
     return DynamicsResult(
         time=np.asarray(time, dtype=float),
         tau=contacts.tau,
         wrench=contacts.wrench,
-        zmp_kinematic=_zmp_of_links(model, links),
-        zmp_reaction=(reaction_zmp(contacts.wrench, kinematics) if with_reaction_zmp
-                      else np.full(q.shape[0], np.nan)),
-        support_interval=support_interval(phase, kinematics),
-        foot_point_height=kinematics.position[..., 1],
+        zmp_kinematic=zmp_kinematic,
+        zmp_reaction=zmp_of_reactions,
+        support_interval=support,
+        foot_point_height=foot_point_height,
         phase=phase,
         feasible=contacts.feasible,
         reason=contacts.reason,
@@ -132,6 +153,80 @@ def compute_dynamics_from_arrays(
         friction_coefficient=friction_coefficient,
         method=method,
     )
+
+
+@numba.njit(cache=True)
+def _with_mirrored_places(zmp_kinematic: np.ndarray, zmp_reaction: np.ndarray, support: np.ndarray,
+                          foot_point_height: np.ndarray, step_shift: float
+                          ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """``compute_dynamics``' world-x results of n samples (ZMPs (n,), support (n, 2)) and the foot
+    point heights (n, 2, 3) for 2n samples, sample k + n being sample k one step later: the x
+    values ``step_shift`` (m) ahead, the heights with the sides swapped."""
+    count = zmp_kinematic.shape[0]
+    kinematic, reaction = np.empty(2 * count), np.empty(2 * count)
+    interval, height = np.empty((2 * count, 2)), np.empty((2 * count, 2, 3))
+    for sample in range(count):
+        later = sample + count
+        kinematic[sample], kinematic[later] = zmp_kinematic[sample], zmp_kinematic[sample] + step_shift
+        reaction[sample], reaction[later] = zmp_reaction[sample], zmp_reaction[sample] + step_shift
+        for end in range(2):
+            interval[sample, end], interval[later, end] = support[sample, end], support[sample, end] + step_shift
+        for side in range(2):
+            for point in range(3):
+                height[sample, side, point] = foot_point_height[sample, side, point]
+                height[later, side, point] = foot_point_height[sample, 1 - side, point]
+    return kinematic, reaction, interval, height
+
+
+_MIRROR_TOLERANCE = 1e-9
+"""How far (relative to 1 + |value|) a second step's coordinate may differ from its mirrored
+first step's: planned in one pass over all samples they agree to rounding (~1e-13)."""
+
+
+def mirrored_step_shift(model: RobotModel, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray,
+                        phase: np.ndarray) -> float | None:
+    """The step length D_c (m) if samples q, qd, qdd (N, 9) and phase (N, 2) of ``model`` are a
+    cycle's two steps, the second the first with the legs swapped: the legs alike, N even and
+    sample k + N/2 sample k's ``heeltoe_planner.gait.mirrored_coordinates`` with D_c the hip x
+    moved from sample 0 to N/2 (rates and accelerations unshifted, the phases' sides swapped),
+    to ``_MIRROR_TOLERANCE``; else None."""
+    count = q.shape[0]
+    if count < 2 or count % 2 or not legs_alike(model):
+        return None
+    step_shift = float(q[count // 2, 6] - q[0, 6])
+    if not _is_mirrored_step(q, qd, qdd, phase, step_shift, MIRRORED_JOINTS, _MIRROR_TOLERANCE):
+        return None
+    return step_shift
+
+
+@numba.njit(cache=True)
+def _is_mirrored_step(q: np.ndarray, qd: np.ndarray, qdd: np.ndarray, phase: np.ndarray, step_shift: float,
+                      mirrored: np.ndarray, tolerance: float) -> bool:
+    """Whether sample k + N/2 is sample k with the phases' sides and the coordinates as
+    ``mirrored`` (``MIRRORED_JOINTS``) swapped, q's hip x (coordinate 6) ``step_shift`` ahead,
+    every coordinate within ``tolerance`` (1 + |value|); NaN never matches."""
+    half = q.shape[0] // 2
+    for sample in range(half):
+        later = sample + half
+        if phase[later, 0] != phase[sample, 1] or phase[later, 1] != phase[sample, 0]:
+            return False
+    shifts = np.zeros(9)
+    shifts[6] = step_shift
+    return (_is_mirrored(q, mirrored, shifts, tolerance) and _is_mirrored(qd, mirrored, shifts * 0.0, tolerance)
+            and _is_mirrored(qdd, mirrored, shifts * 0.0, tolerance))
+
+
+@numba.njit(cache=True)
+def _is_mirrored(values: np.ndarray, mirrored: np.ndarray, shifts: np.ndarray, tolerance: float) -> bool:
+    """``_is_mirrored_step`` of one array (N, 9), coordinate j of the second half being
+    coordinate ``mirrored[j]`` of the first plus ``shifts[j]``."""
+    half = values.shape[0] // 2
+    mismatches = 0
+    for sample in range(half):
+        for coordinate in range(9):
+            expected = values[sample, mirrored[coordinate]] + shifts[coordinate]
+            mismatches += not abs(values[sample + half, coordinate] - expected) <= tolerance * (1.0 + abs(expected))
+    return mismatches == 0
 
 
 def kinematic_zmp(model: RobotModel, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:

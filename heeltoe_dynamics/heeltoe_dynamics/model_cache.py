@@ -13,6 +13,7 @@ import functools
 from collections.abc import Callable, Hashable
 from typing import Any, TypeVar
 
+from heeltoe_planner.gait import alike_legs
 from heeltoe_planner.robot_model import RobotModel
 
 Value = TypeVar("Value")
@@ -39,3 +40,7 @@ def per_model(function: Callable[..., Value]) -> Callable[..., Value]:
         return value
 
     return cached
+
+
+legs_alike: Callable[[RobotModel], bool] = per_model(alike_legs)
+"""``heeltoe_planner.gait.alike_legs`` of a model, compared once per model object."""

@@ -155,10 +155,14 @@ DIFFERENT_FEET = dataclasses.replace(MODEL, legs=(MODEL.right, dataclasses.repla
 def test_the_one_call_plan_is_the_trajectorys_to_the_bit(case, model):
     """plan_cycle with the default curves (everything in one compiled call) against the
     GaitTrajectory built with the compiled spline solver and evaluated at its sample times:
-    every array the same to the bit, on alike feet and on feet that differ (two swings)."""
+    every array the same to the bit, on alike feet and on feet that differ (two swings).  On
+    alike legs both plan the first step and mirror the second (gait.with_mirrored_step)."""
     params = CASES[case]
     trajectory = gait.GaitTrajectory(params, model, spline_solver=compiled_system_solver)
-    expected = evaluate(trajectory, trajectory.sample_times())
+    times = trajectory.sample_times()
+    expected = evaluate(trajectory, gait.computed_times(params, model, times))
+    if model is MODEL:
+        expected = gait.with_mirrored_step(expected, times)
     cycle = plan_cycle(params, model)
     for field in (*FIELDS, "phase"):
         np.testing.assert_array_equal(getattr(cycle, field), getattr(expected, field), err_msg=field)

@@ -308,7 +308,8 @@ def test_malformed_trajectories_are_rejected_and_the_node_keeps_serving(dynamics
     for (_, reason), computed, message in zip(MALFORMED, response.computed, response.messages):
         assert not computed and reason in message, message
     assert response.computed[-1] and response.messages[-1] == ""
-    expected = compute_dynamics(plan_cycle(GaitParameters(), load_robot_model()), split="constrained")  # node default
+    # The node's default split, and the second step mirrored from the first as the node solves it.
+    expected = compute_dynamics(plan_cycle(GaitParameters(), load_robot_model()), split="constrained", mirror_steps=True)
     np.testing.assert_array_equal(np.reshape(response.results[-1].effort, (-1, 6)), expected.tau)
     bad_split = call_service(ComputeDynamics, "/compute_dynamics",
                              ComputeDynamics.Request(cycles=[good], double_support_split="magic"))

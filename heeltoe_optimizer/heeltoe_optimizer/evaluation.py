@@ -248,12 +248,13 @@ def _evaluate(params: GaitParameters, model: RobotModel, settings: EvaluationSet
         cycle = plan_cycle(params, model, interpolation=settings.interpolation)
     except GaitPlanningError as error:
         return unplanned_metrics(planning_violation(error), settings), None
+    # On alike legs the second step is the first's mirrored (gait.with_mirrored_step): so are its dynamics.
     dynamics = compute_dynamics(cycle, split=settings.split, friction_coefficient=settings.friction_coefficient,
-                                with_reaction_zmp=reaction_zmp)
+                                with_reaction_zmp=reaction_zmp, mirror_steps=True)
     physical: DynamicsResult | None = dynamics if settings.split == Split.CONSTRAINED else None
     if physical is None and check_contacts:
         physical = compute_dynamics(cycle, split=Split.CONSTRAINED, friction_coefficient=settings.friction_coefficient,
-                                    with_reaction_zmp=False)
+                                    with_reaction_zmp=False, mirror_steps=True)
     metrics = score_motion(params, model, cycle.q, cycle.qd, dynamics.tau, dynamics.zmp_kinematic,
                            dynamics.support_interval, None if physical is None else physical.feasible,
                            () if physical is None else physical.reason, settings, dynamics.foot_point_height)

@@ -333,9 +333,10 @@ def test_the_interpolation_setting_reaches_the_planner():
     other = dataclasses.replace(default, interpolation=studies.INTERPOLATION_VARIANTS[0][1])
     _, planned = evaluate_with_dynamics(params, MODEL, other)
     # The evaluation plans with the compiled planner, whose samples differ from the numpy
-    # planner's in the last bit (<= 4.4e-16, test_compiled_planning): compare like with like.
+    # planner's in the last bit (<= 4.4e-16, test_compiled_planning), and solves the first
+    # step's dynamics, mirroring the second's (mirror_steps): compare like with like.
     direct = compute_dynamics(compiled_planning.plan_cycle(params, MODEL, interpolation=other.interpolation),
-                              split="pseudoinverse")
+                              split="pseudoinverse", mirror_steps=True)
     np.testing.assert_array_equal(planned.zmp_kinematic, direct.zmp_kinematic)
     _, original = evaluate_with_dynamics(params, MODEL, default)
     assert np.abs(original.zmp_kinematic - planned.zmp_kinematic).max() > 1e-3  # m: a different motion

@@ -111,6 +111,59 @@ def alike_feet(model: RobotModel) -> bool:
     return all(getattr(model.left, name) == getattr(model.right, name) for name in ("sole", "toe", "heel"))
 
 
+def alike_legs(model: RobotModel) -> bool:
+    """Whether both legs have the same links, joints and foot points (a robot symmetric about
+    its sagittal plane): then the left step of a planned cycle is the right step's motion one
+    step period later with the legs swapped and D_c ahead, and so are its dynamics."""
+    return model.left == model.right
+
+
+MIRRORED_JOINTS = np.array([3, 4, 5, 0, 1, 2, 6, 7, 8])
+"""Eq. 8's coordinates with the legs swapped: q[:, MIRRORED_JOINTS] puts each leg's joints where the other's were."""
+
+
+def mirrored_coordinates(q: np.ndarray, step_shift: float) -> np.ndarray:
+    """Coordinates (n, 9) with the legs swapped and the hip x ``step_shift`` (m) ahead (rates and
+    accelerations: ``step_shift`` 0): on a robot whose legs are alike (``alike_legs``), where it
+    is one step period later (the hip's drift repeats every T_c and V T_c = D_c)."""
+    mirrored = q[:, MIRRORED_JOINTS]
+    mirrored[:, 6] += step_shift
+    return mirrored
+
+
+def with_mirrored_step(first: GaitCycle, times: np.ndarray) -> GaitCycle:
+    """The cycle at ``times`` (2n,) (s) from the samples ``first`` of its first n: sample k + n is
+    sample k with the legs swapped and every world x (hip, ankles, knees) D_c ahead, the
+    left foot's motion being the right's one step period later (``alike_legs``, ``foot_clock``)."""
+    shift = first.params.step_length
+
+    def swapped_sides(array: np.ndarray, x_shift: float) -> np.ndarray:
+        mirrored = array[:, ::-1].copy()
+        mirrored[..., 0] += x_shift
+        return np.concatenate([array, mirrored])
+
+    return GaitCycle(
+        time=times,
+        q=np.concatenate([first.q, mirrored_coordinates(first.q, shift)]),
+        qd=np.concatenate([first.qd, mirrored_coordinates(first.qd, 0.0)]),
+        qdd=np.concatenate([first.qdd, mirrored_coordinates(first.qdd, 0.0)]),
+        ankle=swapped_sides(first.ankle, shift),
+        ankle_d=swapped_sides(first.ankle_d, 0.0),
+        ankle_dd=swapped_sides(first.ankle_dd, 0.0),
+        knee=swapped_sides(first.knee, shift),
+        phase=np.concatenate([first.phase, first.phase[:, ::-1]]),
+        params=first.params,
+        model=first.model,
+    )
+
+
+def computed_times(params: GaitParameters, model: RobotModel, times: np.ndarray) -> np.ndarray:
+    """The leading part of a cycle's uniform sample ``times`` (an even number of them,
+    ``GaitParameters.sample_count``) that planning computes: the first step's when the legs
+    are alike (the rest is ``with_mirrored_step``), else all."""
+    return times[: times.shape[0] // 2] if alike_legs(model) else times
+
+
 def gait_cycle(params: GaitParameters, model: RobotModel, times: np.ndarray, coordinates: np.ndarray,
                ankle: np.ndarray, phase: np.ndarray, knee: np.ndarray) -> GaitCycle:
     """A GaitCycle from sample arrays: ``coordinates`` (3, N, 9) [q, qd, qdd]; ``ankle``
@@ -217,9 +270,21 @@ def plan_cycle(
     interpolation: FootInterpolation = FootInterpolation(),
 ) -> GaitCycle:
     """Plan one gait cycle sampled at ``params.sample_rate`` (docs/conventions.md), the feet
-    interpolated between their knots as ``interpolation`` says."""
+    interpolated between their knots as ``interpolation`` says; on a robot whose legs are alike
+    the second step is the first's mirrored (``computed_times``, ``with_mirrored_step``)."""
     trajectory = GaitTrajectory(params, model, interpolation)
-    return trajectory.evaluate(trajectory.sample_times(), min_knee_angle)
+    return _completed(trajectory.evaluate(_computed_sample_times(trajectory), min_knee_angle), trajectory)
+
+
+def _computed_sample_times(trajectory: GaitTrajectory) -> np.ndarray:
+    """The trajectory's ``sample_times`` that ``computed_times`` keeps."""
+    return computed_times(trajectory.params, trajectory.model, trajectory.sample_times())
+
+
+def _completed(planned: GaitCycle, trajectory: GaitTrajectory) -> GaitCycle:
+    """The whole cycle from the samples planned at ``_computed_sample_times``."""
+    times = trajectory.sample_times()
+    return planned if planned.time.shape[0] == times.shape[0] else with_mirrored_step(planned, times)
 
 
 PLANNING_BLOCK_SAMPLES = 20_000
@@ -253,8 +318,10 @@ def plan_cycles(
     for block in blocks:
         if block:
             planned = evaluate_trajectories([trajectory for _, trajectory in block],
-                                            [trajectory.sample_times() for _, trajectory in block], min_knee_angle)
-            outcomes.update(zip([index for index, _ in block], planned))
+                                            [_computed_sample_times(trajectory) for _, trajectory in block],
+                                            min_knee_angle)
+            outcomes.update((index, outcome if isinstance(outcome, GaitPlanningError) else _completed(outcome, trajectory))
+                            for (index, trajectory), outcome in zip(block, planned))
     return [outcomes[index] for index in range(len(params))]
 
 

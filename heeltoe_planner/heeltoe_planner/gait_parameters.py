@@ -119,8 +119,10 @@ class GaitParameters:
 
     @property
     def sample_count(self) -> int:
-        """N = round(2*T_c*sample_rate) samples per planned cycle."""
-        return round(self.cycle_period * self.sample_rate)
+        """N = 2 round(T_c*sample_rate) samples per planned cycle: both steps get the same
+        number, so that the left step is sampled at the right step's instants delayed by T_c
+        (the times (2 T_c / N) k put sample k + N/2 one step after sample k)."""
+        return 2 * round(self.step_period * self.sample_rate)
 
     @classmethod
     def table3(

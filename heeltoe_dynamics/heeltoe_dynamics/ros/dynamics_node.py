@@ -197,8 +197,10 @@ class DynamicsNode(Node):
         if reason:
             return motion, None, reason
         try:
+            # A planned cycle's second step mirrors its first (as in-process evaluation solves it).
             result = compute_dynamics_from_arrays(motion.time, motion.q, motion.qd, motion.qdd, motion.phase,
-                                                  self.model, split=split, friction_coefficient=friction_coefficient)
+                                                  self.model, split=split, friction_coefficient=friction_coefficient,
+                                                  mirror_steps=True)
         except ValueError as error:
             return motion, None, str(error)
         except Exception as error:  # a bug must not take the node down
