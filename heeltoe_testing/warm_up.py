@@ -82,14 +82,16 @@ def _compile_planner() -> None:
 
 def _compile_contacts() -> None:
     """The contact splits' kernels and the ZMP and support kernels, through Kane's fused pass
-    (the same argument types as Lagrange's, so the same specialisations)."""
+    (the same argument types as Lagrange's, so the same specialisations), with and without
+    the second step mirrored (``mirror_steps``' kernels)."""
     from heeltoe_dynamics.contacts import Split
     from heeltoe_dynamics.dynamics import compute_dynamics
     from heeltoe_dynamics.parameters import Method
 
     _, cycle = _motion()
     for split in (Split.PSEUDOINVERSE, Split.CONSTRAINED):
-        compute_dynamics(cycle, split=split, method=Method.KANE)
+        for mirror_steps in (False, True):
+            compute_dynamics(cycle, split=split, method=Method.KANE, mirror_steps=mirror_steps)
 
 
 def _compile_checks() -> None:

@@ -134,7 +134,10 @@ def mirrored_coordinates(q: np.ndarray, step_shift: float) -> np.ndarray:
 def with_mirrored_step(first: GaitCycle, times: np.ndarray) -> GaitCycle:
     """The cycle at ``times`` (2n,) (s) from the samples ``first`` of its first n: sample k + n is
     sample k with the legs swapped and every world x (hip, ankles, knees) D_c ahead, the
-    left foot's motion being the right's one step period later (``alike_legs``, ``foot_clock``)."""
+    left foot's motion being the right's one step period later (``alike_legs``, ``foot_clock``).
+    The trajectory at those times gives the same to rounding, but for a sample on a phase
+    boundary (to rounding), whose phase its time's rounding would choose: here it is the phase
+    the other foot had at that instant of the first step."""
     shift = first.params.step_length
 
     def swapped_sides(array: np.ndarray, x_shift: float) -> np.ndarray:
