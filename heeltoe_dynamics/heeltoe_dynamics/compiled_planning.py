@@ -39,7 +39,7 @@ from heeltoe_planner.gait import (
     alike_feet,
     computed_times,
     gait_cycle,
-    with_mirrored_step,
+    whole_cycle,
 )
 from heeltoe_planner.gait_parameters import GaitParameters, validate
 from heeltoe_planner.hip_trajectory import hip_knots
@@ -494,8 +494,7 @@ def _plan_by_trajectory(params: GaitParameters, model: RobotModel, min_knee_angl
     """``plan_cycle`` through a ``GaitTrajectory`` and ``evaluate`` at its ``computed_times``."""
     trajectory = GaitTrajectory(params, model, interpolation, compiled_system_solver)
     times = trajectory.sample_times()
-    planned = evaluate(trajectory, computed_times(params, model, times), min_knee_angle)
-    return planned if planned.time.shape[0] == times.shape[0] else with_mirrored_step(planned, times)
+    return whole_cycle(evaluate(trajectory, computed_times(params, model, times), min_knee_angle), times)
 
 
 def warm_up(model: RobotModel) -> None:

@@ -180,7 +180,8 @@ def _with_mirrored_places(zmp_kinematic: np.ndarray, zmp_reaction: np.ndarray, s
 
 _MIRROR_TOLERANCE = 1e-9
 """How far (relative to 1 + |value|) a second step's coordinate may differ from its mirrored
-first step's: planned in one pass over all samples they agree to rounding (~1e-13)."""
+first step's: the planner's mirror copies them exactly, a cycle computed sample by sample
+agrees to rounding (~1e-13)."""
 
 
 def mirrored_step_shift(model: RobotModel, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray,

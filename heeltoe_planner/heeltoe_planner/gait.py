@@ -167,6 +167,12 @@ def computed_times(params: GaitParameters, model: RobotModel, times: np.ndarray)
     return times[: times.shape[0] // 2] if alike_legs(model) else times
 
 
+def whole_cycle(planned: GaitCycle, times: np.ndarray) -> GaitCycle:
+    """The cycle at all of ``times`` from its samples ``planned`` at their ``computed_times``:
+    those, or those and the second step mirrored from them (``with_mirrored_step``)."""
+    return planned if planned.time.shape[0] == times.shape[0] else with_mirrored_step(planned, times)
+
+
 def gait_cycle(params: GaitParameters, model: RobotModel, times: np.ndarray, coordinates: np.ndarray,
                ankle: np.ndarray, phase: np.ndarray, knee: np.ndarray) -> GaitCycle:
     """A GaitCycle from sample arrays: ``coordinates`` (3, N, 9) [q, qd, qdd]; ``ankle``
@@ -276,18 +282,13 @@ def plan_cycle(
     interpolated between their knots as ``interpolation`` says; on a robot whose legs are alike
     the second step is the first's mirrored (``computed_times``, ``with_mirrored_step``)."""
     trajectory = GaitTrajectory(params, model, interpolation)
-    return _completed(trajectory.evaluate(_computed_sample_times(trajectory), min_knee_angle), trajectory)
+    return whole_cycle(trajectory.evaluate(_computed_sample_times(trajectory), min_knee_angle),
+                       trajectory.sample_times())
 
 
 def _computed_sample_times(trajectory: GaitTrajectory) -> np.ndarray:
     """The trajectory's ``sample_times`` that ``computed_times`` keeps."""
     return computed_times(trajectory.params, trajectory.model, trajectory.sample_times())
-
-
-def _completed(planned: GaitCycle, trajectory: GaitTrajectory) -> GaitCycle:
-    """The whole cycle from the samples planned at ``_computed_sample_times``."""
-    times = trajectory.sample_times()
-    return planned if planned.time.shape[0] == times.shape[0] else with_mirrored_step(planned, times)
 
 
 PLANNING_BLOCK_SAMPLES = 20_000
@@ -323,7 +324,8 @@ def plan_cycles(
             planned = evaluate_trajectories([trajectory for _, trajectory in block],
                                             [_computed_sample_times(trajectory) for _, trajectory in block],
                                             min_knee_angle)
-            outcomes.update((index, outcome if isinstance(outcome, GaitPlanningError) else _completed(outcome, trajectory))
+            outcomes.update((index, outcome if isinstance(outcome, GaitPlanningError)
+                             else whole_cycle(outcome, trajectory.sample_times()))
                             for (index, trajectory), outcome in zip(block, planned))
     return [outcomes[index] for index in range(len(params))]
 
