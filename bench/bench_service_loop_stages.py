@@ -90,7 +90,7 @@ def main() -> int:
                     unplanned_metrics(planning_violation(error), settings)
                     continue
                 dynamics = compute_dynamics(cycle, split=settings.split,
-                                            friction_coefficient=settings.friction_coefficient)
+                                            friction_coefficient=settings.friction_coefficient, mirror_steps=True)
                 score_motion(gait, model, cycle.q, cycle.qd, dynamics.tau, dynamics.zmp_kinematic,
                              dynamics.support_interval, dynamics.feasible, dynamics.reason, settings,
                              dynamics.foot_point_height)
@@ -120,7 +120,8 @@ def main() -> int:
                 check_rates(motion, 0.5)
         with stage("dynamics: compute"):
             results = [compute_dynamics_from_arrays(m.time, m.q, m.qd, m.qdd, m.phase, model, split=settings.split,
-                                                    friction_coefficient=settings.friction_coefficient)
+                                                    friction_coefficient=settings.friction_coefficient,
+                                                    mirror_steps=True)  # as the dynamics node solves them
                        for m in motions]
         with stage("dynamics: answer, serialise"):
             data = serialize_message(ComputeDynamics.Response(
