@@ -36,7 +36,6 @@ from heeltoe_planner.foot_trajectory import (
 from heeltoe_planner.gait import (
     GaitCycle,
     GaitTrajectory,
-    alike_feet,
     computed_times,
     gait_cycle,
     whole_cycle,
@@ -47,7 +46,7 @@ from heeltoe_planner.inverse_kinematics import DEFAULT_MIN_KNEE_ANGLE, leg_const
 from heeltoe_planner.robot_model import RobotModel
 from heeltoe_planner.splines import SystemLayout, clamped_degrees, solve_system, system_layout
 
-from .model_cache import legs_alike, per_model
+from .model_cache import feet_alike, legs_alike, per_model
 
 _compile = numba.njit(cache=True, error_model="numpy")
 # A kernel that calls another one: numba compiles the callee where it is called.
@@ -388,7 +387,7 @@ def _plan_kernel(
     """``GaitTrajectory`` with the default ``FootInterpolation`` and its ``_sample_kernel`` at the
     uniform sample times (written to ``times``), the same operations in one call: ``numbers`` as
     ``_gait_numbers`` gives them, ``phase_order`` the FootPhase of each phase; ``alike``: the
-    right foot's swing serves both (``alike_feet``); ``mirrored``: the second step's samples are
+    right foot's swing serves both (``gait.alike_feet``); ``mirrored``: the second step's samples are
     the first's (``_mirror_first_step``; the legs alike and N even); the systems' layouts from
     ``_packed_layouts``.  Returns ``_PLANNED``, ``_LEG_FAILS`` or ``_KNOTS_REFUSED``."""
     hip = numbers[_HIP:_PHASE_STARTS].copy().reshape(4, 5)
@@ -447,12 +446,6 @@ def _plan_kernel(
     return _LEG_FAILS if failed else _PLANNED
 
 
-@per_model
-def _alike_feet(model: RobotModel) -> bool:
-    """Whether the model's feet are alike (``alike_feet``)."""
-    return alike_feet(model)
-
-
 def plan_cycle(
     params: GaitParameters, model: RobotModel, min_knee_angle: float = DEFAULT_MIN_KNEE_ANGLE,
     interpolation: FootInterpolation = FootInterpolation(),
@@ -477,9 +470,9 @@ def plan_cycle(
     hip_offsets, legs = _leg_arrays(model)
     meta, cells, factors, joined, joined_values, solution = _packed_layouts((numbers.shape[0] - _PITCH) // 2 - 1)
     try:
-        outcome = _plan_kernel(numbers, PHASE_ORDER, _alike_feet(model), legs_alike(model), _EXPONENTS, meta, cells, factors, joined,
-                               joined_values, solution, hip_offsets, legs, min_knee_angle, times, coordinates, ankle,
-                               phase, knee, shortfall)
+        outcome = _plan_kernel(numbers, PHASE_ORDER, feet_alike(model), legs_alike(model), _EXPONENTS, meta, cells,
+                               factors, joined, joined_values, solution, hip_offsets, legs, min_knee_angle, times,
+                               coordinates, ankle, phase, knee, shortfall)
     except np.linalg.LinAlgError:
         outcome = _KNOTS_REFUSED  # a singular or non-finite system: ``compiled_system_solver`` reports it
     if outcome == _KNOTS_REFUSED:

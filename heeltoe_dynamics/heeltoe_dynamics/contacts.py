@@ -93,11 +93,11 @@ class ContactSolution:
 def solution_with_mirrored_step(first: ContactSolution) -> ContactSolution:
     """The solution of a whole cycle of 2n samples from that of its first n, ``first``, when
     sample k + n is sample k with the legs swapped (a robot whose legs are alike, one step
-    later: ``dynamics.compute_dynamics``' ``step_shift``): the torques' joints, the wrenches'
+    later: ``dynamics.compute_dynamics``' ``mirror_steps``): the torques' joints, the wrenches'
     sides and the sides named in the problems swap places."""
     tau, wrench, feasible, problems, any_problem = _mirrored_solution(first.tau, first.wrench, first.feasible,
                                                                        first.problems)
-    reason = problem_reasons(problems) if any_problem else np.zeros(problems.shape[0], dtype="<U1")
+    reason = problem_reasons(problems, any_problem)
     return ContactSolution(tau=tau, wrench=wrench, feasible=feasible, reason=reason, problems=problems)
 
 
@@ -131,9 +131,10 @@ def _mirrored_solution(tau: np.ndarray, wrench: np.ndarray, feasible: np.ndarray
     return whole_tau, whole_wrench, whole_feasible, whole_problems, any_problem
 
 
-def problem_reasons(problems: np.ndarray) -> np.ndarray:
-    """(N,) str: each sample's bit set of contact problems as text, "" for none."""
-    if not problems.any():  # the usual case: no reason to build
+def problem_reasons(problems: np.ndarray, any_problem: bool) -> np.ndarray:
+    """(N,) str: each sample's bit set of contact problems as text, "" for none; ``any_problem``
+    whether any bit is set (the kernels that fill ``problems`` report it)."""
+    if not any_problem:  # the usual case: no reason to build
         return np.zeros(problems.shape[0], dtype="<U1")
     codes, sample_code = np.unique(problems, return_inverse=True)
     reason: np.ndarray = np.array([_describe(int(code)) for code in codes], dtype=str)[sample_code.reshape(-1)]
@@ -213,8 +214,8 @@ def solve_contacts(
         tau = np.empty((count, 6))
         any_problem = _least_torque_kernel(phase, position, jacobian, pitch_jacobian, forces, table, tau, wrench,
                                            problems, feasible)
-    reason = problem_reasons(problems) if any_problem else np.zeros(count, dtype="<U1")
-    return ContactSolution(tau=tau, wrench=wrench, feasible=feasible, reason=reason, problems=problems)
+    return ContactSolution(tau=tau, wrench=wrench, feasible=feasible, reason=problem_reasons(problems, any_problem),
+                           problems=problems)
 
 
 @numba.njit(cache=True)

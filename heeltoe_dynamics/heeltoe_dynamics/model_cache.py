@@ -13,7 +13,7 @@ import functools
 from collections.abc import Callable, Hashable
 from typing import Any, TypeVar
 
-from heeltoe_planner.gait import alike_legs
+from heeltoe_planner.gait import alike_feet, alike_legs
 from heeltoe_planner.robot_model import RobotModel
 
 Value = TypeVar("Value")
@@ -42,5 +42,7 @@ def per_model(function: Callable[..., Value]) -> Callable[..., Value]:
     return cached
 
 
+feet_alike: Callable[[RobotModel], bool] = per_model(alike_feet)
+"""``heeltoe_planner.gait.alike_feet`` of a model, compared once per model object."""
 legs_alike: Callable[[RobotModel], bool] = per_model(alike_legs)
 """``heeltoe_planner.gait.alike_legs`` of a model, compared once per model object."""
