@@ -188,9 +188,9 @@ def mirrored_step_shift(model: RobotModel, q: np.ndarray, qd: np.ndarray, qdd: n
                         phase: np.ndarray) -> float | None:
     """The step length D_c (m) if samples q, qd, qdd (N, 9) and phase (N, 2) of ``model`` are a
     cycle's two steps, the second the first with the legs swapped: the legs alike, N even and
-    sample k + N/2 sample k's ``heeltoe_planner.gait.mirrored_coordinates`` with D_c the hip x
-    moved from sample 0 to N/2 (rates and accelerations unshifted, the phases' sides swapped),
-    to ``_MIRROR_TOLERANCE``; else None."""
+    sample k + N/2 sample k with the legs swapped (``heeltoe_planner.gait.MIRRORED_JOINTS``)
+    and the hip x D_c ahead, D_c the hip x moved from sample 0 to N/2 (rates and accelerations
+    unshifted, the phases' sides swapped), to ``_MIRROR_TOLERANCE``; else None."""
     count = q.shape[0]
     if count < 2 or count % 2 or not legs_alike(model):
         return None

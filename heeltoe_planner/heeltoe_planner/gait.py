@@ -122,42 +122,33 @@ MIRRORED_JOINTS = np.array([3, 4, 5, 0, 1, 2, 6, 7, 8])
 """Eq. 8's coordinates with the legs swapped: q[:, MIRRORED_JOINTS] puts each leg's joints where the other's were."""
 
 
-def mirrored_coordinates(q: np.ndarray, step_shift: float) -> np.ndarray:
-    """Coordinates (n, 9) with the legs swapped and the hip x ``step_shift`` (m) ahead (rates and
-    accelerations: ``step_shift`` 0): on a robot whose legs are alike (``alike_legs``), where it
-    is one step period later (the hip's drift repeats every T_c and V T_c = D_c)."""
-    mirrored = q[:, MIRRORED_JOINTS]
-    mirrored[:, 6] += step_shift
-    return mirrored
-
-
 def with_mirrored_step(first: GaitCycle, times: np.ndarray) -> GaitCycle:
     """The cycle at ``times`` (2n,) (s) from the samples ``first`` of its first n: sample k + n is
-    sample k with the legs swapped and every world x (hip, ankles, knees) D_c ahead, the
-    left foot's motion being the right's one step period later (``alike_legs``, ``foot_clock``).
-    The trajectory at those times gives the same to rounding, but for a sample on a phase
-    boundary (to rounding), whose phase its time's rounding would choose: here it is the phase
-    the other foot had at that instant of the first step."""
-    shift = first.params.step_length
-
-    def swapped_sides(array: np.ndarray, x_shift: float) -> np.ndarray:
-        mirrored = array[:, ::-1].copy()
-        mirrored[..., 0] += x_shift
-        return np.concatenate([array, mirrored])
-
-    return GaitCycle(
-        time=times,
-        q=np.concatenate([first.q, mirrored_coordinates(first.q, shift)]),
-        qd=np.concatenate([first.qd, mirrored_coordinates(first.qd, 0.0)]),
-        qdd=np.concatenate([first.qdd, mirrored_coordinates(first.qdd, 0.0)]),
-        ankle=swapped_sides(first.ankle, shift),
-        ankle_d=swapped_sides(first.ankle_d, 0.0),
-        ankle_dd=swapped_sides(first.ankle_dd, 0.0),
-        knee=swapped_sides(first.knee, shift),
-        phase=np.concatenate([first.phase, first.phase[:, ::-1]]),
-        params=first.params,
-        model=first.model,
-    )
+    sample k with the legs swapped (``MIRRORED_JOINTS``) and every world x (hip, ankles, knees)
+    D_c ahead, the left foot's motion being the right's one step period later (``alike_legs``,
+    ``foot_clock``); rates, accelerations, heights and pitches are equal.  The trajectory at
+    those times gives the same to rounding, but for a sample on a phase boundary (to
+    rounding), whose phase its time's rounding would choose: here it is the phase the other
+    foot had at that instant of the first step."""
+    shift, count = first.params.step_length, first.q.shape[0]
+    coordinates = np.empty((3, 2 * count, 9))  # [q, qd, qdd], as gait_cycle's arrays
+    coordinates[:, :count] = first.q, first.qd, first.qdd
+    coordinates[:, count:] = coordinates[:, :count, MIRRORED_JOINTS]
+    coordinates[0, count:, 6] += shift
+    ankle = np.empty((3, 2 * count, 2, 3))  # [position, rate, acceleration] x sample x side x [x, z, pitch]
+    ankle[:, :count] = first.ankle, first.ankle_d, first.ankle_dd
+    ankle[:, count:] = ankle[:, :count, ::-1]
+    ankle[0, count:, :, 0] += shift
+    knee = np.empty((2 * count, 2, 2))
+    knee[:count] = first.knee
+    knee[count:] = first.knee[:, ::-1]
+    knee[count:, :, 0] += shift
+    phase = np.empty((2 * count, 2), dtype=np.int8)
+    phase[:count] = first.phase
+    phase[count:] = first.phase[:, ::-1]
+    return GaitCycle(time=times, q=coordinates[0], qd=coordinates[1], qdd=coordinates[2], ankle=ankle[0],
+                     ankle_d=ankle[1], ankle_dd=ankle[2], knee=knee, phase=phase, params=first.params,
+                     model=first.model)
 
 
 def computed_times(params: GaitParameters, model: RobotModel, times: np.ndarray) -> np.ndarray:
