@@ -174,7 +174,7 @@ def test_phases(trajectory, params):
 
 
 def test_cycle_layout(cycle, params):
-    count = round(2 * params.step_period * params.sample_rate)
+    count = 2 * round(params.step_period * params.sample_rate)  # even: both steps get the same samples
     assert cycle.time.shape == (count,)
     np.testing.assert_allclose(cycle.time, np.arange(count) * 2 * params.step_period / count, rtol=0, atol=1e-15)
     for name, shape in (("q", (count, 9)), ("qd", (count, 9)), ("qdd", (count, 9)), ("ankle", (count, 2, 3)),
@@ -300,7 +300,7 @@ def test_periodic_samples_wrap_onto_the_next_cycle(trajectory, params):
 def test_table3_hips_cannot_walk_without_heel_off():
     """Without heel-off the rear foot stays flat at x = 0 while the hip reaches D_c - x_sd at T_d."""
     params = variant(GaitParameters(), "no-heel-off")
-    count = round(2 * params.step_period * params.sample_rate)
+    count = params.sample_count
     times = np.arange(count) * (2 * params.step_period / count)
     hip = HipTrajectory(params).evaluate(times)[0] + np.array(MODEL.right.hip)[:, None]
     ankle = FootTrajectory(params, MODEL.right).evaluate(*foot_clock(times, 0, params.step_period, params.step_length)).state[0, :2]

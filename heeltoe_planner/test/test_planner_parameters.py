@@ -48,7 +48,7 @@ def test_derived_times():
     assert params.swing_mid_time == pytest.approx(0.4 * 0.6 * step)
     assert params.heel_roll_time == pytest.approx(0.3 * 0.4 * step)
     assert params.toe_roll_start_time == pytest.approx(0.7 * 0.4 * step)
-    assert params.sample_count == round(2 * step * 200)
+    assert params.sample_count == 2 * round(step * 200)  # even: both steps get the same samples
 
 
 def test_vector_round_trip_in_table5_order():
