@@ -52,8 +52,8 @@ def test_the_mirrored_second_step_is_every_sample_solved(case, split, friction):
 
 
 def test_samples_that_are_not_a_mirrored_step_are_all_solved():
-    """A second half that is off by 1e-3 somewhere (an acceleration, a phase), an odd count, a
-    robot whose legs differ: no step shift, and mirror_steps gives every sample solved, to the bit."""
+    """A second half with one acceleration 1e-3 off or one sample's phases changed, an odd count,
+    a robot whose legs differ: no step shift, and mirror_steps gives every sample solved, to the bit."""
     params = CASES["table3-1kmh"]
     cycle = plan_cycle(params, MODEL)
     half = cycle.q.shape[0] // 2
