@@ -487,7 +487,7 @@ def _plan_by_trajectory(params: GaitParameters, model: RobotModel, min_knee_angl
     """``plan_cycle`` through a ``GaitTrajectory`` and ``evaluate`` at its ``computed_times``."""
     trajectory = GaitTrajectory(params, model, interpolation, compiled_system_solver)
     times = trajectory.sample_times()
-    return whole_cycle(evaluate(trajectory, computed_times(params, model, times), min_knee_angle), times)
+    return whole_cycle(evaluate(trajectory, computed_times(model, times), min_knee_angle), times)
 
 
 def warm_up(model: RobotModel) -> None:

@@ -211,10 +211,11 @@ def _is_mirrored_step(q: np.ndarray, qd: np.ndarray, qdd: np.ndarray, phase: np.
         later = sample + half
         if phase[later, 0] != phase[sample, 1] or phase[later, 1] != phase[sample, 0]:
             return False
-    shifts = np.zeros(9)
-    shifts[6] = step_shift
-    return (_is_mirrored(q, mirrored, shifts, tolerance) and _is_mirrored(qd, mirrored, shifts * 0.0, tolerance)
-            and _is_mirrored(qdd, mirrored, shifts * 0.0, tolerance))
+    unshifted = np.zeros(9)
+    shifted = unshifted.copy()
+    shifted[6] = step_shift
+    return (_is_mirrored(q, mirrored, shifted, tolerance) and _is_mirrored(qd, mirrored, unshifted, tolerance)
+            and _is_mirrored(qdd, mirrored, unshifted, tolerance))
 
 
 @numba.njit(cache=True)

@@ -160,7 +160,7 @@ def test_the_one_call_plan_is_the_trajectorys_to_the_bit(case, model):
     params = CASES[case]
     trajectory = gait.GaitTrajectory(params, model, spline_solver=compiled_system_solver)
     times = trajectory.sample_times()
-    expected = evaluate(trajectory, gait.computed_times(params, model, times))
+    expected = evaluate(trajectory, gait.computed_times(model, times))
     if model is MODEL:
         expected = gait.with_mirrored_step(expected, times)
     cycle = plan_cycle(params, model)

@@ -151,7 +151,7 @@ def with_mirrored_step(first: GaitCycle, times: np.ndarray) -> GaitCycle:
                      model=first.model)
 
 
-def computed_times(params: GaitParameters, model: RobotModel, times: np.ndarray) -> np.ndarray:
+def computed_times(model: RobotModel, times: np.ndarray) -> np.ndarray:
     """The leading part of a cycle's uniform sample ``times`` (an even number of them,
     ``GaitParameters.sample_count``) that planning computes: the first step's when the legs
     are alike (the rest is ``with_mirrored_step``), else all."""
@@ -273,13 +273,8 @@ def plan_cycle(
     interpolated between their knots as ``interpolation`` says; on a robot whose legs are alike
     the second step is the first's mirrored (``computed_times``, ``with_mirrored_step``)."""
     trajectory = GaitTrajectory(params, model, interpolation)
-    return whole_cycle(trajectory.evaluate(_computed_sample_times(trajectory), min_knee_angle),
-                       trajectory.sample_times())
-
-
-def _computed_sample_times(trajectory: GaitTrajectory) -> np.ndarray:
-    """The trajectory's ``sample_times`` that ``computed_times`` keeps."""
-    return computed_times(trajectory.params, trajectory.model, trajectory.sample_times())
+    times = trajectory.sample_times()
+    return whole_cycle(trajectory.evaluate(computed_times(model, times), min_knee_angle), times)
 
 
 PLANNING_BLOCK_SAMPLES = 20_000
@@ -297,7 +292,7 @@ def plan_cycles(
     many gaits, where planning one 200 Hz cycle at a time spends about half its time in the
     calls' own overhead."""
     outcomes: dict[int, GaitCycle | GaitPlanningError] = {}
-    blocks: list[list[tuple[int, GaitTrajectory]]] = [[]]
+    blocks: list[list[tuple[int, GaitTrajectory, np.ndarray]]] = [[]]  # index, trajectory, its sample times
     samples = 0
     for index, gait in enumerate(params):
         try:
@@ -308,16 +303,14 @@ def plan_cycles(
         if blocks[-1] and samples + gait.sample_count > PLANNING_BLOCK_SAMPLES:
             blocks.append([])
             samples = 0
-        blocks[-1].append((index, trajectory))
+        blocks[-1].append((index, trajectory, trajectory.sample_times()))
         samples += gait.sample_count
     for block in blocks:
         if block:
-            planned = evaluate_trajectories([trajectory for _, trajectory in block],
-                                            [_computed_sample_times(trajectory) for _, trajectory in block],
-                                            min_knee_angle)
-            outcomes.update((index, outcome if isinstance(outcome, GaitPlanningError)
-                             else whole_cycle(outcome, trajectory.sample_times()))
-                            for (index, trajectory), outcome in zip(block, planned))
+            planned = evaluate_trajectories([trajectory for _, trajectory, _ in block],
+                                            [computed_times(model, times) for _, _, times in block], min_knee_angle)
+            outcomes.update((index, outcome if isinstance(outcome, GaitPlanningError) else whole_cycle(outcome, times))
+                            for (index, _, times), outcome in zip(block, planned))
     return [outcomes[index] for index in range(len(params))]
 
 
