@@ -43,7 +43,7 @@ from heeltoe_planner.gait_parameters import GaitParameters
 from heeltoe_planner.robot_model import RobotModel
 
 
-def _gaits(count: int, seed: int, model: RobotModel, base: GaitParameters) -> list[GaitParameters]:
+def plannable_gaits(count: int, seed: int, model: RobotModel, base: GaitParameters) -> list[GaitParameters]:
     """``count`` random Table 5 gaits at 0.5-2.0 km/h that the compiled planner accepts."""
     rng = random.Random(seed)
     gaits: list[GaitParameters] = []
@@ -117,7 +117,7 @@ def main() -> None:
     print(f"  mirrored / every sample: {low['mirrored'] / low['every sample']:.2f} by minimums, "
           f"{middle['mirrored'] / middle['every sample']:.2f} by medians")
 
-    gaits = _gaits(args.gaits, seed=5, model=model, base=base)
+    gaits = plannable_gaits(args.gaits, seed=5, model=model, base=base)
     energy, margin, torque, verdicts, texts = 0.0, 0.0, 0.0, 0, 0
     boundary_gaits, boundary_samples, boundary_energy, boundary_margin, boundary_verdicts = 0, 0, [], [], 0
     recounted, count_energy, count_margin, count_verdicts = 0, [], [], 0

@@ -2,10 +2,11 @@
 
 ``check_walk`` plans the complete walk (heeltoe_planner.walk), computes its dynamics on
 the whole walk with the physically consistent split, checks each segment (start,
-cycles, stop) with ``segment_problems`` and replays it in MuJoCo
+cycles, stop) with ``segment_report``, checks the same walk once more between its
+samples (``between_samples_problems``, at ``BETWEEN_SAMPLES_RATE``) and replays it in MuJoCo
 (heeltoe_dynamics.physics_replay) with the pattern's own torques as feedforward.
 
-``segment_problems`` applies the one realisability definition
+``segment_report`` applies the one realisability definition
 (heeltoe_optimizer.realisability.check_motion: ZMP margin, physical contact forces, the
 URDF's joint limits, knee, ground, power) to each segment; ``segment_metrics`` gives
 each segment's own figures (duration, hip travel, energy, energy per metre, ZMP margin,
@@ -26,15 +27,24 @@ from heeltoe_dynamics.contacts import Split
 from heeltoe_dynamics.dynamics import DynamicsResult, compute_dynamics
 from heeltoe_dynamics.physics_replay import PhysicsCheckLimits, PhysicsReplay, PhysicsVerdict, ReplayGains, replay
 from heeltoe_optimizer.objectives import joint_power, support_margin
-from heeltoe_optimizer.realisability import RealisabilityLimits, check_motion
+from heeltoe_optimizer.realisability import RealisabilityLimits, RealisabilityReport, check_motion
 from heeltoe_patterns.pattern_store import WalkingPattern
-from heeltoe_planner.errors import GaitPlanningError
+from heeltoe_planner.errors import GaitPlanningError, InverseKinematicsError
 from heeltoe_planner.gait_parameters import GaitParameters, gait_parameters_of
 from heeltoe_planner.robot_model import JOINT_NAMES, RobotModel
 from heeltoe_planner.walk import CompleteWalk, WalkParameters, WalkSegment, plan_walk
 
 DEFAULT_SPLIT = Split.CONSTRAINED
 """The physically consistent double-support split: its torques are the feedforward a robot can use."""
+BETWEEN_SAMPLES_RATE = 2000.0
+"""Sample rate (Hz) at which a walk is checked once more between its own samples.
+
+The realisability checks hold at the samples; between them the continuous motion can come
+closer to a limit, above all the ZMP near the phase changes, where it moves fastest and its
+margin is smallest. Against 5 kHz, the 200 Hz margin of random plannable cycles whose ZMP
+stays near the support is too large by 0.5 mm (median), 3.7 mm (90th percentile), up to
+10.6 mm, and a stored max-stability optimum's by 4.3 mm; at 2 kHz by 0.03 mm (median), up to
+0.9 mm (``bench/bench_sample_rate.py``), for about a quarter more time per physics check."""
 MIN_TRAVEL_FOR_ENERGY_PER_METRE = 0.05
 """Hip travel (m) below which a segment's energy per metre is not given (None): a weight
 shift of a few cm would divide its work by almost nothing."""
@@ -69,18 +79,66 @@ def segment_metrics(walk: CompleteWalk, dynamics: DynamicsResult) -> dict[str, d
     return figures
 
 
-def segment_problems(walk: CompleteWalk, dynamics: DynamicsResult, segment: WalkSegment,
-                     limits: RealisabilityLimits = RealisabilityLimits()) -> list[str]:
-    """Why one segment of ``walk`` is not realisable ([] if it is), by realisability.check_motion.
+def segment_report(walk: CompleteWalk, dynamics: DynamicsResult, segment: WalkSegment,
+                   limits: RealisabilityLimits = RealisabilityLimits()) -> RealisabilityReport:
+    """Every realisability check (realisability.check_motion) of one segment of ``walk``.
 
     ``dynamics`` is the whole walk's under the physically consistent split, so its contact
-    feasibility is the physical one; times in the reasons are the walk's (s from standing).
+    feasibility is the physical one; times in the details are the walk's (s from standing).
     """
     part = walk.part(segment)
-    report = check_motion(walk.model, walk.time[part], walk.q[part], walk.qd[part], dynamics.tau[part],
-                          dynamics.zmp_kinematic[part], dynamics.support_interval[part], dynamics.feasible[part],
-                          dynamics.reason[part], limits)
-    return [f"{check.kind}: {check.detail}" for check in report.checks if not check.passed]
+    return check_motion(walk.model, walk.time[part], walk.q[part], walk.qd[part], dynamics.tau[part],
+                        dynamics.zmp_kinematic[part], dynamics.support_interval[part], dynamics.feasible[part],
+                        dynamics.reason[part], limits)
+
+
+def failed_checks(report: RealisabilityReport, known: RealisabilityReport | None = None, label: str = "") -> list[str]:
+    """``report``'s failed checks as "kind: detail" ("kind label: detail" with a ``label``),
+    leaving out the kinds that also fail in ``known``."""
+    failing_already = set() if known is None else {check.kind for check in known.checks if not check.passed}
+    prefix = f" {label}" if label else ""
+    return [f"{check.kind}{prefix}: {check.detail}" for check in report.checks
+            if not check.passed and check.kind not in failing_already]
+
+
+def same_walk_at(walk: CompleteWalk, sample_rate: float) -> CompleteWalk:
+    """``walk``'s motion sampled at ``sample_rate`` (Hz): the same gait and start and stop
+    durations, so the same continuous walk on the finer grid (its end on both grids when
+    ``sample_rate`` is a whole multiple of the walk's)."""
+    durations = dataclasses.replace(walk.walk, start_duration=walk.junctions[0],
+                                    stop_duration=float(walk.time[-1]) - walk.junctions[1])
+    return plan_walk(dataclasses.replace(walk.params, sample_rate=sample_rate), walk.model, durations)
+
+
+def between_samples_problems(walk: CompleteWalk, dynamics: DynamicsResult,
+                             at_samples: dict[WalkSegment, RealisabilityReport],
+                             sample_rate: float = BETWEEN_SAMPLES_RATE,
+                             limits: RealisabilityLimits = RealisabilityLimits()) -> dict[WalkSegment, list[str]]:
+    """What the continuous walk breaks between ``walk``'s own samples, per segment.
+
+    The same walk at ``sample_rate`` (``same_walk_at``), with dynamics of ``dynamics``' split
+    and friction: each segment's failed checks of a kind that passes in ``at_samples`` (its
+    report at the walk's own samples), as "kind between samples (R Hz): detail".  An instant
+    between samples that the legs cannot reach is a problem of its segment.  Every segment
+    is [] when the walk is sampled at ``sample_rate`` or finer.
+    """
+    problems: dict[WalkSegment, list[str]] = {segment: [] for segment in WalkSegment}
+    if walk.params.sample_rate >= sample_rate:
+        return problems
+    label = f"between samples ({sample_rate:.0f} Hz)"
+    try:
+        fine = same_walk_at(walk, sample_rate)
+    except InverseKinematicsError as error:
+        start_end, stop_start = walk.junctions
+        segment = (WalkSegment.START if error.time < start_end else
+                   WalkSegment.CYCLES if error.time < stop_start else WalkSegment.STOP)
+        problems[segment].append(f"{error.kind} {label}: {error}")
+        return problems
+    fine_dynamics = compute_dynamics(fine, split=dynamics.split, friction_coefficient=dynamics.friction_coefficient)
+    for segment in WalkSegment:
+        problems[segment] = failed_checks(segment_report(fine, fine_dynamics, segment, limits), at_samples[segment],
+                                          label)
+    return problems
 
 
 @dataclass(frozen=True, eq=False)
@@ -170,8 +228,11 @@ def check_walk(
 
 def check_planned_walk(walk: CompleteWalk, dynamics: DynamicsResult, *, feedforward: bool = True,
                        gains: ReplayGains | None = None, limits: PhysicsCheckLimits | None = None) -> WalkCheck:
-    """``check_walk`` on an already planned walk and its dynamics."""
-    problems = {segment: segment_problems(walk, dynamics, segment) for segment in WalkSegment}
+    """``check_walk`` on an already planned walk and its dynamics: each segment's problems at
+    its samples, then those between them (``between_samples_problems``)."""
+    reports = {segment: segment_report(walk, dynamics, segment) for segment in WalkSegment}
+    between = between_samples_problems(walk, dynamics, reports)
+    problems = {segment: failed_checks(reports[segment]) + between[segment] for segment in WalkSegment}
     tau = dynamics.tau if feedforward else np.zeros_like(dynamics.tau)
     return WalkCheck(walk, dynamics, problems, replay(walk, tau, dynamics.zmp_kinematic, gains, limits))
 

@@ -7,6 +7,7 @@ MuJoCo model's own mass and inertia tables against the URDF text, and the stored
 margin of the paper-setting optimum in docs/reproduction/sweep.json.
 """
 
+import dataclasses
 import json
 import math
 from pathlib import Path
@@ -18,9 +19,17 @@ import pytest
 from heeltoe_dynamics.dynamics import compute_dynamics
 from heeltoe_dynamics.parameters import GRAVITY
 from heeltoe_dynamics.physics_replay import PhysicsCheckLimits, mjcf_from_model
+from heeltoe_optimizer.evaluation import EvaluationSettings, evaluate_gait
 from heeltoe_optimizer.objectives import support_margin
 from heeltoe_optimizer.realisability import DEFAULT_ZMP_MARGIN
-from heeltoe_optimizer.walk_check import DEFAULT_SPLIT, check_planned_walk
+from heeltoe_optimizer.walk_check import (
+    BETWEEN_SAMPLES_RATE,
+    DEFAULT_SPLIT,
+    check_planned_walk,
+    check_walk,
+    same_walk_at,
+    segment_report,
+)
 from heeltoe_planner.gait_parameters import GaitParameters
 from heeltoe_planner.robot_model import load_robot_model, parse_robot_model
 from heeltoe_planner.walk import WalkSegment, plan_walk
@@ -126,6 +135,46 @@ def test_without_feedforward_the_same_gains_cannot_carry_the_walk(table3_walk):
     assert not check.verdict.passed
     assert check.verdict.fell, check.verdict.reason
     assert "fell at" in check.verdict.reason
+
+
+DIPS_BETWEEN_SAMPLES = GaitParameters(
+    speed=0.203608366147506, step_length=0.21678778731793194, q_ff=0.15205545997909845, q_fm=-0.09076050450787398,
+    q_fb=0.28200152326583927, x_ed=0.044963652591204155, x_sd=0.0518545685463561,
+    hip_height_min=0.7605924711175766, hip_height_max=0.760809971107562)
+"""A random plannable Table 5 gait (0.73 km/h, 200 Hz), found by search: at its own samples its
+cycle keeps a 12.0 mm ZMP margin and its complete walk 11.3 mm, both above the 10 mm required;
+between the samples the ZMP comes to 9.7 mm of the support's edge."""
+
+
+def test_the_same_walk_at_a_finer_rate_holds_every_sample_of_the_walk(table3_walk):
+    walk, _ = table3_walk
+    fine = same_walk_at(walk, BETWEEN_SAMPLES_RATE)
+    every = round(BETWEEN_SAMPLES_RATE / walk.params.sample_rate)
+    assert fine.junctions == walk.junctions and fine.time[-1] == pytest.approx(walk.time[-1], abs=1e-12)
+    assert fine.q.shape[0] == every * (walk.q.shape[0] - 1) + 1
+    for coarse, finer in ((walk.q, fine.q), (walk.qd, fine.qd), (walk.qdd, fine.qdd)):
+        np.testing.assert_allclose(finer[::every], coarse, rtol=0.0, atol=1e-12)
+    assert (fine.phase[::every] == walk.phase).all()
+
+
+def test_a_walk_whose_zmp_dips_below_the_margin_between_samples_is_not_realisable():
+    """Independent truth: the same cycle scored by the evaluation at 5 kHz, a second sampling
+    of the planned motion, has less than the required margin; at 200 Hz it has more."""
+    settings = EvaluationSettings()
+    at_samples = evaluate_gait(DIPS_BETWEEN_SAMPLES, MODEL, settings)
+    dense = evaluate_gait(dataclasses.replace(DIPS_BETWEEN_SAMPLES, sample_rate=5000.0), MODEL, settings)
+    required_mm = 1000.0 * DEFAULT_ZMP_MARGIN
+    assert at_samples.realisable and at_samples.stability_margin_mm > required_mm + 1.0
+    assert dense.stability_margin_mm < required_mm
+    walk = plan_walk(DIPS_BETWEEN_SAMPLES, MODEL)
+    dynamics = compute_dynamics(walk, split=DEFAULT_SPLIT)
+    assert all(segment_report(walk, dynamics, segment).realisable for segment in WalkSegment)
+    check = check_walk(DIPS_BETWEEN_SAMPLES, MODEL)
+    assert not check.realisable and not check.passed
+    assert check.problems[WalkSegment.START] == [] and check.problems[WalkSegment.STOP] == []
+    (problem,) = check.problems[WalkSegment.CYCLES]
+    assert problem.startswith(f"zmp_margin between samples ({BETWEEN_SAMPLES_RATE:.0f} Hz): ZMP margin 9.")
+    assert "cycles not realisable (zmp_margin between samples" in check.stored_verdict()["reason"]
 
 
 @pytest.mark.slow  # a MuJoCo replay of the paper-setting optimum
