@@ -12,7 +12,7 @@ is the independent truth):
   realisable that are not at the reference rate (or the other way round);
 
 then times ``walk_check.check_planned_walk`` of the Table 3 walk with and without its check
-between samples (``between_samples_problems`` at ``BETWEEN_SAMPLES_RATE``).
+between samples (``between_samples`` at ``BETWEEN_SAMPLES_RATE``).
 
     source scripts/env.sh && PYTHONPATH=$PWD:$PYTHONPATH python bench/bench_sample_rate.py [--gaits 100]
 """
@@ -60,7 +60,7 @@ def _check_times(speed_kmh: float, repeats: int) -> tuple[float, float]:
         with_between.append(time.perf_counter() - start)
         start = time.perf_counter()
         reports = {segment: walk_check.segment_report(walk, dynamics, segment) for segment in WalkSegment}
-        walk_check.between_samples_problems(walk, dynamics, reports)
+        walk_check.between_samples(walk, dynamics, reports)
         without.append(with_between[-1] - (time.perf_counter() - start))
     return min(with_between), min(without)
 

@@ -25,13 +25,21 @@ def physics_table(verdicts: Sequence[dict]) -> list[str]:
                 + ("" if per_metre is None else f" ({per_metre:.0f} J/m)")
                 + f", margin {figures['stability_margin_mm']:.1f} mm, peak {max(figures['peak_torque'].values()):.0f} N m")
 
+    def cycles_margins(figures: dict | None) -> str:
+        if figures is None:
+            return "-"
+        between = figures.get("between_samples_margin_mm")  # None, or absent in a pattern stored before the check
+        return f"{figures['stability_margin_mm']:.1f} / " + ("-" if between is None else f"{between:.1f}")
+
     lines = ["## Physics check of every stored optimum (MuJoCo)", "",
              f"Each optimum's complete walk (start from standing, {SERVED_CYCLES} cycles, stop to standing) replayed "
              "with its own torques as feedforward plus joint PD (heeltoe_dynamics.physics_replay); start and stop "
              "metrics under the physical split (energy: positive joint work; margin: smallest ZMP distance to the "
-             "support's edges; peak: largest joint torque).", "",
-             "| pattern | verdict | drift (mm) | CoP-ZMP RMS (mm) | max trunk pitch (deg) | start | stop |",
-             "|---|---|---|---|---|---|---|"]
+             "support's edges; peak: largest joint torque). The cycles' ZMP margin at the pattern's samples and "
+             "between them (the same walk checked at 2 kHz, walk_check.between_samples).", "",
+             "| pattern | verdict | drift (mm) | CoP-ZMP RMS (mm) | max trunk pitch (deg) | cycles' margin (mm): "
+             "at samples / between | start | stop |",
+             "|---|---|---|---|---|---|---|---|"]
     for row in (r for r in verdicts if r["front_id"] is None):
         verdict = "passed" if row["passed"] else f"FAILED: {row['reason']}"
         replayed = row["drift"] is not None  # a walk that could not be planned was never replayed
@@ -39,7 +47,8 @@ def physics_table(verdicts: Sequence[dict]) -> list[str]:
                    f"{math.degrees(row['max_trunk_pitch']):.2f}") if replayed else "- | - | -"
         segments = row["segments"] or {}
         lines.append(f"| {row['objective']} at {3.6 * row['speed']:.2f} km/h (id {row['id']}) | {verdict} | "
-                     f"{figures} | {segment(segments.get('start'))} | {segment(segments.get('stop'))} |")
+                     f"{figures} | {cycles_margins(segments.get('cycles'))} | {segment(segments.get('start'))} | "
+                     f"{segment(segments.get('stop'))} |")
     members = [r for r in verdicts if r["front_id"] is not None]
     if members:
         lines += ["", f"Front members: {sum(r['checked'] for r in members)} of {len(members)} physics-checked, "

@@ -3,7 +3,7 @@
 ``check_walk`` plans the complete walk (heeltoe_planner.walk), computes its dynamics on
 the whole walk with the physically consistent split, checks each segment (start,
 cycles, stop) with ``segment_report``, checks the same walk once more between its
-samples (``between_samples_problems``, at ``BETWEEN_SAMPLES_RATE``) and replays it in MuJoCo
+samples (``between_samples``, at ``BETWEEN_SAMPLES_RATE``) and replays it in MuJoCo
 (heeltoe_dynamics.physics_replay) with the pattern's own torques as feedforward.
 
 ``segment_report`` applies the one realisability definition
@@ -110,21 +110,32 @@ def same_walk_at(walk: CompleteWalk, sample_rate: float) -> CompleteWalk:
     return plan_walk(dataclasses.replace(walk.params, sample_rate=sample_rate), walk.model, durations)
 
 
-def between_samples_problems(walk: CompleteWalk, dynamics: DynamicsResult,
-                             at_samples: dict[WalkSegment, RealisabilityReport],
-                             sample_rate: float = BETWEEN_SAMPLES_RATE,
-                             limits: RealisabilityLimits = RealisabilityLimits()) -> dict[WalkSegment, list[str]]:
+@dataclass(frozen=True)
+class BetweenSamples:
+    """A walk checked between its samples (``between_samples``): the rate (Hz) it was checked at,
+    each segment's problems found only there, and each segment's ZMP margin there (mm; None for a
+    walk not checked, being sampled at that rate or finer, or one whose legs cannot reach an
+    instant between its samples)."""
+
+    sample_rate: float
+    problems: dict[WalkSegment, list[str]]
+    margin_mm: dict[WalkSegment, float] | None
+
+
+def between_samples(walk: CompleteWalk, dynamics: DynamicsResult, at_samples: dict[WalkSegment, RealisabilityReport],
+                    sample_rate: float = BETWEEN_SAMPLES_RATE,
+                    limits: RealisabilityLimits = RealisabilityLimits()) -> BetweenSamples:
     """What the continuous walk breaks between ``walk``'s own samples, per segment.
 
     The same walk at ``sample_rate`` (``same_walk_at``), with dynamics of ``dynamics``' split
     and friction: each segment's failed checks of a kind that passes in ``at_samples`` (its
-    report at the walk's own samples), as "kind between samples (R Hz): detail".  An instant
-    between samples that the legs cannot reach is a problem of its segment.  Every segment
-    is [] when the walk is sampled at ``sample_rate`` or finer.
+    report at the walk's own samples), as "kind between samples (R Hz): detail", and its ZMP
+    margin.  An instant between samples that the legs cannot reach is a problem of its segment.
+    No segment has a problem when the walk is sampled at ``sample_rate`` or finer.
     """
     problems: dict[WalkSegment, list[str]] = {segment: [] for segment in WalkSegment}
     if walk.params.sample_rate >= sample_rate:
-        return problems
+        return BetweenSamples(sample_rate, problems, None)
     label = f"between samples ({sample_rate:.0f} Hz)"
     try:
         fine = same_walk_at(walk, sample_rate)
@@ -133,12 +144,15 @@ def between_samples_problems(walk: CompleteWalk, dynamics: DynamicsResult,
         segment = (WalkSegment.START if error.time < start_end else
                    WalkSegment.CYCLES if error.time < stop_start else WalkSegment.STOP)
         problems[segment].append(f"{error.kind} {label}: {error}")
-        return problems
+        return BetweenSamples(sample_rate, problems, None)
     fine_dynamics = compute_dynamics(fine, split=dynamics.split, friction_coefficient=dynamics.friction_coefficient)
+    margin = support_margin(fine_dynamics.zmp_kinematic, fine_dynamics.support_interval)
+    margin_mm = {}
     for segment in WalkSegment:
         problems[segment] = failed_checks(segment_report(fine, fine_dynamics, segment, limits), at_samples[segment],
                                           label)
-    return problems
+        margin_mm[segment] = float(1000.0 * margin[fine.part(segment)].min())
+    return BetweenSamples(sample_rate, problems, margin_mm)
 
 
 @dataclass(frozen=True, eq=False)
@@ -148,6 +162,8 @@ class WalkCheck:
     walk: CompleteWalk
     dynamics: DynamicsResult
     problems: dict[WalkSegment, list[str]]
+    """Each segment's failed checks at the walk's samples, then those between them."""
+    between_samples: BetweenSamples
     replay: PhysicsReplay
 
     @property
@@ -193,8 +209,14 @@ class WalkCheck:
         return arrays
 
     def segment_metrics(self) -> dict[str, dict[str, Any]]:
-        """Each segment's figures (see the module function ``segment_metrics``)."""
-        return segment_metrics(self.walk, self.dynamics)
+        """Each segment's figures (see the module function ``segment_metrics``) and
+        ``between_samples_margin_mm``, its ZMP margin between the samples (``BetweenSamples``; None if
+        not checked)."""
+        figures = segment_metrics(self.walk, self.dynamics)
+        margins = self.between_samples.margin_mm
+        for segment in WalkSegment:
+            figures[segment.name.lower()]["between_samples_margin_mm"] = None if margins is None else margins[segment]
+        return figures
 
     def summary(self) -> str:
         """Human-readable lines: segment problems, then the physics verdict."""
@@ -229,12 +251,12 @@ def check_walk(
 def check_planned_walk(walk: CompleteWalk, dynamics: DynamicsResult, *, feedforward: bool = True,
                        gains: ReplayGains | None = None, limits: PhysicsCheckLimits | None = None) -> WalkCheck:
     """``check_walk`` on an already planned walk and its dynamics: each segment's problems at
-    its samples, then those between them (``between_samples_problems``)."""
+    its samples, then those between them (``between_samples``)."""
     reports = {segment: segment_report(walk, dynamics, segment) for segment in WalkSegment}
-    between = between_samples_problems(walk, dynamics, reports)
-    problems = {segment: failed_checks(reports[segment]) + between[segment] for segment in WalkSegment}
+    between = between_samples(walk, dynamics, reports)
+    problems = {segment: failed_checks(reports[segment]) + between.problems[segment] for segment in WalkSegment}
     tau = dynamics.tau if feedforward else np.zeros_like(dynamics.tau)
-    return WalkCheck(walk, dynamics, problems, replay(walk, tau, dynamics.zmp_kinematic, gains, limits))
+    return WalkCheck(walk, dynamics, problems, between, replay(walk, tau, dynamics.zmp_kinematic, gains, limits))
 
 
 Pattern = TypeVar("Pattern", bound=WalkingPattern)

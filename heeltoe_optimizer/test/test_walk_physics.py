@@ -146,7 +146,9 @@ cycle keeps a 12.0 mm ZMP margin and its complete walk 11.3 mm, both above the 1
 between the samples the ZMP comes to 9.7 mm of the support's edge."""
 
 
-def test_the_same_walk_at_a_finer_rate_holds_every_sample_of_the_walk(table3_walk):
+def test_the_same_walk_at_a_finer_rate_holds_every_sample_of_the_walk(table3_walk, table3_check):
+    """The finer grid holds every sample of the walk, so the smallest margin between samples can
+    only be the same or smaller (a minimum over a superset)."""
     walk, _ = table3_walk
     fine = same_walk_at(walk, BETWEEN_SAMPLES_RATE)
     every = round(BETWEEN_SAMPLES_RATE / walk.params.sample_rate)
@@ -155,6 +157,11 @@ def test_the_same_walk_at_a_finer_rate_holds_every_sample_of_the_walk(table3_wal
     for coarse, finer in ((walk.q, fine.q), (walk.qd, fine.qd), (walk.qdd, fine.qdd)):
         np.testing.assert_allclose(finer[::every], coarse, rtol=0.0, atol=1e-12)
     assert (fine.phase[::every] == walk.phase).all()
+    figures = table3_check.segment_metrics()
+    for segment in WalkSegment:
+        at_samples = figures[segment.name.lower()]
+        assert at_samples["between_samples_margin_mm"] == table3_check.between_samples.margin_mm[segment]
+        assert at_samples["between_samples_margin_mm"] <= at_samples["stability_margin_mm"] + 1e-9
 
 
 def test_a_walk_whose_zmp_dips_below_the_margin_between_samples_is_not_realisable():
@@ -175,6 +182,8 @@ def test_a_walk_whose_zmp_dips_below_the_margin_between_samples_is_not_realisabl
     (problem,) = check.problems[WalkSegment.CYCLES]
     assert problem.startswith(f"zmp_margin between samples ({BETWEEN_SAMPLES_RATE:.0f} Hz): ZMP margin 9.")
     assert "cycles not realisable (zmp_margin between samples" in check.stored_verdict()["reason"]
+    between_mm = check.segment_metrics()["cycles"]["between_samples_margin_mm"]
+    assert between_mm < required_mm and between_mm == pytest.approx(dense.stability_margin_mm, abs=0.5)
 
 
 @pytest.mark.slow  # a MuJoCo replay of the paper-setting optimum
@@ -247,6 +256,9 @@ def test_main_job_keeps_each_stored_optimums_verdict_start_and_stop(tmp_path):
         assert row["drift"] == pattern.metrics.physics["drift"] and row["segments"] == pattern.metrics.segments
     table = physics_table(rows)
     assert sum(line.startswith("| max_stability at 1.00 km/h") and "| passed |" in line for line in table) == 1
+    cycles = good.metrics.segments["cycles"]
+    margins = f"| {cycles['stability_margin_mm']:.1f} / {cycles['between_samples_margin_mm']:.1f} |"
+    assert sum(line.startswith("| max_stability at 1.00 km/h") and margins in line for line in table) == 1
     assert sum(line.startswith("| min_energy at 1.00 km/h") and "FAILED: cycles not realisable (zmp_margin" in line
                for line in table) == 1
     assert good.metrics.physics_passed and good.metrics.physics["reason"] == ""
