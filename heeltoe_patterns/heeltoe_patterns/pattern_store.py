@@ -147,9 +147,9 @@ class PatternMetrics:
     first_time, detail); none for a pattern never checked.  ``physics`` the MuJoCo check
     of its complete walk (heeltoe_optimizer.walk_check: ``passed``, ``reason`` and the
     verdict's figures, SI), None if never checked; ``segments`` the start's, the cycles'
-    and the stop's own figures in that walk (walk_check.segment_metrics: duration s,
-    travel m, energy J, energy per metre J/m, ZMP margin mm, peak torque N m per joint),
-    None if never checked.  ``energy_per_metre_absolute`` and ``net_work_per_metre`` (J/m) and
+    and the stop's own figures in that walk (walk_check.WalkCheck.segment_metrics: duration s,
+    travel m, energy J, energy per metre J/m, ZMP margin mm at the samples and between them,
+    peak torque N m per joint), None if never checked.  ``energy_per_metre_absolute`` and ``net_work_per_metre`` (J/m) and
     ``constraints`` (what ``feasible`` counts: "realisable" or "paper") are None for a pattern
     stored before they were recorded.
 
