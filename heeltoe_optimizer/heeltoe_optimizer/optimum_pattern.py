@@ -7,6 +7,7 @@ parameters, with the same code and settings that scored it.
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from dataclasses import asdict
 from importlib.metadata import PackageNotFoundError, version
 from typing import TYPE_CHECKING
@@ -14,8 +15,9 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from heeltoe_dynamics.dynamics import compute_dynamics
-from heeltoe_optimizer.evaluation import EvaluationSettings, GaitMetrics
-from heeltoe_optimizer.genetic import GAConfig
+from heeltoe_optimizer.evaluation import EvaluationSettings, GaitMetrics, evaluate_gait
+from heeltoe_optimizer.genetic import GAConfig, GAResult
+from heeltoe_optimizer.search_space import decode
 from heeltoe_patterns.pattern_store import PatternMetrics, Provenance, WalkingPattern
 from heeltoe_planner.gait import plan_cycle
 from heeltoe_planner.gait_parameters import GaitParameters
@@ -90,3 +92,16 @@ def walking_pattern(params: GaitParameters, metrics: GaitMetrics, model: RobotMo
         provenance=Provenance(package_version=package_version(), seed=seed, ga_settings=asdict(config),
                               double_support_split=settings.split),
     )
+
+
+def runner_up_patterns(result: GAResult, speed: float, model: RobotModel, settings: EvaluationSettings,
+                       config: GAConfig, seed: int) -> Iterator[WalkingPattern]:
+    """The storable patterns of ``result``'s hall of fame after its best, best first, the
+    realisable ones only (at ``speed``, m/s, under ``settings``), each planned and scored when
+    it is asked for: what the optimiser stores in place of an optimum whose complete walk
+    fails its physics check (``walk_check.first_passing``)."""
+    for genome, _ in result.hall_of_fame[1:]:
+        params = decode(genome, speed, model, settings.base)
+        metrics = evaluate_gait(params, model, settings)
+        if metrics.realisable:
+            yield walking_pattern(params, metrics, model, settings, config, seed)

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+from collections.abc import Iterable
 from dataclasses import dataclass
 from typing import Any, TypeVar
 
@@ -180,15 +181,16 @@ class WalkCheck:
         return self.realisable and self.verdict.passed
 
     def stored_verdict(self) -> dict[str, Any]:
-        """The JSON-ready record a store keeps (PatternMetrics.physics): passed, realisable,
-        each segment's problems and the physics verdict's figures (SI), in JSON's own types.
-        Its ``reason`` names each unrealisable segment with the kinds of check it failed, then
-        the replay's failed criteria ('' when passed)."""
+        """The JSON-ready record a store keeps (PatternMetrics.physics): the physics verdict's
+        figures (SI), then ``passed`` (``self.passed``: realisable in every segment and the replay
+        passed; the replay's own verdict is ``replay_passed``), ``realisable``, each segment's
+        problems, in JSON's own types.  Its ``reason`` names each unrealisable segment with the
+        kinds of check it failed, then the replay's failed criteria ('' when passed)."""
         unrealisable = [f"{segment.name.lower()} not realisable ({', '.join(p.split(':')[0] for p in problems)})"
                         for segment, problems in self.problems.items() if problems]
-        record = {"passed": self.passed, "realisable": self.realisable,
+        record = {**self.verdict.as_dict(), "replay_passed": self.verdict.passed,
+                  "passed": self.passed, "realisable": self.realisable,
                   "problems": {segment.name.lower(): list(problems) for segment, problems in self.problems.items()},
-                  **self.verdict.as_dict(),
                   "reason": "; ".join([*unrealisable, *([self.verdict.reason] if self.verdict.reason else [])])}
         json_types: dict[str, Any] = json.loads(json.dumps(record))
         return json_types
@@ -282,3 +284,13 @@ def verified_pattern(pattern: Pattern, model: RobotModel, cycles: int) -> Patter
     return dataclasses.replace(pattern, arrays={**pattern.arrays, **check.segment_arrays()},
                                metrics=dataclasses.replace(pattern.metrics, physics=check.stored_verdict(),
                                                            segments=json.loads(json.dumps(check.segment_metrics()))))
+
+
+def first_passing(patterns: Iterable[Pattern], model: RobotModel, cycles: int) -> tuple[int, Pattern] | None:
+    """The first of ``patterns`` (taken in order, one at a time) whose complete walk passes the
+    check, as ``verified_pattern`` gives it, with its index; None if none does."""
+    for index, pattern in enumerate(patterns):
+        verified = verified_pattern(pattern, model, cycles)
+        if verified.metrics.physics_passed:
+            return index, verified
+    return None

@@ -181,9 +181,48 @@ def test_a_walk_whose_zmp_dips_below_the_margin_between_samples_is_not_realisabl
     assert check.problems[WalkSegment.START] == [] and check.problems[WalkSegment.STOP] == []
     (problem,) = check.problems[WalkSegment.CYCLES]
     assert problem.startswith(f"zmp_margin between samples ({BETWEEN_SAMPLES_RATE:.0f} Hz): ZMP margin 9.")
-    assert "cycles not realisable (zmp_margin between samples" in check.stored_verdict()["reason"]
+    stored = check.stored_verdict()
+    assert "cycles not realisable (zmp_margin between samples" in stored["reason"]
+    # MuJoCo carries this walk; what the store serves by is realisable and carried, not the replay's verdict alone.
+    assert check.verdict.passed and stored["replay_passed"] is True and stored["passed"] is False
     between_mm = check.segment_metrics()["cycles"]["between_samples_margin_mm"]
     assert between_mm < required_mm and between_mm == pytest.approx(dense.stability_margin_mm, abs=0.5)
+
+
+def genome_of(params: GaitParameters) -> tuple[float, ...]:
+    """The search_space genome that decodes to ``params`` (at its speed, default other fields)."""
+    leg_length = min(leg.length for leg in MODEL.legs)
+    step = params.step_length
+    return (step, params.x_ed / step, params.x_sd / step, params.hip_height_min / leg_length,
+            params.hip_height_max / leg_length, params.q_fb, params.q_ff, params.q_fm)
+
+
+def test_an_optimum_failing_its_physics_check_gives_way_to_the_first_realisable_runner_up_that_passes():
+    """The optimiser's choice when its optimum's walk fails (optimizer_node.store_result): the
+    hall of fame after the optimum, unrealisable members left out, first passing walk kept."""
+    from heeltoe_optimizer.genetic import GAConfig, GAResult, StopReason
+    from heeltoe_optimizer.optimum_pattern import runner_up_patterns, walking_pattern
+    from heeltoe_optimizer.search_space import STABLE_REFERENCE_GENOME, TABLE3_GENOME, decode
+    from heeltoe_optimizer.walk_check import first_passing, verified_pattern
+    from heeltoe_testing.realisability_cases import ANKLE_BEYOND_LIMIT
+
+    settings, speed = EvaluationSettings(), DIPS_BETWEEN_SAMPLES.speed
+    hall = (genome_of(DIPS_BETWEEN_SAMPLES), ANKLE_BEYOND_LIMIT, TABLE3_GENOME, STABLE_REFERENCE_GENOME)
+    result = GAResult(best_individual=hall[0], best_fitness=1.0, hall_of_fame=tuple((g, 1.0 + k) for k, g in
+                                                                                   enumerate(hall)),
+                      history=(), generations=1, evaluations=4, stop_reason=StopReason.MAX_GENERATIONS)
+    optimum = decode(hall[0], speed, MODEL, settings.base)
+    optimum_pattern = walking_pattern(optimum, evaluate_gait(optimum, MODEL, settings), MODEL, settings, GAConfig(), 0)
+    assert optimum_pattern.metrics.realisable and not verified_pattern(optimum_pattern, MODEL, 3).metrics.physics_passed
+    assert not evaluate_gait(decode(ANKLE_BEYOND_LIMIT, speed, MODEL), MODEL, settings).realisable
+    candidates = list(runner_up_patterns(result, speed, MODEL, settings, GAConfig(), 0))
+    assert [pattern.parameters for pattern in candidates] == [
+        dataclasses.asdict(decode(genome, speed, MODEL, settings.base)) for genome in hall[2:]]  # the ankle's left out
+    chosen = first_passing(runner_up_patterns(result, speed, MODEL, settings, GAConfig(), 0), MODEL, 3)
+    assert chosen is not None
+    rank, pattern = chosen
+    assert rank == 0 and pattern.parameters == candidates[0].parameters and pattern.metrics.physics_passed
+    assert first_passing([optimum_pattern], MODEL, 3) is None
 
 
 @pytest.mark.slow  # a MuJoCo replay of the paper-setting optimum

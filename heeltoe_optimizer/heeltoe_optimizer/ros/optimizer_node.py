@@ -8,7 +8,9 @@ after the running generation and keeps its checkpoint.  Results go to
 ``results_file`` (JSON lines) and, when ``pattern_store`` names one, into the pattern
 store with the full sampled pattern, after the MuJoCo check of its complete walk
 (``physics_check``, see PHYSICS_CHECKS): the verdict, the start and stop samples and
-their own metrics are stored with it.
+their own metrics are stored with it.  An optimum that fails the check is replaced in the
+store by the best realisable runner-up of the GA's hall of fame that passes, if one does,
+and the result's message says so (its ``best`` stays the GA's optimum).
 Parameters: PARAMETERS below (a run-time change applies to the next goal or
 request); defaults in config/optimizer.yaml.
 
@@ -64,7 +66,7 @@ from heeltoe_optimizer.evaluators import EvaluationMode
 from heeltoe_optimizer.genetic import GAConfig, GenerationReport
 from heeltoe_optimizer.objectives import ENERGY_MEASURES, EnergyMeasure
 from heeltoe_optimizer.optimisation import GaitOptimum, RunOptions, optimise_gait, problem_key
-from heeltoe_optimizer.optimum_pattern import PhysicsCheck, pattern_metrics, walking_pattern
+from heeltoe_optimizer.optimum_pattern import PhysicsCheck, pattern_metrics, runner_up_patterns, walking_pattern
 from heeltoe_optimizer.pareto import (
     GaitFront,
     MetricsLoopPoints,
@@ -602,19 +604,30 @@ class OptimizerNode(Node):
         """Put the optimum into the pattern store, if one is configured: (stored or none configured, what happened)."""
         if not self.store_path:
             return True, "no pattern store configured"
+        replaced = ""
         try:
             pattern = walking_pattern(optimum.parameters, optimum.metrics, self.model, settings, config, goal.seed)
             if self.settings.physics_check != PhysicsCheck.NONE:
-                from heeltoe_optimizer.walk_check import verified_pattern  # MuJoCo: imported once first needed
+                from heeltoe_optimizer.walk_check import first_passing, verified_pattern  # MuJoCo: imported once
 
                 pattern = verified_pattern(pattern, self.model, self.settings.physics_check_cycles)
+                runner_up = None if pattern.metrics.physics_passed else first_passing(
+                    runner_up_patterns(optimum.result, goal.speed, self.model, settings, config, goal.seed),
+                    self.model, self.settings.physics_check_cycles)
+                if runner_up is not None:
+                    rank, chosen = runner_up
+                    replaced = (f"the GA's optimum failed the physics check of its complete walk "
+                                f"({pattern.metrics.physics_reason}); stored instead its realisable runner-up "
+                                f"{rank + 1} of the hall of fame ({chosen.metrics.energy_per_metre:.2f} J/m, margin "
+                                f"{chosen.metrics.stability_margin_mm:.1f} mm), which ")
+                    pattern = chosen
             Path(self.store_path).parent.mkdir(parents=True, exist_ok=True)
             with PatternStore(self.store_path, self.model.fingerprint) as store:
                 pattern_id = store.put(pattern)
         except (GaitPlanningError, PatternStoreError, sqlite3.Error, OSError) as error:  # e.g. a full disk
             self.get_logger().error(f"optimum not stored: {error}")
             return False, f"optimum NOT stored in {self.store_path}: {error}"
-        return True, f"stored as pattern {pattern_id} in {self.store_path} ({physics_note(pattern.metrics)})"
+        return True, f"stored as pattern {pattern_id} in {self.store_path} ({replaced}{physics_note(pattern.metrics)})"
 
     def pattern_of(self, params: GaitParameters, metrics: GaitMetrics, objective: str) -> GaitPattern:
         """The planned pattern of ``params`` with its metrics (parameters only if unplannable)."""
