@@ -33,6 +33,13 @@ CASES: dict[str, tuple[tuple[float, ...], float, str]] = {
 The pulling gait fails the ZMP margin too (a ZMP of a body that must be pulled lies anywhere)."""
 EXPECTED_TEXT = {"ankle": "ankle_pitch", "pulling": "Fz < 0", "zmp": "< required 10.0 mm"}
 """A phrase each refusal's reason must contain."""
+DIPS_BETWEEN_SAMPLES = GaitParameters(
+    speed=0.203608366147506, step_length=0.21678778731793194, q_ff=0.15205545997909845, q_fm=-0.09076050450787398,
+    q_fb=0.28200152326583927, x_ed=0.044963652591204155, x_sd=0.0518545685463561,
+    hip_height_min=0.7605924711175766, hip_height_max=0.760809971107562)
+"""A random plannable Table 5 gait (0.73 km/h, 200 Hz), found by search: at its own samples its
+cycle keeps a 12.0 mm ZMP margin and its complete walk 11.3 mm, both above the 10 mm required;
+between the samples the ZMP comes to 9.7 mm of the support's edge, and MuJoCo carries the walk."""
 
 
 def case_parameters(name: str, model: RobotModel) -> GaitParameters:

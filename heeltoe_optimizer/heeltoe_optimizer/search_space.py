@@ -97,3 +97,11 @@ def decode(
         q_fm=q_fm,
     )
     return without_zero_rolls(params)
+
+
+def encode(params: GaitParameters, model: RobotModel) -> tuple[float, ...]:
+    """The genome ``decode`` turns back into ``params``' genes (their speed and the other fields aside)."""
+    leg_length = min(leg.length for leg in model.legs)
+    step = params.step_length
+    return (step, params.x_ed / step, params.x_sd / step, params.hip_height_min / leg_length,
+            params.hip_height_max / leg_length, params.q_fb, params.q_ff, params.q_fm)

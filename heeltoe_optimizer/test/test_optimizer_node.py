@@ -263,3 +263,38 @@ def test_pareto_goal_reports_hypervolume_and_front_size_per_generation(suite, op
     else:
         assert not any(m.physics_checked for m in members) and "members not physics-checked" in result.result.message
     assert [m.energy_per_metre for m in members] == [e for e, _ in points]
+
+
+def test_an_optimum_whose_walk_fails_is_stored_as_the_first_runner_up_whose_walk_passes(ros_node, tmp_path):
+    """store_result of an optimum whose cycle is realisable at its samples but whose walk dips
+    below the ZMP margin between them (realisability_cases.DIPS_BETWEEN_SAMPLES), its hall of
+    fame holding an unrealisable gait and then Table 3's: Table 3's is stored, and said so."""
+    from rclpy.parameter import Parameter
+
+    from heeltoe_optimizer.genetic import GAConfig, GAResult, StopReason
+    from heeltoe_optimizer.optimisation import GaitOptimum
+    from heeltoe_optimizer.ros.optimizer_node import OptimizerNode
+    from heeltoe_optimizer.search_space import TABLE3_GENOME, decode, encode
+    from heeltoe_testing.realisability_cases import ANKLE_BEYOND_LIMIT, DIPS_BETWEEN_SAMPLES
+
+    store = tmp_path / "patterns.sqlite"
+    node = OptimizerNode("runner_up_optimizer", parameter_overrides=[Parameter("pattern_store", value=str(store))])
+    try:
+        settings, speed = EvaluationSettings(), DIPS_BETWEEN_SAMPLES.speed
+        hall = (encode(DIPS_BETWEEN_SAMPLES, node.model), ANKLE_BEYOND_LIMIT, TABLE3_GENOME)
+        result = GAResult(best_individual=hall[0], best_fitness=1.0, hall_of_fame=tuple((g, 1.0) for g in hall),
+                          history=(), generations=1, evaluations=3, stop_reason=StopReason.MAX_GENERATIONS)
+        best = decode(hall[0], speed, node.model, settings.base)
+        optimum = GaitOptimum(result, best, evaluate_gait(best, node.model, settings), 0)
+        goal = OptimizeGait.Goal(speed=speed, objective="min_energy", seed=0)
+        stored, message = node.store_result(goal, optimum, settings, GAConfig())
+    finally:
+        node.destroy_node()
+    assert stored, message
+    assert "the GA's optimum failed the physics check" in message and "zmp_margin between samples" in message
+    assert "runner-up 1 of the hall of fame" in message and message.endswith("which passed the physics check of "
+                                                                             "its complete walk)")
+    with PatternStore(store, load_robot_model().fingerprint, create=False) as patterns:
+        kept = patterns.get("min_energy", speed)
+    assert kept.parameters == dataclasses.asdict(decode(TABLE3_GENOME, speed, load_robot_model(), settings.base))
+    assert kept.metrics.physics_passed and kept.metrics.realisable

@@ -18,7 +18,7 @@ from heeltoe_optimizer.penalties import (
     planning_violation,
     reported_planning_violation,
 )
-from heeltoe_optimizer.search_space import TABLE5_BOUNDS, decode, repair_hip_order
+from heeltoe_optimizer.search_space import TABLE5_BOUNDS, decode, encode, repair_hip_order
 from heeltoe_planner.errors import GaitParameterError, InverseKinematicsError
 from heeltoe_planner.gait import plan_cycle
 from heeltoe_planner.gait_parameters import GaitParameters
@@ -40,6 +40,14 @@ def test_decode_reproduces_table3():
     expected = GaitParameters.table3(MODEL, SPEED, 0.4)
     for name in ("step_length", "x_ed", "x_sd", "hip_height_min", "hip_height_max", "q_fb", "q_ff"):
         assert getattr(params, name) == pytest.approx(getattr(expected, name), rel=1e-12)
+
+
+def test_encode_gives_the_genome_decode_turns_back_into_the_gait():
+    genome = [0.37, 0.12, 0.21, 0.88, 0.93, DEG(12), DEG(7), DEG(-4)]
+    params = decode(genome, SPEED, MODEL)
+    assert encode(params, MODEL) == pytest.approx(genome, rel=1e-12)
+    assert dataclasses.astuple(decode(encode(params, MODEL), SPEED, MODEL)) == pytest.approx(
+        dataclasses.astuple(params), rel=1e-12)
 
 
 def test_decode_drops_the_roll_of_a_zero_angle():

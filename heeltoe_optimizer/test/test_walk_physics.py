@@ -33,6 +33,7 @@ from heeltoe_optimizer.walk_check import (
 from heeltoe_planner.gait_parameters import GaitParameters
 from heeltoe_planner.robot_model import load_robot_model, parse_robot_model
 from heeltoe_planner.walk import WalkSegment, plan_walk
+from heeltoe_testing.realisability_cases import DIPS_BETWEEN_SAMPLES
 
 MODEL = load_robot_model()
 TABLE3 = GaitParameters.table3(MODEL)
@@ -137,15 +138,6 @@ def test_without_feedforward_the_same_gains_cannot_carry_the_walk(table3_walk):
     assert "fell at" in check.verdict.reason
 
 
-DIPS_BETWEEN_SAMPLES = GaitParameters(
-    speed=0.203608366147506, step_length=0.21678778731793194, q_ff=0.15205545997909845, q_fm=-0.09076050450787398,
-    q_fb=0.28200152326583927, x_ed=0.044963652591204155, x_sd=0.0518545685463561,
-    hip_height_min=0.7605924711175766, hip_height_max=0.760809971107562)
-"""A random plannable Table 5 gait (0.73 km/h, 200 Hz), found by search: at its own samples its
-cycle keeps a 12.0 mm ZMP margin and its complete walk 11.3 mm, both above the 10 mm required;
-between the samples the ZMP comes to 9.7 mm of the support's edge."""
-
-
 def test_the_same_walk_at_a_finer_rate_holds_every_sample_of_the_walk(table3_walk, table3_check):
     """The finer grid holds every sample of the walk, so the smallest margin between samples can
     only be the same or smaller (a minimum over a superset)."""
@@ -189,25 +181,17 @@ def test_a_walk_whose_zmp_dips_below_the_margin_between_samples_is_not_realisabl
     assert between_mm < required_mm and between_mm == pytest.approx(dense.stability_margin_mm, abs=0.5)
 
 
-def genome_of(params: GaitParameters) -> tuple[float, ...]:
-    """The search_space genome that decodes to ``params`` (at its speed, default other fields)."""
-    leg_length = min(leg.length for leg in MODEL.legs)
-    step = params.step_length
-    return (step, params.x_ed / step, params.x_sd / step, params.hip_height_min / leg_length,
-            params.hip_height_max / leg_length, params.q_fb, params.q_ff, params.q_fm)
-
-
 def test_an_optimum_failing_its_physics_check_gives_way_to_the_first_realisable_runner_up_that_passes():
     """The optimiser's choice when its optimum's walk fails (optimizer_node.store_result): the
     hall of fame after the optimum, unrealisable members left out, first passing walk kept."""
     from heeltoe_optimizer.genetic import GAConfig, GAResult, StopReason
     from heeltoe_optimizer.optimum_pattern import runner_up_patterns, walking_pattern
-    from heeltoe_optimizer.search_space import STABLE_REFERENCE_GENOME, TABLE3_GENOME, decode
+    from heeltoe_optimizer.search_space import STABLE_REFERENCE_GENOME, TABLE3_GENOME, decode, encode
     from heeltoe_optimizer.walk_check import first_passing, verified_pattern
     from heeltoe_testing.realisability_cases import ANKLE_BEYOND_LIMIT
 
     settings, speed = EvaluationSettings(), DIPS_BETWEEN_SAMPLES.speed
-    hall = (genome_of(DIPS_BETWEEN_SAMPLES), ANKLE_BEYOND_LIMIT, TABLE3_GENOME, STABLE_REFERENCE_GENOME)
+    hall = (encode(DIPS_BETWEEN_SAMPLES, MODEL), ANKLE_BEYOND_LIMIT, TABLE3_GENOME, STABLE_REFERENCE_GENOME)
     result = GAResult(best_individual=hall[0], best_fitness=1.0, hall_of_fame=tuple((g, 1.0 + k) for k, g in
                                                                                    enumerate(hall)),
                       history=(), generations=1, evaluations=4, stop_reason=StopReason.MAX_GENERATIONS)

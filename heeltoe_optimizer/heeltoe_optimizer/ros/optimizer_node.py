@@ -259,8 +259,9 @@ def metrics_to_message(metrics: GaitMetrics) -> GaitMetricsMsg:
 
 
 class OptimizerNode(Node):
-    def __init__(self, node_name: str = "optimizer_node") -> None:
-        super().__init__(node_name)
+    def __init__(self, node_name: str = "optimizer_node", **node_options: Any) -> None:
+        """``node_options``: rclpy ``Node``'s keyword arguments (e.g. ``parameter_overrides``)."""
+        super().__init__(node_name, **node_options)
         self.parameters = NodeSettings(self, "heeltoe_optimizer", "optimizer.yaml", PARAMETERS,
                                        OptimizerSettings.from_parameters)
         settings = self.settings
