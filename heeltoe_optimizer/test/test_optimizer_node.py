@@ -268,7 +268,8 @@ def test_pareto_goal_reports_hypervolume_and_front_size_per_generation(suite, op
 def test_an_optimum_whose_walk_fails_is_stored_as_the_first_runner_up_whose_walk_passes(ros_node, tmp_path):
     """store_result of an optimum whose cycle is realisable at its samples but whose walk dips
     below the ZMP margin between them (realisability_cases.DIPS_BETWEEN_SAMPLES), its hall of
-    fame holding an unrealisable gait and then Table 3's: Table 3's is stored, and said so."""
+    fame holding an unrealisable gait and then Table 3's: Table 3's is stored, and said so; under
+    the paper's constraints the optimum itself is stored, failed verdict and all."""
     from rclpy.parameter import Parameter
 
     from heeltoe_optimizer.genetic import GAConfig, GAResult, StopReason
@@ -288,8 +289,13 @@ def test_an_optimum_whose_walk_fails_is_stored_as_the_first_runner_up_whose_walk
         optimum = GaitOptimum(result, best, evaluate_gait(best, node.model, settings), 0)
         goal = OptimizeGait.Goal(speed=speed, objective="min_energy", seed=0)
         stored, message = node.store_result(goal, optimum, settings, GAConfig())
+        paper = EvaluationSettings(objective="max_stability", constraints="paper")
+        paper_goal = OptimizeGait.Goal(speed=speed, objective="max_stability", seed=0)
+        paper_stored, paper_message = node.store_result(
+            paper_goal, GaitOptimum(result, best, evaluate_gait(best, node.model, paper), None), paper, GAConfig())
     finally:
         node.destroy_node()
+    assert paper_stored and "runner-up" not in paper_message and "FAILED the physics check" in paper_message
     assert stored, message
     assert "the GA's optimum failed the physics check" in message and "zmp_margin between samples" in message
     assert "runner-up 1 of the hall of fame" in message and message.endswith("which passed the physics check of "
@@ -298,3 +304,6 @@ def test_an_optimum_whose_walk_fails_is_stored_as_the_first_runner_up_whose_walk
         kept = patterns.get("min_energy", speed)
     assert kept.parameters == dataclasses.asdict(decode(TABLE3_GENOME, speed, load_robot_model(), settings.base))
     assert kept.metrics.physics_passed and kept.metrics.realisable
+    with PatternStore(store, load_robot_model().fingerprint, create=False) as patterns:
+        as_it_is = patterns.get("max_stability", speed)
+    assert as_it_is.parameters == dataclasses.asdict(best) and not as_it_is.metrics.physics_passed

@@ -8,9 +8,10 @@ after the running generation and keeps its checkpoint.  Results go to
 ``results_file`` (JSON lines) and, when ``pattern_store`` names one, into the pattern
 store with the full sampled pattern, after the MuJoCo check of its complete walk
 (``physics_check``, see PHYSICS_CHECKS): the verdict, the start and stop samples and
-their own metrics are stored with it.  An optimum that fails the check is replaced in the
-store by the best realisable runner-up of the GA's hall of fame that passes, if one does,
-and the result's message says so (its ``best`` stays the GA's optimum).
+their own metrics are stored with it.  Under the realisable constraints, an optimum that
+fails the check is replaced in the store by the best realisable runner-up of the GA's hall
+of fame that passes, if one does, and the result's message says so (its ``best`` stays the
+GA's optimum); the paper's setting stores its optimum as it is.
 Parameters: PARAMETERS below (a run-time change applies to the next goal or
 request); defaults in config/optimizer.yaml.
 
@@ -612,7 +613,9 @@ class OptimizerNode(Node):
                 from heeltoe_optimizer.walk_check import first_passing, verified_pattern  # MuJoCo: imported once
 
                 pattern = verified_pattern(pattern, self.model, self.settings.physics_check_cycles)
-                runner_up = None if pattern.metrics.physics_passed else first_passing(
+                # The paper's literal setting keeps its own optimum, labelled, for reproduction.
+                fall_back = settings.constraints == Constraints.REALISABLE and not pattern.metrics.physics_passed
+                runner_up = None if not fall_back else first_passing(
                     runner_up_patterns(optimum.result, goal.speed, self.model, settings, config, goal.seed),
                     self.model, self.settings.physics_check_cycles)
                 if runner_up is not None:
