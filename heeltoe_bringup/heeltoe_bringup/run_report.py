@@ -25,6 +25,8 @@ def physics_table(verdicts: Sequence[dict]) -> list[str]:
                 + ("" if per_metre is None else f" ({per_metre:.0f} J/m)")
                 + f", margin {figures['stability_margin_mm']:.1f} mm, peak {max(figures['peak_torque'].values()):.0f} N m")
 
+    from heeltoe_optimizer.walk_check import BETWEEN_SAMPLES_RATE  # MuJoCo's import, as the verification's
+
     def cycles_margins(figures: dict | None) -> str:
         if figures is None:
             return "-"
@@ -36,7 +38,7 @@ def physics_table(verdicts: Sequence[dict]) -> list[str]:
              "with its own torques as feedforward plus joint PD (heeltoe_dynamics.physics_replay); start and stop "
              "metrics under the physical split (energy: positive joint work; margin: smallest ZMP distance to the "
              "support's edges; peak: largest joint torque). The cycles' ZMP margin at the pattern's samples and "
-             "between them (the same walk checked at 2 kHz, walk_check.between_samples).", "",
+             f"between them (the same walk checked at {BETWEEN_SAMPLES_RATE:.0f} Hz, walk_check.between_samples).", "",
              "| pattern | verdict | drift (mm) | CoP-ZMP RMS (mm) | max trunk pitch (deg) | cycles' margin (mm): "
              "at samples / between | start | stop |",
              "|---|---|---|---|---|---|---|---|"]
